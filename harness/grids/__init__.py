@@ -1,0 +1,1 @@
+"""Grid construction: resolution, the compressed (row displacement) grid and its baselines."""
