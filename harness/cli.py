@@ -16,6 +16,7 @@ from harness.errors import GridbenchError
 COMMAND_MODULES = (
     "harness.grids.commands",
     "harness.scenes.commands",
+    "harness.trace.commands",
 )
 
 
