@@ -76,6 +76,24 @@ class StageTimes:
         return {k: len(v) for k, v in self.events.items()}
 
 
+class Kernels:
+    """A built program whose kernels are created once and reused (`prog.fill_offsets`).
+
+    pyopencl creates a new kernel object on every attribute access of a Program, which is
+    costly and makes argument state per access; launches here always reuse one object."""
+
+    def __init__(self, program: cl.Program):
+        self.program = program
+        self._kernels: dict[str, cl.Kernel] = {}
+
+    def __getattr__(self, name: str) -> cl.Kernel:
+        if name.startswith("_"):
+            raise AttributeError(name)
+        if name not in self._kernels:
+            self._kernels[name] = cl.Kernel(self.program, name)
+        return self._kernels[name]
+
+
 class Device:
     """A context and in-order profiling queue on one device, with a program cache."""
 
@@ -84,13 +102,13 @@ class Device:
         self.platform = self.device.platform
         self.context = cl.Context([self.device])
         self.queue = cl.CommandQueue(self.context, properties=cl.command_queue_properties.PROFILING_ENABLE)
-        self._programs: dict[str, cl.Program] = {}
+        self._programs: dict[str, Kernels] = {}
 
     @property
     def has_fp64(self) -> bool:
         return "cl_khr_fp64" in self.device.extensions
 
-    def program(self, filename: str, defines: dict[str, object] | None = None) -> cl.Program:
+    def program(self, filename: str, defines: dict[str, object] | None = None) -> Kernels:
         source = (KERNELS / filename).read_text()
         opts = list(BASE_OPTIONS) + [f"-I{KERNELS}"]
         for k, v in sorted((defines or {}).items()):
@@ -101,7 +119,7 @@ class Device:
             try:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore", cl.CompilerWarning)
-                    self._programs[key] = cl.Program(self.context, source).build(options=opts)
+                    self._programs[key] = Kernels(cl.Program(self.context, source).build(options=opts))
             except cl.RuntimeError as exc:
                 raise GridbenchError(f"OpenCL build of kernels/{filename} failed with {opts}:\n{exc}") from None
         return self._programs[key]

@@ -1,0 +1,195 @@
+"""OpenCL grid builds: the paper's Algorithm 1 and the two uniform-grid baselines.
+
+`build_grid(device, mesh, layout)` runs one build and returns the grid (read back into the
+dataclasses of `harness.grids.layouts`) and the device time of every stage, from that stage's
+own profiling events. Stage names are the timing keys everywhere (results, reports, perf):
+
+    compressed:  compute_domain_bits, count_nonempty_cells, fill_offsets, compute_offsets,
+                 compute_prefix_sum, insert_indices
+    uniform:     compute_offsets (per-cell counts), compute_prefix_sum, insert_indices,
+                 and for the uncompressed layout write_cell_ranges
+
+FILLOFFSETS starts with the paper's capacity of 2 * nonEmpty slots and doubles it (re-running
+the stage, counted as extra launches) when first-fit needs more, so it never writes past its
+buffer. Reference totals above 2^32 - 1 are rejected before L is allocated.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+import pyopencl as cl
+
+from harness.cl import Device, Kernels, StageTimes
+from harness.errors import GridbenchError
+from harness.grids.layouts import LAYOUTS, CompressedGrid, UniformGrid
+from harness.grids.overlap import OVERLAP_TESTS, overlap_eps
+from harness.grids.resolution import DEFAULT_RHO, GridGeometry, grid_geometry
+from harness.scenes.mesh import Mesh
+
+ROW_ORDERS = ("increasing", "decreasing")
+TRI_WG = 64  # work-group size of the per-triangle kernels (PoCL vectorises at >= 8)
+FILL_WG = 64
+SCAN_PARTS = 4096  # work-items of the chunked scan
+POPCOUNT_PARTS = 1024
+MAX_U32 = 2**32 - 1
+
+
+def grid_params(geom: GridGeometry) -> np.ndarray:
+    """The 12 floats `kernels/common.h` reads as GP_LO, GP_INV, GP_CELL, GP_EPS."""
+    return np.concatenate([geom.lo, geom.inv_cell_size, geom.cell_size, overlap_eps(geom)]).astype(np.float32)
+
+
+@dataclass(frozen=True, eq=False)
+class BuildResult:
+    grid: CompressedGrid | UniformGrid
+    stage_seconds: dict[str, float]
+    launches: dict[str, int]
+
+    @property
+    def total_seconds(self) -> float:
+        return sum(self.stage_seconds.values())
+
+
+class DeviceMesh:
+    """A mesh uploaded once, so that repeated builds time the stages and not the upload."""
+
+    def __init__(self, device: Device, mesh: Mesh):
+        self.device, self.mesh = device, mesh
+        self.verts = device.buffer(mesh.vertices.reshape(-1), cl.mem_flags.READ_ONLY)
+        self.faces = device.buffer(mesh.faces.reshape(-1), cl.mem_flags.READ_ONLY)
+
+
+def _check_options(layout: str, overlap: str, row_order: str) -> None:
+    for what, value, allowed in (("layout", layout, LAYOUTS), ("overlap", overlap, OVERLAP_TESTS),
+                                 ("row order", row_order, ROW_ORDERS)):
+        if value not in allowed:
+            raise GridbenchError(f"unknown {what} {value!r}; choose one of {', '.join(allowed)}")
+
+
+def _program(device: Device, filename: str, overlap: str) -> Kernels:
+    defines = {"OVERLAP_EXACT": True} if overlap == "exact" else {}
+    defines["FILL_WG"] = FILL_WG
+    return device.program(filename, defines)
+
+
+class _Build:
+    """State of one build: device, uploaded mesh, geometry and the stage timer."""
+
+    def __init__(self, dmesh: DeviceMesh, geom: GridGeometry, overlap: str):
+        self.dev, self.dmesh, self.geom, self.overlap = dmesh.device, dmesh, geom, overlap
+        self.times = StageTimes()
+        self.gp = self.dev.buffer(grid_params(geom), cl.mem_flags.READ_ONLY)
+        self.res = tuple(np.uint32(m) for m in geom.res)
+        self.ntri = np.uint32(dmesh.mesh.n_triangles)
+
+    def per_triangle(self, kernel: cl.Kernel, stage: str, *extra) -> None:
+        self.dev.launch(self.times, stage, kernel, int(self.ntri), TRI_WG, self.dmesh.verts,
+                        self.dmesh.faces, self.ntri, self.gp, *self.res, *extra)
+
+    def prefix_sum(self, prog: Kernels, data: cl.Buffer, n: int) -> int:
+        """Inclusive scan of n uint32 in place; returns the total (checked against uint32)."""
+        parts = max(1, min(SCAN_PARTS, n))
+        chunk = (n + parts - 1) // parts
+        partial = self.dev.buffer(8 * (parts + 1))
+        args = (data, np.uint64(n), np.uint64(chunk), np.uint32(parts))
+        self.dev.launch(self.times, "compute_prefix_sum", prog.scan_reduce_chunks, parts, TRI_WG, *args, partial)
+        self.dev.launch(self.times, "compute_prefix_sum", prog.scan_partials, 1, None, partial, np.uint32(parts))
+        total = int(self.dev.read(partial, parts + 1, np.uint64)[-1])
+        if total > MAX_U32:
+            raise GridbenchError(f"{self.dmesh.mesh.name}: {total} triangle references exceed the uint32 "
+                                 f"index range of L; lower rho or use a smaller scene")
+        self.dev.launch(self.times, "compute_prefix_sum", prog.scan_apply_chunks, parts, TRI_WG, *args, partial)
+        return total
+
+    def counts_scan_insert(self, prog: Kernels, O: cl.Buffer, slots: int) -> tuple[cl.Buffer, cl.Buffer, int]:
+        """COMPUTEOFFSETS, the inclusive scan and INSERTINDICES over `slots` list heads."""
+        starts = self.dev.zeros(slots + 1)
+        self.per_triangle(prog.compute_offsets, "compute_offsets", O, starts)
+        nl = self.prefix_sum(prog, starts, slots + 1)
+        L = self.dev.buffer(4 * nl)
+        self.per_triangle(prog.insert_indices, "insert_indices", O, starts, L)
+        return starts, L, nl
+
+
+def _initial_capacity(non_empty: int) -> int:
+    return max(1, 2 * non_empty)  # the paper's NbH
+
+
+def _fill_offsets(b: _Build, prog: Kernels, D: cl.Buffer, non_empty: int,
+                  order: np.ndarray | None) -> tuple[cl.Buffer, int, int]:
+    mx, rows = b.geom.res[0], b.geom.rows
+    O = b.dev.buffer(4 * rows)
+    status = b.dev.zeros(2)
+    order_buf = b.dev.buffer(order if order is not None else np.zeros(1, np.uint32), cl.mem_flags.READ_ONLY)
+    capacity = _initial_capacity(non_empty)
+    while True:
+        if capacity > MAX_U32:
+            raise GridbenchError(f"FILLOFFSETS needs more than {MAX_U32} slots")
+        occ = b.dev.zeros((capacity + 31) // 32)
+        b.dev.launch(b.times, "fill_offsets", prog.fill_offsets, FILL_WG, FILL_WG, D, np.uint32(mx),
+                     np.uint32(rows), order_buf, np.uint32(order is not None), occ, np.uint32(capacity),
+                     O, status)
+        nh, overflow = b.dev.read(status, 2)
+        if not overflow:
+            return O, int(nh), capacity
+        capacity *= 2
+
+
+def row_order_permutation(D: np.ndarray, res: tuple[int, int, int], order: str) -> np.ndarray | None:
+    """None for the paper's increasing order, else the row permutation (first-fit-decreasing)."""
+    if order == "increasing":
+        return None
+    from harness.grids.reference import row_masks, row_order
+    return row_order(row_masks(D, res), order).astype(np.uint32)
+
+
+def _build_compressed(b: _Build, row_order: str) -> CompressedGrid:
+    geom, dev = b.geom, b.dev
+    prog = _program(dev, "build_compressed.cl", b.overlap)
+    nwords = (geom.cells + 31) // 32
+    D = dev.zeros(nwords)
+    b.per_triangle(prog.compute_domain_bits, "compute_domain_bits", D)
+    total = dev.zeros(1)
+    parts = max(1, min(POPCOUNT_PARTS, nwords))
+    chunk = (nwords + parts - 1) // parts
+    dev.launch(b.times, "count_nonempty_cells", prog.count_nonempty_cells, parts, TRI_WG, D,
+               np.uint32(nwords), np.uint32(chunk), total)
+    non_empty = int(dev.read(total, 1)[0])
+    D_host = dev.read(D, nwords)
+    order = row_order_permutation(D_host, geom.res, row_order)
+    O, nh, capacity = _fill_offsets(b, prog, D, non_empty, order)
+    H, L, nl = b.counts_scan_insert(prog, O, nh)
+    return CompressedGrid(geom, b.overlap, row_order, D_host, dev.read(O, geom.rows), dev.read(H, nh + 1),
+                          dev.read(L, nl), non_empty, capacity)
+
+
+def _build_uniform(b: _Build, layout: str) -> UniformGrid:
+    geom, dev = b.geom, b.dev
+    prog = _program(dev, "build_uniform.cl", b.overlap)
+    dummy_O = dev.zeros(1)
+    offsets, L, nl = b.counts_scan_insert(prog, dummy_O, geom.cells)
+    if layout == "compact":
+        return UniformGrid(geom, b.overlap, layout, dev.read(offsets, geom.cells + 1), dev.read(L, nl))
+    ranges = dev.buffer(8 * geom.cells)
+    dev.launch(b.times, "write_cell_ranges", prog.write_cell_ranges, geom.cells, TRI_WG, offsets,
+               np.uint32(geom.cells), ranges)
+    offsets.release()
+    cells = dev.read(ranges, 2 * geom.cells).reshape(-1, 2)
+    return UniformGrid(geom, b.overlap, layout, cells, dev.read(L, nl))
+
+
+def build_grid(device: Device, mesh: Mesh | DeviceMesh, layout: str = "compressed", *,
+               rho: float = DEFAULT_RHO, overlap: str = "exact", row_order: str = "increasing",
+               geometry: GridGeometry | None = None) -> BuildResult:
+    """Build one grid on the device; the stage times are device time from profiling events."""
+    _check_options(layout, overlap, row_order)
+    dmesh = mesh if isinstance(mesh, DeviceMesh) else DeviceMesh(device, mesh)
+    geom = geometry or grid_geometry(dmesh.mesh.vertices, dmesh.mesh.n_triangles, rho)
+    b = _Build(dmesh, geom, overlap)
+    if layout == "compressed":
+        grid = _build_compressed(b, row_order)
+    else:
+        grid = _build_uniform(b, layout)
+    return BuildResult(grid, b.times.seconds(), b.times.launches())

@@ -1,0 +1,210 @@
+/* The paper's Algorithm 1: row-displacement compressed grid (D, O, H, L). */
+#define SLOT_OF(cid, cell) (O[(uint)(cell).y + my * (uint)(cell).z] + (uint)(cell).x)
+#include "build_stages.h"
+
+#ifndef FILL_WG
+#define FILL_WG 64
+#endif
+#ifndef FILL_WINDOWS
+#define FILL_WINDOWS 16 /* 32-offset windows per work-item and search round */
+#endif
+#ifndef FILL_LIST
+#define FILL_LIST 1024 /* rows with more non-empty cells are tested from D directly */
+#endif
+#define ROUND_SPAN (32ul * FILL_WG * FILL_WINDOWS)
+
+/* DOMAINBITS: set bit c of D for every cell c a triangle overlaps (atomic OR). */
+__kernel void compute_domain_bits(__global const float *verts, __global const uint *faces, uint ntri,
+                                  __constant const float *gp, uint mx, uint my, uint mz,
+                                  __global uint *D) {
+    uint t = get_global_id(0);
+    if (t >= ntri)
+        return;
+    uint3 m = (uint3)(mx, my, mz);
+    FOR_EACH_OVERLAPPED_CELL(verts, faces, t, gp, m, { atomic_or(&D[cid >> 5], 1u << (cid & 31)); });
+}
+
+/* NONEMPTYCELLS: population count of D, one partial sum per work-item, then one atomic add. */
+__kernel void count_nonempty_cells(__global const uint *D, uint nwords, uint chunk,
+                                   __global uint *total) {
+    uint i = get_global_id(0);
+    uint begin = i * chunk, end = min(begin + chunk, nwords);
+    uint s = 0;
+    for (uint k = begin; k < end; ++k)
+        s += popcount(D[k]);
+    if (s)
+        atomic_add(total, s);
+}
+
+/* Count of trailing zeros (ctz is OpenCL 2.0; x != 0). */
+inline uint ctz32(uint x) { return popcount((x & (0u - x)) - 1u); }
+
+/* 32 bits of a bit array starting at bit p (bits past `nwords` words read as 0). */
+inline uint bits_at(__global const uint *a, ulong nwords, ulong p) {
+    ulong w = p >> 5;
+    uint s = (uint)(p & 31);
+    uint lo = w < nwords ? a[w] : 0u;
+    uint hi = (s && w + 1 < nwords) ? a[w + 1] : 0u;
+    return s ? (lo >> s) | (hi << (32 - s)) : lo;
+}
+
+/* Word k of row r's occupancy (bits x = 32k .. 32k+31 of the row), masked to the row. */
+inline uint row_word(__global const uint *D, ulong dwords, ulong row_bit0, uint mx, uint k) {
+    uint w = bits_at(D, dwords, row_bit0 + 32ul * k);
+    uint left = mx - 32 * k;
+    return left >= 32 ? w : (w & ((1u << left) - 1u));
+}
+
+/* Occupancy of 32 consecutive candidate offsets o .. o+31 for a row: bit j is set iff offset
+ * o + j puts some non-empty cell of the row on an occupied slot. One bit extraction per
+ * non-empty cell tests 32 offsets at once. */
+inline uint conflicts32(__global const uint *D, ulong dwords, ulong row_bit0, uint mx, uint kfirst,
+                        uint klast, __global const uint *occ, ulong owords, ulong o) {
+    uint acc = 0;
+    for (uint k = kfirst; k <= klast && acc != UINT_MAX; ++k) {
+        uint rw = row_word(D, dwords, row_bit0, mx, k);
+        while (rw) {
+            uint x = 32 * k + ctz32(rw);
+            acc |= bits_at(occ, owords, o + x);
+            rw &= rw - 1;
+        }
+    }
+    return acc;
+}
+
+/* The same from the row's non-empty x list in local memory (rows of at most FILL_LIST cells). */
+inline uint conflicts32_list(__local const uint *xs, uint n, __global const uint *occ, ulong owords,
+                             ulong o) {
+    uint acc = 0;
+    for (uint i = 0; i < n && acc != UINT_MAX; ++i)
+        acc |= bits_at(occ, owords, o + xs[i]);
+    return acc;
+}
+
+/* FILLOFFSETS: deterministic first-fit, rows one after another, the candidate offsets of a row
+ * tested in parallel by the FILL_WG work-items of one work-group (each takes a window of 32
+ * consecutive offsets, tested word-wide), the smallest fitting one taken (atomic_min), as the
+ * paper does on the GPU. One launch for all rows: a launch per row
+ * would cost seconds on large grids. `occ` is a bit array of `capacity` slots (zeroed); if a row
+ * does not fit below the capacity, status[1] = 1 and the host retries with a larger one.
+ * status: [0] NH, [1] overflow flag.
+ * The search result rotates through three __local slots so that resetting the next one never
+ * races with a slower work-item still reading the previous one (one barrier per round). */
+__kernel __attribute__((reqd_work_group_size(FILL_WG, 1, 1)))
+void fill_offsets(__global const uint *D, uint mx, uint rows, __global const uint *order,
+                  uint use_order, __global uint *occ, uint capacity, __global uint *O,
+                  __global uint *status) {
+    __local uint best[3];
+    __local uint lowest_free;
+    __local uint nh;
+    __local uint row_xs[FILL_LIST];
+    __local uint row_info[5];
+    uint lid = get_local_id(0);
+    ulong dwords = ((ulong)mx * rows + 31) / 32;
+    ulong owords = ((ulong)capacity + 31) / 32;
+    if (lid == 0) {
+        lowest_free = 0;
+        nh = 0;
+        best[0] = best[1] = best[2] = UINT_MAX;
+    }
+    barrier(CLK_LOCAL_MEM_FENCE);
+    uint nkw = (mx + 31) / 32;
+    uint round = 0;
+    for (uint i = 0; i < rows; ++i) {
+        uint r = use_order ? order[i] : i;
+        ulong row_bit0 = (ulong)r * mx;
+        /* Work-item 0 lists the row's non-empty cells once; every window test reads the list. */
+        if (lid == 0) {
+            uint n = 0, first = 0, last = 0, kf = nkw, kl = 0;
+            for (uint k = 0; k < nkw; ++k) {
+                uint rw = row_word(D, dwords, row_bit0, mx, k);
+                if (!rw)
+                    continue;
+                if (kf == nkw) {
+                    kf = k;
+                    first = 32 * k + ctz32(rw);
+                }
+                kl = k;
+                last = 32 * k + 31 - clz(rw);
+                for (; rw; rw &= rw - 1, ++n)
+                    if (n < FILL_LIST)
+                        row_xs[n] = 32 * k + ctz32(rw);
+            }
+            row_info[0] = n;
+            row_info[1] = first;
+            row_info[2] = last;
+            row_info[3] = kf;
+            row_info[4] = kl;
+        }
+        barrier(CLK_LOCAL_MEM_FENCE);
+        uint ncells = row_info[0], xfirst = row_info[1], xlast = row_info[2];
+        uint kfirst = row_info[3], klast = row_info[4];
+        if (ncells == 0) {
+            if (lid == 0)
+                O[r] = 0;
+            barrier(CLK_LOCAL_MEM_FENCE); /* row_info is rewritten for the next row */
+            continue;
+        }
+        ulong base = lowest_free > xfirst ? lowest_free - xfirst : 0;
+        uint found;
+        for (;;) {
+            uint cur = round % 3;
+            if (lid == 0)
+                best[(round + 1) % 3] = UINT_MAX;
+            /* Work-item lid tests windows lid, lid + FILL_WG, ... and stops at its first fit,
+             * which is its smallest; the group's smallest is the atomic_min of those. */
+            for (uint k = 0; k < FILL_WINDOWS; ++k) {
+                ulong o = base + 32ul * (lid + (ulong)k * FILL_WG);
+                if (o + xlast >= capacity)
+                    break;
+                uint free = ~(ncells <= FILL_LIST
+                                  ? conflicts32_list(row_xs, ncells, occ, owords, o)
+                                  : conflicts32(D, dwords, row_bit0, mx, kfirst, klast, occ, owords, o));
+                if (free) {
+                    ulong cand = o + ctz32(free);
+                    if (cand + xlast < capacity)
+                        atomic_min(&best[cur], (uint)cand);
+                    break;
+                }
+            }
+            barrier(CLK_LOCAL_MEM_FENCE);
+            found = best[cur];
+            ++round;
+            if (found != UINT_MAX || base + ROUND_SPAN + xlast >= capacity)
+                break;
+            base += ROUND_SPAN;
+        }
+        if (found == UINT_MAX) { /* uniform: every work-item read the same slot */
+            if (lid == 0)
+                status[1] = 1;
+            return;
+        }
+        /* Mark the row's cells: work-item k ORs row word k into the (unaligned) slot words. */
+        for (uint k = kfirst + lid; k <= klast; k += FILL_WG) {
+            uint rw = row_word(D, dwords, row_bit0, mx, k);
+            if (!rw)
+                continue;
+            ulong p = (ulong)found + 32ul * k;
+            ulong w = p >> 5;
+            uint s = (uint)(p & 31);
+            atomic_or(&occ[w], rw << s);
+            if (s && (rw >> (32 - s)) && w + 1 < owords)
+                atomic_or(&occ[w + 1], rw >> (32 - s));
+        }
+        barrier(CLK_GLOBAL_MEM_FENCE | CLK_LOCAL_MEM_FENCE);
+        if (lid == 0) {
+            O[r] = found;
+            nh = max(nh, found + xlast + 1);
+            ulong w = lowest_free >> 5;
+            uint word = w < owords ? occ[w] | ((1u << (lowest_free & 31)) - 1u) : UINT_MAX;
+            while (word == UINT_MAX && w + 1 < owords)
+                word = occ[++w];
+            lowest_free = word == UINT_MAX ? capacity : min(capacity, (uint)(32 * w + ctz32(~word)));
+        }
+        barrier(CLK_LOCAL_MEM_FENCE);
+    }
+    if (lid == 0) {
+        status[0] = nh;
+        status[1] = 0;
+    }
+}

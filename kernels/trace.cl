@@ -1,0 +1,317 @@
+/* Ray tracing through the grids, and shading (harness/trace/).
+ *
+ * trace_closest: one work-item per ray; a 3D DDA from the ray's entry into the grid box visits
+ * cells in t order, tests every triangle of each non-empty cell and keeps the closest hit over
+ * all tested triangles. The walk ends only when that hit lies inside the current cell's t
+ * interval (t <= the cell's exit), so a hit found in an earlier cell but lying beyond it can
+ * never hide a closer one in a later cell. Writes t (INFINITY on a miss), prim (-1), u, v and
+ * the counters (cells visited, triangles tested).
+ *
+ * Effects (EFFECT_SHADOWS, EFFECT_AO) compile in their ray generators and the any-hit walk
+ * trace_occlusion; without them none of that code exists in the program.
+ *
+ * Grid parameters gp: lo[3], hi[3], inv_cell[3], cell[3] (harness/trace/tracer.py GRID_PARAMS). */
+#include "trace.h"
+
+#define GP_LO 0
+#define GP_HI 3
+#define GP_INV 6
+#define GP_CELL 9
+
+#define GRID_ARGS                                                                               \
+    __global const float *restrict gp, int mx, int my, int mz, __global const uint *restrict g0, \
+        __global const uint *restrict g1, __global const uint *restrict g2,                      \
+        __global const uint *restrict L, __global const float *restrict verts,                   \
+        __global const uint *restrict faces
+
+#if defined(TRAVERSAL_DDA)
+/* Returns the closest hit's triangle id (or, with any_hit, the first found) or -1. any_hit is a
+ * compile-time constant at every call site, so each kernel gets its own specialised loop. */
+inline int tr_walk(float ox, float oy, float oz, float dx, float dy, float dz, float tmin,
+                   float tmax, GRID_ARGS, const bool any_hit, float *t_out, float *u_out,
+                   float *v_out, uint *cells_out, uint *tests_out) {
+    uint cells = 0, tests = 0;
+    int prim = -1;
+    float tbest = tmax, hu = 0.0f, hv = 0.0f;
+    *cells_out = 0;
+    *tests_out = 0;
+    if (!(tr_finite(ox) && tr_finite(oy) && tr_finite(oz) && tr_finite(dx) && tr_finite(dy) &&
+          tr_finite(dz)))
+        return -1;
+    float lox = gp[GP_LO], loy = gp[GP_LO + 1], loz = gp[GP_LO + 2];
+    float tn, tf, a, b;
+    tr_slab(ox, dx, lox, gp[GP_HI], &tn, &tf);
+    tr_slab(oy, dy, loy, gp[GP_HI + 1], &a, &b);
+    tn = tr_max(tn, a);
+    tf = tr_min(tf, b);
+    tr_slab(oz, dz, loz, gp[GP_HI + 2], &a, &b);
+    tn = tr_max(tn, a);
+    tf = tr_min(tf, b);
+    float t0 = tr_max(tn, tmin), t1 = tr_min(tf, tmax);
+    if (!(t0 <= t1))
+        return -1;
+
+    /* Entry cell; an axis with zero direction keeps the origin's coordinate exactly. */
+    float csx = gp[GP_CELL], csy = gp[GP_CELL + 1], csz = gp[GP_CELL + 2];
+    int cx = tr_cell(dx == 0.0f ? ox : ox + t0 * dx, lox, gp[GP_INV], mx);
+    int cy = tr_cell(dy == 0.0f ? oy : oy + t0 * dy, loy, gp[GP_INV + 1], my);
+    int cz = tr_cell(dz == 0.0f ? oz : oz + t0 * dz, loz, gp[GP_INV + 2], mz);
+
+    /* Next plane crossing per axis, recomputed from the plane position at each step (no
+     * accumulated error). Zero components never step. */
+    float idx = dx == 0.0f ? 0.0f : 1.0f / dx;
+    float idy = dy == 0.0f ? 0.0f : 1.0f / dy;
+    float idz = dz == 0.0f ? 0.0f : 1.0f / dz;
+    int sx = dx > 0.0f ? 1 : -1, sy = dy > 0.0f ? 1 : -1, sz = dz > 0.0f ? 1 : -1;
+    int ox1 = dx > 0.0f ? 1 : 0, oy1 = dy > 0.0f ? 1 : 0, oz1 = dz > 0.0f ? 1 : 0;
+    float tnx = dx == 0.0f ? TR_INF : (lox + (float)(cx + ox1) * csx - ox) * idx;
+    float tny = dy == 0.0f ? TR_INF : (loy + (float)(cy + oy1) * csy - oy) * idy;
+    float tnz = dz == 0.0f ? TR_INF : (loz + (float)(cz + oz1) * csz - oz) * idz;
+
+    for (;;) {
+        float tc = tr_min(tr_min(tnx, tny), tnz);
+        uint lb, le;
+        tr_cell_range(g0, g1, g2, cx, cy, cz, mx, my, &lb, &le);
+        cells++;
+        for (uint k = lb; k < le; k++) {
+            uint tri = L[k];
+            float tt, uu, vv;
+            tests++;
+            if (tr_intersect(ox, oy, oz, dx, dy, dz, verts, faces, tri, tmin, tbest, &tt, &uu, &vv)) {
+                prim = (int)tri;
+                tbest = tt;
+                hu = uu;
+                hv = vv;
+                if (any_hit)
+                    break;
+            }
+        }
+        if (prim >= 0 && (any_hit || tbest <= tc))
+            break;
+        if (tc >= t1)
+            break;
+        if (tnx == tc) {
+            cx += sx;
+            if ((uint)cx >= (uint)mx)
+                break;
+            tnx = (lox + (float)(cx + ox1) * csx - ox) * idx;
+        } else if (tny == tc) {
+            cy += sy;
+            if ((uint)cy >= (uint)my)
+                break;
+            tny = (loy + (float)(cy + oy1) * csy - oy) * idy;
+        } else {
+            cz += sz;
+            if ((uint)cz >= (uint)mz)
+                break;
+            tnz = (loz + (float)(cz + oz1) * csz - oz) * idz;
+        }
+    }
+    *cells_out = cells;
+    *tests_out = tests;
+    *t_out = tbest;
+    *u_out = hu;
+    *v_out = hv;
+    return prim;
+}
+#else
+#error "define a traversal variant (TRAVERSAL_DDA)"
+#endif
+
+__kernel void trace_closest(__global const float *restrict org, __global const float *restrict dir,
+                            __global const float *restrict tmin, __global const float *restrict tmax,
+                            uint n, GRID_ARGS, __global float *restrict hit_t,
+                            __global int *restrict hit_prim, __global float *restrict hit_u,
+                            __global float *restrict hit_v, __global uint *restrict counters) {
+    uint i = get_global_id(0);
+    if (i >= n)
+        return;
+    float t, u, v;
+    uint cells, tests;
+    int prim = tr_walk(org[3 * i], org[3 * i + 1], org[3 * i + 2], dir[3 * i], dir[3 * i + 1],
+                       dir[3 * i + 2], tmin[i], tmax[i], gp, mx, my, mz, g0, g1, g2, L, verts,
+                       faces, false, &t, &u, &v, &cells, &tests);
+    hit_t[i] = prim >= 0 ? t : TR_INF;
+    hit_prim[i] = prim;
+    hit_u[i] = prim >= 0 ? u : 0.0f;
+    hit_v[i] = prim >= 0 ? v : 0.0f;
+    counters[2 * i] = cells;
+    counters[2 * i + 1] = tests;
+}
+
+/* ---------------------------------------------------------------- shading */
+
+/* Unit geometric normal of triangle prim, turned to face against the ray direction. */
+inline void tr_facing_normal(__global const float *verts, __global const uint *faces, int prim,
+                             float dx, float dy, float dz, float *nx, float *ny, float *nz) {
+    uint i0 = faces[3 * prim], i1 = faces[3 * prim + 1], i2 = faces[3 * prim + 2];
+    float ax = verts[3 * i0], ay = verts[3 * i0 + 1], az = verts[3 * i0 + 2];
+    float e1x = verts[3 * i1] - ax, e1y = verts[3 * i1 + 1] - ay, e1z = verts[3 * i1 + 2] - az;
+    float e2x = verts[3 * i2] - ax, e2y = verts[3 * i2 + 1] - ay, e2z = verts[3 * i2 + 2] - az;
+    float x = e1y * e2z - e1z * e2y, y = e1z * e2x - e1x * e2z, z = e1x * e2y - e1y * e2x;
+    float len2 = x * x + y * y + z * z;
+    float s = len2 > 0.0f ? rsqrt(len2) : 0.0f;
+    if (x * dx + y * dy + z * dz > 0.0f)
+        s = -s;
+    *nx = x * s;
+    *ny = y * s;
+    *nz = z * s;
+}
+
+#if defined(EFFECT_SHADOWS) || defined(EFFECT_AO)
+__kernel void trace_occlusion(__global const float *restrict org, __global const float *restrict dir,
+                              __global const float *restrict tmin, __global const float *restrict tmax,
+                              uint n, GRID_ARGS, __global uchar *restrict occluded,
+                              __global uint *restrict counters) {
+    uint i = get_global_id(0);
+    if (i >= n)
+        return;
+    float t, u, v;
+    uint cells, tests;
+    int prim = tr_walk(org[3 * i], org[3 * i + 1], org[3 * i + 2], dir[3 * i], dir[3 * i + 1],
+                       dir[3 * i + 2], tmin[i], tmax[i], gp, mx, my, mz, g0, g1, g2, L, verts,
+                       faces, true, &t, &u, &v, &cells, &tests);
+    occluded[i] = prim >= 0 ? 1 : 0;
+    counters[2 * i] = cells;
+    counters[2 * i + 1] = tests;
+}
+
+/* Secondary ray origin: the hit point moved off the surface along the facing normal by `offset`
+ * (a fixed fraction of the scene diagonal, set by the host). Misses get an empty t range. */
+inline bool tr_hit_frame(__global const float *org, __global const float *dir,
+                         __global const float *hit_t, __global const int *hit_prim,
+                         __global const float *verts, __global const uint *faces, uint i,
+                         float offset, float *p, float *nrm) {
+    int prim = hit_prim[i];
+    if (prim < 0)
+        return false;
+    float dx = dir[3 * i], dy = dir[3 * i + 1], dz = dir[3 * i + 2], t = hit_t[i];
+    tr_facing_normal(verts, faces, prim, dx, dy, dz, &nrm[0], &nrm[1], &nrm[2]);
+    p[0] = org[3 * i] + t * dx + offset * nrm[0];
+    p[1] = org[3 * i + 1] + t * dy + offset * nrm[1];
+    p[2] = org[3 * i + 2] + t * dz + offset * nrm[2];
+    return true;
+}
+#endif
+
+#if defined(EFFECT_SHADOWS)
+/* One shadow ray per primary ray towards the point light; direction unnormalised, t in [0, 1). */
+__kernel void make_shadow_rays(__global const float *restrict org, __global const float *restrict dir,
+                               __global const float *restrict hit_t, __global const int *restrict hit_prim,
+                               __global const float *restrict verts, __global const uint *restrict faces,
+                               uint n, float lx, float ly, float lz, float offset,
+                               __global float *restrict sorg, __global float *restrict sdir,
+                               __global float *restrict stmin, __global float *restrict stmax) {
+    uint i = get_global_id(0);
+    if (i >= n)
+        return;
+    float p[3], nrm[3];
+    bool hit = tr_hit_frame(org, dir, hit_t, hit_prim, verts, faces, i, offset, p, nrm);
+    sorg[3 * i] = hit ? p[0] : 0.0f;
+    sorg[3 * i + 1] = hit ? p[1] : 0.0f;
+    sorg[3 * i + 2] = hit ? p[2] : 0.0f;
+    sdir[3 * i] = hit ? lx - p[0] : 0.0f;
+    sdir[3 * i + 1] = hit ? ly - p[1] : 0.0f;
+    sdir[3 * i + 2] = hit ? lz - p[2] : 0.0f;
+    stmin[i] = 0.0f;
+    stmax[i] = hit ? 0.9999f : -1.0f;
+}
+#endif
+
+#if defined(EFFECT_AO)
+#ifndef AO_SAMPLES
+#error "EFFECT_AO needs AO_SAMPLES"
+#endif
+inline uint tr_hash(uint x) {
+    x ^= x >> 16;
+    x *= 0x7feb352du;
+    x ^= x >> 15;
+    x *= 0x846ca68bu;
+    x ^= x >> 16;
+    return x;
+}
+
+/* AO_SAMPLES cosine-weighted rays per primary ray in the hemisphere of the facing normal,
+ * t in [0, radius); ray i * AO_SAMPLES + k. Deterministic (hash of the ray and sample index). */
+__kernel void make_ao_rays(__global const float *restrict org, __global const float *restrict dir,
+                           __global const float *restrict hit_t, __global const int *restrict hit_prim,
+                           __global const float *restrict verts, __global const uint *restrict faces,
+                           uint n, float radius, float offset, uint seed,
+                           __global float *restrict aorg, __global float *restrict adir,
+                           __global float *restrict atmin, __global float *restrict atmax) {
+    uint i = get_global_id(0);
+    if (i >= n)
+        return;
+    float p[3], nrm[3];
+    bool hit = tr_hit_frame(org, dir, hit_t, hit_prim, verts, faces, i, offset, p, nrm);
+    /* Orthonormal basis (Frisvad / Duff et al.) around the normal. */
+    float sign = nrm[2] >= 0.0f ? 1.0f : -1.0f;
+    float a = -1.0f / (sign + nrm[2]);
+    float b = nrm[0] * nrm[1] * a;
+    float t1x = 1.0f + sign * nrm[0] * nrm[0] * a, t1y = sign * b, t1z = -sign * nrm[0];
+    float t2x = b, t2y = sign + nrm[1] * nrm[1] * a, t2z = -nrm[1];
+    for (uint k = 0; k < AO_SAMPLES; k++) {
+        uint j = i * AO_SAMPLES + k;
+        uint h1 = tr_hash(j ^ seed), h2 = tr_hash(h1 + 0x9e3779b9u);
+        float r1 = (float)(h1 >> 8) * (1.0f / 16777216.0f), r2 = (float)(h2 >> 8) * (1.0f / 16777216.0f);
+        float r = sqrt(r1), phi = 6.2831853f * r2;
+        float x = r * cos(phi), y = r * sin(phi), z = sqrt(tr_max(0.0f, 1.0f - r1));
+        aorg[3 * j] = hit ? p[0] : 0.0f;
+        aorg[3 * j + 1] = hit ? p[1] : 0.0f;
+        aorg[3 * j + 2] = hit ? p[2] : 0.0f;
+        adir[3 * j] = x * t1x + y * t2x + z * nrm[0];
+        adir[3 * j + 1] = x * t1y + y * t2y + z * nrm[1];
+        adir[3 * j + 2] = x * t1z + y * t2z + z * nrm[2];
+        atmin[j] = 0.0f;
+        atmax[j] = hit ? radius : -1.0f;
+    }
+}
+#endif
+
+/* Diffuse shading as in the paper: albedo * (ambient + (1 - ambient) * max(0, n . l)) with the
+ * geometric normal facing the viewer and a point light; declared effects multiply in shadow
+ * visibility (direct term) and the unoccluded AO fraction (ambient term). RGBA8, gamma 2. */
+__kernel void shade_diffuse(__global const float *restrict org, __global const float *restrict dir,
+                            __global const float *restrict hit_t, __global const int *restrict hit_prim,
+                            __global const float *restrict verts, __global const uint *restrict faces,
+                            uint n, float lx, float ly, float lz, float ambient,
+#if defined(EFFECT_SHADOWS)
+                            __global const uchar *restrict shadowed,
+#endif
+#if defined(EFFECT_AO)
+                            __global const uchar *restrict ao_occluded,
+#endif
+                            __global uchar4 *restrict rgba) {
+    uint i = get_global_id(0);
+    if (i >= n)
+        return;
+    int prim = hit_prim[i];
+    if (prim < 0) {
+        rgba[i] = (uchar4)(40, 44, 56, 255);
+        return;
+    }
+    float dx = dir[3 * i], dy = dir[3 * i + 1], dz = dir[3 * i + 2], t = hit_t[i];
+    float nx, ny, nz;
+    tr_facing_normal(verts, faces, prim, dx, dy, dz, &nx, &ny, &nz);
+    float px = org[3 * i] + t * dx, py = org[3 * i + 1] + t * dy, pz = org[3 * i + 2] + t * dz;
+    float wx = lx - px, wy = ly - py, wz = lz - pz;
+    float w2 = wx * wx + wy * wy + wz * wz;
+    float cosl = w2 > 0.0f ? (nx * wx + ny * wy + nz * wz) * rsqrt(w2) : 1.0f;
+    float direct = (1.0f - ambient) * tr_max(cosl, 0.0f);
+    float amb = ambient;
+#if defined(EFFECT_SHADOWS)
+    direct = shadowed[i] ? 0.0f : direct;
+#endif
+#if defined(EFFECT_AO)
+    uint occ = 0;
+    for (uint k = 0; k < AO_SAMPLES; k++)
+        occ += ao_occluded[i * AO_SAMPLES + k];
+    float open = 1.0f - (float)occ / (float)AO_SAMPLES;
+    amb = ambient * (0.25f + 0.75f * open) * 2.0f;
+    direct *= 0.5f + 0.5f * open;
+#endif
+    float c = tr_min(0.85f * (amb + direct), 1.0f);
+    float g = sqrt(c);
+    uchar r = (uchar)(255.0f * g + 0.5f), gg = (uchar)(250.0f * g + 0.5f), bb = (uchar)(238.0f * g + 0.5f);
+    rgba[i] = (uchar4)(r, gg, bb, 255);
+}
