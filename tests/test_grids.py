@@ -201,3 +201,40 @@ def test_unknown_options_are_rejected(device):
         build_grid(device, mesh, overlap="sat")
     with pytest.raises(GridbenchError, match="unknown layout"):
         build_grid(device, mesh, layout="hashed")
+
+
+def test_opencl_fill_offsets_equals_cpp_reference(builds):
+    from harness.reference import cpu_fill_offsets
+    for (name, overlap), (mesh, geom, grids) in builds.items():
+        g = grids["compressed"]
+        cpu = cpu_fill_offsets(g.D, geom.res)
+        assert np.array_equal(cpu.O, g.O) and cpu.nh == g.nh, (name, overlap)
+
+
+def test_memory_accounting_matches_allocations(builds):
+    from harness.grids.memory import grid_bytes, layout_bytes
+    for (name, overlap), (mesh, geom, grids) in builds.items():
+        for layout, grid in grids.items():
+            assert grid_bytes(grid) == layout_bytes(layout, geom, grid.nl, getattr(grid, "nh", None))
+        g = grids["compressed"]
+        assert grid_bytes(g)["bits"] == 4 * ((geom.cells + 31) // 32)
+        assert grid_bytes(grids["uncompressed"])["cells"] == 8 * geom.cells
+
+
+def test_export_roundtrip(tmp_path, device):
+    from harness.grids.layouts import export_npz
+    g = build_grid(device, random_soup(4)).grid
+    export_npz(g, tmp_path / "grid.npz")
+    z = np.load(tmp_path / "grid.npz")
+    assert z["D"].dtype == np.uint32 and z["L"].dtype == np.uint32
+    assert tuple(z["res"]) == g.geometry.res and np.array_equal(z["H"], g.H)
+    assert not list(tmp_path.glob("*.partial*"))
+
+
+def test_repeated_builds_are_checked_for_determinism(device):
+    from harness.grids.timing import timed_build
+    tb = timed_build(device, random_soup(6), "compressed", repeats=2)
+    stats = tb.stage_stats()
+    assert set(stats) >= {"compute_domain_bits", "count_nonempty_cells", "fill_offsets", "compute_offsets",
+                          "compute_prefix_sum", "insert_indices", "total"}
+    assert all(s["min"] <= s["median"] <= s["max"] for s in stats.values())

@@ -1,0 +1,71 @@
+"""One scene's grid build, measured: what `python -m harness build` prints and experiments record.
+
+`summarize_build` builds the requested layouts with `timed_build`, checks the OpenCL FILLOFFSETS
+against the C++ reference (identical O and NH, or it raises), times the C++ step over the same
+number of repeats, and returns a plain dict (JSON-ready): resolution, counts, memory of every
+layout by component, and per-stage median/min/max seconds.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from harness.cl import Device
+from harness.grids.build import DeviceMesh, row_order_permutation
+from harness.grids.layouts import LAYOUTS, CompressedGrid
+from harness.grids.memory import grid_bytes, layout_bytes, total
+from harness.grids.timing import timed_build
+from harness.scenes.mesh import Mesh
+
+
+def cpu_fill_offsets_timed(grid: CompressedGrid, repeats: int) -> dict[str, float]:
+    """Median/min/max seconds of the C++ reference on the grid's D; raises if it disagrees."""
+    from harness.reference import cpu_fill_offsets
+    geom = grid.geometry
+    order = row_order_permutation(grid.D, geom.res, grid.row_order)
+    runs = [cpu_fill_offsets(grid.D, geom.res, order) for _ in range(max(1, repeats) + 1)][1:]
+    got = runs[-1]
+    if not (np.array_equal(got.O, grid.O) and got.nh == grid.nh):
+        raise RuntimeError(f"C++ and OpenCL FILLOFFSETS disagree (NH {got.nh} vs {grid.nh})")
+    secs = [r.seconds for r in runs]
+    return {"median": float(np.median(secs)), "min": float(np.min(secs)), "max": float(np.max(secs))}
+
+
+def summarize_build(device: Device, mesh: Mesh, layouts=("compressed",), *, repeats: int = 5,
+                    rho: float = 5.0, overlap: str = "exact", row_order: str = "increasing",
+                    cpu_reference: bool = True) -> tuple[dict, dict]:
+    """(summary dict, {layout: grid}) for one mesh."""
+    dmesh = DeviceMesh(device, mesh)
+    grids, stages = {}, {}
+    for layout in layouts:
+        opts = {"rho": rho, "overlap": overlap}
+        if layout == "compressed":
+            opts["row_order"] = row_order
+        tb = timed_build(device, dmesh, layout, repeats, **opts)
+        grids[layout], stages[layout] = tb.grid, tb.stage_stats()
+    any_grid = next(iter(grids.values()))
+    geom, nl = any_grid.geometry, any_grid.nl
+    out = {
+        "scene": mesh.name, "triangles": mesh.n_triangles, "vertices": mesh.n_vertices,
+        "rho": rho, "overlap": overlap, "row_order": row_order,
+        "resolution": list(geom.res), "cells": geom.cells, "rows": geom.rows,
+        "references": nl, "references_per_triangle": nl / mesh.n_triangles,
+        "scene_bytes": mesh.memory_bytes(), "stages": stages, "device": device.testbed()["cl_device"],
+    }
+    memory = {}
+    if "compressed" in grids:
+        g = grids["compressed"]
+        out.update(non_empty=g.non_empty, non_empty_fraction=g.non_empty / geom.cells, nh=g.nh,
+                   capacity=g.capacity)
+        memory["compressed"] = grid_bytes(g)
+    for layout in LAYOUTS:
+        if layout in grids:
+            memory[layout] = grid_bytes(grids[layout])
+        elif layout != "compressed":
+            memory[layout] = layout_bytes(layout, geom, nl)
+    out["memory"] = {k: dict(v, total=total(v)) for k, v in memory.items()}
+    if "compressed" in memory:
+        out["uncompressed_over_compressed"] = total(memory["uncompressed"]) / total(memory["compressed"])
+        if cpu_reference:
+            out["cpu_fill_offsets"] = cpu_fill_offsets_timed(grids["compressed"], repeats)
+    return out, grids

@@ -1,0 +1,73 @@
+"""Timed repeated builds: warm up, repeat, check that every repeat built the same grid.
+
+PoCL compiles each (kernel, local size) pair at its first launch, so the first build is a
+warm-up and is not reported. Every repeat must reproduce the warm-up's D, O, NH and per-cell
+list heads and per-list triangle-id sums (L's order inside a cell may differ between runs:
+atomics); a difference is a bug and
+raises rather than being timed.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+
+from harness.cl import Device
+from harness.grids.build import BuildResult, DeviceMesh, build_grid
+from harness.grids.layouts import CompressedGrid
+from harness.scenes.mesh import Mesh
+
+
+@dataclass(frozen=True, eq=False)
+class TimedBuild:
+    result: BuildResult  # the last repeat
+    stage_runs: list[dict[str, float]]  # per repeat: stage -> seconds
+
+    @property
+    def grid(self):
+        return self.result.grid
+
+    def stage_stats(self) -> dict[str, dict[str, float]]:
+        """stage -> {median, min, max} seconds over the repeats, plus the 'total' row."""
+        stages = list(self.stage_runs[0])
+        rows = {s: [run[s] for run in self.stage_runs] for s in stages}
+        rows["total"] = [sum(run.values()) for run in self.stage_runs]
+        return {s: {"median": float(np.median(v)), "min": float(np.min(v)), "max": float(np.max(v))}
+                for s, v in rows.items()}
+
+
+def _list_heads(grid) -> np.ndarray:
+    if isinstance(grid, CompressedGrid):
+        return grid.H
+    return grid.cells.reshape(-1)
+
+
+def _same_grid(a, b) -> bool:
+    """Same D, O and list heads, and the same triangle-id sum in every list (O(NL), no sort)."""
+    if isinstance(a, CompressedGrid) and not (np.array_equal(a.D, b.D) and np.array_equal(a.O, b.O)):
+        return False
+    if not np.array_equal(_list_heads(a), _list_heads(b)) or a.nl != b.nl:
+        return False
+    return np.array_equal(_list_sums(a), _list_sums(b))
+
+
+def _list_sums(grid) -> np.ndarray:
+    csum = np.concatenate([[0], np.cumsum(grid.L, dtype=np.int64)])
+    if isinstance(grid, CompressedGrid):
+        return csum[grid.H[1:]] - csum[grid.H[:-1]]
+    begin, end = grid.ranges()
+    return csum[end] - csum[begin]
+
+
+def timed_build(device: Device, mesh: Mesh | DeviceMesh, layout: str = "compressed", repeats: int = 5,
+                **options) -> TimedBuild:
+    dmesh = mesh if isinstance(mesh, DeviceMesh) else DeviceMesh(device, mesh)
+    first = build_grid(device, dmesh, layout, **options)  # warm-up: kernel compilation per local size
+    runs, last = [], first
+    for _ in range(max(1, repeats)):
+        last = build_grid(device, dmesh, layout, **options)
+        if not _same_grid(first.grid, last.grid):
+            raise RuntimeError(f"{dmesh.mesh.name}: repeated {layout} builds differ (non-deterministic kernel)")
+        runs.append(last.stage_seconds)
+    return TimedBuild(last, runs)
