@@ -17,6 +17,7 @@ COMMAND_MODULES = (
     "harness.grids.commands",
     "harness.scenes.commands",
     "harness.trace.commands",
+    "harness.experiments.runner",
 )
 
 

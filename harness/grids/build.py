@@ -117,24 +117,42 @@ def _initial_capacity(non_empty: int) -> int:
     return max(1, 2 * non_empty)  # the paper's NbH
 
 
-def _fill_offsets(b: _Build, prog: Kernels, D: cl.Buffer, non_empty: int,
-                  order: np.ndarray | None) -> tuple[cl.Buffer, int, int]:
-    mx, rows = b.geom.res[0], b.geom.rows
-    O = b.dev.buffer(4 * rows)
-    status = b.dev.zeros(2)
-    order_buf = b.dev.buffer(order if order is not None else np.zeros(1, np.uint32), cl.mem_flags.READ_ONLY)
+def fill_offsets(dev: Device, prog: Kernels, D: cl.Buffer, res: tuple[int, int, int], non_empty: int,
+                 order: np.ndarray | None, times: StageTimes | None) -> tuple[cl.Buffer, int, int]:
+    """FILLOFFSETS on the device for domain bits already there: (O buffer, NH, final capacity)."""
+    mx, rows = res[0], res[1] * res[2]
+    O = dev.buffer(4 * rows)
+    status = dev.zeros(2)
+    order_buf = dev.buffer(order if order is not None else np.zeros(1, np.uint32), cl.mem_flags.READ_ONLY)
     capacity = _initial_capacity(non_empty)
     while True:
         if capacity > MAX_U32:
             raise GridbenchError(f"FILLOFFSETS needs more than {MAX_U32} slots")
-        occ = b.dev.zeros((capacity + 31) // 32)
-        b.dev.launch(b.times, "fill_offsets", prog.fill_offsets, FILL_WG, FILL_WG, D, np.uint32(mx),
-                     np.uint32(rows), order_buf, np.uint32(order is not None), occ, np.uint32(capacity),
-                     O, status)
-        nh, overflow = b.dev.read(status, 2)
+        occ = dev.zeros((capacity + 31) // 32)
+        dev.launch(times, "fill_offsets", prog.fill_offsets, FILL_WG, FILL_WG, D, np.uint32(mx),
+                   np.uint32(rows), order_buf, np.uint32(order is not None), occ, np.uint32(capacity),
+                   O, status)
+        nh, overflow = dev.read(status, 2)
         if not overflow:
             return O, int(nh), capacity
         capacity *= 2
+
+
+def time_fill_offsets(dev: Device, grid: CompressedGrid, repeats: int) -> list[float]:
+    """Device seconds of FILLOFFSETS alone on a built grid's D, per repeat after one warm-up;
+    every repeat must reproduce the grid's O and NH (the figure 5 sweep times only this stage)."""
+    prog = _program(dev, "build_compressed.cl", grid.overlap)
+    D = dev.buffer(grid.D, cl.mem_flags.READ_ONLY)
+    order = row_order_permutation(grid.D, grid.geometry.res, grid.row_order)
+    out = []
+    for i in range(repeats + 1):
+        times = StageTimes()
+        O, nh, _ = fill_offsets(dev, prog, D, grid.geometry.res, grid.non_empty, order, times)
+        if nh != grid.nh or not np.array_equal(dev.read(O, grid.geometry.rows), grid.O):
+            raise RuntimeError("FILLOFFSETS repeat differs from the build's O/NH")
+        if i:
+            out.append(times.seconds()["fill_offsets"])
+    return out
 
 
 def row_order_permutation(D: np.ndarray, res: tuple[int, int, int], order: str) -> np.ndarray | None:
@@ -159,7 +177,7 @@ def _build_compressed(b: _Build, row_order: str) -> CompressedGrid:
     non_empty = int(dev.read(total, 1)[0])
     D_host = dev.read(D, nwords)
     order = row_order_permutation(D_host, geom.res, row_order)
-    O, nh, capacity = _fill_offsets(b, prog, D, non_empty, order)
+    O, nh, capacity = fill_offsets(dev, prog, D, geom.res, non_empty, order, b.times)
     H, L, nl = b.counts_scan_insert(prog, O, nh)
     return CompressedGrid(geom, b.overlap, row_order, D_host, dev.read(O, geom.rows), dev.read(H, nh + 1),
                           dev.read(L, nl), non_empty, capacity)

@@ -14,12 +14,13 @@ from harness.cl import Device
 from harness.grids.build import DeviceMesh, row_order_permutation
 from harness.grids.layouts import LAYOUTS, CompressedGrid
 from harness.grids.memory import grid_bytes, layout_bytes, total
-from harness.grids.timing import timed_build
+from harness.grids.timing import stats, timed_build
 from harness.scenes.mesh import Mesh
 
 
-def cpu_fill_offsets_timed(grid: CompressedGrid, repeats: int) -> dict[str, float]:
-    """Median/min/max seconds of the C++ reference on the grid's D; raises if it disagrees."""
+def cpu_fill_offsets_runs(grid: CompressedGrid, repeats: int) -> list[float]:
+    """Seconds of each timed run of the C++ reference on the grid's D (after one warm-up run);
+    raises if its O or NH differ from the OpenCL build's."""
     from harness.reference import cpu_fill_offsets
     geom = grid.geometry
     order = row_order_permutation(grid.D, geom.res, grid.row_order)
@@ -27,8 +28,8 @@ def cpu_fill_offsets_timed(grid: CompressedGrid, repeats: int) -> dict[str, floa
     got = runs[-1]
     if not (np.array_equal(got.O, grid.O) and got.nh == grid.nh):
         raise RuntimeError(f"C++ and OpenCL FILLOFFSETS disagree (NH {got.nh} vs {grid.nh})")
-    secs = [r.seconds for r in runs]
-    return {"median": float(np.median(secs)), "min": float(np.min(secs)), "max": float(np.max(secs))}
+    return [r.seconds for r in runs]
+
 
 
 def summarize_build(device: Device, mesh: Mesh, layouts=("compressed",), *, repeats: int = 5,
@@ -36,13 +37,15 @@ def summarize_build(device: Device, mesh: Mesh, layouts=("compressed",), *, repe
                     cpu_reference: bool = True) -> tuple[dict, dict]:
     """(summary dict, {layout: grid}) for one mesh."""
     dmesh = DeviceMesh(device, mesh)
-    grids, stages = {}, {}
+    grids, stages, runs = {}, {}, {}
     for layout in layouts:
         opts = {"rho": rho, "overlap": overlap}
         if layout == "compressed":
             opts["row_order"] = row_order
         tb = timed_build(device, dmesh, layout, repeats, **opts)
         grids[layout], stages[layout] = tb.grid, tb.stage_stats()
+        runs[layout] = {stage: [run[stage] for run in tb.stage_runs] for stage in tb.stage_runs[0]}
+        runs[layout]["build_total"] = [sum(run.values()) for run in tb.stage_runs]
     any_grid = next(iter(grids.values()))
     geom, nl = any_grid.geometry, any_grid.nl
     out = {
@@ -50,7 +53,7 @@ def summarize_build(device: Device, mesh: Mesh, layouts=("compressed",), *, repe
         "rho": rho, "overlap": overlap, "row_order": row_order,
         "resolution": list(geom.res), "cells": geom.cells, "rows": geom.rows,
         "references": nl, "references_per_triangle": nl / mesh.n_triangles,
-        "scene_bytes": mesh.memory_bytes(), "stages": stages, "device": device.testbed()["cl_device"],
+        "scene_bytes": mesh.memory_bytes(), "stages": stages, "stage_runs": runs, "device": device.testbed()["cl_device"],
     }
     memory = {}
     if "compressed" in grids:
@@ -67,5 +70,6 @@ def summarize_build(device: Device, mesh: Mesh, layouts=("compressed",), *, repe
     if "compressed" in memory:
         out["uncompressed_over_compressed"] = total(memory["uncompressed"]) / total(memory["compressed"])
         if cpu_reference:
-            out["cpu_fill_offsets"] = cpu_fill_offsets_timed(grids["compressed"], repeats)
+            out["cpu_fill_offsets_runs"] = cpu_fill_offsets_runs(grids["compressed"], repeats)
+            out["cpu_fill_offsets"] = stats(out["cpu_fill_offsets_runs"])
     return out, grids

@@ -19,6 +19,11 @@ from harness.grids.layouts import CompressedGrid
 from harness.scenes.mesh import Mesh
 
 
+def stats(values) -> dict[str, float]:
+    """Median, min and max of repeated timings: what every report shows."""
+    return {"median": float(np.median(values)), "min": float(np.min(values)), "max": float(np.max(values))}
+
+
 @dataclass(frozen=True, eq=False)
 class TimedBuild:
     result: BuildResult  # the last repeat
@@ -30,11 +35,9 @@ class TimedBuild:
 
     def stage_stats(self) -> dict[str, dict[str, float]]:
         """stage -> {median, min, max} seconds over the repeats, plus the 'total' row."""
-        stages = list(self.stage_runs[0])
-        rows = {s: [run[s] for run in self.stage_runs] for s in stages}
+        rows = {s: [run[s] for run in self.stage_runs] for s in self.stage_runs[0]}
         rows["total"] = [sum(run.values()) for run in self.stage_runs]
-        return {s: {"median": float(np.median(v)), "min": float(np.min(v)), "max": float(np.max(v))}
-                for s, v in rows.items()}
+        return {s: stats(v) for s, v in rows.items()}
 
 
 def _list_heads(grid) -> np.ndarray:

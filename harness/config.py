@@ -1,0 +1,204 @@
+"""Run configuration: TOML files mapped onto frozen dataclasses, defaults in one place.
+
+A config names the scenes and the experiments of a run (configs/paper.toml, configs/smoke.toml).
+Every table and key is checked: an unknown key, a wrong type or a value out of range raises
+GridbenchError naming the file, the dotted key and what is allowed. Unknown scenes and missing
+mesh files are caught here too, before anything runs.
+
+    [run]          name, device, repeats, frames, warmup
+    [grid]         rho, overlap, row_order
+    [render]       size, layouts
+    [[scenes]]     name (a stand-in or hard case, or a mesh file), scale, seed, label
+    [experiments]  which artefacts to produce: table1, table2, figure1, figure3, figure4, figure5
+    [figure5]      scene, scales (the FILLOFFSETS sweep), repeats
+"""
+
+from __future__ import annotations
+
+import dataclasses
+import hashlib
+import re
+import tomllib
+import typing
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from harness import ROOT
+from harness.errors import GridbenchError
+
+ARTEFACTS = ("table1", "table2", "figure1", "figure3", "figure4", "figure5")
+MESH_SUFFIXES = (".ply", ".obj", ".stl", ".glb", ".gltf")
+
+
+@dataclass(frozen=True)
+class RunSection:
+    name: str = "run"
+    device: str = ""  # OpenCL device spec; empty = PoCL CPU (or PYOPENCL_CTX)
+    repeats: int = 5  # timed build repeats after one warm-up
+    frames: int = 5  # timed frames after one warm-up frame
+    cpu_reference: bool = True
+
+
+@dataclass(frozen=True)
+class GridSection:
+    rho: float = 5.0
+    overlap: str = "exact"
+    row_order: str = "increasing"
+
+
+@dataclass(frozen=True)
+class RenderSection:
+    size: int = 1024
+    layouts: tuple[str, ...] = ("compressed", "uncompressed", "compact")
+    embree_threads: tuple[int, ...] = (1, 2)
+
+
+@dataclass(frozen=True)
+class SceneEntry:
+    name: str
+    scale: float = 1.0
+    seed: int = 0
+    label: str = ""  # display name; default: the paper's scene name
+
+
+@dataclass(frozen=True)
+class ExperimentsSection:
+    table1: bool = True
+    table2: bool = True
+    figure1: bool = True
+    figure3: bool = True
+    figure4: bool = True
+    figure5: bool = True
+
+    def enabled(self) -> tuple[str, ...]:
+        return tuple(a for a in ARTEFACTS if getattr(self, a))
+
+
+@dataclass(frozen=True)
+class Figure5Section:
+    scene: str = "thai_statue"
+    scales: tuple[float, ...] = (0.001, 0.002, 0.005, 0.01, 0.02, 0.05, 0.1, 0.2, 0.5, 1.0)
+    repeats: int = 3
+
+
+@dataclass(frozen=True)
+class Config:
+    path: str
+    text_hash: str
+    run: RunSection = field(default_factory=RunSection)
+    grid: GridSection = field(default_factory=GridSection)
+    render: RenderSection = field(default_factory=RenderSection)
+    scenes: tuple[SceneEntry, ...] = ()
+    experiments: ExperimentsSection = field(default_factory=ExperimentsSection)
+    figure5: Figure5Section = field(default_factory=Figure5Section)
+
+
+CHOICES = {
+    "grid.overlap": ("bbox", "exact"),
+    "grid.row_order": ("increasing", "decreasing"),
+    "render.layouts": ("compressed", "uncompressed", "compact"),
+}
+POSITIVE = {"run.repeats", "run.frames", "grid.rho", "render.size", "scenes.scale", "figure5.scales",
+            "figure5.repeats", "render.embree_threads"}
+
+
+def _type_name(tp) -> str:
+    return getattr(tp, "__name__", str(tp))
+
+
+def _check_value(where: str, key: str, value, tp):
+    """Coerce `value` to the annotated type `tp` or raise naming the key."""
+    origin = typing.get_origin(tp)
+    if origin is tuple:
+        (item_tp, _ellipsis) = typing.get_args(tp)
+        if not isinstance(value, list):
+            raise GridbenchError(f"{where}: {key} must be a list of {_type_name(item_tp)}, got {value!r}")
+        return tuple(_check_value(where, f"{key}[{i}]", v, item_tp) for i, v in enumerate(value))
+    ok = (isinstance(value, bool) if tp is bool else
+          isinstance(value, int) and not isinstance(value, bool) if tp is int else
+          isinstance(value, (int, float)) and not isinstance(value, bool) if tp is float else
+          isinstance(value, str))
+    if not ok:
+        raise GridbenchError(f"{where}: {key} must be {_type_name(tp)}, got {value!r} ({type(value).__name__})")
+    return float(value) if tp is float else value
+
+
+def _section(where: str, prefix: str, cls, table) -> object:
+    if not isinstance(table, dict):
+        raise GridbenchError(f"{where}: [{prefix}] must be a table, got {table!r}")
+    hints = typing.get_type_hints(cls)
+    names = [f.name for f in dataclasses.fields(cls)]
+    unknown = sorted(set(table) - set(names))
+    if unknown:
+        raise GridbenchError(f"{where}: unknown key {prefix}.{unknown[0]}; allowed keys: {', '.join(names)}")
+    values = {}
+    for name, raw in table.items():
+        key = f"{prefix}.{name}"
+        rule = re.sub(r"\[\d+\]", "", key)  # scenes[2].scale -> scenes.scale
+        v = _check_value(where, key, raw, hints[name])
+        for item in (v if isinstance(v, tuple) else (v,)):
+            if rule in CHOICES and item not in CHOICES[rule]:
+                raise GridbenchError(f"{where}: {key} = {item!r} is not one of {', '.join(CHOICES[rule])}")
+            if rule in POSITIVE and not item > 0:
+                raise GridbenchError(f"{where}: {key} must be positive, got {item!r}")
+        values[name] = v
+    try:
+        return cls(**values)
+    except TypeError as exc:  # a required key is missing
+        raise GridbenchError(f"{where}: [{prefix}] {exc}") from None
+
+
+def _check_scene(where: str, key: str, name: str, base: Path) -> str:
+    from harness.scenes import SCENES
+    if name.lower().endswith(MESH_SUFFIXES):
+        path = Path(name) if Path(name).is_absolute() else (base / name)
+        if not path.is_file():
+            raise GridbenchError(f"{where}: {key} = {name!r}: mesh file {path} does not exist")
+        return str(path)
+    if name not in SCENES:
+        raise GridbenchError(f"{where}: {key} = {name!r} is not a known scene; known: {', '.join(SCENES)}"
+                             f" (or give a {'/'.join(MESH_SUFFIXES)} file)")
+    return name
+
+
+def load_config(path: str | Path) -> Config:
+    path = Path(path)
+    where = str(path)
+    try:
+        text = path.read_text()
+    except OSError as exc:
+        raise GridbenchError(f"cannot read config {where}: {exc.strerror}") from None
+    try:
+        data = tomllib.loads(text)
+    except tomllib.TOMLDecodeError as exc:
+        raise GridbenchError(f"{where}: not valid TOML: {exc}") from None
+    sections = {"run": RunSection, "grid": GridSection, "render": RenderSection,
+                "experiments": ExperimentsSection, "figure5": Figure5Section}
+    unknown = sorted(set(data) - set(sections) - {"scenes"})
+    if unknown:
+        raise GridbenchError(f"{where}: unknown table [{unknown[0]}]; allowed: "
+                             f"{', '.join(list(sections) + ['scenes'])}")
+    parsed = {name: _section(where, name, cls, data.get(name, {})) for name, cls in sections.items()}
+    raw_scenes = data.get("scenes", [])
+    if not isinstance(raw_scenes, list) or not raw_scenes:
+        raise GridbenchError(f"{where}: needs at least one [[scenes]] entry with a name")
+    scenes = []
+    for i, entry in enumerate(raw_scenes):
+        s = _section(where, f"scenes[{i}]", SceneEntry, entry)
+        scenes.append(dataclasses.replace(s, name=_check_scene(where, f"scenes[{i}].name", s.name, path.parent)))
+    names = [s.name for s in scenes]
+    dupes = sorted({n for n in names if names.count(n) > 1})
+    if dupes:
+        raise GridbenchError(f"{where}: scene {dupes[0]!r} is listed twice in [[scenes]]")
+    f5 = parsed["figure5"]
+    _check_scene(where, "figure5.scene", f5.scene, path.parent)
+    digest = hashlib.sha256(text.encode()).hexdigest()[:12]
+    return Config(str(path), digest, scenes=tuple(scenes), **parsed)
+
+
+def config_path(name_or_path: str) -> Path:
+    """`smoke` -> configs/smoke.toml; any existing path is taken as it is."""
+    p = Path(name_or_path)
+    if p.exists() or p.suffix == ".toml":
+        return p
+    return ROOT / "configs" / f"{name_or_path}.toml"

@@ -1,0 +1,49 @@
+"""Experiment "build": every layout of every scene built and timed, memory and counts recorded.
+
+Feeds table1, table2, figure3 and figure4. The OpenCL FILLOFFSETS is checked against the C++
+reference inside the measurement (identical O and NH, or the run stops), so no timing is recorded
+for a build that is wrong.
+"""
+
+from __future__ import annotations
+
+from harness.grids.layouts import LAYOUTS
+from harness.grids.summary import summarize_build
+from harness.results import row
+
+EXPERIMENT = "build"
+COUNTS = ("triangles", "vertices", "cells", "rows", "non_empty", "nh", "capacity", "references")
+
+
+def measure(ctx, scene) -> list[dict]:
+    cfg = ctx.config
+    summary, grids = summarize_build(ctx.device, scene.mesh, LAYOUTS, repeats=cfg.run.repeats,
+                                     rho=cfg.grid.rho, overlap=cfg.grid.overlap, row_order=cfg.grid.row_order,
+                                     cpu_reference=cfg.run.cpu_reference)
+    ctx.grids[scene.name] = grids
+    return summary_rows(scene.name, summary)
+
+
+def summary_rows(scene: str, s: dict) -> list[dict]:
+    """Tidy rows of one `summarize_build` summary."""
+    out = []
+    for layout, stages in s["stage_runs"].items():
+        for stage, runs in stages.items():
+            metric = "build_total_s" if stage == "build_total" else f"stage_{stage}_s"
+            for i, secs in enumerate(runs):
+                out.append(row(EXPERIMENT, scene, layout, metric, secs, "s", i))
+    for layout, parts in s["memory"].items():
+        for comp, nbytes in parts.items():
+            out.append(row(EXPERIMENT, scene, layout, f"bytes_{comp}", nbytes, "B"))
+    for comp, nbytes in s["scene_bytes"].items():
+        out.append(row(EXPERIMENT, scene, "scene", f"bytes_{comp}", nbytes, "B"))
+    out.append(row(EXPERIMENT, scene, "scene", "bytes_total", sum(s["scene_bytes"].values()), "B"))
+    for key in COUNTS:
+        if key in s:
+            out.append(row(EXPERIMENT, scene, "compressed", key, s[key], "count"))
+    for axis, m in zip("xyz", s["resolution"]):
+        out.append(row(EXPERIMENT, scene, "compressed", f"m{axis}", m, "count"))
+    out.append(row(EXPERIMENT, scene, "compressed", "references_per_triangle", s["references_per_triangle"], "ratio"))
+    for i, secs in enumerate(s.get("cpu_fill_offsets_runs", [])):
+        out.append(row(EXPERIMENT, scene, "cpp", "fill_offsets_s", secs, "s", i))
+    return out

@@ -1,0 +1,114 @@
+"""Run a config: measure what its artefacts need, scene by scene, into a resumable run folder.
+
+Artefacts are views of measurements (see harness.experiments); `NEEDS` says which measurement
+each artefact reads. A measurement part (experiment, scene) is written as soon as it is done, so
+`--resume RUN_ID` after an interruption redoes only what is missing; the run is renamed to its
+final folder only when everything is there.
+"""
+
+from __future__ import annotations
+
+import importlib
+import sys
+import time
+from dataclasses import dataclass, field
+from pathlib import Path
+
+from tqdm import tqdm
+
+from harness.config import ARTEFACTS, Config
+from harness.errors import GridbenchError
+from harness.results import RESULTS, Run, new_run, resume_run, testbed, write_json
+
+NEEDS = {
+    "table1": ("build", "render"),
+    "table2": ("build", "render"),
+    "figure3": ("build",),
+    "figure4": ("build", "render"),
+    "figure5": ("figure5",),
+    "figure1": ("figure1",),
+}
+PER_SCENE = ("build", "render")  # measured for every [[scenes]] entry
+MODULES = {"build": "harness.experiments.builds", "render": "harness.experiments.frames",
+           "figure5": "harness.experiments.sweep", "figure1": "harness.experiments.figure1"}
+
+
+@dataclass
+class RunContext:
+    config: Config
+    device: object
+    run: Run
+    progress: bool = False
+    grids: dict = field(default_factory=dict)  # scene -> {layout: grid}, shared by build and render
+
+
+def measurements_for(artefacts) -> list[str]:
+    out = []
+    for a in artefacts:
+        if a not in NEEDS:
+            raise GridbenchError(f"unknown artefact {a!r}; choose from {', '.join(ARTEFACTS)}")
+        out += [m for m in NEEDS[a] if m not in out]
+    return out
+
+
+def _check_resume(run: Run, cfg: Config) -> None:
+    import json
+    started = run.dir / "started.json"
+    if started.exists():
+        old = json.loads(started.read_text())
+        if old.get("config_hash") != cfg.text_hash:
+            raise GridbenchError(f"run {run.run_id} was started with another config (hash {old.get('config_hash')}, "
+                                 f"now {cfg.text_hash}); start a new run instead")
+
+
+def run_config(cfg: Config, *, only=None, resume: str | None = None, root: Path = RESULTS,
+               progress: bool | None = None) -> Path:
+    from harness.cl import Device
+    from harness.scenes import load_scene
+    artefacts = tuple(only) if only else cfg.experiments.enabled()
+    measurements = measurements_for(artefacts)
+    progress = sys.stderr.isatty() if progress is None else progress
+    device = Device(cfg.run.device or None)
+    run = resume_run(resume, root) if resume else new_run(cfg.run.name, root)
+    if resume:
+        _check_resume(run, cfg)
+    meta = {"run_id": run.run_id, "artefacts": list(artefacts), "measurements": measurements,
+            "config_path": cfg.path, "config_hash": cfg.text_hash, "config_text": Path(cfg.path).read_text(),
+            "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "testbed": testbed(device)}
+    if not (run.dir / "started.json").exists():
+        write_json(run.dir / "started.json", {"config_hash": cfg.text_hash, "started": meta["started"]})
+    ctx = RunContext(cfg, device, run, progress)
+    modules = {m: importlib.import_module(MODULES[m]) for m in measurements}
+    per_scene = [m for m in measurements if m in PER_SCENE]
+    for entry in tqdm(cfg.scenes, desc="scenes", disable=not progress):
+        todo = [m for m in per_scene if not run.has_part(m, entry.name)]
+        if not todo:
+            continue
+        scene = load_scene(entry.name, scale=entry.scale, seed=entry.seed, progress=progress)
+        for m in todo:
+            run.write_part(m, entry.name, modules[m].measure(ctx, scene))
+        ctx.grids.pop(scene.name, None)
+    if "figure5" in modules:
+        for point in tqdm(modules["figure5"].sweep_points(cfg), desc="figure5 sweep", disable=not progress):
+            if not run.has_part("figure5", point):
+                run.write_part("figure5", point, modules["figure5"].measure_point(ctx, point))
+    if "figure1" in modules and not run.has_part("figure1", "figure1"):
+        run.write_part("figure1", "figure1", modules["figure1"].measure(ctx))
+    return run.finish(meta)
+
+
+def register(sub) -> None:
+    p = sub.add_parser("run", help="run a config (configs/NAME.toml) into results/<run-id>/")
+    p.add_argument("config", help="config file or name (paper, smoke)")
+    p.add_argument("--only", action="append", choices=ARTEFACTS, help="produce only these artefacts")
+    p.add_argument("--resume", metavar="RUN_ID", help="continue an interrupted run")
+    p.add_argument("--results", default=str(RESULTS), help="results root folder")
+    p.set_defaults(func=_cli)
+
+
+def _cli(args) -> int:
+    from harness.config import config_path, load_config
+    cfg = load_config(config_path(args.config))
+    out = run_config(cfg, only=args.only, resume=args.resume, root=Path(args.results))
+    print(out)
+    return 0

@@ -1,0 +1,187 @@
+"""Run results: the tidy schema, atomic writes, resumable runs and the testbed record.
+
+A run lives in `results/<run-id>/`:
+    results.csv   one row per (experiment, scene, variant, metric, repeat): value and unit
+    meta.json     the testbed, the config (path, hash, text), start/end time, status
+    files/        images and other artefacts the report links to
+
+While it runs the folder is `results/<run-id>.partial/`, and each finished (experiment, scene)
+part is its own CSV under `parts/`, written to a temporary name and renamed. Only `finish()`
+merges the parts, writes meta.json and renames the folder, so an interrupted run never looks
+complete, a resumed run redoes only the parts it lacks, and no run overwrites another.
+"""
+
+from __future__ import annotations
+
+import json
+import os
+import platform
+import re
+import subprocess
+import time
+from dataclasses import dataclass
+from importlib import metadata
+from pathlib import Path
+
+import pandas as pd
+
+from harness import ROOT
+from harness.errors import GridbenchError
+
+COLUMNS = ["experiment", "scene", "variant", "metric", "value", "unit", "repeat"]
+RESULTS = ROOT / "results"
+PARTIAL = ".partial"
+LIBRARIES = ("numpy", "pyopencl", "pocl-binary-distribution", "embreex", "trimesh", "pandas",
+             "matplotlib", "OpenImageIO", "gridbench_ref")
+
+
+def row(experiment: str, scene: str, variant: str, metric: str, value, unit: str, repeat: int = 0) -> dict:
+    return {"experiment": experiment, "scene": scene, "variant": variant, "metric": metric,
+            "value": float(value), "unit": unit, "repeat": int(repeat)}
+
+
+def _atomic_write(path: Path, write) -> None:
+    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
+    write(tmp)
+    tmp.replace(path)
+
+
+def write_json(path: Path, data) -> None:
+    _atomic_write(path, lambda p: p.write_text(json.dumps(data, indent=2, sort_keys=True) + "\n"))
+
+
+def _safe(key: str) -> str:
+    return re.sub(r"[^A-Za-z0-9_.-]+", "_", key)
+
+
+@dataclass
+class Run:
+    """A run in progress: `results/<run-id>.partial/`."""
+    run_id: str
+    root: Path
+
+    @property
+    def dir(self) -> Path:
+        return self.root / f"{self.run_id}{PARTIAL}"
+
+    @property
+    def files(self) -> Path:
+        return self.dir / "files"
+
+    def part_path(self, experiment: str, scene: str) -> Path:
+        return self.dir / "parts" / f"{_safe(experiment)}__{_safe(scene)}.csv"
+
+    def has_part(self, experiment: str, scene: str) -> bool:
+        return self.part_path(experiment, scene).exists()
+
+    def write_part(self, experiment: str, scene: str, rows: list[dict]) -> None:
+        df = pd.DataFrame(rows, columns=COLUMNS)
+        path = self.part_path(experiment, scene)
+        path.parent.mkdir(parents=True, exist_ok=True)
+        _atomic_write(path, lambda p: df.to_csv(p, index=False))
+
+    def finish(self, meta: dict) -> Path:
+        parts = sorted((self.dir / "parts").glob("*.csv"))
+        frames = [pd.read_csv(p) for p in parts]
+        df = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=COLUMNS)
+        _atomic_write(self.dir / "results.csv", lambda p: df.to_csv(p, index=False))
+        write_json(self.dir / "meta.json", dict(meta, status="complete", finished=time.strftime("%Y-%m-%dT%H:%M:%S%z")))
+        final = self.root / self.run_id
+        if final.exists():
+            raise GridbenchError(f"{final} already exists; refusing to overwrite another run")
+        self.dir.rename(final)
+        return final
+
+
+def new_run(config_name: str, root: Path = RESULTS) -> Run:
+    root.mkdir(parents=True, exist_ok=True)
+    stamp = time.strftime("%Y%m%d-%H%M%S")
+    base = f"{_safe(config_name)}-{stamp}"
+    run_id, n = base, 1
+    while (root / run_id).exists() or (root / f"{run_id}{PARTIAL}").exists():
+        n += 1
+        run_id = f"{base}-{n}"
+    run = Run(run_id, root)
+    (run.dir / "parts").mkdir(parents=True)
+    run.files.mkdir()
+    return run
+
+
+def resume_run(run_id: str, root: Path = RESULTS) -> Run:
+    run = Run(run_id.removesuffix(PARTIAL), root)
+    if (root / run.run_id).exists():
+        raise GridbenchError(f"run {run.run_id} is already complete ({root / run.run_id})")
+    if not run.dir.is_dir():
+        raise GridbenchError(f"no interrupted run {run.run_id} under {root} (looked for {run.dir})")
+    return run
+
+
+def load_run(run_dir: str | Path) -> tuple[pd.DataFrame, dict]:
+    """A complete run's results and meta; raises if it is incomplete or malformed."""
+    d = Path(run_dir)
+    if d.name.endswith(PARTIAL):
+        raise GridbenchError(f"{d} is an interrupted run; resume it with `python -m harness run CONFIG --resume {d.name}`")
+    try:
+        meta = json.loads((d / "meta.json").read_text())
+        df = pd.read_csv(d / "results.csv")
+    except FileNotFoundError as exc:
+        raise GridbenchError(f"{d} is not a complete run: {Path(exc.filename).name} is missing") from None
+    missing = set(COLUMNS) - set(df.columns)
+    if missing:
+        raise GridbenchError(f"{d / 'results.csv'}: missing columns {sorted(missing)}")
+    return df, meta
+
+
+def latest_run(root: Path = RESULTS) -> Path:
+    runs = [p for p in root.iterdir() if p.is_dir() and not p.name.endswith(PARTIAL) and (p / "meta.json").exists()
+            and p.name != "baseline"] if root.exists() else []
+    if not runs:
+        raise GridbenchError(f"no complete run under {root}; run `make reproduce` or `make smoke` first")
+    return max(runs, key=lambda p: (p / "meta.json").stat().st_mtime)
+
+
+def _git() -> dict[str, str]:
+    def git(*args):
+        try:
+            return subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True, timeout=10).stdout.strip()
+        except (OSError, subprocess.SubprocessError):
+            return ""
+    return {"git_commit": git("rev-parse", "HEAD"), "git_dirty": str(bool(git("status", "--porcelain", "--untracked-files=no")))}
+
+
+def _cpu_model() -> str:
+    try:
+        for line in Path("/proc/cpuinfo").read_text().splitlines():
+            if line.startswith("model name"):
+                return line.split(":", 1)[1].strip()
+    except OSError:
+        pass
+    return platform.processor() or platform.machine()
+
+
+def _memory_gib() -> str:
+    try:
+        kb = int(Path("/proc/meminfo").read_text().split()[1])
+        return f"{kb / 2**20:.1f}"
+    except (OSError, ValueError, IndexError):
+        return ""
+
+
+def testbed(device=None) -> dict[str, str]:
+    """Everything that identifies where a number was measured."""
+    out = {"cpu": _cpu_model(), "cpu_cores": str(os.cpu_count()), "memory_gib": _memory_gib(),
+           "os": platform.platform(), "python": platform.python_version(), "host": platform.node()}
+    for lib in LIBRARIES:
+        try:
+            out[f"version_{lib}"] = metadata.version(lib)
+        except metadata.PackageNotFoundError:
+            out[f"version_{lib}"] = ""
+    if device is not None:
+        out.update(device.testbed())
+    out.update(_git())
+    return out
+
+
+def testbed_key(tb: dict) -> str:
+    """Runs whose timings may be compared: same CPU, cores, OpenCL device and driver."""
+    return "|".join(tb.get(k, "") for k in ("cpu", "cpu_cores", "cl_device", "cl_driver_version", "cl_platform_version"))

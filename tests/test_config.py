@@ -1,0 +1,62 @@
+"""Config validation: every bad key, type or value is named with its file."""
+
+import pytest
+
+from harness.config import config_path, load_config
+from harness.errors import GridbenchError
+
+GOOD = """
+[run]
+name = "t"
+repeats = 2
+[grid]
+overlap = "bbox"
+[[scenes]]
+name = "fairy_forest"
+scale = 0.01
+"""
+
+
+def write(tmp_path, text):
+    p = tmp_path / "c.toml"
+    p.write_text(text)
+    return p
+
+
+def test_good_config(tmp_path):
+    cfg = load_config(write(tmp_path, GOOD))
+    assert cfg.run.repeats == 2 and cfg.grid.overlap == "bbox" and cfg.grid.rho == 5.0
+    assert cfg.scenes[0].name == "fairy_forest" and cfg.scenes[0].scale == 0.01
+    assert len(cfg.text_hash) == 12
+
+
+@pytest.mark.parametrize("edit, message", [
+    (GOOD.replace("repeats = 2", "repats = 2"), r"unknown key run\.repats; allowed keys: name, device"),
+    (GOOD.replace("repeats = 2", 'repeats = "2"'), r"run\.repeats must be int, got '2'"),
+    (GOOD.replace('overlap = "bbox"', 'overlap = "sat"'), r"grid\.overlap = 'sat' is not one of bbox, exact"),
+    (GOOD.replace('"fairy_forest"', '"fairy"'), r"scenes\[0\]\.name = 'fairy' is not a known scene"),
+    (GOOD.replace("scale = 0.01", "scale = -1"), r"scenes\[0\]\.scale must be positive, got -1"),
+    (GOOD.replace('"fairy_forest"', '"missing.ply"'), r"mesh file .*missing\.ply does not exist"),
+    (GOOD + "\n[extra]\na = 1\n", r"unknown table \[extra\]"),
+    (GOOD.replace("[[scenes]]", "[[scenes]]\nlabel = 3"), r"scenes\[0\]\.label must be str"),
+    ("[run]\nname = 't'\n", "at least one \\[\\[scenes\\]\\]"),
+    (GOOD + '\n[[scenes]]\nname = "fairy_forest"\n', "listed twice"),
+    (GOOD.replace("[run]", "[run\n"), "not valid TOML"),
+    (GOOD + "\n[render]\nsize = 0\n", r"render\.size must be positive"),
+])
+def test_bad_configs_name_file_key_and_value(tmp_path, edit, message):
+    p = write(tmp_path, edit)
+    with pytest.raises(GridbenchError, match=message) as e:
+        load_config(p)
+    assert str(p) in str(e.value)
+
+
+def test_missing_config_file(tmp_path):
+    with pytest.raises(GridbenchError, match="cannot read config"):
+        load_config(tmp_path / "nope.toml")
+
+
+@pytest.mark.parametrize("name", ["paper", "smoke"])
+def test_shipped_configs_load(name):
+    cfg = load_config(config_path(name))
+    assert cfg.scenes

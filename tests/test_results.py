@@ -1,0 +1,54 @@
+"""Run folders: atomic parts, resume, no overwrite, and incomplete runs never look complete."""
+
+import json
+
+import pandas as pd
+import pytest
+
+from harness.errors import GridbenchError
+from harness import results
+from harness.results import COLUMNS, latest_run, load_run, new_run, resume_run, row
+
+
+def test_run_lifecycle(tmp_path):
+    run = new_run("smoke", tmp_path)
+    assert run.dir.name.endswith(".partial")
+    run.write_part("build", "lucy", [row("build", "lucy", "compressed", "nh", 5, "count")])
+    assert run.has_part("build", "lucy") and not run.has_part("render", "lucy")
+    with pytest.raises(GridbenchError, match="no complete run"):
+        latest_run(tmp_path)
+    with pytest.raises(GridbenchError, match="interrupted run"):
+        load_run(run.dir)
+    resumed = resume_run(run.run_id, tmp_path)
+    resumed.write_part("render", "lucy", [row("render", "lucy", "compressed", "frame_s", 0.5, "s", 1)])
+    final = resumed.finish({"testbed": {}})
+    df, meta = load_run(final)
+    assert list(df.columns) == COLUMNS and len(df) == 2 and meta["status"] == "complete"
+    assert latest_run(tmp_path) == final
+    with pytest.raises(GridbenchError, match="already complete"):
+        resume_run(run.run_id, tmp_path)
+
+
+def test_runs_never_share_a_folder(tmp_path):
+    a, b = new_run("x", tmp_path), new_run("x", tmp_path)
+    assert a.dir != b.dir
+
+
+def test_load_run_rejects_missing_files(tmp_path):
+    d = tmp_path / "broken"
+    d.mkdir()
+    (d / "meta.json").write_text(json.dumps({}))
+    with pytest.raises(GridbenchError, match="results.csv is missing"):
+        load_run(d)
+    pd.DataFrame({"experiment": ["a"]}).to_csv(d / "results.csv", index=False)
+    with pytest.raises(GridbenchError, match="missing columns"):
+        load_run(d)
+
+
+def test_testbed_names_the_machine(device):
+    tb = results.testbed(device)
+    for key in ("cpu", "cpu_cores", "cl_platform", "cl_device", "cl_driver_version", "version_pyopencl", "git_commit"):
+        assert key in tb
+    assert "PoCL" in tb["cl_platform_version"] or tb["cl_platform_version"]
+    assert results.testbed_key(tb) == results.testbed_key(dict(tb, host="elsewhere"))
+    assert results.testbed_key(tb) != results.testbed_key(dict(tb, cl_device="another GPU"))
