@@ -18,6 +18,7 @@ COMMAND_MODULES = (
     "harness.scenes.commands",
     "harness.trace.commands",
     "harness.experiments.runner",
+    "harness.report.commands",
 )
 
 

@@ -1,0 +1,120 @@
+"""The report's PNG figures, drawn with matplotlib's Agg backend (no display, no device).
+
+Each function takes plain numbers (already selected from the run by the sections), writes one PNG
+and closes its figure, so the report's memory does not grow with the number of figures.
+"""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import matplotlib
+
+matplotlib.use("Agg")
+import matplotlib.pyplot as plt  # noqa: E402
+import numpy as np  # noqa: E402
+from matplotlib import ticker  # noqa: E402
+
+DPI = 110
+STAGE_COLOURS = ("#4c72b0", "#55a868", "#c44e52", "#8172b2", "#ccb974", "#64b5cd", "#8c8c8c", "#e17c05")
+
+
+def _log(ax, axis: str = "y") -> None:
+    """Log scale with plain labels at 1-2-5 steps (no 3x10^1), so short ranges still get labels."""
+    getattr(ax, f"set_{axis}scale")("log")
+    a = getattr(ax, f"{axis}axis")
+    a.set_major_locator(ticker.LogLocator(subs=(1.0, 2.0, 5.0)))
+    a.set_major_formatter(ticker.FuncFormatter(lambda v, _: f"{v:,.0f}" if v >= 1 else f"{v:g}"))
+    a.set_minor_locator(ticker.NullLocator())
+
+
+def _save(fig, path: Path) -> str:
+    fig.tight_layout()
+    fig.savefig(path, dpi=DPI)
+    plt.close(fig)
+    return path.name
+
+
+def figure3(path: Path, scenes: list[str], stages: list[str], shares: np.ndarray) -> str:
+    """Stacked horizontal bars: each scene's share of compressed build time per stage (rows of
+    `shares` sum to 1), top to bottom in the given scene order, like the paper's Figure 3."""
+    fig, ax = plt.subplots(figsize=(9, 0.55 * len(scenes) + 1.6))
+    y = np.arange(len(scenes))[::-1]
+    left = np.zeros(len(scenes))
+    for j, stage in enumerate(stages):
+        ax.barh(y, shares[:, j], left=left, color=STAGE_COLOURS[j % len(STAGE_COLOURS)], label=stage.replace("_", " "),
+                edgecolor="white", linewidth=0.5)
+        for i, s in enumerate(shares[:, j]):
+            if s >= 0.07:
+                ax.text(left[i] + s / 2, y[i], f"{100 * s:.0f}%", ha="center", va="center", fontsize=8, color="white")
+        left += shares[:, j]
+    ax.set_yticks(y, scenes)
+    ax.set_xlim(0, 1)
+    ax.set_xticks(np.linspace(0, 1, 6), [f"{p}%" for p in range(0, 101, 20)])
+    ax.legend(loc="upper center", bbox_to_anchor=(0.5, -0.18), ncol=3, frameon=False, fontsize=8.5)
+    ax.set_title("Share of compressed grid build time per stage", fontsize=10)
+    return _save(fig, path)
+
+
+def _grouped(ax, labels: list[str], series: dict[str, list], log: bool, ylabel: str):
+    n = max(1, len(series))
+    width = 0.8 / n
+    x = np.arange(len(labels))
+    for k, (name, vals) in enumerate(series.items()):
+        v = np.array([np.nan if a is None else a for a in vals], dtype=float)
+        ax.bar(x + (k - (n - 1) / 2) * width, v, width, label=name)
+    ax.set_xticks(x, labels, rotation=15 if len(labels) > 4 else 0)
+    if log:
+        _log(ax)
+    ax.set_ylabel(ylabel)
+    ax.grid(axis="y", alpha=0.3)
+    ax.legend(fontsize=8)
+
+
+def figure4a(path: Path, labels: list[str], ours: dict[str, list], paper: dict[str, list] | None) -> str:
+    """Scene + grid memory (MB) per scene, with and without compression; the paper's beside ours."""
+    panels = 2 if paper else 1
+    fig, axes = plt.subplots(1, panels, figsize=(6 * panels, 4), squeeze=False)
+    _grouped(axes[0, 0], labels, ours, True, "scene + grid memory (MB, log)")
+    axes[0, 0].set_title("This run", fontsize=10)
+    if paper:
+        plabels, pseries = paper["labels"], paper["series"]
+        _grouped(axes[0, 1], plabels, pseries, True, "scene + grid memory (MB, log)")
+        axes[0, 1].set_title("Paper, Table 2 (GTX 660 Ti)", fontsize=10)
+    return _save(fig, path)
+
+
+def figure4b(path: Path, labels: list[str], series: dict[str, list], paper: list | None, device: str) -> str:
+    """Frame rates per scene per layout (and Embree), with the paper's compressed-grid fps as markers."""
+    fig, ax = plt.subplots(figsize=(9, 4))
+    _grouped(ax, labels, series, True, "frames per second (log)")
+    if paper and any(p is not None for p in paper):
+        x = np.arange(len(labels))
+        ax.scatter(x, [np.nan if p is None else p for p in paper], marker="D", color="black", zorder=5,
+                   label="paper, compressed (GTX 660 Ti)")
+        ax.legend(fontsize=8)
+    ax.set_title(f"Frame rates on {device}", fontsize=10)
+    return _save(fig, path)
+
+
+def figure5(path: Path, mx, tris, opencl_s, cpp_s, crossings, device: str) -> str:
+    """FILLOFFSETS time against Mx and against triangles (log-log), OpenCL vs C++, crossovers marked."""
+    fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
+    for ax, x, xlabel, key in ((axes[0], mx, "grid row size Mx (cells)", "mx"),
+                               (axes[1], tris, "triangles", "triangles")):
+        order = np.argsort(x)
+        xs = np.asarray(x, dtype=float)[order]
+        ax.plot(xs, np.asarray(opencl_s)[order] * 1e3, "o-", label=f"OpenCL ({device})")
+        ax.plot(xs, np.asarray(cpp_s)[order] * 1e3, "s-", label="C++ single thread")
+        for c in crossings:
+            ax.axvline(getattr(c, key), color="grey", linestyle="--", linewidth=1)
+            ax.annotate(f"crossover\n{key} ≈ {getattr(c, key):,.0f}", (getattr(c, key), ax.get_ylim()[0]),
+                        xytext=(4, 8), textcoords="offset points", fontsize=8, color="dimgrey")
+        _log(ax, "x")
+        _log(ax, "y")
+        ax.set_xlabel(xlabel)
+        ax.set_ylabel("FILLOFFSETS time (ms)")
+        ax.grid(alpha=0.3, which="both")
+        ax.legend(fontsize=8)
+    fig.suptitle("Time to fill the offset table: OpenCL vs C++ (the paper's Figure 5)", fontsize=10)
+    return _save(fig, path)

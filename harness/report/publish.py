@@ -1,0 +1,109 @@
+"""Assemble the page and publish it: `reports/<run-id>/` written atomically, `reports/latest` moved.
+
+The report is built in a hidden temporary folder beside its destination and renamed into place,
+so a reader never sees a half-written report. A folder that already holds the report of the same
+run (same run id and the same meta.json) is replaced; one that holds another run's report under
+the same id is never touched. `latest` is a relative symlink replaced with one rename, or a copy
+where the filesystem refuses symlinks.
+"""
+
+from __future__ import annotations
+
+import os
+import shutil
+from pathlib import Path
+
+from harness import ROOT
+from harness.errors import GridbenchError
+from harness.report import figsections, sections
+from harness.report.data import RunData
+from harness.report.html import esc, page
+from harness.results import latest_run, load_run
+
+REPORTS = ROOT / "reports"
+RAW = ("results.csv", "meta.json")
+TITLES = {"table2": "Table 2", "table1": "Table 1", "figure3": "Figure 3", "figure4": "Figure 4",
+          "figure5": "Figure 5", "figure1": "Figure 1", "agreement": "Agreement with Embree"}
+
+
+def render(run_dir: Path, out: Path, df, meta: dict) -> None:
+    """Write index.html, its PNGs and the raw files into the (empty) folder `out`."""
+    ctx = sections.Ctx(RunData(df), meta, run_dir.name, out)
+    raw = [f for f in RAW if (run_dir / f).is_file()]
+    for f in raw:
+        shutil.copyfile(run_dir / f, out / f)
+    if ctx.config["text"]:
+        (out / "config.toml").write_text(ctx.config["text"])
+        raw.append("config.toml")
+    built = {"table2": sections.table2(ctx), "table1": sections.table1(ctx), "figure3": figsections.figure3(ctx),
+             "figure4": figsections.figure4(ctx), "figure5": figsections.figure5(ctx),
+             "figure1": figsections.figure1(ctx, run_dir), "agreement": sections.agreement(ctx)}
+    missing = [TITLES[k] for k, v in built.items() if v is None]
+    toc = "".join(f'<li><a href="#{k}">{esc(TITLES[k])}</a></li>' for k, v in built.items() if v)
+    gap = (f'<p class="warn">Not in this run (no rows): {esc(", ".join(missing))}.</p>' if missing else "")
+    body = [f"<h1>gridbench report: {esc(run_dir.name)}</h1>",
+            "<p>Reproduction of “Compressed Grids for GPU Ray Tracing of Large Models”: the paper's published "
+            "numbers (brown) beside this run's.</p>",
+            f"<nav><ol>{toc}<li><a href=\"#raw\">Raw results</a></li></ol></nav>", gap,
+            sections.header(ctx), sections.differences(ctx), *(v for v in built.values() if v),
+            sections.raw(ctx, raw)]
+    (out / "index.html").write_text(page(f"gridbench report {run_dir.name}", "\n".join(body)), encoding="utf-8")
+
+
+def _same_run(existing: Path, run_dir: Path) -> bool:
+    try:
+        return (existing / "meta.json").read_bytes() == (run_dir / "meta.json").read_bytes()
+    except OSError:
+        return False
+
+
+def point_latest(root: Path, target: Path) -> Path:
+    link = root / "latest"
+    tmp = root / f".latest.tmp{os.getpid()}"
+    try:
+        tmp.unlink(missing_ok=True)
+        tmp.symlink_to(target.name, target_is_directory=True)
+        if link.is_dir() and not link.is_symlink():
+            shutil.rmtree(link)
+        os.replace(tmp, link)
+    except OSError:  # no symlinks here: a copy, swapped in by rename
+        tmp.unlink(missing_ok=True)
+        shutil.copytree(target, tmp)
+        old = root / f".latest.old{os.getpid()}"
+        if link.exists() or link.is_symlink():
+            os.replace(link, old)
+        os.replace(tmp, link)
+        shutil.rmtree(old, ignore_errors=True) if old.is_dir() else old.unlink(missing_ok=True)
+    return link
+
+
+def build_report(run_dir: str | Path | None = None, out_root: str | Path = REPORTS) -> Path:
+    """Build `<out_root>/<run-id>/index.html` for a complete run (default: the latest) and point
+    `<out_root>/latest` at it; returns the index.html path."""
+    run_dir = Path(run_dir) if run_dir is not None else latest_run()
+    run_dir = run_dir.resolve()
+    if not run_dir.is_dir():
+        raise GridbenchError(f"{run_dir}: no such run folder")
+    df, meta = load_run(run_dir)
+    root = Path(out_root)
+    root.mkdir(parents=True, exist_ok=True)
+    final = root / run_dir.name
+    if final.exists() and not _same_run(final, run_dir):
+        raise GridbenchError(f"{final} holds the report of a different run with the same id; "
+                             f"refusing to overwrite it (move it away or choose another --out)")
+    tmp = root / f".{run_dir.name}.tmp{os.getpid()}"
+    shutil.rmtree(tmp, ignore_errors=True)
+    tmp.mkdir()
+    try:
+        render(run_dir, tmp, df, meta)
+        if final.exists():
+            old = root / f".{run_dir.name}.old{os.getpid()}"
+            os.replace(final, old)
+            os.replace(tmp, final)
+            shutil.rmtree(old, ignore_errors=True)
+        else:
+            os.replace(tmp, final)
+    finally:
+        shutil.rmtree(tmp, ignore_errors=True)
+    point_latest(root, final)
+    return final / "index.html"
