@@ -54,3 +54,34 @@ def framing_camera(lo, hi, view_dir=(0.3, 0.25, 1.0), up=(0.0, 1.0, 0.0), fov_de
     dist = margin * radius / np.sin(np.radians(fov_deg) / 2)
     eye = centre + d * dist
     return Camera(tuple(eye), tuple(centre), tuple(up), fov_deg)
+
+
+def fit_camera(points, view_dir=(0.3, 0.25, 1.0), up=(0.0, 1.0, 0.0), fov_deg: float = 40.0,
+               margin: float = 1.02, aspect: float = 1.0, sample: int = 200_000) -> Camera:
+    """A camera looking along -view_dir whose image just contains `points` (a pinhole fit).
+
+    Unlike `framing_camera` (which fits the bounding sphere) this fits the points themselves, so a
+    tall statue fills the image height instead of a circle around it. The target is the centre of
+    the points' extent across the view; the distance is the smallest that keeps every point inside
+    the field of view (times `margin`). At most `sample` points are used (evenly strided).
+    """
+    p = np.asarray(points, np.float64)
+    if len(p) > sample:
+        p = p[:: len(p) // sample + 1]
+    d = np.asarray(view_dir, np.float64)
+    d /= np.linalg.norm(d)
+    w = -d
+    u = np.cross(w, up)
+    u /= np.linalg.norm(u)
+    v = np.cross(u, w)
+    pu, pv, pw = p @ u, p @ v, p @ w
+    c_u, c_v = (pu.min() + pu.max()) / 2, (pv.min() + pv.max()) / 2
+    centre_w = (pw.min() + pw.max()) / 2
+    target = c_u * u + c_v * v + centre_w * w
+    tan_h = np.tan(np.radians(fov_deg) / 2)
+    tan_w = tan_h * aspect
+    # eye = target - dist * w; a point is inside iff |pu - c_u| <= tan_w * (dist + pw - centre_w)
+    du, dv, dw = np.abs(pu - c_u) * margin, np.abs(pv - c_v) * margin, pw - centre_w
+    dist = max(float(np.max(du / tan_w - dw)), float(np.max(dv / tan_h - dw)), 1e-30)
+    eye = target - dist * w
+    return Camera(tuple(eye), tuple(target), tuple(up), fov_deg)
