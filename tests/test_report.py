@@ -79,14 +79,16 @@ def make_run(root: Path, render: bool = True, figure5: bool = True) -> Path:
                      (("triangles", mx ** 2 * 10), ("mx", mx), ("rows", mx * mx), ("non_empty", mx * 7), ("nh", mx * 9))]
             run.write_part("figure5", p, rows)
     (run.files / "figure1_fairy_forest.png").write_bytes(PNG)
-    run.write_part("figure1", "fairy_forest", [row("figure1", "fairy_forest", "compressed", "bytes_total", 1_000_000, "B"),
+    # the runner files the figure1 part under the scene "figure1"; the rows name the pictured scene
+    run.write_part("figure1", "figure1", [row("figure1", "fairy_forest", "compressed", "bytes_total", 1_000_000, "B"),
                                                row("figure1", "fairy_forest", "uncompressed", "bytes_total", 4_000_000, "B")])
     config = '[run]\nname = "synthetic"\n[render]\nsize = 64\n[[scenes]]\nname = "fairy_forest"\nscale = 0.01\n# <script>\n'
     meta = {"testbed": {"cpu": "Test CPU <b>", "cpu_cores": "2", "memory_gib": "7.7", "cl_platform": "Portable Computing Language",
                         "cl_platform_version": "OpenCL 3.0 PoCL 3.0", "cl_device": "cpu-test", "cl_driver_version": "3.0",
                         "version_numpy": "1.26", "git_commit": "abc123", "git_dirty": "True"},
-            "config": {"path": "configs/synthetic.toml", "hash": "deadbeef", "text": config},
-            "started": "2024-01-01T00:00:00"}
+            "config_path": "configs/synthetic.toml", "config_hash": "deadbeef", "config_text": config,
+            "artefacts": ["table1", "table2", "figure1", "figure3", "figure4", "figure5"],
+            "started": "2024-01-01T00:00:00"}  # the runner's layout; tiny_run uses a nested "config"
     return run.finish(meta)
 
 
@@ -146,7 +148,10 @@ def test_tables_hold_the_expected_numbers(report):
     assert f"{(18.04 - 9.9 + 3.3):.3g} ms" in text  # the C++ column: total - OpenCL fill + C++ fill
     assert "20.0 fps" in text  # 1 / 0.05 s
     assert "(dirty working tree)" in text and "abc123" in text
-    assert "99.995 %" in text
+    assert "99.995 %" in text and "1.00e-06" in text
+    assert "deadbeef" in text and "configs/synthetic.toml" in text
+    assert "Fairy Forest at 0.01 of the paper's triangle count" in text
+    assert "0.95 MB" in text and "3.81 MB" in text  # figure 1 caption: 1e6 and 4e6 bytes
 
 
 def test_crossover_names_the_right_range(report):
@@ -183,6 +188,7 @@ def test_run_without_render_rows_says_frame_rates_are_missing(tmp_path):
     assert "Frame rates are missing" in page
     assert "<h2>Agreement with Embree" not in page
     assert "<h2>Table 2" in page
+    assert "Agreement with Embree" in text_of(page.split("Not in this run")[1])
 
 
 def test_partial_run_is_an_error(tmp_path):

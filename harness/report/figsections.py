@@ -3,6 +3,7 @@ and returns the section's HTML with a table of the plotted numbers, or None with
 
 from __future__ import annotations
 
+import html
 import shutil
 
 import numpy as np
@@ -40,7 +41,7 @@ def figure3(ctx: Ctx) -> str | None:
             note(f"Paper (GTX 660 Ti): “{esc(claim)}” This run: {esc(words)}"),
             table(["scene", "stage", "median", "min", "max", "share of total", "repeats"], rows,
                   "Per-stage device time from OpenCL profiling events; share = stage median / sum of stage medians.",
-                  "stages")]
+                  "text2")]
     return section("figure3", "Figure 3: time per build stage", "\n".join(body))
 
 
@@ -105,12 +106,12 @@ def crossover_words(pts, crossings) -> str:
         wins = "OpenCL" if all(g < c for _, _, g, c, _ in pts) else "C++" if all(g > c for _, _, g, c, _ in pts) else None
         side = f"{wins} is faster at every measured size" if wins else "the two are equal at every measured size"
         return (f"No crossover: {side} (Mx {pts[0][0]:,.0f} to {pts[-1][0]:,.0f}, "
-                f"{pts[0][1]:,.0f} to {pts[-1][1]:,.0f} triangles).")
+                f"{html.unescape(count(pts[0][1]))} to {html.unescape(count(pts[-1][1]))} triangles).")
     parts = []
     for c in crossings:
         small, large = ("C++", "OpenCL") if c.cpp_wins_below else ("OpenCL", "C++")
         parts.append(f"{small} is faster below and {large} above Mx ≈ {c.mx:,.0f} (between measured Mx "
-                     f"{c.between[0]:,.0f} and {c.between[1]:,.0f}; about {c.triangles:,.0f} triangles)")
+                     f"{c.between[0]:,.0f} and {c.between[1]:,.0f}; about {html.unescape(count(c.triangles))} triangles)")
     return "Crossover: " + "; ".join(parts) + "."
 
 
@@ -132,22 +133,25 @@ def figure5(ctx: Ctx) -> str | None:
 
 
 def figure1(ctx: Ctx, run_dir) -> str | None:
+    """Every `files/figure1_<scene>.png` of the run, captioned with its grid's two memory figures
+    (the figure1 rows of that scene, or the only figure1 rows there are)."""
     d = ctx.data
+    row_scenes = d.scenes("figure1")
     shown = []
-    for s in d.scenes("figure1"):
-        src = run_dir / "files" / f"figure1_{s}.png"
-        if not src.is_file():
-            continue
+    for src in sorted((run_dir / "files").glob("figure1_*.png")):
+        s = src.stem[len("figure1_"):]
+        rows_of = s if s in row_scenes else row_scenes[0] if len(row_scenes) == 1 else s
         shutil.copyfile(src, ctx.out / src.name)
-        comp, unc = d.med("figure1", s, "compressed", "bytes_total"), d.med("figure1", s, "uncompressed", "bytes_total")
+        comp, unc = (d.med("figure1", rows_of, v, "bytes_total") for v in ("compressed", "uncompressed"))
+        tris = d.med("build", s, "compressed", "triangles")
         ref = paper.reference()["figures"]["figure1"]
-        cap = (f"{esc(paper.label(s))} ({count(d.med('build', s, 'compressed', 'triangles'))} triangles) rendered on "
-               f"{esc(ctx.device)}. The grid is compressed to {mbytes(comp)}; an uncompressed uniform grid of the same "
-               f"dimensions uses {mbytes(unc)}" + (f" ({unc / comp:.2f}×)" if comp and unc else "") +
-               f". Paper (Lucy, 28 Mtri): {ref['compressed_grid_memory_mb']} MB vs {ref['uncompressed_grid_memory_mb']} MB "
-               f"({ref['uncompressed_grid_memory_mb'] / ref['compressed_grid_memory_mb']:.2f}×).")
+        cap = (f"{esc(paper.label(s))}" + (f" ({count(tris)} triangles)" if tris else "") +
+               f" rendered on {esc(ctx.device)}. The grid is compressed to {mbytes(comp)}; an uncompressed uniform "
+               f"grid of the same dimensions uses {mbytes(unc)}" + (f" ({unc / comp:.2f}×)" if comp and unc else "") +
+               f". Paper (Lucy, 28 Mtri, GTX 660 Ti): {ref['compressed_grid_memory_mb']} MB vs "
+               f"{ref['uncompressed_grid_memory_mb']} MB ({ref['uncompressed_grid_memory_mb'] / ref['compressed_grid_memory_mb']:.2f}×).")
         shown.append(figure(src.name, f"rendering of {s}", cap))
     if not shown:
-        return None if not d.has("figure1") else section(
+        return None if not row_scenes else section(
             "figure1", "Figure 1: rendering", note("The figure1 rows exist but the image file is missing.", "warn"))
     return section("figure1", "Figure 1: rendering", "\n".join(shown))

@@ -19,12 +19,22 @@ DPI = 110
 STAGE_COLOURS = ("#4c72b0", "#55a868", "#c44e52", "#8172b2", "#ccb974", "#64b5cd", "#8c8c8c", "#e17c05")
 
 
-def _log(ax, axis: str = "y") -> None:
-    """Log scale with plain labels at 1-2-5 steps (no 3x10^1), so short ranges still get labels."""
+def _short(v: float, _pos=None) -> str:
+    for div, suffix in ((1e9, "G"), (1e6, "M"), (1e3, "K")):
+        if v >= div:
+            return f"{v / div:g}{suffix}"
+    return f"{v:g}"
+
+
+def _log(ax, axis: str = "y", values=None) -> None:
+    """Log scale with short plain labels (no 3x10^1, 20K not 20,000): 1-2-5 steps over short
+    ranges so they still get labels, decades only over long ones so labels do not collide."""
     getattr(ax, f"set_{axis}scale")("log")
     a = getattr(ax, f"{axis}axis")
-    a.set_major_locator(ticker.LogLocator(subs=(1.0, 2.0, 5.0)))
-    a.set_major_formatter(ticker.FuncFormatter(lambda v, _: f"{v:,.0f}" if v >= 1 else f"{v:g}"))
+    v = np.asarray([x for x in (values if values is not None else []) if x and x > 0], dtype=float)
+    decades = np.log10(v.max() / v.min()) if v.size > 1 else 1.0
+    a.set_major_locator(ticker.LogLocator(subs=(1.0,) if decades > 3 else (1.0, 2.0, 5.0)))
+    a.set_major_formatter(ticker.FuncFormatter(_short))
     a.set_minor_locator(ticker.NullLocator())
 
 
@@ -65,7 +75,7 @@ def _grouped(ax, labels: list[str], series: dict[str, list], log: bool, ylabel: 
         ax.bar(x + (k - (n - 1) / 2) * width, v, width, label=name)
     ax.set_xticks(x, labels, rotation=15 if len(labels) > 4 else 0)
     if log:
-        _log(ax)
+        _log(ax, "y", [a for vals in series.values() for a in vals if a is not None])
     ax.set_ylabel(ylabel)
     ax.grid(axis="y", alpha=0.3)
     ax.legend(fontsize=8)
@@ -107,14 +117,15 @@ def figure5(path: Path, mx, tris, opencl_s, cpp_s, crossings, device: str) -> st
         ax.plot(xs, np.asarray(opencl_s)[order] * 1e3, "o-", label=f"OpenCL ({device})")
         ax.plot(xs, np.asarray(cpp_s)[order] * 1e3, "s-", label="C++ single thread")
         for c in crossings:
-            ax.axvline(getattr(c, key), color="grey", linestyle="--", linewidth=1)
-            ax.annotate(f"crossover\n{key} ≈ {getattr(c, key):,.0f}", (getattr(c, key), ax.get_ylim()[0]),
-                        xytext=(4, 8), textcoords="offset points", fontsize=8, color="dimgrey")
-        _log(ax, "x")
-        _log(ax, "y")
+            at = getattr(c, key)
+            ax.axvline(at, color="grey", linestyle="--", linewidth=1)
+            ax.text(at, 0.03, f" crossover\n {'Mx' if key == 'mx' else key} ≈ {_short(float(f'{at:.3g}'))}",
+                    transform=ax.get_xaxis_transform(), fontsize=8, color="dimgrey", va="bottom")
+        _log(ax, "x", xs)
+        _log(ax, "y", list(np.asarray(opencl_s) * 1e3) + list(np.asarray(cpp_s) * 1e3))
         ax.set_xlabel(xlabel)
         ax.set_ylabel("FILLOFFSETS time (ms)")
         ax.grid(alpha=0.3, which="both")
-        ax.legend(fontsize=8)
+        ax.legend(fontsize=8, loc="upper left")
     fig.suptitle("Time to fill the offset table: OpenCL vs C++ (the paper's Figure 5)", fontsize=10)
     return _save(fig, path)

@@ -37,6 +37,17 @@ def num(x, digits: int = 3, unit: str = "") -> str:
     return esc(sig(float(x), digits) + (f" {unit}" if unit else ""))
 
 
+def small(x, digits: int = 3) -> str:
+    """Small dimensionless numbers (relative t differences): scientific below 0.001."""
+    if not _ok(x):
+        return MISSING
+    return esc("0" if x == 0 else f"{x:.{digits - 1}e}" if abs(x) < 1e-3 else sig(float(x), digits))
+
+
+def exact(x) -> str:
+    return esc(f"{float(x):,.0f}") if _ok(x) else MISSING
+
+
 def count(x) -> str:
     if not _ok(x):
         return MISSING
@@ -109,7 +120,7 @@ margin-top: 2.2em; } h3 { margin-top: 1.4em; }
 table { border-collapse: collapse; margin: .8em 0; font-size: .92em; }
 th, td { border: 1px solid #d6dbe3; padding: .25em .6em; text-align: right; vertical-align: top; }
 thead th { background: #eef1f5; text-align: center; } td:first-child, tbody th { text-align: left; }
-td { white-space: nowrap; } td:first-child { white-space: normal; } table.stages td:nth-child(2) { text-align: left; }
+td { white-space: nowrap; } td:first-child { white-space: normal; } table.text2 td:nth-child(2) { text-align: left; }
 table.kv th { background: #f5f6f8; font-weight: 600; } table.kv td { text-align: left; font-family: ui-monospace, monospace; }
 tbody tr:nth-child(even) td { background: #f8f9fb; }
 caption { caption-side: bottom; text-align: left; color: #59616c; font-size: .9em; padding-top: .3em; }

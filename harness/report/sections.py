@@ -10,7 +10,7 @@ from pathlib import Path
 
 from harness.report import paper
 from harness.report.data import RunData, base_scene, fps
-from harness.report.html import (MISSING, count, esc, kv_table, mbytes, ms, note, num, paper_mb, pct, printed, ratio,
+from harness.report.html import (MISSING, count, esc, exact, small, kv_table, mbytes, ms, note, num, paper_mb, pct, printed, ratio,
                                  section, table)
 
 
@@ -57,7 +57,8 @@ def header(ctx: Ctx) -> str:
     run = kv_table([("run id", esc(ctx.run_id)), ("config", esc(cfg["path"] or "—")),
                     ("config hash", esc(cfg["hash"] or "—")),
                     ("started", esc(m.get("started", "—"))), ("finished", esc(m.get("finished", "—"))),
-                    ("status", esc(m.get("status", "—")))])
+                    ("status", esc(m.get("status", "—"))),
+                    ("artefacts requested", esc(", ".join(m.get("artefacts", [])) or "—"))])
     pocl = tb.get("version_pocl-binary-distribution") or (tb.get("cl_platform_version", "") if "pocl" in
                                                           str(tb.get("cl_platform_version", "")).lower() else "")
     libs = ", ".join(f"{k[len('version_'):]} {v}" for k, v in sorted(tb.items()) if k.startswith("version_") and v)
@@ -191,8 +192,8 @@ def agreement(ctx: Ctx) -> str | None:
             a = d.med("render", s, v, "agreement")
             cell = pct(a, 3)
             rows.append([esc(paper.label(s)), esc(v), f'<span class="bad">{cell}</span>' if a is not None and a < 0.999
-                         else cell, num(d.med("render", s, v, "max_t_diff_rel"), 3),
-                         count(d.med("render", s, v, "rays")), num(d.med("render", s, v, "cells_per_ray"), 3),
+                         else cell, small(d.med("render", s, v, "max_t_diff_rel")),
+                         exact(d.med("render", s, v, "rays")), num(d.med("render", s, v, "cells_per_ray"), 3),
                          num(d.med("render", s, v, "tris_per_ray"), 3)])
     if not rows:
         return None
@@ -200,7 +201,7 @@ def agreement(ctx: Ctx) -> str | None:
         ["scene", "layout", "rays agreeing with Embree", "max |t − t_embree| / diagonal", "rays",
          "cells per ray", "triangles per ray"], rows,
         "A ray agrees when its hit/miss and triangle id equal Embree's on the same ray buffer; "
-        "below 99.9 % is flagged. The t difference is over rays whose ids differ."))
+        "below 99.9 % is flagged. The t difference is over rays whose ids differ.", "text2"))
 
 
 def raw(ctx: Ctx, files: list[str]) -> str:
