@@ -69,8 +69,11 @@ def _camera_and_light(name: str, mesh: Mesh) -> tuple[Camera, tuple[float, float
         cam = Camera((-13.5, 6.0, -8.5), (0.0, 1.8, 0.0), (0.0, 1.0, 0.0), 60.0)
         return cam, (0.0, 8.0, 0.0)
     if name in ("buddha", "thai_statue", "lucy"):
-        view = {"buddha": (0.25, 0.1, 1.0), "thai_statue": (0.6, 0.1, 1.0), "lucy": (0.2, 0.05, 1.0)}[name]
-        cam = fit_camera(mesh.vertices, view, fov_deg=30.0, margin=1.0)
+        # a square image of a tall statue: fitting the whole height leaves 35-45% covered, so the
+        # framing is a close-up (margin < 1) that cuts some of the top and base to cover >= 50%
+        view, margin = {"buddha": ((0.25, 0.1, 1.0), 0.7), "thai_statue": ((0.6, 0.1, 1.0), 0.8),
+                        "lucy": ((0.2, 0.05, 1.0), 0.75)}[name]
+        cam = fit_camera(mesh.vertices, view, fov_deg=30.0, margin=margin)
     else:
         cam = fit_camera(mesh.vertices, (0.3, 0.35, 1.0), fov_deg=40.0, margin=1.05)
     eye = np.asarray(cam.eye)

@@ -1,0 +1,68 @@
+"""`python -m harness scenes` (list every scene) and `python -m harness scene NAME --export out.ply`."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+from harness.errors import GridbenchError
+
+
+def register(sub) -> None:
+    p = sub.add_parser("scenes", help="list the scenes: triangles, vertices, bounds, memory, cache state")
+    p.add_argument("--scale", type=float, default=1.0, help="stand-in triangle count multiplier (default 1)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--no-generate", action="store_true",
+                   help="do not generate stand-ins that are not cached (show their target counts only)")
+    p.set_defaults(func=cmd_scenes)
+    q = sub.add_parser("scene", help="generate or load one scene and export it as a mesh file")
+    q.add_argument("name", help="a scene name (see `scenes`) or a mesh file path")
+    q.add_argument("--export", required=True, help="output mesh file (.ply, .obj, .stl, .glb)")
+    q.add_argument("--scale", type=float, default=1.0)
+    q.add_argument("--seed", type=int, default=0)
+    q.set_defaults(func=cmd_scene)
+
+
+def cmd_scenes(args) -> int:
+    from harness.scenes import GENERATOR_VERSION, SCENES, STANDINS, load_scene, scene_memory_bytes, standin_count
+    from harness.scenes.cache import cache_path
+
+    print(f"{'scene':<22}{'kind':<10}{'triangles':>11}{'vertices':>11}  {'bounding box (lo .. hi)':<52}"
+          f"{'scene MB':>9}  cache")
+    for name in SCENES:
+        kind = "stand-in" if name in STANDINS else "hard case"
+        state = "-"
+        if name in STANDINS:
+            path = cache_path(name, GENERATOR_VERSION, args.scale, args.seed)
+            state = "cached" if path.is_file() else "not cached"
+            if state == "not cached" and args.no_generate:
+                print(f"{name:<22}{kind:<10}{standin_count(name, args.scale):>11}{'?':>11}  {'?':<52}{'?':>9}  {state}")
+                continue
+        scene = load_scene(name, scale=args.scale, seed=args.seed, progress=True)
+        if name in STANDINS and not scene.from_cache:
+            state = f"generated ({scene.generation_seconds:.1f} s), now cached"
+        m = scene.mesh
+        lo, hi = m.bounds
+        box = "(" + ", ".join(f"{x:.4g}" for x in lo) + ") .. (" + ", ".join(f"{x:.4g}" for x in hi) + ")"
+        print(f"{name:<22}{kind:<10}{m.n_triangles:>11}{m.n_vertices:>11}  {box:<52}"
+              f"{scene_memory_bytes(m) / 1e6:>9.2f}  {state}", flush=True)
+    return 0
+
+
+def cmd_scene(args) -> int:
+    import trimesh
+
+    from harness.scenes import load_scene
+
+    out = Path(args.export)
+    if out.suffix.lower() not in (".ply", ".obj", ".stl", ".glb"):
+        raise GridbenchError(f"{out}: export format {out.suffix!r} not supported; use .ply, .obj, .stl or .glb")
+    scene = load_scene(args.name, scale=args.scale, seed=args.seed, progress=True)
+    m = scene.mesh
+    tm = trimesh.Trimesh(m.vertices, m.faces, vertex_normals=m.normals, process=False)
+    out.parent.mkdir(parents=True, exist_ok=True)
+    try:
+        tm.export(str(out))
+    except Exception as exc:
+        raise GridbenchError(f"{out}: cannot write ({type(exc).__name__}: {exc})") from None
+    print(f"wrote {out}: {m.n_triangles} triangles, {m.n_vertices} vertices ({scene.description})")
+    return 0
