@@ -68,28 +68,41 @@ inline int tr_walk(float ox, float oy, float oz, float dx, float dy, float dz, f
     float tny = dy == 0.0f ? TR_INF : (loy + (float)(cy + oy1) * csy - oy) * idy;
     float tnz = dz == 0.0f ? TR_INF : (loz + (float)(cz + oz1) * csz - oz) * idz;
 
+    /* Each cell's triangles are intersected from the ray's point at the cell entry, tbase: the
+     * same ray, but |origin - vertex| is then about a cell, not the camera distance, which keeps
+     * Moller-Trumbore's barycentric rounding (~ ulp * |s| / triangle size) small enough that rays
+     * through shared edges do not slip between two triangles. */
+    float tbase = tr_finite(t0) ? t0 : 0.0f;
     for (;;) {
         float tc = tr_min(tr_min(tnx, tny), tnz);
         uint lb, le;
         tr_cell_range(g0, g1, g2, cx, cy, cz, mx, my, &lb, &le);
         cells++;
-        for (uint k = lb; k < le; k++) {
-            uint tri = L[k];
-            float tt, uu, vv;
-            tests++;
-            if (tr_intersect(ox, oy, oz, dx, dy, dz, verts, faces, tri, tmin, tbest, &tt, &uu, &vv)) {
-                prim = (int)tri;
-                tbest = tt;
-                hu = uu;
-                hv = vv;
-                if (any_hit)
-                    break;
+        if (lb < le) {
+            float bx = ox + tbase * dx, by = oy + tbase * dy, bz = oz + tbase * dz;
+            float rmin = tmin - tbase, rbest = tbest - tbase;
+            bool found = false;
+            for (uint k = lb; k < le; k++) {
+                uint tri = L[k];
+                float tt, uu, vv;
+                tests++;
+                if (tr_intersect(bx, by, bz, dx, dy, dz, verts, faces, tri, rmin, rbest, &tt, &uu, &vv)) {
+                    prim = (int)tri;
+                    found = true;
+                    rbest = tt;
+                    hu = uu;
+                    hv = vv;
+                    if (any_hit)
+                        break;
+                }
             }
+            tbest = found ? tbase + rbest : tbest;
         }
         if (prim >= 0 && (any_hit || tbest <= tc))
             break;
         if (tc >= t1)
             break;
+        tbase = tc;
         if (tnx == tc) {
             cx += sx;
             if ((uint)cx >= (uint)mx)

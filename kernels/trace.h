@@ -75,8 +75,11 @@ inline void tr_cell_range(__global const uint *restrict g0, __global const uint 
 }
 
 #if defined(INTERSECT_MT)
+#ifndef MT_EPS
+#define MT_EPS 0.0f
+#endif
 /* Moller-Trumbore, no culling. Accepts t in [tmin, tbest); the barycentric tests are written
- * so that NaN fails them. The divide is deferred to the (rare) accepted candidates. */
+ * so that NaN fails them. MT_EPS widens the barycentric bounds (see tracer.py). */
 inline bool tr_intersect(float ox, float oy, float oz, float dx, float dy, float dz,
                          __global const float *restrict verts, __global const uint *restrict faces,
                          uint tri, float tmin, float tbest, float *t, float *u, float *v) {
@@ -91,11 +94,11 @@ inline bool tr_intersect(float ox, float oy, float oz, float dx, float dy, float
     float inv = 1.0f / det;
     float sx = ox - ax, sy = oy - ay, sz = oz - az;
     float uu = (sx * px + sy * py + sz * pz) * inv;
-    if (!(uu >= 0.0f && uu <= 1.0f))
+    if (!(uu >= -MT_EPS && uu <= 1.0f + MT_EPS))
         return false;
     float qx = sy * e1z - sz * e1y, qy = sz * e1x - sx * e1z, qz = sx * e1y - sy * e1x;
     float vv = (dx * qx + dy * qy + dz * qz) * inv;
-    if (!(vv >= 0.0f && uu + vv <= 1.0f))
+    if (!(vv >= -MT_EPS && uu + vv <= 1.0f + MT_EPS))
         return false;
     float tt = (e2x * qx + e2y * qy + e2z * qz) * inv;
     if (!(tt >= tmin && tt < tbest))

@@ -1,0 +1,80 @@
+"""`python -m harness render` and `python -m harness trace` (registered by harness/cli.py).
+
+render: one frame of a scene at --size (1024 as in the paper) with the scene's effects, written as
+an 8-bit PNG (--out) and, with --exr, a float EXR of depth and triangle ids.
+trace:  a caller's rays (rays.npz: origins, directions (N x 3), optional tmin, tmax) through the
+scene's grid; writes hits.npz (t: inf on a miss, prim: -1 on a miss, u, v, and the counters).
+Heavy imports stay inside the functions (see harness/cli.py).
+"""
+
+from __future__ import annotations
+
+LAYOUT_CHOICES = ("compressed", "uncompressed", "compact")
+
+
+def _common(p) -> None:
+    p.add_argument("--scene", required=True, help="stand-in, hard case or mesh file path")
+    p.add_argument("--scale", type=float, default=1.0, help="stand-in size relative to the paper (default 1)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--layout", choices=LAYOUT_CHOICES, default="compressed")
+    p.add_argument("--device", default=None, help="OpenCL device spec (default: PoCL CPU)")
+
+
+def register(subparsers) -> None:
+    p = subparsers.add_parser("render", help="render a scene's frame through its grid (PNG, optional EXR)")
+    _common(p)
+    p.add_argument("--size", type=int, default=1024, help="image width and height (default 1024)")
+    p.add_argument("--effects", default=None, help="comma list overriding the scene's effects (diffuse,shadows,ao:8)")
+    p.add_argument("--out", required=True, help="output PNG path")
+    p.add_argument("--exr", default=None, help="also write depth and triangle ids to this EXR")
+    p.set_defaults(func=render_command)
+
+    p = subparsers.add_parser("trace", help="trace rays.npz through a scene's grid into hits.npz")
+    _common(p)
+    p.add_argument("--rays", required=True, help="rays.npz with origins, directions, optional tmin, tmax")
+    p.add_argument("--out", required=True, help="output hits.npz path")
+    p.set_defaults(func=trace_command)
+
+
+def _scene_and_grid(args):
+    from harness.cl import Device
+    from harness.scenes import load_scene
+    from harness.trace.tracer import build_grid
+
+    scene = load_scene(args.scene, scale=args.scale, seed=args.seed)
+    device = Device(args.device)
+    grid, _ = build_grid(device, scene.mesh, args.layout)
+    return scene, device, grid
+
+
+def render_command(args) -> int:
+    from harness.errors import GridbenchError
+    from harness.trace.images import write_exr, write_png
+    from harness.trace.shading import Renderer
+
+    if args.size < 1:
+        raise GridbenchError(f"--size must be positive, got {args.size}")
+    scene, device, grid = _scene_and_grid(args)
+    effects = args.effects.split(",") if args.effects else scene.effects
+    r = Renderer(device, scene.mesh, grid, scene.camera, scene.light, effects, args.size)
+    frame = r.render()
+    write_png(args.out, frame.rgba)
+    if args.exr:
+        write_exr(args.exr, frame.depth, frame.prim)
+    stages = ", ".join(f"{k} {v * 1e3:.1f} ms" for k, v in frame.stage_seconds.items())
+    print(f"{scene.name}: {args.size}x{args.size}, {args.layout}, effects {'+'.join(r.effects.names)}; "
+          f"{stages}; rays {frame.rays}; wrote {args.out}")
+    return 0
+
+
+def trace_command(args) -> int:
+    from harness.trace.rays import load_rays, save_hits
+    from harness.trace.tracer import GridTracer
+
+    rays = load_rays(args.rays)
+    scene, device, grid = _scene_and_grid(args)
+    hits = GridTracer(device, scene.mesh, grid).trace(rays)
+    save_hits(hits, args.out)
+    print(f"{scene.name}: traced {rays.n} rays through the {args.layout} grid, "
+          f"{int((hits.prim >= 0).sum())} hits; wrote {args.out}")
+    return 0
