@@ -141,6 +141,7 @@ def test_tables_hold_the_expected_numbers(report):
     _, _, page = report
     text = text_of(page)
     assert "4.00 ×" in text  # uncompressed / compressed of the synthetic bytes
+    assert "2.50 ×" in text and "0.900 ×" in text  # compact / compressed, Embree / compressed
     assert f"{11.22 / 5.41:.3g} ×" in text  # the paper's Fairy Forest ratio
     assert "64.77 ms" in text and "28.30 fps" in text  # paper's Table 2 beside ours
     # Fairy Forest (k = 1): medians are repeat 1 (x 1.1): total 16.4 ms x 1.1, OpenCL fill 9.9, C++ fill 3.3

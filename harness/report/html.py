@@ -95,7 +95,8 @@ def table(headers: list[str], rows: list[list[str]], caption: str = "", cls: str
     head = "".join(f"<th>{esc(h)}</th>" for h in headers)
     body = "\n".join("<tr>" + "".join(f"<td>{c}</td>" for c in r) + "</tr>" for r in rows)
     cap = f"<caption>{esc(caption)}</caption>" if caption else ""
-    return f'<table class="{esc(cls)}">{cap}<thead><tr>{head}</tr></thead>\n<tbody>\n{body}\n</tbody></table>'
+    return (f'<div class="scroll"><table class="{esc(cls)}">{cap}<thead><tr>{head}</tr></thead>\n<tbody>\n{body}\n'
+            f"</tbody></table></div>")
 
 
 def kv_table(pairs: list[tuple[str, str]], cls: str = "kv") -> str:
@@ -121,7 +122,7 @@ table { border-collapse: collapse; margin: .8em 0; font-size: .92em; }
 th, td { border: 1px solid #d6dbe3; padding: .25em .6em; text-align: right; vertical-align: top; }
 thead th { background: #eef1f5; text-align: center; } td:first-child, tbody th { text-align: left; }
 td { white-space: nowrap; } td:first-child { white-space: normal; } table.text2 td:nth-child(2) { text-align: left; }
-table.kv th { background: #f5f6f8; font-weight: 600; } table.kv td { text-align: left; font-family: ui-monospace, monospace; }
+table.kv th { background: #f5f6f8; font-weight: 600; } table.kv td { text-align: left; font-family: ui-monospace, monospace; white-space: normal; overflow-wrap: anywhere; }
 tbody tr:nth-child(even) td { background: #f8f9fb; }
 caption { caption-side: bottom; text-align: left; color: #59616c; font-size: .9em; padding-top: .3em; }
 .paper { color: #7a4a00; } .missing { color: #a0a6ae; } .bad { color: #b00020; font-weight: 600; }
@@ -130,7 +131,7 @@ caption { caption-side: bottom; text-align: left; color: #59616c; font-size: .9e
 figure { margin: 1em 0; } figure img { max-width: 100%; border: 1px solid #e1e4ea; background: white; }
 figcaption { color: #444c56; font-size: .92em; margin-top: .3em; }
 pre { background: #f5f6f8; padding: .8em; overflow-x: auto; font-size: .85em; border: 1px solid #e1e4ea; }
-nav ol { columns: 2; } code { font-family: ui-monospace, monospace; font-size: .92em; }
+nav ol { columns: 2; } .scroll { overflow-x: auto; } code { font-family: ui-monospace, monospace; font-size: .92em; }
 """
 
 

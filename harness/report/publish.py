@@ -40,7 +40,9 @@ def render(run_dir: Path, out: Path, df, meta: dict) -> None:
              "figure1": figsections.figure1(ctx, run_dir), "agreement": sections.agreement(ctx)}
     missing = [TITLES[k] for k, v in built.items() if v is None]
     toc = "".join(f'<li><a href="#{k}">{esc(TITLES[k])}</a></li>' for k, v in built.items() if v)
-    gap = (f'<p class="warn">Not in this run (no rows): {esc(", ".join(missing))}.</p>' if missing else "")
+    asked = meta.get("artefacts")
+    why = f" The run asked for: {', '.join(asked)}." if isinstance(asked, list) and asked else ""
+    gap = (f'<p class="warn">Not in this run (no rows): {esc(", ".join(missing))}.{esc(why)}</p>' if missing else "")
     body = [f"<h1>gridbench report: {esc(run_dir.name)}</h1>",
             "<p>Reproduction of “Compressed Grids for GPU Ray Tracing of Large Models”: the paper's published "
             "numbers (brown) beside this run's.</p>",

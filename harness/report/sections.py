@@ -80,8 +80,10 @@ def header(ctx: Ctx) -> str:
 def differences(ctx: Ctx) -> str:
     tb, ref = ctx.testbed, paper.reference()
     cfg = ctx.config_toml
-    items = [f"<li><b>Device.</b> This run: {esc(ctx.device)} ({esc(tb.get('cl_platform', 'OpenCL'))}, "
-             f"a CPU OpenCL implementation when PoCL) on {esc(tb.get('cpu', 'an unknown CPU'))}. "
+    platform = str(tb.get("cl_platform", "OpenCL"))
+    kind = ("PoCL: OpenCL on the CPU" if "portable computing" in platform.lower() or "pocl" in platform.lower()
+            else platform)
+    items = [f"<li><b>Device.</b> This run: {esc(ctx.device)} ({esc(kind)}) on {esc(tb.get('cpu', 'an unknown CPU'))}. "
              f"Paper: a {esc(ref['testbed']['gpu'])} GPU ({esc(ref['testbed']['gpu_memory'])}) in a "
              f"{esc(ref['testbed']['cpu'])} machine. Absolute times are not comparable; ratios measured in "
              f"the same run (OpenCL vs C++, grid vs Embree) are.</li>",
@@ -116,31 +118,35 @@ def table2(ctx: Ctx) -> str | None:
     scenes = d.scenes("build")
     if not scenes:
         return None
-    mem, speed = [], []
+    mem, other, speed = [], [], []
     for s in scenes:
         p = paper.table2(base_scene(s))
         unc, comp = _mem(ctx, s, "uncompressed"), _mem(ctx, s, "compressed")
         p_ratio = p["uncompressed_grid_memory_mb"] / p["compressed_grid_memory_mb"] if p else None
-        embree = d.med("render", s, "embree", "bytes_total")
+        embree, compact = d.med("render", s, "embree", "bytes_total"), _mem(ctx, s, "compact")
         mem.append([esc(paper.label(s)), count(d.med("build", s, "compressed", "triangles")), _paper(count(p.get("triangles"))),
                     mbytes(_mem(ctx, s, "scene")), _paper(paper_mb(p.get("scene_memory_mb"))),
                     mbytes(unc), _paper(paper_mb(p.get("uncompressed_grid_memory_mb"))),
                     mbytes(comp), _paper(paper_mb(p.get("compressed_grid_memory_mb"))),
-                    ratio(unc / comp if unc and comp else None), _paper(ratio(p_ratio)),
-                    mbytes(_mem(ctx, s, "compact")), mbytes(embree)])
+                    ratio(unc / comp if unc and comp else None), _paper(ratio(p_ratio))])
+        other.append([esc(paper.label(s)), mbytes(comp), mbytes(compact), ratio(compact / comp if compact and comp else None),
+                      mbytes(embree), ratio(embree / comp if embree and comp else None)])
         frame = d.med("render", s, "compressed", "frame_s")
         speed.append([esc(paper.label(s)), ms(d.med("build", s, "compressed", "build_total_s")),
                       _paper(printed(p.get("build_time_ms"), "ms", 2)), num(fps(frame), 3, "fps"),
                       _paper(printed(p.get("frame_rate_fps"), "fps", 2))])
     body = [table(["scene", "triangles", "paper", "scene memory", "paper", "uncompressed grid", "paper",
-                   "compressed grid", "paper", "uncompressed / compressed", "paper", "compact grid [LD08]",
-                   "Embree BVH + geometry"], mem,
+                   "compressed grid", "paper", "uncompressed / compressed", "paper"], mem,
                   "Memory. Ours: bytes of the arrays actually allocated, 1 MB = 2^20 B. Uncompressed = KS09 "
-                  "(8 B per cell + L); compressed = D + O + H + L; compact = 4 (M + 1) + L. Paper columns in brown.")]
-    body.append(table(["scene", f"build time, compressed ({ctx.device})", "paper (GTX 660 Ti)",
-                       f"frame rate, compressed ({ctx.device})", "paper (GTX 660 Ti)"], speed,
-                      "Build time: median of the compressed build's total over the repeats (FILLOFFSETS on OpenCL). "
-                      "Frame rate: 1 / median frame time."))
+                  "(8 B per cell + L); compressed = D + O + H + L. Paper columns in brown (GTX 660 Ti)."),
+            table(["scene", "compressed grid", "compact grid [LD08]", "compact / compressed", "Embree BVH + geometry",
+                   "Embree / compressed"], other,
+                  "Other structures of this run: the compact grid is 4 (M + 1) + L; Embree's is its measured "
+                  "memory (the paper gives neither).")]
+    body.append(table(["scene", "build time, compressed", "paper (GTX 660 Ti)",
+                       "frame rate, compressed", "paper (GTX 660 Ti)"], speed,
+                      f"Ours on {ctx.device}. Build time: median of the compressed build's total over the repeats "
+                      "(FILLOFFSETS on OpenCL). Frame rate: 1 / median frame time."))
     if not d.has("render", "frame_s"):
         body.append(note("Frame rates are missing: this run has no render rows (experiment “render”).", "warn"))
     return section("table2", "Table 2: scene statistics, memory and performance", "\n".join(body))
