@@ -20,7 +20,7 @@ from harness.errors import GridbenchError
 from harness.scenes.camera import Camera, fit_camera
 from harness.scenes.mesh import Mesh
 
-GENERATOR_VERSION = 1
+GENERATOR_VERSION = 2
 
 STANDINS = ("fairy_forest", "conference", "buddha", "thai_statue", "lucy")
 HARD_CASES = ("flat_plane", "single_triangle", "cell_plane_triangles", "needles_slivers", "zero_area",
@@ -63,7 +63,7 @@ def _camera_and_light(name: str, mesh: Mesh) -> tuple[Camera, tuple[float, float
     lo, hi = (b.astype(np.float64) for b in mesh.bounds)
     ext = hi - lo
     if name == "fairy_forest":
-        cam = Camera((0.0, 3.2, 8.5), (0.0, 1.0, 0.0), (0.0, 1.0, 0.0), 60.0)
+        cam = Camera((0.5, 7.5, 7.5), (0.0, 0.8, -1.5), (0.0, 1.0, 0.0), 55.0)
         return cam, (3.0, 12.0, 6.0)
     if name == "conference":
         cam = Camera((-13.5, 6.0, -8.5), (0.0, 1.8, 0.0), (0.0, 1.0, 0.0), 60.0)

@@ -24,7 +24,7 @@ PAPER_TABLE2 = {
     "conference": (282_760, 5.15, 15.44, 5.44),
     "buddha": (1_090_000, 18.67, 53.50, 13.84),
     "thai_statue": (10_000_000, 171.66, 455.90, 83.85),
-    "lucy": (28_060_000, 481.60, 1220.0, 210.45),
+    "lucy": (28_060_000, 481.60, 1220.0, 210.45),  # 1.22 GB read as 1220 MB: ratio 5.80 (5.94 if GiB)
 }
 
 
@@ -106,7 +106,9 @@ def main(argv: list[str] | None = None) -> int:
     for name in args.names:
         t0 = time.perf_counter()
         scene = load_scene(name, scale=args.scale, seed=args.seed, cache=True, progress=True)
-        gen = scene.generation_seconds if scene.generation_seconds is not None else time.perf_counter() - t0
+        gen = scene.generation_seconds  # None when read from the cache: use the time recorded there
+        if gen is None:
+            gen = scene.extra.get("cached_generation_seconds") or float("nan")
         mesh = scene.mesh
         st = grid_stats(mesh, nh=not args.no_nh)
         scene_mb = sum(mesh.memory_bytes().values()) / 1e6

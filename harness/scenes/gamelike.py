@@ -41,13 +41,18 @@ def _sheet(nu: int, nv: int, height_fn=None) -> Part:
 
 
 def _cards(k: int, rng: np.random.Generator, width: float, height: float, area: tuple[float, float, float, float],
-           ground, tilt: float = 0.3, segments: int = 1) -> Part:
+           ground, tilt: float = 0.3, segments: int = 1, clear: float = 0.0) -> Part:
     """k thin upright quads (grass blades, leaves) of `segments` quads each, scattered over area."""
     u, v, faces = quad_grid(1, segments)
     base = np.stack([(u - 0.5) * width, v * height, np.zeros_like(u)], axis=1)
     base[:, 2] += tilt * height * v ** 2  # curved blade
     x = rng.uniform(area[0], area[1], k)
     z = rng.uniform(area[2], area[3], k)
+    inside = np.hypot(x, z) < clear  # keep a clearing around the origin: push those outwards
+    if inside.any():
+        r = np.maximum(np.hypot(x[inside], z[inside]), 1e-9)
+        x[inside] *= clear / r
+        z[inside] *= clear / r
     t = np.stack([x, ground(x, z) - 0.02 * height, z], axis=1)
     s = rng.uniform(0.6, 1.4, (k, 1)) * np.ones((1, 3))
     return instance((base, faces), rotation_y(rng.uniform(0, 2 * np.pi, k)), s, t)
@@ -104,7 +109,7 @@ def fairy_forest(n_triangles: int, rng: np.random.Generator, progress=None) -> P
         progress(0.2)
     # trees: dense trunks and canopies
     kt = 5
-    tang = rng.uniform(0, 2 * np.pi, kt)
+    tang = rng.uniform(1.05 * np.pi, 1.95 * np.pi, kt)  # behind the clearing, seen from the camera
     trad = rng.uniform(3.5, 7.0, kt)
     tt = np.stack([trad * np.cos(tang), np.zeros(kt), trad * np.sin(tang)], axis=1)
     tt[:, 1] = ground_fn(tt[:, 0], tt[:, 2])
@@ -140,9 +145,9 @@ def fairy_forest(n_triangles: int, rng: np.random.Generator, progress=None) -> P
     have = sum(len(f) for _, f in parts)
     rest = n_triangles - have
     ferns = int(rest * 0.25) // 8
-    parts.append(_cards(ferns, rng, 0.5, 1.2, (-9.5, 9.5, -9.5, 9.5), ground_fn, 0.6, 4))
+    parts.append(_cards(ferns, rng, 0.5, 1.2, (-9.5, 9.5, -9.5, 9.5), ground_fn, 0.6, 4, clear=3.0))
     blades = (n_triangles - have - 8 * ferns) // 2 - 1
-    parts.append(_cards(blades, rng, 0.08, 1.2, (-9.8, 9.8, -9.8, 9.8), ground_fn, 0.3, 1))
+    parts.append(_cards(blades, rng, 0.08, 1.2, (-9.8, 9.8, -9.8, 9.8), ground_fn, 0.3, 1, clear=2.5))
     parts.append(_fill(parts, n_triangles, (-9.9, -1.0, -9.9), (0.01, 0, 0), (0, 0, 0.01)))
     if progress:
         progress(0.9)
@@ -197,7 +202,6 @@ def conference(n_triangles: int, rng: np.random.Generator, progress=None) -> Par
     xs = np.linspace(-7, 7, 8)
     ct = np.array([[x, 0, z] for x in xs for z in (-3.4, 3.4)] + [[-9.2, 0, 0], [9.2, 0, 0]], float)
     crot = np.array([0.0 if z < 0 else np.pi for _, _, z in ct[:-2]] + [np.pi / 2, -np.pi / 2])
-    crot = -crot + np.pi  # backs away from the table
     ct, crot = ct[:kc], crot[:kc]
     parts.append(instance(chair, rotation_y(crot + rng.normal(0, 0.1, kc)), np.ones((kc, 3)), ct))
     if progress:

@@ -105,11 +105,14 @@ def wave_noise(points: np.ndarray, rng: np.random.Generator, n_waves: int, f_lo:
     phase = rng.uniform(0, 2 * np.pi, n_waves)
     amp = f ** -beta
     amp /= np.sqrt((amp ** 2).sum() / 2)
+    # float32 for the waves (4-5x faster sin; displacement needs no more precision)
+    w32, ph32, amp32 = w.T.astype(np.float32), phase.astype(np.float32), amp.astype(np.float32)
     out = np.empty(len(points))
     for s in range(0, len(points), chunk):
-        arg = points[s:s + chunk] @ w.T + phase
+        arg = np.asarray(points[s:s + chunk], np.float32) @ w32
+        arg += ph32
         np.sin(arg, out=arg)
-        out[s:s + chunk] = arg @ amp
+        out[s:s + chunk] = arg @ amp32
     return out
 
 
