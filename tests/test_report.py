@@ -256,3 +256,16 @@ def test_page_renders_in_headless_chromium(report, tmp_path):
     assert shot.is_file() and shot.stat().st_size > 10_000
     if os.environ.get("GRIDBENCH_SCREENSHOT"):
         shutil.copyfile(shot, os.environ["GRIDBENCH_SCREENSHOT"])
+
+
+def test_latest_is_a_copy_where_symlinks_fail(tmp_path, monkeypatch):
+    def refuse(self, *args, **kwargs):
+        raise OSError("symlinks not supported here")
+    monkeypatch.setattr(Path, "symlink_to", refuse)
+    reports = tmp_path / "reports"
+    for _ in range(2):  # the second replaces the first copy
+        index = build_report(tiny_run(tmp_path / "results"), reports)
+        latest = reports / "latest"
+        assert latest.is_dir() and not latest.is_symlink()
+        assert (latest / "index.html").read_text() == index.read_text()
+    assert not [p for p in reports.iterdir() if p.name.startswith(".")]
