@@ -1,0 +1,109 @@
+"""Frame-rate benchmark (not a test): `python -m harness.trace.benchmark [--scale S] [--scenes ...]`.
+
+Per stand-in, as the paper measures: 1024 x 1024, one primary ray per pixel, diffuse shading.
+For each layout: the OpenCL grid build (device time), then frames per second and Mrays/s from the
+median of `--frames` (>= 5) frames after a warm-up frame (frame = trace_primary + shade_diffuse,
+device time from profiling events), and the mean cells visited and triangles tested per ray.
+Beside it, in the same process and on the same rays (16 x 16 tile order): Embree's BVH build
+(scene commit) and its Mrays/s on 1 and 2 threads (wall time, median of 3), and the ratio
+ours / Embree-2T. Each layout's hits are checked against Embree before its time is reported.
+"""
+
+from __future__ import annotations
+
+import argparse
+import statistics
+import time
+
+import numpy as np
+
+LAYOUTS = ("compressed", "uncompressed", "compact")
+
+
+def bench_scene(device, name: str, scale: float, size: int, frames: int, layouts, local_size: int) -> list[dict]:
+    from harness.cl import StageTimes
+    from harness.oracle import EmbreeOracle, agreement
+    from harness.scenes import load_scene
+    from harness.trace.shading import Renderer
+    from harness.trace.tracer import build_grid
+
+    scene = load_scene(name, scale=scale)
+    mesh = scene.mesh
+    orc = EmbreeOracle(mesh)
+    rows = []
+    rays = None
+    for layout in layouts:
+        grid, build_s = build_grid(device, mesh, layout)
+        r = Renderer(device, mesh, grid, scene.camera, scene.light, ("diffuse",), size, local_size=local_size)
+        rays = r.rays
+        first = r.render()  # warm-up (PoCL compiles per local size on first launch)
+        ref = orc.trace(rays, threads=2)
+        diag = float(np.linalg.norm(grid.geometry.hi.astype(np.float64) - grid.geometry.lo))
+        agree = agreement(first.hits.take(r.order), ref, diag)  # back to tile order, as Embree traced
+        trace_s, frame_s = [], []
+        for _ in range(frames):
+            st = StageTimes()
+            r.launch(st)
+            s = st.seconds()
+            trace_s.append(s["trace_primary"])
+            frame_s.append(s["trace_primary"] + s["shade_diffuse"])
+        hits = first.hits
+        rows.append({
+            "scene": name, "triangles": mesh.n_triangles, "layout": layout, "res": "x".join(map(str, grid.geometry.res)),
+            "build_s": build_s, "fps": 1 / statistics.median(frame_s),
+            "mrays": r.n / statistics.median(trace_s) / 1e6,
+            "trace_ms_min_max": (min(trace_s) * 1e3, max(trace_s) * 1e3),
+            "cells": float(hits.cells.mean()), "tests": float(hits.tests.mean()),
+            "hit_share": float((hits.prim >= 0).mean()), "agree": agree["agree_share"],
+            "max_dt_rel": agree["max_dt_rel_diagonal"], "hit_miss_differ": agree["hit_miss_differ"],
+        })
+    emb = {}
+    for threads in (1, 2):
+        ts = []
+        for _ in range(3):
+            orc.trace(rays, threads)
+            ts.append(orc.last_seconds)
+        emb[threads] = rays.n / statistics.median(ts) / 1e6
+    for row in rows:
+        row.update(embree_build_s=orc.build_seconds, embree_1t=emb[1], embree_2t=emb[2],
+                   ratio_2t=row["mrays"] / emb[2])
+    return rows
+
+
+def print_table(rows: list[dict], device) -> None:
+    print(f"device: {device.device.name} ({device.platform.version}); Embree via embreex, rtcIntersect1 per ray")
+    head = (f"{'scene':13s} {'tris':>9s} {'layout':12s} {'grid':>11s} {'build s':>8s} {'BVH s':>6s} {'fps':>6s} "
+            f"{'Mrays/s':>8s} {'E-1T':>6s} {'E-2T':>6s} {'ours/E2T':>8s} {'cells':>6s} {'tests':>6s} {'hit%':>5s} {'agree%':>8s}")
+    print(head)
+    for r in rows:
+        b = "-" if r["build_s"] is None else f"{r['build_s']:.3f}"
+        print(f"{r['scene']:13s} {r['triangles']:9d} {r['layout']:12s} {r['res']:>11s} {b:>8s} {r['embree_build_s']:6.2f} "
+              f"{r['fps']:6.2f} {r['mrays']:8.2f} {r['embree_1t']:6.2f} {r['embree_2t']:6.2f} {r['ratio_2t']:8.2f} "
+              f"{r['cells']:6.1f} {r['tests']:6.1f} {100 * r['hit_share']:5.1f} {100 * r['agree']:8.4f}")
+
+
+def main(argv=None) -> int:
+    from harness.cl import Device
+    from harness.scenes import STANDINS
+
+    p = argparse.ArgumentParser(prog="python -m harness.trace.benchmark", description=__doc__.splitlines()[0])
+    p.add_argument("--scale", type=float, default=1.0, help="stand-in size relative to the paper")
+    p.add_argument("--scenes", nargs="*", default=list(STANDINS))
+    p.add_argument("--layouts", nargs="*", default=list(LAYOUTS), choices=LAYOUTS)
+    p.add_argument("--size", type=int, default=1024)
+    p.add_argument("--frames", type=int, default=5)
+    p.add_argument("--local-size", type=int, default=64)
+    p.add_argument("--device", default=None)
+    args = p.parse_args(argv)
+    device = Device(args.device)
+    rows = []
+    for name in args.scenes:
+        t0 = time.perf_counter()
+        rows += bench_scene(device, name, args.scale, args.size, max(args.frames, 5), args.layouts, args.local_size)
+        print(f"[{name}: {time.perf_counter() - t0:.0f} s]", flush=True)
+    print_table(rows, device)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
