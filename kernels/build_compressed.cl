@@ -11,6 +11,12 @@
 #ifndef FILL_LIST
 #define FILL_LIST 1024 /* rows with more non-empty cells are tested from D directly */
 #endif
+#ifndef PREFIX_RUN_MAX
+#define PREFIX_RUN_MAX 8 /* longest first span a prefix key distinguishes */
+#endif
+#ifndef CURSOR_SLOTS
+#define CURSOR_SLOTS 65536 /* prefix-key hash table entries (a power of two) */
+#endif
 #define ROUND_SPAN (32ul * FILL_WG * FILL_WINDOWS)
 
 /* DOMAINBITS: set bit c of D for every cell c a triangle overlaps (atomic OR). */
@@ -72,12 +78,17 @@ inline uint conflicts32(__global const uint *D, ulong dwords, ulong row_bit0, ui
     return acc;
 }
 
-/* The same from the row's non-empty x list in local memory (rows of at most FILL_LIST cells). */
-inline uint conflicts32_list(__local const uint *xs, uint n, __global const uint *occ, ulong owords,
-                             ulong o) {
+/* The same from the row's non-empty x list in local memory (rows of at most FILL_LIST cells);
+ * *prefix receives the conflicts of the first `k` cells alone (all ones if it stopped earlier). */
+inline uint conflicts32_list(__local const uint *xs, uint n, uint k, __global const uint *occ,
+                             ulong owords, ulong o, uint *prefix) {
     uint acc = 0;
-    for (uint i = 0; i < n && acc != UINT_MAX; ++i)
+    *prefix = UINT_MAX;
+    for (uint i = 0; i < n && acc != UINT_MAX; ++i) {
         acc |= bits_at(occ, owords, o + xs[i]);
+        if (i + 1 == k)
+            *prefix = acc;
+    }
     return acc;
 }
 
@@ -89,16 +100,27 @@ inline uint conflicts32_list(__local const uint *xs, uint n, __global const uint
  * does not fit below the capacity, status[1] = 1 and the host retries with a larger one.
  * status: [0] NH, [1] overflow flag.
  * The search result rotates through three __local slots so that resetting the next one never
- * races with a slower work-item still reading the previous one (one barrier per round). */
+ * races with a slower work-item still reading the previous one (one barrier per round).
+ *
+ * Where the search starts (exact, not a heuristic): the row's first cell lands on slot
+ * h = o + xfirst, so h >= xfirst and h >= lowest_free. Better, every row has a prefix (its first
+ * span of up to PREFIX_RUN_MAX cells, plus the next non-empty cell at distance g), and for a
+ * prefix key (a, g, xfirst) the smallest h >= xfirst at which the prefix fits can only grow as
+ * slots fill. A small hash table keeps, per key, that smallest h as found by the last search
+ * with the key (the window test ORs the prefix's cells first, so it comes for free); the next
+ * row with the same key starts there. A key that lost its table entry to another simply starts
+ * from the other bounds. Scanned models, whose rows are a few spans, skip most of the packed
+ * slots this way; the offsets are still exactly first-fit (tested against the references). */
 __kernel __attribute__((reqd_work_group_size(FILL_WG, 1, 1)))
 void fill_offsets(__global const uint *D, uint mx, uint rows, __global const uint *order,
-                  uint use_order, __global uint *occ, uint capacity, __global uint *O,
-                  __global uint *status) {
+                  uint use_order, __global uint *occ, uint capacity, __global ulong *cursor_keys,
+                  __global uint *cursor_vals, __global uint *O, __global uint *status) {
     __local uint best[3];
+    __local uint best_prefix;
     __local uint lowest_free;
     __local uint nh;
     __local uint row_xs[FILL_LIST];
-    __local uint row_info[5];
+    __local uint row_info[8]; /* n, xfirst, xlast, kfirst, klast, prefix cells, -, h0 */
     uint lid = get_local_id(0);
     ulong dwords = ((ulong)mx * rows + 31) / 32;
     ulong owords = ((ulong)capacity + 31) / 32;
@@ -114,6 +136,8 @@ void fill_offsets(__global const uint *D, uint mx, uint rows, __global const uin
         uint r = use_order ? order[i] : i;
         ulong row_bit0 = (ulong)r * mx;
         /* Work-item 0 lists the row's non-empty cells once; every window test reads the list. */
+        ulong row_key = 0; /* work-item 0's own: the row's prefix key and its table slot */
+        uint row_slot = 0;
         if (lid == 0) {
             uint n = 0, first = 0, last = 0, kf = nkw, kl = 0;
             for (uint k = 0; k < nkw; ++k) {
@@ -130,22 +154,36 @@ void fill_offsets(__global const uint *D, uint mx, uint rows, __global const uin
                     if (n < FILL_LIST)
                         row_xs[n] = 32 * k + ctz32(rw);
             }
+            /* prefix shape: first span (capped), then the next cell if any */
+            uint a = 1;
+            while (a < n && a < PREFIX_RUN_MAX && a < FILL_LIST && row_xs[a] == first + a)
+                ++a;
+            uint g = (a < n && a < PREFIX_RUN_MAX && a < FILL_LIST) ? row_xs[a] - first : 0;
+            row_key = 1 + (ulong)(a - 1) + ((ulong)g << 4) + ((ulong)first << 36);
+            row_slot = (uint)((row_key * 0x9E3779B97F4A7C15ul) >> 40) & (CURSOR_SLOTS - 1);
+            uint h0 = max(lowest_free, first);
+            if (cursor_keys[row_slot] == row_key)
+                h0 = max(h0, cursor_vals[row_slot]);
             row_info[0] = n;
             row_info[1] = first;
             row_info[2] = last;
             row_info[3] = kf;
             row_info[4] = kl;
+            row_info[5] = a + (g ? 1 : 0);
+            row_info[7] = h0;
+            best_prefix = UINT_MAX;
         }
         barrier(CLK_LOCAL_MEM_FENCE);
         uint ncells = row_info[0], xfirst = row_info[1], xlast = row_info[2];
-        uint kfirst = row_info[3], klast = row_info[4];
+        uint kfirst = row_info[3], klast = row_info[4], kprefix = row_info[5], h0 = row_info[7];
         if (ncells == 0) {
             if (lid == 0)
                 O[r] = 0;
             barrier(CLK_LOCAL_MEM_FENCE); /* row_info is rewritten for the next row */
             continue;
         }
-        ulong base = lowest_free > xfirst ? lowest_free - xfirst : 0;
+        ulong base = h0 - xfirst;
+        bool prefix_seen = false;
         uint found;
         for (;;) {
             uint cur = round % 3;
@@ -157,9 +195,14 @@ void fill_offsets(__global const uint *D, uint mx, uint rows, __global const uin
                 ulong o = base + 32ul * (lid + (ulong)k * FILL_WG);
                 if (o + xlast >= capacity)
                     break;
+                uint prefix = UINT_MAX;
                 uint free = ~(ncells <= FILL_LIST
-                                  ? conflicts32_list(row_xs, ncells, occ, owords, o)
+                                  ? conflicts32_list(row_xs, ncells, kprefix, occ, owords, o, &prefix)
                                   : conflicts32(D, dwords, row_bit0, mx, kfirst, klast, occ, owords, o));
+                if (~prefix && !prefix_seen) { /* this item's windows ascend: first is smallest */
+                    atomic_min(&best_prefix, (uint)(o + ctz32(~prefix)));
+                    prefix_seen = true;
+                }
                 if (free) {
                     ulong cand = o + ctz32(free);
                     if (cand + xlast < capacity)
@@ -195,6 +238,10 @@ void fill_offsets(__global const uint *D, uint mx, uint rows, __global const uin
         if (lid == 0) {
             O[r] = found;
             nh = max(nh, found + xlast + 1);
+            if (ncells <= FILL_LIST) {
+                cursor_keys[row_slot] = row_key;
+                cursor_vals[row_slot] = best_prefix + xfirst;
+            }
             ulong w = lowest_free >> 5;
             uint word = w < owords ? occ[w] | ((1u << (lowest_free & 31)) - 1u) : UINT_MAX;
             while (word == UINT_MAX && w + 1 < owords)

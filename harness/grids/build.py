@@ -31,6 +31,8 @@ from harness.scenes.mesh import Mesh
 ROW_ORDERS = ("increasing", "decreasing")
 TRI_WG = 64  # work-group size of the per-triangle kernels (PoCL vectorises at >= 8)
 FILL_WG = 64
+PREFIX_RUN_MAX = 8  # kernels/build_compressed.cl: longest first span told apart in a prefix key
+CURSOR_SLOTS = 1 << 16  # entries of FILLOFFSETS's prefix-key table
 SCAN_PARTS = 4096  # work-items of the chunked scan
 POPCOUNT_PARTS = 1024
 MAX_U32 = 2**32 - 1
@@ -70,7 +72,7 @@ def _check_options(layout: str, overlap: str, row_order: str) -> None:
 
 def _program(device: Device, filename: str, overlap: str) -> Kernels:
     defines = {"OVERLAP_EXACT": True} if overlap == "exact" else {}
-    defines["FILL_WG"] = FILL_WG
+    defines.update(FILL_WG=FILL_WG, PREFIX_RUN_MAX=PREFIX_RUN_MAX, CURSOR_SLOTS=CURSOR_SLOTS)
     return device.program(filename, defines)
 
 
@@ -129,9 +131,10 @@ def fill_offsets(dev: Device, prog: Kernels, D: cl.Buffer, res: tuple[int, int, 
         if capacity > MAX_U32:
             raise GridbenchError(f"FILLOFFSETS needs more than {MAX_U32} slots")
         occ = dev.zeros((capacity + 31) // 32)
+        keys, vals = dev.zeros(CURSOR_SLOTS, np.uint64), dev.zeros(CURSOR_SLOTS)
         dev.launch(times, "fill_offsets", prog.fill_offsets, FILL_WG, FILL_WG, D, np.uint32(mx),
                    np.uint32(rows), order_buf, np.uint32(order is not None), occ, np.uint32(capacity),
-                   O, status)
+                   keys, vals, O, status)
         nh, overflow = dev.read(status, 2)
         if not overflow:
             return O, int(nh), capacity
