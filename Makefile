@@ -11,9 +11,14 @@ STAMP := $(VENV)/.installed
 REF_STAMP := $(VENV)/.reference_cpu
 REF_SOURCES := $(wildcard reference_cpu/*.cpp reference_cpu/*.hpp reference_cpu/CMakeLists.txt reference_cpu/pyproject.toml)
 
+ARTEFACTS := table1 table2 figure1 figure3 figure4 figure5
+
 help:
-	@echo "make reproduce   run configs/paper.toml and build its HTML report"
+	@echo "make reproduce   run configs/paper.toml and build its HTML report (about 30 min on 2 cores)"
 	@echo "make test        bootstrap and run the test suite"
+	@echo "make smoke       the same artefacts at CI scale (configs/smoke.toml, a few minutes)"
+	@echo "make report      rebuild the latest run's report from its results (no OpenCL needed)"
+	@echo "make table1 ... figure5   one artefact of configs/paper.toml, then the report"
 
 $(STAMP): requirements.txt
 	$(PY) -m venv $(VENV)
@@ -28,10 +33,28 @@ $(REF_STAMP): $(STAMP) $(REF_SOURCES)
 
 bootstrap: $(REF_STAMP)
 
+# A run prints its folder last; the report is built from exactly that run.
+define run_and_report
+	run_dir=$$($(PYTHON) -m harness run $(1) $(2) | tail -n 1); \
+	$(PYTHON) -m harness report "$$run_dir"
+endef
+
+reproduce: bootstrap
+	$(call run_and_report,configs/paper.toml,)
+
+smoke: bootstrap
+	$(call run_and_report,configs/smoke.toml,)
+
+report: bootstrap
+	$(PYTHON) -m harness report
+
+$(ARTEFACTS): bootstrap
+	$(call run_and_report,configs/paper.toml,--only $@)
+
 test: bootstrap
 	$(PYTHON) -m pytest -q
 
 test-all: bootstrap
 	$(PYTHON) -m pytest -q -m ""
 
-.PHONY: help bootstrap test test-all
+.PHONY: help bootstrap test test-all reproduce smoke report $(ARTEFACTS)
