@@ -99,7 +99,11 @@ def main(argv=None) -> int:
     rows = []
     for name in args.scenes:
         t0 = time.perf_counter()
-        rows += bench_scene(device, name, args.scale, args.size, max(args.frames, 5), args.layouts, args.local_size)
+        try:
+            rows += bench_scene(device, name, args.scale, args.size, max(args.frames, 5), args.layouts, args.local_size)
+        except Exception as exc:  # one scene's failure (e.g. out of memory) must not lose the others
+            print(f"[{name}: failed: {type(exc).__name__}: {exc}]", flush=True)
+            continue
         print(f"[{name}: {time.perf_counter() - t0:.0f} s]", flush=True)
     print_table(rows, device)
     return 0
