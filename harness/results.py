@@ -89,6 +89,9 @@ class Run:
         final = self.root / self.run_id
         if final.exists():
             raise GridbenchError(f"{final} already exists; refusing to overwrite another run")
+        for p in parts:  # merged into results.csv; only an unfinished run needs them
+            p.unlink()
+        (self.dir / "parts").rmdir()
         self.dir.rename(final)
         return final
 

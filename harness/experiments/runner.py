@@ -28,7 +28,7 @@ NEEDS = {
     "figure5": ("figure5",),
     "figure1": ("figure1",),
 }
-PER_SCENE = ("build", "render")  # measured for every [[scenes]] entry
+PER_SCENE = ("build", "render")  # measured for every [[scenes]] entry; figure1 for one of them
 MODULES = {"build": "harness.experiments.builds", "render": "harness.experiments.frames",
            "figure5": "harness.experiments.sweep", "figure1": "harness.experiments.figure1"}
 
@@ -80,8 +80,11 @@ def run_config(cfg: Config, *, only=None, resume: str | None = None, root: Path 
     ctx = RunContext(cfg, device, run, progress)
     modules = {m: importlib.import_module(MODULES[m]) for m in measurements}
     per_scene = [m for m in measurements if m in PER_SCENE]
+    figure1_scene = modules["figure1"].figure1_scene(cfg) if "figure1" in modules else None
     for entry in tqdm(cfg.scenes, desc="scenes", disable=not progress):
         todo = [m for m in per_scene if not run.has_part(m, entry.name)]
+        if entry.name == figure1_scene and not run.has_part("figure1", entry.name):
+            todo.append("figure1")  # right after the scene's builds, reusing its grids
         if not todo:
             continue
         scene = load_scene(entry.name, scale=entry.scale, seed=entry.seed, progress=progress)
@@ -92,8 +95,6 @@ def run_config(cfg: Config, *, only=None, resume: str | None = None, root: Path 
         for point in tqdm(modules["figure5"].sweep_points(cfg), desc="figure5 sweep", disable=not progress):
             if not run.has_part("figure5", point):
                 run.write_part("figure5", point, modules["figure5"].measure_point(ctx, point))
-    if "figure1" in modules and not run.has_part("figure1", "figure1"):
-        run.write_part("figure1", "figure1", modules["figure1"].measure(ctx))
     return run.finish(meta)
 
 

@@ -1,0 +1,81 @@
+"""Experiment "render": frame rates as the paper measures them, beside Embree on the same rays.
+
+Per scene and layout: one warm-up frame (PoCL compiles per local size), whose hits are checked
+against Embree (agreement share and largest t difference where the triangle ids differ), then
+`run.frames` timed frames of `render.size`² primary rays, one per pixel, with the scene's
+declared effects and diffuse shading; a frame's time is the device time of all its launches.
+Embree traces the same ray buffer on 1 and 2 threads (wall time; embreex has no shading step,
+so its frame is the trace alone and `trace_s` is the like-for-like comparison).
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from harness.cl import StageTimes
+from harness.results import row
+
+EXPERIMENT = "render"
+
+
+def _rss_bytes() -> int:
+    with open("/proc/self/statm") as f:
+        import os
+        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
+
+
+def grids_for(ctx, scene) -> dict:
+    """The grids the build experiment made for this scene, or fresh builds (e.g. on resume)."""
+    from harness.grids.build import build_grid
+    grids = ctx.grids.get(scene.name, {})
+    cfg = ctx.config
+    for layout in cfg.render.layouts:
+        if layout not in grids:
+            grids[layout] = build_grid(ctx.device, scene.mesh, layout, rho=cfg.grid.rho, overlap=cfg.grid.overlap,
+                                       row_order=cfg.grid.row_order if layout == "compressed" else "increasing").grid
+    ctx.grids[scene.name] = grids
+    return grids
+
+
+def measure(ctx, scene) -> list[dict]:
+    from harness.oracle import EmbreeOracle, agreement
+    from harness.trace.shading import Renderer
+    cfg, name, out = ctx.config, scene.name, []
+    rss0 = _rss_bytes()
+    oracle = EmbreeOracle(scene.mesh)
+    out.append(row(EXPERIMENT, name, "embree", "bytes_total", max(0, _rss_bytes() - rss0), "B"))
+    out.append(row(EXPERIMENT, name, "embree", "bvh_build_s", oracle.build_seconds, "s"))
+    reference, rays = None, None
+    for layout, grid in grids_for(ctx, scene).items():
+        if layout not in cfg.render.layouts:
+            continue
+        r = Renderer(ctx.device, scene.mesh, grid, scene.camera, scene.light, scene.effects, cfg.render.size)
+        rays = r.rays
+        first = r.render()
+        if reference is None:
+            reference = oracle.trace(rays, threads=max(cfg.render.embree_threads))
+        ours = first.hits.take(r.order)  # back to the tile order Embree traced
+        agree = agreement(ours, reference, r.diagonal)
+        out += [row(EXPERIMENT, name, layout, "rays", r.n, "count"),
+                row(EXPERIMENT, name, layout, "agreement", agree["agree_share"], "share"),
+                row(EXPERIMENT, name, layout, "hit_miss_differ", agree["hit_miss_differ"], "count"),
+                row(EXPERIMENT, name, layout, "max_t_diff_rel", agree["max_dt_rel_diagonal"], "ratio"),
+                row(EXPERIMENT, name, layout, "cells_per_ray", float(np.mean(ours.cells)), "mean"),
+                row(EXPERIMENT, name, layout, "tris_per_ray", float(np.mean(ours.tests)), "mean")]
+        for kind, count in first.rays.items():
+            out.append(row(EXPERIMENT, name, layout, f"rays_{kind}", count, "count"))
+        for i in range(cfg.run.frames):
+            times = StageTimes()
+            r.launch(times)
+            secs = times.seconds()
+            out.append(row(EXPERIMENT, name, layout, "frame_s", sum(secs.values()), "s", i))
+            out.append(row(EXPERIMENT, name, layout, "trace_s", secs["trace_primary"], "s", i))
+            for stage, s in secs.items():
+                out.append(row(EXPERIMENT, name, layout, f"stage_{stage}_s", s, "s", i))
+        del r
+    for threads in cfg.render.embree_threads:
+        for i in range(cfg.run.frames):
+            oracle.trace(rays, threads)
+            for metric in ("frame_s", "trace_s"):
+                out.append(row(EXPERIMENT, name, f"embree_{threads}t", metric, oracle.last_seconds, "s", i))
+    return out

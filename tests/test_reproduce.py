@@ -1,0 +1,77 @@
+"""End to end: the smoke config into a temporary results folder, then its report."""
+
+import re
+from pathlib import Path
+
+import pandas as pd
+import pytest
+
+from harness.config import config_path, load_config
+from harness.errors import GridbenchError
+from harness.experiments.runner import run_config
+from harness.results import load_run
+
+EXPECTED = {
+    "build": {"stage_fill_offsets_s", "build_total_s", "bytes_total", "nh", "non_empty", "references",
+              "fill_offsets_s", "mx"},
+    "render": {"frame_s", "trace_s", "agreement", "cells_per_ray", "tris_per_ray", "bvh_build_s"},
+    "figure5": {"fill_offsets_s", "mx", "triangles"},
+    "figure1": {"bytes_total"},
+}
+
+
+@pytest.fixture(scope="module")
+def smoke_run(tmp_path_factory):
+    root = tmp_path_factory.mktemp("results")
+    cfg = load_config(config_path("smoke"))
+    return cfg, run_config(cfg, root=root, progress=False)
+
+
+def test_smoke_run_has_every_artefact(smoke_run):
+    cfg, run_dir = smoke_run
+    df, meta = load_run(run_dir)
+    assert meta["status"] == "complete" and meta["config_hash"] == cfg.text_hash
+    assert "cl_device" in meta["testbed"]
+    for experiment, metrics in EXPECTED.items():
+        assert metrics <= set(df[df.experiment == experiment].metric), experiment
+    scenes = {s.name for s in cfg.scenes}
+    for experiment in ("build", "render"):
+        assert set(df[df.experiment == experiment].scene) == scenes
+    assert df[df.experiment == "figure5"].scene.nunique() == len(cfg.figure5.scales) >= 8
+    render = df[(df.experiment == "render") & (df.metric == "agreement")]
+    assert (render.value >= 0.999).all(), render
+    assert (run_dir / "files" / "figure1_lucy.png").stat().st_size > 1000
+    assert not (run_dir / "parts").exists()
+
+
+def test_report_files_and_links(smoke_run, tmp_path):
+    from harness.report import build_report
+    _, run_dir = smoke_run
+    index = Path(build_report(run_dir, tmp_path))
+    html = index.read_text()
+    for section in ("Table 1", "Table 2", "Figure 1", "Figure 3", "Figure 4", "Figure 5", "Embree"):
+        assert section in html, section
+    links = re.findall(r'(?:src|href)="([^"#]+)"', html)
+    assert links
+    for link in links:
+        assert (index.parent / link).is_file(), link
+
+
+def test_resume_redoes_only_missing_parts(tmp_path):
+    from harness.results import new_run
+    cfg = load_config(config_path("smoke"))
+    run = new_run(cfg.run.name, tmp_path)
+    (run.dir / "started.json").write_text('{"config_hash": "%s"}' % cfg.text_hash)
+    run.write_part("figure5", "marker", [])
+    out = run_config(cfg, only=["figure3"], resume=run.run_id, root=tmp_path, progress=False)
+    df, _ = load_run(out)
+    assert set(df.experiment) == {"build"}
+
+
+def test_resume_refuses_another_config(tmp_path):
+    from harness.results import new_run
+    cfg = load_config(config_path("smoke"))
+    run = new_run(cfg.run.name, tmp_path)
+    (run.dir / "started.json").write_text('{"config_hash": "different"}')
+    with pytest.raises(GridbenchError, match="another config"):
+        run_config(cfg, resume=run.run_id, root=tmp_path, progress=False)
