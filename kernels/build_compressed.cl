@@ -22,12 +22,12 @@
 /* DOMAINBITS: set bit c of D for every cell c a triangle overlaps (atomic OR). */
 __kernel void compute_domain_bits(__global const float *verts, __global const uint *faces, uint ntri,
                                   __constant const float *gp, uint mx, uint my, uint mz,
-                                  __global uint *D) {
+                                  __global uint *D, __global uint *masks) {
     uint t = get_global_id(0);
     if (t >= ntri)
         return;
     uint3 m = (uint3)(mx, my, mz);
-    FOR_EACH_OVERLAPPED_CELL(verts, faces, t, gp, m, { atomic_or(&D[cid >> 5], 1u << (cid & 31)); });
+    FOR_EACH_OVERLAPPED_CELL(verts, faces, t, gp, m, masks, { atomic_or(&D[cid >> 5], 1u << (cid & 31)); });
 }
 
 /* NONEMPTYCELLS: population count of D, one partial sum per work-item, then one atomic add. */

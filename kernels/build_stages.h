@@ -8,24 +8,25 @@
 /* COMPUTEOFFSETS: counts[slot] = number of triangles overlapping the cell at that slot. */
 __kernel void compute_offsets(__global const float *verts, __global const uint *faces, uint ntri,
                               __constant const float *gp, uint mx, uint my, uint mz,
-                              __global const uint *O, __global uint *counts) {
+                              __global const uint *O, __global uint *counts, __global uint *masks) {
     uint t = get_global_id(0);
     if (t >= ntri)
         return;
     uint3 m = (uint3)(mx, my, mz);
-    FOR_EACH_OVERLAPPED_CELL(verts, faces, t, gp, m, { atomic_inc(&counts[SLOT_OF(cid, cell)]); });
+    FOR_EACH_OVERLAPPED_CELL(verts, faces, t, gp, m, masks, { atomic_inc(&counts[SLOT_OF(cid, cell)]); });
 }
 
 /* INSERTINDICES: after the inclusive scan, counts[slot] is the end of the slot's list; each
  * reference decrements it and writes there, so it ends as the start of the list. */
 __kernel void insert_indices(__global const float *verts, __global const uint *faces, uint ntri,
                              __constant const float *gp, uint mx, uint my, uint mz,
-                             __global const uint *O, __global uint *starts, __global uint *L) {
+                             __global const uint *O, __global uint *starts, __global uint *L,
+                             __global uint *masks) {
     uint t = get_global_id(0);
     if (t >= ntri)
         return;
     uint3 m = (uint3)(mx, my, mz);
-    FOR_EACH_OVERLAPPED_CELL(verts, faces, t, gp, m, {
+    FOR_EACH_OVERLAPPED_CELL(verts, faces, t, gp, m, masks, {
         uint pos = atomic_dec(&starts[SLOT_OF(cid, cell)]) - 1;
         L[pos] = t;
     });

@@ -97,26 +97,42 @@ inline bool tri_box_overlap(float3 a, float3 b, float3 c, int3 cell, __constant 
 
 #ifdef OVERLAP_EXACT
 #define CELL_OVERLAPS(a, b, c, cell, gp) tri_box_overlap(a, b, c, cell, gp)
+#define MASKED_OVERLAP 1
 #else
 #define CELL_OVERLAPS(a, b, c, cell, gp) true
+#define MASKED_OVERLAP 0
 #endif
 
-/* Visit every cell the triangle overlaps: BODY sees `cell` (int3) and `cid` (uint cell id). */
-#define FOR_EACH_OVERLAPPED_CELL(verts, faces, t, gp, m, BODY)                                  \
+/* Visit every cell the triangle overlaps: BODY sees `cell` (int3) and `cid` (uint cell id).
+ * masks[t] caches the exact test: one bit per cell of the triangle's candidate range, in loop
+ * order, for ranges of at most 32 cells (0 = not known). The first stage to visit a triangle
+ * runs the test and stores the mask; later stages read it instead of repeating the SAT, which
+ * dominates these stages. Same cells either way; the bbox test needs no mask. */
+#define FOR_EACH_OVERLAPPED_CELL(verts, faces, t, gp, m, masks, BODY)                           \
     do {                                                                                       \
         float3 a_, b_, c_;                                                                     \
         int3 lo_, hi_;                                                                         \
         load_triangle(verts, faces, t, &a_, &b_, &c_);                                         \
         tri_cell_range(a_, b_, c_, gp, m, &lo_, &hi_);                                         \
+        int3 n_ = hi_ - lo_ + 1;                                                               \
+        bool small_ = n_.x * n_.y * n_.z <= 32;                                                \
+        uint known_ = MASKED_OVERLAP ? masks[t] : 0u;                                          \
+        uint found_ = 0u, k_ = 0u;                                                             \
         for (int z_ = lo_.z; z_ <= hi_.z; ++z_)                                                \
             for (int y_ = lo_.y; y_ <= hi_.y; ++y_)                                            \
-                for (int x_ = lo_.x; x_ <= hi_.x; ++x_) {                                      \
+                for (int x_ = lo_.x; x_ <= hi_.x; ++x_, ++k_) {                                \
                     int3 cell = (int3)(x_, y_, z_);                                            \
-                    if (!CELL_OVERLAPS(a_, b_, c_, cell, gp))                                  \
+                    bool in_ = known_ ? ((known_ >> k_) & 1u) != 0u                            \
+                                      : CELL_OVERLAPS(a_, b_, c_, cell, gp);                   \
+                    if (!in_)                                                                  \
                         continue;                                                              \
+                    if (small_)                                                                \
+                        found_ |= 1u << k_;                                                    \
                     uint cid = (uint)x_ + m.x * ((uint)y_ + m.y * (uint)z_);                   \
                     BODY                                                                       \
                 }                                                                              \
+        if (MASKED_OVERLAP && !known_ && small_)                                               \
+            masks[t] = found_;                                                                 \
     } while (0)
 
 #endif

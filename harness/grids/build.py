@@ -85,10 +85,13 @@ class _Build:
         self.gp = self.dev.buffer(grid_params(geom), cl.mem_flags.READ_ONLY)
         self.res = tuple(np.uint32(m) for m in geom.res)
         self.ntri = np.uint32(dmesh.mesh.n_triangles)
+        # Per-triangle overlap masks (kernels/common.h): a build-time scratch buffer, 4 B per
+        # triangle, not part of any grid's memory.
+        self.masks = self.dev.zeros(dmesh.mesh.n_triangles if overlap == "exact" else 1)
 
     def per_triangle(self, kernel: cl.Kernel, stage: str, *extra) -> None:
         self.dev.launch(self.times, stage, kernel, int(self.ntri), TRI_WG, self.dmesh.verts,
-                        self.dmesh.faces, self.ntri, self.gp, *self.res, *extra)
+                        self.dmesh.faces, self.ntri, self.gp, *self.res, *extra, self.masks)
 
     def prefix_sum(self, prog: Kernels, data: cl.Buffer, n: int) -> int:
         """Inclusive scan of n uint32 in place; returns the total (checked against uint32)."""
