@@ -24,7 +24,22 @@
         __global const uint *restrict L, __global const float *restrict verts,                   \
         __global const uint *restrict faces
 
+/* Traversal variants, one walk (tr_walk) with the step chosen at compile time:
+ *   TRAVERSAL_DDA     Amanatides-Woo as in the paper: the first plane crossing per axis from the
+ *                     entry cell, then t_next += t_delta per step (float error accumulates along
+ *                     long walks, so near cell edges and corners the axis order can go wrong).
+ *   TRAVERSAL_ROBUST  each next crossing is recomputed from the integer cell index (the plane's
+ *                     position lo + i * cell, no accumulated error) and clamped to be no earlier
+ *                     than the current cell's entry, so the walk never steps backwards in t and
+ *                     every cell interval [tbase, tc] is well ordered. */
 #if defined(TRAVERSAL_DDA)
+#define TR_ADVANCE(tn, c, o1, lo, cs, o, id, td, tc) ((tn) + (td))
+#elif defined(TRAVERSAL_ROBUST)
+#define TR_ADVANCE(tn, c, o1, lo, cs, o, id, td, tc) tr_max(((lo) + (float)((c) + (o1)) * (cs) - (o)) * (id), (tc))
+#else
+#error "define a traversal variant (TRAVERSAL_DDA, TRAVERSAL_ROBUST)"
+#endif
+
 /* Returns the closest hit's triangle id (or, with any_hit, the first found) or -1. any_hit is a
  * compile-time constant at every call site, so each kernel gets its own specialised loop. */
 inline int tr_walk(float ox, float oy, float oz, float dx, float dy, float dz, float tmin,
@@ -57,36 +72,49 @@ inline int tr_walk(float ox, float oy, float oz, float dx, float dy, float dz, f
     int cy = tr_cell(dy == 0.0f ? oy : oy + t0 * dy, loy, gp[GP_INV + 1], my);
     int cz = tr_cell(dz == 0.0f ? oz : oz + t0 * dz, loz, gp[GP_INV + 2], mz);
 
-    /* Next plane crossing per axis, recomputed from the plane position at each step (no
-     * accumulated error). Zero components never step. */
+    /* First plane crossing per axis from the plane position; zero components never step. */
     float idx = dx == 0.0f ? 0.0f : 1.0f / dx;
     float idy = dy == 0.0f ? 0.0f : 1.0f / dy;
     float idz = dz == 0.0f ? 0.0f : 1.0f / dz;
     int sx = dx > 0.0f ? 1 : -1, sy = dy > 0.0f ? 1 : -1, sz = dz > 0.0f ? 1 : -1;
     int ox1 = dx > 0.0f ? 1 : 0, oy1 = dy > 0.0f ? 1 : 0, oz1 = dz > 0.0f ? 1 : 0;
+    float tdx = dx == 0.0f ? TR_INF : csx * (idx < 0.0f ? -idx : idx);
+    float tdy = dy == 0.0f ? TR_INF : csy * (idy < 0.0f ? -idy : idy);
+    float tdz = dz == 0.0f ? TR_INF : csz * (idz < 0.0f ? -idz : idz);
     float tnx = dx == 0.0f ? TR_INF : (lox + (float)(cx + ox1) * csx - ox) * idx;
     float tny = dy == 0.0f ? TR_INF : (loy + (float)(cy + oy1) * csy - oy) * idy;
     float tnz = dz == 0.0f ? TR_INF : (loz + (float)(cz + oz1) * csz - oz) * idz;
+    float tbase = tr_finite(t0) ? t0 : 0.0f;
+#if defined(TRAVERSAL_ROBUST)
+    tnx = tr_max(tnx, tbase);
+    tny = tr_max(tny, tbase);
+    tnz = tr_max(tnz, tbase);
+#endif
+    tr_pre pre;
+    tr_setup(dx, dy, dz, &pre);
 
     /* Each cell's triangles are intersected from the ray's point at the cell entry, tbase: the
      * same ray, but |origin - vertex| is then about a cell, not the camera distance, which keeps
      * Moller-Trumbore's barycentric rounding (~ ulp * |s| / triangle size) small enough that rays
-     * through shared edges do not slip between two triangles. */
-    float tbase = tr_finite(t0) ? t0 : 0.0f;
+     * through shared edges do not slip between two triangles. All triangles of one cell share
+     * that origin, which is what the watertight test needs. */
     for (;;) {
         float tc = tr_min(tr_min(tnx, tny), tnz);
         uint lb, le;
         tr_cell_range(g0, g1, g2, cx, cy, cz, mx, my, &lb, &le);
         cells++;
         if (lb < le) {
-            float bx = ox + tbase * dx, by = oy + tbase * dy, bz = oz + tbase * dz;
-            float rmin = tmin - tbase, rbest = tbest - tbase;
+            TR_REAL tb = tbase;
+            TR_REAL bx = (TR_REAL)ox + tb * (TR_REAL)dx, by = (TR_REAL)oy + tb * (TR_REAL)dy,
+                    bz = (TR_REAL)oz + tb * (TR_REAL)dz;
+            TR_REAL rmin = (TR_REAL)tmin - tb, rbest = (TR_REAL)tbest - tb;
             bool found = false;
             for (uint k = lb; k < le; k++) {
                 uint tri = L[k];
-                float tt, uu, vv;
+                TR_REAL tt;
+                float uu, vv;
                 tests++;
-                if (tr_intersect(bx, by, bz, dx, dy, dz, verts, faces, tri, rmin, rbest, &tt, &uu, &vv)) {
+                if (tr_intersect(bx, by, bz, dx, dy, dz, &pre, verts, faces, tri, rmin, rbest, &tt, &uu, &vv)) {
                     prim = (int)tri;
                     found = true;
                     rbest = tt;
@@ -96,7 +124,7 @@ inline int tr_walk(float ox, float oy, float oz, float dx, float dy, float dz, f
                         break;
                 }
             }
-            tbest = found ? tbase + rbest : tbest;
+            tbest = found ? (float)(tb + rbest) : tbest;
         }
         if (prim >= 0 && (any_hit || tbest <= tc))
             break;
@@ -107,17 +135,17 @@ inline int tr_walk(float ox, float oy, float oz, float dx, float dy, float dz, f
             cx += sx;
             if ((uint)cx >= (uint)mx)
                 break;
-            tnx = (lox + (float)(cx + ox1) * csx - ox) * idx;
+            tnx = TR_ADVANCE(tnx, cx, ox1, lox, csx, ox, idx, tdx, tc);
         } else if (tny == tc) {
             cy += sy;
             if ((uint)cy >= (uint)my)
                 break;
-            tny = (loy + (float)(cy + oy1) * csy - oy) * idy;
+            tny = TR_ADVANCE(tny, cy, oy1, loy, csy, oy, idy, tdy, tc);
         } else {
             cz += sz;
             if ((uint)cz >= (uint)mz)
                 break;
-            tnz = (loz + (float)(cz + oz1) * csz - oz) * idz;
+            tnz = TR_ADVANCE(tnz, cz, oz1, loz, csz, oz, idz, tdz, tc);
         }
     }
     *cells_out = cells;
@@ -127,9 +155,6 @@ inline int tr_walk(float ox, float oy, float oz, float dx, float dy, float dz, f
     *v_out = hv;
     return prim;
 }
-#else
-#error "define a traversal variant (TRAVERSAL_DDA)"
-#endif
 
 __kernel void trace_closest(__global const float *restrict org, __global const float *restrict dir,
                             __global const float *restrict tmin, __global const float *restrict tmax,

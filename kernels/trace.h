@@ -8,8 +8,9 @@
  *
  * Compile-time selection (harness/trace/tracer.py sets exactly one of each group):
  *   layout:       LAYOUT_COMPRESSED | LAYOUT_UNCOMPRESSED | LAYOUT_COMPACT
- *   intersection: INTERSECT_MT (Moller-Trumbore, as in the paper)
- *   traversal:    TRAVERSAL_DDA (3D DDA from the entry into the grid box)
+ *   intersection: INTERSECT_MT (Moller-Trumbore, as in the paper) | INTERSECT_WATERTIGHT |
+ *                 INTERSECT_MT64 (below)
+ *   traversal:    TRAVERSAL_DDA (incremental, as the paper) | TRAVERSAL_ROBUST (trace.cl)
  * A later variant adds its own #elif branch next to the one it replaces. */
 #ifndef GRIDBENCH_TRACE_H
 #define GRIDBENCH_TRACE_H
@@ -74,42 +75,146 @@ inline void tr_cell_range(__global const uint *restrict g0, __global const uint 
 #endif
 }
 
-#if defined(INTERSECT_MT)
+/* ---------------------------------------------------------------- intersection variants
+ * Each variant provides TR_REAL (the type of the per-cell origin and of t inside the test), a
+ * per-ray precomputation tr_pre / tr_setup (done once per ray, outside the cell loop) and
+ * tr_intersect, which accepts t in [tmin, tbest) measured from the given origin. The walk calls
+ * it with the ray's point at the current cell's entry as origin (see trace.cl).
+ *
+ *   INTERSECT_MT         Moller-Trumbore in float32 with the paper's (MT97's) epsilon handling:
+ *                        the triangle is rejected only when det == 0 exactly (MT97's absolute
+ *                        EPSILON = 1e-6 on det is scale dependent: it rejects every triangle of
+ *                        the scaled_1e-6 hard case, so it is 0 here unless MT_DET_EPS is set),
+ *                        barycentrics inclusive on [0, 1] widened by MT_EPS (0), t >= tmin.
+ *   INTERSECT_MT64       the same test in float64 (needs cl_khr_fp64; the host checks).
+ *   INTERSECT_WATERTIGHT Woop, Benthin and Wald 2013: shear so that the ray is the +z axis,
+ *                        2D edge functions U, V, W whose signs are computed consistently for the
+ *                        two triangles of a shared edge, recomputed in float64 when one is exactly
+ *                        0 (TR_FP64, defined by the host when the device has cl_khr_fp64); an
+ *                        edge or vertex hit (a 0 among U, V, W) counts as a hit. */
+#if defined(INTERSECT_MT64) || defined(INTERSECT_WATERTIGHT) && defined(TR_FP64)
+#pragma OPENCL EXTENSION cl_khr_fp64 : enable
+#endif
+
+#if defined(INTERSECT_MT) || defined(INTERSECT_MT64)
+#if defined(INTERSECT_MT64)
+typedef double TR_REAL;
+#else
+typedef float TR_REAL;
+#endif
 #ifndef MT_EPS
 #define MT_EPS 0.0f
 #endif
+#ifndef MT_DET_EPS
+#define MT_DET_EPS 0.0f
+#endif
+typedef struct { int unused; } tr_pre;
+inline void tr_setup(float dx, float dy, float dz, tr_pre *p) { p->unused = 0; }
+
 /* Moller-Trumbore, no culling. Accepts t in [tmin, tbest); the barycentric tests are written
- * so that NaN fails them. MT_EPS widens the barycentric bounds (see tracer.py). */
-inline bool tr_intersect(float ox, float oy, float oz, float dx, float dy, float dz,
-                         __global const float *restrict verts, __global const uint *restrict faces,
-                         uint tri, float tmin, float tbest, float *t, float *u, float *v) {
+ * so that NaN fails them. */
+inline bool tr_intersect(TR_REAL ox, TR_REAL oy, TR_REAL oz, float fdx, float fdy, float fdz,
+                         const tr_pre *pre, __global const float *restrict verts,
+                         __global const uint *restrict faces, uint tri, TR_REAL tmin, TR_REAL tbest,
+                         TR_REAL *t, float *u, float *v) {
     uint i0 = faces[3 * tri], i1 = faces[3 * tri + 1], i2 = faces[3 * tri + 2];
-    float ax = verts[3 * i0], ay = verts[3 * i0 + 1], az = verts[3 * i0 + 2];
-    float e1x = verts[3 * i1] - ax, e1y = verts[3 * i1 + 1] - ay, e1z = verts[3 * i1 + 2] - az;
-    float e2x = verts[3 * i2] - ax, e2y = verts[3 * i2 + 1] - ay, e2z = verts[3 * i2 + 2] - az;
-    float px = dy * e2z - dz * e2y, py = dz * e2x - dx * e2z, pz = dx * e2y - dy * e2x;
-    float det = e1x * px + e1y * py + e1z * pz;
-    if (det == 0.0f)
+    TR_REAL dx = fdx, dy = fdy, dz = fdz;
+    TR_REAL ax = verts[3 * i0], ay = verts[3 * i0 + 1], az = verts[3 * i0 + 2];
+    TR_REAL e1x = (TR_REAL)verts[3 * i1] - ax, e1y = (TR_REAL)verts[3 * i1 + 1] - ay,
+            e1z = (TR_REAL)verts[3 * i1 + 2] - az;
+    TR_REAL e2x = (TR_REAL)verts[3 * i2] - ax, e2y = (TR_REAL)verts[3 * i2 + 1] - ay,
+            e2z = (TR_REAL)verts[3 * i2 + 2] - az;
+    TR_REAL px = dy * e2z - dz * e2y, py = dz * e2x - dx * e2z, pz = dx * e2y - dy * e2x;
+    TR_REAL det = e1x * px + e1y * py + e1z * pz;
+    if (!(det > (TR_REAL)MT_DET_EPS || det < -(TR_REAL)MT_DET_EPS))
         return false;
-    float inv = 1.0f / det;
-    float sx = ox - ax, sy = oy - ay, sz = oz - az;
-    float uu = (sx * px + sy * py + sz * pz) * inv;
-    if (!(uu >= -MT_EPS && uu <= 1.0f + MT_EPS))
+    TR_REAL inv = (TR_REAL)1 / det;
+    TR_REAL sx = ox - ax, sy = oy - ay, sz = oz - az;
+    TR_REAL uu = (sx * px + sy * py + sz * pz) * inv;
+    if (!(uu >= -(TR_REAL)MT_EPS && uu <= (TR_REAL)1 + (TR_REAL)MT_EPS))
         return false;
-    float qx = sy * e1z - sz * e1y, qy = sz * e1x - sx * e1z, qz = sx * e1y - sy * e1x;
-    float vv = (dx * qx + dy * qy + dz * qz) * inv;
-    if (!(vv >= -MT_EPS && uu + vv <= 1.0f + MT_EPS))
+    TR_REAL qx = sy * e1z - sz * e1y, qy = sz * e1x - sx * e1z, qz = sx * e1y - sy * e1x;
+    TR_REAL vv = (dx * qx + dy * qy + dz * qz) * inv;
+    if (!(vv >= -(TR_REAL)MT_EPS && uu + vv <= (TR_REAL)1 + (TR_REAL)MT_EPS))
         return false;
-    float tt = (e2x * qx + e2y * qy + e2z * qz) * inv;
+    TR_REAL tt = (e2x * qx + e2y * qy + e2z * qz) * inv;
     if (!(tt >= tmin && tt < tbest))
         return false;
     *t = tt;
-    *u = uu;
-    *v = vv;
+    *u = (float)uu;
+    *v = (float)vv;
+    return true;
+}
+
+#elif defined(INTERSECT_WATERTIGHT)
+typedef float TR_REAL;
+typedef struct {
+    int kx, ky, kz;
+    float sx, sy, sz;
+} tr_pre;
+
+inline float tr_pick(float x, float y, float z, int k) { return k == 0 ? x : (k == 1 ? y : z); }
+
+/* The dominant axis kz of the direction becomes z; kx, ky are swapped when d[kz] < 0 so that the
+ * winding (and so the sign of U, V, W) is preserved. */
+inline void tr_setup(float dx, float dy, float dz, tr_pre *p) {
+    float ax = dx < 0.0f ? -dx : dx, ay = dy < 0.0f ? -dy : dy, az = dz < 0.0f ? -dz : dz;
+    int kz = (ax >= ay && ax >= az) ? 0 : (ay >= az ? 1 : 2);
+    int kx = kz == 2 ? 0 : kz + 1;
+    int ky = kx == 2 ? 0 : kx + 1;
+    float dkz = tr_pick(dx, dy, dz, kz);
+    if (dkz < 0.0f) {
+        int s = kx;
+        kx = ky;
+        ky = s;
+    }
+    p->kx = kx;
+    p->ky = ky;
+    p->kz = kz;
+    p->sx = tr_pick(dx, dy, dz, kx) / dkz;
+    p->sy = tr_pick(dx, dy, dz, ky) / dkz;
+    p->sz = 1.0f / dkz;
+}
+
+inline bool tr_intersect(float ox, float oy, float oz, float dx, float dy, float dz,
+                         const tr_pre *p, __global const float *restrict verts,
+                         __global const uint *restrict faces, uint tri, float tmin, float tbest,
+                         float *t, float *u, float *v) {
+    uint i0 = faces[3 * tri], i1 = faces[3 * tri + 1], i2 = faces[3 * tri + 2];
+    float a0 = verts[3 * i0] - ox, a1 = verts[3 * i0 + 1] - oy, a2 = verts[3 * i0 + 2] - oz;
+    float b0 = verts[3 * i1] - ox, b1 = verts[3 * i1 + 1] - oy, b2 = verts[3 * i1 + 2] - oz;
+    float c0 = verts[3 * i2] - ox, c1 = verts[3 * i2 + 1] - oy, c2 = verts[3 * i2 + 2] - oz;
+    int kx = p->kx, ky = p->ky, kz = p->kz;
+    float az = tr_pick(a0, a1, a2, kz), bz = tr_pick(b0, b1, b2, kz), cz = tr_pick(c0, c1, c2, kz);
+    float ax = tr_pick(a0, a1, a2, kx) - p->sx * az, ay = tr_pick(a0, a1, a2, ky) - p->sy * az;
+    float bx = tr_pick(b0, b1, b2, kx) - p->sx * bz, by = tr_pick(b0, b1, b2, ky) - p->sy * bz;
+    float cx = tr_pick(c0, c1, c2, kx) - p->sx * cz, cy = tr_pick(c0, c1, c2, ky) - p->sy * cz;
+    float U = cx * by - cy * bx, V = ax * cy - ay * cx, W = bx * ay - by * ax;
+#if defined(TR_FP64)
+    if (U == 0.0f || V == 0.0f || W == 0.0f) {
+        /* Products of two floats are exact in double, so the sign of each difference is exact. */
+        U = (float)((double)cx * (double)by - (double)cy * (double)bx);
+        V = (float)((double)ax * (double)cy - (double)ay * (double)cx);
+        W = (float)((double)bx * (double)ay - (double)by * (double)ax);
+    }
+#endif
+    if ((U < 0.0f || V < 0.0f || W < 0.0f) && (U > 0.0f || V > 0.0f || W > 0.0f))
+        return false;
+    float det = U + V + W;
+    if (!(det > 0.0f || det < 0.0f))
+        return false;
+    float T = U * (p->sz * az) + V * (p->sz * bz) + W * (p->sz * cz);
+    float inv = 1.0f / det;
+    float tt = T * inv;
+    if (!(tt >= tmin && tt < tbest))
+        return false;
+    *t = tt;
+    *u = V * inv;
+    *v = W * inv;
     return true;
 }
 #else
-#error "define an intersection variant (INTERSECT_MT)"
+#error "define an intersection variant (INTERSECT_MT, INTERSECT_MT64, INTERSECT_WATERTIGHT)"
 #endif
 
 #endif

@@ -23,24 +23,33 @@ from harness.grids.layouts import CompressedGrid, UniformGrid
 from harness.trace.rays import Hits, Rays
 
 GRID_PARAMS = ("lo", "hi", "inv_cell", "cell")  # 3 float32 each, in this order (trace.cl GP_*)
-INTERSECTIONS = ("mt",)
-TRAVERSALS = ("dda",)
+INTERSECTIONS = ("mt", "watertight", "mt64")  # Moller-Trumbore f32 (the paper), Woop et al. 2013, MT f64
+TRAVERSALS = ("dda", "robust")  # incremental Amanatides-Woo (the paper), recomputed and monotonic
 DEFAULT_LOCAL_SIZE = 64
+GUARD = 32  # guard words each side of an output buffer (sub-buffers start at 128-byte boundaries)
+GUARD_WORD = 0x7FC0DEAD  # a NaN pattern no kernel writes
 
 
 def grid_params(geom) -> np.ndarray:
     return np.concatenate([geom.lo, geom.hi, geom.inv_cell_size, geom.cell_size]).astype(np.float32)
 
 
-def trace_defines(layout: str, intersect: str = "mt", traversal: str = "dda") -> dict[str, object]:
+def trace_defines(layout: str, intersect: str = "mt", traversal: str = "dda", fp64: bool = False) -> dict[str, object]:
+    """The program's defines; `fp64` (the device has cl_khr_fp64) is required by mt64 and gives the
+    watertight test its float64 fallback for edge functions that round to exactly 0."""
     if layout not in ("compressed", "uncompressed", "compact"):
         raise GridbenchError(f"unknown layout {layout!r} (choose compressed, uncompressed, compact)")
     if intersect not in INTERSECTIONS:
         raise GridbenchError(f"unknown intersection {intersect!r} (choose {', '.join(INTERSECTIONS)})")
     if traversal not in TRAVERSALS:
         raise GridbenchError(f"unknown traversal {traversal!r} (choose {', '.join(TRAVERSALS)})")
-    return {f"LAYOUT_{layout.upper()}": True, f"INTERSECT_{intersect.upper()}": True,
-            f"TRAVERSAL_{traversal.upper()}": True}
+    if intersect == "mt64" and not fp64:
+        raise GridbenchError("intersection mt64 needs a device with cl_khr_fp64")
+    d = {f"LAYOUT_{layout.upper()}": True, f"INTERSECT_{intersect.upper()}": True,
+         f"TRAVERSAL_{traversal.upper()}": True}
+    if fp64 and intersect == "watertight":
+        d["TR_FP64"] = True
+    return d
 
 
 @dataclass
@@ -54,13 +63,16 @@ class DeviceRays:
 
 class GridTracer:
     def __init__(self, device, mesh, grid, *, intersect: str = "mt", traversal: str = "dda",
-                 local_size: int = DEFAULT_LOCAL_SIZE, defines: dict[str, object] | None = None):
+                 local_size: int = DEFAULT_LOCAL_SIZE, defines: dict[str, object] | None = None,
+                 guard: bool = False):
         self.device = device
+        self.intersect, self.traversal = intersect, traversal
+        self.guard = guard  # test aid: outputs get GUARD sentinel words each side (check_guards)
         self.mesh = mesh
         self.grid = grid
         self.layout = grid.layout
         self.local_size = local_size
-        self.defines = {**trace_defines(self.layout, intersect, traversal), **(defines or {})}
+        self.defines = {**trace_defines(self.layout, intersect, traversal, bool(getattr(device, "has_fp64", False))), **(defines or {})}
         self.program = device.program("trace.cl", self.defines)
         self._kernels: dict[str, object] = {}
         geom = grid.geometry
@@ -99,8 +111,25 @@ class GridTracer:
 
     def alloc_hits(self, n: int) -> dict[str, object]:
         d = self.device
-        return {"t": d.buffer(4 * n), "prim": d.buffer(4 * n), "u": d.buffer(4 * n), "v": d.buffer(4 * n),
-                "counters": d.buffer(8 * n)}
+        words = {"t": n, "prim": n, "u": n, "v": n, "counters": 2 * n}
+        if not self.guard:
+            return {k: d.buffer(4 * w) for k, w in words.items()}
+        out, self._guarded = {}, {}
+        for k, w in words.items():
+            parent = d.buffer(np.full(w + 2 * GUARD, GUARD_WORD, np.uint32))
+            out[k] = parent.get_sub_region(4 * GUARD, 4 * max(w, 1))
+            self._guarded[k] = (parent, w)
+        return out
+
+    def check_guards(self) -> dict[str, int]:
+        """Guard words overwritten per output buffer of the last guarded `trace` (empty: none)."""
+        bad = {}
+        for k, (parent, w) in getattr(self, "_guarded", {}).items():
+            a = self.device.read(parent, w + 2 * GUARD, np.uint32)
+            n = int((a[:GUARD] != GUARD_WORD).sum() + (a[GUARD + w:] != GUARD_WORD).sum())
+            if n:
+                bad[k] = n
+        return bad
 
     def launch_closest(self, rays: DeviceRays, out: dict, times=None, stage: str = "trace_primary"):
         return self.device.launch(times, stage, self.kernel("trace_closest"), rays.n, self.local_size,
@@ -133,17 +162,12 @@ class GridTracer:
                                   *self.grid_args(), occluded, counters)
 
 
-def build_grid(device, mesh, layout: str, overlap: str = "exact", reference: bool = False):
-    """(grid, device build seconds): the OpenCL build (harness.grids.build) when it is importable,
-    else (or with `reference`) the numpy build, whose time is reported as None."""
-    cl_build = None
+def build_grid(device, mesh, layout: str, overlap: str = "exact", reference: bool = False, **kw):
+    """(grid, device build seconds) from the OpenCL build (harness.grids.build); with `reference`
+    the numpy build (tests use it to trace a grid made independently), whose time is None."""
     if not reference:
-        try:
-            from harness.grids.build import build_grid as cl_build
-        except ImportError:
-            pass
-    if cl_build is not None:
-        res = cl_build(device, mesh, layout, overlap=overlap)
+        from harness.grids.build import build_grid as cl_build
+        res = cl_build(device, mesh, layout, overlap=overlap, **kw)
         return res.grid, res.total_seconds
     from harness.grids.reference import build_compressed, build_uniform
     from harness.grids.resolution import grid_geometry
