@@ -11,7 +11,7 @@ STAMP := $(VENV)/.installed
 REF_STAMP := $(VENV)/.reference_cpu
 REF_SOURCES := $(wildcard reference_cpu/*.cpp reference_cpu/*.hpp reference_cpu/CMakeLists.txt reference_cpu/pyproject.toml)
 
-ARTEFACTS := table1 table2 figure1 figure3 figure4 figure5
+ARTEFACTS := table1 table2 figure1 figure3 figure4 figure5 accuracy
 
 help:
 	@echo "make reproduce   run configs/paper.toml and build its HTML report (about 30 min on 2 cores)"
@@ -19,6 +19,7 @@ help:
 	@echo "make smoke       the same artefacts at CI scale (configs/smoke.toml, a few minutes)"
 	@echo "make report      rebuild the latest run's report from its results (no OpenCL needed)"
 	@echo "make table1 ... figure5   one artefact of configs/paper.toml, then the report"
+	@echo "make accuracy    error of each intersection/traversal/overlap variant against float64, and its cost"
 
 $(STAMP): requirements.txt
 	$(PY) -m venv $(VENV)
@@ -58,3 +59,31 @@ test-all: bootstrap
 	$(PYTHON) -m pytest -q -m ""
 
 .PHONY: help bootstrap test test-all reproduce smoke report $(ARTEFACTS)
+
+# Performance tracking (harness.perf). perf-check: the smoke config compared with the committed
+# results/baseline/ (deterministic regressions fail; timings from another testbed are shown, not
+# judged) and appended to results/history.jsonl. perf-baseline: refresh the baseline on purpose
+# and commit results/baseline/. perf-ab: revisions A and B (default HEAD and the working tree) timed
+# interleaved in one job, the only fair timing comparison on a shared machine.
+PERF_CONFIG ?= configs/smoke.toml
+A ?= HEAD
+B ?= WORKTREE
+ROUNDS ?= 3
+
+perf-check: bootstrap
+	start=$$(date +%s); \
+	run_dir=$$($(PYTHON) -m harness run $(PERF_CONFIG) | tail -n 1); \
+	$(PYTHON) -m harness history append "$$run_dir"; \
+	$(PYTHON) -m harness compare results/baseline "$$run_dir"; \
+	echo "perf-check: $$(( $$(date +%s) - start )) s"
+
+perf-baseline: bootstrap
+	run_dir=$$($(PYTHON) -m harness run $(PERF_CONFIG) | tail -n 1); \
+	$(PYTHON) -m harness history append "$$run_dir"; \
+	$(PYTHON) -m harness baseline "$$run_dir"; \
+	echo "results/baseline/ is now $$run_dir; commit it (git add results/baseline)"
+
+perf-ab: bootstrap
+	$(PYTHON) -m harness ab --a $(A) --b $(B) --config $(PERF_CONFIG) --rounds $(ROUNDS)
+
+.PHONY: perf-check perf-baseline perf-ab

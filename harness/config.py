@@ -11,6 +11,8 @@ mesh files are caught here too, before anything runs.
     [[scenes]]     name (a stand-in or hard case, or a mesh file), scale, seed, label
     [experiments]  which artefacts to produce: table1, table2, figure1, figure3, figure4, figure5
     [figure5]      scene, scales (the FILLOFFSETS sweep), repeats
+    [accuracy]     intersections, traversals, overlaps, layout, size, frames, crack_scenes,
+                   crack_directions, embree (the variants' error and cost)
 """
 
 from __future__ import annotations
@@ -26,7 +28,7 @@ from pathlib import Path
 from harness import ROOT
 from harness.errors import GridbenchError
 
-ARTEFACTS = ("table1", "table2", "figure1", "figure3", "figure4", "figure5")
+ARTEFACTS = ("table1", "table2", "figure1", "figure3", "figure4", "figure5", "accuracy")
 MESH_SUFFIXES = (".ply", ".obj", ".stl", ".glb", ".gltf")
 
 
@@ -69,6 +71,7 @@ class ExperimentsSection:
     figure3: bool = True
     figure4: bool = True
     figure5: bool = True
+    accuracy: bool = False  # opt-in: every variant on every scene is a long measurement
 
     def enabled(self) -> tuple[str, ...]:
         return tuple(a for a in ARTEFACTS if getattr(self, a))
@@ -82,6 +85,19 @@ class Figure5Section:
 
 
 @dataclass(frozen=True)
+class AccuracySection:
+    intersections: tuple[str, ...] = ("mt", "watertight", "mt64")
+    traversals: tuple[str, ...] = ("dda", "robust")
+    overlaps: tuple[str, ...] = ("bbox", "exact")
+    layout: str = "compressed"
+    size: int = 1024  # timed frames of size x size primary rays; their hits are the compared ones
+    frames: int = 3  # timed traces per variant after one warm-up trace
+    crack_scenes: tuple[str, ...] = ("watertight_sphere", "offset_1e6", "scaled_1e-6")  # closed meshes
+    crack_directions: int = 8  # directions per crack target
+    embree: bool = True  # Embree with robust mode on and off beside the grid variants
+
+
+@dataclass(frozen=True)
 class Config:
     path: str
     text_hash: str
@@ -91,15 +107,21 @@ class Config:
     scenes: tuple[SceneEntry, ...] = ()
     experiments: ExperimentsSection = field(default_factory=ExperimentsSection)
     figure5: Figure5Section = field(default_factory=Figure5Section)
+    accuracy: AccuracySection = field(default_factory=AccuracySection)
 
 
 CHOICES = {
     "grid.overlap": ("bbox", "exact"),
     "grid.row_order": ("increasing", "decreasing"),
     "render.layouts": ("compressed", "uncompressed", "compact"),
+    "accuracy.intersections": ("mt", "watertight", "mt64"),
+    "accuracy.traversals": ("dda", "robust"),
+    "accuracy.overlaps": ("bbox", "exact"),
+    "accuracy.layout": ("compressed", "uncompressed", "compact"),
 }
 POSITIVE = {"run.repeats", "run.frames", "grid.rho", "render.size", "scenes.scale", "figure5.scales",
-            "figure5.repeats", "render.embree_threads"}
+            "figure5.repeats", "render.embree_threads", "accuracy.size", "accuracy.frames",
+            "accuracy.crack_directions"}
 
 
 def _type_name(tp) -> str:
@@ -173,7 +195,7 @@ def load_config(path: str | Path) -> Config:
     except tomllib.TOMLDecodeError as exc:
         raise GridbenchError(f"{where}: not valid TOML: {exc}") from None
     sections = {"run": RunSection, "grid": GridSection, "render": RenderSection,
-                "experiments": ExperimentsSection, "figure5": Figure5Section}
+                "experiments": ExperimentsSection, "figure5": Figure5Section, "accuracy": AccuracySection}
     unknown = sorted(set(data) - set(sections) - {"scenes"})
     if unknown:
         raise GridbenchError(f"{where}: unknown table [{unknown[0]}]; allowed: "
@@ -192,6 +214,8 @@ def load_config(path: str | Path) -> Config:
         raise GridbenchError(f"{where}: scene {dupes[0]!r} is listed twice in [[scenes]]")
     f5 = parsed["figure5"]
     _check_scene(where, "figure5.scene", f5.scene, path.parent)
+    for i, name in enumerate(parsed["accuracy"].crack_scenes):
+        _check_scene(where, f"accuracy.crack_scenes[{i}]", name, path.parent)
     digest = hashlib.sha256(text.encode()).hexdigest()[:12]
     return Config(str(path), digest, scenes=tuple(scenes), **parsed)
 

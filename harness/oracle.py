@@ -11,6 +11,9 @@ traced from `origin + tmin * direction` over `tmax - tmin` and its t shifted bac
 from the device's t by rounding only. Rays Embree leaves undefined (non-finite components or t
 range, tmin > tmax) are reported as misses without being traced; the device kernel misses them too.
 
+`robust` is Embree's RTC_SCENE_FLAG_ROBUST: embreex's `EmbreeScene(robust=True)` is its default and
+the oracle's; `robust=False` is the faster mode that may leave cracks (the peer's own trade-off).
+
 `agreement` compares two hit records: the share of rays whose hit/miss and triangle id agree, and
 the largest |t - t_ref| among rays whose ids differ (ties on shared edges should be tiny).
 """
@@ -28,12 +31,13 @@ EMBREE_MISS_T = 1e30  # embreex leaves tfar at its 1e37 (or the given distance) 
 
 
 class EmbreeOracle:
-    def __init__(self, mesh):
+    def __init__(self, mesh, robust: bool = True):
         from embreex import rtcore_scene as rtcs
         from embreex.mesh_construction import TriangleMesh
 
         t0 = time.perf_counter()
-        self.scene = rtcs.EmbreeScene()
+        self.robust = robust
+        self.scene = rtcs.EmbreeScene(robust=robust)
         self._mesh = TriangleMesh(self.scene, np.ascontiguousarray(mesh.vertices, np.float32),
                                   np.ascontiguousarray(mesh.faces, np.uint32))
         t1 = time.perf_counter()

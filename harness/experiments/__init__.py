@@ -19,6 +19,16 @@ experiment "render" (harness.experiments.frames), per scene:
 experiment "figure5" (harness.experiments.sweep), scene "<name>@<scale>":
     variant opencl|cpp  fill_offsets_s (s, repeat i)
     variant grid        triangles, mx, rows, non_empty, nh (count)
+experiment "accuracy" (harness.experiments.accuracy), per scene; variant <intersect>-<traversal>-<overlap>
+    (mt|watertight|mt64, dda|robust, bbox|exact) or embree-robust|embree-fast:
+                        frame_s (s, repeat i: device trace time of accuracy.size² primary rays; Embree:
+                        wall time), rays (count), references (count), bytes_total (B: the grid; Embree:
+                        measured RSS growth), differ_share (share of rays whose hit/miss or triangle
+                        differs from the float64 reference mt64-robust-exact), hit_miss_differ,
+                        prim_differ (count), t_rel_max, t_rel_mean (ratio |t - t_ref| / t_ref over rays
+                        both hit); crack test rows (scene = a closed mesh of accuracy.crack_scenes,
+                        written with the first scene's part): crack_rays (count),
+                        crack_miss_all|vertex|edge|near (share of crack rays that miss)
 experiment "figure1": the frame file files/figure1_<scene>.png; rows variant compressed|uncompressed
     bytes_total (B) of the pictured grid.
 """

@@ -27,10 +27,12 @@ NEEDS = {
     "figure4": ("build", "render"),
     "figure5": ("figure5",),
     "figure1": ("figure1",),
+    "accuracy": ("accuracy",),
 }
-PER_SCENE = ("build", "render")  # measured for every [[scenes]] entry; figure1 for one of them
+PER_SCENE = ("build", "render", "accuracy")  # measured for every [[scenes]] entry; figure1 for one of them
 MODULES = {"build": "harness.experiments.builds", "render": "harness.experiments.frames",
-           "figure5": "harness.experiments.sweep", "figure1": "harness.experiments.figure1"}
+           "figure5": "harness.experiments.sweep", "figure1": "harness.experiments.figure1",
+           "accuracy": "harness.experiments.accuracy"}
 
 
 @dataclass

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from harness import ROOT
 from harness.errors import GridbenchError
-from harness.report import figsections, sections
+from harness.report import accuracy, figsections, sections
 from harness.report.data import RunData
 from harness.report.html import esc, page
 from harness.results import latest_run, load_run
@@ -23,7 +23,8 @@ from harness.results import latest_run, load_run
 REPORTS = ROOT / "reports"
 RAW = ("results.csv", "meta.json")
 TITLES = {"table2": "Table 2", "table1": "Table 1", "figure3": "Figure 3", "figure4": "Figure 4",
-          "figure5": "Figure 5", "figure1": "Figure 1", "agreement": "Agreement with Embree"}
+          "figure5": "Figure 5", "figure1": "Figure 1", "agreement": "Agreement with Embree",
+          "accuracy": "Accuracy"}
 
 
 def render(run_dir: Path, out: Path, df, meta: dict) -> None:
@@ -38,6 +39,9 @@ def render(run_dir: Path, out: Path, df, meta: dict) -> None:
     built = {"table2": sections.table2(ctx), "table1": sections.table1(ctx), "figure3": figsections.figure3(ctx),
              "figure4": figsections.figure4(ctx), "figure5": figsections.figure5(ctx),
              "figure1": figsections.figure1(ctx, run_dir), "agreement": sections.agreement(ctx)}
+    acc = accuracy.accuracy(ctx)  # opt-in artefact: missing only when the run asked for it
+    if acc is not None or "accuracy" in (meta.get("artefacts") or []):
+        built["accuracy"] = acc
     missing = [TITLES[k] for k, v in built.items() if v is None]
     toc = "".join(f'<li><a href="#{k}">{esc(TITLES[k])}</a></li>' for k, v in built.items() if v)
     asked = meta.get("artefacts")

@@ -10,6 +10,9 @@ Heavy imports stay inside the functions (see harness/cli.py).
 from __future__ import annotations
 
 LAYOUT_CHOICES = ("compressed", "uncompressed", "compact")
+INTERSECT_CHOICES = ("mt", "watertight", "mt64")  # harness.trace.tracer.INTERSECTIONS
+TRAVERSAL_CHOICES = ("dda", "robust")
+OVERLAP_CHOICES = ("exact", "bbox")
 
 
 def _common(p) -> None:
@@ -18,6 +21,11 @@ def _common(p) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--layout", choices=LAYOUT_CHOICES, default="compressed")
     p.add_argument("--device", default=None, help="OpenCL device spec (default: PoCL CPU)")
+    p.add_argument("--intersect", choices=INTERSECT_CHOICES, default="mt",
+                   help="ray-triangle test: mt (float32, the paper), watertight (Woop et al. 2013), mt64 (float64)")
+    p.add_argument("--traversal", choices=TRAVERSAL_CHOICES, default="dda",
+                   help="grid walk: dda (incremental, the paper) or robust (recomputed, never steps back)")
+    p.add_argument("--overlap", choices=OVERLAP_CHOICES, default="exact", help="triangle-cell test of the build")
 
 
 def register(subparsers) -> None:
@@ -43,7 +51,7 @@ def _scene_and_grid(args):
 
     scene = load_scene(args.scene, scale=args.scale, seed=args.seed)
     device = Device(args.device)
-    grid, _ = build_grid(device, scene.mesh, args.layout)
+    grid, _ = build_grid(device, scene.mesh, args.layout, overlap=args.overlap)
     return scene, device, grid
 
 
@@ -56,13 +64,14 @@ def render_command(args) -> int:
         raise GridbenchError(f"--size must be positive, got {args.size}")
     scene, device, grid = _scene_and_grid(args)
     effects = args.effects.split(",") if args.effects else scene.effects
-    r = Renderer(device, scene.mesh, grid, scene.camera, scene.light, effects, args.size)
+    r = Renderer(device, scene.mesh, grid, scene.camera, scene.light, effects, args.size,
+                 intersect=args.intersect, traversal=args.traversal)
     frame = r.render()
     write_png(args.out, frame.rgba)
     if args.exr:
         write_exr(args.exr, frame.depth, frame.prim)
     stages = ", ".join(f"{k} {v * 1e3:.1f} ms" for k, v in frame.stage_seconds.items())
-    print(f"{scene.name}: {args.size}x{args.size}, {args.layout}, effects {'+'.join(r.effects.names)}; "
+    print(f"{scene.name}: {args.size}x{args.size}, {args.layout}, {args.intersect}/{args.traversal}/{args.overlap}, effects {'+'.join(r.effects.names)}; "
           f"{stages}; rays {frame.rays}; wrote {args.out}")
     return 0
 
@@ -73,8 +82,8 @@ def trace_command(args) -> int:
 
     rays = load_rays(args.rays)
     scene, device, grid = _scene_and_grid(args)
-    hits = GridTracer(device, scene.mesh, grid).trace(rays)
+    hits = GridTracer(device, scene.mesh, grid, intersect=args.intersect, traversal=args.traversal).trace(rays)
     save_hits(hits, args.out)
-    print(f"{scene.name}: traced {rays.n} rays through the {args.layout} grid, "
+    print(f"{scene.name}: traced {rays.n} rays through the {args.layout} grid ({args.intersect}, {args.traversal}, {args.overlap}), "
           f"{int((hits.prim >= 0).sum())} hits; wrote {args.out}")
     return 0
