@@ -19,6 +19,7 @@ COMMAND_MODULES = (
     "harness.trace.commands",
     "harness.experiments.runner",
     "harness.report.commands",
+    "harness.perf",
 )
 
 

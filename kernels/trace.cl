@@ -105,8 +105,6 @@ inline int tr_walk(float ox, float oy, float oz, float dx, float dy, float dz, f
         cells++;
         if (lb < le) {
             TR_REAL tb = tbase;
-            TR_REAL bx = (TR_REAL)ox + tb * (TR_REAL)dx, by = (TR_REAL)oy + tb * (TR_REAL)dy,
-                    bz = (TR_REAL)oz + tb * (TR_REAL)dz;
             TR_REAL rmin = (TR_REAL)tmin - tb, rbest = (TR_REAL)tbest - tb;
             bool found = false;
             for (uint k = lb; k < le; k++) {
@@ -114,7 +112,7 @@ inline int tr_walk(float ox, float oy, float oz, float dx, float dy, float dz, f
                 TR_REAL tt;
                 float uu, vv;
                 tests++;
-                if (tr_intersect(bx, by, bz, dx, dy, dz, &pre, verts, faces, tri, rmin, rbest, &tt, &uu, &vv)) {
+                if (tr_intersect(ox, oy, oz, tb, dx, dy, dz, &pre, verts, faces, tri, rmin, rbest, &tt, &uu, &vv)) {
                     prim = (int)tri;
                     found = true;
                     rbest = tt;

@@ -78,8 +78,11 @@ inline void tr_cell_range(__global const uint *restrict g0, __global const uint 
 /* ---------------------------------------------------------------- intersection variants
  * Each variant provides TR_REAL (the type of the per-cell origin and of t inside the test), a
  * per-ray precomputation tr_pre / tr_setup (done once per ray, outside the cell loop) and
- * tr_intersect, which accepts t in [tmin, tbest) measured from the given origin. The walk calls
- * it with the ray's point at the current cell's entry as origin (see trace.cl).
+ * tr_intersect, which accepts t in [tmin, tbest) measured from the point o + tb * d, the ray's
+ * point at the current cell's entry (see trace.cl). That point is never rounded to a float:
+ * vertex - o is formed first (exact or nearly so when both are far from 0, as in the offset_1e6
+ * hard case, where rounding o + tb * d to float moved it off the ray by 0.06 units and gave t
+ * errors of 1.5 units), then tb * d is subtracted.
  *
  *   INTERSECT_MT         Moller-Trumbore in float32 with the paper's (MT97's) epsilon handling:
  *                        the triangle is rejected only when det == 0 exactly (MT97's absolute
@@ -113,7 +116,7 @@ inline void tr_setup(float dx, float dy, float dz, tr_pre *p) { p->unused = 0; }
 
 /* Moller-Trumbore, no culling. Accepts t in [tmin, tbest); the barycentric tests are written
  * so that NaN fails them. */
-inline bool tr_intersect(TR_REAL ox, TR_REAL oy, TR_REAL oz, float fdx, float fdy, float fdz,
+inline bool tr_intersect(float ox, float oy, float oz, TR_REAL tb, float fdx, float fdy, float fdz,
                          const tr_pre *pre, __global const float *restrict verts,
                          __global const uint *restrict faces, uint tri, TR_REAL tmin, TR_REAL tbest,
                          TR_REAL *t, float *u, float *v) {
@@ -129,7 +132,7 @@ inline bool tr_intersect(TR_REAL ox, TR_REAL oy, TR_REAL oz, float fdx, float fd
     if (!(det > (TR_REAL)MT_DET_EPS || det < -(TR_REAL)MT_DET_EPS))
         return false;
     TR_REAL inv = (TR_REAL)1 / det;
-    TR_REAL sx = ox - ax, sy = oy - ay, sz = oz - az;
+    TR_REAL sx = ((TR_REAL)ox - ax) + tb * dx, sy = ((TR_REAL)oy - ay) + tb * dy, sz = ((TR_REAL)oz - az) + tb * dz;
     TR_REAL uu = (sx * px + sy * py + sz * pz) * inv;
     if (!(uu >= -(TR_REAL)MT_EPS && uu <= (TR_REAL)1 + (TR_REAL)MT_EPS))
         return false;
@@ -176,14 +179,15 @@ inline void tr_setup(float dx, float dy, float dz, tr_pre *p) {
     p->sz = 1.0f / dkz;
 }
 
-inline bool tr_intersect(float ox, float oy, float oz, float dx, float dy, float dz,
+inline bool tr_intersect(float ox, float oy, float oz, float tb, float dx, float dy, float dz,
                          const tr_pre *p, __global const float *restrict verts,
                          __global const uint *restrict faces, uint tri, float tmin, float tbest,
                          float *t, float *u, float *v) {
     uint i0 = faces[3 * tri], i1 = faces[3 * tri + 1], i2 = faces[3 * tri + 2];
-    float a0 = verts[3 * i0] - ox, a1 = verts[3 * i0 + 1] - oy, a2 = verts[3 * i0 + 2] - oz;
-    float b0 = verts[3 * i1] - ox, b1 = verts[3 * i1 + 1] - oy, b2 = verts[3 * i1 + 2] - oz;
-    float c0 = verts[3 * i2] - ox, c1 = verts[3 * i2 + 1] - oy, c2 = verts[3 * i2 + 2] - oz;
+    float bx0 = tb * dx, by0 = tb * dy, bz0 = tb * dz;
+    float a0 = (verts[3 * i0] - ox) - bx0, a1 = (verts[3 * i0 + 1] - oy) - by0, a2 = (verts[3 * i0 + 2] - oz) - bz0;
+    float b0 = (verts[3 * i1] - ox) - bx0, b1 = (verts[3 * i1 + 1] - oy) - by0, b2 = (verts[3 * i1 + 2] - oz) - bz0;
+    float c0 = (verts[3 * i2] - ox) - bx0, c1 = (verts[3 * i2 + 1] - oy) - by0, c2 = (verts[3 * i2 + 2] - oz) - bz0;
     int kx = p->kx, ky = p->ky, kz = p->kz;
     float az = tr_pick(a0, a1, a2, kz), bz = tr_pick(b0, b1, b2, kz), cz = tr_pick(c0, c1, c2, kz);
     float ax = tr_pick(a0, a1, a2, kx) - p->sx * az, ay = tr_pick(a0, a1, a2, ky) - p->sy * az;

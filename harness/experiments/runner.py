@@ -18,7 +18,7 @@ from tqdm import tqdm
 
 from harness.config import ARTEFACTS, Config
 from harness.errors import GridbenchError
-from harness.results import RESULTS, Run, new_run, resume_run, testbed, write_json
+from harness.results import RESULTS, Run, new_run, resume_run, testbed, versions, write_json
 
 NEEDS = {
     "table1": ("build", "render"),
@@ -97,6 +97,8 @@ def run_config(cfg: Config, *, only=None, resume: str | None = None, root: Path 
         for point in tqdm(modules["figure5"].sweep_points(cfg), desc="figure5 sweep", disable=not progress):
             if not run.has_part("figure5", point):
                 run.write_part("figure5", point, modules["figure5"].measure_point(ctx, point))
+    # Metric identity for harness.perf: hashes of what produced each experiment's rows.
+    meta["versions"] = versions(cfg, {m: MODULES[m] for m in measurements}, device)
     return run.finish(meta)
 
 

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from harness import ROOT
 from harness.errors import GridbenchError
-from harness.report import accuracy, figsections, sections
+from harness.report import accuracy, figsections, history, sections
 from harness.report.data import RunData
 from harness.report.html import esc, page
 from harness.results import latest_run, load_run
@@ -24,7 +24,8 @@ REPORTS = ROOT / "reports"
 RAW = ("results.csv", "meta.json")
 TITLES = {"table2": "Table 2", "table1": "Table 1", "figure3": "Figure 3", "figure4": "Figure 4",
           "figure5": "Figure 5", "figure1": "Figure 1", "agreement": "Agreement with Embree",
-          "accuracy": "Accuracy"}
+          "accuracy": "Accuracy",
+          "history": "Performance history"}
 
 
 def render(run_dir: Path, out: Path, df, meta: dict) -> None:
@@ -42,6 +43,7 @@ def render(run_dir: Path, out: Path, df, meta: dict) -> None:
     acc = accuracy.accuracy(ctx)  # opt-in artefact: missing only when the run asked for it
     if acc is not None or "accuracy" in (meta.get("artefacts") or []):
         built["accuracy"] = acc
+    built["history"] = history.history(ctx, run_dir)  # always present; says when there is no history
     missing = [TITLES[k] for k, v in built.items() if v is None]
     toc = "".join(f'<li><a href="#{k}">{esc(TITLES[k])}</a></li>' for k, v in built.items() if v)
     asked = meta.get("artefacts")

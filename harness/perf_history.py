@@ -1,0 +1,103 @@
+"""Performance history: one JSON line per run in `<results root>/history.jsonl`, keyed by testbed.
+
+`python -m harness history append RUN_DIR` adds the run's medians (with min, max and the number of
+repeats) of every metric, its testbed key, commit and versions; `make perf-check` appends each CI
+run. A run already in the file is not added twice. The file lives beside the run folders and is
+not committed: a trend is only meaningful on one machine, so each machine keeps its own (CI can
+keep it as an artefact). The report's history section draws it for the report's testbed.
+"""
+
+from __future__ import annotations
+
+import json
+from pathlib import Path
+
+from harness.errors import GridbenchError
+from harness.results import RESULTS, load_run, testbed_key
+
+HISTORY = RESULTS / "history.jsonl"
+
+
+def history_path(run_dir: Path) -> Path:
+    """The history file of the results root a run lives in."""
+    return Path(run_dir).resolve().parent / "history.jsonl"
+
+
+def entry(run_dir: Path) -> dict:
+    df, meta = load_run(run_dir)
+    tb = meta.get("testbed") or {}
+    metrics = {}
+    for (e, s, v, m), g in df.groupby(["experiment", "scene", "variant", "metric"], sort=True):
+        vals = g["value"].astype(float)
+        metrics[f"{e}/{s}/{v}/{m}"] = {"median": float(vals.median()), "min": float(vals.min()),
+                                       "max": float(vals.max()), "n": int(len(vals)), "unit": str(g["unit"].iloc[0])}
+    return {"run_id": meta.get("run_id", Path(run_dir).name), "finished": meta.get("finished", ""),
+            "testbed_key": testbed_key(tb), "cpu": tb.get("cpu", ""), "cl_device": tb.get("cl_device", ""),
+            "git_commit": tb.get("git_commit", ""), "git_dirty": tb.get("git_dirty", ""),
+            "config_path": meta.get("config_path", ""), "config_hash": meta.get("config_hash", ""),
+            "versions": meta.get("versions") or {}, "metrics": metrics}
+
+
+def load(path: Path = HISTORY) -> list[dict]:
+    """Every entry, in file order; a torn last line (an interrupted append) is skipped."""
+    if not Path(path).exists():
+        return []
+    out = []
+    for line in Path(path).read_text().splitlines():
+        if not line.strip():
+            continue
+        try:
+            out.append(json.loads(line))
+        except json.JSONDecodeError:
+            continue
+    return out
+
+
+def append(run_dir: Path, path: Path | None = None) -> tuple[Path, bool]:
+    """Append the run to the history file; returns (file, whether it was added)."""
+    path = Path(path) if path else history_path(run_dir)
+    e = entry(run_dir)
+    if any(old.get("run_id") == e["run_id"] and old.get("finished") == e["finished"] for old in load(path)):
+        return path, False
+    path.parent.mkdir(parents=True, exist_ok=True)
+    with open(path, "a", encoding="utf-8") as f:  # one write of one line: appends do not interleave
+        f.write(json.dumps(e, sort_keys=True) + "\n")
+    return path, True
+
+
+def for_testbed(entries: list[dict], key: str) -> list[dict]:
+    return [e for e in entries if e.get("testbed_key") == key]
+
+
+def register(sub) -> None:
+    p = sub.add_parser("history", help="the performance history: append a run, or show the trend")
+    hs = p.add_subparsers(dest="history_command", required=True)
+    a = hs.add_parser("append", help="append a complete run to <results>/history.jsonl")
+    a.add_argument("run_dir", type=Path)
+    a.add_argument("--file", type=Path, help="history file (default: history.jsonl beside the run)")
+    a.set_defaults(func=_append_cli)
+    s = hs.add_parser("show", help="print the main metrics of every entry")
+    s.add_argument("--file", type=Path, default=HISTORY)
+    s.add_argument("--metric", action="append", help="metric names (experiment/scene/variant/metric) to show")
+    s.set_defaults(func=_show_cli)
+
+
+def _append_cli(args) -> int:
+    path, added = append(args.run_dir, args.file)
+    print(f"{'appended' if added else 'already in'} {path}")
+    return 0
+
+
+def _show_cli(args) -> int:
+    entries = load(args.file)
+    if not entries:
+        raise GridbenchError(f"{args.file}: no history yet (make perf-check appends to it)")
+    names = args.metric or sorted({m for e in entries for m in e["metrics"]
+                                   if m.endswith(("compressed/bytes_total", "compressed/build_total_s"))
+                                   and m.startswith("build/")})
+    for e in entries:
+        print(f"{e['run_id']}  {e['git_commit'][:10]}{'+' if e.get('git_dirty') == 'True' else ''}  {e['testbed_key']}")
+        for m in names:
+            if m in e["metrics"]:
+                print(f"    {m} = {e['metrics'][m]['median']:.6g} {e['metrics'][m]['unit']}")
+    return 0
