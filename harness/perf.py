@@ -9,6 +9,7 @@ with the tolerance of their unit (harness.perf_rules); a move in the worse direc
 of a metric with no good direction, fails. Timings are judged only as the ratio of medians
 NEW / BASE with two gates together, an effect size and a one-sided Mann–Whitney U test over the
 repeats, and only when both runs have the same `testbed_key`; otherwise they are shown, not judged.
+Only the totals in perf_rules.GATED_TIMINGS can fail; other timings are shown with their verdict.
 A metric present in BASE and absent from NEW fails ("missing").
 """
 
@@ -37,7 +38,7 @@ class Verdict:
     metric: str
     unit: str
     kind: str  # timing | deterministic | info
-    status: str  # PASS IMPROVED REGRESSION CHANGED MISSING NEW NOT-COMPARED NOT-JUDGED INFO
+    status: str  # PASS IMPROVED REGRESSION CHANGED MISSING NEW NOT-COMPARED NOT-JUDGED INFO SHOWN
     base: list[float] = field(default_factory=list)
     new: list[float] = field(default_factory=list)
     change: str = ""
@@ -160,8 +161,11 @@ def compare(base_df, base_meta: dict, new_df, new_meta: dict, effect: float = EF
         elif r.kind == "info":
             v.status, v.why = "INFO", f"shown, not judged: {r.why}"
             v.change = _delta(float(np.median(v.new)) - float(np.median(v.base)), float(np.median(v.base)), unit)
-        elif r.kind == "timing":
+        elif r.kind.startswith("timing"):
             judge_timing(v, effect, alpha, same_testbed)
+            if r.kind == "timing-shown" and v.status in ("REGRESSION", "IMPROVED", "PASS"):
+                v.why = f"{v.status.lower()}, shown only: {r.why}; {v.why}"
+                v.status = "SHOWN"
         else:
             judge_deterministic(v, r)
         verdicts.append(v)
@@ -200,7 +204,7 @@ def _side(values: list[float], unit: str, kind: str) -> str:
     if not values:
         return "-"
     med = _fmt(float(np.median(values)), unit)
-    return f"{med} n={len(values)}" if kind == "timing" else med
+    return f"{med} n={len(values)}" if kind.startswith("timing") else med
 
 
 def table(c: Comparison, only_changes: bool = False) -> str:
@@ -214,7 +218,8 @@ def table(c: Comparison, only_changes: bool = False) -> str:
         counts[v.status] = counts.get(v.status, 0) + 1
     out = [f"Rules: {tolerance_text()}; worse direction or any move of a metric with no good direction fails.",
            f"Timings (unit s): median ratio NEW/BASE beyond {c.effect:.0%} AND one-sided Mann-Whitney p < {c.alpha:g} "
-           f"over the repeats, only on the same testbed ({'same' if c.same_testbed else 'NOT the same'} here).",
+           f"over the repeats, only on the same testbed ({'same' if c.same_testbed else 'NOT the same'} here); "
+           "only the totals in perf_rules.GATED_TIMINGS can fail, other timings are SHOWN.",
            *(f"Note: {n}" for n in c.notes), "", line(head), line(["-" * w for w in widths] + ["-" * 3]),
            *(line(r) for r in rows), "",
            "Summary: " + ", ".join(f"{k} {n}" for k, n in sorted(counts.items()))]

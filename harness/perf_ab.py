@@ -4,8 +4,10 @@ On a shared, noisy machine the only fair timing comparison is two versions measu
 each revision is copied into a temporary folder (`git archive REV`, or the working tree's tracked
 and untracked-but-not-ignored files for WORKTREE), and the config runs from each copy in turn,
 A B, B A, A B, ... for `--rounds` rounds, so that drift of the machine's load hits both sides
-alike. Each side's rounds are merged into one run (repeats renumbered) and compared with the
-timing gates of harness.perf; both sides ran on this machine, so their testbeds are the same.
+alike. Each side's rounds are merged into one run whose samples are the rounds' medians (see
+`merge`) and compared with the timing gates of harness.perf; both sides ran on this machine, so
+their testbeds are the same. Five rounds (the default) are the fewest at which the one-sided
+Mann-Whitney test can reach p < 0.05 on round medians (1/252; four give 1/70, three only 1/20).
 
 What differs between the sides is the Python and OpenCL code of the copies (kernels, harness, the
 config file of each revision). The C++ FILLOFFSETS reference is the one installed in the virtual
@@ -71,15 +73,15 @@ def _run(copy: Path, config: str, results: Path, only: list[str]) -> Path:
 
 
 def merge(runs: list[Path], out: Path) -> Path:
-    """One run folder from several runs of the same config: rows concatenated, each later run's
-    repeats shifted past the earlier ones', meta of the first with the list of rounds."""
-    frames, offset = [], 0
-    for r in runs:
+    """One run folder from the rounds of one side: each round contributes, per metric, the median
+    of its repeats as repeat number <round>. Rounds, not repeats, are the independent samples:
+    repeats inside one process share its load, warm caches and clock, so pooling them would make
+    the Mann-Whitney test far too confident. The meta is the first round's, with the rounds listed."""
+    frames = []
+    for i, r in enumerate(runs):
         df, _ = load_run(r)
-        df = df.copy()
-        df["repeat"] = df["repeat"] + offset
-        offset = int(df["repeat"].max()) + 1 if len(df) else offset
-        frames.append(df)
+        med = df.groupby(["experiment", "scene", "variant", "metric", "unit"], sort=False)["value"].median().reset_index()
+        frames.append(med.assign(repeat=i))
     _, meta = load_run(runs[0])
     out.mkdir(parents=True)
     pd.concat(frames, ignore_index=True)[COLUMNS].to_csv(out / "results.csv", index=False)
@@ -109,7 +111,7 @@ def register(sub) -> None:
     p.add_argument("--a", default="HEAD", help="revision A, the reference (default HEAD)")
     p.add_argument("--b", default=WORKTREE, help=f"revision B (default {WORKTREE}: the working tree)")
     p.add_argument("--config", default="configs/smoke.toml", help="config path inside each revision")
-    p.add_argument("--rounds", type=int, default=3, help="rounds of A and B (default 3)")
+    p.add_argument("--rounds", type=int, default=5, help="rounds of A and B (default 5)")
     p.add_argument("--only", action="append", default=[], help="artefacts to run (default: the config's)")
     p.add_argument("--out", type=Path, help="where the merged runs go (default results/ab-<time>)")
     p.set_defaults(func=_cli)

@@ -18,6 +18,15 @@ TOLERANCE = {"B": (0.0, 0.0), "count": (0.0, 0.0), "px": (0.0, 0.0),
              "share": (1e-12, 1e-9), "ratio": (1e-12, 1e-9), "mean": (1e-12, 1e-9)}
 DEFAULT_TOLERANCE = (1e-12, 1e-9)
 
+# The timings that gate, (experiment, variant, metric): the totals a user waits for. Every other
+# timing (single stages of tens of microseconds, Embree, the peers) is shown with its ratio and p
+# but does not fail: judging ~100 noisy timings at alpha = 0.05 would fail some A/A comparisons
+# by chance alone, and a slower stage that matters shows in its total.
+GATED_TIMINGS = {("build", "compressed", "build_total_s"), ("build", "uncompressed", "build_total_s"),
+                 ("build", "compact", "build_total_s"), ("build", "cpp", "fill_offsets_s"),
+                 ("render", "compressed", "frame_s"), ("render", "uncompressed", "frame_s"),
+                 ("render", "compact", "frame_s")}
+
 # (experiment, variant, metric) -> why it is shown but not judged. "*" matches any.
 INFORMATIONAL = {
     ("render", "embree", "bytes_total"): "Embree's memory is measured from the process RSS, which moves run to run",
@@ -34,7 +43,7 @@ HIGHER_IS_BETTER = {"agreement"}
 
 @dataclass(frozen=True)
 class Rule:
-    kind: str  # "timing" | "deterministic" | "info"
+    kind: str  # "timing" (gated) | "timing-shown" | "deterministic" | "info"
     why: str = ""  # the reason of an "info" rule
     abs_tol: float = 0.0
     rel_tol: float = 0.0
@@ -54,7 +63,8 @@ def rule(experiment: str, variant: str, metric: str, unit: str) -> Rule:
         if e in (experiment, "*") and v in (variant, "*") and m in (metric, "*"):
             return Rule("info", why)
     if unit in TIMING_UNITS:
-        return Rule("timing")
+        gated = (experiment, variant, metric) in GATED_TIMINGS
+        return Rule("timing" if gated else "timing-shown", "" if gated else "not a gated total (perf_rules.GATED_TIMINGS)")
     abs_tol, rel_tol = TOLERANCE.get(unit, DEFAULT_TOLERANCE)
     return Rule("deterministic", abs_tol=abs_tol, rel_tol=rel_tol, direction=direction(metric))
 

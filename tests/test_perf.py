@@ -186,13 +186,29 @@ def test_report_draws_history_of_this_testbed(tmp_path):
     assert "No earlier run on this testbed" in page
 
 
-def test_ab_merge_renumbers_repeats(tmp_path):
-    runs = [make_run(tmp_path, times=[0.02, 0.021]) for _ in range(3)]
+def test_ab_merge_takes_each_rounds_median_as_one_sample(tmp_path):
+    runs = [make_run(tmp_path, times=[0.02 + k, 0.021 + k, 0.05 + k]) for k in (0.0, 0.1, 0.2)]
     merged = perf_ab.merge(runs, tmp_path / "merged")
     from harness.results import load_run
     df, meta = load_run(merged)
-    t = df[df.metric == "build_total_s"]
-    assert t.repeat.nunique() == 6 and len(df) == 3 * len(load_run(runs[0])[0]) and meta["rounds"] == [r.name for r in runs]
+    t = df[df.metric == "build_total_s"].sort_values("repeat")
+    assert list(t.repeat) == [0, 1, 2] and np.allclose(t.value, [0.021, 0.121, 0.221])
+    assert meta["rounds"] == [r.name for r in runs]
+    refs = df[df.metric == "references"]
+    assert len(refs) == 3 and set(refs.value) == {1000.0}
+
+
+def test_stage_timings_are_shown_not_gated(tmp_path):
+    base, new = make_run(tmp_path / "a"), make_run(tmp_path / "b")
+    for run, factor in ((base, 1.0), (new, 1.5)):
+        p = run / "results.csv"
+        rows = [row("build", "lucy", "compressed", "stage_fill_offsets_s", 0.01 * factor * (1 + 0.01 * i), "s", i)
+                for i in range(8)]
+        p.write_text(p.read_text() + "".join(f"{r['experiment']},{r['scene']},{r['variant']},{r['metric']},"
+                                             f"{r['value']},{r['unit']},{r['repeat']}\n" for r in rows))
+    c = compare_runs(base, new)
+    v = status(c, "build/lucy/compressed/stage_fill_offsets_s")
+    assert v.status == "SHOWN" and "regression" in v.why and not c.failures
 
 
 @pytest.fixture(scope="module")
