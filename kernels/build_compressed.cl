@@ -6,7 +6,7 @@
 #define FILL_WG 64
 #endif
 #ifndef FILL_WINDOWS
-#define FILL_WINDOWS 16 /* 32-offset windows per work-item and search round */
+#define FILL_WINDOWS 16 /* 64-offset windows per work-item and search round */
 #endif
 #ifndef FILL_LIST
 #define FILL_LIST 1024 /* rows with more non-empty cells are tested from D directly */
@@ -17,7 +17,7 @@
 #ifndef CURSOR_SLOTS
 #define CURSOR_SLOTS 65536 /* prefix-key hash table entries (a power of two) */
 #endif
-#define ROUND_SPAN (32ul * FILL_WG * FILL_WINDOWS)
+#define ROUND_SPAN (64ul * FILL_WG * FILL_WINDOWS)
 
 /* DOMAINBITS: set bit c of D for every cell c a triangle overlaps (atomic OR). */
 __kernel void compute_domain_bits(__global const float *verts, __global const uint *faces, uint ntri,
@@ -44,14 +44,27 @@ __kernel void count_nonempty_cells(__global const uint *D, uint nwords, uint chu
 
 /* Count of trailing zeros (ctz is OpenCL 2.0; x != 0). */
 inline uint ctz32(uint x) { return popcount((x & (0u - x)) - 1u); }
+inline uint ctz64(ulong x) { return (uint)popcount((x & (0ul - x)) - 1ul); }
 
-/* 32 bits of a bit array starting at bit p (bits past `nwords` words read as 0). */
+/* 32 bits of D starting at bit p (bits past `nwords` words read as 0). */
 inline uint bits_at(__global const uint *a, ulong nwords, ulong p) {
     ulong w = p >> 5;
     uint s = (uint)(p & 31);
     uint lo = w < nwords ? a[w] : 0u;
     uint hi = (s && w + 1 < nwords) ? a[w + 1] : 0u;
     return s ? (lo >> s) | (hi << (32 - s)) : lo;
+}
+
+/* 64 slots of the occupancy starting at slot p (slots past the array read as occupied, so no
+ * candidate ever reaches beyond the capacity). */
+inline ulong slots_at(__global const ulong *occ, ulong owords, ulong p) {
+    ulong w = p >> 6;
+    uint s = (uint)(p & 63);
+    ulong lo = w < owords ? occ[w] : ~0ul;
+    if (!s)
+        return lo;
+    ulong hi = w + 1 < owords ? occ[w + 1] : ~0ul;
+    return (lo >> s) | (hi << (64 - s));
 }
 
 /* Word k of row r's occupancy (bits x = 32k .. 32k+31 of the row), masked to the row. */
@@ -61,43 +74,36 @@ inline uint row_word(__global const uint *D, ulong dwords, ulong row_bit0, uint 
     return left >= 32 ? w : (w & ((1u << left) - 1u));
 }
 
-/* Occupancy of 32 consecutive candidate offsets o .. o+31 for a row: bit j is set iff offset
- * o + j puts some non-empty cell of the row on an occupied slot. One bit extraction per
- * non-empty cell tests 32 offsets at once. */
-inline uint conflicts32(__global const uint *D, ulong dwords, ulong row_bit0, uint mx, uint kfirst,
-                        uint klast, __global const uint *occ, ulong owords, ulong o) {
-    uint acc = 0;
-    for (uint k = kfirst; k <= klast && acc != UINT_MAX; ++k) {
-        uint rw = row_word(D, dwords, row_bit0, mx, k);
-        while (rw) {
-            uint x = 32 * k + ctz32(rw);
-            acc |= bits_at(occ, owords, o + x);
-            rw &= rw - 1;
+/* Conflicts of 64 consecutive candidate offsets o .. o+63: bit j is set iff offset o + j puts
+ * some non-empty cell of the row on an occupied slot. One 64-slot read per non-empty cell tests
+ * 64 offsets at once. Cells come from the row's list in local memory (rows of at most FILL_LIST
+ * cells) or from D; *prefix receives the conflicts of the first `k` cells alone (all ones when the
+ * test stopped before them). */
+inline ulong conflicts64(__local const uint *xs, uint n, uint k, __global const uint *D, ulong dwords,
+                         ulong row_bit0, uint mx, uint kfirst, uint klast,
+                         __global const ulong *occ, ulong owords, ulong o, ulong *prefix) {
+    ulong acc = 0;
+    *prefix = ~0ul;
+    if (n <= FILL_LIST) {
+        for (uint i = 0; i < n && acc != ~0ul; ++i) {
+            acc |= slots_at(occ, owords, o + xs[i]);
+            if (i + 1 == k)
+                *prefix = acc;
         }
+        return acc;
     }
-    return acc;
-}
-
-/* The same from the row's non-empty x list in local memory (rows of at most FILL_LIST cells);
- * *prefix receives the conflicts of the first `k` cells alone (all ones if it stopped earlier). */
-inline uint conflicts32_list(__local const uint *xs, uint n, uint k, __global const uint *occ,
-                             ulong owords, ulong o, uint *prefix) {
-    uint acc = 0;
-    *prefix = UINT_MAX;
-    for (uint i = 0; i < n && acc != UINT_MAX; ++i) {
-        acc |= bits_at(occ, owords, o + xs[i]);
-        if (i + 1 == k)
-            *prefix = acc;
-    }
+    for (uint w = kfirst; w <= klast && acc != ~0ul; ++w)
+        for (uint rw = row_word(D, dwords, row_bit0, mx, w); rw; rw &= rw - 1)
+            acc |= slots_at(occ, owords, o + 32 * w + ctz32(rw));
     return acc;
 }
 
 /* FILLOFFSETS: deterministic first-fit, rows one after another, the candidate offsets of a row
- * tested in parallel by the FILL_WG work-items of one work-group (each takes a window of 32
+ * tested in parallel by the FILL_WG work-items of one work-group (each takes windows of 64
  * consecutive offsets, tested word-wide), the smallest fitting one taken (atomic_min), as the
- * paper does on the GPU. One launch for all rows: a launch per row
- * would cost seconds on large grids. `occ` is a bit array of `capacity` slots (zeroed); if a row
- * does not fit below the capacity, status[1] = 1 and the host retries with a larger one.
+ * paper does on the GPU. One launch for all rows: a launch per row would cost seconds on large
+ * grids. `occ` is a bit array of `capacity` slots in 64-bit words (zeroed); if a row does not fit
+ * below the capacity, status[1] = 1 and the host retries with a larger one.
  * status: [0] NH, [1] overflow flag.
  * The search result rotates through three __local slots so that resetting the next one never
  * races with a slower work-item still reading the previous one (one barrier per round).
@@ -109,21 +115,20 @@ inline uint conflicts32_list(__local const uint *xs, uint n, uint k, __global co
  * slots fill. A small hash table keeps, per key, that smallest h as found by the last search
  * with the key (the window test ORs the prefix's cells first, so it comes for free); the next
  * row with the same key starts there. A key that lost its table entry to another simply starts
- * from the other bounds. Scanned models, whose rows are a few spans, skip most of the packed
- * slots this way; the offsets are still exactly first-fit (tested against the references). */
+ * from the other bounds. The offsets are exactly first-fit (tested against the references). */
 __kernel __attribute__((reqd_work_group_size(FILL_WG, 1, 1)))
 void fill_offsets(__global const uint *D, uint mx, uint rows, __global const uint *order,
-                  uint use_order, __global uint *occ, uint capacity, __global ulong *cursor_keys,
+                  uint use_order, __global ulong *occ, uint capacity, __global ulong *cursor_keys,
                   __global uint *cursor_vals, __global uint *O, __global uint *status) {
     __local uint best[3];
     __local uint best_prefix;
     __local uint lowest_free;
     __local uint nh;
     __local uint row_xs[FILL_LIST];
-    __local uint row_info[8]; /* n, xfirst, xlast, kfirst, klast, prefix cells, -, h0 */
+    __local uint row_info[7]; /* n, xfirst, xlast, kfirst, klast, prefix cells, h0 */
     uint lid = get_local_id(0);
     ulong dwords = ((ulong)mx * rows + 31) / 32;
-    ulong owords = ((ulong)capacity + 31) / 32;
+    ulong owords = ((ulong)capacity + 63) / 64;
     if (lid == 0) {
         lowest_free = 0;
         nh = 0;
@@ -154,7 +159,7 @@ void fill_offsets(__global const uint *D, uint mx, uint rows, __global const uin
                     if (n < FILL_LIST)
                         row_xs[n] = 32 * k + ctz32(rw);
             }
-            /* prefix shape: first span (capped), then the next cell if any */
+            /* prefix: the first span (capped), then the next cell if any */
             uint a = 1;
             while (a < n && a < PREFIX_RUN_MAX && a < FILL_LIST && row_xs[a] == first + a)
                 ++a;
@@ -162,7 +167,7 @@ void fill_offsets(__global const uint *D, uint mx, uint rows, __global const uin
             row_key = 1 + (ulong)(a - 1) + ((ulong)g << 4) + ((ulong)first << 36);
             row_slot = (uint)((row_key * 0x9E3779B97F4A7C15ul) >> 40) & (CURSOR_SLOTS - 1);
             uint h0 = max(lowest_free, first);
-            if (cursor_keys[row_slot] == row_key)
+            if (n <= FILL_LIST && cursor_keys[row_slot] == row_key)
                 h0 = max(h0, cursor_vals[row_slot]);
             row_info[0] = n;
             row_info[1] = first;
@@ -170,12 +175,12 @@ void fill_offsets(__global const uint *D, uint mx, uint rows, __global const uin
             row_info[3] = kf;
             row_info[4] = kl;
             row_info[5] = a + (g ? 1 : 0);
-            row_info[7] = h0;
+            row_info[6] = h0;
             best_prefix = UINT_MAX;
         }
         barrier(CLK_LOCAL_MEM_FENCE);
         uint ncells = row_info[0], xfirst = row_info[1], xlast = row_info[2];
-        uint kfirst = row_info[3], klast = row_info[4], kprefix = row_info[5], h0 = row_info[7];
+        uint kfirst = row_info[3], klast = row_info[4], kprefix = row_info[5], h0 = row_info[6];
         if (ncells == 0) {
             if (lid == 0)
                 O[r] = 0;
@@ -192,19 +197,18 @@ void fill_offsets(__global const uint *D, uint mx, uint rows, __global const uin
             /* Work-item lid tests windows lid, lid + FILL_WG, ... and stops at its first fit,
              * which is its smallest; the group's smallest is the atomic_min of those. */
             for (uint k = 0; k < FILL_WINDOWS; ++k) {
-                ulong o = base + 32ul * (lid + (ulong)k * FILL_WG);
+                ulong o = base + 64ul * (lid + (ulong)k * FILL_WG);
                 if (o + xlast >= capacity)
                     break;
-                uint prefix = UINT_MAX;
-                uint free = ~(ncells <= FILL_LIST
-                                  ? conflicts32_list(row_xs, ncells, kprefix, occ, owords, o, &prefix)
-                                  : conflicts32(D, dwords, row_bit0, mx, kfirst, klast, occ, owords, o));
+                ulong prefix;
+                ulong free = ~conflicts64(row_xs, ncells, kprefix, D, dwords, row_bit0, mx, kfirst,
+                                          klast, occ, owords, o, &prefix);
                 if (~prefix && !prefix_seen) { /* this item's windows ascend: first is smallest */
-                    atomic_min(&best_prefix, (uint)(o + ctz32(~prefix)));
+                    atomic_min(&best_prefix, (uint)(o + ctz64(~prefix)));
                     prefix_seen = true;
                 }
                 if (free) {
-                    ulong cand = o + ctz32(free);
+                    ulong cand = o + ctz64(free);
                     if (cand + xlast < capacity)
                         atomic_min(&best[cur], (uint)cand);
                     break;
@@ -222,31 +226,30 @@ void fill_offsets(__global const uint *D, uint mx, uint rows, __global const uin
                 status[1] = 1;
             return;
         }
-        /* Mark the row's cells: work-item k ORs row word k into the (unaligned) slot words. */
-        for (uint k = kfirst + lid; k <= klast; k += FILL_WG) {
-            uint rw = row_word(D, dwords, row_bit0, mx, k);
-            if (!rw)
-                continue;
-            ulong p = (ulong)found + 32ul * k;
-            ulong w = p >> 5;
-            uint s = (uint)(p & 31);
-            atomic_or(&occ[w], rw << s);
-            if (s && (rw >> (32 - s)) && w + 1 < owords)
-                atomic_or(&occ[w + 1], rw >> (32 - s));
-        }
-        barrier(CLK_GLOBAL_MEM_FENCE | CLK_LOCAL_MEM_FENCE);
         if (lid == 0) {
+            /* Mark the row's cells (one writer: 64-bit atomics are an extension). */
+            for (uint k = kfirst; k <= klast; ++k) {
+                ulong rw = row_word(D, dwords, row_bit0, mx, k);
+                if (!rw)
+                    continue;
+                ulong p = (ulong)found + 32ul * k;
+                ulong w = p >> 6;
+                uint s = (uint)(p & 63);
+                occ[w] |= rw << s;
+                if (s > 32 && w + 1 < owords)
+                    occ[w + 1] |= rw >> (64 - s);
+            }
             O[r] = found;
             nh = max(nh, found + xlast + 1);
             if (ncells <= FILL_LIST) {
                 cursor_keys[row_slot] = row_key;
                 cursor_vals[row_slot] = best_prefix + xfirst;
             }
-            ulong w = lowest_free >> 5;
-            uint word = w < owords ? occ[w] | ((1u << (lowest_free & 31)) - 1u) : UINT_MAX;
-            while (word == UINT_MAX && w + 1 < owords)
+            ulong w = lowest_free >> 6;
+            ulong word = w < owords ? occ[w] | ((1ul << (lowest_free & 63)) - 1ul) : ~0ul;
+            while (word == ~0ul && w + 1 < owords)
                 word = occ[++w];
-            lowest_free = word == UINT_MAX ? capacity : min(capacity, (uint)(32 * w + ctz32(~word)));
+            lowest_free = word == ~0ul ? capacity : min(capacity, (uint)(64 * w + ctz64(~word)));
         }
         barrier(CLK_LOCAL_MEM_FENCE);
     }

@@ -30,7 +30,12 @@ from harness.scenes.mesh import Mesh
 
 ROW_ORDERS = ("increasing", "decreasing")
 TRI_WG = 64  # work-group size of the per-triangle kernels (PoCL vectorises at >= 8)
-FILL_WG = 64
+# FILLOFFSETS work-group: candidate offsets tested in parallel per round. A GPU wants many; on a
+# CPU device PoCL runs the group's work-items one after another, so every item beyond the one
+# that finds the fit is wasted work. Buddha stand-in, PoCL CPU (median of 2): 8 items, 4 windows
+# 375 ms; 64 items, 16 windows 647 ms.
+FILL_SHAPE_CPU = (8, 4)  # (work-items, 64-offset windows per item and round)
+FILL_SHAPE_GPU = (64, 16)
 PREFIX_RUN_MAX = 8  # kernels/build_compressed.cl: longest first span told apart in a prefix key
 CURSOR_SLOTS = 1 << 16  # entries of FILLOFFSETS's prefix-key table
 SCAN_PARTS = 4096  # work-items of the chunked scan
@@ -70,9 +75,14 @@ def _check_options(layout: str, overlap: str, row_order: str) -> None:
             raise GridbenchError(f"unknown {what} {value!r}; choose one of {', '.join(allowed)}")
 
 
+def fill_shape(device: Device) -> tuple[int, int]:
+    return FILL_SHAPE_CPU if device.device.type & cl.device_type.CPU else FILL_SHAPE_GPU
+
+
 def _program(device: Device, filename: str, overlap: str) -> Kernels:
     defines = {"OVERLAP_EXACT": True} if overlap == "exact" else {}
-    defines.update(FILL_WG=FILL_WG, PREFIX_RUN_MAX=PREFIX_RUN_MAX, CURSOR_SLOTS=CURSOR_SLOTS)
+    wg, windows = fill_shape(device)
+    defines.update(FILL_WG=wg, FILL_WINDOWS=windows, PREFIX_RUN_MAX=PREFIX_RUN_MAX, CURSOR_SLOTS=CURSOR_SLOTS)
     return device.program(filename, defines)
 
 
@@ -133,9 +143,10 @@ def fill_offsets(dev: Device, prog: Kernels, D: cl.Buffer, res: tuple[int, int, 
     while True:
         if capacity > MAX_U32:
             raise GridbenchError(f"FILLOFFSETS needs more than {MAX_U32} slots")
-        occ = dev.zeros((capacity + 31) // 32)
+        occ = dev.zeros((capacity + 63) // 64, np.uint64)
         keys, vals = dev.zeros(CURSOR_SLOTS, np.uint64), dev.zeros(CURSOR_SLOTS)
-        dev.launch(times, "fill_offsets", prog.fill_offsets, FILL_WG, FILL_WG, D, np.uint32(mx),
+        wg = fill_shape(dev)[0]
+        dev.launch(times, "fill_offsets", prog.fill_offsets, wg, wg, D, np.uint32(mx),
                    np.uint32(rows), order_buf, np.uint32(order is not None), occ, np.uint32(capacity),
                    keys, vals, O, status)
         nh, overflow = dev.read(status, 2)
