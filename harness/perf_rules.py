@@ -30,6 +30,8 @@ GATED_TIMINGS = {("build", "compressed", "build_total_s"), ("build", "uncompress
 # (experiment, variant, metric) -> why it is shown but not judged. "*" matches any.
 INFORMATIONAL = {
     ("render", "embree", "bytes_total"): "Embree's memory is measured from the process RSS, which moves run to run",
+    ("accuracy", "embree-robust", "bytes_total"): "Embree's memory is measured as RSS growth, which moves run to run",
+    ("accuracy", "embree-fast", "bytes_total"): "Embree's memory is measured as RSS growth, which moves run to run",
 }
 
 # Which way is worse for a deterministic metric. A metric in neither set moved in no known good
@@ -37,7 +39,8 @@ INFORMATIONAL = {
 # the baseline no longer describes, so that fails too ("changed").
 LOWER_IS_BETTER_PREFIXES = ("bytes_",)
 LOWER_IS_BETTER = {"references", "references_per_triangle", "nh", "non_empty", "capacity", "cells_per_ray",
-                   "tris_per_ray", "hit_miss_differ", "max_t_diff_rel"}
+                   "tris_per_ray", "hit_miss_differ", "max_t_diff_rel", "differ_share", "prim_differ", "t_rel_max",
+                   "t_rel_mean", "crack_miss_all", "crack_miss_vertex", "crack_miss_edge", "crack_miss_near"}
 HIGHER_IS_BETTER = {"agreement"}
 
 

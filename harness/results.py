@@ -216,6 +216,26 @@ def _plain(x):
     return x
 
 
+def _compiled_programs(device) -> list[str]:
+    """Source and build options of every program in the device's cache, less the include path
+    (which names the checkout, not the program; the headers are in the `kernels` hash)."""
+    out = []
+    try:
+        import pyopencl as cl
+        for k in (getattr(device, "_programs", None) or {}).values():
+            prog = k.program
+            opts = prog.get_build_info(device.device, cl.program_build_info.OPTIONS)
+            words, kept = opts.split(), []
+            for i, w in enumerate(words):
+                if not (w.startswith("-I") or (i and words[i - 1] == "-I")):  # "-Ipath" and "-I path"
+                    kept.append(w)
+            opts = " ".join(kept)
+            out.append(f"{prog.get_info(cl.program_info.SOURCE)}\n{opts}")
+    except Exception:  # no device or another cache layout: identity falls back to the kernels hash
+        return []
+    return sorted(out)
+
+
 def versions(cfg, modules: dict[str, str], device=None) -> dict[str, dict[str, str]]:
     """Per experiment, the hashes of what produced its metrics (recorded in meta.json as `versions`).
 
@@ -224,12 +244,12 @@ def versions(cfg, modules: dict[str, str], device=None) -> dict[str, dict[str, s
     repeat counts). Two runs whose `benchmark` differs measured different things and are never
     compared. The code under test is hashed beside it but is not part of the identity, so that a
     kernel change is compared with its old self and shows what it did: `kernels` (every file under
-    kernels/), `programs` (the exact source and build options of every OpenCL program the run
-    compiled, from the device's program cache; partial on a resumed run), `config` (the grid and
+    kernels/), `programs` (the source and build options, e.g. the -D defines, of every OpenCL
+    program the run compiled, from the device's program cache; partial on a resumed run), `config` (the grid and
     render sections: overlap test, rho, row order, layouts).
     """
     kernels = _sha(*(f"{p.name}\n{p.read_text()}" for p in sorted(KERNELS_DIR.iterdir()) if p.is_file()))
-    programs = _sha(*sorted(getattr(device, "_programs", {}) or {}))
+    programs = _sha(*_compiled_programs(device))
     config = _sha(json.dumps({"grid": _plain(cfg.grid), "render": _plain(cfg.render)}, sort_keys=True))
     out = {}
     for experiment, module in modules.items():
