@@ -1,14 +1,19 @@
 /* The stages after the cell layout is known, shared by the compressed and the uniform builds.
- * The including file defines SLOT_OF(cid, cell), the H (or cell-offset) index of a cell. */
+ * The including file defines SLOT_OF(cid, cell), the H (or cell-offset) index of a cell, and may
+ * define SLOT_ARGS, the kernel arguments SLOT_OF reads (default: the row offsets O). */
 #ifndef GRIDBENCH_BUILD_STAGES_H
 #define GRIDBENCH_BUILD_STAGES_H
 #include "common.h"
 #include "scan.h"
 
+#ifndef SLOT_ARGS
+#define SLOT_ARGS __global const uint *O
+#endif
+
 /* COMPUTEOFFSETS: counts[slot] = number of triangles overlapping the cell at that slot. */
 __kernel void compute_offsets(__global const float *verts, __global const uint *faces, uint ntri,
                               __constant const float *gp, uint mx, uint my, uint mz,
-                              __global const uint *O, __global uint *counts, __global uint *masks) {
+                              SLOT_ARGS, __global uint *counts, __global uint *masks) {
     uint t = get_global_id(0);
     if (t >= ntri)
         return;
@@ -20,7 +25,7 @@ __kernel void compute_offsets(__global const float *verts, __global const uint *
  * reference decrements it and writes there, so it ends as the start of the list. */
 __kernel void insert_indices(__global const float *verts, __global const uint *faces, uint ntri,
                              __constant const float *gp, uint mx, uint my, uint mz,
-                             __global const uint *O, __global uint *starts, __global uint *L,
+                             SLOT_ARGS, __global uint *starts, __global uint *L,
                              __global uint *masks) {
     uint t = get_global_id(0);
     if (t >= ntri)

@@ -7,7 +7,7 @@
  * calls (DESIGN.md, "Platform notes"), which costs far more than the arithmetic itself.
  *
  * Compile-time selection (harness/trace/tracer.py sets exactly one of each group):
- *   layout:       LAYOUT_COMPRESSED | LAYOUT_UNCOMPRESSED | LAYOUT_COMPACT
+ *   layout:       LAYOUT_COMPRESSED | LAYOUT_UNCOMPRESSED | LAYOUT_COMPACT | LAYOUT_RANK (rank.h)
  *   intersection: INTERSECT_MT (Moller-Trumbore, as in the paper) | INTERSECT_WATERTIGHT |
  *                 INTERSECT_MT64 (below)
  *   traversal:    TRAVERSAL_DDA (incremental, as the paper) | TRAVERSAL_ROBUST (trace.cl)
@@ -16,6 +16,9 @@
 #define GRIDBENCH_TRACE_H
 
 #define TR_INF INFINITY
+#if defined(LAYOUT_RANK)
+#include "rank.h"
+#endif
 
 inline float tr_min(float a, float b) { return a < b ? a : b; }
 inline float tr_max(float a, float b) { return a > b ? a : b; }
@@ -48,8 +51,8 @@ inline int tr_cell(float p, float lo, float inv, int m) {
     return (int)f;
 }
 
-/* The triangle range [*b, *e) of cell (x, y, z); the three layouts differ only here.
- * g0, g1, g2: compressed D, O, H; uncompressed cells (M x 2); compact cells (M + 1). */
+/* The triangle range [*b, *e) of cell (x, y, z); the layouts differ only here.
+ * g0, g1, g2: compressed D, O, H; uncompressed cells (M x 2); compact cells (M + 1); rank D, R, C. */
 inline void tr_cell_range(__global const uint *restrict g0, __global const uint *restrict g1,
                           __global const uint *restrict g2, int x, int y, int z, int mx, int my,
                           uint *b, uint *e) {
@@ -64,6 +67,15 @@ inline void tr_cell_range(__global const uint *restrict g0, __global const uint 
         *b = 0;
         *e = 0;
     }
+#elif defined(LAYOUT_RANK)
+    if (g0[c >> 5] & (1u << (c & 31u))) {
+        uint k = rank_index(g0, g1, c);
+        *b = g2[k];
+        *e = g2[k + 1];
+    } else {
+        *b = 0;
+        *e = 0;
+    }
 #elif defined(LAYOUT_UNCOMPRESSED)
     *b = g0[2 * c];
     *e = g0[2 * c + 1];
@@ -71,7 +83,7 @@ inline void tr_cell_range(__global const uint *restrict g0, __global const uint 
     *b = g0[c];
     *e = g0[c + 1];
 #else
-#error "define one of LAYOUT_COMPRESSED, LAYOUT_UNCOMPRESSED, LAYOUT_COMPACT"
+#error "define one of LAYOUT_COMPRESSED, LAYOUT_UNCOMPRESSED, LAYOUT_COMPACT, LAYOUT_RANK"
 #endif
 }
 

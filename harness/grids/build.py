@@ -8,6 +8,8 @@ own profiling events. Stage names are the timing keys everywhere (results, repor
                  compute_prefix_sum, insert_indices
     uniform:     compute_offsets (per-cell counts), compute_prefix_sum, insert_indices,
                  and for the uncompressed layout write_cell_ranges
+    rank:        compute_domain_bits, count_block_bits, scan_block_bits, compute_offsets (per
+                 dense index), compute_prefix_sum, insert_indices (no fill_offsets)
 
 FILLOFFSETS starts with the paper's capacity of 2 * nonEmpty slots and doubles it (re-running
 the stage, counted as extra launches) when first-fit needs more, so it never writes past its
@@ -23,7 +25,7 @@ import pyopencl as cl
 
 from harness.cl import Device, Kernels, StageTimes
 from harness.errors import GridbenchError
-from harness.grids.layouts import LAYOUTS, CompressedGrid, UniformGrid
+from harness.grids.layouts import ALL_LAYOUTS, RANK_BLOCK_WORDS, CompressedGrid, RankGrid, UniformGrid
 from harness.grids.overlap import OVERLAP_TESTS, overlap_eps
 from harness.grids.resolution import DEFAULT_RHO, GridGeometry, grid_geometry
 from harness.scenes.mesh import Mesh
@@ -50,7 +52,7 @@ def grid_params(geom: GridGeometry) -> np.ndarray:
 
 @dataclass(frozen=True, eq=False)
 class BuildResult:
-    grid: CompressedGrid | UniformGrid
+    grid: CompressedGrid | UniformGrid | RankGrid
     stage_seconds: dict[str, float]
     launches: dict[str, int]
 
@@ -69,7 +71,7 @@ class DeviceMesh:
 
 
 def _check_options(layout: str, overlap: str, row_order: str) -> None:
-    for what, value, allowed in (("layout", layout, LAYOUTS), ("overlap", overlap, OVERLAP_TESTS),
+    for what, value, allowed in (("layout", layout, ALL_LAYOUTS), ("overlap", overlap, OVERLAP_TESTS),
                                  ("row order", row_order, ROW_ORDERS)):
         if value not in allowed:
             raise GridbenchError(f"unknown {what} {value!r}; choose one of {', '.join(allowed)}")
@@ -79,10 +81,11 @@ def fill_shape(device: Device) -> tuple[int, int]:
     return FILL_SHAPE_CPU if device.device.type & cl.device_type.CPU else FILL_SHAPE_GPU
 
 
-def _program(device: Device, filename: str, overlap: str) -> Kernels:
+def _program(device: Device, filename: str, overlap: str, **extra) -> Kernels:
     defines = {"OVERLAP_EXACT": True} if overlap == "exact" else {}
     wg, windows = fill_shape(device)
-    defines.update(FILL_WG=wg, FILL_WINDOWS=windows, PREFIX_RUN_MAX=PREFIX_RUN_MAX, CURSOR_SLOTS=CURSOR_SLOTS)
+    defines.update(FILL_WG=wg, FILL_WINDOWS=windows, PREFIX_RUN_MAX=PREFIX_RUN_MAX,
+                   CURSOR_SLOTS=CURSOR_SLOTS, **extra)
     return device.program(filename, defines)
 
 
@@ -103,28 +106,30 @@ class _Build:
         self.dev.launch(self.times, stage, kernel, int(self.ntri), TRI_WG, self.dmesh.verts,
                         self.dmesh.faces, self.ntri, self.gp, *self.res, *extra, self.masks)
 
-    def prefix_sum(self, prog: Kernels, data: cl.Buffer, n: int) -> int:
+    def prefix_sum(self, prog: Kernels, data: cl.Buffer, n: int, stage: str = "compute_prefix_sum") -> int:
         """Inclusive scan of n uint32 in place; returns the total (checked against uint32)."""
         parts = max(1, min(SCAN_PARTS, n))
         chunk = (n + parts - 1) // parts
         partial = self.dev.buffer(8 * (parts + 1))
         args = (data, np.uint64(n), np.uint64(chunk), np.uint32(parts))
-        self.dev.launch(self.times, "compute_prefix_sum", prog.scan_reduce_chunks, parts, TRI_WG, *args, partial)
-        self.dev.launch(self.times, "compute_prefix_sum", prog.scan_partials, 1, None, partial, np.uint32(parts))
+        self.dev.launch(self.times, stage, prog.scan_reduce_chunks, parts, TRI_WG, *args, partial)
+        self.dev.launch(self.times, stage, prog.scan_partials, 1, None, partial, np.uint32(parts))
         total = int(self.dev.read(partial, parts + 1, np.uint64)[-1])
         if total > MAX_U32:
             raise GridbenchError(f"{self.dmesh.mesh.name}: {total} triangle references exceed the uint32 "
                                  f"index range of L; lower rho or use a smaller scene")
-        self.dev.launch(self.times, "compute_prefix_sum", prog.scan_apply_chunks, parts, TRI_WG, *args, partial)
+        self.dev.launch(self.times, stage, prog.scan_apply_chunks, parts, TRI_WG, *args, partial)
         return total
 
-    def counts_scan_insert(self, prog: Kernels, O: cl.Buffer, slots: int) -> tuple[cl.Buffer, cl.Buffer, int]:
-        """COMPUTEOFFSETS, the inclusive scan and INSERTINDICES over `slots` list heads."""
+    def counts_scan_insert(self, prog: Kernels, O: cl.Buffer | tuple, slots: int) -> tuple[cl.Buffer, cl.Buffer, int]:
+        """COMPUTEOFFSETS, the inclusive scan and INSERTINDICES over `slots` list heads; O is the
+        buffer (or tuple of buffers) the program's SLOT_OF reads."""
+        slot_args = O if isinstance(O, tuple) else (O,)
         starts = self.dev.zeros(slots + 1)
-        self.per_triangle(prog.compute_offsets, "compute_offsets", O, starts)
+        self.per_triangle(prog.compute_offsets, "compute_offsets", *slot_args, starts)
         nl = self.prefix_sum(prog, starts, slots + 1)
         L = self.dev.buffer(4 * nl)
-        self.per_triangle(prog.insert_indices, "insert_indices", O, starts, L)
+        self.per_triangle(prog.insert_indices, "insert_indices", *slot_args, starts, L)
         return starts, L, nl
 
 
@@ -215,6 +220,29 @@ def _build_uniform(b: _Build, layout: str) -> UniformGrid:
     return UniformGrid(geom, b.overlap, layout, cells, dev.read(L, nl))
 
 
+def _build_rank(b: _Build, block_words: int = RANK_BLOCK_WORDS) -> RankGrid:
+    """The rank variant: DOMAINBITS (the compressed build's kernel), a popcount per block of
+    `block_words` D words and their scan into the prefix counts R, then the shared COMPUTEOFFSETS,
+    scan and INSERTINDICES over nonEmpty dense indices. No FILLOFFSETS and no capacity to grow:
+    the dense indices fill 0 .. nonEmpty - 1 exactly."""
+    geom, dev = b.geom, b.dev
+    if geom.cells > MAX_U32:
+        raise GridbenchError(f"{b.dmesh.mesh.name}: {geom.cells} cells exceed the uint32 cell ids of the rank layout")
+    bits_prog = _program(dev, "build_compressed.cl", b.overlap)
+    prog = _program(dev, "build_rank.cl", b.overlap, RANK_W=block_words)
+    nwords = (geom.cells + 31) // 32
+    nblocks = (nwords + block_words - 1) // block_words
+    D = dev.zeros(nwords)
+    b.per_triangle(bits_prog.compute_domain_bits, "compute_domain_bits", D)
+    R = dev.buffer(4 * (nblocks + 1))
+    dev.launch(b.times, "count_block_bits", prog.count_block_bits, max(1, nblocks), TRI_WG, D,
+               np.uint32(nwords), np.uint32(nblocks), R)
+    non_empty = b.prefix_sum(prog, R, nblocks + 1, "scan_block_bits")
+    C, L, nl = b.counts_scan_insert(prog, (D, R), non_empty)
+    return RankGrid(geom, b.overlap, dev.read(D, nwords), dev.read(R, nblocks + 1), dev.read(C, non_empty + 1),
+                    dev.read(L, nl), block_words)
+
+
 def build_grid(device: Device, mesh: Mesh | DeviceMesh, layout: str = "compressed", *,
                rho: float = DEFAULT_RHO, overlap: str = "exact", row_order: str = "increasing",
                geometry: GridGeometry | None = None) -> BuildResult:
@@ -225,6 +253,8 @@ def build_grid(device: Device, mesh: Mesh | DeviceMesh, layout: str = "compresse
     b = _Build(dmesh, geom, overlap)
     if layout == "compressed":
         grid = _build_compressed(b, row_order)
+    elif layout == "rank":
+        grid = _build_rank(b)
     else:
         grid = _build_uniform(b, layout)
     return BuildResult(grid, b.times.seconds(), b.times.launches())

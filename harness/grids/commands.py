@@ -6,7 +6,7 @@ import json
 import sys
 
 from harness.errors import GridbenchError
-from harness.grids.layouts import LAYOUTS
+from harness.grids.layouts import ALL_LAYOUTS, LAYOUTS
 
 MB = 1e6
 
@@ -17,8 +17,8 @@ def register(sub) -> None:
     p.add_argument("--scale", type=float, default=1.0, help="triangle-count scale of a stand-in")
     p.add_argument("--rho", type=float, default=5.0, help="grid density (paper: 5)")
     p.add_argument("--overlap", choices=("bbox", "exact"), default="exact")
-    p.add_argument("--layout", choices=LAYOUTS + ("all",), action="append",
-                   help="layout(s) to build and time (repeatable; default compressed)")
+    p.add_argument("--layout", choices=ALL_LAYOUTS + ("all",), action="append",
+                   help="layout(s) to build and time (repeatable; default compressed; all: the paper's three)")
     p.add_argument("--row-order", choices=("increasing", "decreasing"), default="increasing")
     p.add_argument("--repeat", type=int, default=5, help="timed repeats after one warm-up")
     p.add_argument("--device", default=None, help="OpenCL device spec (default PoCL CPU; or PYOPENCL_CTX)")

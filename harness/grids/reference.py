@@ -9,7 +9,8 @@ from __future__ import annotations
 
 import numpy as np
 
-from harness.grids.layouts import CellLists, CompressedGrid, UniformGrid
+from harness.grids.layouts import (RANK_BLOCK_WORDS, CellLists, CompressedGrid, RankGrid, UniformGrid,
+                                   block_prefix_counts)
 from harness.grids.overlap import triangle_cell_pairs
 from harness.grids.resolution import GridGeometry
 
@@ -88,3 +89,16 @@ def build_uniform(geom: GridGeometry, tris: np.ndarray, layout: str, overlap: st
         return UniformGrid(geom, overlap, layout, offsets, L)
     pairs = np.stack([offsets[:-1], offsets[1:]], axis=1)
     return UniformGrid(geom, overlap, "uncompressed", np.ascontiguousarray(pairs), L)
+
+
+def build_rank(geom: GridGeometry, tris: np.ndarray, overlap: str = "exact",
+               block_words: int = RANK_BLOCK_WORDS) -> RankGrid:
+    """The rank variant: dense index = position of the cell among the non-empty cells, found
+    here by np.unique rather than by popcounts, so that it checks the kernels' rank."""
+    tri_ids, cell_ids = triangle_cell_pairs(geom, tris, overlap)
+    D = domain_bits(geom.cells, cell_ids)
+    cells, dense = np.unique(cell_ids, return_inverse=True)
+    counts = np.bincount(dense, minlength=len(cells))
+    C = np.concatenate([[0], np.cumsum(counts)]).astype(np.uint32)
+    L = tri_ids[np.argsort(dense, kind="stable")].astype(np.uint32)
+    return RankGrid(geom, overlap, D, block_prefix_counts(D, block_words), C, L, block_words)

@@ -12,7 +12,7 @@ import numpy as np
 
 from harness.cl import Device
 from harness.grids.build import DeviceMesh, row_order_permutation
-from harness.grids.layouts import LAYOUTS, CompressedGrid
+from harness.grids.layouts import LAYOUTS, VARIANT_LAYOUTS, CompressedGrid
 from harness.grids.memory import grid_bytes, layout_bytes, total
 from harness.grids.timing import stats, timed_build
 from harness.scenes.mesh import Mesh
@@ -66,6 +66,9 @@ def summarize_build(device: Device, mesh: Mesh, layouts=("compressed",), *, repe
             memory[layout] = grid_bytes(grids[layout])
         elif layout != "compressed":
             memory[layout] = layout_bytes(layout, geom, nl)
+    for layout in VARIANT_LAYOUTS:  # variants appear only where they were built
+        if layout in grids:
+            memory[layout] = grid_bytes(grids[layout])
     out["memory"] = {k: dict(v, total=total(v)) for k, v in memory.items()}
     if "compressed" in memory:
         out["uncompressed_over_compressed"] = total(memory["uncompressed"]) / total(memory["compressed"])

@@ -15,7 +15,7 @@ import numpy as np
 
 from harness.cl import Device
 from harness.grids.build import BuildResult, DeviceMesh, build_grid
-from harness.grids.layouts import CompressedGrid
+from harness.grids.layouts import CompressedGrid, RankGrid
 from harness.scenes.mesh import Mesh
 
 
@@ -43,12 +43,16 @@ class TimedBuild:
 def _list_heads(grid) -> np.ndarray:
     if isinstance(grid, CompressedGrid):
         return grid.H
+    if isinstance(grid, RankGrid):
+        return grid.C
     return grid.cells.reshape(-1)
 
 
 def _same_grid(a, b) -> bool:
     """Same D, O and list heads, and the same triangle-id sum in every list (O(NL), no sort)."""
     if isinstance(a, CompressedGrid) and not (np.array_equal(a.D, b.D) and np.array_equal(a.O, b.O)):
+        return False
+    if isinstance(a, RankGrid) and not (np.array_equal(a.D, b.D) and np.array_equal(a.R, b.R)):
         return False
     if not np.array_equal(_list_heads(a), _list_heads(b)) or a.nl != b.nl:
         return False

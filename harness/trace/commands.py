@@ -9,7 +9,7 @@ Heavy imports stay inside the functions (see harness/cli.py).
 
 from __future__ import annotations
 
-LAYOUT_CHOICES = ("compressed", "uncompressed", "compact")
+LAYOUT_CHOICES = ("compressed", "uncompressed", "compact", "rank")  # rank: a variant (no FILLOFFSETS)
 INTERSECT_CHOICES = ("mt", "watertight", "mt64")  # harness.trace.tracer.INTERSECTIONS
 TRAVERSAL_CHOICES = ("dda", "robust")
 OVERLAP_CHOICES = ("exact", "bbox")

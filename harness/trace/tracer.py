@@ -4,7 +4,8 @@ The kernel (kernels/trace.cl, `trace_closest`) is the same for the three layouts
 compiled with `LAYOUT_<LAYOUT>`, `INTERSECT_<VARIANT>` and `TRAVERSAL_<VARIANT>` defines (plus the
 declared effects' defines, see `harness.trace.shading`), so variants are added as new `#elif`
 branches of kernels/trace.h without touching the host. Grid arrays are bound as (g0, g1, g2, L):
-compressed (D, O, H, L), uncompressed (cells as M x 2 pairs, -, -, L), compact (M + 1 offsets).
+compressed (D, O, H, L), uncompressed (cells as M x 2 pairs, -, -, L), compact (M + 1 offsets),
+rank (D, R, C, L; its block size W is the RANK_W define).
 
 `trace` uploads rays, launches one 1D kernel with a fixed work-group size (PoCL vectorises only
 work-groups of 8 or more; 64 measured best) under a stable stage name, and reads the hit records.
@@ -19,7 +20,7 @@ import numpy as np
 import pyopencl as cl
 
 from harness.errors import GridbenchError
-from harness.grids.layouts import CompressedGrid, UniformGrid
+from harness.grids.layouts import CompressedGrid, RankGrid, UniformGrid
 from harness.trace.rays import Hits, Rays
 
 GRID_PARAMS = ("lo", "hi", "inv_cell", "cell")  # 3 float32 each, in this order (trace.cl GP_*)
@@ -37,8 +38,8 @@ def grid_params(geom) -> np.ndarray:
 def trace_defines(layout: str, intersect: str = "mt", traversal: str = "dda", fp64: bool = False) -> dict[str, object]:
     """The program's defines; `fp64` (the device has cl_khr_fp64) is required by mt64 and gives the
     watertight test its float64 fallback for edge functions that round to exactly 0."""
-    if layout not in ("compressed", "uncompressed", "compact"):
-        raise GridbenchError(f"unknown layout {layout!r} (choose compressed, uncompressed, compact)")
+    if layout not in ("compressed", "uncompressed", "compact", "rank"):
+        raise GridbenchError(f"unknown layout {layout!r} (choose compressed, uncompressed, compact, rank)")
     if intersect not in INTERSECTIONS:
         raise GridbenchError(f"unknown intersection {intersect!r} (choose {', '.join(INTERSECTIONS)})")
     if traversal not in TRAVERSALS:
@@ -73,6 +74,8 @@ class GridTracer:
         self.layout = grid.layout
         self.local_size = local_size
         self.defines = {**trace_defines(self.layout, intersect, traversal, bool(getattr(device, "has_fp64", False))), **(defines or {})}
+        if isinstance(grid, RankGrid):
+            self.defines["RANK_W"] = grid.block_words
         self.program = device.program("trace.cl", self.defines)
         self._kernels: dict[str, object] = {}
         geom = grid.geometry
@@ -82,6 +85,8 @@ class GridTracer:
         self.gp = device.buffer(grid_params(geom))
         if isinstance(grid, CompressedGrid):
             arrays = (grid.D, grid.O, grid.H)
+        elif isinstance(grid, RankGrid):
+            arrays = (grid.D, grid.R, grid.C)
         elif isinstance(grid, UniformGrid):
             arrays = (grid.cells, np.zeros(1, np.uint32), np.zeros(1, np.uint32))
         else:
@@ -169,10 +174,12 @@ def build_grid(device, mesh, layout: str, overlap: str = "exact", reference: boo
         from harness.grids.build import build_grid as cl_build
         res = cl_build(device, mesh, layout, overlap=overlap, **kw)
         return res.grid, res.total_seconds
-    from harness.grids.reference import build_compressed, build_uniform
+    from harness.grids.reference import build_compressed, build_rank, build_uniform
     from harness.grids.resolution import grid_geometry
     geom = grid_geometry(mesh.vertices, mesh.n_triangles)
     tris = mesh.triangle_vertices()
     if layout == "compressed":
         return build_compressed(geom, tris, overlap), None
+    if layout == "rank":
+        return build_rank(geom, tris, overlap), None
     return build_uniform(geom, tris, layout, overlap), None
