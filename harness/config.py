@@ -113,7 +113,7 @@ class Config:
 CHOICES = {
     "grid.overlap": ("bbox", "exact"),
     "grid.row_order": ("increasing", "decreasing"),
-    "render.layouts": ("compressed", "uncompressed", "compact"),
+    "render.layouts": ("compressed", "uncompressed", "compact", "rank"),
     "accuracy.intersections": ("mt", "watertight", "mt64"),
     "accuracy.traversals": ("dda", "robust"),
     "accuracy.overlaps": ("bbox", "exact"),

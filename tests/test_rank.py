@@ -157,3 +157,24 @@ def test_tracer_hits_on_sphere_and_reference_grid(device):
     for f in ("t", "prim", "u", "v", "cells", "tests"):
         assert np.array_equal(getattr(a, f), getattr(c, f)), f
 
+
+def test_report_sets_rank_beside_the_paper_layout(tmp_path, monkeypatch):
+    """Table 2 (other structures, build time, frame rate) and Figure 4b show rank when its rows exist."""
+    import tests.test_report as tr
+    from harness.report import build_report
+    from harness.results import row
+    plain = tr.scene_rows
+
+    def with_rank(scene, k, render):
+        out = plain(scene, k, render)
+        out["build"] += [row("build", scene, "rank", "bytes_total", 777_777 * k, "B")]
+        out["build"] += [row("build", scene, "rank", "build_total_s", 0.0123 * k, "s", i) for i in range(3)]
+        if render:
+            out["render"] += [row("render", scene, "rank", "frame_s", 0.04 * k, "s", i) for i in range(3)]
+        return out
+
+    monkeypatch.setattr(tr, "scene_rows", with_rank)
+    html = build_report(tr.make_run(tmp_path / "results"), tmp_path / "reports").read_text()
+    assert "rank grid (ours)" in html and "build time, rank" in html and "frame rate, rank" in html
+    assert "12.3" in html  # fairy_forest's rank build, ms
+    assert "25.0" in html  # its frame rate, fps

@@ -6,12 +6,15 @@ and figures 3 and 4 never disagree about a build they share. Measurements (one m
 experiment "build" (harness.experiments.builds), per scene:
     variant <layout>    stage_<stage>_s (s, repeat i), build_total_s (s, repeat i)
                         bytes_<component>, bytes_total (B)  component: bits, offsets, cells, references
+                        (layout: compressed, uncompressed, compact, and the variant rank: D as bits,
+                        R as offsets, C as cells; its stages have no fill_offsets)
     variant compressed  triangles, vertices, cells, rows, mx, my, mz, non_empty, nh, capacity,
                         references (count), references_per_triangle (ratio)
     variant scene       bytes_triangles, bytes_vertices, [bytes_normals], bytes_total (B)
     variant cpp         fill_offsets_s (s, repeat i): the single-threaded C++ FILLOFFSETS
 experiment "render" (harness.experiments.frames), per scene:
-    variant <layout>    frame_s (s, repeat i), rays (count), cells_per_ray, tris_per_ray (mean),
+    variant <layout>    (each of render.layouts, rank included where configured)
+                        frame_s (s, repeat i), rays (count), cells_per_ray, tris_per_ray (mean),
                         agreement (share of rays whose hit/miss and triangle equal Embree's),
                         max_t_diff_rel (largest |t - t_embree| / scene diagonal where ids differ)
     variant embree_<n>t frame_s (s, repeat i) for n = 1, 2 threads

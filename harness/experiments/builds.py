@@ -1,5 +1,8 @@
 """Experiment "build": every layout of every scene built and timed, memory and counts recorded.
 
+The paper's three layouts and our variants (`VARIANT_LAYOUTS`: rank, with no FILLOFFSETS) are
+all built, so that the report can set each variant beside the paper's method.
+
 Feeds table1, table2, figure3 and figure4. The OpenCL FILLOFFSETS is checked against the C++
 reference inside the measurement (identical O and NH, or the run stops), so no timing is recorded
 for a build that is wrong.
@@ -7,7 +10,7 @@ for a build that is wrong.
 
 from __future__ import annotations
 
-from harness.grids.layouts import LAYOUTS
+from harness.grids.layouts import ALL_LAYOUTS
 from harness.grids.summary import summarize_build
 from harness.results import row
 
@@ -17,7 +20,7 @@ COUNTS = ("triangles", "vertices", "cells", "rows", "non_empty", "nh", "capacity
 
 def measure(ctx, scene) -> list[dict]:
     cfg = ctx.config
-    summary, grids = summarize_build(ctx.device, scene.mesh, LAYOUTS, repeats=cfg.run.repeats,
+    summary, grids = summarize_build(ctx.device, scene.mesh, ALL_LAYOUTS, repeats=cfg.run.repeats,
                                      rho=cfg.grid.rho, overlap=cfg.grid.overlap, row_order=cfg.grid.row_order,
                                      cpu_reference=cfg.run.cpu_reference)
     ctx.grids[scene.name] = grids

@@ -124,29 +124,34 @@ def table2(ctx: Ctx) -> str | None:
         unc, comp = _mem(ctx, s, "uncompressed"), _mem(ctx, s, "compressed")
         p_ratio = p["uncompressed_grid_memory_mb"] / p["compressed_grid_memory_mb"] if p else None
         embree, compact = d.med("render", s, "embree", "bytes_total"), _mem(ctx, s, "compact")
+        rank = _mem(ctx, s, "rank")
         mem.append([esc(paper.label(s)), count(d.med("build", s, "compressed", "triangles")), _paper(count(p.get("triangles"))),
                     mbytes(_mem(ctx, s, "scene")), _paper(paper_mb(p.get("scene_memory_mb"))),
                     mbytes(unc), _paper(paper_mb(p.get("uncompressed_grid_memory_mb"))),
                     mbytes(comp), _paper(paper_mb(p.get("compressed_grid_memory_mb"))),
                     ratio(unc / comp if unc and comp else None), _paper(ratio(p_ratio))])
         other.append([esc(paper.label(s)), mbytes(comp), mbytes(compact), ratio(compact / comp if compact and comp else None),
+                      mbytes(rank), ratio(rank / comp if rank and comp else None),
                       mbytes(embree), ratio(embree / comp if embree and comp else None)])
         frame = d.med("render", s, "compressed", "frame_s")
         speed.append([esc(paper.label(s)), ms(d.med("build", s, "compressed", "build_total_s")),
-                      _paper(printed(p.get("build_time_ms"), "ms", 2)), num(fps(frame), 3, "fps"),
-                      _paper(printed(p.get("frame_rate_fps"), "fps", 2))])
+                      _paper(printed(p.get("build_time_ms"), "ms", 2)), ms(d.med("build", s, "rank", "build_total_s")),
+                      num(fps(frame), 3, "fps"), _paper(printed(p.get("frame_rate_fps"), "fps", 2)),
+                      num(fps(d.med("render", s, "rank", "frame_s")), 3, "fps")])
     body = [table(["scene", "triangles", "paper", "scene memory", "paper", "uncompressed grid", "paper",
                    "compressed grid", "paper", "uncompressed / compressed", "paper"], mem,
                   "Memory. Ours: bytes of the arrays actually allocated, 1 MB = 2^20 B. Uncompressed = KS09 "
                   "(8 B per cell + L); compressed = D + O + H + L. Paper columns in brown (GTX 660 Ti)."),
-            table(["scene", "compressed grid", "compact grid [LD08]", "compact / compressed", "Embree BVH + geometry",
-                   "Embree / compressed"], other,
-                  "Other structures of this run: the compact grid is 4 (M + 1) + L; Embree's is its measured "
-                  "memory (the paper gives neither).")]
-    body.append(table(["scene", "build time, compressed", "paper (GTX 660 Ti)",
-                       "frame rate, compressed", "paper (GTX 660 Ti)"], speed,
-                      f"Ours on {ctx.device}. Build time: median of the compressed build's total over the repeats "
-                      "(FILLOFFSETS on OpenCL). Frame rate: 1 / median frame time."))
+            table(["scene", "compressed grid", "compact grid [LD08]", "compact / compressed", "rank grid (ours)",
+                   "rank / compressed", "Embree BVH + geometry", "Embree / compressed"], other,
+                  "Other structures of this run: the compact grid is 4 (M + 1) + L; the rank grid, our variant "
+                  "with no FILLOFFSETS, is D + R (a prefix count per 256 cells) + C (nonEmpty + 1) + L; "
+                  "Embree's is its measured memory (the paper gives none of them).")]
+    body.append(table(["scene", "build time, compressed", "paper (GTX 660 Ti)", "build time, rank",
+                       "frame rate, compressed", "paper (GTX 660 Ti)", "frame rate, rank"], speed,
+                      f"Ours on {ctx.device}. Build time: median of the build's total over the repeats "
+                      "(compressed: FILLOFFSETS on OpenCL; rank: no FILLOFFSETS, a popcount scan instead). "
+                      "Frame rate: 1 / median frame time, the same traversal for both."))
     if not d.has("render", "frame_s"):
         body.append(note("Frame rates are missing: this run has no render rows (experiment “render”).", "warn"))
     return section("table2", "Table 2: scene statistics, memory and performance", "\n".join(body))
