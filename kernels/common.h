@@ -56,50 +56,79 @@ inline void tri_cell_range(float3 a, float3 b, float3 c, __constant const float 
     *cmax = cell_coords(tmax + eps, lo, inv, m);
 }
 
-inline bool axis_separates(float p0, float p1, float p2, float r) {
-    float pmin = minf(minf(p0, p1), p2);
-    float pmax = maxf(maxf(p0, p1), p2);
-    return (pmin > r) || (pmax < -r);
+/* The exact triangle–box test, set up once per triangle (Schwarz and Seidel 2010): the same
+ * separating axes as Akenine-Möller's SAT (the box's three, the triangle's normal, and the nine
+ * edge-cross-axis ones, here as edge functions of the three 2D projections), with everything
+ * that depends only on the triangle precomputed, so a cell costs a few multiply-adds. Positions
+ * are relative to the grid's lo (small numbers: little rounding even at 1e6 offsets), and every
+ * cell box is grown by eps on each side, which makes the test conservative under rounding. */
+typedef struct {
+    float3 tmin, tmax, n;
+    float d1, d2;
+    float2 nxy[3], nyz[3], nzx[3];
+    float dxy[3], dyz[3], dzx[3];
+} TriSetup;
+
+inline float sign_of(float x) { return x >= 0.0f ? 1.0f : -1.0f; }
+
+inline TriSetup tri_setup(float3 a, float3 b, float3 c, __constant const float *gp) {
+    TriSetup s;
+    float3 lo = gp_vec(gp, GP_LO), cs = gp_vec(gp, GP_CELL), eps = gp_vec(gp, GP_EPS);
+    float3 dp = (cs + eps) + eps;
+    float3 v[3] = {a - lo, b - lo, c - lo};
+    s.tmin = min3f(min3f(v[0], v[1]), v[2]);
+    s.tmax = max3f(max3f(v[0], v[1]), v[2]);
+    float3 e[3] = {v[1] - v[0], v[2] - v[1], v[0] - v[2]};
+    float3 n;
+    n.x = e[0].y * e[1].z - e[0].z * e[1].y;
+    n.y = e[0].z * e[1].x - e[0].x * e[1].z;
+    n.z = e[0].x * e[1].y - e[0].y * e[1].x;
+    s.n = n;
+    float3 cc = (float3)(n.x > 0.0f ? dp.x : 0.0f, n.y > 0.0f ? dp.y : 0.0f, n.z > 0.0f ? dp.z : 0.0f);
+    s.d1 = n.x * (cc.x - v[0].x) + n.y * (cc.y - v[0].y) + n.z * (cc.z - v[0].z);
+    s.d2 = n.x * ((dp.x - cc.x) - v[0].x) + n.y * ((dp.y - cc.y) - v[0].y) + n.z * ((dp.z - cc.z) - v[0].z);
+    float sx = sign_of(n.x), sy = sign_of(n.y), sz = sign_of(n.z);
+    for (int i = 0; i < 3; ++i) {
+        float2 q = (float2)((-e[i].y) * sz, e[i].x * sz); /* xy */
+        s.nxy[i] = q;
+        s.dxy[i] = -(q.x * v[i].x + q.y * v[i].y) + maxf(0.0f, dp.x * q.x) + maxf(0.0f, dp.y * q.y);
+        q = (float2)((-e[i].z) * sx, e[i].y * sx); /* yz */
+        s.nyz[i] = q;
+        s.dyz[i] = -(q.x * v[i].y + q.y * v[i].z) + maxf(0.0f, dp.y * q.x) + maxf(0.0f, dp.z * q.y);
+        q = (float2)((-e[i].x) * sy, e[i].z * sy); /* zx */
+        s.nzx[i] = q;
+        s.dzx[i] = -(q.x * v[i].z + q.y * v[i].x) + maxf(0.0f, dp.z * q.x) + maxf(0.0f, dp.x * q.y);
+    }
+    return s;
 }
 
-/* Akenine-Möller's separating-axis test against the cell box grown by eps (conservative). */
-inline bool tri_box_overlap(float3 a, float3 b, float3 c, int3 cell, __constant const float *gp) {
-    float3 cs = gp_vec(gp, GP_CELL), eps = gp_vec(gp, GP_EPS), lo = gp_vec(gp, GP_LO);
-    float3 center = lo + (convert_float3(cell) + 0.5f) * cs;
-    float3 h = 0.5f * cs + eps;
-    float3 v0 = a - center, v1 = b - center, v2 = c - center;
-    if (axis_separates(v0.x, v1.x, v2.x, h.x) || axis_separates(v0.y, v1.y, v2.y, h.y) ||
-        axis_separates(v0.z, v1.z, v2.z, h.z))
+inline bool tri_cell_overlap(const TriSetup *s, int3 cell, __constant const float *gp) {
+    float3 cs = gp_vec(gp, GP_CELL), eps = gp_vec(gp, GP_EPS);
+    float3 dp = (cs + eps) + eps;
+    float3 p = convert_float3(cell) * cs - eps; /* the grown box is [p, p + dp] */
+    float3 q = p + dp;
+    if (p.x > s->tmax.x || p.y > s->tmax.y || p.z > s->tmax.z || q.x < s->tmin.x ||
+        q.y < s->tmin.y || q.z < s->tmin.z)
         return false;
-    float3 e0 = v1 - v0, e1 = v2 - v1, e2 = v0 - v2;
-    float nx = e0.y * e1.z - e0.z * e1.y;
-    float ny = e0.z * e1.x - e0.x * e1.z;
-    float nz = e0.x * e1.y - e0.y * e1.x;
-    float d = nx * v0.x + ny * v0.y + nz * v0.z;
-    float r = h.x * absf(nx) + h.y * absf(ny) + h.z * absf(nz);
-    if (absf(d) > r)
+    float np = s->n.x * p.x + s->n.y * p.y + s->n.z * p.z;
+    if ((np + s->d1) * (np + s->d2) > 0.0f)
         return false;
-    float3 es[3] = {e0, e1, e2};
-    for (int k = 0; k < 3; ++k) {
-        float3 e = es[k];
-        if (axis_separates((-e.z) * v0.y + e.y * v0.z, (-e.z) * v1.y + e.y * v1.z,
-                           (-e.z) * v2.y + e.y * v2.z, h.y * absf(e.z) + h.z * absf(e.y)))
+    for (int i = 0; i < 3; ++i) {
+        if (s->nxy[i].x * p.x + s->nxy[i].y * p.y + s->dxy[i] < 0.0f)
             return false;
-        if (axis_separates(e.z * v0.x - e.x * v0.z, e.z * v1.x - e.x * v1.z,
-                           e.z * v2.x - e.x * v2.z, h.x * absf(e.z) + h.z * absf(e.x)))
+        if (s->nyz[i].x * p.y + s->nyz[i].y * p.z + s->dyz[i] < 0.0f)
             return false;
-        if (axis_separates((-e.y) * v0.x + e.x * v0.y, (-e.y) * v1.x + e.x * v1.y,
-                           (-e.y) * v2.x + e.x * v2.y, h.x * absf(e.y) + h.y * absf(e.x)))
+        if (s->nzx[i].x * p.z + s->nzx[i].y * p.x + s->dzx[i] < 0.0f)
             return false;
     }
     return true;
 }
 
 #ifdef OVERLAP_EXACT
-#define CELL_OVERLAPS(a, b, c, cell, gp) tri_box_overlap(a, b, c, cell, gp)
+#define CELL_OVERLAPS(setup, cell, gp) tri_cell_overlap(&(setup), cell, gp)
 #define MASKED_OVERLAP 1
 #else
-#define CELL_OVERLAPS(a, b, c, cell, gp) true
+#define CELL_OVERLAPS(setup, cell, gp) true
 #define MASKED_OVERLAP 0
 #endif
 
@@ -116,14 +145,18 @@ inline bool tri_box_overlap(float3 a, float3 b, float3 c, int3 cell, __constant 
         tri_cell_range(a_, b_, c_, gp, m, &lo_, &hi_);                                         \
         int3 n_ = hi_ - lo_ + 1;                                                               \
         bool small_ = n_.x * n_.y * n_.z <= 32;                                                \
+        bool single_ = n_.x * n_.y * n_.z == 1; /* inside its one grown cell: no test needed */ \
         uint known_ = MASKED_OVERLAP ? masks[t] : 0u;                                          \
         uint found_ = 0u, k_ = 0u;                                                             \
+        TriSetup setup_;                                                                       \
+        if (MASKED_OVERLAP && !known_ && !single_)                                             \
+            setup_ = tri_setup(a_, b_, c_, gp);                                                \
         for (int z_ = lo_.z; z_ <= hi_.z; ++z_)                                                \
             for (int y_ = lo_.y; y_ <= hi_.y; ++y_)                                            \
                 for (int x_ = lo_.x; x_ <= hi_.x; ++x_, ++k_) {                                \
                     int3 cell = (int3)(x_, y_, z_);                                            \
                     bool in_ = known_ ? ((known_ >> k_) & 1u) != 0u                            \
-                                      : CELL_OVERLAPS(a_, b_, c_, cell, gp);                   \
+                                      : (single_ || CELL_OVERLAPS(setup_, cell, gp));          \
                     if (!in_)                                                                  \
                         continue;                                                              \
                     if (small_)                                                                \

@@ -3,11 +3,12 @@
 Both tests are conservative: every cell a triangle truly touches is reported, including cells it
 only touches on a face, edge or corner, despite float32 rounding. They get there the same way:
 each triangle's candidate cell range is its bounding box grown by `eps` (per axis: 1e-4 of a cell
-plus four float32 ulps of the largest coordinate), and the `exact` test runs the separating-axis
-test of Akenine-Möller (2001) against the cell box grown by the same `eps`.
+plus four float32 ulps of the largest coordinate), and the `exact` test runs the triangle–box
+separating-axis test (in Schwarz and Seidel's 2010 form) against the cell box grown by the same
+`eps`.
 
 The arithmetic is float32, one rounding per operation, in exactly the order of
-`kernels/common.h` (`tri_cell_range`, `tri_box_overlap`), which is compiled with FP_CONTRACT OFF;
+`kernels/common.h` (`tri_cell_range`, `tri_setup`, `tri_cell_overlap`), compiled with FP_CONTRACT OFF;
 that is what makes "D equals the numpy reference" an exact test rather than a tolerance.
 """
 
@@ -36,41 +37,46 @@ def triangle_cell_ranges(geom: GridGeometry, tris: np.ndarray) -> tuple[np.ndarr
     return geom.cell_coords(tmin - eps), geom.cell_coords(tmax + eps)
 
 
-def _axis_separates(p0, p1, p2, r):
-    pmin = np.minimum(np.minimum(p0, p1), p2)
-    pmax = np.maximum(np.maximum(p0, p1), p2)
-    return (pmin > r) | (pmax < -r)
+def _sign(x: np.ndarray) -> np.ndarray:
+    return np.where(x >= 0, F32(1), F32(-1))
 
 
 def tri_box_overlap(geom: GridGeometry, tris: np.ndarray, coords: np.ndarray) -> np.ndarray:
-    """Exact test for pairs: tris (P, 3, 3) float32 against cells (P, 3) int -> (P,) bool."""
-    cs = geom.cell_size
-    eps = overlap_eps(geom)
-    center = (geom.lo + (coords.astype(F32) + F32(0.5)) * cs).astype(F32)
-    half = (F32(0.5) * cs + eps).astype(F32)
-    v0, v1, v2 = (tris[:, k, :] - center for k in range(3))
-    hx, hy, hz = half
-    sep = np.zeros(len(tris), bool)
-    for i, h in enumerate(half):  # the box's own axes: bounding boxes overlap
-        sep |= _axis_separates(v0[:, i], v1[:, i], v2[:, i], h)
-    e0, e1, e2 = v1 - v0, v2 - v1, v0 - v2
-    n_x = e0[:, 1] * e1[:, 2] - e0[:, 2] * e1[:, 1]
-    n_y = e0[:, 2] * e1[:, 0] - e0[:, 0] * e1[:, 2]
-    n_z = e0[:, 0] * e1[:, 1] - e0[:, 1] * e1[:, 0]
-    d = n_x * v0[:, 0] + n_y * v0[:, 1] + n_z * v0[:, 2]
-    r = hx * np.abs(n_x) + hy * np.abs(n_y) + hz * np.abs(n_z)
-    sep |= np.abs(d) > r
-    for e in (e0, e1, e2):
-        ex, ey, ez = e[:, 0], e[:, 1], e[:, 2]
-        # axis x cross e
-        p = [(-ez) * v[:, 1] + ey * v[:, 2] for v in (v0, v1, v2)]
-        sep |= _axis_separates(*p, hy * np.abs(ez) + hz * np.abs(ey))
-        # axis y cross e
-        p = [ez * v[:, 0] - ex * v[:, 2] for v in (v0, v1, v2)]
-        sep |= _axis_separates(*p, hx * np.abs(ez) + hz * np.abs(ex))
-        # axis z cross e
-        p = [(-ey) * v[:, 0] + ex * v[:, 1] for v in (v0, v1, v2)]
-        sep |= _axis_separates(*p, hx * np.abs(ey) + hy * np.abs(ex))
+    """Exact test for pairs: tris (P, 3, 3) float32 against cells (P, 3) int -> (P,) bool.
+
+    Schwarz and Seidel's form of the triangle-box separating-axis test (`tri_setup` and
+    `tri_cell_overlap` in kernels/common.h, line for line): the box's axes, the triangle's
+    plane, and the edge functions of the three 2D projections, against the cell box grown by
+    eps, in coordinates relative to the grid's lo."""
+    cs, eps = geom.cell_size, overlap_eps(geom)
+    dp = ((cs + eps) + eps).astype(F32)
+    v = [(tris[:, k, :] - geom.lo).astype(F32) for k in range(3)]
+    tmin = np.minimum(np.minimum(v[0], v[1]), v[2])
+    tmax = np.maximum(np.maximum(v[0], v[1]), v[2])
+    e = [v[1] - v[0], v[2] - v[1], v[0] - v[2]]
+    nx = e[0][:, 1] * e[1][:, 2] - e[0][:, 2] * e[1][:, 1]
+    ny = e[0][:, 2] * e[1][:, 0] - e[0][:, 0] * e[1][:, 2]
+    nz = e[0][:, 0] * e[1][:, 1] - e[0][:, 1] * e[1][:, 0]
+    n = (nx, ny, nz)
+    cc = [np.where(n[k] > 0, dp[k], F32(0)) for k in range(3)]
+    v0 = v[0]
+    d1 = n[0] * (cc[0] - v0[:, 0]) + n[1] * (cc[1] - v0[:, 1]) + n[2] * (cc[2] - v0[:, 2])
+    d2 = (n[0] * ((dp[0] - cc[0]) - v0[:, 0]) + n[1] * ((dp[1] - cc[1]) - v0[:, 1])
+          + n[2] * ((dp[2] - cc[2]) - v0[:, 2]))
+    p = (coords.astype(F32) * cs - eps).astype(F32)
+    q = p + dp
+    sep = ((p > tmax) | (q < tmin)).any(axis=1)
+    np_ = n[0] * p[:, 0] + n[1] * p[:, 1] + n[2] * p[:, 2]
+    sep |= (np_ + d1) * (np_ + d2) > 0
+    zero = F32(0)
+    # (first, second) coordinate of each projection, and the normal component giving its sign
+    for (i, j, k) in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):  # xy (sign of n.z), yz (n.x), zx (n.y)
+        sgn = _sign(n[k])
+        for m in range(3):
+            qa = (-e[m][:, j]) * sgn
+            qb = e[m][:, i] * sgn
+            d = -(qa * v[m][:, i] + qb * v[m][:, j]) + np.maximum(zero, dp[i] * qa) + np.maximum(zero, dp[j] * qb)
+            sep |= qa * p[:, i] + qb * p[:, j] + d < 0
     return ~sep
 
 
@@ -89,8 +95,10 @@ def triangle_cell_pairs(geom: GridGeometry, tris: np.ndarray, overlap: str = "ex
         k = np.arange(count.sum()) - np.repeat(np.cumsum(count) - count, count)
         nx, ny = n[tid, 0], n[tid, 1]
         coords = lo[tid] + np.stack([k % nx, (k // nx) % ny, k // (nx * ny)], axis=1)
-        if overlap == "exact":
-            keep = tri_box_overlap(geom, t[tid], coords)
+        if overlap == "exact":  # a one-cell range lies inside its grown cell: no test (as the kernels)
+            keep = count[tid] == 1
+            multi = np.flatnonzero(~keep)
+            keep[multi] = tri_box_overlap(geom, t[tid[multi]], coords[multi])
             tid, coords = tid[keep], coords[keep]
         tri_out.append(tid + start)
         cell_out.append(geom.cell_index(coords))
