@@ -15,7 +15,7 @@ from harness.grids.build import build_grid
 from harness.grids.layouts import LAYOUTS
 from harness.grids.resolution import grid_geometry
 from harness.scenes.mesh import Mesh
-from tests.conftest import random_soup
+from tests.conftest import assert_sampled_points_listed, random_soup
 
 
 def _sphere(seed: int) -> Mesh:
@@ -103,20 +103,10 @@ def test_exact_is_subset_of_bbox(builds):
 
 @pytest.mark.parametrize("overlap", ["exact", "bbox"])
 def test_sampled_points_lie_in_cells_listing_their_triangle(builds, overlap):
-    rng = np.random.default_rng(7)
     for mesh in SCENES:
         _, geom, grids = builds[mesh.name, overlap]
-        tris = mesh.triangle_vertices()
-        w = rng.random((len(tris), 6, 3))
-        w = np.concatenate([np.eye(3)[None].repeat(len(tris), 0), [[[0.5, 0.5, 0]] * 1] * len(tris),
-                            w / w.sum(2, keepdims=True)], axis=1).astype(np.float32)  # vertices, edge, interior
-        pts = np.einsum("tkj,tjd->tkd", w, tris).astype(np.float32)
-        cells = geom.cell_index(geom.cell_coords(pts.reshape(-1, 3))).reshape(len(tris), -1)
         for layout, grid in grids.items():
-            lists = grid.cell_lists()
-            for t in range(len(tris)):
-                for c in np.unique(cells[t]):
-                    assert t in lists.of_cell(int(c)), (mesh.name, layout, t, int(c))
+            assert_sampled_points_listed(mesh, geom, grid.cell_lists(), f"{mesh.name} {layout}")
 
 
 def test_compressed_invariants(builds):

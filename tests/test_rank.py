@@ -18,6 +18,7 @@ from harness.grids.layouts import ALL_LAYOUTS, LAYOUTS, VARIANT_LAYOUTS, RankGri
 from harness.grids.memory import grid_bytes, layout_bytes
 from harness.grids.resolution import grid_geometry
 from harness.trace.tracer import GridTracer
+from tests.conftest import assert_sampled_points_listed
 from tests.test_grids import SCENES
 
 
@@ -67,18 +68,9 @@ def test_rank_invariants(builds):
 
 @pytest.mark.parametrize("overlap", ["exact", "bbox"])
 def test_sampled_points_lie_in_cells_listing_their_triangle(builds, overlap):
-    rng = np.random.default_rng(7)
     for mesh in SCENES:
         _, geom, grids = builds[mesh.name, overlap]
-        tris = mesh.triangle_vertices()
-        w = rng.random((len(tris), 6, 3))
-        w = np.concatenate([np.eye(3)[None].repeat(len(tris), 0), w / w.sum(2, keepdims=True)], axis=1)
-        pts = np.einsum("tkj,tjd->tkd", w.astype(np.float32), tris).astype(np.float32)
-        cells = geom.cell_index(geom.cell_coords(pts.reshape(-1, 3))).reshape(len(tris), -1)
-        lists = grids["rank"].cell_lists()
-        for t in range(len(tris)):
-            for c in np.unique(cells[t]):
-                assert t in lists.of_cell(int(c)), (mesh.name, t, int(c))
+        assert_sampled_points_listed(mesh, geom, grids["rank"].cell_lists(), f"{mesh.name} rank")
 
 
 def test_memory_accounting_equals_allocations(builds):
