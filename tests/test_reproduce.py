@@ -13,7 +13,7 @@ from harness.results import load_run
 
 EXPECTED = {
     "build": {"stage_fill_offsets_s", "build_total_s", "bytes_total", "nh", "non_empty", "references",
-              "fill_offsets_s", "mx"},
+              "fill_offsets_s", "mx", "stage_count_block_bits_s"},
     "render": {"frame_s", "trace_s", "agreement", "cells_per_ray", "tris_per_ray", "bvh_build_s"},
     "figure5": {"fill_offsets_s", "mx", "triangles"},
     "figure1": {"bytes_total"},
@@ -38,6 +38,9 @@ def test_smoke_run_has_every_artefact(smoke_run):
     for experiment in ("build", "render"):
         assert set(df[df.experiment == experiment].scene) == scenes
     assert df[df.experiment == "figure5"].scene.nunique() == len(cfg.figure5.scales) >= 8
+    ffd = df[(df.experiment == "build") & (df.variant == "compressed_decreasing")]
+    assert {"nh", "bytes_total", "stage_fill_offsets_s"} <= set(ffd.metric)
+    assert set(ffd.scene) == scenes
     render = df[(df.experiment == "render") & (df.metric == "agreement")]
     assert (render.value >= 0.999).all(), render
     assert (run_dir / "files" / "figure1_lucy.png").stat().st_size > 1000
@@ -49,7 +52,8 @@ def test_report_files_and_links(smoke_run, tmp_path):
     _, run_dir = smoke_run
     index = Path(build_report(run_dir, tmp_path))
     html = index.read_text()
-    for section in ("Table 1", "Table 2", "Figure 1", "Figure 3", "Figure 4", "Figure 5", "Embree"):
+    for section in ("Table 1", "Table 2", "Figure 1", "Figure 3", "Figure 4", "Figure 5", "Embree",
+                    "Beyond the paper: build speed"):
         assert section in html, section
     links = re.findall(r'(?:src|href)="([^"#]+)"', html)
     assert links

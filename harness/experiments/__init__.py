@@ -12,6 +12,9 @@ experiment "build" (harness.experiments.builds), per scene:
                         references (count), references_per_triangle (ratio)
     variant scene       bytes_triangles, bytes_vertices, [bytes_normals], bytes_total (B)
     variant cpp         fill_offsets_s (s, repeat i): the single-threaded C++ FILLOFFSETS
+    variant compressed_decreasing (or _increasing, whichever the config did not build)
+                        stage_fill_offsets_s (s, repeat i), nh (count), bytes_total (B): the
+                        other row order on the same D
 experiment "render" (harness.experiments.frames), per scene:
     variant <layout>    (each of render.layouts, rank included where configured)
                         frame_s (s, repeat i), rays (count), cells_per_ray, tris_per_ray (mean),

@@ -1,7 +1,8 @@
 """Experiment "build": every layout of every scene built and timed, memory and counts recorded.
 
 The paper's three layouts and our variants (`VARIANT_LAYOUTS`: rank, with no FILLOFFSETS) are
-all built, so that the report can set each variant beside the paper's method.
+all built, and FILLOFFSETS is also timed in the other row order on the same domain bits, so that
+the report can set each variant beside the paper's method.
 
 Feeds table1, table2, figure3 and figure4. The OpenCL FILLOFFSETS is checked against the C++
 reference inside the measurement (identical O and NH, or the run stops), so no timing is recorded
@@ -10,7 +11,9 @@ for a build that is wrong.
 
 from __future__ import annotations
 
+from harness.grids.build import ROW_ORDERS, time_fill_offsets
 from harness.grids.layouts import ALL_LAYOUTS
+from harness.grids.memory import layout_bytes, total
 from harness.grids.summary import summarize_build
 from harness.results import row
 
@@ -24,7 +27,24 @@ def measure(ctx, scene) -> list[dict]:
                                      rho=cfg.grid.rho, overlap=cfg.grid.overlap, row_order=cfg.grid.row_order,
                                      cpu_reference=cfg.run.cpu_reference)
     ctx.grids[scene.name] = grids
-    return summary_rows(scene.name, summary)
+    return summary_rows(scene.name, summary) + row_order_rows(ctx, scene.name, grids["compressed"])
+
+
+def row_order_rows(ctx, scene: str, grid) -> list[dict]:
+    """The other FILLOFFSETS row order on the same D (issue 8: first-fit-decreasing packs the
+    rows with most cells first, as parser-table packing does): its NH, the compressed memory that
+    NH gives, and the stage's time, as variant `compressed_<order>`."""
+    out = []
+    for order in ROW_ORDERS:
+        if order == grid.row_order:
+            continue
+        _, nh, secs = time_fill_offsets(ctx.device, grid, ctx.config.run.repeats, order)
+        variant = f"compressed_{order}"
+        out += [row(EXPERIMENT, scene, variant, "stage_fill_offsets_s", t, "s", i) for i, t in enumerate(secs)]
+        out.append(row(EXPERIMENT, scene, variant, "nh", nh, "count"))
+        out.append(row(EXPERIMENT, scene, variant, "bytes_total",
+                       total(layout_bytes("compressed", grid.geometry, grid.nl, nh)), "B"))
+    return out
 
 
 def summary_rows(scene: str, s: dict) -> list[dict]:

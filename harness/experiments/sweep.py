@@ -28,7 +28,7 @@ def measure_point(ctx, point: str) -> list[dict]:
                       row_order=cfg.grid.row_order).grid
     repeats = cfg.figure5.repeats
     out = [row(EXPERIMENT, point, "opencl", "fill_offsets_s", s, "s", i)
-           for i, s in enumerate(time_fill_offsets(ctx.device, grid, repeats))]
+           for i, s in enumerate(time_fill_offsets(ctx.device, grid, repeats)[2])]
     out += [row(EXPERIMENT, point, "cpp", "fill_offsets_s", s, "s", i)
             for i, s in enumerate(cpu_fill_offsets_runs(grid, repeats))]
     geom = grid.geometry

@@ -160,21 +160,28 @@ def fill_offsets(dev: Device, prog: Kernels, D: cl.Buffer, res: tuple[int, int, 
         capacity *= 2
 
 
-def time_fill_offsets(dev: Device, grid: CompressedGrid, repeats: int) -> list[float]:
-    """Device seconds of FILLOFFSETS alone on a built grid's D, per repeat after one warm-up;
-    every repeat must reproduce the grid's O and NH (the figure 5 sweep times only this stage)."""
+def time_fill_offsets(dev: Device, grid: CompressedGrid, repeats: int,
+                      row_order: str | None = None) -> tuple[np.ndarray, int, list[float]]:
+    """FILLOFFSETS alone on a built grid's D, in the grid's row order or another one:
+    (O, NH, device seconds per repeat after one warm-up). Every repeat must give the same O and
+    NH, and in the grid's own order they must be the grid's (the figure 5 sweep and the row
+    order variant time only this stage)."""
+    order_name = row_order or grid.row_order
     prog = _program(dev, "build_compressed.cl", grid.overlap)
     D = dev.buffer(grid.D, cl.mem_flags.READ_ONLY)
-    order = row_order_permutation(grid.D, grid.geometry.res, grid.row_order)
+    order = row_order_permutation(grid.D, grid.geometry.res, order_name)
+    expect = (grid.O, grid.nh) if order_name == grid.row_order else None
     out = []
     for i in range(repeats + 1):
         times = StageTimes()
-        O, nh, _ = fill_offsets(dev, prog, D, grid.geometry.res, grid.non_empty, order, times)
-        if nh != grid.nh or not np.array_equal(dev.read(O, grid.geometry.rows), grid.O):
+        O_buf, nh, _ = fill_offsets(dev, prog, D, grid.geometry.res, grid.non_empty, order, times)
+        O = dev.read(O_buf, grid.geometry.rows)
+        if expect is not None and (nh != expect[1] or not np.array_equal(O, expect[0])):
             raise RuntimeError("FILLOFFSETS repeat differs from the build's O/NH")
+        expect = (O, nh)
         if i:
             out.append(times.seconds()["fill_offsets"])
-    return out
+    return expect[0], expect[1], out
 
 
 def row_order_permutation(D: np.ndarray, res: tuple[int, int, int], order: str) -> np.ndarray | None:

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from harness import ROOT
 from harness.errors import GridbenchError
-from harness.report import accuracy, figsections, history, sections
+from harness.report import accuracy, figsections, history, sections, variants
 from harness.report.data import RunData
 from harness.report.html import esc, page
 from harness.results import latest_run, load_run
@@ -24,7 +24,7 @@ REPORTS = ROOT / "reports"
 RAW = ("results.csv", "meta.json")
 TITLES = {"table2": "Table 2", "table1": "Table 1", "figure3": "Figure 3", "figure4": "Figure 4",
           "figure5": "Figure 5", "figure1": "Figure 1", "agreement": "Agreement with Embree",
-          "accuracy": "Accuracy",
+          "accuracy": "Accuracy", "variants": "Beyond the paper: build speed",
           "history": "Performance history"}
 
 
@@ -40,6 +40,9 @@ def render(run_dir: Path, out: Path, df, meta: dict) -> None:
     built = {"table2": sections.table2(ctx), "table1": sections.table1(ctx), "figure3": figsections.figure3(ctx),
              "figure4": figsections.figure4(ctx), "figure5": figsections.figure5(ctx),
              "figure1": figsections.figure1(ctx, run_dir), "agreement": sections.agreement(ctx)}
+    beyond = variants.variants(ctx)  # our variants: shown when the run measured them, never "missing"
+    if beyond is not None:
+        built["variants"] = beyond
     acc = accuracy.accuracy(ctx)  # opt-in artefact: missing only when the run asked for it
     if acc is not None or "accuracy" in (meta.get("artefacts") or []):
         built["accuracy"] = acc

@@ -1,0 +1,66 @@
+"""Report section "Beyond the paper": what the build-speed variants (issue 8) buy.
+
+Three questions, each answered from the build and render rows of the same run:
+- FILLOFFSETS: the paper's first fit in row order on OpenCL, the other row order
+  (first-fit-decreasing) on the same D, the single-threaded C++ reference, and the rank layout's
+  replacement for the whole stage (a popcount per 256 cells and its scan) — time, NH, memory.
+- Build throughput in triangles per second, compressed and rank.
+- Build plus one frame, ours against Embree's BVH build plus the same frame on 2 threads.
+"""
+
+from __future__ import annotations
+
+from harness.report import paper
+from harness.report.html import count, esc, mbytes, ms, num, ratio, section, table
+from harness.report.sections import Ctx
+
+
+def _sum(*values):
+    return sum(values) if all(v is not None for v in values) else None
+
+
+def _div(a, b):
+    return a / b if a is not None and b else None
+
+
+def variants(ctx: Ctx) -> str | None:
+    d = ctx.data
+    scenes = d.scenes("build")
+    other = [v for v in ("compressed_decreasing", "compressed_increasing")
+             if any(d.med("build", s, v, "nh") is not None for s in scenes)]
+    if not scenes or not (other or any(d.med("build", s, "rank", "build_total_s") for s in scenes)):
+        return None
+    ffd = other[0] if other else "compressed_decreasing"
+    fill_rows, speed_rows = [], []
+    for s in scenes:
+        fill = d.med("build", s, "compressed", "stage_fill_offsets_s")
+        fill_other = d.med("build", s, ffd, "stage_fill_offsets_s")
+        cpp = d.med("build", s, "cpp", "fill_offsets_s")
+        rank_fill = _sum(d.med("build", s, "rank", "stage_count_block_bits_s"),
+                         d.med("build", s, "rank", "stage_scan_block_bits_s"))
+        best = min((v for v in (fill, fill_other, rank_fill) if v is not None), default=None)
+        fill_rows.append([esc(paper.label(s)), ms(fill), count(d.med("build", s, "compressed", "nh")),
+                          ms(fill_other), count(d.med("build", s, ffd, "nh")),
+                          mbytes(d.med("build", s, "compressed", "bytes_total")), mbytes(d.med("build", s, ffd, "bytes_total")),
+                          ms(cpp), ms(rank_fill), ratio(_div(best, cpp))])
+        tris = d.med("build", s, "compressed", "triangles")
+        comp, rank = d.med("build", s, "compressed", "build_total_s"), d.med("build", s, "rank", "build_total_s")
+        frame, rank_frame = d.med("render", s, "compressed", "frame_s"), d.med("render", s, "rank", "frame_s")
+        embree = _sum(d.med("render", s, "embree", "bvh_build_s"), d.med("render", s, "embree_2t", "frame_s"))
+        ours = _sum(rank, rank_frame) or _sum(comp, frame)
+        speed_rows.append([esc(paper.label(s)), num(_div(_div(tris, comp), 1e6), 3, "M/s"),
+                           num(_div(_div(tris, rank), 1e6), 3, "M/s"), ms(_sum(comp, frame)), ms(_sum(rank, rank_frame)),
+                           ms(embree), ratio(_div(ours, embree))])
+    order_name = ffd.removeprefix("compressed_")
+    body = [table(["scene", "FILLOFFSETS, paper's order", "NH", f"FILLOFFSETS, {order_name} order", "NH",
+                   "compressed memory", f"memory, {order_name}", "C++ FILLOFFSETS", "rank: its replacement",
+                   "best / C++"], fill_rows,
+                  f"FILLOFFSETS variants on {ctx.device} (medians). Both row orders are exact first fit on the same "
+                  "domain bits; the rank layout has no FILLOFFSETS, only a popcount per 256 cells and a scan. "
+                  "best / C++ below 1 means a variant beats the single-threaded C++ reference."),
+            table(["scene", "build throughput, compressed", "rank", "build + frame, compressed",
+                   "build + frame, rank", "Embree BVH + frame (2T)", "ours / Embree"], speed_rows,
+                  "Triangles per second of the whole build (sum of stage medians); build plus one frame at the run's "
+                  "size, ours (rank where measured) against Embree's BVH build (scene commit) plus its 2-thread trace "
+                  "of the same rays. A dash where the run lacks the rows.")]
+    return section("variants", "Beyond the paper: build speed", "\n".join(body))
