@@ -228,3 +228,14 @@ def test_repeated_builds_are_checked_for_determinism(device):
     assert set(stats) >= {"compute_domain_bits", "count_nonempty_cells", "fill_offsets", "compute_offsets",
                           "compute_prefix_sum", "insert_indices", "total"}
     assert all(s["min"] <= s["median"] <= s["max"] for s in stats.values())
+
+
+def test_numpy_first_fit_grows_its_occupancy_while_searching():
+    """A grid whose first fit needs NH beyond the initial 2 * nonEmpty + Mx slots."""
+    from harness.reference import cpu_fill_offsets
+    res = (194, 12, 1)
+    bits = np.random.default_rng(0).random(194 * 12) < 0.3
+    D = np.packbits(np.concatenate([bits, np.zeros(-len(bits) % 32, bool)]), bitorder="little").view(np.uint32)
+    O, nh = ref.fill_offsets(D, res)
+    cpu = cpu_fill_offsets(D, res)
+    assert nh == cpu.nh > 2 * int(bits.sum()) + res[0] + 1 and np.array_equal(O, cpu.O)

@@ -48,10 +48,12 @@ def fill_offsets(D: np.ndarray, res: tuple[int, int, int], order: str = "increas
         if len(xs) == 0:
             continue
         o = max(0, lowest_free - int(xs[0]))
-        while occupied[o + xs].any():
+        while True:
+            if o + res[0] >= len(occupied):  # grow before testing: never index past the end
+                occupied = np.concatenate([occupied, np.zeros(len(occupied) + res[0], bool)])
+            if not occupied[o + xs].any():
+                break
             o += 1
-        if o + res[0] >= len(occupied):
-            occupied = np.concatenate([occupied, np.zeros(len(occupied) + res[0], bool)])
         occupied[o + xs] = True
         O[r] = o
         nh = max(nh, o + int(xs[-1]) + 1)
