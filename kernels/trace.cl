@@ -1,11 +1,12 @@
 /* Ray tracing through the grids, and shading (harness/trace/).
  *
- * trace_closest: one work-item per ray; a 3D DDA from the ray's entry into the grid box visits
+ * trace_closest: one work-item per ray (or per 8 rays, TR_PACKET below); a 3D DDA from the ray's entry into the grid box visits
  * cells in t order, tests every triangle of each non-empty cell and keeps the closest hit over
  * all tested triangles. The walk ends only when that hit lies inside the current cell's t
  * interval (t <= the cell's exit), so a hit found in an earlier cell but lying beyond it can
  * never hide a closer one in a later cell. Writes t (INFINITY on a miss), prim (-1), u, v and
- * the counters (cells visited, triangles tested).
+ * the counters (cells visited, triangles tested). The mesh is the flat triangle array tris
+ * (9 floats per triangle: v0, v1, v2; harness/trace/tracer.py flat_triangles).
  *
  * Effects (EFFECT_SHADOWS, EFFECT_AO) compile in their ray generators and the any-hit walk
  * trace_occlusion; without them none of that code exists in the program.
@@ -21,8 +22,7 @@
 #define GRID_ARGS                                                                               \
     __global const float *restrict gp, int mx, int my, int mz, __global const uint *restrict g0, \
         __global const uint *restrict g1, __global const uint *restrict g2,                      \
-        __global const uint *restrict L, __global const float *restrict verts,                   \
-        __global const uint *restrict faces
+        __global const uint *restrict L, __global const float *restrict tris
 
 /* Traversal variants, one walk (tr_walk) with the step chosen at compile time:
  *   TRAVERSAL_DDA     Amanatides-Woo as in the paper: the first plane crossing per axis from the
@@ -40,19 +40,22 @@
 #error "define a traversal variant (TRAVERSAL_DDA, TRAVERSAL_ROBUST)"
 #endif
 
-/* Returns the closest hit's triangle id (or, with any_hit, the first found) or -1. any_hit is a
- * compile-time constant at every call site, so each kernel gets its own specialised loop. */
-inline int tr_walk(float ox, float oy, float oz, float dx, float dy, float dz, float tmin,
-                   float tmax, GRID_ARGS, const bool any_hit, float *t_out, float *u_out,
-                   float *v_out, uint *cells_out, uint *tests_out) {
-    uint cells = 0, tests = 0;
-    int prim = -1;
-    float tbest = tmax, hu = 0.0f, hv = 0.0f;
-    *cells_out = 0;
-    *tests_out = 0;
+/* A ray's walk state at its entry cell: the cell, the step and the first plane crossing per axis
+ * (tn*), the crossing spacing (td*) and the t range [tbase, t1] inside the grid box. */
+typedef struct {
+    int cx, cy, cz, sx, sy, sz, ox1, oy1, oz1;
+    float idx, idy, idz, tdx, tdy, tdz, tnx, tny, tnz, tbase, t1;
+} tr_ray;
+
+/* False (and a zeroed state) when the ray has a non-finite component or misses the grid box in
+ * [tmin, tmax]. */
+inline bool tr_begin(float ox, float oy, float oz, float dx, float dy, float dz, float tmin,
+                     float tmax, __global const float *restrict gp, int mx, int my, int mz, tr_ray *r) {
+    r->cx = r->cy = r->cz = r->sx = r->sy = r->sz = r->ox1 = r->oy1 = r->oz1 = 0;
+    r->idx = r->idy = r->idz = r->tdx = r->tdy = r->tdz = r->tnx = r->tny = r->tnz = r->tbase = r->t1 = 0.0f;
     if (!(tr_finite(ox) && tr_finite(oy) && tr_finite(oz) && tr_finite(dx) && tr_finite(dy) &&
           tr_finite(dz)))
-        return -1;
+        return false;
     float lox = gp[GP_LO], loy = gp[GP_LO + 1], loz = gp[GP_LO + 2];
     float tn, tf, a, b;
     tr_slab(ox, dx, lox, gp[GP_HI], &tn, &tf);
@@ -64,7 +67,7 @@ inline int tr_walk(float ox, float oy, float oz, float dx, float dy, float dz, f
     tf = tr_min(tf, b);
     float t0 = tr_max(tn, tmin), t1 = tr_min(tf, tmax);
     if (!(t0 <= t1))
-        return -1;
+        return false;
 
     /* Entry cell; an axis with zero direction keeps the origin's coordinate exactly. */
     float csx = gp[GP_CELL], csy = gp[GP_CELL + 1], csz = gp[GP_CELL + 2];
@@ -76,20 +79,58 @@ inline int tr_walk(float ox, float oy, float oz, float dx, float dy, float dz, f
     float idx = dx == 0.0f ? 0.0f : 1.0f / dx;
     float idy = dy == 0.0f ? 0.0f : 1.0f / dy;
     float idz = dz == 0.0f ? 0.0f : 1.0f / dz;
-    int sx = dx > 0.0f ? 1 : -1, sy = dy > 0.0f ? 1 : -1, sz = dz > 0.0f ? 1 : -1;
     int ox1 = dx > 0.0f ? 1 : 0, oy1 = dy > 0.0f ? 1 : 0, oz1 = dz > 0.0f ? 1 : 0;
-    float tdx = dx == 0.0f ? TR_INF : csx * (idx < 0.0f ? -idx : idx);
-    float tdy = dy == 0.0f ? TR_INF : csy * (idy < 0.0f ? -idy : idy);
-    float tdz = dz == 0.0f ? TR_INF : csz * (idz < 0.0f ? -idz : idz);
+    r->cx = cx;
+    r->cy = cy;
+    r->cz = cz;
+    r->sx = dx > 0.0f ? 1 : -1;
+    r->sy = dy > 0.0f ? 1 : -1;
+    r->sz = dz > 0.0f ? 1 : -1;
+    r->ox1 = ox1;
+    r->oy1 = oy1;
+    r->oz1 = oz1;
+    r->idx = idx;
+    r->idy = idy;
+    r->idz = idz;
+    r->tdx = dx == 0.0f ? TR_INF : csx * (idx < 0.0f ? -idx : idx);
+    r->tdy = dy == 0.0f ? TR_INF : csy * (idy < 0.0f ? -idy : idy);
+    r->tdz = dz == 0.0f ? TR_INF : csz * (idz < 0.0f ? -idz : idz);
+    float tbase = tr_finite(t0) ? t0 : 0.0f;
     float tnx = dx == 0.0f ? TR_INF : (lox + (float)(cx + ox1) * csx - ox) * idx;
     float tny = dy == 0.0f ? TR_INF : (loy + (float)(cy + oy1) * csy - oy) * idy;
     float tnz = dz == 0.0f ? TR_INF : (loz + (float)(cz + oz1) * csz - oz) * idz;
-    float tbase = tr_finite(t0) ? t0 : 0.0f;
 #if defined(TRAVERSAL_ROBUST)
     tnx = tr_max(tnx, tbase);
     tny = tr_max(tny, tbase);
     tnz = tr_max(tnz, tbase);
 #endif
+    r->tnx = tnx;
+    r->tny = tny;
+    r->tnz = tnz;
+    r->tbase = tbase;
+    r->t1 = t1;
+    return true;
+}
+
+/* Returns the closest hit's triangle id (or, with any_hit, the first found) or -1. any_hit is a
+ * compile-time constant at every call site, so each kernel gets its own specialised loop. */
+inline int tr_walk(float ox, float oy, float oz, float dx, float dy, float dz, float tmin,
+                   float tmax, GRID_ARGS, const bool any_hit, float *t_out, float *u_out,
+                   float *v_out, uint *cells_out, uint *tests_out) {
+    uint cells = 0, tests = 0;
+    int prim = -1;
+    float tbest = tmax, hu = 0.0f, hv = 0.0f;
+    *cells_out = 0;
+    *tests_out = 0;
+    tr_ray r;
+    if (!tr_begin(ox, oy, oz, dx, dy, dz, tmin, tmax, gp, mx, my, mz, &r))
+        return -1;
+    float lox = gp[GP_LO], loy = gp[GP_LO + 1], loz = gp[GP_LO + 2];
+    float csx = gp[GP_CELL], csy = gp[GP_CELL + 1], csz = gp[GP_CELL + 2];
+    int cx = r.cx, cy = r.cy, cz = r.cz, sx = r.sx, sy = r.sy, sz = r.sz;
+    int ox1 = r.ox1, oy1 = r.oy1, oz1 = r.oz1;
+    float idx = r.idx, idy = r.idy, idz = r.idz, tdx = r.tdx, tdy = r.tdy, tdz = r.tdz;
+    float tnx = r.tnx, tny = r.tny, tnz = r.tnz, tbase = r.tbase, t1 = r.t1;
     tr_pre pre;
     tr_setup(dx, dy, dz, &pre);
 
@@ -112,7 +153,7 @@ inline int tr_walk(float ox, float oy, float oz, float dx, float dy, float dz, f
                 TR_REAL tt;
                 float uu, vv;
                 tests++;
-                if (tr_intersect(ox, oy, oz, tb, dx, dy, dz, &pre, verts, faces, tri, rmin, rbest, &tt, &uu, &vv)) {
+                if (tr_intersect(ox, oy, oz, tb, dx, dy, dz, &pre, tris, tri, rmin, rbest, &tt, &uu, &vv)) {
                     prim = (int)tri;
                     found = true;
                     rbest = tt;
@@ -154,6 +195,208 @@ inline int tr_walk(float ox, float oy, float oz, float dx, float dy, float dz, f
     return prim;
 }
 
+#if defined(TR_PACKET)
+/* Packet variant (TR_PACKET=8, the host's default for mt + dda): one work-item traces 8
+ * consecutive rays (neighbours in a 16 x 16 pixel tile) in the lanes of float8/int8 vectors.
+ * PoCL cannot vectorise across work-items here (the walk's trip count varies per ray, so it runs
+ * one ray at a time); the explicit lanes get the 8-wide arithmetic back, and the lanes' loads
+ * overlap. Each lane does exactly the scalar walk's float operations in the same order, so the
+ * hits and counters are those of tr_walk bit for bit. Every pass of the loop gives each active
+ * lane one step: a lane with triangles left in its cell tests the next one (phase T), a lane
+ * whose cell is done closes it, stops or advances to the next cell and looks its range up
+ * (phase C); a phase no lane needs is skipped. Lanes are int8 masks (-1 / 0). */
+#if TR_PACKET != 8 || !defined(INTERSECT_MT) || !defined(TRAVERSAL_DDA)
+#error "TR_PACKET=8 needs INTERSECT_MT and TRAVERSAL_DDA"
+#endif
+#define TR_LANES(X) X(0) X(1) X(2) X(3) X(4) X(5) X(6) X(7)
+#ifndef TR_CSTEPS /* cell steps per pass: lanes in empty cells step on while others wait */
+#define TR_CSTEPS 4
+#endif
+
+/* any() without the builtin (a call on PoCL, see trace.h). */
+inline bool tr_any8(int8 m) {
+    int4 a = m.lo | m.hi;
+    int2 b = a.lo | a.hi;
+    return (b.x | b.y) != 0;
+}
+inline float8 tr_min8(float8 a, float8 b) { return a < b ? a : b; }
+
+__kernel void trace_closest(__global const float *restrict org, __global const float *restrict dir,
+                            __global const float *restrict tmin, __global const float *restrict tmax,
+                            uint n, GRID_ARGS, __global float *restrict hit_t,
+                            __global int *restrict hit_prim, __global float *restrict hit_u,
+                            __global float *restrict hit_v, __global uint *restrict counters) {
+    uint i0 = get_global_id(0) * 8u;
+    if (i0 >= n)
+        return;
+    float8 Ox, Oy, Oz, Dx, Dy, Dz, Tmin, Tbest, T1, Tb, Tnx, Tny, Tnz, Tdx, Tdy, Tdz;
+    int8 Cx, Cy, Cz, Sx, Sy, Sz, Act;
+#define TR_SETUP(l)                                                                              \
+    {                                                                                            \
+        uint i = i0 + l;                                                                         \
+        float o0 = 0.0f, o1 = 0.0f, o2 = 0.0f, d0 = 0.0f, d1 = 0.0f, d2 = 0.0f, tn = 0.0f, tx = 0.0f; \
+        tr_ray r;                                                                                \
+        bool ok = false;                                                                         \
+        if (i < n) {                                                                             \
+            o0 = org[3 * i], o1 = org[3 * i + 1], o2 = org[3 * i + 2];                           \
+            d0 = dir[3 * i], d1 = dir[3 * i + 1], d2 = dir[3 * i + 2];                           \
+            tn = tmin[i], tx = tmax[i];                                                          \
+            ok = tr_begin(o0, o1, o2, d0, d1, d2, tn, tx, gp, mx, my, mz, &r);                   \
+        } else {                                                                                 \
+            tr_begin(0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f, -1.0f, gp, mx, my, mz, &r);       \
+        }                                                                                        \
+        Ox.s##l = o0, Oy.s##l = o1, Oz.s##l = o2, Dx.s##l = d0, Dy.s##l = d1, Dz.s##l = d2;      \
+        Tmin.s##l = tn, Tbest.s##l = tx, T1.s##l = r.t1, Tb.s##l = r.tbase;                      \
+        Tnx.s##l = r.tnx, Tny.s##l = r.tny, Tnz.s##l = r.tnz;                                    \
+        Tdx.s##l = r.tdx, Tdy.s##l = r.tdy, Tdz.s##l = r.tdz;                                    \
+        Cx.s##l = r.cx, Cy.s##l = r.cy, Cz.s##l = r.cz, Sx.s##l = r.sx, Sy.s##l = r.sy, Sz.s##l = r.sz; \
+        Act.s##l = ok ? -1 : 0;                                                                  \
+    }
+    TR_LANES(TR_SETUP)
+#undef TR_SETUP
+    uint8 K = 0, Le = 0, Cells = 0, Tests = 0;
+    int8 Prim = -1, Found = 0;
+    float8 Hu = 0.0f, Hv = 0.0f;
+/* Cell ranges of the lanes in nw as 8-lane gathers (masked lanes read index 0, which exists);
+ * the rank layout looks each lane up with tr_cell_range. */
+#define TR_G8(p, ix) ((uint8)((p)[(ix).s0], (p)[(ix).s1], (p)[(ix).s2], (p)[(ix).s3], (p)[(ix).s4], (p)[(ix).s5], (p)[(ix).s6], (p)[(ix).s7]))
+#if defined(LAYOUT_COMPRESSED)
+#define TR_LOOKUP_ALL                                                                            \
+    {                                                                                            \
+        uint8 row_ = as_uint8(Cy) + (uint)my * as_uint8(Cz);                                     \
+        uint8 c_ = as_uint8(Cx) + (uint)mx * row_;                                               \
+        c_ = nw ? c_ : (uint8)0;                                                                 \
+        row_ = nw ? row_ : (uint8)0;                                                             \
+        uint8 wd_ = TR_G8(g0, c_ >> 5u);                                                         \
+        int8 bit_ = nw & (((wd_ >> (c_ & 31u)) & 1u) != 0u);                                     \
+        uint8 b_ = 0, e_ = 0;                                                                    \
+        if (tr_any8(bit_)) { /* then NH >= 1, so H[0] and H[1] exist */                          \
+            uint8 s_ = TR_G8(g1, row_) + as_uint8(Cx);                                           \
+            s_ = bit_ ? s_ : (uint8)0;                                                           \
+            b_ = TR_G8(g2, s_);                                                                  \
+            e_ = TR_G8(g2, s_ + 1u);                                                             \
+            b_ = bit_ ? b_ : (uint8)0;                                                           \
+            e_ = bit_ ? e_ : (uint8)0;                                                           \
+        }                                                                                        \
+        K = nw ? b_ : K;                                                                         \
+        Le = nw ? e_ : Le;                                                                       \
+    }
+#elif defined(LAYOUT_UNCOMPRESSED) || defined(LAYOUT_COMPACT)
+#if defined(LAYOUT_UNCOMPRESSED)
+#define TR_CELL_B(c) (2u * (c))
+#define TR_CELL_E(c) (2u * (c) + 1u)
+#else
+#define TR_CELL_B(c) (c)
+#define TR_CELL_E(c) ((c) + 1u)
+#endif
+#define TR_LOOKUP_ALL                                                                            \
+    {                                                                                            \
+        uint8 c_ = as_uint8(Cx) + (uint)mx * (as_uint8(Cy) + (uint)my * as_uint8(Cz));           \
+        c_ = nw ? c_ : (uint8)0;                                                                 \
+        uint8 b_ = TR_G8(g0, TR_CELL_B(c_)), e_ = TR_G8(g0, TR_CELL_E(c_));                      \
+        K = nw ? b_ : K;                                                                         \
+        Le = nw ? e_ : Le;                                                                       \
+    }
+#else
+#define TR_LOOKUP(l)                                                                             \
+    if (nw.s##l) {                                                                               \
+        uint b, e;                                                                               \
+        tr_cell_range(g0, g1, g2, Cx.s##l, Cy.s##l, Cz.s##l, mx, my, &b, &e);                    \
+        K.s##l = b, Le.s##l = e;                                                                 \
+    }
+#define TR_LOOKUP_ALL TR_LANES(TR_LOOKUP)
+#endif
+    {
+        int8 nw = Act;
+        TR_LOOKUP_ALL
+        Cells -= as_uint8(nw);
+    }
+    float8 Rmin = Tmin - Tb, Rbest = Tbest - Tb;
+    while (tr_any8(Act)) {
+        int8 mT = Act & (K < Le);
+        if (tr_any8(mT)) {
+            uint8 kk = mT ? K : (uint8)0;
+            uint8 tri;
+            float8 Ax, Ay, Az, Bx, By, Bz, Qx, Qy, Qz;
+#define TR_GATHER(l)                                                                             \
+    {                                                                                            \
+        uint t_ = L[kk.s##l];                                                                    \
+        __global const float *w = tris + 9 * (size_t)t_;                                         \
+        tri.s##l = t_;                                                                           \
+        Ax.s##l = w[0], Ay.s##l = w[1], Az.s##l = w[2], Bx.s##l = w[3], By.s##l = w[4];          \
+        Bz.s##l = w[5], Qx.s##l = w[6], Qy.s##l = w[7], Qz.s##l = w[8];                          \
+    }
+            TR_LANES(TR_GATHER)
+#undef TR_GATHER
+            /* tr_intersect (INTERSECT_MT) on 8 lanes, operation for operation. */
+            float8 e1x = Bx - Ax, e1y = By - Ay, e1z = Bz - Az;
+            float8 e2x = Qx - Ax, e2y = Qy - Ay, e2z = Qz - Az;
+            float8 px = Dy * e2z - Dz * e2y, py = Dz * e2x - Dx * e2z, pz = Dx * e2y - Dy * e2x;
+            float8 det = e1x * px + e1y * py + e1z * pz;
+            int8 ok = mT & ((det > (float)MT_DET_EPS) | (det < -(float)MT_DET_EPS));
+            float8 inv = 1.0f / det;
+            float8 sx = (Ox - Ax) + Tb * Dx, sy = (Oy - Ay) + Tb * Dy, sz = (Oz - Az) + Tb * Dz;
+            float8 uu = (sx * px + sy * py + sz * pz) * inv;
+            ok &= (uu >= -(float)MT_EPS) & (uu <= 1.0f + (float)MT_EPS);
+            float8 qx = sy * e1z - sz * e1y, qy = sz * e1x - sx * e1z, qz = sx * e1y - sy * e1x;
+            float8 vv = (Dx * qx + Dy * qy + Dz * qz) * inv;
+            ok &= (vv >= -(float)MT_EPS) & (uu + vv <= 1.0f + (float)MT_EPS);
+            float8 tt = (e2x * qx + e2y * qy + e2z * qz) * inv;
+            ok &= (tt >= Rmin) & (tt < Rbest);
+            Rbest = ok ? tt : Rbest;
+            Prim = ok ? as_int8(tri) : Prim;
+            Hu = ok ? uu : Hu;
+            Hv = ok ? vv : Hv;
+            Found |= ok;
+            K -= as_uint8(mT);
+            Tests -= as_uint8(mT);
+        }
+        for (int cs = 0; cs < TR_CSTEPS; cs++) {
+            int8 mC = Act & (K >= Le);
+            if (!tr_any8(mC))
+                break;
+            float8 Tc = tr_min8(tr_min8(Tnx, Tny), Tnz);
+            Tbest = (mC & Found) ? Tb + Rbest : Tbest;
+            int8 stop = mC & (((Prim >= 0) & (Tbest <= Tc)) | (Tc >= T1));
+            int8 adv = mC & ~stop;
+            int8 mxs = adv & (Tnx == Tc);
+            int8 mys = adv & ~mxs & (Tny == Tc);
+            int8 mzs = adv & ~mxs & ~mys;
+            Tb = adv ? Tc : Tb;
+            Cx += mxs & Sx;
+            Cy += mys & Sy;
+            Cz += mzs & Sz;
+            int8 oob = (mxs & (as_uint8(Cx) >= (uint)mx)) | (mys & (as_uint8(Cy) >= (uint)my)) |
+                       (mzs & (as_uint8(Cz) >= (uint)mz));
+            Tnx = mxs ? Tnx + Tdx : Tnx;
+            Tny = mys ? Tny + Tdy : Tny;
+            Tnz = mzs ? Tnz + Tdz : Tnz;
+            Act &= ~(stop | oob);
+            int8 nw = adv & ~oob;
+            TR_LOOKUP_ALL
+            Cells -= as_uint8(nw);
+            Found = nw ? (int8)0 : Found;
+            Rmin = nw ? Tmin - Tb : Rmin;
+            Rbest = nw ? Tbest - Tb : Rbest;
+        }
+    }
+#undef TR_LOOKUP
+#undef TR_LOOKUP_ALL
+#define TR_STORE(l)                                                                              \
+    if (i0 + l < n) {                                                                            \
+        uint i = i0 + l;                                                                         \
+        bool h = Prim.s##l >= 0;                                                                 \
+        hit_t[i] = h ? Tbest.s##l : TR_INF;                                                      \
+        hit_prim[i] = Prim.s##l;                                                                 \
+        hit_u[i] = h ? Hu.s##l : 0.0f;                                                           \
+        hit_v[i] = h ? Hv.s##l : 0.0f;                                                           \
+        counters[2 * i] = Cells.s##l;                                                            \
+        counters[2 * i + 1] = Tests.s##l;                                                        \
+    }
+    TR_LANES(TR_STORE)
+#undef TR_STORE
+}
+#else
 __kernel void trace_closest(__global const float *restrict org, __global const float *restrict dir,
                             __global const float *restrict tmin, __global const float *restrict tmax,
                             uint n, GRID_ARGS, __global float *restrict hit_t,
@@ -165,8 +408,8 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
     float t, u, v;
     uint cells, tests;
     int prim = tr_walk(org[3 * i], org[3 * i + 1], org[3 * i + 2], dir[3 * i], dir[3 * i + 1],
-                       dir[3 * i + 2], tmin[i], tmax[i], gp, mx, my, mz, g0, g1, g2, L, verts,
-                       faces, false, &t, &u, &v, &cells, &tests);
+                       dir[3 * i + 2], tmin[i], tmax[i], gp, mx, my, mz, g0, g1, g2, L, tris,
+                       false, &t, &u, &v, &cells, &tests);
     hit_t[i] = prim >= 0 ? t : TR_INF;
     hit_prim[i] = prim;
     hit_u[i] = prim >= 0 ? u : 0.0f;
@@ -174,16 +417,17 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
     counters[2 * i] = cells;
     counters[2 * i + 1] = tests;
 }
+#endif
 
 /* ---------------------------------------------------------------- shading */
 
 /* Unit geometric normal of triangle prim, turned to face against the ray direction. */
-inline void tr_facing_normal(__global const float *verts, __global const uint *faces, int prim,
-                             float dx, float dy, float dz, float *nx, float *ny, float *nz) {
-    uint i0 = faces[3 * prim], i1 = faces[3 * prim + 1], i2 = faces[3 * prim + 2];
-    float ax = verts[3 * i0], ay = verts[3 * i0 + 1], az = verts[3 * i0 + 2];
-    float e1x = verts[3 * i1] - ax, e1y = verts[3 * i1 + 1] - ay, e1z = verts[3 * i1 + 2] - az;
-    float e2x = verts[3 * i2] - ax, e2y = verts[3 * i2 + 1] - ay, e2z = verts[3 * i2 + 2] - az;
+inline void tr_facing_normal(__global const float *tris, int prim, float dx, float dy, float dz,
+                             float *nx, float *ny, float *nz) {
+    __global const float *w = tris + 9 * (size_t)prim;
+    float ax = w[0], ay = w[1], az = w[2];
+    float e1x = w[3] - ax, e1y = w[4] - ay, e1z = w[5] - az;
+    float e2x = w[6] - ax, e2y = w[7] - ay, e2z = w[8] - az;
     float x = e1y * e2z - e1z * e2y, y = e1z * e2x - e1x * e2z, z = e1x * e2y - e1y * e2x;
     float len2 = x * x + y * y + z * z;
     float s = len2 > 0.0f ? rsqrt(len2) : 0.0f;
@@ -205,8 +449,8 @@ __kernel void trace_occlusion(__global const float *restrict org, __global const
     float t, u, v;
     uint cells, tests;
     int prim = tr_walk(org[3 * i], org[3 * i + 1], org[3 * i + 2], dir[3 * i], dir[3 * i + 1],
-                       dir[3 * i + 2], tmin[i], tmax[i], gp, mx, my, mz, g0, g1, g2, L, verts,
-                       faces, true, &t, &u, &v, &cells, &tests);
+                       dir[3 * i + 2], tmin[i], tmax[i], gp, mx, my, mz, g0, g1, g2, L, tris,
+                       true, &t, &u, &v, &cells, &tests);
     occluded[i] = prim >= 0 ? 1 : 0;
     counters[2 * i] = cells;
     counters[2 * i + 1] = tests;
@@ -216,13 +460,13 @@ __kernel void trace_occlusion(__global const float *restrict org, __global const
  * (a fixed fraction of the scene diagonal, set by the host). Misses get an empty t range. */
 inline bool tr_hit_frame(__global const float *org, __global const float *dir,
                          __global const float *hit_t, __global const int *hit_prim,
-                         __global const float *verts, __global const uint *faces, uint i,
+                         __global const float *tris, uint i,
                          float offset, float *p, float *nrm) {
     int prim = hit_prim[i];
     if (prim < 0)
         return false;
     float dx = dir[3 * i], dy = dir[3 * i + 1], dz = dir[3 * i + 2], t = hit_t[i];
-    tr_facing_normal(verts, faces, prim, dx, dy, dz, &nrm[0], &nrm[1], &nrm[2]);
+    tr_facing_normal(tris, prim, dx, dy, dz, &nrm[0], &nrm[1], &nrm[2]);
     p[0] = org[3 * i] + t * dx + offset * nrm[0];
     p[1] = org[3 * i + 1] + t * dy + offset * nrm[1];
     p[2] = org[3 * i + 2] + t * dz + offset * nrm[2];
@@ -234,7 +478,7 @@ inline bool tr_hit_frame(__global const float *org, __global const float *dir,
 /* One shadow ray per primary ray towards the point light; direction unnormalised, t in [0, 1). */
 __kernel void make_shadow_rays(__global const float *restrict org, __global const float *restrict dir,
                                __global const float *restrict hit_t, __global const int *restrict hit_prim,
-                               __global const float *restrict verts, __global const uint *restrict faces,
+                               __global const float *restrict tris,
                                uint n, float lx, float ly, float lz, float offset,
                                __global float *restrict sorg, __global float *restrict sdir,
                                __global float *restrict stmin, __global float *restrict stmax) {
@@ -242,7 +486,7 @@ __kernel void make_shadow_rays(__global const float *restrict org, __global cons
     if (i >= n)
         return;
     float p[3], nrm[3];
-    bool hit = tr_hit_frame(org, dir, hit_t, hit_prim, verts, faces, i, offset, p, nrm);
+    bool hit = tr_hit_frame(org, dir, hit_t, hit_prim, tris, i, offset, p, nrm);
     sorg[3 * i] = hit ? p[0] : 0.0f;
     sorg[3 * i + 1] = hit ? p[1] : 0.0f;
     sorg[3 * i + 2] = hit ? p[2] : 0.0f;
@@ -271,7 +515,7 @@ inline uint tr_hash(uint x) {
  * t in [0, radius); ray i * AO_SAMPLES + k. Deterministic (hash of the ray and sample index). */
 __kernel void make_ao_rays(__global const float *restrict org, __global const float *restrict dir,
                            __global const float *restrict hit_t, __global const int *restrict hit_prim,
-                           __global const float *restrict verts, __global const uint *restrict faces,
+                           __global const float *restrict tris,
                            uint n, float radius, float offset, uint seed,
                            __global float *restrict aorg, __global float *restrict adir,
                            __global float *restrict atmin, __global float *restrict atmax) {
@@ -279,7 +523,7 @@ __kernel void make_ao_rays(__global const float *restrict org, __global const fl
     if (i >= n)
         return;
     float p[3], nrm[3];
-    bool hit = tr_hit_frame(org, dir, hit_t, hit_prim, verts, faces, i, offset, p, nrm);
+    bool hit = tr_hit_frame(org, dir, hit_t, hit_prim, tris, i, offset, p, nrm);
     /* Orthonormal basis (Frisvad / Duff et al.) around the normal. */
     float sign = nrm[2] >= 0.0f ? 1.0f : -1.0f;
     float a = -1.0f / (sign + nrm[2]);
@@ -309,7 +553,7 @@ __kernel void make_ao_rays(__global const float *restrict org, __global const fl
  * visibility (direct term) and the unoccluded AO fraction (ambient term). RGBA8, gamma 2. */
 __kernel void shade_diffuse(__global const float *restrict org, __global const float *restrict dir,
                             __global const float *restrict hit_t, __global const int *restrict hit_prim,
-                            __global const float *restrict verts, __global const uint *restrict faces,
+                            __global const float *restrict tris,
                             uint n, float lx, float ly, float lz, float ambient,
 #if defined(EFFECT_SHADOWS)
                             __global const uchar *restrict shadowed,
@@ -328,7 +572,7 @@ __kernel void shade_diffuse(__global const float *restrict org, __global const f
     }
     float dx = dir[3 * i], dy = dir[3 * i + 1], dz = dir[3 * i + 2], t = hit_t[i];
     float nx, ny, nz;
-    tr_facing_normal(verts, faces, prim, dx, dy, dz, &nx, &ny, &nz);
+    tr_facing_normal(tris, prim, dx, dy, dz, &nx, &ny, &nz);
     float px = org[3 * i] + t * dx, py = org[3 * i + 1] + t * dy, pz = org[3 * i + 2] + t * dz;
     float wx = lx - px, wy = ly - py, wz = lz - pz;
     float w2 = wx * wx + wy * wy + wz * wz;

@@ -121,7 +121,7 @@ class Renderer:
         """Enqueue one frame: primary trace, declared effects, shading."""
         tr, n, out = self.tracer, np.uint32(self.n), self.out
         tr.launch_closest(self.drays, out, times, "trace_primary")
-        hit_args = (self.drays.org, self.drays.dir, out["t"], out["prim"], tr.verts, tr.faces, n)
+        hit_args = (self.drays.org, self.drays.dir, out["t"], out["prim"], tr.tris, n)
         offset = np.float32(SECONDARY_OFFSET * self.diagonal)
         lx, ly, lz = (np.float32(c) for c in self.light)
         ls = tr.local_size

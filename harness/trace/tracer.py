@@ -5,10 +5,13 @@ compiled with `LAYOUT_<LAYOUT>`, `INTERSECT_<VARIANT>` and `TRAVERSAL_<VARIANT>`
 declared effects' defines, see `harness.trace.shading`), so variants are added as new `#elif`
 branches of kernels/trace.h without touching the host. Grid arrays are bound as (g0, g1, g2, L):
 compressed (D, O, H, L), uncompressed (cells as M x 2 pairs, -, -, L), compact (M + 1 offsets),
-rank (D, R, C, L; its block size W is the RANK_W define).
+rank (D, R, C, L; its block size W is the RANK_W define); the mesh as the flat triangle array
+`tris` (`flat_triangles`), which the shading kernels read too.
 
 `trace` uploads rays, launches one 1D kernel with a fixed work-group size (PoCL vectorises only
 work-groups of 8 or more; 64 measured best) under a stable stage name, and reads the hit records.
+For mt + dda `trace_closest` is the packet kernel (`packet` = 8 rays per work-item in float8 lanes,
+hits bit for bit those of the one-ray kernel, which `packet=1` selects).
 `DeviceRays` keeps rays resident for repeated frames.
 """
 
@@ -27,17 +30,35 @@ GRID_PARAMS = ("lo", "hi", "inv_cell", "cell")  # 3 float32 each, in this order 
 INTERSECTIONS = ("mt", "watertight", "mt64")  # Moller-Trumbore f32 (the paper), Woop et al. 2013, MT f64
 TRAVERSALS = ("dda", "robust")  # incremental Amanatides-Woo (the paper), recomputed and monotonic
 DEFAULT_LOCAL_SIZE = 64
+PACKET = 8  # rays per work-item of the packet trace_closest (float8 lanes)
 GUARD = 32  # guard words each side of an output buffer (sub-buffers start at 128-byte boundaries)
 GUARD_WORD = 0x7FC0DEAD  # a NaN pattern no kernel writes
+
+
+def flat_triangles(mesh) -> np.ndarray:
+    """The triangles as one float32 array of 9 per triangle (v0, v1, v2), in triangle id order.
+
+    The kernels read a triangle's corners with one contiguous load instead of an index gather
+    followed by three vertex gathers (one dependent cache miss fewer per test on large meshes);
+    the values are the mesh's float32 vertices, so hits are bit for bit those of the indexed form."""
+    v = np.ascontiguousarray(mesh.vertices, np.float32)
+    return np.ascontiguousarray(v[np.asarray(mesh.faces, np.int64)]).reshape(-1)
 
 
 def grid_params(geom) -> np.ndarray:
     return np.concatenate([geom.lo, geom.hi, geom.inv_cell_size, geom.cell_size]).astype(np.float32)
 
 
-def trace_defines(layout: str, intersect: str = "mt", traversal: str = "dda", fp64: bool = False) -> dict[str, object]:
+def default_packet(intersect: str, traversal: str) -> int:
+    """Rays per work-item of `trace_closest`: 8 (the float8 packet kernel) for mt + dda, else 1."""
+    return PACKET if (intersect, traversal) == ("mt", "dda") else 1
+
+
+def trace_defines(layout: str, intersect: str = "mt", traversal: str = "dda", fp64: bool = False,
+                  packet: int = 1) -> dict[str, object]:
     """The program's defines; `fp64` (the device has cl_khr_fp64) is required by mt64 and gives the
-    watertight test its float64 fallback for edge functions that round to exactly 0."""
+    watertight test its float64 fallback for edge functions that round to exactly 0; `packet` 8
+    compiles the packet `trace_closest` (TR_PACKET, mt + dda only), 1 the one-ray-per-item one."""
     if layout not in ("compressed", "uncompressed", "compact", "rank"):
         raise GridbenchError(f"unknown layout {layout!r} (choose compressed, uncompressed, compact, rank)")
     if intersect not in INTERSECTIONS:
@@ -46,10 +67,14 @@ def trace_defines(layout: str, intersect: str = "mt", traversal: str = "dda", fp
         raise GridbenchError(f"unknown traversal {traversal!r} (choose {', '.join(TRAVERSALS)})")
     if intersect == "mt64" and not fp64:
         raise GridbenchError("intersection mt64 needs a device with cl_khr_fp64")
+    if packet not in (1, PACKET) or (packet > 1 and (intersect, traversal) != ("mt", "dda")):
+        raise GridbenchError(f"packet {packet}: choose 1, or {PACKET} with intersection mt and traversal dda")
     d = {f"LAYOUT_{layout.upper()}": True, f"INTERSECT_{intersect.upper()}": True,
          f"TRAVERSAL_{traversal.upper()}": True}
     if fp64 and intersect == "watertight":
         d["TR_FP64"] = True
+    if packet > 1:
+        d["TR_PACKET"] = packet
     return d
 
 
@@ -65,7 +90,7 @@ class DeviceRays:
 class GridTracer:
     def __init__(self, device, mesh, grid, *, intersect: str = "mt", traversal: str = "dda",
                  local_size: int = DEFAULT_LOCAL_SIZE, defines: dict[str, object] | None = None,
-                 guard: bool = False):
+                 guard: bool = False, packet: int | None = None):
         self.device = device
         self.intersect, self.traversal = intersect, traversal
         self.guard = guard  # test aid: outputs get GUARD sentinel words each side (check_guards)
@@ -73,15 +98,16 @@ class GridTracer:
         self.grid = grid
         self.layout = grid.layout
         self.local_size = local_size
-        self.defines = {**trace_defines(self.layout, intersect, traversal, bool(getattr(device, "has_fp64", False))), **(defines or {})}
+        self.packet = default_packet(intersect, traversal) if packet is None else int(packet)
+        fp64 = bool(getattr(device, "has_fp64", False))
+        self.defines = {**trace_defines(self.layout, intersect, traversal, fp64, self.packet), **(defines or {})}
         if isinstance(grid, RankGrid):
             self.defines["RANK_W"] = grid.block_words
         self.program = device.program("trace.cl", self.defines)
         self._kernels: dict[str, object] = {}
         geom = grid.geometry
         self.res = tuple(int(m) for m in geom.res)
-        self.verts = device.buffer(np.ascontiguousarray(mesh.vertices, np.float32).ravel())
-        self.faces = device.buffer(np.ascontiguousarray(mesh.faces, np.uint32).ravel())
+        self.tris = device.buffer(flat_triangles(mesh))
         self.gp = device.buffer(grid_params(geom))
         if isinstance(grid, CompressedGrid):
             arrays = (grid.D, grid.O, grid.H)
@@ -107,7 +133,7 @@ class GridTracer:
 
     def grid_args(self) -> tuple:
         mx, my, mz = self.res
-        return (self.gp, np.int32(mx), np.int32(my), np.int32(mz), *self.g, self.L, self.verts, self.faces)
+        return (self.gp, np.int32(mx), np.int32(my), np.int32(mz), *self.g, self.L, self.tris)
 
     def upload(self, rays: Rays) -> DeviceRays:
         d = self.device
@@ -137,7 +163,8 @@ class GridTracer:
         return bad
 
     def launch_closest(self, rays: DeviceRays, out: dict, times=None, stage: str = "trace_primary"):
-        return self.device.launch(times, stage, self.kernel("trace_closest"), rays.n, self.local_size,
+        items = (rays.n + self.packet - 1) // self.packet
+        return self.device.launch(times, stage, self.kernel("trace_closest"), items, self.local_size,
                                   rays.org, rays.dir, rays.tmin, rays.tmax, np.uint32(rays.n),
                                   *self.grid_args(), out["t"], out["prim"], out["u"], out["v"], out["counters"])
 
