@@ -7,7 +7,7 @@ mesh files are caught here too, before anything runs.
 
     [run]          name, device, repeats, frames, warmup
     [grid]         rho, overlap, row_order
-    [render]       size, layouts
+    [render]       size, layouts, embree_threads, skip
     [[scenes]]     name (a stand-in or hard case, or a mesh file), scale, seed, label
     [experiments]  which artefacts to produce: table1, table2, figure1, figure3, figure4, figure5
     [figure5]      scene, scales (the FILLOFFSETS sweep), repeats
@@ -53,6 +53,7 @@ class RenderSection:
     size: int = 1024
     layouts: tuple[str, ...] = ("compressed", "uncompressed", "compact")
     embree_threads: tuple[int, ...] = (1, 2)
+    skip: tuple[int, ...] = ()  # block edges of extra compressed-grid frames with empty-space skipping
 
 
 @dataclass(frozen=True)
@@ -114,6 +115,7 @@ CHOICES = {
     "grid.overlap": ("bbox", "exact"),
     "grid.row_order": ("increasing", "decreasing"),
     "render.layouts": ("compressed", "uncompressed", "compact", "rank"),
+    "render.skip": (2, 4, 8, 16),
     "accuracy.intersections": ("mt", "watertight", "mt64"),
     "accuracy.traversals": ("dda", "robust"),
     "accuracy.overlaps": ("bbox", "exact"),
@@ -158,11 +160,12 @@ def _section(where: str, prefix: str, cls, table) -> object:
         key = f"{prefix}.{name}"
         rule = re.sub(r"\[\d+\]", "", key)  # scenes[2].scale -> scenes.scale
         v = _check_value(where, key, raw, hints[name])
-        for item in (v if isinstance(v, tuple) else (v,)):
+        items = [(f"{key}[{i}]", x) for i, x in enumerate(v)] if isinstance(v, tuple) else [(key, v)]
+        for at, item in items:
             if rule in CHOICES and item not in CHOICES[rule]:
-                raise GridbenchError(f"{where}: {key} = {item!r} is not one of {', '.join(CHOICES[rule])}")
+                raise GridbenchError(f"{where}: {at} = {item!r} is not one of {', '.join(map(str, CHOICES[rule]))}")
             if rule in POSITIVE and not item > 0:
-                raise GridbenchError(f"{where}: {key} must be positive, got {item!r}")
+                raise GridbenchError(f"{where}: {at} must be positive, got {item!r}")
         values[name] = v
     try:
         return cls(**values)

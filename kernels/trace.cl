@@ -22,7 +22,8 @@
 #define GRID_ARGS                                                                               \
     __global const float *restrict gp, int mx, int my, int mz, __global const uint *restrict g0, \
         __global const uint *restrict g1, __global const uint *restrict g2,                      \
-        __global const uint *restrict L, __global const float *restrict tris
+        __global const uint *restrict L, __global const float *restrict tris,                    \
+        __global const uint *restrict mb
 
 /* Traversal variants, one walk (tr_walk) with the step chosen at compile time:
  *   TRAVERSAL_DDA     Amanatides-Woo as in the paper: the first plane crossing per axis from the
@@ -45,14 +46,16 @@
 typedef struct {
     int cx, cy, cz, sx, sy, sz, ox1, oy1, oz1;
     float idx, idy, idz, tdx, tdy, tdz, tnx, tny, tnz, tbase, t1;
+    float itdx, itdy, itdz; /* 1 / td (0 for a zero component), for the block jump of TR_SKIP */
 } tr_ray;
 
 /* False (and a zeroed state) when the ray has a non-finite component or misses the grid box in
  * [tmin, tmax]. */
-inline bool tr_begin(float ox, float oy, float oz, float dx, float dy, float dz, float tmin,
+inline __attribute__((always_inline)) bool tr_begin(float ox, float oy, float oz, float dx, float dy, float dz, float tmin,
                      float tmax, __global const float *restrict gp, int mx, int my, int mz, tr_ray *r) {
     r->cx = r->cy = r->cz = r->sx = r->sy = r->sz = r->ox1 = r->oy1 = r->oz1 = 0;
     r->idx = r->idy = r->idz = r->tdx = r->tdy = r->tdz = r->tnx = r->tny = r->tnz = r->tbase = r->t1 = 0.0f;
+    r->itdx = r->itdy = r->itdz = 0.0f;
     if (!(tr_finite(ox) && tr_finite(oy) && tr_finite(oz) && tr_finite(dx) && tr_finite(dy) &&
           tr_finite(dz)))
         return false;
@@ -95,6 +98,9 @@ inline bool tr_begin(float ox, float oy, float oz, float dx, float dy, float dz,
     r->tdx = dx == 0.0f ? TR_INF : csx * (idx < 0.0f ? -idx : idx);
     r->tdy = dy == 0.0f ? TR_INF : csy * (idy < 0.0f ? -idy : idy);
     r->tdz = dz == 0.0f ? TR_INF : csz * (idz < 0.0f ? -idz : idz);
+    r->itdx = dx == 0.0f ? 0.0f : 1.0f / r->tdx;
+    r->itdy = dy == 0.0f ? 0.0f : 1.0f / r->tdy;
+    r->itdz = dz == 0.0f ? 0.0f : 1.0f / r->tdz;
     float tbase = tr_finite(t0) ? t0 : 0.0f;
     float tnx = dx == 0.0f ? TR_INF : (lox + (float)(cx + ox1) * csx - ox) * idx;
     float tny = dy == 0.0f ? TR_INF : (loy + (float)(cy + oy1) * csy - oy) * idy;
@@ -111,6 +117,67 @@ inline bool tr_begin(float ox, float oy, float oz, float dx, float dy, float dz,
     r->t1 = t1;
     return true;
 }
+
+/* Empty-space skipping (TR_SKIP = log2 of a block's edge in cells; a variant beyond the paper,
+ * DDA traversal only). mb has one bit per block of 2^TR_SKIP x 2^TR_SKIP x 2^TR_SKIP cells, set
+ * when any cell of the block is non-empty (kernel block_bits, built from the layout's own cell
+ * lookup, so every layout gets the same bits and the same hits). A walk that enters a cell of an
+ * empty block jumps, without looking any cell up, to the block's last cell on its path: each axis
+ * advances by the number of its plane crossings that come before the block's exit (the first
+ * crossing that leaves the block), so the next ordinary DDA step leaves the block. The crossings
+ * after a jump are tn + j * td instead of j additions of td: the same planes, rounded once.
+ * Without TR_SKIP mb is a one-word dummy and none of this is compiled. */
+#if defined(TR_SKIP)
+#if !defined(TRAVERSAL_DDA)
+#error "TR_SKIP needs TRAVERSAL_DDA"
+#endif
+#define TR_B (1 << TR_SKIP)
+
+/* Blocks per axis of an m-cell axis, and the bit of cell (cx, cy, cz)'s block. */
+inline uint tr_blocks(int m) { return ((uint)m + (uint)TR_B - 1u) >> TR_SKIP; }
+inline bool tr_block_set(__global const uint *restrict mb, int cx, int cy, int cz, int mx, int my) {
+    uint b = ((uint)cx >> TR_SKIP) + tr_blocks(mx) * (((uint)cy >> TR_SKIP) + tr_blocks(my) * ((uint)cz >> TR_SKIP));
+    return (mb[b >> 5] >> (b & 31u)) & 1u;
+}
+
+/* Steps left inside the block of cell c along an axis of m cells, stepping s (+1 or -1). */
+inline int tr_block_steps(int c, int s, int m) {
+    int b0 = (c >> TR_SKIP) << TR_SKIP;
+    int b1 = (b0 + TR_B < m ? b0 + TR_B : m) - 1;
+    return s > 0 ? b1 - c : c - b0;
+}
+
+/* The crossing k steps on (tn itself for k = 0, so that an infinite tn never meets 0 * inf). */
+inline float tr_after(float tn, float td, int k) { return k > 0 ? tn + (float)k * td : tn; }
+
+/* How many crossings of an axis (tn, tn + td, ...; itd = 1 / td) come strictly before te, at most k. */
+inline int tr_crossings(float tn, float itd, float te, int k) {
+    if (!(tn < te))
+        return 0;
+    float q = (te - tn) * itd;
+    q = q < (float)k ? q : (float)k;
+    int j = (int)q + 1;
+    return j < k ? j : k;
+}
+
+/* Moves the walk to the last cell of its (empty) block; returns the new cell exit, min(tn). */
+inline float tr_jump(tr_ray *r, int mx, int my, int mz) {
+    int kx = tr_block_steps(r->cx, r->sx, mx), ky = tr_block_steps(r->cy, r->sy, my), kz = tr_block_steps(r->cz, r->sz, mz);
+    float ex = tr_after(r->tnx, r->tdx, kx), ey = tr_after(r->tny, r->tdy, ky), ez = tr_after(r->tnz, r->tdz, kz);
+    float te = tr_min(tr_min(ex, ey), ez);
+    bool xe = ex == te, ye = !xe && ey == te, ze = !xe && !ye;
+    int jx = xe ? kx : tr_crossings(r->tnx, r->itdx, te, kx);
+    int jy = ye ? ky : tr_crossings(r->tny, r->itdy, te, ky);
+    int jz = ze ? kz : tr_crossings(r->tnz, r->itdz, te, kz);
+    r->cx += r->sx > 0 ? jx : -jx;
+    r->cy += r->sy > 0 ? jy : -jy;
+    r->cz += r->sz > 0 ? jz : -jz;
+    r->tnx = tr_after(r->tnx, r->tdx, jx);
+    r->tny = tr_after(r->tny, r->tdy, jy);
+    r->tnz = tr_after(r->tnz, r->tdz, jz);
+    return tr_min(tr_min(r->tnx, r->tny), r->tnz);
+}
+#endif
 
 /* Returns the closest hit's triangle id (or, with any_hit, the first found) or -1. any_hit is a
  * compile-time constant at every call site, so each kernel gets its own specialised loop. */
@@ -141,9 +208,18 @@ inline int tr_walk(float ox, float oy, float oz, float dx, float dy, float dz, f
      * that origin, which is what the watertight test needs. */
     for (;;) {
         float tc = tr_min(tr_min(tnx, tny), tnz);
-        uint lb, le;
-        tr_cell_range(g0, g1, g2, cx, cy, cz, mx, my, &lb, &le);
-        cells++;
+        uint lb = 0, le = 0;
+#if defined(TR_SKIP)
+        if (!tr_block_set(mb, cx, cy, cz, mx, my)) {
+            r.cx = cx, r.cy = cy, r.cz = cz, r.tnx = tnx, r.tny = tny, r.tnz = tnz;
+            tc = tr_jump(&r, mx, my, mz);
+            cx = r.cx, cy = r.cy, cz = r.cz, tnx = r.tnx, tny = r.tny, tnz = r.tnz;
+        } else
+#endif
+        {
+            tr_cell_range(g0, g1, g2, cx, cy, cz, mx, my, &lb, &le);
+            cells++;
+        }
         if (lb < le) {
             TR_REAL tb = tbase;
             TR_REAL rmin = (TR_REAL)tmin - tb, rbest = (TR_REAL)tbest - tb;
@@ -221,6 +297,48 @@ inline bool tr_any8(int8 m) {
 }
 inline float8 tr_min8(float8 a, float8 b) { return a < b ? a : b; }
 
+#ifndef TR_TESTS /* triangle tests per lane and pass of the packet loop, 1 or 2 */
+#define TR_TESTS 2
+#endif
+
+/* tr_intersect (INTERSECT_MT) on 8 lanes, operation for operation, for triangle L[kk] of each lane
+ * in m (masked lanes read L[0]); returns the lanes that pass all but the t range test, whose t,
+ * u, v and triangle id are written out. */
+inline __attribute__((always_inline)) int8 tr_mt8(int8 m, uint8 kk, __global const uint *restrict L, __global const float *restrict tris,
+                   float8 Ox, float8 Oy, float8 Oz, float8 Dx, float8 Dy, float8 Dz, float8 Tb,
+                   uint8 *tri_out, float8 *tt_out, float8 *uu_out, float8 *vv_out) {
+    uint8 tri;
+    float8 Ax, Ay, Az, Bx, By, Bz, Qx, Qy, Qz;
+#define TR_GATHER(l)                                                                             \
+    {                                                                                            \
+        uint t_ = L[kk.s##l];                                                                    \
+        __global const float4 *w = (__global const float4 *)tris + 3 * (size_t)t_;               \
+        float4 a_ = w[0], b_ = w[1], c_ = w[2];                                                  \
+        tri.s##l = t_;                                                                           \
+        Ax.s##l = a_.x, Ay.s##l = a_.y, Az.s##l = a_.z, Bx.s##l = b_.x, By.s##l = b_.y;          \
+        Bz.s##l = b_.z, Qx.s##l = c_.x, Qy.s##l = c_.y, Qz.s##l = c_.z;                          \
+    }
+    TR_LANES(TR_GATHER)
+#undef TR_GATHER
+    float8 e1x = Bx - Ax, e1y = By - Ay, e1z = Bz - Az;
+    float8 e2x = Qx - Ax, e2y = Qy - Ay, e2z = Qz - Az;
+    float8 px = Dy * e2z - Dz * e2y, py = Dz * e2x - Dx * e2z, pz = Dx * e2y - Dy * e2x;
+    float8 det = e1x * px + e1y * py + e1z * pz;
+    int8 ok = m & ((det > (float)MT_DET_EPS) | (det < -(float)MT_DET_EPS));
+    float8 inv = 1.0f / det;
+    float8 sx = (Ox - Ax) + Tb * Dx, sy = (Oy - Ay) + Tb * Dy, sz = (Oz - Az) + Tb * Dz;
+    float8 uu = (sx * px + sy * py + sz * pz) * inv;
+    ok &= (uu >= -(float)MT_EPS) & (uu <= 1.0f + (float)MT_EPS);
+    float8 qx = sy * e1z - sz * e1y, qy = sz * e1x - sx * e1z, qz = sx * e1y - sy * e1x;
+    float8 vv = (Dx * qx + Dy * qy + Dz * qz) * inv;
+    ok &= (vv >= -(float)MT_EPS) & (uu + vv <= 1.0f + (float)MT_EPS);
+    *tt_out = (e2x * qx + e2y * qy + e2z * qz) * inv;
+    *tri_out = tri;
+    *uu_out = uu;
+    *vv_out = vv;
+    return ok;
+}
+
 __kernel void trace_closest(__global const float *restrict org, __global const float *restrict dir,
                             __global const float *restrict tmin, __global const float *restrict tmax,
                             uint n, GRID_ARGS, __global float *restrict hit_t,
@@ -229,7 +347,7 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
     uint i0 = get_global_id(0) * 8u;
     if (i0 >= n)
         return;
-    float8 Ox, Oy, Oz, Dx, Dy, Dz, Tmin, Tbest, T1, Tb, Tnx, Tny, Tnz, Tdx, Tdy, Tdz;
+    float8 Ox, Oy, Oz, Dx, Dy, Dz, Tmin, Tbest, T1, Tb, Tnx, Tny, Tnz, Tdx, Tdy, Tdz, Itdx, Itdy, Itdz;
     int8 Cx, Cy, Cz, Sx, Sy, Sz, Act;
 #define TR_SETUP(l)                                                                              \
     {                                                                                            \
@@ -249,6 +367,7 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
         Tmin.s##l = tn, Tbest.s##l = tx, T1.s##l = r.t1, Tb.s##l = r.tbase;                      \
         Tnx.s##l = r.tnx, Tny.s##l = r.tny, Tnz.s##l = r.tnz;                                    \
         Tdx.s##l = r.tdx, Tdy.s##l = r.tdy, Tdz.s##l = r.tdz;                                    \
+        Itdx.s##l = r.itdx, Itdy.s##l = r.itdy, Itdz.s##l = r.itdz;                              \
         Cx.s##l = r.cx, Cy.s##l = r.cy, Cz.s##l = r.cz, Sx.s##l = r.sx, Sy.s##l = r.sy, Sz.s##l = r.sz; \
         Act.s##l = ok ? -1 : 0;                                                                  \
     }
@@ -265,10 +384,10 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
     {                                                                                            \
         uint8 row_ = as_uint8(Cy) + (uint)my * as_uint8(Cz);                                     \
         uint8 c_ = as_uint8(Cx) + (uint)mx * row_;                                               \
-        c_ = nw ? c_ : (uint8)0;                                                                 \
-        row_ = nw ? row_ : (uint8)0;                                                             \
+        c_ = nl ? c_ : (uint8)0;                                                                 \
+        row_ = nl ? row_ : (uint8)0;                                                             \
         uint8 wd_ = TR_G8(g0, c_ >> 5u);                                                         \
-        int8 bit_ = nw & (((wd_ >> (c_ & 31u)) & 1u) != 0u);                                     \
+        int8 bit_ = nl & (((wd_ >> (c_ & 31u)) & 1u) != 0u);                                     \
         uint8 b_ = 0, e_ = 0;                                                                    \
         if (tr_any8(bit_)) { /* then NH >= 1, so H[0] and H[1] exist */                          \
             uint8 s_ = TR_G8(g1, row_) + as_uint8(Cx);                                           \
@@ -278,8 +397,8 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
             b_ = bit_ ? b_ : (uint8)0;                                                           \
             e_ = bit_ ? e_ : (uint8)0;                                                           \
         }                                                                                        \
-        K = nw ? b_ : K;                                                                         \
-        Le = nw ? e_ : Le;                                                                       \
+        K = nl ? b_ : K;                                                                         \
+        Le = nl ? e_ : Le;                                                                       \
     }
 #elif defined(LAYOUT_UNCOMPRESSED) || defined(LAYOUT_COMPACT)
 #if defined(LAYOUT_UNCOMPRESSED)
@@ -292,56 +411,94 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
 #define TR_LOOKUP_ALL                                                                            \
     {                                                                                            \
         uint8 c_ = as_uint8(Cx) + (uint)mx * (as_uint8(Cy) + (uint)my * as_uint8(Cz));           \
-        c_ = nw ? c_ : (uint8)0;                                                                 \
+        c_ = nl ? c_ : (uint8)0;                                                                 \
         uint8 b_ = TR_G8(g0, TR_CELL_B(c_)), e_ = TR_G8(g0, TR_CELL_E(c_));                      \
-        K = nw ? b_ : K;                                                                         \
-        Le = nw ? e_ : Le;                                                                       \
+        K = nl ? b_ : K;                                                                         \
+        Le = nl ? e_ : Le;                                                                       \
     }
 #else
 #define TR_LOOKUP(l)                                                                             \
-    if (nw.s##l) {                                                                               \
+    if (nl.s##l) {                                                                               \
         uint b, e;                                                                               \
         tr_cell_range(g0, g1, g2, Cx.s##l, Cy.s##l, Cz.s##l, mx, my, &b, &e);                    \
         K.s##l = b, Le.s##l = e;                                                                 \
     }
 #define TR_LOOKUP_ALL TR_LANES(TR_LOOKUP)
 #endif
+/* TR_SKIP on 8 lanes (tr_jump, operation for operation): the lanes of nw whose new cell lies in
+ * an empty block jump to the block's last cell on their path; nl: the lanes that look a cell up. */
+#if defined(TR_SKIP)
+#define TR_F8(k) convert_float8(k)
+#define TR_AFTER8(tn, td, k) ((k) > 0 ? (tn) + TR_F8(k) * (td) : (tn))
+#define TR_CROSS8(tn, itd, te, k, j)                                                             \
+    {                                                                                            \
+        float8 q_ = ((te) - (tn)) * (itd);                                                       \
+        q_ = q_ < TR_F8(k) ? q_ : TR_F8(k);                                                      \
+        int8 j_ = convert_int8(q_) + 1;                                                          \
+        j_ = j_ < (k) ? j_ : (k);                                                                \
+        j = (tn) < (te) ? j_ : (int8)0;                                                          \
+    }
+#define TR_STEPS8(C, S, m, k)                                                                    \
+    {                                                                                            \
+        int8 b0_ = ((C) >> TR_SKIP) << TR_SKIP;                                                  \
+        int8 b1_ = (b0_ + TR_B < (m) ? b0_ + TR_B : (int8)(m)) - 1;                              \
+        k = (S) > 0 ? b1_ - (C) : (C) - b0_;                                                     \
+    }
+#define TR_SKIP_EMPTY                                                                            \
+    {                                                                                            \
+        uint8 bi_ = (as_uint8(Cx) >> TR_SKIP) + tr_blocks(mx) * ((as_uint8(Cy) >> TR_SKIP) +     \
+                                                                 tr_blocks(my) * (as_uint8(Cz) >> TR_SKIP)); \
+        bi_ = nw ? bi_ : (uint8)0;                                                               \
+        uint8 bw_ = TR_G8(mb, bi_ >> 5u);                                                        \
+        int8 emp_ = nw & (((bw_ >> (bi_ & 31u)) & 1u) == 0u);                                    \
+        if (tr_any8(emp_)) {                                                                     \
+            int8 kx_, ky_, kz_, jx_, jy_, jz_;                                                   \
+            TR_STEPS8(Cx, Sx, mx, kx_)                                                           \
+            TR_STEPS8(Cy, Sy, my, ky_)                                                           \
+            TR_STEPS8(Cz, Sz, mz, kz_)                                                           \
+            float8 ex_ = TR_AFTER8(Tnx, Tdx, kx_), ey_ = TR_AFTER8(Tny, Tdy, ky_), ez_ = TR_AFTER8(Tnz, Tdz, kz_); \
+            float8 te_ = tr_min8(tr_min8(ex_, ey_), ez_);                                        \
+            int8 xe_ = ex_ == te_, ye_ = ~xe_ & (ey_ == te_), ze_ = ~xe_ & ~ye_;                 \
+            TR_CROSS8(Tnx, Itdx, te_, kx_, jx_)                                                  \
+            TR_CROSS8(Tny, Itdy, te_, ky_, jy_)                                                  \
+            TR_CROSS8(Tnz, Itdz, te_, kz_, jz_)                                                  \
+            jx_ = emp_ ? (xe_ ? kx_ : jx_) : (int8)0;                                            \
+            jy_ = emp_ ? (ye_ ? ky_ : jy_) : (int8)0;                                            \
+            jz_ = emp_ ? (ze_ ? kz_ : jz_) : (int8)0;                                            \
+            Cx += Sx > 0 ? jx_ : -jx_;                                                           \
+            Cy += Sy > 0 ? jy_ : -jy_;                                                           \
+            Cz += Sz > 0 ? jz_ : -jz_;                                                           \
+            Tnx = TR_AFTER8(Tnx, Tdx, jx_);                                                      \
+            Tny = TR_AFTER8(Tny, Tdy, jy_);                                                      \
+            Tnz = TR_AFTER8(Tnz, Tdz, jz_);                                                      \
+        }                                                                                        \
+        nl = nw & ~emp_;                                                                         \
+    }
+#else
+#define TR_SKIP_EMPTY nl = nw;
+#endif
     {
-        int8 nw = Act;
+        int8 nw = Act, nl;
+        TR_SKIP_EMPTY
         TR_LOOKUP_ALL
-        Cells -= as_uint8(nw);
+        Cells -= as_uint8(nl);
     }
     float8 Rmin = Tmin - Tb, Rbest = Tbest - Tb;
     while (tr_any8(Act)) {
         int8 mT = Act & (K < Le);
         if (tr_any8(mT)) {
-            uint8 kk = mT ? K : (uint8)0;
+            /* Up to TR_TESTS triangles per lane and pass: the tests are independent (their loads
+             * overlap), and their results are applied in list order, so the hits are those of the
+             * one-by-one walk. */
             uint8 tri;
-            float8 Ax, Ay, Az, Bx, By, Bz, Qx, Qy, Qz;
-#define TR_GATHER(l)                                                                             \
-    {                                                                                            \
-        uint t_ = L[kk.s##l];                                                                    \
-        __global const float *w = tris + 9 * (size_t)t_;                                         \
-        tri.s##l = t_;                                                                           \
-        Ax.s##l = w[0], Ay.s##l = w[1], Az.s##l = w[2], Bx.s##l = w[3], By.s##l = w[4];          \
-        Bz.s##l = w[5], Qx.s##l = w[6], Qy.s##l = w[7], Qz.s##l = w[8];                          \
-    }
-            TR_LANES(TR_GATHER)
-#undef TR_GATHER
-            /* tr_intersect (INTERSECT_MT) on 8 lanes, operation for operation. */
-            float8 e1x = Bx - Ax, e1y = By - Ay, e1z = Bz - Az;
-            float8 e2x = Qx - Ax, e2y = Qy - Ay, e2z = Qz - Az;
-            float8 px = Dy * e2z - Dz * e2y, py = Dz * e2x - Dx * e2z, pz = Dx * e2y - Dy * e2x;
-            float8 det = e1x * px + e1y * py + e1z * pz;
-            int8 ok = mT & ((det > (float)MT_DET_EPS) | (det < -(float)MT_DET_EPS));
-            float8 inv = 1.0f / det;
-            float8 sx = (Ox - Ax) + Tb * Dx, sy = (Oy - Ay) + Tb * Dy, sz = (Oz - Az) + Tb * Dz;
-            float8 uu = (sx * px + sy * py + sz * pz) * inv;
-            ok &= (uu >= -(float)MT_EPS) & (uu <= 1.0f + (float)MT_EPS);
-            float8 qx = sy * e1z - sz * e1y, qy = sz * e1x - sx * e1z, qz = sx * e1y - sy * e1x;
-            float8 vv = (Dx * qx + Dy * qy + Dz * qz) * inv;
-            ok &= (vv >= -(float)MT_EPS) & (uu + vv <= 1.0f + (float)MT_EPS);
-            float8 tt = (e2x * qx + e2y * qy + e2z * qz) * inv;
+            float8 tt, uu, vv;
+            int8 ok = tr_mt8(mT, mT ? K : (uint8)0, L, tris, Ox, Oy, Oz, Dx, Dy, Dz, Tb, &tri, &tt, &uu, &vv);
+#if TR_TESTS == 2
+            int8 mT2 = mT & (K + 1u < Le);
+            uint8 tri2;
+            float8 tt2, uu2, vv2;
+            int8 ok2 = tr_mt8(mT2, mT2 ? K + 1u : (uint8)0, L, tris, Ox, Oy, Oz, Dx, Dy, Dz, Tb, &tri2, &tt2, &uu2, &vv2);
+#endif
             ok &= (tt >= Rmin) & (tt < Rbest);
             Rbest = ok ? tt : Rbest;
             Prim = ok ? as_int8(tri) : Prim;
@@ -350,6 +507,16 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
             Found |= ok;
             K -= as_uint8(mT);
             Tests -= as_uint8(mT);
+#if TR_TESTS == 2
+            ok2 &= (tt2 >= Rmin) & (tt2 < Rbest);
+            Rbest = ok2 ? tt2 : Rbest;
+            Prim = ok2 ? as_int8(tri2) : Prim;
+            Hu = ok2 ? uu2 : Hu;
+            Hv = ok2 ? vv2 : Hv;
+            Found |= ok2;
+            K -= as_uint8(mT2);
+            Tests -= as_uint8(mT2);
+#endif
         }
         for (int cs = 0; cs < TR_CSTEPS; cs++) {
             int8 mC = Act & (K >= Le);
@@ -372,9 +539,10 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
             Tny = mys ? Tny + Tdy : Tny;
             Tnz = mzs ? Tnz + Tdz : Tnz;
             Act &= ~(stop | oob);
-            int8 nw = adv & ~oob;
+            int8 nw = adv & ~oob, nl;
+            TR_SKIP_EMPTY
             TR_LOOKUP_ALL
-            Cells -= as_uint8(nw);
+            Cells -= as_uint8(nl);
             Found = nw ? (int8)0 : Found;
             Rmin = nw ? Tmin - Tb : Rmin;
             Rbest = nw ? Tbest - Tb : Rbest;
@@ -408,7 +576,7 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
     float t, u, v;
     uint cells, tests;
     int prim = tr_walk(org[3 * i], org[3 * i + 1], org[3 * i + 2], dir[3 * i], dir[3 * i + 1],
-                       dir[3 * i + 2], tmin[i], tmax[i], gp, mx, my, mz, g0, g1, g2, L, tris,
+                       dir[3 * i + 2], tmin[i], tmax[i], gp, mx, my, mz, g0, g1, g2, L, tris, mb,
                        false, &t, &u, &v, &cells, &tests);
     hit_t[i] = prim >= 0 ? t : TR_INF;
     hit_prim[i] = prim;
@@ -424,10 +592,10 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
 /* Unit geometric normal of triangle prim, turned to face against the ray direction. */
 inline void tr_facing_normal(__global const float *tris, int prim, float dx, float dy, float dz,
                              float *nx, float *ny, float *nz) {
-    __global const float *w = tris + 9 * (size_t)prim;
+    __global const float *w = tris + TR_TRI * (size_t)prim;
     float ax = w[0], ay = w[1], az = w[2];
-    float e1x = w[3] - ax, e1y = w[4] - ay, e1z = w[5] - az;
-    float e2x = w[6] - ax, e2y = w[7] - ay, e2z = w[8] - az;
+    float e1x = w[4] - ax, e1y = w[5] - ay, e1z = w[6] - az;
+    float e2x = w[8] - ax, e2y = w[9] - ay, e2z = w[10] - az;
     float x = e1y * e2z - e1z * e2y, y = e1z * e2x - e1x * e2z, z = e1x * e2y - e1y * e2x;
     float len2 = x * x + y * y + z * z;
     float s = len2 > 0.0f ? rsqrt(len2) : 0.0f;
@@ -449,7 +617,7 @@ __kernel void trace_occlusion(__global const float *restrict org, __global const
     float t, u, v;
     uint cells, tests;
     int prim = tr_walk(org[3 * i], org[3 * i + 1], org[3 * i + 2], dir[3 * i], dir[3 * i + 1],
-                       dir[3 * i + 2], tmin[i], tmax[i], gp, mx, my, mz, g0, g1, g2, L, tris,
+                       dir[3 * i + 2], tmin[i], tmax[i], gp, mx, my, mz, g0, g1, g2, L, tris, mb,
                        true, &t, &u, &v, &cells, &tests);
     occluded[i] = prim >= 0 ? 1 : 0;
     counters[2 * i] = cells;
@@ -595,3 +763,34 @@ __kernel void shade_diffuse(__global const float *restrict org, __global const f
     uchar r = (uchar)(255.0f * g + 0.5f), gg = (uchar)(250.0f * g + 0.5f), bb = (uchar)(238.0f * g + 0.5f);
     rgba[i] = (uchar4)(r, gg, bb, 255);
 }
+
+#if defined(TR_SKIP)
+/* The block bitmap mb of TR_SKIP: one work-item per word; bit b of word w is set when block
+ * 32 w + b (x fastest, then y, then z) holds a non-empty cell. */
+__kernel void block_bits(int mx, int my, int mz, __global const uint *restrict g0,
+                         __global const uint *restrict g1, __global const uint *restrict g2,
+                         uint nwords, __global uint *restrict mb) {
+    uint w = get_global_id(0);
+    if (w >= nwords)
+        return;
+    uint nbx = tr_blocks(mx), nby = tr_blocks(my), nb = nbx * nby * tr_blocks(mz);
+    uint word = 0;
+    for (uint bit = 0; bit < 32u; bit++) {
+        uint b = 32u * w + bit;
+        if (b >= nb)
+            break;
+        int x0 = (int)(b % nbx) << TR_SKIP, y0 = (int)((b / nbx) % nby) << TR_SKIP, z0 = (int)(b / (nbx * nby)) << TR_SKIP;
+        int x1 = x0 + TR_B < mx ? x0 + TR_B : mx, y1 = y0 + TR_B < my ? y0 + TR_B : my, z1 = z0 + TR_B < mz ? z0 + TR_B : mz;
+        bool any = false;
+        for (int z = z0; z < z1 && !any; z++)
+            for (int y = y0; y < y1 && !any; y++)
+                for (int x = x0; x < x1 && !any; x++) {
+                    uint lb, le;
+                    tr_cell_range(g0, g1, g2, x, y, z, mx, my, &lb, &le);
+                    any = lb < le;
+                }
+        word |= (any ? 1u : 0u) << bit;
+    }
+    mb[w] = word;
+}
+#endif

@@ -16,6 +16,7 @@
 #define GRIDBENCH_TRACE_H
 
 #define TR_INF INFINITY
+#define TR_TRI 12 /* floats per triangle of the flat array: v0, v1, v2 as float4 (w = 0) */
 #if defined(LAYOUT_RANK)
 #include "rank.h"
 #endif
@@ -131,11 +132,11 @@ inline void tr_setup(float dx, float dy, float dz, tr_pre *p) { p->unused = 0; }
 inline bool tr_intersect(float ox, float oy, float oz, TR_REAL tb, float fdx, float fdy, float fdz,
                          const tr_pre *pre, __global const float *restrict tris, uint tri,
                          TR_REAL tmin, TR_REAL tbest, TR_REAL *t, float *u, float *v) {
-    __global const float *w = tris + 9 * (size_t)tri;
+    __global const float *w = tris + TR_TRI * (size_t)tri;
     TR_REAL dx = fdx, dy = fdy, dz = fdz;
     TR_REAL ax = w[0], ay = w[1], az = w[2];
-    TR_REAL e1x = (TR_REAL)w[3] - ax, e1y = (TR_REAL)w[4] - ay, e1z = (TR_REAL)w[5] - az;
-    TR_REAL e2x = (TR_REAL)w[6] - ax, e2y = (TR_REAL)w[7] - ay, e2z = (TR_REAL)w[8] - az;
+    TR_REAL e1x = (TR_REAL)w[4] - ax, e1y = (TR_REAL)w[5] - ay, e1z = (TR_REAL)w[6] - az;
+    TR_REAL e2x = (TR_REAL)w[8] - ax, e2y = (TR_REAL)w[9] - ay, e2z = (TR_REAL)w[10] - az;
     TR_REAL px = dy * e2z - dz * e2y, py = dz * e2x - dx * e2z, pz = dx * e2y - dy * e2x;
     TR_REAL det = e1x * px + e1y * py + e1z * pz;
     if (!(det > (TR_REAL)MT_DET_EPS || det < -(TR_REAL)MT_DET_EPS))
@@ -191,11 +192,11 @@ inline void tr_setup(float dx, float dy, float dz, tr_pre *p) {
 inline bool tr_intersect(float ox, float oy, float oz, float tb, float dx, float dy, float dz,
                          const tr_pre *p, __global const float *restrict tris, uint tri,
                          float tmin, float tbest, float *t, float *u, float *v) {
-    __global const float *w = tris + 9 * (size_t)tri;
+    __global const float *w = tris + TR_TRI * (size_t)tri;
     float bx0 = tb * dx, by0 = tb * dy, bz0 = tb * dz;
     float a0 = (w[0] - ox) - bx0, a1 = (w[1] - oy) - by0, a2 = (w[2] - oz) - bz0;
-    float b0 = (w[3] - ox) - bx0, b1 = (w[4] - oy) - by0, b2 = (w[5] - oz) - bz0;
-    float c0 = (w[6] - ox) - bx0, c1 = (w[7] - oy) - by0, c2 = (w[8] - oz) - bz0;
+    float b0 = (w[4] - ox) - bx0, b1 = (w[5] - oy) - by0, b2 = (w[6] - oz) - bz0;
+    float c0 = (w[8] - ox) - bx0, c1 = (w[9] - oy) - by0, c2 = (w[10] - oz) - bz0;
     int kx = p->kx, ky = p->ky, kz = p->kz;
     float az = tr_pick(a0, a1, a2, kz), bz = tr_pick(b0, b1, b2, kz), cz = tr_pick(c0, c1, c2, kz);
     float ax = tr_pick(a0, a1, a2, kx) - p->sx * az, ay = tr_pick(a0, a1, a2, ky) - p->sy * az;

@@ -43,6 +43,9 @@ def test_smoke_run_has_every_artefact(smoke_run):
     assert set(ffd.scene) == scenes
     render = df[(df.experiment == "render") & (df.metric == "agreement")]
     assert (render.value >= 0.999).all(), render
+    skip = df[(df.experiment == "render") & (df.variant == "compressed+skip8")]  # configs/smoke.toml skip = [8]
+    assert {"trace_s", "block_bits_s", "bytes_block_bits", "agreement"} <= set(skip.metric)
+    assert set(skip.scene) == scenes
     assert (run_dir / "files" / "figure1_lucy.png").stat().st_size > 1000
     assert not (run_dir / "parts").exists()
 
@@ -53,7 +56,7 @@ def test_report_files_and_links(smoke_run, tmp_path):
     index = Path(build_report(run_dir, tmp_path))
     html = index.read_text()
     for section in ("Table 1", "Table 2", "Figure 1", "Figure 3", "Figure 4", "Figure 5", "Embree",
-                    "Beyond the paper: build speed"):
+                    "Beyond the paper: build and trace speed", "skipping / Embree 2T"):
         assert section in html, section
     links = re.findall(r'(?:src|href)="([^"#]+)"', html)
     assert links

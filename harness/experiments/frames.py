@@ -37,42 +37,60 @@ def grids_for(ctx, scene) -> dict:
     return grids
 
 
-def measure(ctx, scene) -> list[dict]:
-    from harness.oracle import EmbreeOracle, agreement
+def skip_variant(block: int) -> str:
+    """The render variant of the compressed grid traced with empty-space skipping over block^3 cells."""
+    return f"compressed+skip{block}"
+
+
+def _frames(ctx, scene, variant: str, grid, oracle, reference, **tracer_kw):
+    """Rows of one traced variant: agreement with Embree, counters, frame and stage times; returns
+    (rows, rays, Embree's hits on them)."""
+    from harness.oracle import agreement
     from harness.trace.shading import Renderer
+    cfg, name = ctx.config, scene.name
+    r = Renderer(ctx.device, scene.mesh, grid, scene.camera, scene.light, scene.effects, cfg.render.size, **tracer_kw)
+    first = r.render()
+    if reference is None:
+        reference = oracle.trace(r.rays, threads=max(cfg.render.embree_threads))
+    ours = first.hits.take(r.order)  # back to the tile order Embree traced
+    agree = agreement(ours, reference, r.diagonal)
+    out = [row(EXPERIMENT, name, variant, "rays", r.n, "count"),
+           row(EXPERIMENT, name, variant, "agreement", agree["agree_share"], "share"),
+           row(EXPERIMENT, name, variant, "hit_miss_differ", agree["hit_miss_differ"], "count"),
+           row(EXPERIMENT, name, variant, "max_t_diff_rel", agree["max_dt_rel_diagonal"], "ratio"),
+           row(EXPERIMENT, name, variant, "cells_per_ray", float(np.mean(ours.cells)), "mean"),
+           row(EXPERIMENT, name, variant, "tris_per_ray", float(np.mean(ours.tests)), "mean")]
+    if r.tracer.skip:
+        out += [row(EXPERIMENT, name, variant, "block_bits_s", r.tracer.block_bits_seconds, "s"),
+                row(EXPERIMENT, name, variant, "bytes_block_bits", r.tracer.block_bits_bytes, "B")]
+    for kind, count in first.rays.items():
+        out.append(row(EXPERIMENT, name, variant, f"rays_{kind}", count, "count"))
+    for i in range(cfg.run.frames):
+        times = StageTimes()
+        r.launch(times)
+        secs = times.seconds()
+        out.append(row(EXPERIMENT, name, variant, "frame_s", sum(secs.values()), "s", i))
+        out.append(row(EXPERIMENT, name, variant, "trace_s", secs["trace_primary"], "s", i))
+        for stage, s in secs.items():
+            out.append(row(EXPERIMENT, name, variant, f"stage_{stage}_s", s, "s", i))
+    return out, r.rays, reference
+
+
+def measure(ctx, scene) -> list[dict]:
+    from harness.oracle import EmbreeOracle
     cfg, name, out = ctx.config, scene.name, []
     rss0 = _rss_bytes()
     oracle = EmbreeOracle(scene.mesh)
     out.append(row(EXPERIMENT, name, "embree", "bytes_total", max(0, _rss_bytes() - rss0), "B"))
     out.append(row(EXPERIMENT, name, "embree", "bvh_build_s", oracle.build_seconds, "s"))
     reference, rays = None, None
-    for layout, grid in grids_for(ctx, scene).items():
-        if layout not in cfg.render.layouts:
-            continue
-        r = Renderer(ctx.device, scene.mesh, grid, scene.camera, scene.light, scene.effects, cfg.render.size)
-        rays = r.rays
-        first = r.render()
-        if reference is None:
-            reference = oracle.trace(rays, threads=max(cfg.render.embree_threads))
-        ours = first.hits.take(r.order)  # back to the tile order Embree traced
-        agree = agreement(ours, reference, r.diagonal)
-        out += [row(EXPERIMENT, name, layout, "rays", r.n, "count"),
-                row(EXPERIMENT, name, layout, "agreement", agree["agree_share"], "share"),
-                row(EXPERIMENT, name, layout, "hit_miss_differ", agree["hit_miss_differ"], "count"),
-                row(EXPERIMENT, name, layout, "max_t_diff_rel", agree["max_dt_rel_diagonal"], "ratio"),
-                row(EXPERIMENT, name, layout, "cells_per_ray", float(np.mean(ours.cells)), "mean"),
-                row(EXPERIMENT, name, layout, "tris_per_ray", float(np.mean(ours.tests)), "mean")]
-        for kind, count in first.rays.items():
-            out.append(row(EXPERIMENT, name, layout, f"rays_{kind}", count, "count"))
-        for i in range(cfg.run.frames):
-            times = StageTimes()
-            r.launch(times)
-            secs = times.seconds()
-            out.append(row(EXPERIMENT, name, layout, "frame_s", sum(secs.values()), "s", i))
-            out.append(row(EXPERIMENT, name, layout, "trace_s", secs["trace_primary"], "s", i))
-            for stage, s in secs.items():
-                out.append(row(EXPERIMENT, name, layout, f"stage_{stage}_s", s, "s", i))
-        del r
+    grids = grids_for(ctx, scene)
+    variants = [(layout, grid, {}) for layout, grid in grids.items() if layout in cfg.render.layouts]
+    if "compressed" in grids:  # beyond the paper: the same grid, traced with empty-space skipping
+        variants += [(skip_variant(b), grids["compressed"], {"skip": b}) for b in cfg.render.skip]
+    for variant, grid, tracer_kw in variants:
+        rows, rays, reference = _frames(ctx, scene, variant, grid, oracle, reference, **tracer_kw)
+        out += rows
     for threads in cfg.render.embree_threads:
         for i in range(cfg.run.frames):
             oracle.trace(rays, threads)

@@ -24,7 +24,7 @@ REPORTS = ROOT / "reports"
 RAW = ("results.csv", "meta.json")
 TITLES = {"table2": "Table 2", "table1": "Table 1", "figure3": "Figure 3", "figure4": "Figure 4",
           "figure5": "Figure 5", "figure1": "Figure 1", "agreement": "Agreement with Embree",
-          "accuracy": "Accuracy", "variants": "Beyond the paper: build speed",
+          "accuracy": "Accuracy", "variants": "Beyond the paper: build and trace speed",
           "history": "Performance history"}
 
 

@@ -1,7 +1,7 @@
 """Frame-rate benchmark (not a test): `python -m harness.trace.benchmark [--scale S] [--scenes ...]`.
 
 Per stand-in, as the paper measures: 1024 x 1024, one primary ray per pixel, diffuse shading.
-For each layout: the OpenCL grid build (device time), then frames per second and Mrays/s from the
+For each layout (and the compressed grid with empty-space skipping, `--skip`): the OpenCL grid build (device time), then frames per second and Mrays/s from the
 median of `--frames` (>= 5) frames after a warm-up frame (frame = trace_primary + shade_diffuse,
 device time from profiling events), and the mean cells visited and triangles tested per ray.
 Beside it, in the same process and on the same rays (16 x 16 tile order): Embree's BVH build
@@ -20,7 +20,8 @@ import numpy as np
 LAYOUTS = ("compressed", "uncompressed", "compact")
 
 
-def bench_scene(device, name: str, scale: float, size: int, frames: int, layouts, local_size: int) -> list[dict]:
+def bench_scene(device, name: str, scale: float, size: int, frames: int, layouts, local_size: int,
+                skips=()) -> list[dict]:
     from harness.cl import StageTimes
     from harness.oracle import EmbreeOracle, agreement
     from harness.scenes import load_scene
@@ -32,9 +33,13 @@ def bench_scene(device, name: str, scale: float, size: int, frames: int, layouts
     orc = EmbreeOracle(mesh)
     rows = []
     rays = None
-    for layout in layouts:
-        grid, build_s = build_grid(device, mesh, layout)
-        r = Renderer(device, mesh, grid, scene.camera, scene.light, ("diffuse",), size, local_size=local_size)
+    runs = [(layout, layout, 0) for layout in layouts] + [(f"compressed+skip{b}", "compressed", b) for b in skips]
+    grids = {}
+    for label, layout, skip in runs:
+        if layout not in grids:
+            grids[layout] = build_grid(device, mesh, layout)
+        grid, build_s = grids[layout]
+        r = Renderer(device, mesh, grid, scene.camera, scene.light, ("diffuse",), size, local_size=local_size, skip=skip)
         rays = r.rays
         first = r.render()  # warm-up (PoCL compiles per local size on first launch)
         ref = orc.trace(rays, threads=2)
@@ -49,7 +54,7 @@ def bench_scene(device, name: str, scale: float, size: int, frames: int, layouts
             frame_s.append(s["trace_primary"] + s["shade_diffuse"])
         hits = first.hits
         rows.append({
-            "scene": name, "triangles": mesh.n_triangles, "layout": layout, "res": "x".join(map(str, grid.geometry.res)),
+            "scene": name, "triangles": mesh.n_triangles, "layout": label, "res": "x".join(map(str, grid.geometry.res)),
             "build_s": build_s, "fps": 1 / statistics.median(frame_s),
             "mrays": r.n / statistics.median(trace_s) / 1e6,
             "trace_ms_min_max": (min(trace_s) * 1e3, max(trace_s) * 1e3),
@@ -72,12 +77,12 @@ def bench_scene(device, name: str, scale: float, size: int, frames: int, layouts
 
 def print_table(rows: list[dict], device) -> None:
     print(f"device: {device.device.name} ({device.platform.version}); Embree via embreex, rtcIntersect1 per ray")
-    head = (f"{'scene':13s} {'tris':>9s} {'layout':12s} {'grid':>11s} {'build s':>8s} {'BVH s':>6s} {'fps':>6s} "
+    head = (f"{'scene':13s} {'tris':>9s} {'layout':18s} {'grid':>11s} {'build s':>8s} {'BVH s':>6s} {'fps':>6s} "
             f"{'Mrays/s':>8s} {'E-1T':>6s} {'E-2T':>6s} {'ours/E2T':>8s} {'cells':>6s} {'tests':>6s} {'hit%':>5s} {'agree%':>8s}")
     print(head)
     for r in rows:
         b = "-" if r["build_s"] is None else f"{r['build_s']:.3f}"
-        print(f"{r['scene']:13s} {r['triangles']:9d} {r['layout']:12s} {r['res']:>11s} {b:>8s} {r['embree_build_s']:6.2f} "
+        print(f"{r['scene']:13s} {r['triangles']:9d} {r['layout']:18s} {r['res']:>11s} {b:>8s} {r['embree_build_s']:6.2f} "
               f"{r['fps']:6.2f} {r['mrays']:8.2f} {r['embree_1t']:6.2f} {r['embree_2t']:6.2f} {r['ratio_2t']:8.2f} "
               f"{r['cells']:6.1f} {r['tests']:6.1f} {100 * r['hit_share']:5.1f} {100 * r['agree']:8.4f}")
 
@@ -85,6 +90,7 @@ def print_table(rows: list[dict], device) -> None:
 def main(argv=None) -> int:
     from harness.cl import Device
     from harness.scenes import STANDINS
+    from harness.trace.tracer import SKIP_BLOCKS
 
     p = argparse.ArgumentParser(prog="python -m harness.trace.benchmark", description=__doc__.splitlines()[0])
     p.add_argument("--scale", type=float, default=1.0, help="stand-in size relative to the paper")
@@ -92,6 +98,8 @@ def main(argv=None) -> int:
     p.add_argument("--layouts", nargs="*", default=list(LAYOUTS), choices=LAYOUTS)
     p.add_argument("--size", type=int, default=1024)
     p.add_argument("--frames", type=int, default=5)
+    p.add_argument("--skip", type=int, nargs="*", default=[8], choices=[b for b in SKIP_BLOCKS if b],
+                   help="also trace the compressed grid with empty-space skipping over blocks of this edge")
     p.add_argument("--local-size", type=int, default=64)
     p.add_argument("--device", default=None)
     args = p.parse_args(argv)
@@ -100,7 +108,8 @@ def main(argv=None) -> int:
     for name in args.scenes:
         t0 = time.perf_counter()
         try:
-            rows += bench_scene(device, name, args.scale, args.size, max(args.frames, 5), args.layouts, args.local_size)
+            rows += bench_scene(device, name, args.scale, args.size, max(args.frames, 5), args.layouts, args.local_size,
+                                args.skip)
         except Exception as exc:  # one scene's failure (e.g. out of memory) must not lose the others
             print(f"[{name}: failed: {type(exc).__name__}: {exc}]", flush=True)
             continue

@@ -31,18 +31,23 @@ INTERSECTIONS = ("mt", "watertight", "mt64")  # Moller-Trumbore f32 (the paper),
 TRAVERSALS = ("dda", "robust")  # incremental Amanatides-Woo (the paper), recomputed and monotonic
 DEFAULT_LOCAL_SIZE = 64
 PACKET = 8  # rays per work-item of the packet trace_closest (float8 lanes)
+SKIP_BLOCKS = (0, 2, 4, 8, 16)  # empty-space skipping: block edge in cells (0: off, the paper's walk)
 GUARD = 32  # guard words each side of an output buffer (sub-buffers start at 128-byte boundaries)
 GUARD_WORD = 0x7FC0DEAD  # a NaN pattern no kernel writes
 
 
 def flat_triangles(mesh) -> np.ndarray:
-    """The triangles as one float32 array of 9 per triangle (v0, v1, v2), in triangle id order.
+    """The triangles as one float32 array of 12 per triangle (v0, v1, v2, each x y z 0), in id order.
 
-    The kernels read a triangle's corners with one contiguous load instead of an index gather
-    followed by three vertex gathers (one dependent cache miss fewer per test on large meshes);
-    the values are the mesh's float32 vertices, so hits are bit for bit those of the indexed form."""
+    The kernels read a triangle's corners with three aligned float4 loads instead of an index
+    gather followed by three vertex gathers (one dependent cache miss fewer per test on large
+    meshes) or nine scalar loads (the packet kernel's 8-lane gathers: 6.84 -> 7.36 Mrays/s on the
+    buddha stand-in, A/B in one session); the values are the mesh's float32 vertices, so hits are bit for bit
+    those of the indexed form. 48 B per triangle, tracer memory, not the paper's grid's."""
     v = np.ascontiguousarray(mesh.vertices, np.float32)
-    return np.ascontiguousarray(v[np.asarray(mesh.faces, np.int64)]).reshape(-1)
+    out = np.zeros((len(mesh.faces), 3, 4), np.float32)
+    out[:, :, :3] = v[np.asarray(mesh.faces, np.int64)]
+    return out.reshape(-1)
 
 
 def grid_params(geom) -> np.ndarray:
@@ -55,10 +60,11 @@ def default_packet(intersect: str, traversal: str) -> int:
 
 
 def trace_defines(layout: str, intersect: str = "mt", traversal: str = "dda", fp64: bool = False,
-                  packet: int = 1) -> dict[str, object]:
+                  packet: int = 1, skip: int = 0) -> dict[str, object]:
     """The program's defines; `fp64` (the device has cl_khr_fp64) is required by mt64 and gives the
     watertight test its float64 fallback for edge functions that round to exactly 0; `packet` 8
-    compiles the packet `trace_closest` (TR_PACKET, mt + dda only), 1 the one-ray-per-item one."""
+    compiles the packet `trace_closest` (TR_PACKET, mt + dda only), 1 the one-ray-per-item one;
+    `skip` > 0 compiles empty-space skipping over blocks of skip^3 cells (TR_SKIP, dda only)."""
     if layout not in ("compressed", "uncompressed", "compact", "rank"):
         raise GridbenchError(f"unknown layout {layout!r} (choose compressed, uncompressed, compact, rank)")
     if intersect not in INTERSECTIONS:
@@ -69,12 +75,18 @@ def trace_defines(layout: str, intersect: str = "mt", traversal: str = "dda", fp
         raise GridbenchError("intersection mt64 needs a device with cl_khr_fp64")
     if packet not in (1, PACKET) or (packet > 1 and (intersect, traversal) != ("mt", "dda")):
         raise GridbenchError(f"packet {packet}: choose 1, or {PACKET} with intersection mt and traversal dda")
+    if skip not in SKIP_BLOCKS:
+        raise GridbenchError(f"skip {skip}: choose a block edge from {', '.join(map(str, SKIP_BLOCKS))} (0: off)")
+    if skip and traversal != "dda":
+        raise GridbenchError(f"skip {skip}: empty-space skipping needs traversal dda, not {traversal!r}")
     d = {f"LAYOUT_{layout.upper()}": True, f"INTERSECT_{intersect.upper()}": True,
          f"TRAVERSAL_{traversal.upper()}": True}
     if fp64 and intersect == "watertight":
         d["TR_FP64"] = True
     if packet > 1:
         d["TR_PACKET"] = packet
+    if skip:
+        d["TR_SKIP"] = skip.bit_length() - 1
     return d
 
 
@@ -90,7 +102,7 @@ class DeviceRays:
 class GridTracer:
     def __init__(self, device, mesh, grid, *, intersect: str = "mt", traversal: str = "dda",
                  local_size: int = DEFAULT_LOCAL_SIZE, defines: dict[str, object] | None = None,
-                 guard: bool = False, packet: int | None = None):
+                 guard: bool = False, packet: int | None = None, skip: int = 0):
         self.device = device
         self.intersect, self.traversal = intersect, traversal
         self.guard = guard  # test aid: outputs get GUARD sentinel words each side (check_guards)
@@ -100,7 +112,9 @@ class GridTracer:
         self.local_size = local_size
         self.packet = default_packet(intersect, traversal) if packet is None else int(packet)
         fp64 = bool(getattr(device, "has_fp64", False))
-        self.defines = {**trace_defines(self.layout, intersect, traversal, fp64, self.packet), **(defines or {})}
+        self.skip = int(skip)
+        self.defines = {**trace_defines(self.layout, intersect, traversal, fp64, self.packet, self.skip),
+                        **(defines or {})}
         if isinstance(grid, RankGrid):
             self.defines["RANK_W"] = grid.block_words
         self.program = device.program("trace.cl", self.defines)
@@ -119,6 +133,25 @@ class GridTracer:
             raise GridbenchError(f"cannot trace a {type(grid).__name__}")
         self.g = tuple(device.buffer(np.ascontiguousarray(a, np.uint32).ravel()) for a in arrays)
         self.L = device.buffer(np.ascontiguousarray(grid.L, np.uint32))
+        self.block_bits_seconds, self.block_bits_bytes = 0.0, 0
+        self.mb = self._block_bits() if self.skip else device.buffer(np.zeros(1, np.uint32))
+
+    def _block_bits(self):
+        """The block bitmap of empty-space skipping (kernel block_bits); its device time and size
+        are kept in `block_bits_seconds` and `block_bits_bytes` (part of the tracer's set-up, not
+        of the paper's grid)."""
+        from harness.cl import StageTimes
+        blocks = 1
+        for m in self.res:
+            blocks *= -(-m // self.skip)
+        words = -(-blocks // 32)
+        mb = self.device.buffer(4 * words)
+        times = StageTimes()
+        self.device.launch(times, "block_bits", self.kernel("block_bits"), words, self.local_size,
+                           *(np.int32(m) for m in self.res), *self.g, np.uint32(words), mb)
+        self.block_bits_seconds = times.seconds()["block_bits"]
+        self.block_bits_bytes = 4 * words
+        return mb
 
     @property
     def kernel_names(self) -> set[str]:
@@ -133,7 +166,7 @@ class GridTracer:
 
     def grid_args(self) -> tuple:
         mx, my, mz = self.res
-        return (self.gp, np.int32(mx), np.int32(my), np.int32(mz), *self.g, self.L, self.tris)
+        return (self.gp, np.int32(mx), np.int32(my), np.int32(mz), *self.g, self.L, self.tris, self.mb)
 
     def upload(self, rays: Rays) -> DeviceRays:
         d = self.device

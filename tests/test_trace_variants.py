@@ -1,0 +1,147 @@
+"""Tracer variants beyond the paper's kernel, held to its hits: the 8-ray packet kernel against the
+one-ray kernel, and empty-space skipping (TR_SKIP) against the plain walk, Embree and a numpy block map."""
+
+import numpy as np
+import pytest
+
+from harness.cl import Device
+from harness.errors import GridbenchError
+from harness.grids.reference import build_rank
+from harness.grids.resolution import GridGeometry, grid_geometry
+from harness.oracle import EmbreeOracle, agreement
+from harness.scenes.mesh import Mesh
+from harness.trace.rays import Rays
+from harness.trace.shading import Renderer
+from harness.trace.tracer import GridTracer, build_grid, trace_defines
+from tests.test_trace import random_rays, reference_grids
+
+FIELDS = ("t", "prim", "u", "v", "cells", "tests")
+
+
+@pytest.fixture(scope="module")
+def device():
+    return Device()
+
+
+def clustered_soup(seed, n=2000, clusters=6):
+    """Triangles in a few tight clusters: most cells and blocks of its grid are empty."""
+    rng = np.random.default_rng(seed)
+    centres = rng.uniform(-1, 1, (clusters, 3))
+    c = centres[rng.integers(0, clusters, n)][:, None, :] + rng.normal(scale=0.08, size=(n, 1, 3))
+    tri = c + rng.normal(scale=0.03, size=(n, 3, 3))
+    return Mesh.checked(f"clusters{seed}", tri.reshape(-1, 3), np.arange(3 * n).reshape(-1, 3))
+
+
+def aimed_rays(mesh, seed, n=40000):
+    """random_rays (every kind of ray) plus as many aimed at random triangles from all around."""
+    rng = np.random.default_rng(seed)
+    lo, hi = mesh.bounds
+    o = (lo + hi) / 2 + rng.uniform(-1.5, 1.5, (n, 3)) * (hi - lo)
+    target = mesh.triangle_vertices()[rng.integers(0, mesh.n_triangles, n)].mean(axis=1)
+    r = random_rays(mesh, seed, n)
+    return Rays.checked(np.vstack([r.origins, o]), np.vstack([r.directions, target - o]),
+                        np.concatenate([r.tmin, np.zeros(n, np.float32)]),
+                        np.concatenate([r.tmax, np.full(n, np.inf, np.float32)]))
+
+
+def same(a, b, fields=FIELDS):
+    return all(np.array_equal(getattr(a, f), getattr(b, f)) for f in fields)
+
+
+@pytest.mark.parametrize("skip", [0, 4])
+def test_packet_kernel_equals_one_ray_kernel(device, skip):
+    """Bit for bit, counters included, on rays of every kind and a count that is not a multiple of 8."""
+    mesh = clustered_soup(3)
+    rays = aimed_rays(mesh, 13, 10003)
+    for grid in reference_grids(mesh).values():
+        one = GridTracer(device, mesh, grid, packet=1, skip=skip).trace(rays)
+        eight = GridTracer(device, mesh, grid, packet=8, skip=skip).trace(rays)
+        assert same(one, eight), grid.layout
+
+
+def block_map(grid, block):
+    """Numpy: per block of block^3 cells (x fastest), whether any of its cells holds a triangle."""
+    mx, my, mz = grid.geometry.res
+    occ = np.zeros(mx * my * mz, bool)
+    occ[grid.cell_lists().cells] = True
+    occ = occ.reshape(mz, my, mx)
+    nb = [-(-m // block) for m in (mz, my, mx)]
+    padded = np.zeros([n * block for n in nb], bool)
+    padded[:mz, :my, :mx] = occ
+    return padded.reshape(nb[0], block, nb[1], block, nb[2], block).any(axis=(1, 3, 5)).ravel()
+
+
+@pytest.mark.parametrize("block", [2, 4, 8, 16])
+def test_block_bits_match_numpy(device, block):
+    mesh = clustered_soup(4)
+    for grid in list(reference_grids(mesh).values()) + [build_rank(grid_geometry(mesh.vertices, mesh.n_triangles),
+                                                                   mesh.triangle_vertices())]:
+        tr = GridTracer(device, mesh, grid, skip=block)
+        expect = block_map(grid, block)
+        words = device.read(tr.mb, tr.block_bits_bytes // 4, np.uint32)
+        bits = np.unpackbits(words.view(np.uint8), bitorder="little")[:expect.size].astype(bool)
+        assert np.array_equal(bits, expect), grid.layout
+        assert not np.any(np.unpackbits(words.view(np.uint8), bitorder="little")[expect.size:])
+        assert 0 < expect.sum() < expect.size  # the soup leaves blocks empty: the test can fail
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+@pytest.mark.parametrize("block", [2, 8])
+def test_skipping_agrees_with_embree_and_the_plain_walk(device, seed, block):
+    mesh = clustered_soup(seed)
+    rays = aimed_rays(mesh, seed + 20)
+    ref = EmbreeOracle(mesh).trace(rays, threads=2)
+    diag = float(np.linalg.norm(mesh.bounds[1].astype(np.float64) - mesh.bounds[0]))
+    grids = dict(reference_grids(mesh))
+    grids["rank"] = build_rank(grid_geometry(mesh.vertices, mesh.n_triangles), mesh.triangle_vertices())
+    hits = {k: GridTracer(device, mesh, g, skip=block).trace(rays) for k, g in grids.items()}
+    plain = GridTracer(device, mesh, grids["compressed"]).trace(rays)
+    first = hits["compressed"]
+    for layout, h in hits.items():  # every layout gets the same block bits, so the same hits
+        assert same(h, first), layout
+    assert (ref.prim >= 0).mean() > 0.3
+    a = agreement(first, ref, diag)
+    assert a["agree_share"] >= 0.999 and a["hit_miss_differ"] == 0 and a["max_dt_rel_diagonal"] <= 1e-4, a
+    assert (first.prim == plain.prim).mean() >= 0.9999
+    assert np.array_equal(first.tests > 0, plain.tests > 0)
+    assert first.cells.sum() < plain.cells.sum()  # cells in empty blocks are never looked up
+
+
+def test_skipping_by_hand(device):
+    """An 8 x 1 x 1 grid whose only triangle lies in cell 6 (x = 6.5): with blocks of 2 cells the +x ray
+    jumps through blocks 0-2 and looks up cells 6 and 7 only when the hit does not end it; the -x
+    ray from x = 9 looks up cells 7 and 6."""
+    v = np.array([[6.5, -0.1, -0.1], [6.5, 1.1, 0.45], [6.5, 0.45, 1.1]], np.float32)
+    mesh = Mesh.checked("one", v, [[0, 1, 2]])
+    geom = GridGeometry(np.zeros(3, np.float32), np.array([8, 1, 1], np.float32), (8, 1, 1))
+    grid = reference_grids(mesh, geom)["compressed"]
+    rays = Rays.checked([[-1, 0.3, 0.3], [9, 0.3, 0.3], [-1, 0.95, 0.95], [0.5, 0.3, 0.3]],
+                        [[1, 0, 0], [-1, 0, 0], [1, 0, 0], [1, 0, 0]])
+    plain = GridTracer(device, mesh, grid).trace(rays)
+    skip = GridTracer(device, mesh, grid, skip=2).trace(rays)
+    assert plain.prim.tolist() == skip.prim.tolist() == [0, 0, -1, 0]
+    assert plain.cells.tolist() == [7, 2, 8, 7]
+    assert skip.cells.tolist() == [1, 2, 2, 1]
+    assert skip.tests.tolist() == plain.tests.tolist() == [1, 1, 1, 1]
+    np.testing.assert_allclose(skip.t, [7.5, 2.5, np.inf, 6.0], rtol=1e-6)
+
+
+def test_skipping_with_effects_and_a_standin(device):
+    """Occlusion rays (shadows, AO) walk with skipping too; a stand-in frame keeps its hits."""
+    from harness.scenes import PAPER_TRIANGLES, load_scene
+    scene = load_scene("conference", scale=20000 / PAPER_TRIANGLES["conference"])
+    grid = build_grid(device, scene.mesh, "compressed")[0]
+    fx = ("diffuse", "shadows", "ao:2")
+    a = Renderer(device, scene.mesh, grid, scene.camera, scene.light, fx, 96).render()
+    b = Renderer(device, scene.mesh, grid, scene.camera, scene.light, fx, 96, skip=8).render()
+    assert (a.hits.prim == b.hits.prim).mean() >= 0.999 and a.rays == b.rays
+    assert (a.rgba == b.rgba).all(axis=-1).mean() >= 0.99
+    assert b.hits.cells.mean() < a.hits.cells.mean()
+
+
+def test_skip_choices_are_checked():
+    with pytest.raises(GridbenchError, match="skip 3"):
+        trace_defines("compressed", skip=3)
+    with pytest.raises(GridbenchError, match="needs traversal dda"):
+        trace_defines("compressed", traversal="robust", skip=4)
+    assert trace_defines("compressed", skip=8)["TR_SKIP"] == 3 and "TR_SKIP" not in trace_defines("compressed")
