@@ -43,9 +43,10 @@ def test_smoke_run_has_every_artefact(smoke_run):
     assert set(ffd.scene) == scenes
     render = df[(df.experiment == "render") & (df.metric == "agreement")]
     assert (render.value >= 0.999).all(), render
-    skip = df[(df.experiment == "render") & (df.variant == "compressed+skip8")]  # configs/smoke.toml skip = [8]
-    assert {"trace_s", "block_bits_s", "bytes_block_bits", "agreement"} <= set(skip.metric)
-    assert set(skip.scene) == scenes
+    for variant in ("compressed+skip8", "rank+skip8"):  # configs/smoke.toml skip = [8]
+        skip = df[(df.experiment == "render") & (df.variant == variant)]
+        assert {"trace_s", "block_bits_s", "bytes_block_bits", "agreement"} <= set(skip.metric), variant
+        assert set(skip.scene) == scenes, variant
     assert (run_dir / "files" / "figure1_lucy.png").stat().st_size > 1000
     assert not (run_dir / "parts").exists()
 

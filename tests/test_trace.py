@@ -243,9 +243,12 @@ def test_cli_trace_and_render(tmp_path):
     with np.load(tmp_path / "hits.npz") as z:
         assert z["t"].shape == (300,) and z["prim"].dtype == np.int32 and {"u", "v"} <= set(z.files)
         assert np.all(np.isinf(z["t"][z["prim"] < 0]))
-    r = run("render", "--scene", "watertight_sphere", "--size", "32", "--out", str(tmp_path / "f.png"))
+    r = run("render", "--scene", "watertight_sphere", "--size", "32", "--skip", "4", "--out", str(tmp_path / "f.png"))
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "f.png").stat().st_size > 0
+    r = run("render", "--scene", "watertight_sphere", "--size", "32", "--skip", "4", "--traversal", "robust",
+            "--out", str(tmp_path / "g.png"))
+    assert r.returncode == 2 and "needs traversal dda" in r.stderr and not (tmp_path / "g.png").exists()
     np.savez(tmp_path / "bad.npz", origins=np.zeros((2, 3)))
     r = run("trace", "--scene", "watertight_sphere", "--rays", str(tmp_path / "bad.npz"), "--out", str(tmp_path / "h.npz"))
     assert r.returncode == 2 and "directions" in r.stderr and not (tmp_path / "h.npz").exists()

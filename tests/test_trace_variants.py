@@ -145,3 +145,6 @@ def test_skip_choices_are_checked():
     with pytest.raises(GridbenchError, match="needs traversal dda"):
         trace_defines("compressed", traversal="robust", skip=4)
     assert trace_defines("compressed", skip=8)["TR_SKIP"] == 3 and "TR_SKIP" not in trace_defines("compressed")
+    from harness.trace.commands import SKIP_CHOICES
+    from harness.trace.tracer import SKIP_BLOCKS
+    assert SKIP_CHOICES == SKIP_BLOCKS  # the CLI's light copy of the choices

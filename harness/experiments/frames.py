@@ -37,9 +37,12 @@ def grids_for(ctx, scene) -> dict:
     return grids
 
 
-def skip_variant(block: int) -> str:
-    """The render variant of the compressed grid traced with empty-space skipping over block^3 cells."""
-    return f"compressed+skip{block}"
+SKIP_LAYOUTS = ("compressed", "rank")  # the layouts also traced with empty-space skipping
+
+
+def skip_variant(layout: str, block: int) -> str:
+    """The render variant of a layout's grid traced with empty-space skipping over block^3 cells."""
+    return f"{layout}+skip{block}"
 
 
 def _frames(ctx, scene, variant: str, grid, oracle, reference, **tracer_kw):
@@ -86,8 +89,9 @@ def measure(ctx, scene) -> list[dict]:
     reference, rays = None, None
     grids = grids_for(ctx, scene)
     variants = [(layout, grid, {}) for layout, grid in grids.items() if layout in cfg.render.layouts]
-    if "compressed" in grids:  # beyond the paper: the same grid, traced with empty-space skipping
-        variants += [(skip_variant(b), grids["compressed"], {"skip": b}) for b in cfg.render.skip]
+    for layout in SKIP_LAYOUTS:  # beyond the paper: the same grids, traced with empty-space skipping
+        if layout in grids and layout in cfg.render.layouts:
+            variants += [(skip_variant(layout, b), grids[layout], {"skip": b}) for b in cfg.render.skip]
     for variant, grid, tracer_kw in variants:
         rows, rays, reference = _frames(ctx, scene, variant, grid, oracle, reference, **tracer_kw)
         out += rows

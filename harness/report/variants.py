@@ -6,8 +6,8 @@ Three questions, each answered from the build and render rows of the same run:
   replacement for the whole stage (a popcount per 256 cells and its scan) — time, NH, memory.
 - Build throughput in triangles per second, compressed and rank.
 - Build plus one frame, ours against Embree's BVH build plus the same frame on 2 threads.
-And one about tracing: what empty-space skipping (render variants compressed+skipB, the same
-compressed grid plus one bit per block of B^3 cells) buys over the paper's cell-by-cell walk.
+And one about tracing: what empty-space skipping (render variants <layout>+skipB, the same
+grid plus one bit per block of B^3 cells) buys over the paper's cell-by-cell walk.
 """
 
 from __future__ import annotations
@@ -49,8 +49,8 @@ def variants(ctx: Ctx) -> str | None:
         comp, rank = d.med("build", s, "compressed", "build_total_s"), d.med("build", s, "rank", "build_total_s")
         frame, rank_frame = d.med("render", s, "compressed", "frame_s"), d.med("render", s, "rank", "frame_s")
         embree = _sum(d.med("render", s, "embree", "bvh_build_s"), d.med("render", s, "embree_2t", "frame_s"))
-        ours = min((v for v in (_sum(rank, rank_frame), _sum(comp, frame), _sum(comp, _best_skip_frame(d, s)))
-                    if v is not None), default=None)
+        ours = min((v for v in (_sum(rank, rank_frame), _sum(comp, frame), _sum(comp, _best_skip_frame(d, s, "compressed")),
+                                _sum(rank, _best_skip_frame(d, s, "rank"))) if v is not None), default=None)
         speed_rows.append([esc(paper.label(s)), num(_div(_div(tris, comp), 1e6), 3, "M/s"),
                            num(_div(_div(tris, rank), 1e6), 3, "M/s"), ms(_sum(comp, frame)), ms(_sum(rank, rank_frame)),
                            ms(embree), ratio(_div(ours, embree))])
@@ -64,7 +64,7 @@ def variants(ctx: Ctx) -> str | None:
             table(["scene", "build throughput, compressed", "rank", "build + frame, compressed",
                    "build + frame, rank", "Embree BVH + frame (2T)", "ours / Embree"], speed_rows,
                   "Triangles per second of the whole build (sum of stage medians); build plus one frame at the run's "
-                  "size, ours (the best of compressed, rank and compressed with skipping, where measured) against "
+                  "size, ours (the best of compressed and rank, each with and without skipping, where measured) against "
                   "Embree's BVH build (scene commit) plus its 2-thread trace of the same rays. A dash where the run "
                   "lacks the rows.")]
     skip = skip_table(ctx)
@@ -73,13 +73,14 @@ def variants(ctx: Ctx) -> str | None:
     return section("variants", "Beyond the paper: build and trace speed", "\n".join(body))
 
 
-def _skip_variants(d, s) -> list[str]:
-    return sorted((v for v in d.variants("render", s, "trace_s") if v.startswith("compressed+skip")),
-                  key=lambda v: int(v.removeprefix("compressed+skip")))
+def _skip_variants(d, s, layout: str) -> list[str]:
+    return sorted((v for v in d.variants("render", s, "trace_s") if v.startswith(f"{layout}+skip")),
+                  key=lambda v: int(v.removeprefix(f"{layout}+skip")))
 
 
-def _best_skip_frame(d, s):
-    return min((f for v in _skip_variants(d, s) if (f := d.med("render", s, v, "frame_s")) is not None), default=None)
+def _best_skip_frame(d, s, layout: str):
+    return min((f for v in _skip_variants(d, s, layout) if (f := d.med("render", s, v, "frame_s")) is not None),
+               default=None)
 
 
 def skip_table(ctx: Ctx) -> str | None:
@@ -87,21 +88,22 @@ def skip_table(ctx: Ctx) -> str | None:
     d = ctx.data
     rows = []
     for s in d.scenes("render"):
-        rays, plain = d.med("render", s, "compressed", "rays"), d.med("render", s, "compressed", "trace_s")
         emb = d.med("render", s, "embree_2t", "trace_s")
-        for v in _skip_variants(d, s):
-            t = d.med("render", s, v, "trace_s")
-            rows.append([esc(paper.label(s)), esc(v.removeprefix("compressed+skip")),
-                         num(_div(_div(rays, plain), 1e6), 3, "M/s"), num(_div(_div(rays, t), 1e6), 3, "M/s"),
-                         ratio(_div(plain, t)), num(d.med("render", s, "compressed", "cells_per_ray"), 3),
-                         num(d.med("render", s, v, "cells_per_ray"), 3), ms(d.med("render", s, v, "block_bits_s")),
-                         count(d.med("render", s, v, "bytes_block_bits")), ratio(_div(emb, plain)), ratio(_div(emb, t))])
+        for layout in ("compressed", "rank"):
+            rays, plain = d.med("render", s, layout, "rays"), d.med("render", s, layout, "trace_s")
+            for v in _skip_variants(d, s, layout):
+                t = d.med("render", s, v, "trace_s")
+                rows.append([esc(paper.label(s)), esc(layout), esc(v.removeprefix(f"{layout}+skip")),
+                             num(_div(_div(rays, plain), 1e6), 3, "M/s"), num(_div(_div(rays, t), 1e6), 3, "M/s"),
+                             ratio(_div(plain, t)), num(d.med("render", s, layout, "cells_per_ray"), 3),
+                             num(d.med("render", s, v, "cells_per_ray"), 3), ms(d.med("render", s, v, "block_bits_s")),
+                             count(d.med("render", s, v, "bytes_block_bits")), ratio(_div(emb, plain)), ratio(_div(emb, t))])
     if not rows:
         return None
-    return table(["scene", "block edge (cells)", "primary rays, paper's walk", "with skipping", "speed-up",
+    return table(["scene", "layout", "block edge (cells)", "primary rays, cell by cell", "with skipping", "speed-up",
                   "cells looked up per ray", "with skipping", "block bits build", "block bits (B)",
-                  "paper's walk / Embree 2T", "skipping / Embree 2T"], rows,
-                 f"Empty-space skipping on {ctx.device}: the same compressed grid and rays; one extra bit per block "
+                  "cell by cell / Embree 2T", "skipping / Embree 2T"], rows,
+                 f"Empty-space skipping on {ctx.device}: the same grid and rays; one extra bit per block "
                  "of cells marks blocks with a non-empty cell, and the walk jumps through an empty block to its last "
                  "cell on the ray instead of stepping and looking up every cell. Hits agree with Embree as the plain "
                  "walk's do (agreement table). Mrays/s from the median trace time; ratios above 1 mean faster than "

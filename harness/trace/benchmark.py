@@ -1,7 +1,7 @@
 """Frame-rate benchmark (not a test): `python -m harness.trace.benchmark [--scale S] [--scenes ...]`.
 
 Per stand-in, as the paper measures: 1024 x 1024, one primary ray per pixel, diffuse shading.
-For each layout (and the compressed grid with empty-space skipping, `--skip`): the OpenCL grid build (device time), then frames per second and Mrays/s from the
+For each layout (and the compressed and rank grids with empty-space skipping, `--skip`): the OpenCL grid build (device time), then frames per second and Mrays/s from the
 median of `--frames` (>= 5) frames after a warm-up frame (frame = trace_primary + shade_diffuse,
 device time from profiling events), and the mean cells visited and triangles tested per ray.
 Beside it, in the same process and on the same rays (16 x 16 tile order): Embree's BVH build
@@ -17,7 +17,9 @@ import time
 
 import numpy as np
 
-LAYOUTS = ("compressed", "uncompressed", "compact")
+from harness.experiments.frames import SKIP_LAYOUTS
+
+LAYOUTS = ("compressed", "uncompressed", "compact", "rank")
 
 
 def bench_scene(device, name: str, scale: float, size: int, frames: int, layouts, local_size: int,
@@ -33,7 +35,8 @@ def bench_scene(device, name: str, scale: float, size: int, frames: int, layouts
     orc = EmbreeOracle(mesh)
     rows = []
     rays = None
-    runs = [(layout, layout, 0) for layout in layouts] + [(f"compressed+skip{b}", "compressed", b) for b in skips]
+    runs = [(layout, layout, 0) for layout in layouts]
+    runs += [(f"{layout}+skip{b}", layout, b) for layout in layouts if layout in SKIP_LAYOUTS for b in skips]
     grids = {}
     for label, layout, skip in runs:
         if layout not in grids:
@@ -95,11 +98,11 @@ def main(argv=None) -> int:
     p = argparse.ArgumentParser(prog="python -m harness.trace.benchmark", description=__doc__.splitlines()[0])
     p.add_argument("--scale", type=float, default=1.0, help="stand-in size relative to the paper")
     p.add_argument("--scenes", nargs="*", default=list(STANDINS))
-    p.add_argument("--layouts", nargs="*", default=list(LAYOUTS), choices=LAYOUTS)
+    p.add_argument("--layouts", nargs="*", default=list(LAYOUTS[:3]), choices=LAYOUTS)
     p.add_argument("--size", type=int, default=1024)
     p.add_argument("--frames", type=int, default=5)
     p.add_argument("--skip", type=int, nargs="*", default=[8], choices=[b for b in SKIP_BLOCKS if b],
-                   help="also trace the compressed grid with empty-space skipping over blocks of this edge")
+                   help="also trace the compressed and rank grids with empty-space skipping over blocks of this edge")
     p.add_argument("--local-size", type=int, default=64)
     p.add_argument("--device", default=None)
     args = p.parse_args(argv)

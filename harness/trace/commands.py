@@ -13,6 +13,7 @@ LAYOUT_CHOICES = ("compressed", "uncompressed", "compact", "rank")  # rank: a va
 INTERSECT_CHOICES = ("mt", "watertight", "mt64")  # harness.trace.tracer.INTERSECTIONS
 TRAVERSAL_CHOICES = ("dda", "robust")
 OVERLAP_CHOICES = ("exact", "bbox")
+SKIP_CHOICES = (0, 2, 4, 8, 16)  # harness.trace.tracer.SKIP_BLOCKS
 
 
 def _common(p) -> None:
@@ -26,6 +27,8 @@ def _common(p) -> None:
     p.add_argument("--traversal", choices=TRAVERSAL_CHOICES, default="dda",
                    help="grid walk: dda (incremental, the paper) or robust (recomputed, never steps back)")
     p.add_argument("--overlap", choices=OVERLAP_CHOICES, default="exact", help="triangle-cell test of the build")
+    p.add_argument("--skip", type=int, choices=SKIP_CHOICES, default=0,
+                   help="empty-space skipping over blocks of this many cells per edge (0: off, the paper's walk; dda only)")
 
 
 def register(subparsers) -> None:
@@ -65,7 +68,7 @@ def render_command(args) -> int:
     scene, device, grid = _scene_and_grid(args)
     effects = args.effects.split(",") if args.effects else scene.effects
     r = Renderer(device, scene.mesh, grid, scene.camera, scene.light, effects, args.size,
-                 intersect=args.intersect, traversal=args.traversal)
+                 intersect=args.intersect, traversal=args.traversal, skip=args.skip)
     frame = r.render()
     write_png(args.out, frame.rgba)
     if args.exr:
@@ -82,7 +85,8 @@ def trace_command(args) -> int:
 
     rays = load_rays(args.rays)
     scene, device, grid = _scene_and_grid(args)
-    hits = GridTracer(device, scene.mesh, grid, intersect=args.intersect, traversal=args.traversal).trace(rays)
+    hits = GridTracer(device, scene.mesh, grid, intersect=args.intersect, traversal=args.traversal,
+                      skip=args.skip).trace(rays)
     save_hits(hits, args.out)
     print(f"{scene.name}: traced {rays.n} rays through the {args.layout} grid ({args.intersect}, {args.traversal}, {args.overlap}), "
           f"{int((hits.prim >= 0).sum())} hits; wrote {args.out}")
