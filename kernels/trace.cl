@@ -6,12 +6,13 @@
  * interval (t <= the cell's exit), so a hit found in an earlier cell but lying beyond it can
  * never hide a closer one in a later cell. Writes t (INFINITY on a miss), prim (-1), u, v and
  * the counters (cells visited, triangles tested). The mesh is the flat triangle array tris
- * (9 floats per triangle: v0, v1, v2; harness/trace/tracer.py flat_triangles).
+ * (TR_TRI = 12 floats per triangle: v0, v1, v2 as float4; harness/trace/tracer.py flat_triangles).
  *
  * Effects (EFFECT_SHADOWS, EFFECT_AO) compile in their ray generators and the any-hit walk
  * trace_occlusion; without them none of that code exists in the program.
  *
- * Grid parameters gp: lo[3], hi[3], inv_cell[3], cell[3] (harness/trace/tracer.py GRID_PARAMS). */
+ * Grid parameters gp: lo[3], hi[3], inv_cell[3], cell[3] (harness/trace/tracer.py GRID_PARAMS);
+ * mb: the block bits of empty-space skipping (TR_SKIP, below), a one-word dummy without it. */
 #include "trace.h"
 
 #define GP_LO 0

@@ -11,6 +11,7 @@
  *   intersection: INTERSECT_MT (Moller-Trumbore, as in the paper) | INTERSECT_WATERTIGHT |
  *                 INTERSECT_MT64 (below)
  *   traversal:    TRAVERSAL_DDA (incremental, as the paper) | TRAVERSAL_ROBUST (trace.cl)
+ *   optional:     TR_PACKET=8 (8 rays per work-item, mt + dda), TR_SKIP (empty-space skipping, dda)
  * A later variant adds its own #elif branch next to the one it replaces. */
 #ifndef GRIDBENCH_TRACE_H
 #define GRIDBENCH_TRACE_H

@@ -53,9 +53,11 @@ def _grid(ctx, scene, overlap: str, cache: dict):
 
 
 def _trace(ctx, mesh, grid, rays, intersect, traversal, frames: int):
-    """(hits of the warm-up trace, device seconds of each timed trace)."""
+    """(hits of the warm-up trace, device seconds of each timed trace). Every variant runs on the
+    one-ray kernel: the 8-ray packet kernel exists for mt + dda only (same hits, bit for bit), and
+    timing it against one-ray kernels would credit the paper's test with the vectorisation."""
     from harness.trace.tracer import GridTracer
-    tr = GridTracer(ctx.device, mesh, grid, intersect=intersect, traversal=traversal)
+    tr = GridTracer(ctx.device, mesh, grid, intersect=intersect, traversal=traversal, packet=1)
     dr = tr.upload(rays)
     out = tr.alloc_hits(dr.n)
     tr.launch_closest(dr, out)

@@ -103,8 +103,10 @@ def accuracy(ctx: Ctx) -> str | None:
                         "against trace time per frame; red: Pareto front; ringed: some rays' hit or triangle differ."),
                  table(["scene", "variant", "trace / frame", "× paper's", "references", "grid", "rays differing",
                         "hit/miss", "triangle", "max rel. t err", "mean rel. t err"], rows,
-                       "Median device trace time per frame (primary rays) over the timed repeats; Embree: wall time "
-                       "on its threads. Errors from the warm-up frame's hits.", "text2")]
+                       "Median device trace time per frame (primary rays) over the timed repeats, every variant on "
+                       "the one-ray kernel so that the ratio is the cost of the test and walk themselves (the 8-ray "
+                       "packet kernel of the render experiment exists for mt + dda only); Embree: wall time on its "
+                       "threads. Errors from the warm-up frame's hits.", "text2")]
     if crack:
         crows = []
         for s in crack:
