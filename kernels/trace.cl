@@ -500,24 +500,23 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
             float8 tt2, uu2, vv2;
             int8 ok2 = tr_mt8(mT2, mT2 ? K + 1u : (uint8)0, L, tris, Ox, Oy, Oz, Dx, Dy, Dz, Tb, &tri2, &tt2, &uu2, &vv2);
 #endif
-            ok &= (tt >= Rmin) & (tt < Rbest);
-            Rbest = ok ? tt : Rbest;
-            Prim = ok ? as_int8(tri) : Prim;
-            Hu = ok ? uu : Hu;
-            Hv = ok ? vv : Hv;
-            Found |= ok;
-            K -= as_uint8(mT);
-            Tests -= as_uint8(mT);
+/* A passing test in [Rmin, Rbest) becomes the lane's closest hit; the lane moves to its next triangle. */
+#define TR_ACCEPT(ok, tt, uu, vv, tri, m)                                                        \
+    {                                                                                            \
+        ok &= (tt >= Rmin) & (tt < Rbest);                                                       \
+        Rbest = ok ? tt : Rbest;                                                                 \
+        Prim = ok ? as_int8(tri) : Prim;                                                         \
+        Hu = ok ? uu : Hu;                                                                       \
+        Hv = ok ? vv : Hv;                                                                       \
+        Found |= ok;                                                                             \
+        K -= as_uint8(m);                                                                        \
+        Tests -= as_uint8(m);                                                                    \
+    }
+            TR_ACCEPT(ok, tt, uu, vv, tri, mT)
 #if TR_TESTS == 2
-            ok2 &= (tt2 >= Rmin) & (tt2 < Rbest);
-            Rbest = ok2 ? tt2 : Rbest;
-            Prim = ok2 ? as_int8(tri2) : Prim;
-            Hu = ok2 ? uu2 : Hu;
-            Hv = ok2 ? vv2 : Hv;
-            Found |= ok2;
-            K -= as_uint8(mT2);
-            Tests -= as_uint8(mT2);
+            TR_ACCEPT(ok2, tt2, uu2, vv2, tri2, mT2)
 #endif
+#undef TR_ACCEPT
         }
         for (int cs = 0; cs < TR_CSTEPS; cs++) {
             int8 mC = Act & (K >= Le);
