@@ -162,7 +162,7 @@ inline int tr_crossings(float tn, float itd, float te, int k) {
 }
 
 /* Moves the walk to the last cell of its (empty) block; returns the new cell exit, min(tn). */
-inline float tr_jump(tr_ray *r, int mx, int my, int mz) {
+inline __attribute__((always_inline)) float tr_jump(tr_ray *r, int mx, int my, int mz) {
     int kx = tr_block_steps(r->cx, r->sx, mx), ky = tr_block_steps(r->cy, r->sy, my), kz = tr_block_steps(r->cz, r->sz, mz);
     float ex = tr_after(r->tnx, r->tdx, kx), ey = tr_after(r->tny, r->tdy, ky), ez = tr_after(r->tnz, r->tdz, kz);
     float te = tr_min(tr_min(ex, ey), ez);
