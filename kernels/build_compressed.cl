@@ -22,7 +22,7 @@
 /* DOMAINBITS: set bit c of D for every cell c a triangle overlaps (atomic OR). */
 __kernel void compute_domain_bits(__global const float *verts, __global const uint *faces, uint ntri,
                                   __constant const float *gp, uint mx, uint my, uint mz,
-                                  __global uint *D, __global uint *masks) {
+                                  __global uint *D, MASK_ARGS) {
     uint t = get_global_id(0);
     if (t >= ntri)
         return;

@@ -13,7 +13,7 @@
 /* COMPUTEOFFSETS: counts[slot] = number of triangles overlapping the cell at that slot. */
 __kernel void compute_offsets(__global const float *verts, __global const uint *faces, uint ntri,
                               __constant const float *gp, uint mx, uint my, uint mz,
-                              SLOT_ARGS, __global uint *counts, __global uint *masks) {
+                              SLOT_ARGS, __global uint *counts, MASK_ARGS) {
     uint t = get_global_id(0);
     if (t >= ntri)
         return;
@@ -26,7 +26,7 @@ __kernel void compute_offsets(__global const float *verts, __global const uint *
 __kernel void insert_indices(__global const float *verts, __global const uint *faces, uint ntri,
                              __constant const float *gp, uint mx, uint my, uint mz,
                              SLOT_ARGS, __global uint *starts, __global uint *L,
-                             __global uint *masks) {
+                             MASK_ARGS) {
     uint t = get_global_id(0);
     if (t >= ntri)
         return;

@@ -133,10 +133,31 @@ inline bool tri_cell_overlap(const TriSetup *s, int3 cell, __constant const floa
 #endif
 
 /* Visit every cell the triangle overlaps: BODY sees `cell` (int3) and `cid` (uint cell id).
- * masks[t] caches the exact test: one bit per cell of the triangle's candidate range, in loop
- * order, for ranges of at most 32 cells (0 = not known). The first stage to visit a triangle
- * runs the test and stores the mask; later stages read it instead of repeating the SAT, which
- * dominates these stages. Same cells either way; the bbox test needs no mask. */
+ * The exact test is cached per triangle, one bit per cell of its candidate range in loop order:
+ * the first stage to visit a triangle runs the test and stores the bits; later stages read them
+ * instead of repeating the SAT, which dominates these stages. masks[t] = 0: not known; bit 31
+ * clear: the bits themselves (ranges of at most 31 cells); bit 31 set: the low bits are the
+ * offset of the range's words in `pool`, which the first stage takes with an atomic bump of
+ * pool_used and uses only while it fits in pool_cap words (else the triangle stays "not known"
+ * and is tested again: same cells either way). Game-like scenes need the pool: 72 % of the
+ * Fairy Forest stand-in's candidate cells lie in ranges over 32 cells. The bbox test needs no
+ * cache. Kernels that use this macro take MASK_ARGS. */
+/* The candidate range's cells in loop order (k counts them): in_ = TEST, then RECORD, then BODY
+ * for the overlapped cells. */
+#define OVERLAP_LOOP(lo, hi, k, m, TEST, RECORD, BODY)                                          \
+    for (int z_ = lo.z; z_ <= hi.z; ++z_)                                                      \
+        for (int y_ = lo.y; y_ <= hi.y; ++y_)                                                  \
+            for (int x_ = lo.x; x_ <= hi.x; ++x_, ++k) {                                       \
+                int3 cell = (int3)(x_, y_, z_);                                                \
+                bool in_ = TEST;                                                               \
+                RECORD                                                                         \
+                if (!in_)                                                                      \
+                    continue;                                                                  \
+                uint cid = (uint)x_ + m.x * ((uint)y_ + m.y * (uint)z_);                       \
+                BODY                                                                           \
+            }
+#define MASK_ARGS __global uint *masks, __global uint *pool, __global uint *pool_used, uint pool_cap
+#define MASK_POOLED 0x80000000u
 #define FOR_EACH_OVERLAPPED_CELL(verts, faces, t, gp, m, masks, BODY)                           \
     do {                                                                                       \
         float3 a_, b_, c_;                                                                     \
@@ -144,28 +165,52 @@ inline bool tri_cell_overlap(const TriSetup *s, int3 cell, __constant const floa
         load_triangle(verts, faces, t, &a_, &b_, &c_);                                         \
         tri_cell_range(a_, b_, c_, gp, m, &lo_, &hi_);                                         \
         int3 n_ = hi_ - lo_ + 1;                                                               \
-        bool small_ = n_.x * n_.y * n_.z <= 32;                                                \
-        bool single_ = n_.x * n_.y * n_.z == 1; /* inside its one grown cell: no test needed */ \
+        uint cells_ = (uint)(n_.x * n_.y * n_.z);                                              \
+        bool small_ = cells_ < 32u;                                                            \
+        bool single_ = cells_ == 1u; /* inside its one grown cell: no test needed */           \
         uint known_ = MASKED_OVERLAP ? masks[t] : 0u;                                          \
-        uint found_ = 0u, k_ = 0u;                                                             \
+        bool pooled_ = (known_ & MASK_POOLED) != 0u;                                           \
+        __global uint *words_ = pool + (pooled_ ? known_ & ~MASK_POOLED : 0u);                 \
+        bool write_ = false; /* this stage runs the test and fills pool words */               \
+        uint found_ = 0u, k_ = 0u, off_ = 0u;                                                  \
         TriSetup setup_;                                                                       \
-        if (MASKED_OVERLAP && !known_ && !single_)                                             \
+        if (MASKED_OVERLAP && !known_ && !single_) {                                           \
             setup_ = tri_setup(a_, b_, c_, gp);                                                \
-        for (int z_ = lo_.z; z_ <= hi_.z; ++z_)                                                \
-            for (int y_ = lo_.y; y_ <= hi_.y; ++y_)                                            \
-                for (int x_ = lo_.x; x_ <= hi_.x; ++x_, ++k_) {                                \
-                    int3 cell = (int3)(x_, y_, z_);                                            \
-                    bool in_ = known_ ? ((known_ >> k_) & 1u) != 0u                            \
-                                      : (single_ || CELL_OVERLAPS(setup_, cell, gp));          \
-                    if (!in_)                                                                  \
-                        continue;                                                              \
-                    if (small_)                                                                \
-                        found_ |= 1u << k_;                                                    \
-                    uint cid = (uint)x_ + m.x * ((uint)y_ + m.y * (uint)z_);                   \
-                    BODY                                                                       \
-                }                                                                              \
+            if (!small_) {                                                                     \
+                uint need_ = (cells_ + 31u) >> 5;                                              \
+                off_ = atomic_add(pool_used, need_);                                           \
+                write_ = off_ <= pool_cap && need_ <= pool_cap - off_;                         \
+                words_ = pool + off_;                                                          \
+            }                                                                                  \
+        }                                                                                      \
+        if (pooled_ || write_) { /* a large triangle whose bits live in the pool */          \
+            OVERLAP_LOOP(lo_, hi_, k_, m,                                                      \
+                         known_ ? ((words_[k_ >> 5] >> (k_ & 31u)) & 1u) != 0u                 \
+                                : CELL_OVERLAPS(setup_, cell, gp),                             \
+                         {                                                                     \
+                             found_ |= (in_ ? 1u : 0u) << (k_ & 31u);                          \
+                             if (write_ && (k_ & 31u) == 31u) {                                \
+                                 words_[k_ >> 5] = found_;                                     \
+                                 found_ = 0u;                                                  \
+                             }                                                                 \
+                         },                                                                    \
+                         BODY);                                                                \
+        } else {                                                                               \
+            OVERLAP_LOOP(lo_, hi_, k_, m,                                                      \
+                         known_ ? ((known_ >> k_) & 1u) != 0u                                  \
+                                : (single_ || CELL_OVERLAPS(setup_, cell, gp)),                \
+                         {                                                                     \
+                             if (in_ && small_)                                                \
+                                 found_ |= 1u << k_;                                           \
+                         },                                                                    \
+                         BODY);                                                                \
+        }                                                                                      \
+        if (write_ && (k_ & 31u))                                                              \
+            words_[k_ >> 5] = found_;                                                          \
         if (MASKED_OVERLAP && !known_ && small_)                                               \
             masks[t] = found_;                                                                 \
+        if (write_)                                                                            \
+            masks[t] = MASK_POOLED | off_;                                                     \
     } while (0)
 
 #endif

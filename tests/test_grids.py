@@ -239,3 +239,25 @@ def test_numpy_first_fit_grows_its_occupancy_while_searching():
     O, nh = ref.fill_offsets(D, res)
     cpu = cpu_fill_offsets(D, res)
     assert nh == cpu.nh > 2 * int(bits.sum()) + res[0] + 1 and np.array_equal(O, cpu.O)
+
+
+@pytest.mark.parametrize("pool_words", [None, 5])
+def test_large_triangles_keep_their_cells_through_the_overlap_cache(device, monkeypatch, pool_words):
+    """Triangles over 31 candidate cells keep their exact-test bits in the pool (kernels/common.h);
+    with a 5-word pool most do not fit and are tested again. Either way: the reference's cells."""
+    import harness.grids.build as b
+    rng = np.random.default_rng(7)
+    big = rng.uniform(-1, 1, (60, 3, 3))  # large triangles across the box, among small ones
+    small = rng.uniform(-1, 1, (3000, 1, 3)) + rng.normal(scale=0.02, size=(3000, 3, 3))
+    tris = np.concatenate([big, small]).astype(np.float32)
+    mesh = Mesh.checked("big", tris.reshape(-1, 3), np.arange(3 * len(tris)).reshape(-1, 3))
+    geom = grid_geometry(mesh.vertices, mesh.n_triangles)
+    lo = np.floor((tris.min(1) - geom.lo) * geom.inv_cell_size).clip(0, np.array(geom.res) - 1)
+    hi = np.floor((tris.max(1) - geom.lo) * geom.inv_cell_size).clip(0, np.array(geom.res) - 1)
+    assert (np.prod(hi - lo + 1, axis=1) > 64).sum() >= 50  # the pool path is taken
+    if pool_words:
+        monkeypatch.setattr(b, "MASK_POOL_MIN", pool_words)
+        monkeypatch.setattr(b, "MASK_POOL_MAX", pool_words)
+    expect = ref.build_reference_lists(geom, mesh.triangle_vertices(), "exact")
+    for layout in ("compressed", "rank", "compact"):
+        assert build_grid(device, mesh, layout).grid.cell_lists().equals(expect), layout

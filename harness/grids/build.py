@@ -43,6 +43,8 @@ CURSOR_SLOTS = 1 << 16  # entries of FILLOFFSETS's prefix-key table
 SCAN_PARTS = 4096  # work-items of the chunked scan
 POPCOUNT_PARTS = 1024
 MAX_U32 = 2**32 - 1
+MASK_POOL_MIN = 1 << 20  # words of the overlap-cache pool (kernels/common.h): at least 4 MB, one
+MASK_POOL_MAX = 2**31 - 1  # word per triangle beyond (Fairy Forest needs 0.66), offsets < 2^31
 
 
 def grid_params(geom: GridGeometry) -> np.ndarray:
@@ -98,13 +100,20 @@ class _Build:
         self.gp = self.dev.buffer(grid_params(geom), cl.mem_flags.READ_ONLY)
         self.res = tuple(np.uint32(m) for m in geom.res)
         self.ntri = np.uint32(dmesh.mesh.n_triangles)
-        # Per-triangle overlap masks (kernels/common.h): a build-time scratch buffer, 4 B per
-        # triangle, not part of any grid's memory.
-        self.masks = self.dev.zeros(dmesh.mesh.n_triangles if overlap == "exact" else 1)
+        # The exact test's per-triangle cache (kernels/common.h MASK_ARGS): 4 B per triangle and a
+        # pool for the bits of large triangles, build-time scratch, not part of any grid's memory.
+        # The pool is not cleared (the first stage writes what later stages read); a triangle
+        # that does not fit is tested again, so its size changes the time, never the grid.
+        exact = overlap == "exact"
+        self.masks = self.dev.zeros(dmesh.mesh.n_triangles if exact else 1)
+        self.pool_words = min(MASK_POOL_MAX, max(MASK_POOL_MIN, int(self.ntri))) if exact else 1
+        self.pool = self.dev.buffer(4 * self.pool_words)
+        self.pool_used = self.dev.zeros(1)
 
     def per_triangle(self, kernel: cl.Kernel, stage: str, *extra) -> None:
         self.dev.launch(self.times, stage, kernel, int(self.ntri), TRI_WG, self.dmesh.verts,
-                        self.dmesh.faces, self.ntri, self.gp, *self.res, *extra, self.masks)
+                        self.dmesh.faces, self.ntri, self.gp, *self.res, *extra, self.masks, self.pool,
+                        self.pool_used, np.uint32(self.pool_words))
 
     def prefix_sum(self, prog: Kernels, data: cl.Buffer, n: int, stage: str = "compute_prefix_sum") -> int:
         """Inclusive scan of n uint32 in place; returns the total (checked against uint32)."""
