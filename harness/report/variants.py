@@ -64,7 +64,8 @@ def variants(ctx: Ctx) -> str | None:
             table(["scene", "build throughput, compressed", "rank", "build + frame, compressed",
                    "build + frame, rank", "Embree BVH + frame (2T)", "ours / Embree"], speed_rows,
                   "Triangles per second of the whole build (sum of stage medians); build plus one frame at the run's "
-                  "size, ours (the best of compressed and rank, each with and without skipping, where measured) against "
+                  "size, ours (the best of compressed and rank, each with and without skipping, whose block bits count as "
+                  "build, where measured) against "
                   "Embree's BVH build (scene commit) plus its 2-thread trace of the same rays. A dash where the run "
                   "lacks the rows.")]
     skip = skip_table(ctx)
@@ -79,7 +80,9 @@ def _skip_variants(d, s, layout: str) -> list[str]:
 
 
 def _best_skip_frame(d, s, layout: str):
-    return min((f for v in _skip_variants(d, s, layout) if (f := d.med("render", s, v, "frame_s")) is not None),
+    """The fastest skipping variant's frame plus the build of its block bits (part of its structure)."""
+    return min((f for v in _skip_variants(d, s, layout)
+                if (f := _sum(d.med("render", s, v, "frame_s"), d.med("render", s, v, "block_bits_s"))) is not None),
                default=None)
 
 
