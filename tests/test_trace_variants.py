@@ -148,3 +148,22 @@ def test_skip_choices_are_checked():
     from harness.trace.commands import SKIP_CHOICES
     from harness.trace.tracer import SKIP_BLOCKS
     assert SKIP_CHOICES == SKIP_BLOCKS  # the CLI's light copy of the choices
+
+
+@pytest.mark.parametrize("intersect", ["watertight", "mt64"])
+def test_skipping_with_the_other_intersection_tests(device, intersect):
+    """The one-ray walk (every intersection test but mt) skips empty blocks the same way."""
+    if intersect == "mt64" and not device.has_fp64:
+        pytest.skip("no cl_khr_fp64")
+    mesh = clustered_soup(5)
+    rays = aimed_rays(mesh, 25, 20000)
+    grid = reference_grids(mesh)["compressed"]
+    plain = GridTracer(device, mesh, grid, intersect=intersect).trace(rays)
+    skip = GridTracer(device, mesh, grid, intersect=intersect, skip=4).trace(rays)
+    assert (plain.prim >= 0).mean() > 0.3
+    assert (skip.prim == plain.prim).mean() >= 0.9999 and skip.cells.sum() < plain.cells.sum()
+    both = (skip.prim == plain.prim) & (skip.prim >= 0)
+    # The walk reaches a cell's entry point by other roundings after a jump, and every test runs
+    # from that point (trace.h): t moves by float32 noise, up to ~1e-4 of t on grazing hits.
+    diag = float(np.linalg.norm(mesh.bounds[1].astype(np.float64) - mesh.bounds[0]))
+    np.testing.assert_allclose(skip.t[both], plain.t[both], rtol=0, atol=1e-4 * diag)
