@@ -53,7 +53,7 @@ class RenderSection:
     size: int = 1024
     layouts: tuple[str, ...] = ("compressed", "uncompressed", "compact")
     embree_threads: tuple[int, ...] = (1, 2)
-    skip: tuple[int, ...] = ()  # block edges of extra compressed-grid frames with empty-space skipping
+    skip: tuple[int, ...] = ()  # block edges of extra compressed and rank frames with empty-space skipping
 
 
 @dataclass(frozen=True)

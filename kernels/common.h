@@ -132,16 +132,6 @@ inline bool tri_cell_overlap(const TriSetup *s, int3 cell, __constant const floa
 #define MASKED_OVERLAP 0
 #endif
 
-/* Visit every cell the triangle overlaps: BODY sees `cell` (int3) and `cid` (uint cell id).
- * The exact test is cached per triangle, one bit per cell of its candidate range in loop order:
- * the first stage to visit a triangle runs the test and stores the bits; later stages read them
- * instead of repeating the SAT, which dominates these stages. masks[t] = 0: not known; bit 31
- * clear: the bits themselves (ranges of at most 31 cells); bit 31 set: the low bits are the
- * offset of the range's words in `pool`, which the first stage takes with an atomic bump of
- * pool_used and uses only while it fits in pool_cap words (else the triangle stays "not known"
- * and is tested again: same cells either way). Game-like scenes need the pool: 72 % of the
- * Fairy Forest stand-in's candidate cells lie in ranges over 32 cells. The bbox test needs no
- * cache. Kernels that use this macro take MASK_ARGS. */
 /* The candidate range's cells in loop order (k counts them): in_ = TEST, then RECORD, then BODY
  * for the overlapped cells. */
 #define OVERLAP_LOOP(lo, hi, k, m, TEST, RECORD, BODY)                                          \
@@ -156,6 +146,17 @@ inline bool tri_cell_overlap(const TriSetup *s, int3 cell, __constant const floa
                 uint cid = (uint)x_ + m.x * ((uint)y_ + m.y * (uint)z_);                       \
                 BODY                                                                           \
             }
+
+/* Visit every cell the triangle overlaps: BODY sees `cell` (int3) and `cid` (uint cell id).
+ * The exact test is cached per triangle, one bit per cell of its candidate range in loop order:
+ * the first stage to visit a triangle runs the test and stores the bits; later stages read them
+ * instead of repeating the SAT, which dominates these stages. masks[t] = 0: not known; bit 31
+ * clear: the bits themselves (ranges of at most 31 cells); bit 31 set: the low bits are the
+ * offset of the range's words in `pool`, which the first stage takes with an atomic bump of
+ * pool_used and uses only while it fits in pool_cap words (else the triangle stays "not known"
+ * and is tested again: same cells either way). Game-like scenes need the pool: 72 % of the
+ * Fairy Forest stand-in's candidate cells lie in ranges over 32 cells. The bbox test needs no
+ * cache. Kernels that use this macro take MASK_ARGS. */
 #define MASK_ARGS __global uint *masks, __global uint *pool, __global uint *pool_used, uint pool_cap
 #define MASK_POOLED 0x80000000u
 #define FOR_EACH_OVERLAPPED_CELL(verts, faces, t, gp, m, masks, BODY)                           \
@@ -187,9 +188,9 @@ inline bool tri_cell_overlap(const TriSetup *s, int3 cell, __constant const floa
             OVERLAP_LOOP(lo_, hi_, k_, m,                                                      \
                          known_ ? ((words_[k_ >> 5] >> (k_ & 31u)) & 1u) != 0u                 \
                                 : CELL_OVERLAPS(setup_, cell, gp),                             \
-                         {                                                                     \
+                         if (write_) {                                                         \
                              found_ |= (in_ ? 1u : 0u) << (k_ & 31u);                          \
-                             if (write_ && (k_ & 31u) == 31u) {                                \
+                             if ((k_ & 31u) == 31u) {                                          \
                                  words_[k_ >> 5] = found_;                                     \
                                  found_ = 0u;                                                  \
                              }                                                                 \

@@ -92,7 +92,8 @@ def skip_table(ctx: Ctx) -> str | None:
     rows = []
     for s in d.scenes("render"):
         emb = d.med("render", s, "embree_2t", "trace_s")
-        for layout in ("compressed", "rank"):
+        skipped = dict.fromkeys(v.partition("+skip")[0] for v in d.variants("render", s, "trace_s") if "+skip" in v)
+        for layout in skipped:
             rays, plain = d.med("render", s, layout, "rays"), d.med("render", s, layout, "trace_s")
             for v in _skip_variants(d, s, layout):
                 t = d.med("render", s, v, "trace_s")

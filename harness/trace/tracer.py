@@ -22,6 +22,7 @@ from dataclasses import dataclass
 import numpy as np
 import pyopencl as cl
 
+from harness.cl import StageTimes
 from harness.errors import GridbenchError
 from harness.grids.layouts import CompressedGrid, RankGrid, UniformGrid
 from harness.trace.rays import Hits, Rays
@@ -140,7 +141,6 @@ class GridTracer:
         """The block bitmap of empty-space skipping (kernel block_bits); its device time and size
         are kept in `block_bits_seconds` and `block_bits_bytes` (part of the tracer's set-up, not
         of the paper's grid)."""
-        from harness.cl import StageTimes
         blocks = 1
         for m in self.res:
             blocks *= -(-m // self.skip)
