@@ -7,7 +7,7 @@ mesh files are caught here too, before anything runs.
 
     [run]          name, device, repeats, frames, warmup
     [grid]         rho, overlap, row_order
-    [render]       size, layouts, embree_threads, skip
+    [render]       size, layouts, embree_threads, skip, slices
     [[scenes]]     name (a stand-in or hard case, or a mesh file), scale, seed, label
     [experiments]  which artefacts to produce: table1, table2, figure1, figure3, figure4, figure5
     [figure5]      scene, scales (the FILLOFFSETS sweep), repeats
@@ -54,6 +54,7 @@ class RenderSection:
     layouts: tuple[str, ...] = ("compressed", "uncompressed", "compact")
     embree_threads: tuple[int, ...] = (1, 2)
     skip: tuple[int, ...] = ()  # block edges of extra compressed and rank frames with empty-space skipping
+    slices: tuple[int, ...] = ()  # block edges (0: none) of extra compressed and rank frames with the slice walk
 
 
 @dataclass(frozen=True)
@@ -116,6 +117,7 @@ CHOICES = {
     "grid.row_order": ("increasing", "decreasing"),
     "render.layouts": ("compressed", "uncompressed", "compact", "rank"),
     "render.skip": (2, 4, 8, 16),
+    "render.slices": (0, 2, 4, 8, 16),
     "accuracy.intersections": ("mt", "watertight", "mt64"),
     "accuracy.traversals": ("dda", "robust"),
     "accuracy.overlaps": ("bbox", "exact"),

@@ -34,7 +34,7 @@
  *                     position lo + i * cell, no accumulated error) and clamped to be no earlier
  *                     than the current cell's entry, so the walk never steps backwards in t and
  *                     every cell interval [tbase, tc] is well ordered. */
-#if defined(TRAVERSAL_DDA)
+#if defined(TRAVERSAL_DDA) || defined(TRAVERSAL_SLICES) /* slices: tr_walk is its fallback */
 #define TR_ADVANCE(tn, c, o1, lo, cs, o, id, td, tc) ((tn) + (td))
 #elif defined(TRAVERSAL_ROBUST)
 #define TR_ADVANCE(tn, c, o1, lo, cs, o, id, td, tc) tr_max(((lo) + (float)((c) + (o1)) * (cs) - (o)) * (id), (tc))
@@ -129,8 +129,8 @@ inline __attribute__((always_inline)) bool tr_begin(float ox, float oy, float oz
  * after a jump are tn + j * td instead of j additions of td: the same planes, rounded once.
  * Without TR_SKIP mb is a one-word dummy and none of this is compiled. */
 #if defined(TR_SKIP)
-#if !defined(TRAVERSAL_DDA)
-#error "TR_SKIP needs TRAVERSAL_DDA"
+#if !defined(TRAVERSAL_DDA) && !defined(TRAVERSAL_SLICES)
+#error "TR_SKIP needs TRAVERSAL_DDA or TRAVERSAL_SLICES"
 #endif
 #define TR_B (1 << TR_SKIP)
 
@@ -272,7 +272,19 @@ inline int tr_walk(float ox, float oy, float oz, float dx, float dy, float dz, f
     return prim;
 }
 
-#if defined(TR_PACKET)
+/* Helpers of the packet kernels: a statement per lane, any() without the builtin (a call on PoCL,
+ * see trace.h), an 8-lane min. */
+#define TR_LANES(X) X(0) X(1) X(2) X(3) X(4) X(5) X(6) X(7)
+inline bool tr_any8(int8 m) {
+    int4 a = m.lo | m.hi;
+    int2 b = a.lo | a.hi;
+    return (b.x | b.y) != 0;
+}
+inline float8 tr_min8(float8 a, float8 b) { return a < b ? a : b; }
+
+#if defined(TRAVERSAL_SLICES)
+#include "trace_slices.h"
+#elif defined(TR_PACKET)
 /* Packet variant (TR_PACKET=8, the host's default for mt + dda): one work-item traces 8
  * consecutive rays (neighbours in a 16 x 16 pixel tile) in the lanes of float8/int8 vectors.
  * PoCL cannot vectorise across work-items here (the walk's trip count varies per ray, so it runs
@@ -285,18 +297,10 @@ inline int tr_walk(float ox, float oy, float oz, float dx, float dy, float dz, f
 #if TR_PACKET != 8 || !defined(INTERSECT_MT) || !defined(TRAVERSAL_DDA)
 #error "TR_PACKET=8 needs INTERSECT_MT and TRAVERSAL_DDA"
 #endif
-#define TR_LANES(X) X(0) X(1) X(2) X(3) X(4) X(5) X(6) X(7)
 #ifndef TR_CSTEPS /* cell steps per pass: lanes in empty cells step on while others wait */
 #define TR_CSTEPS 4
 #endif
 
-/* any() without the builtin (a call on PoCL, see trace.h). */
-inline bool tr_any8(int8 m) {
-    int4 a = m.lo | m.hi;
-    int2 b = a.lo | a.hi;
-    return (b.x | b.y) != 0;
-}
-inline float8 tr_min8(float8 a, float8 b) { return a < b ? a : b; }
 
 #ifndef TR_TESTS /* triangle tests per lane and pass of the packet loop, 1 or 2 */
 #define TR_TESTS 2

@@ -13,7 +13,7 @@ from harness.trace.cracks import crack_rays, miss_shares
 from harness.trace.rays import Rays, camera_rays
 from harness.trace.tracer import INTERSECTIONS, TRAVERSALS, GridTracer, build_grid
 
-VARIANTS = [(i, t) for i in INTERSECTIONS for t in TRAVERSALS]
+VARIANTS = [(i, t) for i in INTERSECTIONS for t in TRAVERSALS if t != "slices" or i == "mt"]  # slices: mt only
 
 
 @pytest.fixture(scope="module")
@@ -140,7 +140,7 @@ def test_shared_edges_and_vertices_have_no_cracks_with_the_watertight_test(devic
     mesh = load_scene(name).mesh
     rays, kinds = crack_rays(mesh, directions=4, seed=7)
     grid = build_grid(device, mesh, "compressed")[0]
-    for traversal in TRAVERSALS:
+    for traversal in (t for t in TRAVERSALS if t != "slices"):
         tr = GridTracer(device, mesh, grid, intersect="watertight", traversal=traversal, guard=True)
         h = tr.trace(rays)
         assert tr.check_guards() == {}

@@ -177,7 +177,8 @@ def test_rays_validation_and_files(tmp_path):
     r = load_rays(_write_rays(tmp_path / "ok.npz", 5))
     assert r.n == 5 and r.tmin.dtype == np.float32 and np.all(np.isinf(r.tmax))
     order = tile_order(40, 20)
-    assert sorted(order.tolist()) == list(range(800)) and order[:3].tolist() == [0, 1, 2] and order[16] == 40
+    assert sorted(order.tolist()) == list(range(800)) and order[256] == 16  # 16 x 16 tiles
+    assert order[:8].tolist() == [0, 1, 40, 41, 2, 3, 42, 43]  # Z order inside: 8 rays are a 4 x 2 block
 
 
 def _write_rays(path, n):

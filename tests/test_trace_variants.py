@@ -13,7 +13,7 @@ from harness.scenes.mesh import Mesh
 from harness.trace.rays import Rays
 from harness.trace.shading import Renderer
 from harness.trace.tracer import GridTracer, build_grid, trace_defines
-from tests.test_trace import random_rays, reference_grids
+from tests.test_trace import random_rays, random_soup, reference_grids
 
 FIELDS = ("t", "prim", "u", "v", "cells", "tests")
 
@@ -167,3 +167,123 @@ def test_skipping_with_the_other_intersection_tests(device, intersect):
     # from that point (trace.h): t moves by float32 noise, up to ~1e-4 of t on grazing hits.
     diag = float(np.linalg.norm(mesh.bounds[1].astype(np.float64) - mesh.bounds[0]))
     np.testing.assert_allclose(skip.t[both], plain.t[both], rtol=0, atol=1e-4 * diag)
+
+
+def bundled_rays(mesh, seed, packets=3000, spread=0.02):
+    """Packets of 8 nearly parallel rays (as a camera's 4 x 2 pixel blocks are) from origins inside
+    and outside the box, aimed at random triangles; some packets hold a zero, NaN or -0.0
+    component, a t range, or a lane that points the other way (the packet is then not coherent)."""
+    rng = np.random.default_rng(seed)
+    lo, hi = mesh.bounds
+    ext = hi - lo
+    o = (lo + hi) / 2 + rng.uniform(-1.2, 1.2, (packets, 1, 3)) * ext + rng.normal(scale=1e-3, size=(packets, 8, 3)) * ext
+    target = mesh.triangle_vertices()[rng.integers(0, mesh.n_triangles, packets)].mean(axis=1)[:, None, :]
+    d = (target - o) / np.linalg.norm(target - o, axis=-1, keepdims=True) + rng.normal(scale=spread, size=(packets, 8, 3))
+    tmin = np.zeros((packets, 8), np.float32)
+    tmax = np.full((packets, 8), np.inf, np.float32)
+    q = packets // 10
+    d[:q, :, 1:] = 0  # axis-parallel packets
+    d[q:2 * q, :, 0] = -0.0
+    d[2 * q:2 * q + 20, 3] = np.nan
+    d[2 * q + 20:2 * q + 60, 5] *= -1  # one lane the other way
+    tmax[3 * q:4 * q] = rng.uniform(0, 2, (q, 8)) * np.linalg.norm(ext)
+    tmin[4 * q:5 * q] = rng.uniform(0, 1, (q, 8)) * np.linalg.norm(ext)
+    return Rays.checked(o.reshape(-1, 3), d.reshape(-1, 3).astype(np.float32), tmin.ravel(), tmax.ravel())
+
+
+def slices_grids(mesh):
+    grids = dict(reference_grids(mesh))
+    grids["rank"] = build_rank(grid_geometry(mesh.vertices, mesh.n_triangles), mesh.triangle_vertices())
+    return grids
+
+
+@pytest.mark.parametrize("seed", [0, 1])
+@pytest.mark.parametrize("block", [0, 4])
+def test_slices_agree_with_embree_and_the_dda_walk(device, seed, block):
+    """The slice walk on coherent packets (and its fallback on the rest) finds Embree's hits, the
+    same on every layout, and the DDA walk's triangles but for shared-edge ties."""
+    mesh = clustered_soup(seed + 7)
+    rays = bundled_rays(mesh, seed + 30)
+    ref = EmbreeOracle(mesh).trace(rays, threads=2)
+    diag = float(np.linalg.norm(mesh.bounds[1].astype(np.float64) - mesh.bounds[0]))
+    hits = {k: GridTracer(device, mesh, g, traversal="slices", skip=block).trace(rays) for k, g in slices_grids(mesh).items()}
+    first = hits["compressed"]
+    for layout, h in hits.items():  # ties resolve by triangle id, so the order of L does not matter
+        assert same(h, first), layout
+    assert (ref.prim >= 0).mean() > 0.3
+    a = agreement(first, ref, diag)
+    assert a["agree_share"] >= 0.999 and a["hit_miss_differ"] == 0 and a["max_dt_rel_diagonal"] <= 1e-4, a
+    dda = GridTracer(device, mesh, slices_grids(mesh)["compressed"], skip=block).trace(rays)
+    assert (first.prim == dda.prim).mean() >= 0.9999
+    both = (first.prim == dda.prim) & (first.prim >= 0)
+    np.testing.assert_allclose(first.t[both], dda.t[both], rtol=0, atol=1e-5 * diag)
+
+
+@pytest.mark.parametrize("block", [0, 4])
+def test_slices_fallback_is_the_one_ray_walk(device, block):
+    """Packets whose live rays move both ways along every axis are traced by tr_walk: bit for bit the
+    one-ray kernel, counters included. The rays start inside the box (so all are live) in opposite
+    pairs, some of them parallel to an axis or with -0.0 components."""
+    mesh = random_soup(2)
+    rng = np.random.default_rng(3)
+    lo, hi = mesh.bounds
+    n = 4000
+    o = np.repeat(rng.uniform(lo, hi, (n, 3)), 2, axis=0)
+    d = rng.normal(size=(n, 3))
+    d[: n // 8, 1:] = -0.0
+    d[n // 8: n // 4, 0] = 0.0
+    d = np.stack([d, -d], axis=1).reshape(-1, 3)
+    rays = Rays.checked(o.astype(np.float32), d.astype(np.float32))
+    grid = reference_grids(mesh)["compressed"]
+    one = GridTracer(device, mesh, grid, packet=1, skip=block).trace(rays)
+    sl = GridTracer(device, mesh, grid, traversal="slices", skip=block).trace(rays)
+    assert (one.prim >= 0).mean() > 0.1
+    assert same(one, sl)
+
+
+def test_slices_by_hand(device):
+    """The 8 x 1 x 1 grid of test_skipping_by_hand, one triangle in cell 6 (x = 6.5). A +x packet of
+    4 rays that hit it and 4 that pass beside it looks up one cell per slice: 7 for the hits (slices
+    0-6), 8 for the misses; the triangle is tested once, in slice 6, against all 8 (in slice 7 its
+    bounds miss the slice's box). With blocks of 2 cells the layers 0-5 are skipped: 1 and 2 cells.
+    A -x packet from x = 9 looks up cells 7 and 6 for the hits, all 8 (or, skipping, 7 and 6) for
+    the misses."""
+    v = np.array([[6.5, -0.1, -0.1], [6.5, 1.1, 0.45], [6.5, 0.45, 1.1]], np.float32)
+    mesh = Mesh.checked("one", v, [[0, 1, 2]])
+    geom = GridGeometry(np.zeros(3, np.float32), np.array([8, 1, 1], np.float32), (8, 1, 1))
+    grid = reference_grids(mesh, geom)["compressed"]
+    yz = [[0.3, 0.3], [0.2, 0.4], [0.4, 0.2], [0.3, 0.25], [0.95, 0.95], [0.9, 0.97], [0.97, 0.9], [0.99, 0.99]]
+    o = np.array([[x, y, z] for x in (-1.0, 9.0) for y, z in yz], np.float32)
+    d = np.array([[s, 0, 0] for s in (1.0, -1.0) for _ in yz], np.float32)
+    rays = Rays.checked(o, d)
+    plain = GridTracer(device, mesh, grid, traversal="slices").trace(rays)
+    skip = GridTracer(device, mesh, grid, traversal="slices", skip=2).trace(rays)
+    hit = [0] * 4 + [-1] * 4
+    assert plain.prim.tolist() == skip.prim.tolist() == hit + hit
+    assert plain.cells.tolist() == [7] * 4 + [8] * 4 + [2] * 4 + [8] * 4
+    assert skip.cells.tolist() == [1] * 4 + [2] * 4 + [2] * 8
+    assert plain.tests.tolist() == skip.tests.tolist() == [1] * 16
+    np.testing.assert_allclose(plain.t, [7.5] * 4 + [np.inf] * 4 + [2.5] * 4 + [np.inf] * 4, rtol=1e-6)
+
+
+def test_slices_on_a_standin_with_effects(device):
+    """A camera's frame: the slice walk's primary hits are the DDA walk's; shadows and AO (the
+    one-ray any-hit walk in the same program) shade the same image."""
+    from harness.scenes import PAPER_TRIANGLES, load_scene
+    scene = load_scene("conference", scale=20000 / PAPER_TRIANGLES["conference"])
+    grid = build_grid(device, scene.mesh, "compressed")[0]
+    fx = ("diffuse", "shadows", "ao:2")
+    a = Renderer(device, scene.mesh, grid, scene.camera, scene.light, fx, 96, skip=4).render()
+    b = Renderer(device, scene.mesh, grid, scene.camera, scene.light, fx, 96, skip=4, traversal="slices").render()
+    assert (a.hits.prim >= 0).mean() > 0.5
+    assert (a.hits.prim == b.hits.prim).mean() >= 0.999 and a.rays == b.rays
+    assert (a.rgba == b.rgba).all(axis=-1).mean() >= 0.99
+
+
+def test_slices_choices_are_checked():
+    with pytest.raises(GridbenchError, match="traversal slices walks packets of 8 rays with intersection mt"):
+        trace_defines("compressed", intersect="watertight", traversal="slices")
+    with pytest.raises(GridbenchError, match="got intersection 'mt', packet 1"):
+        trace_defines("compressed", traversal="slices", packet=1)
+    d = trace_defines("compressed", traversal="slices", packet=8, skip=4)
+    assert d["TRAVERSAL_SLICES"] and d["TR_PACKET"] == 8 and d["TR_SKIP"] == 2

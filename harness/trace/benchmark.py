@@ -1,8 +1,9 @@
 """Frame-rate benchmark (not a test): `python -m harness.trace.benchmark [--scale S] [--scenes ...]`.
 
 Per stand-in, as the paper measures: 1024 x 1024, one primary ray per pixel, diffuse shading.
-For each layout (and the compressed and rank grids with empty-space skipping, `--skip`): the
-OpenCL grid build (device time), then frames per second and Mrays/s from the median of
+For each layout (and the compressed and rank grids with empty-space skipping, `--skip`, and by the
+slice walk, `--slices`): the OpenCL grid build (device time), then frames per second and Mrays/s
+from the median of
 `--frames` (>= 5) frames after a warm-up frame (frame = trace_primary + shade_diffuse,
 device time from profiling events), and the mean cells visited and triangles tested per ray.
 Beside it, in the same process and on the same rays (16 x 16 tile order): Embree's BVH build
@@ -18,13 +19,13 @@ import time
 
 import numpy as np
 
-from harness.experiments.frames import SKIP_LAYOUTS
+from harness.experiments.frames import SKIP_LAYOUTS, skip_variant, slices_variant
 
 LAYOUTS = ("compressed", "uncompressed", "compact", "rank")
 
 
 def bench_scene(device, name: str, scale: float, size: int, frames: int, layouts, local_size: int,
-                skips=()) -> list[dict]:
+                skips=(), slices=()) -> list[dict]:
     from harness.cl import StageTimes
     from harness.oracle import EmbreeOracle, agreement
     from harness.scenes import load_scene
@@ -36,14 +37,17 @@ def bench_scene(device, name: str, scale: float, size: int, frames: int, layouts
     orc = EmbreeOracle(mesh)
     rows = []
     rays = None
-    runs = [(layout, layout, 0) for layout in layouts]
-    runs += [(f"{layout}+skip{b}", layout, b) for layout in layouts if layout in SKIP_LAYOUTS for b in skips]
+    runs = [(layout, layout, 0, "dda") for layout in layouts]
+    runs += [(skip_variant(layout, b), layout, b, "dda") for layout in layouts if layout in SKIP_LAYOUTS for b in skips]
+    runs += [(slices_variant(layout, b), layout, b, "slices") for layout in layouts if layout in SKIP_LAYOUTS
+             for b in slices]
     grids = {}
-    for label, layout, skip in runs:
+    for label, layout, skip, traversal in runs:
         if layout not in grids:
             grids[layout] = build_grid(device, mesh, layout)
         grid, build_s = grids[layout]
-        r = Renderer(device, mesh, grid, scene.camera, scene.light, ("diffuse",), size, local_size=local_size, skip=skip)
+        r = Renderer(device, mesh, grid, scene.camera, scene.light, ("diffuse",), size, local_size=local_size, skip=skip,
+                     traversal=traversal)
         rays = r.rays
         first = r.render()  # warm-up (PoCL compiles per local size on first launch)
         ref = orc.trace(rays, threads=2)
@@ -81,12 +85,12 @@ def bench_scene(device, name: str, scale: float, size: int, frames: int, layouts
 
 def print_table(rows: list[dict], device) -> None:
     print(f"device: {device.device.name} ({device.platform.version}); Embree via embreex, rtcIntersect1 per ray")
-    head = (f"{'scene':13s} {'tris':>9s} {'layout':18s} {'grid':>11s} {'build s':>8s} {'BVH s':>6s} {'fps':>6s} "
+    head = (f"{'scene':13s} {'tris':>9s} {'layout':22s} {'grid':>11s} {'build s':>8s} {'BVH s':>6s} {'fps':>6s} "
             f"{'Mrays/s':>8s} {'E-1T':>6s} {'E-2T':>6s} {'ours/E2T':>8s} {'cells':>6s} {'tests':>6s} {'hit%':>5s} {'agree%':>8s}")
     print(head)
     for r in rows:
         b = "-" if r["build_s"] is None else f"{r['build_s']:.3f}"
-        print(f"{r['scene']:13s} {r['triangles']:9d} {r['layout']:18s} {r['res']:>11s} {b:>8s} {r['embree_build_s']:6.2f} "
+        print(f"{r['scene']:13s} {r['triangles']:9d} {r['layout']:22s} {r['res']:>11s} {b:>8s} {r['embree_build_s']:6.2f} "
               f"{r['fps']:6.2f} {r['mrays']:8.2f} {r['embree_1t']:6.2f} {r['embree_2t']:6.2f} {r['ratio_2t']:8.2f} "
               f"{r['cells']:6.1f} {r['tests']:6.1f} {100 * r['hit_share']:5.1f} {100 * r['agree']:8.4f}")
 
@@ -104,6 +108,8 @@ def main(argv=None) -> int:
     p.add_argument("--frames", type=int, default=5)
     p.add_argument("--skip", type=int, nargs="*", default=[8], choices=[b for b in SKIP_BLOCKS if b],
                    help="also trace the compressed and rank grids with empty-space skipping over blocks of this edge")
+    p.add_argument("--slices", type=int, nargs="*", default=[4], choices=SKIP_BLOCKS,
+                   help="also trace the compressed and rank grids by the slice walk, skipping blocks of this edge (0: none)")
     p.add_argument("--local-size", type=int, default=64)
     p.add_argument("--device", default=None)
     args = p.parse_args(argv)
@@ -113,7 +119,7 @@ def main(argv=None) -> int:
         t0 = time.perf_counter()
         try:
             rows += bench_scene(device, name, args.scale, args.size, max(args.frames, 5), args.layouts, args.local_size,
-                                args.skip)
+                                args.skip, args.slices)
         except Exception as exc:  # one scene's failure (e.g. out of memory) must not lose the others
             print(f"[{name}: failed: {type(exc).__name__}: {exc}]", flush=True)
             continue

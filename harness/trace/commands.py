@@ -11,7 +11,7 @@ from __future__ import annotations
 
 LAYOUT_CHOICES = ("compressed", "uncompressed", "compact", "rank")  # rank: a variant (no FILLOFFSETS)
 INTERSECT_CHOICES = ("mt", "watertight", "mt64")  # harness.trace.tracer.INTERSECTIONS
-TRAVERSAL_CHOICES = ("dda", "robust")
+TRAVERSAL_CHOICES = ("dda", "robust", "slices")  # harness.trace.tracer.TRAVERSALS
 OVERLAP_CHOICES = ("exact", "bbox")
 SKIP_CHOICES = (0, 2, 4, 8, 16)  # harness.trace.tracer.SKIP_BLOCKS
 
@@ -25,10 +25,11 @@ def _common(p) -> None:
     p.add_argument("--intersect", choices=INTERSECT_CHOICES, default="mt",
                    help="ray-triangle test: mt (float32, the paper), watertight (Woop et al. 2013), mt64 (float64)")
     p.add_argument("--traversal", choices=TRAVERSAL_CHOICES, default="dda",
-                   help="grid walk: dda (incremental, the paper) or robust (recomputed, never steps back)")
+                   help="grid walk: dda (incremental, the paper), robust (recomputed, never steps back) or "
+                        "slices (8 coherent rays slice by slice, beyond the paper; mt only)")
     p.add_argument("--overlap", choices=OVERLAP_CHOICES, default="exact", help="triangle-cell test of the build")
     p.add_argument("--skip", type=int, choices=SKIP_CHOICES, default=0,
-                   help="empty-space skipping over blocks of this many cells per edge (0: off, the paper's walk; dda only)")
+                   help="empty-space skipping over blocks of this many cells per edge (0: off, the paper's walk; dda or slices)")
 
 
 def register(subparsers) -> None:

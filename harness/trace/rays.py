@@ -3,7 +3,7 @@
 `Rays` holds float32 origins and directions (N, 3) and a t range per ray; every input from outside
 (`Rays.checked`, `load_rays`) is validated for shape and dtype, but NaN or infinite components are
 legal values: such rays simply miss. `camera_rays` orders a frame's primary rays in 16x16 pixel
-tiles as the paper's work groups do (better cache coherence); `Frame`-level code scatters results
+tiles as the paper's work groups do (better cache coherence), Z order inside a tile; `Frame`-level code scatters results
 back with `pixels`. `Hits` are what the tracer writes: t (inf on a miss), prim (-1), u, v and the
 per-ray counters (cells visited, triangles tested).
 """
@@ -71,10 +71,21 @@ def _range(a, default: float, n: int, name: str, where: str) -> np.ndarray:
     return np.ascontiguousarray(arr, np.float32)
 
 
+def _morton(i: np.ndarray, j: np.ndarray, bits: int) -> np.ndarray:
+    """Z-order index of (i, j) with i's bit first: 8 consecutive indices are a 4 x 2 block."""
+    key = np.zeros_like(i)
+    for b in range(bits):
+        key |= ((i >> b) & 1) << (2 * b) | ((j >> b) & 1) << (2 * b + 1)
+    return key
+
+
 def tile_order(width: int, height: int, tile: int = TILE) -> np.ndarray:
-    """Pixel index (i + width * j) of each ray when a frame is traced in tile x tile blocks."""
+    """Pixel index (i + width * j) of each ray when a frame is traced in tile x tile blocks, the
+    pixels of a tile in Z order, so that a packet of 8 consecutive rays is a 4 x 2 pixel block
+    (the slice walk's packets then cover as few cells as a packet can)."""
     j, i = np.mgrid[0:height, 0:width]
-    key = ((j // tile) * ((width + tile - 1) // tile) + i // tile) * (tile * tile) + (j % tile) * tile + i % tile
+    inner = _morton(i % tile, j % tile, max(1, (tile - 1).bit_length()))
+    key = ((j // tile) * ((width + tile - 1) // tile) + i // tile) * (tile * tile) + inner
     return np.argsort(key.ravel(), kind="stable")
 
 

@@ -11,7 +11,9 @@ rank (D, R, C, L; its block size W is the RANK_W define); the mesh as the flat t
 `trace` uploads rays, launches one 1D kernel with a fixed work-group size (PoCL vectorises only
 work-groups of 8 or more; 64 measured best) under a stable stage name, and reads the hit records.
 For mt + dda `trace_closest` is the packet kernel (`packet` = 8 rays per work-item in float8 lanes,
-hits bit for bit those of the one-ray kernel, which `packet=1` selects).
+hits bit for bit those of the one-ray kernel, which `packet=1` selects); traversal `slices` is the
+8-ray slice walk of kernels/trace_slices.h (the same closest hits up to rounding and shared-edge
+ties; packets that are not coherent fall back to the one-ray walk).
 `DeviceRays` keeps rays resident for repeated frames.
 """
 
@@ -29,7 +31,9 @@ from harness.trace.rays import Hits, Rays
 
 GRID_PARAMS = ("lo", "hi", "inv_cell", "cell")  # 3 float32 each, in this order (trace.cl GP_*)
 INTERSECTIONS = ("mt", "watertight", "mt64")  # Moller-Trumbore f32 (the paper), Woop et al. 2013, MT f64
-TRAVERSALS = ("dda", "robust")  # incremental Amanatides-Woo (the paper), recomputed and monotonic
+# incremental Amanatides-Woo (the paper), recomputed and monotonic, and the packet's slice walk
+# (kernels/trace_slices.h: 8 coherent rays through the grid slice by slice, mt only; beyond the paper)
+TRAVERSALS = ("dda", "robust", "slices")
 DEFAULT_LOCAL_SIZE = 64
 PACKET = 8  # rays per work-item of the packet trace_closest (float8 lanes)
 SKIP_BLOCKS = (0, 2, 4, 8, 16)  # empty-space skipping: block edge in cells (0: off, the paper's walk)
@@ -56,16 +60,17 @@ def grid_params(geom) -> np.ndarray:
 
 
 def default_packet(intersect: str, traversal: str) -> int:
-    """Rays per work-item of `trace_closest`: 8 (the float8 packet kernel) for mt + dda, else 1."""
-    return PACKET if (intersect, traversal) == ("mt", "dda") else 1
+    """Rays per work-item of `trace_closest`: 8 (the float8 packet kernels) for mt + dda or slices, else 1."""
+    return PACKET if intersect == "mt" and traversal in ("dda", "slices") else 1
 
 
 def trace_defines(layout: str, intersect: str = "mt", traversal: str = "dda", fp64: bool = False,
                   packet: int = 1, skip: int = 0) -> dict[str, object]:
     """The program's defines; `fp64` (the device has cl_khr_fp64) is required by mt64 and gives the
     watertight test its float64 fallback for edge functions that round to exactly 0; `packet` 8
-    compiles the packet `trace_closest` (TR_PACKET, mt + dda only), 1 the one-ray-per-item one;
-    `skip` > 0 compiles empty-space skipping over blocks of skip^3 cells (TR_SKIP, dda only)."""
+    compiles a packet `trace_closest` (TR_PACKET: the per-lane DDA for mt + dda, the slice walk for
+    mt + slices), 1 the one-ray-per-item one; `skip` > 0 compiles empty-space skipping over blocks
+    of skip^3 cells (TR_SKIP, dda or slices)."""
     if layout not in ("compressed", "uncompressed", "compact", "rank"):
         raise GridbenchError(f"unknown layout {layout!r} (choose compressed, uncompressed, compact, rank)")
     if intersect not in INTERSECTIONS:
@@ -74,12 +79,15 @@ def trace_defines(layout: str, intersect: str = "mt", traversal: str = "dda", fp
         raise GridbenchError(f"unknown traversal {traversal!r} (choose {', '.join(TRAVERSALS)})")
     if intersect == "mt64" and not fp64:
         raise GridbenchError("intersection mt64 needs a device with cl_khr_fp64")
-    if packet not in (1, PACKET) or (packet > 1 and (intersect, traversal) != ("mt", "dda")):
+    if traversal == "slices" and (intersect, packet) != ("mt", PACKET):
+        raise GridbenchError(f"traversal slices walks packets of {PACKET} rays with intersection mt "
+                             f"(got intersection {intersect!r}, packet {packet})")
+    if packet not in (1, PACKET) or (packet > 1 and (intersect, traversal) not in (("mt", "dda"), ("mt", "slices"))):
         raise GridbenchError(f"packet {packet}: choose 1, or {PACKET} with intersection mt and traversal dda")
     if skip not in SKIP_BLOCKS:
         raise GridbenchError(f"skip {skip}: choose a block edge from {', '.join(map(str, SKIP_BLOCKS))} (0: off)")
-    if skip and traversal != "dda":
-        raise GridbenchError(f"skip {skip}: empty-space skipping needs traversal dda, not {traversal!r}")
+    if skip and traversal == "robust":
+        raise GridbenchError(f"skip {skip}: empty-space skipping needs traversal dda or slices, not {traversal!r}")
     d = {f"LAYOUT_{layout.upper()}": True, f"INTERSECT_{intersect.upper()}": True,
          f"TRAVERSAL_{traversal.upper()}": True}
     if fp64 and intersect == "watertight":

@@ -1,0 +1,284 @@
+/* Slice traversal (TRAVERSAL_SLICES, a variant beyond the paper): trace_closest for 8 coherent rays
+ * per work-item that walk the grid together, slice by slice, in the manner of Wald et al.'s
+ * coherent grid traversal (SIGGRAPH 2006), included by trace.cl in place of the per-lane DDA packet.
+ *
+ * Why: the DDA packet kernel gives every lane its own cell, so each triangle test gathers 8
+ * triangles (and 8 cell ranges); on this CPU the gathers, not the arithmetic, are the cost. Here
+ * the 8 rays (a 4 x 2 pixel block, harness/trace/rays.py tile order) share one cell at a time,
+ * and each triangle is loaded once and tested against all 8 rays at once.
+ *
+ * The walk: K is the dominant axis of the packet's summed direction; when every live ray moves
+ * the same way along K, the packet steps through the grid's K-slices (cell layers) from the
+ * first one any ray enters. In slice k each live ray's segment is [a, b] = its t range inside
+ * the slab, clipped to its grid interval and to its best hit so far (a closer hit can only lie
+ * before it); the union of the segments' (u, v) extents, widened by 1/64 of a cell against
+ * rounding, is a rectangle of cells, and every triangle of every non-empty cell in it is tested
+ * against all live rays, from each ray's point at its segment start (as the DDA walk tests a
+ * cell from the ray's point at its entry). A triangle whose bounds miss the slice's box around
+ * the segments is skipped (about 60 % of the candidates on the thai stand-in): a ray that hits it
+ * does so in another slice, whose rectangle holds a cell of the hit point and so the triangle.
+ * A ray is done after slice k when its best hit lies before the slice's exit plane or its grid
+ * interval ends in the slice. The tested set holds
+ * every triangle that overlaps a cell the ray passes before its hit (the overlap test is
+ * conservative), so the closest hit over it is the ray's closest hit; equal t resolves to the
+ * smaller triangle id, so the answer does not depend on the order of L. Against the DDA walk t
+ * can differ in the last bits (another base point), and so can the triangle id where two
+ * triangles share an edge.
+ *
+ * With TR_SKIP each block layer (2^TR_SKIP slices) is first checked as a whole: when the block
+ * bits of its rectangle are all clear, the packet moves past the layer without a lookup.
+ * A packet whose rays do not all move the same way along K (scattered rays, a ray parallel to
+ * the slices) is traced one ray at a time by tr_walk, the one-ray DDA walk.
+ * Counters per ray: the cells looked up and the triangles tested (past the bounds cull) while the
+ * ray was live; each lookup and test serves all live rays of the packet at once. */
+#if !defined(INTERSECT_MT) || TR_PACKET != 8
+#error "TRAVERSAL_SLICES needs INTERSECT_MT and TR_PACKET=8"
+#endif
+
+inline float tr_hmin8(float8 a) {
+    float4 b = a.lo < a.hi ? a.lo : a.hi;
+    float2 c = b.lo < b.hi ? b.lo : b.hi;
+    return c.x < c.y ? c.x : c.y;
+}
+inline float tr_hmax8(float8 a) {
+    float4 b = a.lo > a.hi ? a.lo : a.hi;
+    float2 c = b.lo > b.hi ? b.lo : b.hi;
+    return c.x > c.y ? c.x : c.y;
+}
+inline float tr_hsum8(float8 a) {
+    float4 b = a.lo + a.hi;
+    float2 c = b.lo + b.hi;
+    return c.x + c.y;
+}
+inline float8 tr_pick8(float8 x, float8 y, float8 z, int k) { return k == 0 ? x : (k == 1 ? y : z); }
+inline float tr_pick3(__global const float *restrict p, int k) { return p[k]; }
+inline float8 tr_abs8(float8 a) { return a < 0.0f ? -a : a; }
+
+/* tr_intersect (INTERSECT_MT) for one triangle w against 8 rays, operation for operation; returns
+ * the lanes that pass all but the t range test. */
+inline __attribute__((always_inline)) int8 tr_mt_shared(__global const float4 *restrict w, float8 Ox, float8 Oy,
+                                                        float8 Oz, float8 Dx, float8 Dy, float8 Dz, float8 Tb,
+                                                        float8 *tt, float8 *uu, float8 *vv) {
+    float4 a = w[0], b = w[1], c = w[2];
+    float e1x = b.x - a.x, e1y = b.y - a.y, e1z = b.z - a.z;
+    float e2x = c.x - a.x, e2y = c.y - a.y, e2z = c.z - a.z;
+    float8 px = Dy * e2z - Dz * e2y, py = Dz * e2x - Dx * e2z, pz = Dx * e2y - Dy * e2x;
+    float8 det = e1x * px + e1y * py + e1z * pz;
+    int8 ok = (det > (float)MT_DET_EPS) | (det < -(float)MT_DET_EPS);
+    float8 inv = 1.0f / det;
+    float8 sx = (Ox - a.x) + Tb * Dx, sy = (Oy - a.y) + Tb * Dy, sz = (Oz - a.z) + Tb * Dz;
+    float8 u = (sx * px + sy * py + sz * pz) * inv;
+    ok &= (u >= -(float)MT_EPS) & (u <= 1.0f + (float)MT_EPS);
+    float8 qx = sy * e1z - sz * e1y, qy = sz * e1x - sx * e1z, qz = sx * e1y - sy * e1x;
+    float8 v = (Dx * qx + Dy * qy + Dz * qz) * inv;
+    ok &= (v >= -(float)MT_EPS) & (u + v <= 1.0f + (float)MT_EPS);
+    *tt = (e2x * qx + e2y * qy + e2z * qz) * inv;
+    *uu = u;
+    *vv = v;
+    return ok;
+}
+
+/* The (u, v) cell rectangle [*u0, *u1] x [*v0, *v1] covering the segments [a, b] of the lanes in
+ * seg; the axis parameters are lo, 1 / cell, cell and cells per axis. */
+inline void tr_rect(int8 seg, float8 a, float8 b, float8 oU, float8 dU, float8 oV, float8 dV, float loU,
+                    float ivU, float csU, int mU, float loV, float ivV, float csV, int mV, int *u0, int *u1,
+                    int *v0, int *v1, float4 *ext) {
+    float8 ua = oU + a * dU, ub = oU + b * dU, va = oV + a * dV, vb = oV + b * dV;
+    float8 ulo = ua < ub ? ua : ub, uhi = ua < ub ? ub : ua, vlo = va < vb ? va : vb, vhi = va < vb ? vb : va;
+    float umin = tr_hmin8(seg ? ulo : (float8)TR_INF), umax = tr_hmax8(seg ? uhi : (float8)(-TR_INF));
+    float vmin = tr_hmin8(seg ? vlo : (float8)TR_INF), vmax = tr_hmax8(seg ? vhi : (float8)(-TR_INF));
+    float eu = csU * (1.0f / 64.0f), ev = csV * (1.0f / 64.0f);
+    *ext = (float4)(umin - eu, umax + eu, vmin - ev, vmax + ev);
+
+    *u0 = tr_cell(umin - eu, loU, ivU, mU);
+    *u1 = tr_cell(umax + eu, loU, ivU, mU);
+    *v0 = tr_cell(vmin - ev, loV, ivV, mV);
+    *v1 = tr_cell(vmax + ev, loV, ivV, mV);
+}
+
+/* Cell (k, u, v) of the permuted axes (K, U = K + 1, V = K + 2, mod 3) as x, y, z. */
+#define TR_XYZ(K, k, u, v, x, y, z)                                                              \
+    {                                                                                            \
+        x = (K) == 0 ? (k) : ((K) == 1 ? (v) : (u));                                             \
+        y = (K) == 0 ? (u) : ((K) == 1 ? (k) : (v));                                             \
+        z = (K) == 0 ? (v) : ((K) == 1 ? (u) : (k));                                             \
+    }
+
+__kernel void trace_closest(__global const float *restrict org, __global const float *restrict dir,
+                            __global const float *restrict tmin, __global const float *restrict tmax,
+                            uint n, GRID_ARGS, __global float *restrict hit_t,
+                            __global int *restrict hit_prim, __global float *restrict hit_u,
+                            __global float *restrict hit_v, __global uint *restrict counters) {
+    uint i0 = get_global_id(0) * 8u;
+    if (i0 >= n)
+        return;
+    float8 Ox, Oy, Oz, Dx, Dy, Dz, Tmin, Tbest, T0, T1;
+    int8 Act;
+#define TR_SETUP(l)                                                                              \
+    {                                                                                            \
+        uint i = i0 + l;                                                                         \
+        float o0 = 0.0f, o1 = 0.0f, o2 = 0.0f, d0 = 0.0f, d1 = 0.0f, d2 = 0.0f, tn = 0.0f, tx = 0.0f; \
+        tr_ray r;                                                                                \
+        bool ok = false;                                                                         \
+        if (i < n) {                                                                             \
+            o0 = org[3 * i], o1 = org[3 * i + 1], o2 = org[3 * i + 2];                           \
+            d0 = dir[3 * i], d1 = dir[3 * i + 1], d2 = dir[3 * i + 2];                           \
+            tn = tmin[i], tx = tmax[i];                                                          \
+            ok = tr_begin(o0, o1, o2, d0, d1, d2, tn, tx, gp, mx, my, mz, &r);                   \
+        }                                                                                        \
+        Ox.s##l = o0, Oy.s##l = o1, Oz.s##l = o2, Dx.s##l = ok ? d0 : 0.0f;                      \
+        Dy.s##l = ok ? d1 : 0.0f, Dz.s##l = ok ? d2 : 0.0f;                                      \
+        Tmin.s##l = tn, Tbest.s##l = tx, T0.s##l = ok ? r.tbase : 0.0f, T1.s##l = ok ? r.t1 : 0.0f; \
+        Act.s##l = ok ? -1 : 0;                                                                  \
+    }
+    TR_LANES(TR_SETUP)
+#undef TR_SETUP
+    float ax = tr_hsum8(Dx), ay = tr_hsum8(Dy), az = tr_hsum8(Dz);
+    ax = ax < 0.0f ? -ax : ax, ay = ay < 0.0f ? -ay : ay, az = az < 0.0f ? -az : az;
+    const int K = (ax >= ay && ax >= az) ? 0 : (ay >= az ? 1 : 2), U = K == 2 ? 0 : K + 1, V = U == 2 ? 0 : U + 1;
+    float8 dK = tr_pick8(Dx, Dy, Dz, K);
+    bool up = !tr_any8(Act & (dK <= 0.0f)), down = !tr_any8(Act & (dK >= 0.0f));
+    if (!up && !down) {
+        for (uint l = 0; l < 8u; l++) {
+            uint i = i0 + l;
+            if (i >= n)
+                break;
+            float t, u, v;
+            uint cells, tests;
+            int prim = tr_walk(org[3 * i], org[3 * i + 1], org[3 * i + 2], dir[3 * i], dir[3 * i + 1],
+                               dir[3 * i + 2], tmin[i], tmax[i], gp, mx, my, mz, g0, g1, g2, L, tris, mb,
+                               false, &t, &u, &v, &cells, &tests);
+            hit_t[i] = prim >= 0 ? t : TR_INF;
+            hit_prim[i] = prim;
+            hit_u[i] = prim >= 0 ? u : 0.0f;
+            hit_v[i] = prim >= 0 ? v : 0.0f;
+            counters[2 * i] = cells;
+            counters[2 * i + 1] = tests;
+        }
+        return;
+    }
+    const int sK = up ? 1 : -1;
+    const int mK = K == 0 ? mx : (K == 1 ? my : mz), mU = U == 0 ? mx : (U == 1 ? my : mz);
+    const int mV = V == 0 ? mx : (V == 1 ? my : mz);
+    const float loK = tr_pick3(gp + GP_LO, K), csK = tr_pick3(gp + GP_CELL, K), ivK = tr_pick3(gp + GP_INV, K);
+    const float loU = tr_pick3(gp + GP_LO, U), csU = tr_pick3(gp + GP_CELL, U), ivU = tr_pick3(gp + GP_INV, U);
+    const float loV = tr_pick3(gp + GP_LO, V), csV = tr_pick3(gp + GP_CELL, V), ivV = tr_pick3(gp + GP_INV, V);
+    float8 oK = tr_pick8(Ox, Oy, Oz, K), oU = tr_pick8(Ox, Oy, Oz, U), oV = tr_pick8(Ox, Oy, Oz, V);
+    float8 dU = tr_pick8(Dx, Dy, Dz, U), dV = tr_pick8(Dx, Dy, Dz, V);
+    float8 idK = Act ? 1.0f / dK : (float8)0.0f;
+
+    /* The first slice: the earliest entry slice of a live ray. */
+    int kFirst = up ? mK - 1 : 0;
+#define TR_FIRST(l)                                                                              \
+    if (Act.s##l) {                                                                              \
+        int c_ = tr_cell(oK.s##l + T0.s##l * dK.s##l, loK, ivK, mK);                             \
+        kFirst = up ? (c_ < kFirst ? c_ : kFirst) : (c_ > kFirst ? c_ : kFirst);                 \
+    }
+    TR_LANES(TR_FIRST)
+#undef TR_FIRST
+    uint8 Cells = 0, Tests = 0;
+    int8 Prim = -1;
+    float8 Hu = 0.0f, Hv = 0.0f;
+    __global const float4 *restrict tris4 = (__global const float4 *)tris;
+    for (int k = kFirst; tr_any8(Act) && (uint)k < (uint)mK; k += sK) {
+        /* The slab's planes in t (the entry plane is the lower one when moving up). */
+        float pIn = loK + (float)(up ? k : k + 1) * csK;
+#if defined(TR_SKIP)
+        int kb = (k >> TR_SKIP) << TR_SKIP;
+        int kE = up ? (kb + TR_B < mK ? kb + TR_B : mK) - 1 : kb;
+        if (k == kFirst || k == (up ? kb : (kb + TR_B < mK ? kb + TR_B : mK) - 1)) {
+            float8 tIn = (pIn - oK) * idK, tOut = (loK + (float)(up ? kE + 1 : kE) * csK - oK) * idK;
+            float8 a = tIn > T0 ? tIn : T0, b = tr_min8(tr_min8(tOut, T1), Tbest);
+            int8 seg = Act & (a <= b);
+            bool any = false;
+            if (tr_any8(seg)) {
+                int u0, u1, v0, v1;
+                float4 ext;
+                tr_rect(seg, a, b, oU, dU, oV, dV, loU, ivU, csU, mU, loV, ivV, csV, mV, &u0, &u1, &v0, &v1, &ext);
+                for (int bv = v0 >> TR_SKIP; bv <= (v1 >> TR_SKIP) && !any; bv++)
+                    for (int bu = u0 >> TR_SKIP; bu <= (u1 >> TR_SKIP) && !any; bu++) {
+                        int x, y, z;
+                        TR_XYZ(K, kb, bu << TR_SKIP, bv << TR_SKIP, x, y, z)
+                        any = tr_block_set(mb, x, y, z, mx, my);
+                    }
+            }
+            if (!any) { /* an empty layer: no ray can find a hit in it */
+                Act &= ~(tOut >= T1);
+                k = kE;
+                continue;
+            }
+        }
+#endif
+        float8 tIn = (pIn - oK) * idK, tOut = (loK + (float)(up ? k + 1 : k) * csK - oK) * idK;
+        float8 Tb = tIn > T0 ? tIn : T0, b = tr_min8(tr_min8(tOut, T1), Tbest);
+        int8 seg = Act & (Tb <= b);
+        if (tr_any8(seg)) {
+            int u0, u1, v0, v1;
+            float4 ext;
+            tr_rect(seg, Tb, b, oU, dU, oV, dV, loU, ivU, csU, mU, loV, ivV, csV, mV, &u0, &u1, &v0, &v1, &ext);
+            /* The slice's box around the segments, in x, y, z (widened like the rectangle). */
+            float kLo = up ? pIn : pIn - csK, kHi = kLo + csK;
+            float4 bLo, bHi;
+            bLo.x = K == 0 ? kLo : (U == 0 ? ext.s0 : ext.s2);
+            bHi.x = K == 0 ? kHi : (U == 0 ? ext.s1 : ext.s3);
+            bLo.y = K == 1 ? kLo : (U == 1 ? ext.s0 : ext.s2);
+            bHi.y = K == 1 ? kHi : (U == 1 ? ext.s1 : ext.s3);
+            bLo.z = K == 2 ? kLo : (U == 2 ? ext.s0 : ext.s2);
+            bHi.z = K == 2 ? kHi : (U == 2 ? ext.s1 : ext.s3);
+            float ek = csK * (1.0f / 64.0f);
+            bLo.x -= K == 0 ? ek : 0.0f, bLo.y -= K == 1 ? ek : 0.0f, bLo.z -= K == 2 ? ek : 0.0f;
+            bHi.x += K == 0 ? ek : 0.0f, bHi.y += K == 1 ? ek : 0.0f, bHi.z += K == 2 ? ek : 0.0f;
+            bLo.w = -1.0f, bHi.w = 1.0f;
+            float8 Rmin = Tmin - Tb, Rbest = Tbest - Tb;
+            int8 Found = 0;
+            uint8 live = as_uint8(Act) & 1u;
+            for (int v = v0; v <= v1; v++)
+                for (int u = u0; u <= u1; u++) {
+                    int x, y, z;
+                    uint lb, le;
+                    TR_XYZ(K, k, u, v, x, y, z)
+                    tr_cell_range(g0, g1, g2, x, y, z, mx, my, &lb, &le);
+                    Cells += live;
+                    for (uint kk = lb; kk < le; kk++) {
+                        uint tri = L[kk];
+                        { /* bounds cull: see the header comment */
+                            __global const float4 *w = tris4 + 3 * (size_t)tri;
+                            float4 p0 = w[0], p1 = w[1], p2 = w[2];
+                            float4 lo4 = p0 < p1 ? p0 : p1, hi4 = p0 < p1 ? p1 : p0;
+                            lo4 = lo4 < p2 ? lo4 : p2;
+                            hi4 = hi4 < p2 ? p2 : hi4;
+                            int4 out = (hi4 < bLo) | (lo4 > bHi);
+                            int2 o2 = out.lo | out.hi;
+                            if ((o2.x | o2.y) != 0)
+                                continue;
+                        }
+                        float8 tt, uu, vv;
+                        Tests += live;
+                        int8 ok = Act & tr_mt_shared(tris4 + 3 * (size_t)tri, Ox, Oy, Oz, Dx, Dy, Dz, Tb, &tt, &uu, &vv);
+                        ok &= (tt >= Rmin) & ((tt < Rbest) | ((tt == Rbest) & ((int)tri < Prim)));
+                        Rbest = ok ? tt : Rbest;
+                        Prim = ok ? (int8)(int)tri : Prim;
+                        Hu = ok ? uu : Hu;
+                        Hv = ok ? vv : Hv;
+                        Found |= ok;
+                    }
+                }
+            Tbest = Found ? Tb + Rbest : Tbest;
+        }
+        Act &= ~(((Prim >= 0) & (Tbest <= tOut)) | (tOut >= T1));
+    }
+#define TR_STORE(l)                                                                              \
+    if (i0 + l < n) {                                                                            \
+        uint i = i0 + l;                                                                         \
+        bool h = Prim.s##l >= 0;                                                                 \
+        hit_t[i] = h ? Tbest.s##l : TR_INF;                                                      \
+        hit_prim[i] = Prim.s##l;                                                                 \
+        hit_u[i] = h ? Hu.s##l : 0.0f;                                                           \
+        hit_v[i] = h ? Hv.s##l : 0.0f;                                                           \
+        counters[2 * i] = Cells.s##l;                                                            \
+        counters[2 * i + 1] = Tests.s##l;                                                        \
+    }
+    TR_LANES(TR_STORE)
+#undef TR_STORE
+}
+#undef TR_XYZ
