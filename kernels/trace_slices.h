@@ -17,6 +17,8 @@
  * cell from the ray's point at its entry). A triangle whose bounds miss the slice's box around
  * the segments is skipped (about 60 % of the candidates on the thai stand-in): a ray that hits it
  * does so in another slice, whose rectangle holds a cell of the hit point and so the triangle.
+ * The cull runs without branches over up to TR_BATCH candidates at a time and keeps the survivors
+ * in a list that is then tested: a branch per candidate mispredicts as often as it culls.
  * A ray is done after slice k when its best hit lies before the slice's exit plane or its grid
  * interval ends in the slice. The tested set holds
  * every triangle that overlaps a cell the ray passes before its hit (the overlap test is
@@ -35,6 +37,7 @@
 #error "TRAVERSAL_SLICES needs INTERSECT_MT and TR_PACKET=8"
 #endif
 
+#define TR_BATCH 32 /* candidates per cull pass (thai stand-in: 32 vs one at a time, 6.9 vs 6.2 Mrays/s) */
 inline float tr_hmin8(float8 a) {
     float4 b = a.lo < a.hi ? a.lo : a.hi;
     float2 c = b.lo < b.hi ? b.lo : b.hi;
@@ -54,12 +57,11 @@ inline float8 tr_pick8(float8 x, float8 y, float8 z, int k) { return k == 0 ? x 
 inline float tr_pick3(__global const float *restrict p, int k) { return p[k]; }
 inline float8 tr_abs8(float8 a) { return a < 0.0f ? -a : a; }
 
-/* tr_intersect (INTERSECT_MT) for one triangle w against 8 rays, operation for operation; returns
+/* tr_intersect (INTERSECT_MT) for one triangle (corners a, b, c) against 8 rays, operation for operation; returns
  * the lanes that pass all but the t range test. */
-inline __attribute__((always_inline)) int8 tr_mt_shared(__global const float4 *restrict w, float8 Ox, float8 Oy,
+inline __attribute__((always_inline)) int8 tr_mt_shared(float4 a, float4 b, float4 c, float8 Ox, float8 Oy,
                                                         float8 Oz, float8 Dx, float8 Dy, float8 Dz, float8 Tb,
                                                         float8 *tt, float8 *uu, float8 *vv) {
-    float4 a = w[0], b = w[1], c = w[2];
     float e1x = b.x - a.x, e1y = b.y - a.y, e1z = b.z - a.z;
     float e2x = c.x - a.x, e2y = c.y - a.y, e2z = c.z - a.z;
     float8 px = Dy * e2z - Dz * e2y, py = Dz * e2x - Dx * e2z, pz = Dx * e2y - Dy * e2x;
@@ -239,9 +241,12 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
                     TR_XYZ(K, k, u, v, x, y, z)
                     tr_cell_range(g0, g1, g2, x, y, z, mx, my, &lb, &le);
                     Cells += live;
-                    for (uint kk = lb; kk < le; kk++) {
-                        uint tri = L[kk];
-                        { /* bounds cull: see the header comment */
+                    /* Candidates in chunks: a branch-free pass keeps those whose bounds meet the
+                     * slice's box, then the survivors are tested (predictable branches only). */
+                    for (uint k0 = lb; k0 < le; k0 += TR_BATCH) {
+                        uint keep[TR_BATCH], nk = 0, k1 = le - k0 < TR_BATCH ? le : k0 + TR_BATCH;
+                        for (uint kk = k0; kk < k1; kk++) {
+                            uint tri = L[kk];
                             __global const float4 *w = tris4 + 3 * (size_t)tri;
                             float4 p0 = w[0], p1 = w[1], p2 = w[2];
                             float4 lo4 = p0 < p1 ? p0 : p1, hi4 = p0 < p1 ? p1 : p0;
@@ -249,18 +254,22 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
                             hi4 = hi4 < p2 ? p2 : hi4;
                             int4 out = (hi4 < bLo) | (lo4 > bHi);
                             int2 o2 = out.lo | out.hi;
-                            if ((o2.x | o2.y) != 0)
-                                continue;
+                            keep[nk] = tri;
+                            nk += (o2.x | o2.y) == 0 ? 1u : 0u;
                         }
-                        float8 tt, uu, vv;
-                        Tests += live;
-                        int8 ok = Act & tr_mt_shared(tris4 + 3 * (size_t)tri, Ox, Oy, Oz, Dx, Dy, Dz, Tb, &tt, &uu, &vv);
-                        ok &= (tt >= Rmin) & ((tt < Rbest) | ((tt == Rbest) & ((int)tri < Prim)));
-                        Rbest = ok ? tt : Rbest;
-                        Prim = ok ? (int8)(int)tri : Prim;
-                        Hu = ok ? uu : Hu;
-                        Hv = ok ? vv : Hv;
-                        Found |= ok;
+                        for (uint j = 0; j < nk; j++) {
+                            uint tri = keep[j];
+                            __global const float4 *w = tris4 + 3 * (size_t)tri;
+                            float8 tt, uu, vv;
+                            Tests += live;
+                            int8 ok = Act & tr_mt_shared(w[0], w[1], w[2], Ox, Oy, Oz, Dx, Dy, Dz, Tb, &tt, &uu, &vv);
+                            ok &= (tt >= Rmin) & ((tt < Rbest) | ((tt == Rbest) & ((int)tri < Prim)));
+                            Rbest = ok ? tt : Rbest;
+                            Prim = ok ? (int8)(int)tri : Prim;
+                            Hu = ok ? uu : Hu;
+                            Hv = ok ? vv : Hv;
+                            Found |= ok;
+                        }
                     }
                 }
             Tbest = Found ? Tb + Rbest : Tbest;

@@ -6,8 +6,10 @@ Three questions, each answered from the build and render rows of the same run:
   replacement for the whole stage (a popcount per 256 cells and its scan) — time, NH, memory.
 - Build throughput in triangles per second, compressed and rank.
 - Build plus one frame, ours against Embree's BVH build plus the same frame on 2 threads.
-And one about tracing: what empty-space skipping (render variants <layout>+skipB, the same
-grid plus one bit per block of B^3 cells) buys over the paper's cell-by-cell walk.
+And two about tracing: what empty-space skipping (render variants <layout>+skipB, the same
+grid plus one bit per block of B^3 cells) buys over the paper's cell-by-cell walk, and what the
+slice walk (<layout>+slices[+skipB]: 8 coherent rays per packet walk the grid slice by slice and
+share every cell lookup and triangle load) buys over both.
 """
 
 from __future__ import annotations
@@ -49,8 +51,8 @@ def variants(ctx: Ctx) -> str | None:
         comp, rank = d.med("build", s, "compressed", "build_total_s"), d.med("build", s, "rank", "build_total_s")
         frame, rank_frame = d.med("render", s, "compressed", "frame_s"), d.med("render", s, "rank", "frame_s")
         embree = _sum(d.med("render", s, "embree", "bvh_build_s"), d.med("render", s, "embree_2t", "frame_s"))
-        ours = min((v for v in (_sum(rank, rank_frame), _sum(comp, frame), _sum(comp, _best_skip_frame(d, s, "compressed")),
-                                _sum(rank, _best_skip_frame(d, s, "rank"))) if v is not None), default=None)
+        ours = min((v for v in (_sum(rank, rank_frame), _sum(comp, frame), _sum(comp, _best_frame(d, s, "compressed")),
+                                _sum(rank, _best_frame(d, s, "rank"))) if v is not None), default=None)
         speed_rows.append([esc(paper.label(s)), num(_div(_div(tris, comp), 1e6), 3, "M/s"),
                            num(_div(_div(tris, rank), 1e6), 3, "M/s"), ms(_sum(comp, frame)), ms(_sum(rank, rank_frame)),
                            ms(embree), ratio(_div(ours, embree))])
@@ -64,13 +66,11 @@ def variants(ctx: Ctx) -> str | None:
             table(["scene", "build throughput, compressed", "rank", "build + frame, compressed",
                    "build + frame, rank", "Embree BVH + frame (2T)", "ours / Embree"], speed_rows,
                   "Triangles per second of the whole build (sum of stage medians); build plus one frame at the run's "
-                  "size, ours (the best of compressed and rank, each with and without skipping, whose block bits count as "
-                  "build, where measured) against "
+                  "size, ours (the best of compressed and rank, each with the paper's walk, with skipping and with "
+                  "the slice walk, whose block bits count as build, where measured) against "
                   "Embree's BVH build (scene commit) plus its 2-thread trace of the same rays. A dash where the run "
                   "lacks the rows.")]
-    skip = skip_table(ctx)
-    if skip:
-        body.append(skip)
+    body += [t for t in (skip_table(ctx), slices_table(ctx)) if t]
     return section("variants", "Beyond the paper: build and trace speed", "\n".join(body))
 
 
@@ -79,11 +79,20 @@ def _skip_variants(d, s, layout: str) -> list[str]:
                   key=lambda v: int(v.removeprefix(f"{layout}+skip")))
 
 
-def _best_skip_frame(d, s, layout: str):
-    """The fastest skipping variant's frame plus the build of its block bits (part of its structure)."""
-    return min((f for v in _skip_variants(d, s, layout)
-                if (f := _sum(d.med("render", s, v, "frame_s"), d.med("render", s, v, "block_bits_s"))) is not None),
-               default=None)
+def _slices_variants(d, s, layout: str) -> list[str]:
+    return sorted((v for v in d.variants("render", s, "trace_s") if v.partition("+skip")[0] == f"{layout}+slices"),
+                  key=lambda v: int(v.partition("+skip")[2] or 0))
+
+
+def _frame_and_bits(d, s, v):
+    """A variant's frame plus the build of its block bits (part of its structure; none without skipping)."""
+    return _sum(d.med("render", s, v, "frame_s"), d.med("render", s, v, "block_bits_s") or 0.0)
+
+
+def _best_frame(d, s, layout: str):
+    """The fastest frame of the layout's skipping and slice-walk variants, block bits included."""
+    return min((f for v in _skip_variants(d, s, layout) + _slices_variants(d, s, layout)
+                if (f := _frame_and_bits(d, s, v)) is not None), default=None)
 
 
 def skip_table(ctx: Ctx) -> str | None:
@@ -92,7 +101,8 @@ def skip_table(ctx: Ctx) -> str | None:
     rows = []
     for s in d.scenes("render"):
         emb = d.med("render", s, "embree_2t", "trace_s")
-        skipped = dict.fromkeys(v.partition("+skip")[0] for v in d.variants("render", s, "trace_s") if "+skip" in v)
+        skipped = dict.fromkeys(v.partition("+skip")[0] for v in d.variants("render", s, "trace_s")
+                                if "+skip" in v and "+slices" not in v)
         for layout in skipped:
             rays, plain = d.med("render", s, layout, "rays"), d.med("render", s, layout, "trace_s")
             for v in _skip_variants(d, s, layout):
@@ -112,3 +122,35 @@ def skip_table(ctx: Ctx) -> str | None:
                  "cell on the ray instead of stepping and looking up every cell. Hits agree with Embree as the plain "
                  "walk's do (agreement table). Mrays/s from the median trace time; ratios above 1 mean faster than "
                  "Embree on 2 threads.")
+
+
+def slices_table(ctx: Ctx) -> str | None:
+    """Primary-ray speed of the slice walk beside the paper's walk, skipping and Embree on 2 threads."""
+    d = ctx.data
+    rows = []
+    for s in d.scenes("render"):
+        emb = d.med("render", s, "embree_2t", "trace_s")
+        walked = dict.fromkeys(v.partition("+slices")[0] for v in d.variants("render", s, "trace_s") if "+slices" in v)
+        for layout in walked:
+            rays, plain = d.med("render", s, layout, "rays"), d.med("render", s, layout, "trace_s")
+            skips = [d.med("render", s, v, "trace_s") for v in _skip_variants(d, s, layout)]
+            best_skip = min((t for t in skips if t is not None), default=None)
+            for v in _slices_variants(d, s, layout):
+                t = d.med("render", s, v, "trace_s")
+                rows.append([esc(paper.label(s)), esc(layout), esc(v.partition("+skip")[2] or "none"),
+                             num(_div(_div(rays, plain), 1e6), 3, "M/s"), num(_div(_div(rays, best_skip), 1e6), 3, "M/s"),
+                             num(_div(_div(rays, t), 1e6), 3, "M/s"), ratio(_div(plain, t)),
+                             num(d.med("render", s, layout, "tris_per_ray"), 3), num(d.med("render", s, v, "tris_per_ray"), 3),
+                             num(d.med("render", s, v, "cells_per_ray"), 3), ratio(_div(emb, t))])
+    if not rows:
+        return None
+    return table(["scene", "layout", "skipping blocks", "primary rays, paper's walk", "best DDA with skipping",
+                  "slice walk", "speed-up over the paper's walk", "triangles tested per ray, paper's walk",
+                  "slice walk", "cells looked up per ray, slice walk", "slice walk / Embree 2T"], rows,
+                 f"The slice walk on {ctx.device}: the same grid and rays; the 8 rays of a 4 x 2 pixel block walk "
+                 "the grid together, slice by slice along their dominant axis, and test every triangle of the cells "
+                 "their segments cross against all 8 rays at once (a triangle whose bounds miss the slice's box "
+                 "around the segments is skipped). A ray's counts are the lookups and tests done while it was "
+                 "live, each shared by the packet's live rays, so they exceed the one-ray walk's while the work per "
+                 "ray falls. Hits agree with Embree (agreement table). Ratios above 1 mean faster than Embree on "
+                 "2 threads.")
