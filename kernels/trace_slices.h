@@ -1,11 +1,14 @@
-/* Slice traversal (TRAVERSAL_SLICES, a variant beyond the paper): trace_closest for 8 coherent rays
- * per work-item that walk the grid together, slice by slice, in the manner of Wald et al.'s
+/* Slice traversal (TRAVERSAL_SLICES, a variant beyond the paper): trace_closest for TR_PACKET = 8
+ * or 16 coherent rays per work-item that walk the grid together, slice by slice, in the manner of Wald et al.'s
  * coherent grid traversal (SIGGRAPH 2006), included by trace.cl in place of the per-lane DDA packet.
  *
  * Why: the DDA packet kernel gives every lane its own cell, so each triangle test gathers 8
  * triangles (and 8 cell ranges); on this CPU the gathers, not the arithmetic, are the cost. Here
- * the 8 rays (a 4 x 2 pixel block, harness/trace/rays.py tile order) share one cell at a time,
- * and each triangle is loaded once and tested against all 8 rays at once.
+ * the rays (a 4 x 2 or 4 x 4 pixel block, harness/trace/rays.py tile order) share one cell at a
+ * time, and each triangle is loaded once and tested against all of them at once. 16 lanes halve
+ * the walk's cost per ray where a 4 x 4 block covers about one cell (game-like scenes, buddha:
+ * 1.1-1.3 x over 8 lanes) and lose where cells are smaller than two pixels (lucy: 0.8 x), because
+ * the cells, and so the triangles, that a packet touches grow with its footprint.
  *
  * The walk: K is the dominant axis of the packet's summed direction; when every live ray moves
  * the same way along K, the packet steps through the grid's K-slices (cell layers) from the
@@ -33,11 +36,14 @@
  * the slices) is traced one ray at a time by tr_walk, the one-ray DDA walk.
  * Counters per ray: the cells looked up and the triangles tested (past the bounds cull) while the
  * ray was live; each lookup and test serves all live rays of the packet at once. */
-#if !defined(INTERSECT_MT) || TR_PACKET != 8
-#error "TRAVERSAL_SLICES needs INTERSECT_MT and TR_PACKET=8"
+#if !defined(INTERSECT_MT) || (TR_PACKET != 8 && TR_PACKET != 16)
+#error "TRAVERSAL_SLICES needs INTERSECT_MT and TR_PACKET=8 or 16"
 #endif
 
 #define TR_BATCH 32 /* candidates per cull pass (thai stand-in: 32 vs one at a time, 6.9 vs 6.2 Mrays/s) */
+
+/* The packet's lane types and helpers: TR_PACKET rays per work-item (8: float8, 16: float16), a
+ * statement per lane X(component, index), any, min, and horizontal min, max, sum. */
 inline float tr_hmin8(float8 a) {
     float4 b = a.lo < a.hi ? a.lo : a.hi;
     float2 c = b.lo < b.hi ? b.lo : b.hi;
@@ -53,26 +59,49 @@ inline float tr_hsum8(float8 a) {
     float2 c = b.lo + b.hi;
     return c.x + c.y;
 }
-inline float8 tr_pick8(float8 x, float8 y, float8 z, int k) { return k == 0 ? x : (k == 1 ? y : z); }
+#define TR_SLANES8(X) X(0, 0) X(1, 1) X(2, 2) X(3, 3) X(4, 4) X(5, 5) X(6, 6) X(7, 7)
+#if TR_PACKET == 8
+typedef float8 TRF;
+typedef int8 TRI;
+typedef uint8 TRU;
+#define TR_AS_U as_uint8
+#define TR_ANY tr_any8
+#define TR_MIN tr_min8
+#define tr_hmin tr_hmin8
+#define tr_hmax tr_hmax8
+#define tr_hsum tr_hsum8
+#define TR_SLANES TR_SLANES8
+#else
+typedef float16 TRF;
+typedef int16 TRI;
+typedef uint16 TRU;
+#define TR_AS_U as_uint16
+inline bool TR_ANY(int16 m) { return tr_any8(m.lo | m.hi); }
+inline float16 TR_MIN(float16 a, float16 b) { return a < b ? a : b; }
+inline float tr_hmin(float16 a) { return tr_hmin8(a.lo < a.hi ? a.lo : a.hi); }
+inline float tr_hmax(float16 a) { return tr_hmax8(a.lo > a.hi ? a.lo : a.hi); }
+inline float tr_hsum(float16 a) { return tr_hsum8(a.lo + a.hi); }
+#define TR_SLANES(X) TR_SLANES8(X) X(8, 8) X(9, 9) X(a, 10) X(b, 11) X(c, 12) X(d, 13) X(e, 14) X(f, 15)
+#endif
+inline TRF tr_pickv(TRF x, TRF y, TRF z, int k) { return k == 0 ? x : (k == 1 ? y : z); }
 inline float tr_pick3(__global const float *restrict p, int k) { return p[k]; }
-inline float8 tr_abs8(float8 a) { return a < 0.0f ? -a : a; }
 
-/* tr_intersect (INTERSECT_MT) for one triangle (corners a, b, c) against 8 rays, operation for operation; returns
+/* tr_intersect (INTERSECT_MT) for one triangle (corners a, b, c) against the packet, operation for operation; returns
  * the lanes that pass all but the t range test. */
-inline __attribute__((always_inline)) int8 tr_mt_shared(float4 a, float4 b, float4 c, float8 Ox, float8 Oy,
-                                                        float8 Oz, float8 Dx, float8 Dy, float8 Dz, float8 Tb,
-                                                        float8 *tt, float8 *uu, float8 *vv) {
+inline __attribute__((always_inline)) TRI tr_mt_shared(float4 a, float4 b, float4 c, TRF Ox, TRF Oy,
+                                                        TRF Oz, TRF Dx, TRF Dy, TRF Dz, TRF Tb,
+                                                        TRF *tt, TRF *uu, TRF *vv) {
     float e1x = b.x - a.x, e1y = b.y - a.y, e1z = b.z - a.z;
     float e2x = c.x - a.x, e2y = c.y - a.y, e2z = c.z - a.z;
-    float8 px = Dy * e2z - Dz * e2y, py = Dz * e2x - Dx * e2z, pz = Dx * e2y - Dy * e2x;
-    float8 det = e1x * px + e1y * py + e1z * pz;
-    int8 ok = (det > (float)MT_DET_EPS) | (det < -(float)MT_DET_EPS);
-    float8 inv = 1.0f / det;
-    float8 sx = (Ox - a.x) + Tb * Dx, sy = (Oy - a.y) + Tb * Dy, sz = (Oz - a.z) + Tb * Dz;
-    float8 u = (sx * px + sy * py + sz * pz) * inv;
+    TRF px = Dy * e2z - Dz * e2y, py = Dz * e2x - Dx * e2z, pz = Dx * e2y - Dy * e2x;
+    TRF det = e1x * px + e1y * py + e1z * pz;
+    TRI ok = (det > (float)MT_DET_EPS) | (det < -(float)MT_DET_EPS);
+    TRF inv = 1.0f / det;
+    TRF sx = (Ox - a.x) + Tb * Dx, sy = (Oy - a.y) + Tb * Dy, sz = (Oz - a.z) + Tb * Dz;
+    TRF u = (sx * px + sy * py + sz * pz) * inv;
     ok &= (u >= -(float)MT_EPS) & (u <= 1.0f + (float)MT_EPS);
-    float8 qx = sy * e1z - sz * e1y, qy = sz * e1x - sx * e1z, qz = sx * e1y - sy * e1x;
-    float8 v = (Dx * qx + Dy * qy + Dz * qz) * inv;
+    TRF qx = sy * e1z - sz * e1y, qy = sz * e1x - sx * e1z, qz = sx * e1y - sy * e1x;
+    TRF v = (Dx * qx + Dy * qy + Dz * qz) * inv;
     ok &= (v >= -(float)MT_EPS) & (u + v <= 1.0f + (float)MT_EPS);
     *tt = (e2x * qx + e2y * qy + e2z * qz) * inv;
     *uu = u;
@@ -82,13 +111,13 @@ inline __attribute__((always_inline)) int8 tr_mt_shared(float4 a, float4 b, floa
 
 /* The (u, v) cell rectangle [*u0, *u1] x [*v0, *v1] covering the segments [a, b] of the lanes in
  * seg; the axis parameters are lo, 1 / cell, cell and cells per axis. */
-inline void tr_rect(int8 seg, float8 a, float8 b, float8 oU, float8 dU, float8 oV, float8 dV, float loU,
+inline void tr_rect(TRI seg, TRF a, TRF b, TRF oU, TRF dU, TRF oV, TRF dV, float loU,
                     float ivU, float csU, int mU, float loV, float ivV, float csV, int mV, int *u0, int *u1,
                     int *v0, int *v1, float4 *ext) {
-    float8 ua = oU + a * dU, ub = oU + b * dU, va = oV + a * dV, vb = oV + b * dV;
-    float8 ulo = ua < ub ? ua : ub, uhi = ua < ub ? ub : ua, vlo = va < vb ? va : vb, vhi = va < vb ? vb : va;
-    float umin = tr_hmin8(seg ? ulo : (float8)TR_INF), umax = tr_hmax8(seg ? uhi : (float8)(-TR_INF));
-    float vmin = tr_hmin8(seg ? vlo : (float8)TR_INF), vmax = tr_hmax8(seg ? vhi : (float8)(-TR_INF));
+    TRF ua = oU + a * dU, ub = oU + b * dU, va = oV + a * dV, vb = oV + b * dV;
+    TRF ulo = ua < ub ? ua : ub, uhi = ua < ub ? ub : ua, vlo = va < vb ? va : vb, vhi = va < vb ? vb : va;
+    float umin = tr_hmin(seg ? ulo : (TRF)TR_INF), umax = tr_hmax(seg ? uhi : (TRF)(-TR_INF));
+    float vmin = tr_hmin(seg ? vlo : (TRF)TR_INF), vmax = tr_hmax(seg ? vhi : (TRF)(-TR_INF));
     float eu = csU * (1.0f / 64.0f), ev = csV * (1.0f / 64.0f);
     *ext = (float4)(umin - eu, umax + eu, vmin - ev, vmax + ev);
 
@@ -111,14 +140,14 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
                             uint n, GRID_ARGS, __global float *restrict hit_t,
                             __global int *restrict hit_prim, __global float *restrict hit_u,
                             __global float *restrict hit_v, __global uint *restrict counters) {
-    uint i0 = get_global_id(0) * 8u;
+    uint i0 = get_global_id(0) * (uint)TR_PACKET;
     if (i0 >= n)
         return;
-    float8 Ox, Oy, Oz, Dx, Dy, Dz, Tmin, Tbest, T0, T1;
-    int8 Act;
-#define TR_SETUP(l)                                                                              \
+    TRF Ox, Oy, Oz, Dx, Dy, Dz, Tmin, Tbest, T0, T1;
+    TRI Act;
+#define TR_SETUP(l, j)                                                                            \
     {                                                                                            \
-        uint i = i0 + l;                                                                         \
+        uint i = i0 + j;                                                                         \
         float o0 = 0.0f, o1 = 0.0f, o2 = 0.0f, d0 = 0.0f, d1 = 0.0f, d2 = 0.0f, tn = 0.0f, tx = 0.0f; \
         tr_ray r;                                                                                \
         bool ok = false;                                                                         \
@@ -133,15 +162,15 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
         Tmin.s##l = tn, Tbest.s##l = tx, T0.s##l = ok ? r.tbase : 0.0f, T1.s##l = ok ? r.t1 : 0.0f; \
         Act.s##l = ok ? -1 : 0;                                                                  \
     }
-    TR_LANES(TR_SETUP)
+    TR_SLANES(TR_SETUP)
 #undef TR_SETUP
-    float ax = tr_hsum8(Dx), ay = tr_hsum8(Dy), az = tr_hsum8(Dz);
+    float ax = tr_hsum(Dx), ay = tr_hsum(Dy), az = tr_hsum(Dz);
     ax = ax < 0.0f ? -ax : ax, ay = ay < 0.0f ? -ay : ay, az = az < 0.0f ? -az : az;
     const int K = (ax >= ay && ax >= az) ? 0 : (ay >= az ? 1 : 2), U = K == 2 ? 0 : K + 1, V = U == 2 ? 0 : U + 1;
-    float8 dK = tr_pick8(Dx, Dy, Dz, K);
-    bool up = !tr_any8(Act & (dK <= 0.0f)), down = !tr_any8(Act & (dK >= 0.0f));
+    TRF dK = tr_pickv(Dx, Dy, Dz, K);
+    bool up = !TR_ANY(Act & (dK <= 0.0f)), down = !TR_ANY(Act & (dK >= 0.0f));
     if (!up && !down) {
-        for (uint l = 0; l < 8u; l++) {
+        for (uint l = 0; l < (uint)TR_PACKET; l++) {
             uint i = i0 + l;
             if (i >= n)
                 break;
@@ -165,35 +194,35 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
     const float loK = tr_pick3(gp + GP_LO, K), csK = tr_pick3(gp + GP_CELL, K), ivK = tr_pick3(gp + GP_INV, K);
     const float loU = tr_pick3(gp + GP_LO, U), csU = tr_pick3(gp + GP_CELL, U), ivU = tr_pick3(gp + GP_INV, U);
     const float loV = tr_pick3(gp + GP_LO, V), csV = tr_pick3(gp + GP_CELL, V), ivV = tr_pick3(gp + GP_INV, V);
-    float8 oK = tr_pick8(Ox, Oy, Oz, K), oU = tr_pick8(Ox, Oy, Oz, U), oV = tr_pick8(Ox, Oy, Oz, V);
-    float8 dU = tr_pick8(Dx, Dy, Dz, U), dV = tr_pick8(Dx, Dy, Dz, V);
-    float8 idK = Act ? 1.0f / dK : (float8)0.0f;
+    TRF oK = tr_pickv(Ox, Oy, Oz, K), oU = tr_pickv(Ox, Oy, Oz, U), oV = tr_pickv(Ox, Oy, Oz, V);
+    TRF dU = tr_pickv(Dx, Dy, Dz, U), dV = tr_pickv(Dx, Dy, Dz, V);
+    TRF idK = Act ? 1.0f / dK : (TRF)0.0f;
 
     /* The first slice: the earliest entry slice of a live ray. */
     int kFirst = up ? mK - 1 : 0;
-#define TR_FIRST(l)                                                                              \
+#define TR_FIRST(l, j)                                                                            \
     if (Act.s##l) {                                                                              \
         int c_ = tr_cell(oK.s##l + T0.s##l * dK.s##l, loK, ivK, mK);                             \
         kFirst = up ? (c_ < kFirst ? c_ : kFirst) : (c_ > kFirst ? c_ : kFirst);                 \
     }
-    TR_LANES(TR_FIRST)
+    TR_SLANES(TR_FIRST)
 #undef TR_FIRST
-    uint8 Cells = 0, Tests = 0;
-    int8 Prim = -1;
-    float8 Hu = 0.0f, Hv = 0.0f;
+    TRU Cells = 0, Tests = 0;
+    TRI Prim = -1;
+    TRF Hu = 0.0f, Hv = 0.0f;
     __global const float4 *restrict tris4 = (__global const float4 *)tris;
-    for (int k = kFirst; tr_any8(Act) && (uint)k < (uint)mK; k += sK) {
+    for (int k = kFirst; TR_ANY(Act) && (uint)k < (uint)mK; k += sK) {
         /* The slab's planes in t (the entry plane is the lower one when moving up). */
         float pIn = loK + (float)(up ? k : k + 1) * csK;
 #if defined(TR_SKIP)
         int kb = (k >> TR_SKIP) << TR_SKIP;
         int kE = up ? (kb + TR_B < mK ? kb + TR_B : mK) - 1 : kb;
         if (k == kFirst || k == (up ? kb : (kb + TR_B < mK ? kb + TR_B : mK) - 1)) {
-            float8 tIn = (pIn - oK) * idK, tOut = (loK + (float)(up ? kE + 1 : kE) * csK - oK) * idK;
-            float8 a = tIn > T0 ? tIn : T0, b = tr_min8(tr_min8(tOut, T1), Tbest);
-            int8 seg = Act & (a <= b);
+            TRF tIn = (pIn - oK) * idK, tOut = (loK + (float)(up ? kE + 1 : kE) * csK - oK) * idK;
+            TRF a = tIn > T0 ? tIn : T0, b = TR_MIN(TR_MIN(tOut, T1), Tbest);
+            TRI seg = Act & (a <= b);
             bool any = false;
-            if (tr_any8(seg)) {
+            if (TR_ANY(seg)) {
                 int u0, u1, v0, v1;
                 float4 ext;
                 tr_rect(seg, a, b, oU, dU, oV, dV, loU, ivU, csU, mU, loV, ivV, csV, mV, &u0, &u1, &v0, &v1, &ext);
@@ -211,10 +240,10 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
             }
         }
 #endif
-        float8 tIn = (pIn - oK) * idK, tOut = (loK + (float)(up ? k + 1 : k) * csK - oK) * idK;
-        float8 Tb = tIn > T0 ? tIn : T0, b = tr_min8(tr_min8(tOut, T1), Tbest);
-        int8 seg = Act & (Tb <= b);
-        if (tr_any8(seg)) {
+        TRF tIn = (pIn - oK) * idK, tOut = (loK + (float)(up ? k + 1 : k) * csK - oK) * idK;
+        TRF Tb = tIn > T0 ? tIn : T0, b = TR_MIN(TR_MIN(tOut, T1), Tbest);
+        TRI seg = Act & (Tb <= b);
+        if (TR_ANY(seg)) {
             int u0, u1, v0, v1;
             float4 ext;
             tr_rect(seg, Tb, b, oU, dU, oV, dV, loU, ivU, csU, mU, loV, ivV, csV, mV, &u0, &u1, &v0, &v1, &ext);
@@ -231,9 +260,9 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
             bLo.x -= K == 0 ? ek : 0.0f, bLo.y -= K == 1 ? ek : 0.0f, bLo.z -= K == 2 ? ek : 0.0f;
             bHi.x += K == 0 ? ek : 0.0f, bHi.y += K == 1 ? ek : 0.0f, bHi.z += K == 2 ? ek : 0.0f;
             bLo.w = -1.0f, bHi.w = 1.0f;
-            float8 Rmin = Tmin - Tb, Rbest = Tbest - Tb;
-            int8 Found = 0;
-            uint8 live = as_uint8(Act) & 1u;
+            TRF Rmin = Tmin - Tb, Rbest = Tbest - Tb;
+            TRI Found = 0;
+            TRU live = TR_AS_U(Act) & 1u;
             for (int v = v0; v <= v1; v++)
                 for (int u = u0; u <= u1; u++) {
                     int x, y, z;
@@ -260,12 +289,12 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
                         for (uint j = 0; j < nk; j++) {
                             uint tri = keep[j];
                             __global const float4 *w = tris4 + 3 * (size_t)tri;
-                            float8 tt, uu, vv;
+                            TRF tt, uu, vv;
                             Tests += live;
-                            int8 ok = Act & tr_mt_shared(w[0], w[1], w[2], Ox, Oy, Oz, Dx, Dy, Dz, Tb, &tt, &uu, &vv);
+                            TRI ok = Act & tr_mt_shared(w[0], w[1], w[2], Ox, Oy, Oz, Dx, Dy, Dz, Tb, &tt, &uu, &vv);
                             ok &= (tt >= Rmin) & ((tt < Rbest) | ((tt == Rbest) & ((int)tri < Prim)));
                             Rbest = ok ? tt : Rbest;
-                            Prim = ok ? (int8)(int)tri : Prim;
+                            Prim = ok ? (TRI)(int)tri : Prim;
                             Hu = ok ? uu : Hu;
                             Hv = ok ? vv : Hv;
                             Found |= ok;
@@ -276,9 +305,9 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
         }
         Act &= ~(((Prim >= 0) & (Tbest <= tOut)) | (tOut >= T1));
     }
-#define TR_STORE(l)                                                                              \
-    if (i0 + l < n) {                                                                            \
-        uint i = i0 + l;                                                                         \
+#define TR_STORE(l, j)                                                                            \
+    if (i0 + j < n) {                                                                            \
+        uint i = i0 + j;                                                                         \
         bool h = Prim.s##l >= 0;                                                                 \
         hit_t[i] = h ? Tbest.s##l : TR_INF;                                                      \
         hit_prim[i] = Prim.s##l;                                                                 \
@@ -287,7 +316,7 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
         counters[2 * i] = Cells.s##l;                                                            \
         counters[2 * i + 1] = Tests.s##l;                                                        \
     }
-    TR_LANES(TR_STORE)
+    TR_SLANES(TR_STORE)
 #undef TR_STORE
 }
 #undef TR_XYZ

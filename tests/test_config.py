@@ -40,6 +40,7 @@ def test_good_config(tmp_path):
     (GOOD + "\n[extra]\na = 1\n", r"unknown table \[extra\]"),
     (GOOD.replace("[grid]", "[render]\nskip = [8, 3]\n[grid]"), r"render\.skip\[1\] = 3 is not one of 2, 4, 8, 16"),
     (GOOD.replace("[grid]", "[render]\nslices = [4, 1]\n[grid]"), r"render\.slices\[1\] = 1 is not one of 0, 2, 4, 8, 16"),
+    (GOOD.replace("[grid]", "[render]\nslice_packets = [32]\n[grid]"), r"render\.slice_packets\[0\] = 32 is not one of 8, 16"),
     (GOOD.replace("[[scenes]]", "[[scenes]]\nlabel = 3"), r"scenes\[0\]\.label must be str"),
     ("[run]\nname = 't'\n", "at least one \\[\\[scenes\\]\\]"),
     (GOOD + '\n[[scenes]]\nname = "fairy_forest"\n', "listed twice"),

@@ -43,7 +43,7 @@ def test_smoke_run_has_every_artefact(smoke_run):
     assert set(ffd.scene) == scenes
     render = df[(df.experiment == "render") & (df.metric == "agreement")]
     assert (render.value >= 0.999).all(), render
-    for variant in ("compressed+skip8", "rank+skip8", "compressed+slices+skip4", "rank+slices+skip4"):  # smoke.toml
+    for variant in ("compressed+skip8", "rank+skip8", "compressed+slices8+skip4", "rank+slices16+skip4"):  # smoke.toml
         skip = df[(df.experiment == "render") & (df.variant == variant)]
         assert {"trace_s", "block_bits_s", "bytes_block_bits", "agreement"} <= set(skip.metric), variant
         assert set(skip.scene) == scenes, variant

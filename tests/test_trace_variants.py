@@ -148,6 +148,9 @@ def test_skip_choices_are_checked():
     from harness.trace.commands import SKIP_CHOICES
     from harness.trace.tracer import SKIP_BLOCKS
     assert SKIP_CHOICES == SKIP_BLOCKS  # the CLI's light copy of the choices
+    from harness.trace.commands import PACKET_CHOICES, TRAVERSAL_CHOICES
+    from harness.trace.tracer import SLICE_PACKETS, TRAVERSALS
+    assert PACKET_CHOICES == SLICE_PACKETS and TRAVERSAL_CHOICES == TRAVERSALS
 
 
 @pytest.mark.parametrize("intersect", ["watertight", "mt64"])
@@ -197,16 +200,16 @@ def slices_grids(mesh):
     return grids
 
 
-@pytest.mark.parametrize("seed", [0, 1])
-@pytest.mark.parametrize("block", [0, 4])
-def test_slices_agree_with_embree_and_the_dda_walk(device, seed, block):
+@pytest.mark.parametrize("seed,block,packet", [(0, 0, 8), (1, 4, 8), (0, 4, 16), (1, 0, 16)])
+def test_slices_agree_with_embree_and_the_dda_walk(device, seed, block, packet):
     """The slice walk on coherent packets (and its fallback on the rest) finds Embree's hits, the
     same on every layout, and the DDA walk's triangles but for shared-edge ties."""
     mesh = clustered_soup(seed + 7)
     rays = bundled_rays(mesh, seed + 30)
     ref = EmbreeOracle(mesh).trace(rays, threads=2)
     diag = float(np.linalg.norm(mesh.bounds[1].astype(np.float64) - mesh.bounds[0]))
-    hits = {k: GridTracer(device, mesh, g, traversal="slices", skip=block).trace(rays) for k, g in slices_grids(mesh).items()}
+    hits = {k: GridTracer(device, mesh, g, traversal="slices", skip=block, packet=packet).trace(rays)
+            for k, g in slices_grids(mesh).items()}
     first = hits["compressed"]
     for layout, h in hits.items():  # ties resolve by triangle id, so the order of L does not matter
         assert same(h, first), layout
@@ -219,8 +222,8 @@ def test_slices_agree_with_embree_and_the_dda_walk(device, seed, block):
     np.testing.assert_allclose(first.t[both], dda.t[both], rtol=0, atol=1e-5 * diag)
 
 
-@pytest.mark.parametrize("block", [0, 4])
-def test_slices_fallback_is_the_one_ray_walk(device, block):
+@pytest.mark.parametrize("block,packet", [(0, 8), (4, 8), (4, 16)])
+def test_slices_fallback_is_the_one_ray_walk(device, block, packet):
     """Packets whose live rays move both ways along every axis are traced by tr_walk: bit for bit the
     one-ray kernel, counters included. The rays start inside the box (so all are live) in opposite
     pairs, some of them parallel to an axis or with -0.0 components."""
@@ -236,7 +239,7 @@ def test_slices_fallback_is_the_one_ray_walk(device, block):
     rays = Rays.checked(o.astype(np.float32), d.astype(np.float32))
     grid = reference_grids(mesh)["compressed"]
     one = GridTracer(device, mesh, grid, packet=1, skip=block).trace(rays)
-    sl = GridTracer(device, mesh, grid, traversal="slices", skip=block).trace(rays)
+    sl = GridTracer(device, mesh, grid, traversal="slices", skip=block, packet=packet).trace(rays)
     assert (one.prim >= 0).mean() > 0.1
     assert same(one, sl)
 
@@ -256,14 +259,19 @@ def test_slices_by_hand(device):
     o = np.array([[x, y, z] for x in (-1.0, 9.0) for y, z in yz], np.float32)
     d = np.array([[s, 0, 0] for s in (1.0, -1.0) for _ in yz], np.float32)
     rays = Rays.checked(o, d)
-    plain = GridTracer(device, mesh, grid, traversal="slices").trace(rays)
-    skip = GridTracer(device, mesh, grid, traversal="slices", skip=2).trace(rays)
     hit = [0] * 4 + [-1] * 4
-    assert plain.prim.tolist() == skip.prim.tolist() == hit + hit
-    assert plain.cells.tolist() == [7] * 4 + [8] * 4 + [2] * 4 + [8] * 4
-    assert skip.cells.tolist() == [1] * 4 + [2] * 4 + [2] * 8
-    assert plain.tests.tolist() == skip.tests.tolist() == [1] * 16
-    np.testing.assert_allclose(plain.t, [7.5] * 4 + [np.inf] * 4 + [2.5] * 4 + [np.inf] * 4, rtol=1e-6)
+    for packet in (8, 16):  # two packets of 8, or one of 16 whose rays move both ways: the one-ray walk
+        plain = GridTracer(device, mesh, grid, traversal="slices", packet=packet).trace(rays)
+        skip = GridTracer(device, mesh, grid, traversal="slices", skip=2, packet=packet).trace(rays)
+        assert plain.prim.tolist() == skip.prim.tolist() == hit + hit
+        np.testing.assert_allclose(plain.t, [7.5] * 4 + [np.inf] * 4 + [2.5] * 4 + [np.inf] * 4, rtol=1e-6)
+        if packet == 8:
+            assert plain.cells.tolist() == [7] * 4 + [8] * 4 + [2] * 4 + [8] * 4
+            assert skip.cells.tolist() == [1] * 4 + [2] * 4 + [2] * 8
+            assert plain.tests.tolist() == skip.tests.tolist() == [1] * 16
+        else:
+            one = GridTracer(device, mesh, grid, packet=1).trace(rays)
+            assert same(plain, one) and plain.cells.tolist() == [7] * 4 + [8] * 4 + [2] * 4 + [8] * 4
 
 
 def test_slices_on_a_standin_with_effects(device):
@@ -281,9 +289,11 @@ def test_slices_on_a_standin_with_effects(device):
 
 
 def test_slices_choices_are_checked():
-    with pytest.raises(GridbenchError, match="traversal slices walks packets of 8 rays with intersection mt"):
+    with pytest.raises(GridbenchError, match="traversal slices walks packets of 8 or 16 rays with intersection mt"):
         trace_defines("compressed", intersect="watertight", traversal="slices")
     with pytest.raises(GridbenchError, match="got intersection 'mt', packet 1"):
         trace_defines("compressed", traversal="slices", packet=1)
-    d = trace_defines("compressed", traversal="slices", packet=8, skip=4)
-    assert d["TRAVERSAL_SLICES"] and d["TR_PACKET"] == 8 and d["TR_SKIP"] == 2
+    with pytest.raises(GridbenchError, match="packet 16: choose 1, or 8 with intersection mt and traversal dda"):
+        trace_defines("compressed", packet=16)
+    d = trace_defines("compressed", traversal="slices", packet=16, skip=4)
+    assert d["TRAVERSAL_SLICES"] and d["TR_PACKET"] == 16 and d["TR_SKIP"] == 2

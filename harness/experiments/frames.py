@@ -5,7 +5,7 @@ against Embree (agreement share and largest t difference where the triangle ids 
 `run.frames` timed frames of `render.size`² primary rays, one per pixel, with the scene's
 declared effects and diffuse shading; a frame's time is the device time of all its launches.
 Beyond the paper, the compressed and rank grids are also traced with empty-space skipping
-(`render.skip`) and by the slice walk (`render.slices`, kernels/trace_slices.h).
+(`render.skip`) and by the slice walk (`render.slices`, `render.slice_packets`, kernels/trace_slices.h).
 Embree traces the same ray buffer on 1 and 2 threads (wall time; embreex has no shading step,
 so its frame is the trace alone and `trace_s` is the like-for-like comparison).
 """
@@ -47,9 +47,10 @@ def skip_variant(layout: str, block: int) -> str:
     return f"{layout}+skip{block}"
 
 
-def slices_variant(layout: str, block: int) -> str:
-    """The render variant of a layout's grid traced by the slice walk (skipping block^3 cells if > 0)."""
-    return f"{layout}+slices" + (f"+skip{block}" if block else "")
+def slices_variant(layout: str, block: int, packet: int) -> str:
+    """The render variant of a layout's grid traced by the slice walk in packets of `packet` rays
+    (skipping block^3 cells if block > 0)."""
+    return f"{layout}+slices{packet}" + (f"+skip{block}" if block else "")
 
 
 def _frames(ctx, scene, variant: str, grid, oracle, reference, **tracer_kw):
@@ -99,8 +100,8 @@ def measure(ctx, scene) -> list[dict]:
     for layout in SKIP_LAYOUTS:  # beyond the paper: the same grids, traced with empty-space skipping
         if layout in grids and layout in cfg.render.layouts:
             variants += [(skip_variant(layout, b), grids[layout], {"skip": b}) for b in cfg.render.skip]
-            variants += [(slices_variant(layout, b), grids[layout], {"skip": b, "traversal": "slices"})
-                         for b in cfg.render.slices]
+            variants += [(slices_variant(layout, b, p), grids[layout], {"skip": b, "traversal": "slices", "packet": p})
+                         for p in cfg.render.slice_packets for b in cfg.render.slices]
     for variant, grid, tracer_kw in variants:
         rows, rays, reference = _frames(ctx, scene, variant, grid, oracle, reference, **tracer_kw)
         out += rows

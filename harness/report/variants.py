@@ -8,8 +8,8 @@ Three questions, each answered from the build and render rows of the same run:
 - Build plus one frame, ours against Embree's BVH build plus the same frame on 2 threads.
 And two about tracing: what empty-space skipping (render variants <layout>+skipB, the same
 grid plus one bit per block of B^3 cells) buys over the paper's cell-by-cell walk, and what the
-slice walk (<layout>+slices[+skipB]: 8 coherent rays per packet walk the grid slice by slice and
-share every cell lookup and triangle load) buys over both.
+slice walk (<layout>+slicesP[+skipB]: P = 8 or 16 coherent rays per packet walk the grid slice by
+slice and share every cell lookup and triangle load) buys over both.
 """
 
 from __future__ import annotations
@@ -79,9 +79,18 @@ def _skip_variants(d, s, layout: str) -> list[str]:
                   key=lambda v: int(v.removeprefix(f"{layout}+skip")))
 
 
+def _slices_key(v: str, layout: str):
+    """(rays per packet, block edge) of a slice-walk variant <layout>+slices<P>[+skip<B>], else None."""
+    head, _, block = v.partition("+skip")
+    packet = head.removeprefix(f"{layout}+slices")
+    if head == packet or not packet.isdigit():
+        return None
+    return int(packet), int(block or 0)
+
+
 def _slices_variants(d, s, layout: str) -> list[str]:
-    return sorted((v for v in d.variants("render", s, "trace_s") if v.partition("+skip")[0] == f"{layout}+slices"),
-                  key=lambda v: int(v.partition("+skip")[2] or 0))
+    return sorted((v for v in d.variants("render", s, "trace_s") if _slices_key(v, layout)),
+                  key=lambda v: _slices_key(v, layout))
 
 
 def _frame_and_bits(d, s, v):
@@ -137,19 +146,21 @@ def slices_table(ctx: Ctx) -> str | None:
             best_skip = min((t for t in skips if t is not None), default=None)
             for v in _slices_variants(d, s, layout):
                 t = d.med("render", s, v, "trace_s")
-                rows.append([esc(paper.label(s)), esc(layout), esc(v.partition("+skip")[2] or "none"),
+                packet, block = _slices_key(v, layout)
+                rows.append([esc(paper.label(s)), esc(layout), count(packet), esc(str(block) if block else "none"),
                              num(_div(_div(rays, plain), 1e6), 3, "M/s"), num(_div(_div(rays, best_skip), 1e6), 3, "M/s"),
                              num(_div(_div(rays, t), 1e6), 3, "M/s"), ratio(_div(plain, t)),
                              num(d.med("render", s, layout, "tris_per_ray"), 3), num(d.med("render", s, v, "tris_per_ray"), 3),
                              num(d.med("render", s, v, "cells_per_ray"), 3), ratio(_div(emb, t))])
     if not rows:
         return None
-    return table(["scene", "layout", "skipping blocks", "primary rays, paper's walk", "best DDA with skipping",
+    return table(["scene", "layout", "rays per packet", "skipping blocks", "primary rays, paper's walk",
+                  "best DDA with skipping",
                   "slice walk", "speed-up over the paper's walk", "triangles tested per ray, paper's walk",
                   "slice walk", "cells looked up per ray, slice walk", "slice walk / Embree 2T"], rows,
-                 f"The slice walk on {ctx.device}: the same grid and rays; the 8 rays of a 4 x 2 pixel block walk "
-                 "the grid together, slice by slice along their dominant axis, and test every triangle of the cells "
-                 "their segments cross against all 8 rays at once (a triangle whose bounds miss the slice's box "
+                 f"The slice walk on {ctx.device}: the same grid and rays; the 8 rays of a 4 x 2 pixel block (or the "
+                 "16 of a 4 x 4 block) walk the grid together, slice by slice along their dominant axis, and test "
+                 "every triangle of the cells their segments cross against all of them at once (a triangle whose bounds miss the slice's box "
                  "around the segments is skipped). A ray's counts are the lookups and tests done while it was "
                  "live, each shared by the packet's live rays, so they exceed the one-ray walk's while the work per "
                  "ray falls. Hits agree with Embree (agreement table). Ratios above 1 mean faster than Embree on "

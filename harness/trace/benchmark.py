@@ -25,7 +25,7 @@ LAYOUTS = ("compressed", "uncompressed", "compact", "rank")
 
 
 def bench_scene(device, name: str, scale: float, size: int, frames: int, layouts, local_size: int,
-                skips=(), slices=()) -> list[dict]:
+                skips=(), slices=(), slice_packets=(8,)) -> list[dict]:
     from harness.cl import StageTimes
     from harness.oracle import EmbreeOracle, agreement
     from harness.scenes import load_scene
@@ -37,17 +37,17 @@ def bench_scene(device, name: str, scale: float, size: int, frames: int, layouts
     orc = EmbreeOracle(mesh)
     rows = []
     rays = None
-    runs = [(layout, layout, 0, "dda") for layout in layouts]
-    runs += [(skip_variant(layout, b), layout, b, "dda") for layout in layouts if layout in SKIP_LAYOUTS for b in skips]
-    runs += [(slices_variant(layout, b), layout, b, "slices") for layout in layouts if layout in SKIP_LAYOUTS
-             for b in slices]
+    runs = [(layout, layout, 0, "dda", 8) for layout in layouts]
+    runs += [(skip_variant(layout, b), layout, b, "dda", 8) for layout in layouts if layout in SKIP_LAYOUTS for b in skips]
+    runs += [(slices_variant(layout, b, p), layout, b, "slices", p) for layout in layouts if layout in SKIP_LAYOUTS
+             for p in slice_packets for b in slices]
     grids = {}
-    for label, layout, skip, traversal in runs:
+    for label, layout, skip, traversal, packet in runs:
         if layout not in grids:
             grids[layout] = build_grid(device, mesh, layout)
         grid, build_s = grids[layout]
         r = Renderer(device, mesh, grid, scene.camera, scene.light, ("diffuse",), size, local_size=local_size, skip=skip,
-                     traversal=traversal)
+                     traversal=traversal, packet=packet)
         rays = r.rays
         first = r.render()  # warm-up (PoCL compiles per local size on first launch)
         ref = orc.trace(rays, threads=2)
@@ -85,12 +85,12 @@ def bench_scene(device, name: str, scale: float, size: int, frames: int, layouts
 
 def print_table(rows: list[dict], device) -> None:
     print(f"device: {device.device.name} ({device.platform.version}); Embree via embreex, rtcIntersect1 per ray")
-    head = (f"{'scene':13s} {'tris':>9s} {'layout':22s} {'grid':>11s} {'build s':>8s} {'BVH s':>6s} {'fps':>6s} "
+    head = (f"{'scene':13s} {'tris':>9s} {'layout':24s} {'grid':>11s} {'build s':>8s} {'BVH s':>6s} {'fps':>6s} "
             f"{'Mrays/s':>8s} {'E-1T':>6s} {'E-2T':>6s} {'ours/E2T':>8s} {'cells':>6s} {'tests':>6s} {'hit%':>5s} {'agree%':>8s}")
     print(head)
     for r in rows:
         b = "-" if r["build_s"] is None else f"{r['build_s']:.3f}"
-        print(f"{r['scene']:13s} {r['triangles']:9d} {r['layout']:22s} {r['res']:>11s} {b:>8s} {r['embree_build_s']:6.2f} "
+        print(f"{r['scene']:13s} {r['triangles']:9d} {r['layout']:24s} {r['res']:>11s} {b:>8s} {r['embree_build_s']:6.2f} "
               f"{r['fps']:6.2f} {r['mrays']:8.2f} {r['embree_1t']:6.2f} {r['embree_2t']:6.2f} {r['ratio_2t']:8.2f} "
               f"{r['cells']:6.1f} {r['tests']:6.1f} {100 * r['hit_share']:5.1f} {100 * r['agree']:8.4f}")
 
@@ -98,7 +98,7 @@ def print_table(rows: list[dict], device) -> None:
 def main(argv=None) -> int:
     from harness.cl import Device
     from harness.scenes import STANDINS
-    from harness.trace.tracer import SKIP_BLOCKS
+    from harness.trace.tracer import SKIP_BLOCKS, SLICE_PACKETS
 
     p = argparse.ArgumentParser(prog="python -m harness.trace.benchmark", description=__doc__.splitlines()[0])
     p.add_argument("--scale", type=float, default=1.0, help="stand-in size relative to the paper")
@@ -110,6 +110,8 @@ def main(argv=None) -> int:
                    help="also trace the compressed and rank grids with empty-space skipping over blocks of this edge")
     p.add_argument("--slices", type=int, nargs="*", default=[4], choices=SKIP_BLOCKS,
                    help="also trace the compressed and rank grids by the slice walk, skipping blocks of this edge (0: none)")
+    p.add_argument("--slice-packets", type=int, nargs="*", default=[8, 16], choices=SLICE_PACKETS,
+                   help="rays per packet of the slice walk")
     p.add_argument("--local-size", type=int, default=64)
     p.add_argument("--device", default=None)
     args = p.parse_args(argv)
@@ -119,7 +121,7 @@ def main(argv=None) -> int:
         t0 = time.perf_counter()
         try:
             rows += bench_scene(device, name, args.scale, args.size, max(args.frames, 5), args.layouts, args.local_size,
-                                args.skip, args.slices)
+                                args.skip, args.slices, args.slice_packets)
         except Exception as exc:  # one scene's failure (e.g. out of memory) must not lose the others
             print(f"[{name}: failed: {type(exc).__name__}: {exc}]", flush=True)
             continue

@@ -14,6 +14,7 @@ INTERSECT_CHOICES = ("mt", "watertight", "mt64")  # harness.trace.tracer.INTERSE
 TRAVERSAL_CHOICES = ("dda", "robust", "slices")  # harness.trace.tracer.TRAVERSALS
 OVERLAP_CHOICES = ("exact", "bbox")
 SKIP_CHOICES = (0, 2, 4, 8, 16)  # harness.trace.tracer.SKIP_BLOCKS
+PACKET_CHOICES = (8, 16)  # harness.trace.tracer.SLICE_PACKETS
 
 
 def _common(p) -> None:
@@ -26,10 +27,12 @@ def _common(p) -> None:
                    help="ray-triangle test: mt (float32, the paper), watertight (Woop et al. 2013), mt64 (float64)")
     p.add_argument("--traversal", choices=TRAVERSAL_CHOICES, default="dda",
                    help="grid walk: dda (incremental, the paper), robust (recomputed, never steps back) or "
-                        "slices (8 coherent rays slice by slice, beyond the paper; mt only)")
+                        "slices (8 or 16 coherent rays slice by slice, beyond the paper; mt only)")
     p.add_argument("--overlap", choices=OVERLAP_CHOICES, default="exact", help="triangle-cell test of the build")
     p.add_argument("--skip", type=int, choices=SKIP_CHOICES, default=0,
                    help="empty-space skipping over blocks of this many cells per edge (0: off, the paper's walk; dda or slices)")
+    p.add_argument("--packet", type=int, choices=PACKET_CHOICES, default=None,
+                   help="rays per packet of the slice walk (default 8; the dda walk always uses 8)")
 
 
 def register(subparsers) -> None:
@@ -59,6 +62,14 @@ def _scene_and_grid(args):
     return scene, device, grid
 
 
+def _packet(args):
+    """--packet applies to the slice walk only; elsewhere the tracer's default stands."""
+    from harness.errors import GridbenchError
+    if args.packet is not None and args.traversal != "slices":
+        raise GridbenchError(f"--packet {args.packet} needs --traversal slices (got {args.traversal})")
+    return args.packet
+
+
 def render_command(args) -> int:
     from harness.errors import GridbenchError
     from harness.trace.images import write_exr, write_png
@@ -69,7 +80,7 @@ def render_command(args) -> int:
     scene, device, grid = _scene_and_grid(args)
     effects = args.effects.split(",") if args.effects else scene.effects
     r = Renderer(device, scene.mesh, grid, scene.camera, scene.light, effects, args.size,
-                 intersect=args.intersect, traversal=args.traversal, skip=args.skip)
+                 intersect=args.intersect, traversal=args.traversal, skip=args.skip, packet=_packet(args))
     frame = r.render()
     write_png(args.out, frame.rgba)
     if args.exr:
@@ -87,7 +98,7 @@ def trace_command(args) -> int:
     rays = load_rays(args.rays)
     scene, device, grid = _scene_and_grid(args)
     hits = GridTracer(device, scene.mesh, grid, intersect=args.intersect, traversal=args.traversal,
-                      skip=args.skip).trace(rays)
+                      skip=args.skip, packet=_packet(args)).trace(rays)
     save_hits(hits, args.out)
     print(f"{scene.name}: traced {rays.n} rays through the {args.layout} grid ({args.intersect}, {args.traversal}, {args.overlap}), "
           f"{int((hits.prim >= 0).sum())} hits; wrote {args.out}")

@@ -32,10 +32,11 @@ from harness.trace.rays import Hits, Rays
 GRID_PARAMS = ("lo", "hi", "inv_cell", "cell")  # 3 float32 each, in this order (trace.cl GP_*)
 INTERSECTIONS = ("mt", "watertight", "mt64")  # Moller-Trumbore f32 (the paper), Woop et al. 2013, MT f64
 # incremental Amanatides-Woo (the paper), recomputed and monotonic, and the packet's slice walk
-# (kernels/trace_slices.h: 8 coherent rays through the grid slice by slice, mt only; beyond the paper)
+# (kernels/trace_slices.h: 8 or 16 coherent rays through the grid slice by slice, mt only; beyond the paper)
 TRAVERSALS = ("dda", "robust", "slices")
 DEFAULT_LOCAL_SIZE = 64
 PACKET = 8  # rays per work-item of the packet trace_closest (float8 lanes)
+SLICE_PACKETS = (8, 16)  # rays per work-item of the slice walk (float8 or float16 lanes)
 SKIP_BLOCKS = (0, 2, 4, 8, 16)  # empty-space skipping: block edge in cells (0: off, the paper's walk)
 GUARD = 32  # guard words each side of an output buffer (sub-buffers start at 128-byte boundaries)
 GUARD_WORD = 0x7FC0DEAD  # a NaN pattern no kernel writes
@@ -79,10 +80,10 @@ def trace_defines(layout: str, intersect: str = "mt", traversal: str = "dda", fp
         raise GridbenchError(f"unknown traversal {traversal!r} (choose {', '.join(TRAVERSALS)})")
     if intersect == "mt64" and not fp64:
         raise GridbenchError("intersection mt64 needs a device with cl_khr_fp64")
-    if traversal == "slices" and (intersect, packet) != ("mt", PACKET):
-        raise GridbenchError(f"traversal slices walks packets of {PACKET} rays with intersection mt "
-                             f"(got intersection {intersect!r}, packet {packet})")
-    if packet not in (1, PACKET) or (packet > 1 and (intersect, traversal) not in (("mt", "dda"), ("mt", "slices"))):
+    if traversal == "slices" and (intersect != "mt" or packet not in SLICE_PACKETS):
+        raise GridbenchError(f"traversal slices walks packets of {' or '.join(map(str, SLICE_PACKETS))} rays with "
+                             f"intersection mt (got intersection {intersect!r}, packet {packet})")
+    if traversal != "slices" and (packet not in (1, PACKET) or (packet > 1 and (intersect, traversal) != ("mt", "dda"))):
         raise GridbenchError(f"packet {packet}: choose 1, or {PACKET} with intersection mt and traversal dda")
     if skip not in SKIP_BLOCKS:
         raise GridbenchError(f"skip {skip}: choose a block edge from {', '.join(map(str, SKIP_BLOCKS))} (0: off)")
