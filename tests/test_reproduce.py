@@ -57,7 +57,7 @@ def test_report_files_and_links(smoke_run, tmp_path):
     index = Path(build_report(run_dir, tmp_path))
     html = index.read_text()
     for section in ("Table 1", "Table 2", "Figure 1", "Figure 3", "Figure 4", "Figure 5", "Embree",
-                    "Beyond the paper: build and trace speed", "skipping / Embree 2T"):
+                    "Beyond the paper: build and trace speed", "skipping / Embree 2T", "slice walk / Embree 2T"):
         assert section in html, section
     links = re.findall(r'(?:src|href)="([^"#]+)"', html)
     assert links

@@ -160,8 +160,8 @@ def slices_table(ctx: Ctx) -> str | None:
                   "slice walk", "cells looked up per ray, slice walk", "slice walk / Embree 2T"], rows,
                  f"The slice walk on {ctx.device}: the same grid and rays; the 8 rays of a 4 x 2 pixel block (or the "
                  "16 of a 4 x 4 block) walk the grid together, slice by slice along their dominant axis, and test "
-                 "every triangle of the cells their segments cross against all of them at once (a triangle whose bounds miss the slice's box "
-                 "around the segments is skipped). A ray's counts are the lookups and tests done while it was "
-                 "live, each shared by the packet's live rays, so they exceed the one-ray walk's while the work per "
-                 "ray falls. Hits agree with Embree (agreement table). Ratios above 1 mean faster than Embree on "
+                 "every triangle of the cells their segments cross against all of them at once (a triangle whose "
+                 "bounds miss the slice's box around the segments is skipped). A ray's counts are the lookups and tests done while it was "
+                 "live, each shared by the packet's live rays (cells: often more than the one-ray walk's; tests: "
+                 "fewer where the bounds cull removes more than the packet adds). Hits agree with Embree (agreement table). Ratios above 1 mean faster than Embree on "
                  "2 threads.")
