@@ -272,15 +272,86 @@ inline int tr_walk(float ox, float oy, float oz, float dx, float dy, float dz, f
     return prim;
 }
 
+/* trace_closest's work for ray i alone: tr_walk, then its hit record and counters. */
+inline void tr_trace_one(uint i, __global const float *restrict org, __global const float *restrict dir,
+                         __global const float *restrict tmin, __global const float *restrict tmax, GRID_ARGS,
+                         __global float *restrict hit_t, __global int *restrict hit_prim,
+                         __global float *restrict hit_u, __global float *restrict hit_v,
+                         __global uint *restrict counters) {
+    float t, u, v;
+    uint cells, tests;
+    int prim = tr_walk(org[3 * i], org[3 * i + 1], org[3 * i + 2], dir[3 * i], dir[3 * i + 1],
+                       dir[3 * i + 2], tmin[i], tmax[i], gp, mx, my, mz, g0, g1, g2, L, tris, mb,
+                       false, &t, &u, &v, &cells, &tests);
+    hit_t[i] = prim >= 0 ? t : TR_INF;
+    hit_prim[i] = prim;
+    hit_u[i] = prim >= 0 ? u : 0.0f;
+    hit_v[i] = prim >= 0 ? v : 0.0f;
+    counters[2 * i] = cells;
+    counters[2 * i + 1] = tests;
+}
+
 /* Helpers of the packet kernels: a statement per lane, any() without the builtin (a call on PoCL,
  * see trace.h), an 8-lane min. */
-#define TR_LANES(X) X(0) X(1) X(2) X(3) X(4) X(5) X(6) X(7)
+#define TR_LANES(X) X(0, 0) X(1, 1) X(2, 2) X(3, 3) X(4, 4) X(5, 5) X(6, 6) X(7, 7) /* (component, index) */
 inline bool tr_any8(int8 m) {
     int4 a = m.lo | m.hi;
     int2 b = a.lo | a.hi;
     return (b.x | b.y) != 0;
 }
 inline float8 tr_min8(float8 a, float8 b) { return a < b ? a : b; }
+/* tr_intersect (INTERSECT_MT) on the lanes of a packet, operation for operation, as statements
+ * that end with `ok` (lanes of m that pass all but the t range test) declared and t, u, v
+ * written to tt, uu, vv. The corners are vectors when each lane has its own triangle (the DDA
+ * packet) or floats when the packet shares one (the slice walk: the edges are then formed once and
+ * broadcast); V and M are the lanes' float and mask types; the ray is Ox.., Dx.., Tb. */
+#define TR_MT_LANES(V, M, ax, ay, az, bx, by, bz, cx, cy, cz, m, tt, uu, vv)                      \
+    V e1x_ = (V)((bx) - (ax)), e1y_ = (V)((by) - (ay)), e1z_ = (V)((bz) - (az));                   \
+    V e2x_ = (V)((cx) - (ax)), e2y_ = (V)((cy) - (ay)), e2z_ = (V)((cz) - (az));                   \
+    V px_ = Dy * e2z_ - Dz * e2y_, py_ = Dz * e2x_ - Dx * e2z_, pz_ = Dx * e2y_ - Dy * e2x_;       \
+    V det_ = e1x_ * px_ + e1y_ * py_ + e1z_ * pz_;                                                 \
+    M ok = (m) & ((det_ > (float)MT_DET_EPS) | (det_ < -(float)MT_DET_EPS));                        \
+    V inv_ = 1.0f / det_;                                                                        \
+    V sx_ = (Ox - (ax)) + Tb * Dx, sy_ = (Oy - (ay)) + Tb * Dy, sz_ = (Oz - (az)) + Tb * Dz;       \
+    V u_ = (sx_ * px_ + sy_ * py_ + sz_ * pz_) * inv_;                                             \
+    ok &= (u_ >= -(float)MT_EPS) & (u_ <= 1.0f + (float)MT_EPS);                                 \
+    V qx_ = sy_ * e1z_ - sz_ * e1y_, qy_ = sz_ * e1x_ - sx_ * e1z_, qz_ = sx_ * e1y_ - sy_ * e1x_;  \
+    V v_ = (Dx * qx_ + Dy * qy_ + Dz * qz_) * inv_;                                                \
+    ok &= (v_ >= -(float)MT_EPS) & (u_ + v_ <= 1.0f + (float)MT_EPS);                            \
+    tt = (e2x_ * qx_ + e2y_ * qy_ + e2z_ * qz_) * inv_;                                            \
+    uu = u_;                                                                                     \
+    vv = v_;
+
+/* A packet lane's ray i and its walk state (tr_begin); past n a ray with an empty t range, which
+ * tr_begin rejects with a zeroed state. */
+inline __attribute__((always_inline)) bool tr_lane_ray(uint i, uint n, __global const float *restrict org,
+                                                       __global const float *restrict dir,
+                                                       __global const float *restrict tmin,
+                                                       __global const float *restrict tmax,
+                                                       __global const float *restrict gp, int mx, int my, int mz,
+                                                       float *o, float *d, float *tn, float *tx, tr_ray *r) {
+    o[0] = o[1] = o[2] = d[0] = d[1] = d[2] = 0.0f;
+    *tn = 0.0f, *tx = -1.0f;
+    if (i < n) {
+        o[0] = org[3 * i], o[1] = org[3 * i + 1], o[2] = org[3 * i + 2];
+        d[0] = dir[3 * i], d[1] = dir[3 * i + 1], d[2] = dir[3 * i + 2];
+        *tn = tmin[i], *tx = tmax[i];
+    }
+    return tr_begin(o[0], o[1], o[2], d[0], d[1], d[2], *tn, *tx, gp, mx, my, mz, r);
+}
+/* A packet kernel's end: lane l (ray i0 + j) writes its hit record from Prim, Tbest, Hu, Hv and
+ * its counters from Cells, Tests. */
+#define TR_STORE(l, j)                                                                           \
+    if (i0 + j < n) {                                                                            \
+        uint i = i0 + j;                                                                         \
+        bool h = Prim.s##l >= 0;                                                                 \
+        hit_t[i] = h ? Tbest.s##l : TR_INF;                                                      \
+        hit_prim[i] = Prim.s##l;                                                                 \
+        hit_u[i] = h ? Hu.s##l : 0.0f;                                                           \
+        hit_v[i] = h ? Hv.s##l : 0.0f;                                                           \
+        counters[2 * i] = Cells.s##l;                                                            \
+        counters[2 * i + 1] = Tests.s##l;                                                        \
+    }
 
 #if defined(TRAVERSAL_SLICES)
 #include "trace_slices.h"
@@ -314,7 +385,7 @@ inline __attribute__((always_inline)) int8 tr_mt8(int8 m, uint8 kk, __global con
                    uint8 *tri_out, float8 *tt_out, float8 *uu_out, float8 *vv_out) {
     uint8 tri;
     float8 Ax, Ay, Az, Bx, By, Bz, Qx, Qy, Qz;
-#define TR_GATHER(l)                                                                             \
+#define TR_GATHER(l, j)                                                                           \
     {                                                                                            \
         uint t_ = L[kk.s##l];                                                                    \
         __global const float4 *w = (__global const float4 *)tris + 3 * (size_t)t_;               \
@@ -325,22 +396,8 @@ inline __attribute__((always_inline)) int8 tr_mt8(int8 m, uint8 kk, __global con
     }
     TR_LANES(TR_GATHER)
 #undef TR_GATHER
-    float8 e1x = Bx - Ax, e1y = By - Ay, e1z = Bz - Az;
-    float8 e2x = Qx - Ax, e2y = Qy - Ay, e2z = Qz - Az;
-    float8 px = Dy * e2z - Dz * e2y, py = Dz * e2x - Dx * e2z, pz = Dx * e2y - Dy * e2x;
-    float8 det = e1x * px + e1y * py + e1z * pz;
-    int8 ok = m & ((det > (float)MT_DET_EPS) | (det < -(float)MT_DET_EPS));
-    float8 inv = 1.0f / det;
-    float8 sx = (Ox - Ax) + Tb * Dx, sy = (Oy - Ay) + Tb * Dy, sz = (Oz - Az) + Tb * Dz;
-    float8 uu = (sx * px + sy * py + sz * pz) * inv;
-    ok &= (uu >= -(float)MT_EPS) & (uu <= 1.0f + (float)MT_EPS);
-    float8 qx = sy * e1z - sz * e1y, qy = sz * e1x - sx * e1z, qz = sx * e1y - sy * e1x;
-    float8 vv = (Dx * qx + Dy * qy + Dz * qz) * inv;
-    ok &= (vv >= -(float)MT_EPS) & (uu + vv <= 1.0f + (float)MT_EPS);
-    *tt_out = (e2x * qx + e2y * qy + e2z * qz) * inv;
+    TR_MT_LANES(float8, int8, Ax, Ay, Az, Bx, By, Bz, Qx, Qy, Qz, m, *tt_out, *uu_out, *vv_out)
     *tri_out = tri;
-    *uu_out = uu;
-    *vv_out = vv;
     return ok;
 }
 
@@ -354,21 +411,12 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
         return;
     float8 Ox, Oy, Oz, Dx, Dy, Dz, Tmin, Tbest, T1, Tb, Tnx, Tny, Tnz, Tdx, Tdy, Tdz, Itdx, Itdy, Itdz;
     int8 Cx, Cy, Cz, Sx, Sy, Sz, Act;
-#define TR_SETUP(l)                                                                              \
+#define TR_SETUP(l, j)                                                                           \
     {                                                                                            \
-        uint i = i0 + l;                                                                         \
-        float o0 = 0.0f, o1 = 0.0f, o2 = 0.0f, d0 = 0.0f, d1 = 0.0f, d2 = 0.0f, tn = 0.0f, tx = 0.0f; \
+        float o[3], d[3], tn, tx;                                                                \
         tr_ray r;                                                                                \
-        bool ok = false;                                                                         \
-        if (i < n) {                                                                             \
-            o0 = org[3 * i], o1 = org[3 * i + 1], o2 = org[3 * i + 2];                           \
-            d0 = dir[3 * i], d1 = dir[3 * i + 1], d2 = dir[3 * i + 2];                           \
-            tn = tmin[i], tx = tmax[i];                                                          \
-            ok = tr_begin(o0, o1, o2, d0, d1, d2, tn, tx, gp, mx, my, mz, &r);                   \
-        } else {                                                                                 \
-            tr_begin(0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f, 0.0f, -1.0f, gp, mx, my, mz, &r);       \
-        }                                                                                        \
-        Ox.s##l = o0, Oy.s##l = o1, Oz.s##l = o2, Dx.s##l = d0, Dy.s##l = d1, Dz.s##l = d2;      \
+        bool ok = tr_lane_ray(i0 + j, n, org, dir, tmin, tmax, gp, mx, my, mz, o, d, &tn, &tx, &r); \
+        Ox.s##l = o[0], Oy.s##l = o[1], Oz.s##l = o[2], Dx.s##l = d[0], Dy.s##l = d[1], Dz.s##l = d[2]; \
         Tmin.s##l = tn, Tbest.s##l = tx, T1.s##l = r.t1, Tb.s##l = r.tbase;                      \
         Tnx.s##l = r.tnx, Tny.s##l = r.tny, Tnz.s##l = r.tnz;                                    \
         Tdx.s##l = r.tdx, Tdy.s##l = r.tdy, Tdz.s##l = r.tdz;                                    \
@@ -422,7 +470,7 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
         Le = nl ? e_ : Le;                                                                       \
     }
 #else
-#define TR_LOOKUP(l)                                                                             \
+#define TR_LOOKUP(l, j)                                                                           \
     if (nl.s##l) {                                                                               \
         uint b, e;                                                                               \
         tr_cell_range(g0, g1, g2, Cx.s##l, Cy.s##l, Cz.s##l, mx, my, &b, &e);                    \
@@ -554,19 +602,7 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
     }
 #undef TR_LOOKUP
 #undef TR_LOOKUP_ALL
-#define TR_STORE(l)                                                                              \
-    if (i0 + l < n) {                                                                            \
-        uint i = i0 + l;                                                                         \
-        bool h = Prim.s##l >= 0;                                                                 \
-        hit_t[i] = h ? Tbest.s##l : TR_INF;                                                      \
-        hit_prim[i] = Prim.s##l;                                                                 \
-        hit_u[i] = h ? Hu.s##l : 0.0f;                                                           \
-        hit_v[i] = h ? Hv.s##l : 0.0f;                                                           \
-        counters[2 * i] = Cells.s##l;                                                            \
-        counters[2 * i + 1] = Tests.s##l;                                                        \
-    }
     TR_LANES(TR_STORE)
-#undef TR_STORE
 }
 #else
 __kernel void trace_closest(__global const float *restrict org, __global const float *restrict dir,
@@ -575,19 +611,9 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
                             __global int *restrict hit_prim, __global float *restrict hit_u,
                             __global float *restrict hit_v, __global uint *restrict counters) {
     uint i = get_global_id(0);
-    if (i >= n)
-        return;
-    float t, u, v;
-    uint cells, tests;
-    int prim = tr_walk(org[3 * i], org[3 * i + 1], org[3 * i + 2], dir[3 * i], dir[3 * i + 1],
-                       dir[3 * i + 2], tmin[i], tmax[i], gp, mx, my, mz, g0, g1, g2, L, tris, mb,
-                       false, &t, &u, &v, &cells, &tests);
-    hit_t[i] = prim >= 0 ? t : TR_INF;
-    hit_prim[i] = prim;
-    hit_u[i] = prim >= 0 ? u : 0.0f;
-    hit_v[i] = prim >= 0 ? v : 0.0f;
-    counters[2 * i] = cells;
-    counters[2 * i + 1] = tests;
+    if (i < n)
+        tr_trace_one(i, org, dir, tmin, tmax, gp, mx, my, mz, g0, g1, g2, L, tris, mb, hit_t, hit_prim,
+                     hit_u, hit_v, counters);
 }
 #endif
 

@@ -59,7 +59,6 @@ inline float tr_hsum8(float8 a) {
     float2 c = b.lo + b.hi;
     return c.x + c.y;
 }
-#define TR_SLANES8(X) X(0, 0) X(1, 1) X(2, 2) X(3, 3) X(4, 4) X(5, 5) X(6, 6) X(7, 7)
 #if TR_PACKET == 8
 typedef float8 TRF;
 typedef int8 TRI;
@@ -70,7 +69,7 @@ typedef uint8 TRU;
 #define tr_hmin tr_hmin8
 #define tr_hmax tr_hmax8
 #define tr_hsum tr_hsum8
-#define TR_SLANES TR_SLANES8
+#define TR_SLANES TR_LANES
 #else
 typedef float16 TRF;
 typedef int16 TRI;
@@ -81,7 +80,7 @@ inline float16 TR_MIN(float16 a, float16 b) { return a < b ? a : b; }
 inline float tr_hmin(float16 a) { return tr_hmin8(a.lo < a.hi ? a.lo : a.hi); }
 inline float tr_hmax(float16 a) { return tr_hmax8(a.lo > a.hi ? a.lo : a.hi); }
 inline float tr_hsum(float16 a) { return tr_hsum8(a.lo + a.hi); }
-#define TR_SLANES(X) TR_SLANES8(X) X(8, 8) X(9, 9) X(a, 10) X(b, 11) X(c, 12) X(d, 13) X(e, 14) X(f, 15)
+#define TR_SLANES(X) TR_LANES(X) X(8, 8) X(9, 9) X(a, 10) X(b, 11) X(c, 12) X(d, 13) X(e, 14) X(f, 15)
 #endif
 inline TRF tr_pickv(TRF x, TRF y, TRF z, int k) { return k == 0 ? x : (k == 1 ? y : z); }
 inline float tr_pick3(__global const float *restrict p, int k) { return p[k]; }
@@ -91,21 +90,7 @@ inline float tr_pick3(__global const float *restrict p, int k) { return p[k]; }
 inline __attribute__((always_inline)) TRI tr_mt_shared(float4 a, float4 b, float4 c, TRF Ox, TRF Oy,
                                                         TRF Oz, TRF Dx, TRF Dy, TRF Dz, TRF Tb,
                                                         TRF *tt, TRF *uu, TRF *vv) {
-    float e1x = b.x - a.x, e1y = b.y - a.y, e1z = b.z - a.z;
-    float e2x = c.x - a.x, e2y = c.y - a.y, e2z = c.z - a.z;
-    TRF px = Dy * e2z - Dz * e2y, py = Dz * e2x - Dx * e2z, pz = Dx * e2y - Dy * e2x;
-    TRF det = e1x * px + e1y * py + e1z * pz;
-    TRI ok = (det > (float)MT_DET_EPS) | (det < -(float)MT_DET_EPS);
-    TRF inv = 1.0f / det;
-    TRF sx = (Ox - a.x) + Tb * Dx, sy = (Oy - a.y) + Tb * Dy, sz = (Oz - a.z) + Tb * Dz;
-    TRF u = (sx * px + sy * py + sz * pz) * inv;
-    ok &= (u >= -(float)MT_EPS) & (u <= 1.0f + (float)MT_EPS);
-    TRF qx = sy * e1z - sz * e1y, qy = sz * e1x - sx * e1z, qz = sx * e1y - sy * e1x;
-    TRF v = (Dx * qx + Dy * qy + Dz * qz) * inv;
-    ok &= (v >= -(float)MT_EPS) & (u + v <= 1.0f + (float)MT_EPS);
-    *tt = (e2x * qx + e2y * qy + e2z * qz) * inv;
-    *uu = u;
-    *vv = v;
+    TR_MT_LANES(TRF, TRI, a.x, a.y, a.z, b.x, b.y, b.z, c.x, c.y, c.z, (TRI)(-1), *tt, *uu, *vv)
     return ok;
 }
 
@@ -145,20 +130,13 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
         return;
     TRF Ox, Oy, Oz, Dx, Dy, Dz, Tmin, Tbest, T0, T1;
     TRI Act;
-#define TR_SETUP(l, j)                                                                            \
+#define TR_SETUP(l, j)                                                                           \
     {                                                                                            \
-        uint i = i0 + j;                                                                         \
-        float o0 = 0.0f, o1 = 0.0f, o2 = 0.0f, d0 = 0.0f, d1 = 0.0f, d2 = 0.0f, tn = 0.0f, tx = 0.0f; \
+        float o[3], d[3], tn, tx;                                                                \
         tr_ray r;                                                                                \
-        bool ok = false;                                                                         \
-        if (i < n) {                                                                             \
-            o0 = org[3 * i], o1 = org[3 * i + 1], o2 = org[3 * i + 2];                           \
-            d0 = dir[3 * i], d1 = dir[3 * i + 1], d2 = dir[3 * i + 2];                           \
-            tn = tmin[i], tx = tmax[i];                                                          \
-            ok = tr_begin(o0, o1, o2, d0, d1, d2, tn, tx, gp, mx, my, mz, &r);                   \
-        }                                                                                        \
-        Ox.s##l = o0, Oy.s##l = o1, Oz.s##l = o2, Dx.s##l = ok ? d0 : 0.0f;                      \
-        Dy.s##l = ok ? d1 : 0.0f, Dz.s##l = ok ? d2 : 0.0f;                                      \
+        bool ok = tr_lane_ray(i0 + j, n, org, dir, tmin, tmax, gp, mx, my, mz, o, d, &tn, &tx, &r); \
+        Ox.s##l = o[0], Oy.s##l = o[1], Oz.s##l = o[2], Dx.s##l = ok ? d[0] : 0.0f;             \
+        Dy.s##l = ok ? d[1] : 0.0f, Dz.s##l = ok ? d[2] : 0.0f;                                  \
         Tmin.s##l = tn, Tbest.s##l = tx, T0.s##l = ok ? r.tbase : 0.0f, T1.s##l = ok ? r.t1 : 0.0f; \
         Act.s##l = ok ? -1 : 0;                                                                  \
     }
@@ -170,22 +148,9 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
     TRF dK = tr_pickv(Dx, Dy, Dz, K);
     bool up = !TR_ANY(Act & (dK <= 0.0f)), down = !TR_ANY(Act & (dK >= 0.0f));
     if (!up && !down) {
-        for (uint l = 0; l < (uint)TR_PACKET; l++) {
-            uint i = i0 + l;
-            if (i >= n)
-                break;
-            float t, u, v;
-            uint cells, tests;
-            int prim = tr_walk(org[3 * i], org[3 * i + 1], org[3 * i + 2], dir[3 * i], dir[3 * i + 1],
-                               dir[3 * i + 2], tmin[i], tmax[i], gp, mx, my, mz, g0, g1, g2, L, tris, mb,
-                               false, &t, &u, &v, &cells, &tests);
-            hit_t[i] = prim >= 0 ? t : TR_INF;
-            hit_prim[i] = prim;
-            hit_u[i] = prim >= 0 ? u : 0.0f;
-            hit_v[i] = prim >= 0 ? v : 0.0f;
-            counters[2 * i] = cells;
-            counters[2 * i + 1] = tests;
-        }
+        for (uint i = i0; i < n && i < i0 + (uint)TR_PACKET; i++)
+            tr_trace_one(i, org, dir, tmin, tmax, gp, mx, my, mz, g0, g1, g2, L, tris, mb, hit_t, hit_prim,
+                         hit_u, hit_v, counters);
         return;
     }
     const int sK = up ? 1 : -1;
@@ -305,18 +270,6 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
         }
         Act &= ~(((Prim >= 0) & (Tbest <= tOut)) | (tOut >= T1));
     }
-#define TR_STORE(l, j)                                                                            \
-    if (i0 + j < n) {                                                                            \
-        uint i = i0 + j;                                                                         \
-        bool h = Prim.s##l >= 0;                                                                 \
-        hit_t[i] = h ? Tbest.s##l : TR_INF;                                                      \
-        hit_prim[i] = Prim.s##l;                                                                 \
-        hit_u[i] = h ? Hu.s##l : 0.0f;                                                           \
-        hit_v[i] = h ? Hv.s##l : 0.0f;                                                           \
-        counters[2 * i] = Cells.s##l;                                                            \
-        counters[2 * i + 1] = Tests.s##l;                                                        \
-    }
     TR_SLANES(TR_STORE)
-#undef TR_STORE
 }
 #undef TR_XYZ
