@@ -179,6 +179,9 @@ def test_rays_validation_and_files(tmp_path):
     order = tile_order(40, 20)
     assert sorted(order.tolist()) == list(range(800)) and order[256] == 16  # 16 x 16 tiles
     assert order[:8].tolist() == [0, 1, 40, 41, 2, 3, 42, 43]  # Z order inside: 8 rays are a 4 x 2 block
+    odd = tile_order(20, 20, 10)  # a tile that is not a power of two keeps its rays together
+    assert sorted(odd.tolist()) == list(range(400))
+    assert np.all((odd[:100] % 20 < 10) & (odd[:100] // 20 < 10))
 
 
 def _write_rays(path, n):

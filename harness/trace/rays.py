@@ -3,8 +3,8 @@
 `Rays` holds float32 origins and directions (N, 3) and a t range per ray; every input from outside
 (`Rays.checked`, `load_rays`) is validated for shape and dtype, but NaN or infinite components are
 legal values: such rays simply miss. `camera_rays` orders a frame's primary rays in 16x16 pixel
-tiles as the paper's work groups do (better cache coherence), Z order inside a tile; `Frame`-level code scatters results
-back with `pixels`. `Hits` are what the tracer writes: t (inf on a miss), prim (-1), u, v and the
+tiles as the paper's work groups do (better cache coherence), Z order inside a tile;
+`Frame`-level code scatters results back with `pixels`. `Hits` are what the tracer writes: t (inf on a miss), prim (-1), u, v and the
 per-ray counters (cells visited, triangles tested).
 """
 
@@ -84,8 +84,9 @@ def tile_order(width: int, height: int, tile: int = TILE) -> np.ndarray:
     pixels of a tile in Z order, so that a packet of 8 consecutive rays is a 4 x 2 pixel block
     (the slice walk's packets then cover as few cells as a packet can)."""
     j, i = np.mgrid[0:height, 0:width]
-    inner = _morton(i % tile, j % tile, max(1, (tile - 1).bit_length()))
-    key = ((j // tile) * ((width + tile - 1) // tile) + i // tile) * (tile * tile) + inner
+    bits = max(1, (tile - 1).bit_length())  # Z indices of a tile lie below 4^bits (tile^2 for 2^k tiles)
+    inner = _morton(i % tile, j % tile, bits)
+    key = ((j // tile) * ((width + tile - 1) // tile) + i // tile) * (1 << (2 * bits)) + inner
     return np.argsort(key.ravel(), kind="stable")
 
 
