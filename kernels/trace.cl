@@ -120,7 +120,7 @@ inline __attribute__((always_inline)) bool tr_begin(float ox, float oy, float oz
 }
 
 /* Empty-space skipping (TR_SKIP = log2 of a block's edge in cells; a variant beyond the paper,
- * DDA traversal only). mb has one bit per block of 2^TR_SKIP x 2^TR_SKIP x 2^TR_SKIP cells, set
+ * for the DDA walk and the slice walk, trace_slices.h, which checks whole block layers). mb has one bit per block of 2^TR_SKIP x 2^TR_SKIP x 2^TR_SKIP cells, set
  * when any cell of the block is non-empty (kernel block_bits, built from the layout's own cell
  * lookup, so every layout gets the same bits and the same hits). A walk that enters a cell of an
  * empty block jumps, without looking any cell up, to the block's last cell on its path: each axis
@@ -371,7 +371,6 @@ inline __attribute__((always_inline)) bool tr_lane_ray(uint i, uint n, __global 
 #ifndef TR_CSTEPS /* cell steps per pass: lanes in empty cells step on while others wait */
 #define TR_CSTEPS 4
 #endif
-
 
 #ifndef TR_TESTS /* triangle tests per lane and pass of the packet loop, 1 or 2 */
 #define TR_TESTS 2

@@ -1,6 +1,7 @@
 /* Slice traversal (TRAVERSAL_SLICES, a variant beyond the paper): trace_closest for TR_PACKET = 8
- * or 16 coherent rays per work-item that walk the grid together, slice by slice, in the manner of Wald et al.'s
- * coherent grid traversal (SIGGRAPH 2006), included by trace.cl in place of the per-lane DDA packet.
+ * or 16 coherent rays per work-item that walk the grid together, slice by slice, in the manner of
+ * Wald et al.'s coherent grid traversal (SIGGRAPH 2006), included by trace.cl in place of the
+ * per-lane DDA packet.
  *
  * Why: the DDA packet kernel gives every lane its own cell, so each triangle test gathers 8
  * triangles (and 8 cell ranges); on this CPU the gathers, not the arithmetic, are the cost. Here
@@ -23,9 +24,8 @@
  * The cull runs without branches over up to TR_BATCH candidates at a time and keeps the survivors
  * in a list that is then tested: a branch per candidate mispredicts as often as it culls.
  * A ray is done after slice k when its best hit lies before the slice's exit plane or its grid
- * interval ends in the slice. The tested set holds
- * every triangle that overlaps a cell the ray passes before its hit (the overlap test is
- * conservative), so the closest hit over it is the ray's closest hit; equal t resolves to the
+ * interval ends in the slice. The tested set holds every triangle that overlaps a cell the ray
+ * passes before its hit (the overlap test is conservative), so the closest hit over it is the ray's closest hit; equal t resolves to the
  * smaller triangle id, so the answer does not depend on the order of L. Against the DDA walk t
  * can differ in the last bits (another base point), and so can the triangle id where two
  * triangles share an edge.
@@ -83,10 +83,9 @@ inline float tr_hsum(float16 a) { return tr_hsum8(a.lo + a.hi); }
 #define TR_SLANES(X) TR_LANES(X) X(8, 8) X(9, 9) X(a, 10) X(b, 11) X(c, 12) X(d, 13) X(e, 14) X(f, 15)
 #endif
 inline TRF tr_pickv(TRF x, TRF y, TRF z, int k) { return k == 0 ? x : (k == 1 ? y : z); }
-inline float tr_pick3(__global const float *restrict p, int k) { return p[k]; }
 
-/* tr_intersect (INTERSECT_MT) for one triangle (corners a, b, c) against the packet, operation for operation; returns
- * the lanes that pass all but the t range test. */
+/* tr_intersect (INTERSECT_MT) for one triangle (corners a, b, c) against the packet, operation
+ * for operation; returns the lanes that pass all but the t range test. */
 inline __attribute__((always_inline)) TRI tr_mt_shared(float4 a, float4 b, float4 c, TRF Ox, TRF Oy,
                                                         TRF Oz, TRF Dx, TRF Dy, TRF Dz, TRF Tb,
                                                         TRF *tt, TRF *uu, TRF *vv) {
@@ -156,9 +155,9 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
     const int sK = up ? 1 : -1;
     const int mK = K == 0 ? mx : (K == 1 ? my : mz), mU = U == 0 ? mx : (U == 1 ? my : mz);
     const int mV = V == 0 ? mx : (V == 1 ? my : mz);
-    const float loK = tr_pick3(gp + GP_LO, K), csK = tr_pick3(gp + GP_CELL, K), ivK = tr_pick3(gp + GP_INV, K);
-    const float loU = tr_pick3(gp + GP_LO, U), csU = tr_pick3(gp + GP_CELL, U), ivU = tr_pick3(gp + GP_INV, U);
-    const float loV = tr_pick3(gp + GP_LO, V), csV = tr_pick3(gp + GP_CELL, V), ivV = tr_pick3(gp + GP_INV, V);
+    const float loK = gp[GP_LO + K], csK = gp[GP_CELL + K], ivK = gp[GP_INV + K];
+    const float loU = gp[GP_LO + U], csU = gp[GP_CELL + U], ivU = gp[GP_INV + U];
+    const float loV = gp[GP_LO + V], csV = gp[GP_CELL + V], ivV = gp[GP_INV + V];
     TRF oK = tr_pickv(Ox, Oy, Oz, K), oU = tr_pickv(Ox, Oy, Oz, U), oV = tr_pickv(Ox, Oy, Oz, V);
     TRF dU = tr_pickv(Dx, Dy, Dz, U), dV = tr_pickv(Dx, Dy, Dz, V);
     TRF idK = Act ? 1.0f / dK : (TRF)0.0f;
@@ -180,9 +179,9 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
         /* The slab's planes in t (the entry plane is the lower one when moving up). */
         float pIn = loK + (float)(up ? k : k + 1) * csK;
 #if defined(TR_SKIP)
-        int kb = (k >> TR_SKIP) << TR_SKIP;
-        int kE = up ? (kb + TR_B < mK ? kb + TR_B : mK) - 1 : kb;
-        if (k == kFirst || k == (up ? kb : (kb + TR_B < mK ? kb + TR_B : mK) - 1)) {
+        int kb = (k >> TR_SKIP) << TR_SKIP, kt = (kb + TR_B < mK ? kb + TR_B : mK) - 1; /* the layer's slices */
+        int kE = up ? kt : kb;                                                       /* its last in walk order */
+        if (k == kFirst || k == (up ? kb : kt)) {
             TRF tIn = (pIn - oK) * idK, tOut = (loK + (float)(up ? kE + 1 : kE) * csK - oK) * idK;
             TRF a = tIn > T0 ? tIn : T0, b = TR_MIN(TR_MIN(tOut, T1), Tbest);
             TRI seg = Act & (a <= b);

@@ -2,10 +2,10 @@
 
 Per stand-in, as the paper measures: 1024 x 1024, one primary ray per pixel, diffuse shading.
 For each layout (and the compressed and rank grids with empty-space skipping, `--skip`, and by the
-slice walk, `--slices`): the OpenCL grid build (device time), then frames per second and Mrays/s
-from the median of
-`--frames` (>= 5) frames after a warm-up frame (frame = trace_primary + shade_diffuse,
-device time from profiling events), and the mean cells visited and triangles tested per ray.
+slice walk, `--slices`, `--slice-packets`): the OpenCL grid build (device time), then frames per
+second and Mrays/s from the median of `--frames` (>= 5) frames after a warm-up frame (frame =
+trace_primary + shade_diffuse, device time from profiling events), and the mean cells visited and
+triangles tested per ray.
 Beside it, in the same process and on the same rays (16 x 16 tile order): Embree's BVH build
 (scene commit) and its Mrays/s on 1 and 2 threads (wall time, median of 3), and the ratio
 ours / Embree-2T. Each layout's hits are checked against Embree before its time is reported.

@@ -12,7 +12,7 @@ rank (D, R, C, L; its block size W is the RANK_W define); the mesh as the flat t
 work-groups of 8 or more; 64 measured best) under a stable stage name, and reads the hit records.
 For mt + dda `trace_closest` is the packet kernel (`packet` = 8 rays per work-item in float8 lanes,
 hits bit for bit those of the one-ray kernel, which `packet=1` selects); traversal `slices` is the
-8-ray slice walk of kernels/trace_slices.h (the same closest hits up to rounding and shared-edge
+8- or 16-ray slice walk of kernels/trace_slices.h (the same closest hits up to rounding and shared-edge
 ties; packets that are not coherent fall back to the one-ray walk).
 `DeviceRays` keeps rays resident for repeated frames.
 """
@@ -48,8 +48,8 @@ def flat_triangles(mesh) -> np.ndarray:
     The kernels read a triangle's corners with three aligned float4 loads instead of an index
     gather followed by three vertex gathers (one dependent cache miss fewer per test on large
     meshes) or nine scalar loads (the packet kernel's 8-lane gathers: 6.84 -> 7.36 Mrays/s on the
-    buddha stand-in, A/B in one session); the values are the mesh's float32 vertices, so hits are bit for bit
-    those of the indexed form. 48 B per triangle, tracer memory, not the paper's grid's."""
+    buddha stand-in, A/B in one session); the values are the mesh's float32 vertices, so hits are
+    bit for bit those of the indexed form. 48 B per triangle, tracer memory, not the paper's grid's."""
     v = np.ascontiguousarray(mesh.vertices, np.float32)
     out = np.zeros((len(mesh.faces), 3, 4), np.float32)
     out[:, :, :3] = v[np.asarray(mesh.faces, np.int64)]
@@ -61,7 +61,7 @@ def grid_params(geom) -> np.ndarray:
 
 
 def default_packet(intersect: str, traversal: str) -> int:
-    """Rays per work-item of `trace_closest`: 8 (the float8 packet kernels) for mt + dda or slices, else 1."""
+    """Rays per work-item of `trace_closest` by default: 8 (float8 lanes) for mt + dda or slices, else 1."""
     return PACKET if intersect == "mt" and traversal in ("dda", "slices") else 1
 
 
