@@ -7,7 +7,7 @@ mesh files are caught here too, before anything runs.
 
     [run]          name, device, repeats, frames, warmup
     [grid]         rho, overlap, row_order
-    [render]       size, layouts, embree_threads, skip, slices, slice_packets
+    [render]       size, layouts, embree_threads, skip, slices, slice_packets, slice_culls
     [[scenes]]     name (a stand-in or hard case, or a mesh file), scale, seed, label
     [experiments]  which artefacts to produce: table1, table2, figure1, figure3, figure4, figure5
     [figure5]      scene, scales (the FILLOFFSETS sweep), repeats
@@ -56,6 +56,7 @@ class RenderSection:
     skip: tuple[int, ...] = ()  # block edges of extra compressed and rank frames with empty-space skipping
     slices: tuple[int, ...] = ()  # block edges (0: none) of extra compressed and rank frames with the slice walk
     slice_packets: tuple[int, ...] = (8,)  # rays per packet of the slice walk (8: float8 lanes, 16: float16)
+    slice_culls: tuple[str, ...] = ("bounds",)  # the slice walk's cull: triangle bounds, or boxed references
 
 
 @dataclass(frozen=True)
@@ -120,6 +121,7 @@ CHOICES = {
     "render.skip": (2, 4, 8, 16),
     "render.slices": (0, 2, 4, 8, 16),
     "render.slice_packets": (8, 16),
+    "render.slice_culls": ("bounds", "boxes"),
     "accuracy.intersections": ("mt", "watertight", "mt64"),
     "accuracy.traversals": ("dda", "robust"),
     "accuracy.overlaps": ("bbox", "exact"),

@@ -24,7 +24,7 @@
     __global const float *restrict gp, int mx, int my, int mz, __global const uint *restrict g0, \
         __global const uint *restrict g1, __global const uint *restrict g2,                      \
         __global const uint *restrict L, __global const float *restrict tris,                    \
-        __global const uint *restrict mb
+        __global const uint *restrict mb, __global const uint *restrict rb
 
 /* Traversal variants, one walk (tr_walk) with the step chosen at compile time:
  *   TRAVERSAL_DDA     Amanatides-Woo as in the paper: the first plane crossing per axis from the
@@ -281,7 +281,7 @@ inline void tr_trace_one(uint i, __global const float *restrict org, __global co
     float t, u, v;
     uint cells, tests;
     int prim = tr_walk(org[3 * i], org[3 * i + 1], org[3 * i + 2], dir[3 * i], dir[3 * i + 1],
-                       dir[3 * i + 2], tmin[i], tmax[i], gp, mx, my, mz, g0, g1, g2, L, tris, mb,
+                       dir[3 * i + 2], tmin[i], tmax[i], gp, mx, my, mz, g0, g1, g2, L, tris, mb, rb,
                        false, &t, &u, &v, &cells, &tests);
     hit_t[i] = prim >= 0 ? t : TR_INF;
     hit_prim[i] = prim;
@@ -611,7 +611,7 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
                             __global float *restrict hit_v, __global uint *restrict counters) {
     uint i = get_global_id(0);
     if (i < n)
-        tr_trace_one(i, org, dir, tmin, tmax, gp, mx, my, mz, g0, g1, g2, L, tris, mb, hit_t, hit_prim,
+        tr_trace_one(i, org, dir, tmin, tmax, gp, mx, my, mz, g0, g1, g2, L, tris, mb, rb, hit_t, hit_prim,
                      hit_u, hit_v, counters);
 }
 #endif
@@ -646,7 +646,7 @@ __kernel void trace_occlusion(__global const float *restrict org, __global const
     float t, u, v;
     uint cells, tests;
     int prim = tr_walk(org[3 * i], org[3 * i + 1], org[3 * i + 2], dir[3 * i], dir[3 * i + 1],
-                       dir[3 * i + 2], tmin[i], tmax[i], gp, mx, my, mz, g0, g1, g2, L, tris, mb,
+                       dir[3 * i + 2], tmin[i], tmax[i], gp, mx, my, mz, g0, g1, g2, L, tris, mb, rb,
                        true, &t, &u, &v, &cells, &tests);
     occluded[i] = prim >= 0 ? 1 : 0;
     counters[2 * i] = cells;
@@ -792,6 +792,43 @@ __kernel void shade_diffuse(__global const float *restrict org, __global const f
     uchar r = (uchar)(255.0f * g + 0.5f), gg = (uchar)(250.0f * g + 0.5f), bb = (uchar)(238.0f * g + 0.5f);
     rgba[i] = (uchar4)(r, gg, bb, 255);
 }
+
+#if defined(TR_REFBOX)
+/* The boxed references rb of TR_REFBOX (trace_slices.h), one work-item per x-row of cells: for
+ * reference j of cell c, rb[2j] is its triangle (L[j]) and rb[2j + 1] the bins (tr_bin4, 16 per
+ * cell and axis) of the triangle's bounds clipped to c: byte i (x, y, z) holds the lower bin in
+ * its low nibble and the upper in its high one; byte 3 is 0xF0 (0 to 15), which every overlap
+ * test passes. */
+__kernel void ref_boxes(__global const float *restrict gp, int mx, int my, int mz, __global const uint *restrict g0,
+                        __global const uint *restrict g1, __global const uint *restrict g2,
+                        __global const uint *restrict L, __global const float *restrict tris,
+                        __global uint *restrict rb) {
+    uint row = get_global_id(0);
+    if (row >= (uint)my * (uint)mz)
+        return;
+    int y = (int)(row % (uint)my), z = (int)(row / (uint)my);
+    __global const float4 *restrict tris4 = (__global const float4 *)tris;
+    const float4 lo = (float4)(gp[GP_LO], gp[GP_LO + 1], gp[GP_LO + 2], 0.0f);
+    const float4 iv = (float4)(gp[GP_INV], gp[GP_INV + 1], gp[GP_INV + 2], 0.0f);
+    for (int x = 0; x < mx; x++) {
+        uint lb, le;
+        tr_cell_range(g0, g1, g2, x, y, z, mx, my, &lb, &le);
+        const float4 c = (float4)((float)x, (float)y, (float)z, 0.0f);
+        for (uint j = lb; j < le; j++) {
+            uint tri = L[j];
+            __global const float4 *w = tris4 + 3 * (size_t)tri;
+            float4 p0 = w[0], p1 = w[1], p2 = w[2];
+            float4 bl = p0 < p1 ? p0 : p1, bh = p0 < p1 ? p1 : p0;
+            bl = bl < p2 ? bl : p2;
+            bh = bh < p2 ? p2 : bh;
+            int4 l = tr_bin4(bl, lo, iv, c), h = tr_bin4(bh, lo, iv, c);
+            rb[2 * (size_t)j] = tri;
+            rb[2 * (size_t)j + 1] = (uint)(l.x | (h.x << 4)) | ((uint)(l.y | (h.y << 4)) << 8) |
+                                    ((uint)(l.z | (h.z << 4)) << 16) | (0xF0u << 24);
+        }
+    }
+}
+#endif
 
 #if defined(TR_SKIP)
 /* The block bitmap mb of TR_SKIP: one work-item per word; bit b of word w is set when block

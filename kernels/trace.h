@@ -55,6 +55,17 @@ inline int tr_cell(float p, float lo, float inv, int m) {
 
 /* The triangle range [*b, *e) of cell (x, y, z); the layouts differ only here.
  * g0, g1, g2: compressed D, O, H; uncompressed cells (M x 2); compact cells (M + 1); rank D, R, C. */
+/* The bin, of TR_BINS (16) per cell and axis, of point p inside cell c (both per axis, x y z in
+ * .xyz): from the same (p - lo) * inv as tr_cell, clamped to the cell's first and last bin.
+ * Monotonic in p, so a point inside a box has its bin between the bins of the box's corners. */
+#define TR_BINS 16
+inline int4 tr_bin4(float4 p, float4 lo, float4 inv, float4 c) {
+    float4 f = ((p - lo) * inv - c) * (float)TR_BINS;
+    f = f > 0.0f ? f : 0.0f;
+    f = f < (float)(TR_BINS - 1) ? f : (float)(TR_BINS - 1);
+    return convert_int4(f);
+}
+
 inline void tr_cell_range(__global const uint *restrict g0, __global const uint *restrict g1,
                           __global const uint *restrict g2, int x, int y, int z, int mx, int my,
                           uint *b, uint *e) {

@@ -30,6 +30,16 @@
  * can differ in the last bits (another base point), and so can the triangle id where two
  * triangles share an edge.
  *
+ * With TR_REFBOX (cull "boxes") the cull reads, instead of each candidate's triangle, its boxed
+ * reference rb (kernel ref_boxes, trace.cl): the triangle id and the bins (tr_bin4, 16 per cell and
+ * axis) of the triangle's bounds clipped to the cell, in one 8-byte entry per reference of L.
+ * The candidate is kept when its bins overlap those of the slice's box in that cell; bins are
+ * monotonic in position, so a hit point inside both boxes has its bin inside both bin ranges,
+ * and the box's 1/64-cell widening covers the rounding between the two kernels. The cull then
+ * streams through contiguous entries and loads only the triangles it keeps, prefetched as they
+ * are kept (each cell's entries are prefetched when its range is looked up): on the big scans
+ * the triangle loads of the cull were the walk's cost (a quarter to half of its samples), and
+ * the frame is 1.15-1.2 x faster (thai, lucy), 0.92-1.01 x on the smaller scenes.
  * With TR_SKIP each block layer (2^TR_SKIP slices) is first checked as a whole: when the block
  * bits of its rectangle are all clear, the packet moves past the layer without a lookup.
  * A packet whose rays do not all move the same way along K (scattered rays, a ray parallel to
@@ -41,6 +51,8 @@
 #endif
 
 #define TR_BATCH 32 /* candidates per cull pass (thai stand-in: 32 vs one at a time, 6.9 vs 6.2 Mrays/s) */
+#define TR_RECT 16  /* cells per lookup pass of the boxed cull (their references prefetched together) */
+#define TR_KEEP 64  /* survivors of the boxed cull per test pass (their triangles prefetched as kept) */
 
 /* The packet's lane types and helpers: TR_PACKET rays per work-item (8: float8, 16: float16), a
  * statement per lane X(component, index), any, min, and horizontal min, max, sum. */
@@ -111,6 +123,22 @@ inline void tr_rect(TRI seg, TRF a, TRF b, TRF oU, TRF dU, TRF oV, TRF dV, float
     *v1 = tr_cell(vmax + ev, loV, ivV, mV);
 }
 
+/* Tests the kept candidates keep[0, nk) against the live rays (the walk's state in scope). */
+#define TR_TEST_KEPT(keep, nk)                                                                   \
+    for (uint j = 0; j < (nk); j++) {                                                            \
+        uint tri = keep[j];                                                                      \
+        __global const float4 *w = tris4 + 3 * (size_t)tri;                                      \
+        TRF tt, uu, vv;                                                                          \
+        Tests += live;                                                                           \
+        TRI ok = Act & tr_mt_shared(w[0], w[1], w[2], Ox, Oy, Oz, Dx, Dy, Dz, Tb, &tt, &uu, &vv); \
+        ok &= (tt >= Rmin) & ((tt < Rbest) | ((tt == Rbest) & ((int)tri < Prim)));               \
+        Rbest = ok ? tt : Rbest;                                                                 \
+        Prim = ok ? (TRI)(int)tri : Prim;                                                        \
+        Hu = ok ? uu : Hu;                                                                       \
+        Hv = ok ? vv : Hv;                                                                       \
+        Found |= ok;                                                                             \
+    }
+
 /* Cell (k, u, v) of the permuted axes (K, U = K + 1, V = K + 2, mod 3) as x, y, z. */
 #define TR_XYZ(K, k, u, v, x, y, z)                                                              \
     {                                                                                            \
@@ -148,7 +176,7 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
     bool up = !TR_ANY(Act & (dK <= 0.0f)), down = !TR_ANY(Act & (dK >= 0.0f));
     if (!up && !down) {
         for (uint i = i0; i < n && i < i0 + (uint)TR_PACKET; i++)
-            tr_trace_one(i, org, dir, tmin, tmax, gp, mx, my, mz, g0, g1, g2, L, tris, mb, hit_t, hit_prim,
+            tr_trace_one(i, org, dir, tmin, tmax, gp, mx, my, mz, g0, g1, g2, L, tris, mb, rb, hit_t, hit_prim,
                          hit_u, hit_v, counters);
         return;
     }
@@ -158,6 +186,10 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
     const float loK = gp[GP_LO + K], csK = gp[GP_CELL + K], ivK = gp[GP_INV + K];
     const float loU = gp[GP_LO + U], csU = gp[GP_CELL + U], ivU = gp[GP_INV + U];
     const float loV = gp[GP_LO + V], csV = gp[GP_CELL + V], ivV = gp[GP_INV + V];
+#if defined(TR_REFBOX)
+    const float4 glo4 = (float4)(gp[GP_LO], gp[GP_LO + 1], gp[GP_LO + 2], 0.0f);
+    const float4 giv4 = (float4)(gp[GP_INV], gp[GP_INV + 1], gp[GP_INV + 2], 0.0f);
+#endif
     TRF oK = tr_pickv(Ox, Oy, Oz, K), oU = tr_pickv(Ox, Oy, Oz, U), oV = tr_pickv(Ox, Oy, Oz, V);
     TRF dU = tr_pickv(Dx, Dy, Dz, U), dV = tr_pickv(Dx, Dy, Dz, V);
     TRF idK = Act ? 1.0f / dK : (TRF)0.0f;
@@ -227,6 +259,49 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
             TRF Rmin = Tmin - Tb, Rbest = Tbest - Tb;
             TRI Found = 0;
             TRU live = TR_AS_U(Act) & 1u;
+#if defined(TR_REFBOX)
+            uint keep[TR_KEEP], nk = 0, last = 0;
+            __global const uint2 *restrict rb2 = (__global const uint2 *)rb;
+            const int nu = u1 - u0 + 1, nc = nu * (v1 - v0 + 1);
+            for (int c0 = 0; c0 < nc; c0 += TR_RECT) {
+                /* The cells' ranges first, with their boxed references prefetched. */
+                int cx[TR_RECT], cy[TR_RECT], cz[TR_RECT];
+                uint clb[TR_RECT], cle[TR_RECT];
+                const int ni = nc - c0 < TR_RECT ? nc - c0 : TR_RECT;
+                for (int i = 0; i < ni; i++) {
+                    int u = u0 + (c0 + i) % nu, v = v0 + (c0 + i) / nu, x, y, z;
+                    TR_XYZ(K, k, u, v, x, y, z)
+                    tr_cell_range(g0, g1, g2, x, y, z, mx, my, &clb[i], &cle[i]);
+                    cx[i] = x, cy[i] = y, cz[i] = z;
+                    __builtin_prefetch(rb2 + clb[i]);
+                }
+                for (int i = 0; i < ni; i++) {
+                    const int x = cx[i], y = cy[i], z = cz[i];
+                    const uint lb = clb[i], le = cle[i];
+                    Cells += live;
+                    const float4 c4 = (float4)((float)x, (float)y, (float)z, 0.0f);
+                    const uchar4 qlo = convert_uchar4(tr_bin4(bLo, glo4, giv4, c4)) & (uchar4)(15, 15, 15, 0);
+                    const uchar4 qhi = convert_uchar4(tr_bin4(bHi, glo4, giv4, c4)) | (uchar4)(0, 0, 0, 15);
+                    for (uint kk = lb; kk < le; kk++) {
+                        uint2 r = rb2[kk];
+                        uint tri = r.x;
+                        char4 in = (as_uchar4(r.y & 0x0F0F0F0Fu) <= qhi) & (as_uchar4((r.y >> 4) & 0x0F0F0F0Fu) >= qlo);
+                        bool kp = as_int(in) == -1;
+                        last = kp ? tri : last;
+                        __global const char *pf = (__global const char *)(tris4 + 3 * (size_t)last);
+                        __builtin_prefetch(pf);
+                        __builtin_prefetch(pf + 47);
+                        keep[nk] = tri;
+                        nk += kp ? 1u : 0u;
+                        if (nk == TR_KEEP) {
+                            TR_TEST_KEPT(keep, nk)
+                            nk = 0;
+                        }
+                    }
+                }
+            }
+            TR_TEST_KEPT(keep, nk)
+#else
             for (int v = v0; v <= v1; v++)
                 for (int u = u0; u <= u1; u++) {
                     int x, y, z;
@@ -250,21 +325,10 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
                             keep[nk] = tri;
                             nk += (o2.x | o2.y) == 0 ? 1u : 0u;
                         }
-                        for (uint j = 0; j < nk; j++) {
-                            uint tri = keep[j];
-                            __global const float4 *w = tris4 + 3 * (size_t)tri;
-                            TRF tt, uu, vv;
-                            Tests += live;
-                            TRI ok = Act & tr_mt_shared(w[0], w[1], w[2], Ox, Oy, Oz, Dx, Dy, Dz, Tb, &tt, &uu, &vv);
-                            ok &= (tt >= Rmin) & ((tt < Rbest) | ((tt == Rbest) & ((int)tri < Prim)));
-                            Rbest = ok ? tt : Rbest;
-                            Prim = ok ? (TRI)(int)tri : Prim;
-                            Hu = ok ? uu : Hu;
-                            Hv = ok ? vv : Hv;
-                            Found |= ok;
-                        }
+                        TR_TEST_KEPT(keep, nk)
                     }
                 }
+#endif
             Tbest = Found ? Tb + Rbest : Tbest;
         }
         Act &= ~(((Prim >= 0) & (Tbest <= tOut)) | (tOut >= T1));

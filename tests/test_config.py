@@ -41,6 +41,8 @@ def test_good_config(tmp_path):
     (GOOD.replace("[grid]", "[render]\nskip = [8, 3]\n[grid]"), r"render\.skip\[1\] = 3 is not one of 2, 4, 8, 16"),
     (GOOD.replace("[grid]", "[render]\nslices = [4, 1]\n[grid]"), r"render\.slices\[1\] = 1 is not one of 0, 2, 4, 8, 16"),
     (GOOD.replace("[grid]", "[render]\nslice_packets = [32]\n[grid]"), r"render\.slice_packets\[0\] = 32 is not one of 8, 16"),
+    (GOOD.replace("[grid]", "[render]\nslice_culls = [\"boxes\", \"tight\"]\n[grid]"),
+     r"render\.slice_culls\[1\] = 'tight' is not one of bounds, boxes"),
     (GOOD.replace("[[scenes]]", "[[scenes]]\nlabel = 3"), r"scenes\[0\]\.label must be str"),
     ("[run]\nname = 't'\n", "at least one \\[\\[scenes\\]\\]"),
     (GOOD + '\n[[scenes]]\nname = "fairy_forest"\n', "listed twice"),

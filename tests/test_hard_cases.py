@@ -13,7 +13,8 @@ from harness.trace.cracks import crack_rays, miss_shares
 from harness.trace.rays import Rays, camera_rays
 from harness.trace.tracer import INTERSECTIONS, TRAVERSALS, GridTracer, build_grid
 
-VARIANTS = [(i, t) for i in INTERSECTIONS for t in TRAVERSALS if t != "slices" or i == "mt"]  # slices: mt only
+# (intersection, traversal); the slice walk (mt only) with either cull, "slices" being its bounds cull
+VARIANTS = [(i, t) for i in INTERSECTIONS for t in TRAVERSALS if t != "slices" or i == "mt"] + [("mt", "slices+boxes")]
 
 
 @pytest.fixture(scope="module")
@@ -29,7 +30,8 @@ def trace_all(device, mesh, rays, grid=None, overlap="exact"):
     grid = grid if grid is not None else build_grid(device, mesh, "compressed", overlap=overlap)[0]
     out = {}
     for intersect, traversal in VARIANTS:
-        tr = GridTracer(device, mesh, grid, intersect=intersect, traversal=traversal, guard=True)
+        walk, _, cull = traversal.partition("+")
+        tr = GridTracer(device, mesh, grid, intersect=intersect, traversal=walk, guard=True, cull=cull or "bounds")
         h = tr.trace(rays)
         assert tr.check_guards() == {}, (intersect, traversal)
         hit = h.prim >= 0

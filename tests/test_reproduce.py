@@ -47,6 +47,11 @@ def test_smoke_run_has_every_artefact(smoke_run):
         skip = df[(df.experiment == "render") & (df.variant == variant)]
         assert {"trace_s", "block_bits_s", "bytes_block_bits", "agreement"} <= set(skip.metric), variant
         assert set(skip.scene) == scenes, variant
+    boxes = df[(df.experiment == "render") & (df.variant == "rank+slices8+skip4+boxes")]
+    assert {"trace_s", "ref_boxes_s", "bytes_ref_boxes", "agreement"} <= set(boxes.metric) and set(boxes.scene) == scenes
+    refs = df[(df.experiment == "build") & (df.variant == "compressed") & (df.metric == "references")].groupby("scene").value.max()
+    rb = boxes[boxes.metric == "bytes_ref_boxes"].groupby("scene").value.max()
+    assert (rb == 8 * refs.loc[rb.index]).all() and len(rb) == len(scenes)
     assert (run_dir / "files" / "figure1_lucy.png").stat().st_size > 1000
     assert not (run_dir / "parts").exists()
 
@@ -57,7 +62,8 @@ def test_report_files_and_links(smoke_run, tmp_path):
     index = Path(build_report(run_dir, tmp_path))
     html = index.read_text()
     for section in ("Table 1", "Table 2", "Figure 1", "Figure 3", "Figure 4", "Figure 5", "Embree",
-                    "Beyond the paper: build and trace speed", "skipping / Embree 2T", "slice walk / Embree 2T"):
+                    "Beyond the paper: build and trace speed", "skipping / Embree 2T", "slice walk / Embree 2T",
+                    "boxed references build"):
         assert section in html, section
     links = re.findall(r'(?:src|href)="([^"#]+)"', html)
     assert links

@@ -258,6 +258,11 @@ def test_cli_trace_and_render(tmp_path):
     assert r.returncode == 0 and (tmp_path / "s.png").stat().st_size > 0, r.stderr
     r = run("render", "--scene", "watertight_sphere", "--size", "32", "--packet", "16", "--out", str(tmp_path / "p.png"))
     assert r.returncode == 2 and "--packet 16 needs --traversal slices" in r.stderr and not (tmp_path / "p.png").exists()
+    r = run("render", "--scene", "watertight_sphere", "--size", "32", "--traversal", "slices", "--cull", "boxes",
+            "--out", str(tmp_path / "b.png"))
+    assert r.returncode == 0 and (tmp_path / "b.png").stat().st_size > 0, r.stderr
+    r = run("render", "--scene", "watertight_sphere", "--size", "32", "--cull", "boxes", "--out", str(tmp_path / "c.png"))
+    assert r.returncode == 2 and "--cull boxes needs --traversal slices" in r.stderr and not (tmp_path / "c.png").exists()
     np.savez(tmp_path / "bad.npz", origins=np.zeros((2, 3)))
     r = run("trace", "--scene", "watertight_sphere", "--rays", str(tmp_path / "bad.npz"), "--out", str(tmp_path / "h.npz"))
     assert r.returncode == 2 and "directions" in r.stderr and not (tmp_path / "h.npz").exists()

@@ -200,15 +200,16 @@ def slices_grids(mesh):
     return grids
 
 
-@pytest.mark.parametrize("seed,block,packet", [(0, 0, 8), (1, 4, 8), (0, 4, 16), (1, 0, 16)])
-def test_slices_agree_with_embree_and_the_dda_walk(device, seed, block, packet):
+@pytest.mark.parametrize("seed,block,packet,cull", [(0, 0, 8, "bounds"), (1, 4, 8, "bounds"), (0, 4, 16, "bounds"),
+                                                    (1, 0, 16, "bounds"), (0, 4, 8, "boxes"), (1, 0, 16, "boxes")])
+def test_slices_agree_with_embree_and_the_dda_walk(device, seed, block, packet, cull):
     """The slice walk on coherent packets (and its fallback on the rest) finds Embree's hits, the
-    same on every layout, and the DDA walk's triangles but for shared-edge ties."""
+    same on every layout, and the DDA walk's triangles but for shared-edge ties; either cull."""
     mesh = clustered_soup(seed + 7)
     rays = bundled_rays(mesh, seed + 30)
     ref = EmbreeOracle(mesh).trace(rays, threads=2)
     diag = float(np.linalg.norm(mesh.bounds[1].astype(np.float64) - mesh.bounds[0]))
-    hits = {k: GridTracer(device, mesh, g, traversal="slices", skip=block, packet=packet).trace(rays)
+    hits = {k: GridTracer(device, mesh, g, traversal="slices", skip=block, packet=packet, cull=cull).trace(rays)
             for k, g in slices_grids(mesh).items()}
     first = hits["compressed"]
     for layout, h in hits.items():  # ties resolve by triangle id, so the order of L does not matter
@@ -222,8 +223,8 @@ def test_slices_agree_with_embree_and_the_dda_walk(device, seed, block, packet):
     np.testing.assert_allclose(first.t[both], dda.t[both], rtol=0, atol=1e-5 * diag)
 
 
-@pytest.mark.parametrize("block,packet", [(0, 8), (4, 8), (4, 16)])
-def test_slices_fallback_is_the_one_ray_walk(device, block, packet):
+@pytest.mark.parametrize("block,packet,cull", [(0, 8, "bounds"), (4, 8, "bounds"), (4, 16, "bounds"), (4, 16, "boxes")])
+def test_slices_fallback_is_the_one_ray_walk(device, block, packet, cull):
     """Packets whose live rays move both ways along every axis are traced by tr_walk: bit for bit the
     one-ray kernel, counters included. The rays start inside the box (so all are live) in opposite
     pairs, some of them parallel to an axis or with -0.0 components."""
@@ -239,7 +240,7 @@ def test_slices_fallback_is_the_one_ray_walk(device, block, packet):
     rays = Rays.checked(o.astype(np.float32), d.astype(np.float32))
     grid = reference_grids(mesh)["compressed"]
     one = GridTracer(device, mesh, grid, packet=1, skip=block).trace(rays)
-    sl = GridTracer(device, mesh, grid, traversal="slices", skip=block, packet=packet).trace(rays)
+    sl = GridTracer(device, mesh, grid, traversal="slices", skip=block, packet=packet, cull=cull).trace(rays)
     assert (one.prim >= 0).mean() > 0.1
     assert same(one, sl)
 
@@ -248,9 +249,9 @@ def test_slices_by_hand(device):
     """The 8 x 1 x 1 grid of test_skipping_by_hand, one triangle in cell 6 (x = 6.5). A +x packet of
     4 rays that hit it and 4 that pass beside it looks up one cell per slice: 7 for the hits (slices
     0-6), 8 for the misses; the triangle is tested once, in slice 6, against all 8 (in slice 7 its
-    bounds miss the slice's box). With blocks of 2 cells the layers 0-5 are skipped: 1 and 2 cells.
-    A -x packet from x = 9 looks up cells 7 and 6 for the hits, all 8 (or, skipping, 7 and 6) for
-    the misses."""
+    bounds miss the slice's box; its boxed reference is cell 6's only). With blocks of 2 cells the
+    layers 0-5 are skipped: 1 and 2 cells. A -x packet from x = 9 looks up cells 7 and 6 for the
+    hits, all 8 (or, skipping, 7 and 6) for the misses. Both culls count alike."""
     v = np.array([[6.5, -0.1, -0.1], [6.5, 1.1, 0.45], [6.5, 0.45, 1.1]], np.float32)
     mesh = Mesh.checked("one", v, [[0, 1, 2]])
     geom = GridGeometry(np.zeros(3, np.float32), np.array([8, 1, 1], np.float32), (8, 1, 1))
@@ -260,9 +261,9 @@ def test_slices_by_hand(device):
     d = np.array([[s, 0, 0] for s in (1.0, -1.0) for _ in yz], np.float32)
     rays = Rays.checked(o, d)
     hit = [0] * 4 + [-1] * 4
-    for packet in (8, 16):  # two packets of 8, or one of 16 whose rays move both ways: the one-ray walk
-        plain = GridTracer(device, mesh, grid, traversal="slices", packet=packet).trace(rays)
-        skip = GridTracer(device, mesh, grid, traversal="slices", skip=2, packet=packet).trace(rays)
+    for packet, cull in ((8, "bounds"), (8, "boxes"), (16, "bounds")):  # 16: rays both ways, the one-ray walk
+        plain = GridTracer(device, mesh, grid, traversal="slices", packet=packet, cull=cull).trace(rays)
+        skip = GridTracer(device, mesh, grid, traversal="slices", skip=2, packet=packet, cull=cull).trace(rays)
         assert plain.prim.tolist() == skip.prim.tolist() == hit + hit
         np.testing.assert_allclose(plain.t, [7.5] * 4 + [np.inf] * 4 + [2.5] * 4 + [np.inf] * 4, rtol=1e-6)
         if packet == 8:
@@ -296,4 +297,50 @@ def test_slices_choices_are_checked():
     with pytest.raises(GridbenchError, match="packet 16: choose 1, or 8 with intersection mt and traversal dda"):
         trace_defines("compressed", packet=16)
     d = trace_defines("compressed", traversal="slices", packet=16, skip=4)
-    assert d["TRAVERSAL_SLICES"] and d["TR_PACKET"] == 16 and d["TR_SKIP"] == 2
+    assert d["TRAVERSAL_SLICES"] and d["TR_PACKET"] == 16 and d["TR_SKIP"] == 2 and "TR_REFBOX" not in d
+    assert trace_defines("rank", traversal="slices", packet=8, cull="boxes")["TR_REFBOX"]
+    with pytest.raises(GridbenchError, match="cull 'boxes' is the slice walk's: use traversal slices, not 'dda'"):
+        trace_defines("compressed", cull="boxes")
+    with pytest.raises(GridbenchError, match="unknown cull 'tight' \\(choose bounds, boxes\\)"):
+        trace_defines("compressed", traversal="slices", packet=8, cull="tight")
+
+
+def numpy_ref_boxes(grid, mesh):
+    """Per reference of a compact grid's L: its cell's bins (16 per axis) of the triangle's bounds
+    clipped to the cell, from the same float32 (p - lo) * inv as the kernel's tr_bin4."""
+    g = grid.geometry
+    j = np.arange(len(grid.L))
+    cell = np.searchsorted(grid.cells, j, side="right") - 1
+    mx, my, _ = g.res
+    c = np.stack([cell % mx, (cell // mx) % my, cell // (mx * my)], axis=1).astype(np.float32)
+    tv = mesh.triangle_vertices()[grid.L.astype(np.int64)]
+    inv = g.inv_cell_size.astype(np.float32)
+
+    def bins(p):
+        f = ((p.astype(np.float32) - g.lo) * inv - c) * np.float32(16)
+        return np.clip(f, 0, 15).astype(np.int64)
+    return bins(tv.min(axis=1)), bins(tv.max(axis=1))
+
+
+def test_ref_boxes_match_numpy(device):
+    """Kernel ref_boxes: each entry is its reference's triangle and the bins of that triangle's bounds
+    in its cell, as numpy computes them (but for a bin edge rounded the other way), on every layout."""
+    mesh = clustered_soup(5)
+    grids = reference_grids(mesh)
+    lo, hi = numpy_ref_boxes(grids["compact"], mesh)
+    assert (hi - lo).min() >= 0 and ((lo == 0) & (hi == 15)).all(axis=1).mean() < 0.5  # clipped, not all whole cells
+    for layout, grid in slices_grids(mesh).items():
+        tr = GridTracer(device, mesh, grid, traversal="slices", cull="boxes")
+        rb = device.read(tr.rb, 2 * len(grid.L), np.uint32).reshape(-1, 2)
+        assert tr.ref_boxes_bytes == 8 * len(grid.L) and tr.ref_boxes_seconds > 0
+        if layout != "compact":  # other layouts order L within a cell alike, so compare as cell lists
+            assert np.array_equal(np.sort(rb[:, 0]), np.sort(grids["compact"].L)), layout
+            continue
+        assert np.array_equal(rb[:, 0], grid.L)
+        word = rb[:, 1]
+        got_lo = np.stack([(word >> (8 * a)) & 15 for a in range(3)], axis=1)
+        got_hi = np.stack([(word >> (8 * a + 4)) & 15 for a in range(3)], axis=1)
+        assert ((word >> 24) == 0xF0).all()
+        for got, want in ((got_lo, lo), (got_hi, hi)):
+            assert np.abs(got.astype(np.int64) - want).max() <= 1
+            assert (got == want).mean() >= 0.999

@@ -5,7 +5,8 @@ against Embree (agreement share and largest t difference where the triangle ids 
 `run.frames` timed frames of `render.size`² primary rays, one per pixel, with the scene's
 declared effects and diffuse shading; a frame's time is the device time of all its launches.
 Beyond the paper, the compressed and rank grids are also traced with empty-space skipping
-(`render.skip`) and by the slice walk (`render.slices`, `render.slice_packets`, kernels/trace_slices.h).
+(`render.skip`) and by the slice walk (`render.slices`, `render.slice_packets`, `render.slice_culls`,
+kernels/trace_slices.h).
 Embree traces the same ray buffer on 1 and 2 threads (wall time; embreex has no shading step,
 so its frame is the trace alone and `trace_s` is the like-for-like comparison).
 """
@@ -47,10 +48,10 @@ def skip_variant(layout: str, block: int) -> str:
     return f"{layout}+skip{block}"
 
 
-def slices_variant(layout: str, block: int, packet: int) -> str:
+def slices_variant(layout: str, block: int, packet: int, cull: str = "bounds") -> str:
     """The render variant of a layout's grid traced by the slice walk in packets of `packet` rays
-    (skipping block^3 cells if block > 0)."""
-    return f"{layout}+slices{packet}" + (f"+skip{block}" if block else "")
+    (skipping block^3 cells if block > 0; culling by boxed references if `cull` is "boxes")."""
+    return f"{layout}+slices{packet}" + (f"+skip{block}" if block else "") + ("+boxes" if cull == "boxes" else "")
 
 
 def _frames(ctx, scene, variant: str, grid, oracle, reference, **tracer_kw):
@@ -74,6 +75,9 @@ def _frames(ctx, scene, variant: str, grid, oracle, reference, **tracer_kw):
     if r.tracer.skip:
         out += [row(EXPERIMENT, name, variant, "block_bits_s", r.tracer.block_bits_seconds, "s"),
                 row(EXPERIMENT, name, variant, "bytes_block_bits", r.tracer.block_bits_bytes, "B")]
+    if r.tracer.cull == "boxes":
+        out += [row(EXPERIMENT, name, variant, "ref_boxes_s", r.tracer.ref_boxes_seconds, "s"),
+                row(EXPERIMENT, name, variant, "bytes_ref_boxes", r.tracer.ref_boxes_bytes, "B")]
     for kind, count in first.rays.items():
         out.append(row(EXPERIMENT, name, variant, f"rays_{kind}", count, "count"))
     for i in range(cfg.run.frames):
@@ -100,8 +104,9 @@ def measure(ctx, scene) -> list[dict]:
     for layout in SKIP_LAYOUTS:  # beyond the paper: the same grids, traced with empty-space skipping
         if layout in grids and layout in cfg.render.layouts:
             variants += [(skip_variant(layout, b), grids[layout], {"skip": b}) for b in cfg.render.skip]
-            variants += [(slices_variant(layout, b, p), grids[layout], {"skip": b, "traversal": "slices", "packet": p})
-                         for p in cfg.render.slice_packets for b in cfg.render.slices]
+            variants += [(slices_variant(layout, b, p, c), grids[layout],
+                          {"skip": b, "traversal": "slices", "packet": p, "cull": c})
+                         for c in cfg.render.slice_culls for p in cfg.render.slice_packets for b in cfg.render.slices]
     for variant, grid, tracer_kw in variants:
         rows, rays, reference = _frames(ctx, scene, variant, grid, oracle, reference, **tracer_kw)
         out += rows

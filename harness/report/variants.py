@@ -8,8 +8,9 @@ Three questions, each answered from the build and render rows of the same run:
 - Build plus one frame, ours against Embree's BVH build plus the same frame on 2 threads.
 And two about tracing: what empty-space skipping (render variants <layout>+skipB, the same
 grid plus one bit per block of B^3 cells) buys over the paper's cell-by-cell walk, and what the
-slice walk (<layout>+slicesP[+skipB]: P = 8 or 16 coherent rays per packet walk the grid slice by
-slice and share every cell lookup and triangle load) buys over both.
+slice walk (<layout>+slicesP[+skipB][+boxes]: P = 8 or 16 coherent rays per packet walk the grid
+slice by slice and share every cell lookup and triangle load; +boxes culls by boxed references)
+buys over both.
 """
 
 from __future__ import annotations
@@ -67,7 +68,7 @@ def variants(ctx: Ctx) -> str | None:
                    "build + frame, rank", "Embree BVH + frame (2T)", "ours / Embree"], speed_rows,
                   "Triangles per second of the whole build (sum of stage medians); build plus one frame at the run's "
                   "size, ours (the best of compressed and rank, each with the paper's walk, with skipping and with "
-                  "the slice walk, whose block bits count as build, where measured) against "
+                  "the slice walk, whose block bits and boxed references count as build, where measured) against "
                   "Embree's BVH build (scene commit) plus its 2-thread trace of the same rays. A dash where the run "
                   "lacks the rows.")]
     body += [t for t in (skip_table(ctx), slices_table(ctx)) if t]
@@ -80,12 +81,14 @@ def _skip_variants(d, s, layout: str) -> list[str]:
 
 
 def _slices_key(v: str, layout: str):
-    """(rays per packet, block edge) of a slice-walk variant <layout>+slices<P>[+skip<B>], else None."""
-    head, _, block = v.partition("+skip")
+    """(rays per packet, block edge, cull) of a slice-walk variant <layout>+slices<P>[+skip<B>][+boxes],
+    else None."""
+    name = v.removesuffix("+boxes")
+    head, _, block = name.partition("+skip")
     packet = head.removeprefix(f"{layout}+slices")
-    if head == packet or not packet.isdigit():
+    if head == packet or not packet.isdigit() or not (block or "0").isdigit():
         return None
-    return int(packet), int(block or 0)
+    return int(packet), int(block or 0), "boxes" if name != v else "bounds"
 
 
 def _slices_variants(d, s, layout: str) -> list[str]:
@@ -94,8 +97,10 @@ def _slices_variants(d, s, layout: str) -> list[str]:
 
 
 def _frame_and_bits(d, s, v):
-    """A variant's frame plus the build of its block bits (part of its structure; none without skipping)."""
-    return _sum(d.med("render", s, v, "frame_s"), d.med("render", s, v, "block_bits_s") or 0.0)
+    """A variant's frame plus the build of its block bits and boxed references (part of its
+    structure; none without skipping or boxes)."""
+    return _sum(d.med("render", s, v, "frame_s"), d.med("render", s, v, "block_bits_s") or 0.0,
+                d.med("render", s, v, "ref_boxes_s") or 0.0)
 
 
 def _best_frame(d, s, layout: str):
@@ -146,22 +151,26 @@ def slices_table(ctx: Ctx) -> str | None:
             best_skip = min((t for t in skips if t is not None), default=None)
             for v in _slices_variants(d, s, layout):
                 t = d.med("render", s, v, "trace_s")
-                packet, block = _slices_key(v, layout)
-                rows.append([esc(paper.label(s)), esc(layout), count(packet), esc(str(block) if block else "none"),
+                packet, block, cull = _slices_key(v, layout)
+                rows.append([esc(paper.label(s)), esc(layout), count(packet), esc(str(block) if block else "none"), esc(cull),
                              num(_div(_div(rays, plain), 1e6), 3, "M/s"), num(_div(_div(rays, best_skip), 1e6), 3, "M/s"),
                              num(_div(_div(rays, t), 1e6), 3, "M/s"), ratio(_div(plain, t)),
                              num(d.med("render", s, layout, "tris_per_ray"), 3), num(d.med("render", s, v, "tris_per_ray"), 3),
-                             num(d.med("render", s, v, "cells_per_ray"), 3), ratio(_div(emb, t))])
+                             num(d.med("render", s, v, "cells_per_ray"), 3), ms(d.med("render", s, v, "ref_boxes_s")),
+                             count(d.med("render", s, v, "bytes_ref_boxes")), ratio(_div(emb, t))])
     if not rows:
         return None
-    return table(["scene", "layout", "rays per packet", "skipping blocks", "primary rays, paper's walk",
+    return table(["scene", "layout", "rays per packet", "skipping blocks", "cull", "primary rays, paper's walk",
                   "best DDA with skipping",
                   "slice walk", "speed-up over the paper's walk", "triangles tested per ray, paper's walk",
-                  "slice walk", "cells looked up per ray, slice walk", "slice walk / Embree 2T"], rows,
+                  "slice walk", "cells looked up per ray, slice walk", "boxed references build", "boxed references (B)",
+                  "slice walk / Embree 2T"], rows,
                  f"The slice walk on {ctx.device}: the same grid and rays; the 8 rays of a 4 x 2 pixel block (or the "
                  "16 of a 4 x 4 block) walk the grid together, slice by slice along their dominant axis, and test "
                  "every triangle of the cells their segments cross against all of them at once (a triangle whose "
-                 "bounds miss the slice's box around the segments is skipped). A ray's counts are the lookups and tests done while it was "
+                 "bounds miss the slice's box around the segments is skipped; cull bounds loads each triangle for "
+                 "this, cull boxes reads its boxed reference instead: the triangle id and its bounds in the cell, "
+                 "16 steps per cell and axis, 8 B per reference, built once like the block bits). A ray's counts are the lookups and tests done while it was "
                  "live, each shared by the packet's live rays (cells: often more than the one-ray walk's; tests: "
                  "fewer where the bounds cull removes more than the packet adds). Hits agree with Embree (agreement table). Ratios above 1 mean faster than Embree on "
                  "2 threads.")

@@ -2,7 +2,7 @@
 
 Per stand-in, as the paper measures: 1024 x 1024, one primary ray per pixel, diffuse shading.
 For each layout (and the compressed and rank grids with empty-space skipping, `--skip`, and by the
-slice walk, `--slices`, `--slice-packets`): the OpenCL grid build (device time), then frames per
+slice walk, `--slices`, `--slice-packets`, `--slice-culls`): the OpenCL grid build (device time), then frames per
 second and Mrays/s from the median of `--frames` (>= 5) frames after a warm-up frame (frame =
 trace_primary + shade_diffuse, device time from profiling events), and the mean cells visited and
 triangles tested per ray.
@@ -25,7 +25,7 @@ LAYOUTS = ("compressed", "uncompressed", "compact", "rank")
 
 
 def bench_scene(device, name: str, scale: float, size: int, frames: int, layouts, local_size: int,
-                skips=(), slices=(), slice_packets=(8,)) -> list[dict]:
+                skips=(), slices=(), slice_packets=(8,), slice_culls=("bounds",)) -> list[dict]:
     from harness.cl import StageTimes
     from harness.oracle import EmbreeOracle, agreement
     from harness.scenes import load_scene
@@ -37,17 +37,18 @@ def bench_scene(device, name: str, scale: float, size: int, frames: int, layouts
     orc = EmbreeOracle(mesh)
     rows = []
     rays = None
-    runs = [(layout, layout, 0, "dda", 8) for layout in layouts]
-    runs += [(skip_variant(layout, b), layout, b, "dda", 8) for layout in layouts if layout in SKIP_LAYOUTS for b in skips]
-    runs += [(slices_variant(layout, b, p), layout, b, "slices", p) for layout in layouts if layout in SKIP_LAYOUTS
-             for p in slice_packets for b in slices]
+    runs = [(layout, layout, 0, "dda", 8, "bounds") for layout in layouts]
+    runs += [(skip_variant(layout, b), layout, b, "dda", 8, "bounds") for layout in layouts if layout in SKIP_LAYOUTS
+             for b in skips]
+    runs += [(slices_variant(layout, b, p, c), layout, b, "slices", p, c) for layout in layouts if layout in SKIP_LAYOUTS
+             for c in slice_culls for p in slice_packets for b in slices]
     grids = {}
-    for label, layout, skip, traversal, packet in runs:
+    for label, layout, skip, traversal, packet, cull in runs:
         if layout not in grids:
             grids[layout] = build_grid(device, mesh, layout)
         grid, build_s = grids[layout]
         r = Renderer(device, mesh, grid, scene.camera, scene.light, ("diffuse",), size, local_size=local_size, skip=skip,
-                     traversal=traversal, packet=packet)
+                     traversal=traversal, packet=packet, cull=cull)
         rays = r.rays
         first = r.render()  # warm-up (PoCL compiles per local size on first launch)
         ref = orc.trace(rays, threads=2)
@@ -98,7 +99,7 @@ def print_table(rows: list[dict], device) -> None:
 def main(argv=None) -> int:
     from harness.cl import Device
     from harness.scenes import STANDINS
-    from harness.trace.tracer import SKIP_BLOCKS, SLICE_PACKETS
+    from harness.trace.tracer import SKIP_BLOCKS, SLICE_CULLS, SLICE_PACKETS
 
     p = argparse.ArgumentParser(prog="python -m harness.trace.benchmark", description=__doc__.splitlines()[0])
     p.add_argument("--scale", type=float, default=1.0, help="stand-in size relative to the paper")
@@ -112,6 +113,8 @@ def main(argv=None) -> int:
                    help="also trace the compressed and rank grids by the slice walk, skipping blocks of this edge (0: none)")
     p.add_argument("--slice-packets", type=int, nargs="*", default=[8, 16], choices=SLICE_PACKETS,
                    help="rays per packet of the slice walk")
+    p.add_argument("--slice-culls", nargs="*", default=["bounds", "boxes"], choices=SLICE_CULLS,
+                   help="the slice walk's cull: triangle bounds, or boxed references (8 B per reference)")
     p.add_argument("--local-size", type=int, default=64)
     p.add_argument("--device", default=None)
     args = p.parse_args(argv)
@@ -121,7 +124,7 @@ def main(argv=None) -> int:
         t0 = time.perf_counter()
         try:
             rows += bench_scene(device, name, args.scale, args.size, max(args.frames, 5), args.layouts, args.local_size,
-                                args.skip, args.slices, args.slice_packets)
+                                args.skip, args.slices, args.slice_packets, args.slice_culls)
         except Exception as exc:  # one scene's failure (e.g. out of memory) must not lose the others
             print(f"[{name}: failed: {type(exc).__name__}: {exc}]", flush=True)
             continue

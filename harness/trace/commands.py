@@ -15,6 +15,7 @@ TRAVERSAL_CHOICES = ("dda", "robust", "slices")  # harness.trace.tracer.TRAVERSA
 OVERLAP_CHOICES = ("exact", "bbox")
 SKIP_CHOICES = (0, 2, 4, 8, 16)  # harness.trace.tracer.SKIP_BLOCKS
 PACKET_CHOICES = (8, 16)  # harness.trace.tracer.SLICE_PACKETS
+CULL_CHOICES = ("bounds", "boxes")  # harness.trace.tracer.SLICE_CULLS
 
 
 def _common(p) -> None:
@@ -33,6 +34,9 @@ def _common(p) -> None:
                    help="empty-space skipping over blocks of this many cells per edge (0: off, the paper's walk; dda or slices)")
     p.add_argument("--packet", type=int, choices=PACKET_CHOICES, default=None,
                    help="rays per packet of the slice walk (default 8; the dda walk always uses 8)")
+    p.add_argument("--cull", choices=CULL_CHOICES, default=None,
+                   help="the slice walk's cull of a cell's triangles: bounds (default; loads each triangle) or "
+                        "boxes (boxed references, 8 B per reference of L)")
 
 
 def register(subparsers) -> None:
@@ -62,12 +66,13 @@ def _scene_and_grid(args):
     return scene, device, grid
 
 
-def _packet(args):
-    """--packet applies to the slice walk only; elsewhere the tracer's default stands."""
+def _slice_options(args) -> dict:
+    """--packet and --cull apply to the slice walk only; elsewhere the tracer's defaults stand."""
     from harness.errors import GridbenchError
-    if args.packet is not None and args.traversal != "slices":
-        raise GridbenchError(f"--packet {args.packet} needs --traversal slices (got {args.traversal})")
-    return args.packet
+    for flag, value in (("--packet", args.packet), ("--cull", args.cull)):
+        if value is not None and args.traversal != "slices":
+            raise GridbenchError(f"{flag} {value} needs --traversal slices (got {args.traversal})")
+    return {"packet": args.packet, "cull": args.cull or "bounds"}
 
 
 def render_command(args) -> int:
@@ -80,7 +85,7 @@ def render_command(args) -> int:
     scene, device, grid = _scene_and_grid(args)
     effects = args.effects.split(",") if args.effects else scene.effects
     r = Renderer(device, scene.mesh, grid, scene.camera, scene.light, effects, args.size,
-                 intersect=args.intersect, traversal=args.traversal, skip=args.skip, packet=_packet(args))
+                 intersect=args.intersect, traversal=args.traversal, skip=args.skip, **_slice_options(args))
     frame = r.render()
     write_png(args.out, frame.rgba)
     if args.exr:
@@ -98,7 +103,7 @@ def trace_command(args) -> int:
     rays = load_rays(args.rays)
     scene, device, grid = _scene_and_grid(args)
     hits = GridTracer(device, scene.mesh, grid, intersect=args.intersect, traversal=args.traversal,
-                      skip=args.skip, packet=_packet(args)).trace(rays)
+                      skip=args.skip, **_slice_options(args)).trace(rays)
     save_hits(hits, args.out)
     print(f"{scene.name}: traced {rays.n} rays through the {args.layout} grid ({args.intersect}, {args.traversal}, {args.overlap}), "
           f"{int((hits.prim >= 0).sum())} hits; wrote {args.out}")

@@ -6,14 +6,17 @@ declared effects' defines, see `harness.trace.shading`), so variants are added a
 branches of kernels/trace.h without touching the host. Grid arrays are bound as (g0, g1, g2, L):
 compressed (D, O, H, L), uncompressed (cells as M x 2 pairs, -, -, L), compact (M + 1 offsets),
 rank (D, R, C, L; its block size W is the RANK_W define); the mesh as the flat triangle array
-`tris` (`flat_triangles`), which the shading kernels read too.
+`tris` (`flat_triangles`), which the shading kernels read too; then the tracer's own set-up, the
+block bits of empty-space skipping (`mb`) and the slice walk's boxed references (`rb`, cull
+"boxes"), each a one-word dummy when not compiled in.
 
 `trace` uploads rays, launches one 1D kernel with a fixed work-group size (PoCL vectorises only
 work-groups of 8 or more; 64 measured best) under a stable stage name, and reads the hit records.
 For mt + dda `trace_closest` is the packet kernel (`packet` = 8 rays per work-item in float8 lanes,
 hits bit for bit those of the one-ray kernel, which `packet=1` selects); traversal `slices` is the
 8- or 16-ray slice walk of kernels/trace_slices.h (the same closest hits up to rounding and shared-edge
-ties; packets that are not coherent fall back to the one-ray walk).
+ties; packets that are not coherent fall back to the one-ray walk), culling a cell's triangles by
+their bounds or by boxed references.
 `DeviceRays` keeps rays resident for repeated frames.
 """
 
@@ -37,6 +40,9 @@ TRAVERSALS = ("dda", "robust", "slices")
 DEFAULT_LOCAL_SIZE = 64
 PACKET = 8  # rays per work-item of the packet trace_closest (float8 lanes)
 SLICE_PACKETS = (8, 16)  # rays per work-item of the slice walk (float8 or float16 lanes)
+# the slice walk's cull of a cell's triangles: their bounds against the slice's box (loads each
+# triangle), or boxed references (8 B per reference: the id and its bounds in the cell, a copy of L)
+SLICE_CULLS = ("bounds", "boxes")
 SKIP_BLOCKS = (0, 2, 4, 8, 16)  # empty-space skipping: block edge in cells (0: off, the paper's walk)
 GUARD = 32  # guard words each side of an output buffer (sub-buffers start at 128-byte boundaries)
 GUARD_WORD = 0x7FC0DEAD  # a NaN pattern no kernel writes
@@ -66,12 +72,13 @@ def default_packet(intersect: str, traversal: str) -> int:
 
 
 def trace_defines(layout: str, intersect: str = "mt", traversal: str = "dda", fp64: bool = False,
-                  packet: int = 1, skip: int = 0) -> dict[str, object]:
+                  packet: int = 1, skip: int = 0, cull: str = "bounds") -> dict[str, object]:
     """The program's defines; `fp64` (the device has cl_khr_fp64) is required by mt64 and gives the
     watertight test its float64 fallback for edge functions that round to exactly 0; `packet` 8
     compiles a packet `trace_closest` (TR_PACKET: the per-lane DDA for mt + dda, the slice walk for
     mt + slices), 1 the one-ray-per-item one; `skip` > 0 compiles empty-space skipping over blocks
-    of skip^3 cells (TR_SKIP, dda or slices)."""
+    of skip^3 cells (TR_SKIP, dda or slices); `cull` "boxes" the slice walk's cull by boxed
+    references (TR_REFBOX)."""
     if layout not in ("compressed", "uncompressed", "compact", "rank"):
         raise GridbenchError(f"unknown layout {layout!r} (choose compressed, uncompressed, compact, rank)")
     if intersect not in INTERSECTIONS:
@@ -87,6 +94,10 @@ def trace_defines(layout: str, intersect: str = "mt", traversal: str = "dda", fp
         raise GridbenchError(f"packet {packet}: choose 1, or {PACKET} with intersection mt and traversal dda")
     if skip not in SKIP_BLOCKS:
         raise GridbenchError(f"skip {skip}: choose a block edge from {', '.join(map(str, SKIP_BLOCKS))} (0: off)")
+    if cull not in SLICE_CULLS:
+        raise GridbenchError(f"unknown cull {cull!r} (choose {', '.join(SLICE_CULLS)})")
+    if cull != "bounds" and traversal != "slices":
+        raise GridbenchError(f"cull {cull!r} is the slice walk's: use traversal slices, not {traversal!r}")
     if skip and traversal == "robust":
         raise GridbenchError(f"skip {skip}: empty-space skipping needs traversal dda or slices, not {traversal!r}")
     d = {f"LAYOUT_{layout.upper()}": True, f"INTERSECT_{intersect.upper()}": True,
@@ -97,6 +108,8 @@ def trace_defines(layout: str, intersect: str = "mt", traversal: str = "dda", fp
         d["TR_PACKET"] = packet
     if skip:
         d["TR_SKIP"] = skip.bit_length() - 1
+    if cull == "boxes":
+        d["TR_REFBOX"] = True
     return d
 
 
@@ -112,7 +125,7 @@ class DeviceRays:
 class GridTracer:
     def __init__(self, device, mesh, grid, *, intersect: str = "mt", traversal: str = "dda",
                  local_size: int = DEFAULT_LOCAL_SIZE, defines: dict[str, object] | None = None,
-                 guard: bool = False, packet: int | None = None, skip: int = 0):
+                 guard: bool = False, packet: int | None = None, skip: int = 0, cull: str = "bounds"):
         self.device = device
         self.intersect, self.traversal = intersect, traversal
         self.guard = guard  # test aid: outputs get GUARD sentinel words each side (check_guards)
@@ -123,7 +136,8 @@ class GridTracer:
         self.packet = default_packet(intersect, traversal) if packet is None else int(packet)
         fp64 = bool(getattr(device, "has_fp64", False))
         self.skip = int(skip)
-        self.defines = {**trace_defines(self.layout, intersect, traversal, fp64, self.packet, self.skip),
+        self.cull = cull
+        self.defines = {**trace_defines(self.layout, intersect, traversal, fp64, self.packet, self.skip, cull),
                         **(defines or {})}
         if isinstance(grid, RankGrid):
             self.defines["RANK_W"] = grid.block_words
@@ -145,6 +159,8 @@ class GridTracer:
         self.L = device.buffer(np.ascontiguousarray(grid.L, np.uint32))
         self.block_bits_seconds, self.block_bits_bytes = 0.0, 0
         self.mb = self._block_bits() if self.skip else device.buffer(np.zeros(1, np.uint32))
+        self.ref_boxes_seconds, self.ref_boxes_bytes = 0.0, 0
+        self.rb = self._ref_boxes() if cull == "boxes" else device.buffer(np.zeros(2, np.uint32))
 
     def _block_bits(self):
         """The block bitmap of empty-space skipping (kernel block_bits); its device time and size
@@ -162,6 +178,20 @@ class GridTracer:
         self.block_bits_bytes = 4 * words
         return mb
 
+    def _ref_boxes(self):
+        """The boxed references of the slice walk's cull "boxes" (kernel ref_boxes: triangle id and
+        its bounds in the cell, 8 B per reference of L); device time and size in
+        `ref_boxes_seconds` and `ref_boxes_bytes` (part of the tracer's set-up, like block bits)."""
+        n = max(len(self.grid.L), 1)
+        rb = self.device.buffer(8 * n)
+        mx, my, mz = self.res
+        times = StageTimes()
+        self.device.launch(times, "ref_boxes", self.kernel("ref_boxes"), my * mz, self.local_size, self.gp,
+                           *(np.int32(m) for m in self.res), *self.g, self.L, self.tris, rb)
+        self.ref_boxes_seconds = times.seconds()["ref_boxes"]
+        self.ref_boxes_bytes = 8 * len(self.grid.L)
+        return rb
+
     @property
     def kernel_names(self) -> set[str]:
         """Kernels compiled into this tracer's program (effects add theirs only when declared)."""
@@ -175,7 +205,7 @@ class GridTracer:
 
     def grid_args(self) -> tuple:
         mx, my, mz = self.res
-        return (self.gp, np.int32(mx), np.int32(my), np.int32(mz), *self.g, self.L, self.tris, self.mb)
+        return (self.gp, np.int32(mx), np.int32(my), np.int32(mz), *self.g, self.L, self.tris, self.mb, self.rb)
 
     def upload(self, rays: Rays) -> DeviceRays:
         d = self.device
