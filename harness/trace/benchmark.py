@@ -8,7 +8,9 @@ trace_primary + shade_diffuse, device time from profiling events), and the mean 
 triangles tested per ray.
 Beside it, in the same process and on the same rays (16 x 16 tile order): Embree's BVH build
 (scene commit) and its Mrays/s on 1 and 2 threads (wall time, median of 3), and the ratio
-ours / Embree-2T. Each layout's hits are checked against Embree before its time is reported.
+ours / Embree-2T, the median over the frames of each frame against an Embree 2-thread trace run
+right after it (this machine's speed drifts by 10-20 % within minutes; paired runs see the same
+drift). Each layout's hits are checked against Embree before its time is reported.
 """
 
 from __future__ import annotations
@@ -54,13 +56,15 @@ def bench_scene(device, name: str, scale: float, size: int, frames: int, layouts
         ref = orc.trace(rays, threads=2)
         diag = float(np.linalg.norm(grid.geometry.hi.astype(np.float64) - grid.geometry.lo))
         agree = agreement(first.hits.take(r.order), ref, diag)  # back to tile order, as Embree traced
-        trace_s, frame_s = [], []
+        trace_s, frame_s, paired = [], [], []
         for _ in range(frames):
             st = StageTimes()
             r.launch(st)
             s = st.seconds()
             trace_s.append(s["trace_primary"])
             frame_s.append(s["trace_primary"] + s["shade_diffuse"])
+            orc.trace(rays, threads=2)
+            paired.append(orc.last_seconds / s["trace_primary"])
         hits = first.hits
         rows.append({
             "scene": name, "triangles": mesh.n_triangles, "layout": label, "res": "x".join(map(str, grid.geometry.res)),
@@ -70,6 +74,7 @@ def bench_scene(device, name: str, scale: float, size: int, frames: int, layouts
             "cells": float(hits.cells.mean()), "tests": float(hits.tests.mean()),
             "hit_share": float((hits.prim >= 0).mean()), "agree": agree["agree_share"],
             "max_dt_rel": agree["max_dt_rel_diagonal"], "hit_miss_differ": agree["hit_miss_differ"],
+            "ratio_2t": statistics.median(paired),
         })
     emb = {}
     for threads in (1, 2):
@@ -79,19 +84,18 @@ def bench_scene(device, name: str, scale: float, size: int, frames: int, layouts
             ts.append(orc.last_seconds)
         emb[threads] = rays.n / statistics.median(ts) / 1e6
     for row in rows:
-        row.update(embree_build_s=orc.build_seconds, embree_1t=emb[1], embree_2t=emb[2],
-                   ratio_2t=row["mrays"] / emb[2])
+        row.update(embree_build_s=orc.build_seconds, embree_1t=emb[1], embree_2t=emb[2])
     return rows
 
 
 def print_table(rows: list[dict], device) -> None:
     print(f"device: {device.device.name} ({device.platform.version}); Embree via embreex, rtcIntersect1 per ray")
-    head = (f"{'scene':13s} {'tris':>9s} {'layout':24s} {'grid':>11s} {'build s':>8s} {'BVH s':>6s} {'fps':>6s} "
+    head = (f"{'scene':13s} {'tris':>9s} {'layout':34s} {'grid':>11s} {'build s':>8s} {'BVH s':>6s} {'fps':>6s} "
             f"{'Mrays/s':>8s} {'E-1T':>6s} {'E-2T':>6s} {'ours/E2T':>8s} {'cells':>6s} {'tests':>6s} {'hit%':>5s} {'agree%':>8s}")
     print(head)
     for r in rows:
         b = "-" if r["build_s"] is None else f"{r['build_s']:.3f}"
-        print(f"{r['scene']:13s} {r['triangles']:9d} {r['layout']:24s} {r['res']:>11s} {b:>8s} {r['embree_build_s']:6.2f} "
+        print(f"{r['scene']:13s} {r['triangles']:9d} {r['layout']:34s} {r['res']:>11s} {b:>8s} {r['embree_build_s']:6.2f} "
               f"{r['fps']:6.2f} {r['mrays']:8.2f} {r['embree_1t']:6.2f} {r['embree_2t']:6.2f} {r['ratio_2t']:8.2f} "
               f"{r['cells']:6.1f} {r['tests']:6.1f} {100 * r['hit_share']:5.1f} {100 * r['agree']:8.4f}")
 
