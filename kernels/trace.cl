@@ -816,11 +816,8 @@ __kernel void ref_boxes(__global const float *restrict gp, int mx, int my, int m
         const float4 c = (float4)((float)x, (float)y, (float)z, 0.0f);
         for (uint j = lb; j < le; j++) {
             uint tri = L[j];
-            __global const float4 *w = tris4 + 3 * (size_t)tri;
-            float4 p0 = w[0], p1 = w[1], p2 = w[2];
-            float4 bl = p0 < p1 ? p0 : p1, bh = p0 < p1 ? p1 : p0;
-            bl = bl < p2 ? bl : p2;
-            bh = bh < p2 ? p2 : bh;
+            float4 bl, bh;
+            tr_tri_bounds(tris4 + 3 * (size_t)tri, &bl, &bh);
             int4 l = tr_bin4(bl, lo, iv, c), h = tr_bin4(bh, lo, iv, c);
             rb[2 * (size_t)j] = tri;
             rb[2 * (size_t)j + 1] = (uint)(l.x | (h.x << 4)) | ((uint)(l.y | (h.y << 4)) << 8) |

@@ -55,6 +55,14 @@ inline int tr_cell(float p, float lo, float inv, int m) {
 
 /* The triangle range [*b, *e) of cell (x, y, z); the layouts differ only here.
  * g0, g1, g2: compressed D, O, H; uncompressed cells (M x 2); compact cells (M + 1); rank D, R, C. */
+/* The bounds [*lo, *hi] of the triangle whose corners are the three float4 at w. */
+inline void tr_tri_bounds(__global const float4 *w, float4 *lo, float4 *hi) {
+    float4 p0 = w[0], p1 = w[1], p2 = w[2];
+    float4 l = p0 < p1 ? p0 : p1, h = p0 < p1 ? p1 : p0;
+    *lo = l < p2 ? l : p2;
+    *hi = h < p2 ? p2 : h;
+}
+
 /* The bin, of TR_BINS (16) per cell and axis, of point p inside cell c (both per axis, x y z in
  * .xyz): from the same (p - lo) * inv as tr_cell, clamped to the cell's first and last bin.
  * Monotonic in p, so a point inside a box has its bin between the bins of the box's corners. */

@@ -315,11 +315,8 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
                         uint keep[TR_BATCH], nk = 0, k1 = le - k0 < TR_BATCH ? le : k0 + TR_BATCH;
                         for (uint kk = k0; kk < k1; kk++) {
                             uint tri = L[kk];
-                            __global const float4 *w = tris4 + 3 * (size_t)tri;
-                            float4 p0 = w[0], p1 = w[1], p2 = w[2];
-                            float4 lo4 = p0 < p1 ? p0 : p1, hi4 = p0 < p1 ? p1 : p0;
-                            lo4 = lo4 < p2 ? lo4 : p2;
-                            hi4 = hi4 < p2 ? p2 : hi4;
+                            float4 lo4, hi4;
+                            tr_tri_bounds(tris4 + 3 * (size_t)tri, &lo4, &hi4);
                             int4 out = (hi4 < bLo) | (lo4 > bHi);
                             int2 o2 = out.lo | out.hi;
                             keep[nk] = tri;
