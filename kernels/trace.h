@@ -53,8 +53,6 @@ inline int tr_cell(float p, float lo, float inv, int m) {
     return (int)f;
 }
 
-/* The triangle range [*b, *e) of cell (x, y, z); the layouts differ only here.
- * g0, g1, g2: compressed D, O, H; uncompressed cells (M x 2); compact cells (M + 1); rank D, R, C. */
 /* The bounds [*lo, *hi] of the triangle whose corners are the three float4 at w. */
 inline void tr_tri_bounds(__global const float4 *w, float4 *lo, float4 *hi) {
     float4 p0 = w[0], p1 = w[1], p2 = w[2];
@@ -74,6 +72,8 @@ inline int4 tr_bin4(float4 p, float4 lo, float4 inv, float4 c) {
     return convert_int4(f);
 }
 
+/* The triangle range [*b, *e) of cell (x, y, z); the layouts differ only here.
+ * g0, g1, g2: compressed D, O, H; uncompressed cells (M x 2); compact cells (M + 1); rank D, R, C. */
 inline void tr_cell_range(__global const uint *restrict g0, __global const uint *restrict g1,
                           __global const uint *restrict g2, int x, int y, int z, int mx, int my,
                           uint *b, uint *e) {

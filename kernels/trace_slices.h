@@ -39,7 +39,7 @@
  * streams through contiguous entries and loads only the triangles it keeps, prefetched as they
  * are kept (each cell's entries are prefetched when its range is looked up): on the big scans
  * the triangle loads of the cull were the walk's cost (a quarter to half of its samples), and
- * the frame is 1.15-1.2 x faster (thai, lucy), 0.92-1.01 x on the smaller scenes.
+ * the frame is 1.1-1.2 x faster (thai, lucy; A/B in one process), 0.92-1.01 x on the smaller scenes.
  * With TR_SKIP each block layer (2^TR_SKIP slices) is first checked as a whole: when the block
  * bits of its rectangle are all clear, the packet moves past the layer without a lookup.
  * A packet whose rays do not all move the same way along K (scattered rays, a ray parallel to
@@ -265,23 +265,21 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
             const int nu = u1 - u0 + 1, nc = nu * (v1 - v0 + 1);
             for (int c0 = 0; c0 < nc; c0 += TR_RECT) {
                 /* The cells' ranges first, with their boxed references prefetched. */
-                int cx[TR_RECT], cy[TR_RECT], cz[TR_RECT];
+                float4 cxyz[TR_RECT];
                 uint clb[TR_RECT], cle[TR_RECT];
                 const int ni = nc - c0 < TR_RECT ? nc - c0 : TR_RECT;
                 for (int i = 0; i < ni; i++) {
                     int u = u0 + (c0 + i) % nu, v = v0 + (c0 + i) / nu, x, y, z;
                     TR_XYZ(K, k, u, v, x, y, z)
                     tr_cell_range(g0, g1, g2, x, y, z, mx, my, &clb[i], &cle[i]);
-                    cx[i] = x, cy[i] = y, cz[i] = z;
+                    cxyz[i] = (float4)((float)x, (float)y, (float)z, 0.0f);
                     __builtin_prefetch(rb2 + clb[i]);
                 }
                 for (int i = 0; i < ni; i++) {
-                    const int x = cx[i], y = cy[i], z = cz[i];
                     const uint lb = clb[i], le = cle[i];
                     Cells += live;
-                    const float4 c4 = (float4)((float)x, (float)y, (float)z, 0.0f);
-                    const uchar4 qlo = convert_uchar4(tr_bin4(bLo, glo4, giv4, c4)) & (uchar4)(15, 15, 15, 0);
-                    const uchar4 qhi = convert_uchar4(tr_bin4(bHi, glo4, giv4, c4)) | (uchar4)(0, 0, 0, 15);
+                    const uchar4 qlo = convert_uchar4(tr_bin4(bLo, glo4, giv4, cxyz[i])) & (uchar4)(15, 15, 15, 0);
+                    const uchar4 qhi = convert_uchar4(tr_bin4(bHi, glo4, giv4, cxyz[i])) | (uchar4)(0, 0, 0, 15);
                     for (uint kk = lb; kk < le; kk++) {
                         uint2 r = rb2[kk];
                         uint tri = r.x;

@@ -8,7 +8,7 @@ compressed (D, O, H, L), uncompressed (cells as M x 2 pairs, -, -, L), compact (
 rank (D, R, C, L; its block size W is the RANK_W define); the mesh as the flat triangle array
 `tris` (`flat_triangles`), which the shading kernels read too; then the tracer's own set-up, the
 block bits of empty-space skipping (`mb`) and the slice walk's boxed references (`rb`, cull
-"boxes"), each a one-word dummy when not compiled in.
+"boxes"), each a dummy of a word or two when not compiled in.
 
 `trace` uploads rays, launches one 1D kernel with a fixed work-group size (PoCL vectorises only
 work-groups of 8 or more; 64 measured best) under a stable stage name, and reads the hit records.
@@ -184,9 +184,8 @@ class GridTracer:
         `ref_boxes_seconds` and `ref_boxes_bytes` (part of the tracer's set-up, like block bits)."""
         n = max(len(self.grid.L), 1)
         rb = self.device.buffer(8 * n)
-        mx, my, mz = self.res
         times = StageTimes()
-        self.device.launch(times, "ref_boxes", self.kernel("ref_boxes"), my * mz, self.local_size, self.gp,
+        self.device.launch(times, "ref_boxes", self.kernel("ref_boxes"), self.res[1] * self.res[2], self.local_size, self.gp,
                            *(np.int32(m) for m in self.res), *self.g, self.L, self.tris, rb)
         self.ref_boxes_seconds = times.seconds()["ref_boxes"]
         self.ref_boxes_bytes = 8 * len(self.grid.L)
