@@ -10,7 +10,9 @@ of a metric with no good direction, fails. Timings are judged only as the ratio 
 NEW / BASE with two gates together, an effect size and a one-sided Mann–Whitney U test over the
 repeats, and only when both runs have the same `testbed_key`; otherwise they are shown, not judged.
 Only the totals in perf_rules.GATED_TIMINGS can fail; other timings are shown with their verdict.
-A metric present in BASE and absent from NEW fails ("missing").
+A metric present in BASE and absent from NEW fails ("missing"), and so does a comparison in which
+no metric of BASE was judged at all (an empty baseline, or every benchmark changed): a gate that
+compares nothing must not pass. `baseline` refuses a run with no rows or without its gated totals.
 """
 
 from __future__ import annotations
@@ -22,11 +24,13 @@ from pathlib import Path
 import numpy as np
 
 from harness.perf_rules import Rule, rule, tolerance_text
+from harness.errors import GridbenchError
 from harness.results import RESULTS, load_run, testbed_key
 
 EFFECT, ALPHA = 0.10, 0.05
 KEY = ["experiment", "scene", "variant", "metric"]
 FAILING = ("REGRESSION", "CHANGED", "MISSING")
+JUDGED = ("PASS", "IMPROVED") + FAILING  # the statuses of a metric that was compared and could fail
 IMPLEMENTATION = ("kernels", "programs", "config")
 
 
@@ -64,6 +68,20 @@ class Comparison:
     @property
     def failures(self) -> list[Verdict]:
         return [v for v in self.verdicts if v.fails]
+
+    @property
+    def problem(self) -> str:
+        """Why the comparison as a whole fails although no single metric does ("" if it does not)."""
+        if any(v.status in JUDGED for v in self.verdicts):
+            return ""
+        if not any(v.base for v in self.verdicts):
+            return "the baseline has no rows: nothing was compared (refresh it with make perf-baseline)"
+        return ("no metric of the baseline could be compared (every one is not compared, not judged or "
+                "informational): nothing was gated (refresh the baseline with make perf-baseline)")
+
+    @property
+    def failed(self) -> bool:
+        return bool(self.failures or self.problem)
 
 
 def smallest_p(n: int, m: int) -> float:
@@ -223,11 +241,13 @@ def table(c: Comparison, only_changes: bool = False) -> str:
            *(f"Note: {n}" for n in c.notes), "", line(head), line(["-" * w for w in widths] + ["-" * 3]),
            *(line(r) for r in rows), "",
            "Summary: " + ", ".join(f"{k} {n}" for k, n in sorted(counts.items()))]
+    if c.problem:
+        out.append(f"FAILED: {c.problem}")
     if c.failures:
         out.append(f"FAILED: {len(c.failures)} metric(s):")
         out += [f"  {v.status} {v.name}: {_side(v.base, v.unit, v.kind)} -> {_side(v.new, v.unit, v.kind)} "
                 f"({v.change}); {v.why}" for v in c.failures]
-    else:
+    elif not c.problem:
         out.append("OK: no regression.")
     return "\n".join(out)
 
@@ -259,14 +279,38 @@ def _compare_cli(args) -> int:
     print(table(c, args.changes))
     if args.json:
         args.json.write_text(json.dumps([dict(asdict(v), fails=v.fails) for v in c.verdicts], indent=1) + "\n")
-    return 1 if c.failures else 0
+    return 1 if c.failed else 0
+
+
+def baseline_problems(df) -> list[str]:
+    """Why a run's rows cannot serve as the baseline: no rows, or a gated total missing (or not a
+    finite number) where its experiment and variant were measured for a scene."""
+    if df.empty:
+        return ["it has no rows (were all its experiments switched off?)"]
+    from harness.perf_rules import GATED_TIMINGS
+    out = []
+    present = set(map(tuple, df[["experiment", "scene", "variant"]].drop_duplicates().to_numpy()))
+    finite = df[np.isfinite(df["value"].to_numpy(dtype=float))]
+    measured = set(map(tuple, finite[["experiment", "scene", "variant", "metric"]].drop_duplicates().to_numpy()))
+    for e, s, v in sorted(present):
+        for ge, gv, gm in sorted(GATED_TIMINGS):
+            if (ge, gv) == (e, v) and (e, s, v, gm) not in measured:
+                out.append(f"gated metric {e}/{s}/{v}/{gm} is missing or not a number")
+    if not any((e, v, m) in GATED_TIMINGS for e, _s, v, m in measured):
+        out.append(f"it has none of the gated totals ({', '.join('/'.join(k) for k in sorted(GATED_TIMINGS))})")
+    return out
 
 
 def save_baseline(run_dir: Path, to: Path) -> Path:
-    """Replace `to` by a copy of the run's results.csv and meta.json (checked loadable first)."""
+    """Replace `to` by a copy of the run's results.csv and meta.json, checked first: they parse,
+    and the rows can gate (`baseline_problems`)."""
     import os
     import shutil
-    load_run(run_dir)
+    df, _ = load_run(run_dir)
+    problems = baseline_problems(df)
+    if problems:
+        more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
+        raise GridbenchError(f"{run_dir}: refusing it as the baseline: {problems[0]}{more}")
     tmp = to.with_name(f".{to.name}.tmp{os.getpid()}")
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir(parents=True)

@@ -128,4 +128,4 @@ def _cli(args) -> int:
     c = compare_runs(a, b)
     print(f"compare A {a} B {b}")
     print(table(c, only_changes=True))
-    return 1 if c.failures else 0
+    return 1 if c.failed else 0

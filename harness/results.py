@@ -13,10 +13,13 @@ complete, a resumed run redoes only the parts it lacks, and no run overwrites an
 
 from __future__ import annotations
 
+import csv
 import dataclasses
 import hashlib
 import importlib.util
+import io
 import json
+import math
 import os
 import platform
 import re
@@ -26,6 +29,7 @@ from dataclasses import dataclass
 from importlib import metadata
 from pathlib import Path
 
+import numpy as np
 import pandas as pd
 
 from harness import KERNELS as KERNELS_DIR
@@ -86,8 +90,10 @@ class Run:
 
     def finish(self, meta: dict) -> Path:
         parts = sorted((self.dir / "parts").glob("*.csv"))
-        frames = [pd.read_csv(p) for p in parts]
+        frames = [read_results(p) for p in parts]
         df = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=COLUMNS)
+        if df.empty:  # a run that measured nothing is not a result (and would make an empty baseline)
+            raise GridbenchError(f"{self.dir}: the run measured no rows; it stays unfinished")
         _atomic_write(self.dir / "results.csv", lambda p: df.to_csv(p, index=False))
         write_json(self.dir / "meta.json", dict(meta, status="complete", finished=time.strftime("%Y-%m-%dT%H:%M:%S%z")))
         final = self.root / self.run_id
@@ -123,19 +129,87 @@ def resume_run(run_id: str, root: Path = RESULTS) -> Run:
     return run
 
 
+def read_results(path: str | Path) -> pd.DataFrame:
+    """A tidy results CSV, parsed strictly: every reader (compare, report, baseline, history, A/B)
+    goes through here, so a malformed file is one error naming the file and line, never a pandas
+    traceback or a row dropped in silence. The header must hold COLUMNS; every row has exactly
+    the header's fields; `value` is a number (empty is NaN, as pandas writes it), `repeat` an
+    integer, the names non-empty."""
+    path = Path(path)
+    try:
+        raw = path.read_bytes()
+    except FileNotFoundError:
+        raise
+    except OSError as exc:
+        raise GridbenchError(f"{path}: cannot read: {exc.strerror}") from None
+    nul = raw.find(b"\0")
+    if nul >= 0:
+        line = raw[:nul].count(b"\n") + 1
+        raise GridbenchError(f"{path}, line {line}: binary data (a NUL byte); not a results CSV")
+    try:
+        text = raw.decode("utf-8")
+    except UnicodeDecodeError as exc:
+        line = raw[:exc.start].count(b"\n") + 1
+        raise GridbenchError(f"{path}, line {line}: not UTF-8 text (byte {exc.start}); not a results CSV") from None
+    rows = csv.reader(io.StringIO(text, newline=""))
+    try:
+        header = next(rows, None)
+        if header is None:
+            raise GridbenchError(f"{path}: empty file; a results CSV starts with the header {','.join(COLUMNS)}")
+        missing = [c for c in COLUMNS if c not in header]
+        if missing:
+            raise GridbenchError(f"{path}, line 1: missing columns {missing} (header: {','.join(header)})")
+        at = {c: header.index(c) for c in COLUMNS}
+        out = {c: [] for c in COLUMNS}
+        for fields in rows:
+            line = rows.line_num
+            if not fields:
+                continue
+            if len(fields) != len(header):
+                raise GridbenchError(f"{path}, line {line}: {len(fields)} fields, the header has {len(header)}")
+            for c in ("experiment", "scene", "variant", "metric"):
+                if not fields[at[c]]:
+                    raise GridbenchError(f"{path}, line {line}: empty {c}")
+            value, repeat = fields[at["value"]], fields[at["repeat"]]
+            try:
+                out["value"].append(float(value) if value.strip() else math.nan)
+            except ValueError:
+                raise GridbenchError(f"{path}, line {line}: value {value!r} is not a number") from None
+            try:
+                r = float(repeat)
+                if not r.is_integer():
+                    raise ValueError(repeat)
+                out["repeat"].append(int(r))
+            except (ValueError, OverflowError):
+                raise GridbenchError(f"{path}, line {line}: repeat {repeat!r} is not an integer") from None
+            for c in ("experiment", "scene", "variant", "metric", "unit"):
+                out[c].append(fields[at[c]])
+    except csv.Error as exc:
+        raise GridbenchError(f"{path}, line {rows.line_num}: not a valid CSV ({exc})") from None
+    return pd.DataFrame({"experiment": out["experiment"], "scene": out["scene"], "variant": out["variant"],
+                         "metric": out["metric"], "value": np.asarray(out["value"], dtype=float),
+                         "unit": out["unit"], "repeat": np.asarray(out["repeat"], dtype=np.int64)},
+                        columns=COLUMNS)
+
+
 def load_run(run_dir: str | Path) -> tuple[pd.DataFrame, dict]:
     """A complete run's results and meta; raises if it is incomplete or malformed."""
     d = Path(run_dir)
     if d.name.endswith(PARTIAL):
         raise GridbenchError(f"{d} is an interrupted run; resume it with `python -m harness run CONFIG --resume {d.name}`")
+    if not d.is_dir():
+        raise GridbenchError(f"{d}: no such run folder")
     try:
-        meta = json.loads((d / "meta.json").read_text())
-        df = pd.read_csv(d / "results.csv")
+        meta_text = (d / "meta.json").read_bytes()
+        df = read_results(d / "results.csv")
     except FileNotFoundError as exc:
         raise GridbenchError(f"{d} is not a complete run: {Path(exc.filename).name} is missing") from None
-    missing = set(COLUMNS) - set(df.columns)
-    if missing:
-        raise GridbenchError(f"{d / 'results.csv'}: missing columns {sorted(missing)}")
+    try:
+        meta = json.loads(meta_text)
+    except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise GridbenchError(f"{d / 'meta.json'}: not valid JSON ({exc})") from None
+    if not isinstance(meta, dict):
+        raise GridbenchError(f"{d / 'meta.json'}: must hold a JSON object, got {type(meta).__name__}")
     return df, meta
 
 

@@ -68,6 +68,9 @@ def run_config(cfg: Config, *, only=None, resume: str | None = None, root: Path 
     from harness.cl import Device
     from harness.scenes import load_scene
     artefacts = tuple(only) if only else cfg.experiments.enabled()
+    if not artefacts:
+        raise GridbenchError(f"{cfg.path}: [experiments] switches every artefact off, so the run would measure "
+                             f"nothing; switch one on ({', '.join(ARTEFACTS)}) or pass --only")
     measurements = measurements_for(artefacts)
     progress = sys.stderr.isatty() if progress is None else progress
     device = Device(cfg.run.device or None)

@@ -72,11 +72,11 @@ def accuracy(ctx: Ctx) -> str | None:
         base = d.med(EXP, s, PAPER_VARIANT, "frame_s")
         pts = []
         for j, v in enumerate(d.variants(EXP, s, "frame_s")):
-            f = d.stat(EXP, s, v, "frame_s")
+            f = d.med(EXP, s, v, "frame_s")  # None when its rows hold no number (NaN)
             err = d.med(EXP, s, v, "differ_share")
-            pts.append((v, f.median, err or 0.0, d.med(EXP, s, v, "t_rel_mean") or 0.0))
-            rows.append([esc(paper.label(s)) if j == 0 else "", f"<code>{esc(v)}</code>", ms(f.median),
-                         num(f.median / base, 3) if base else MISSING, count(d.med(EXP, s, v, "references")),
+            pts.append((v, f if f is not None else np.nan, err or 0.0, d.med(EXP, s, v, "t_rel_mean") or 0.0))
+            rows.append([esc(paper.label(s)) if j == 0 else "", f"<code>{esc(v)}</code>", ms(f) if f is not None else MISSING,
+                         num(f / base, 3) if base and f is not None else MISSING, count(d.med(EXP, s, v, "references")),
                          mbytes(d.med(EXP, s, v, "bytes_total")), pct(err, 4) if err is not None else MISSING,
                          count(d.med(EXP, s, v, "hit_miss_differ")), count(d.med(EXP, s, v, "prim_differ")),
                          small(d.med(EXP, s, v, "t_rel_max")), small(d.med(EXP, s, v, "t_rel_mean"))])

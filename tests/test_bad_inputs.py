@@ -1,0 +1,124 @@
+"""Bad inputs of issue 15: each gives one line naming the file, field or value and exit 2 (or, for
+the performance gate, a failing comparison), before any work, with nothing half-written."""
+
+import json
+
+import pytest
+
+from harness.cli import main
+from harness.results import COLUMNS
+
+HEADER = ",".join(COLUMNS) + "\n"
+GOOD_ROWS = ("build,lucy,compressed,references,1000.0,count,0\n"
+             "build,lucy,compressed,build_total_s,0.02,s,0\n"
+             "build,lucy,compressed,build_total_s,0.021,s,1\n")
+
+
+def run_folder(root, name, csv_text, meta=None):
+    """A complete run folder written by hand (the runner no longer finishes a run with no rows)."""
+    d = root / name
+    d.mkdir(parents=True)
+    (d / "meta.json").write_text(json.dumps(meta or {"run_id": name, "testbed": {}, "versions": {}}))
+    data = csv_text.encode() if isinstance(csv_text, str) else csv_text
+    (d / "results.csv").write_bytes(data)
+    return d
+
+
+def one_line_error(capsys, *words):
+    err = capsys.readouterr().err.strip()
+    assert err.startswith("error: ") and "\n" not in err and "Traceback" not in err, err
+    for w in words:
+        assert w in err, (w, err)
+    return err
+
+
+# -- 1. the performance gate cannot be emptied ----------------------------------------------------
+
+def test_baseline_refuses_a_run_with_no_rows(tmp_path, capsys):
+    empty = run_folder(tmp_path, "empty", HEADER)
+    assert main(["baseline", str(empty), "--to", str(tmp_path / "baseline")]) == 2
+    one_line_error(capsys, "empty", "no rows")
+    assert not (tmp_path / "baseline").exists()
+
+
+def test_baseline_refuses_a_run_without_its_gated_totals(tmp_path, capsys):
+    ungated = run_folder(tmp_path, "ungated", HEADER + "build,lucy,compressed,references,1000.0,count,0\n")
+    assert main(["baseline", str(ungated), "--to", str(tmp_path / "baseline")]) == 2
+    one_line_error(capsys, "build/lucy/compressed/build_total_s is missing")
+    nan_total = run_folder(tmp_path, "nan", HEADER + "build,lucy,compressed,references,1000.0,count,0\n"
+                           "build,lucy,compressed,build_total_s,,s,0\n")
+    assert main(["baseline", str(nan_total), "--to", str(tmp_path / "baseline")]) == 2
+    one_line_error(capsys, "build_total_s is missing or not a number")
+    good = run_folder(tmp_path, "good", HEADER + GOOD_ROWS)
+    assert main(["baseline", str(good), "--to", str(tmp_path / "baseline")]) == 0
+
+
+def test_compare_against_a_baseline_with_nothing_to_compare_fails(tmp_path, capsys):
+    empty = run_folder(tmp_path, "empty", HEADER)
+    new = run_folder(tmp_path, "new", HEADER + GOOD_ROWS)
+    assert main(["compare", str(empty), str(new)]) == 1
+    out = capsys.readouterr().out
+    assert "FAILED: the baseline has no rows" in out and "OK: no regression" not in out
+    # every metric of another benchmark version: not compared, so nothing was gated either
+    v1 = run_folder(tmp_path, "v1", HEADER + GOOD_ROWS, {"versions": {"build": {"benchmark": "a"}}})
+    v2 = run_folder(tmp_path, "v2", HEADER + GOOD_ROWS, {"versions": {"build": {"benchmark": "b"}}})
+    assert main(["compare", str(v1), str(v2)]) == 1
+    assert "FAILED: no metric of the baseline could be compared" in capsys.readouterr().out
+    assert main(["compare", str(new), str(new)]) == 0
+
+
+def test_a_run_with_every_experiment_off_is_refused_before_it_starts(tmp_path, capsys):
+    cfg = tmp_path / "off.toml"
+    cfg.write_text('[run]\nname = "off"\n[[scenes]]\nname = "single_triangle"\n[experiments]\n'
+                   + "".join(f"{a} = false\n" for a in ("table1", "table2", "figure1", "figure3", "figure4",
+                                                          "figure5", "accuracy")))
+    results = tmp_path / "results"
+    assert main(["run", str(cfg), "--results", str(results)]) == 2
+    one_line_error(capsys, "off.toml", "switches every artefact off")
+    assert not results.exists() or not any(results.iterdir())
+
+
+def test_a_run_that_measured_nothing_never_finishes(tmp_path):
+    from harness.errors import GridbenchError
+    from harness.results import new_run
+    run = new_run("x", tmp_path)
+    with pytest.raises(GridbenchError, match="measured no rows"):
+        run.finish({})
+    assert run.dir.is_dir() and not (tmp_path / run.run_id).exists()
+
+
+# -- 4. a malformed results.csv is one line naming the file and line --------------------------------
+
+MALFORMED = {
+    "non-numeric value": (HEADER + GOOD_ROWS + "build,lucy,compressed,nh,lots,count,0\n", "line 5: value 'lots' is not a number"),
+    "empty file": (b"", "empty file"),
+    "extra field": (HEADER + GOOD_ROWS + "build,lucy,compressed,nh,5,count,0,extra\n", "line 5: 8 fields, the header has 7"),
+    "truncated row": (HEADER + GOOD_ROWS + "build,lucy,compressed,nh,5\n", "line 5: 5 fields"),
+    "binary file": (b"\x89PNG\r\n\x1a\n\x00\x00\x00\rIHDR", "binary data"),
+    "not UTF-8": (HEADER.encode() + b"build,lucy,compr\xe9ssed,nh,5,count,0\n", "line 2: not UTF-8"),
+    "bad repeat": (HEADER + GOOD_ROWS + "build,lucy,compressed,nh,5,count,one\n", "line 5: repeat 'one' is not an integer"),
+    "no header": (GOOD_ROWS, "line 1: missing columns"),
+}
+
+
+@pytest.mark.parametrize("case", sorted(MALFORMED))
+@pytest.mark.parametrize("command", ["compare", "report", "baseline", "history"])
+def test_malformed_results_csv_is_named_with_its_line(tmp_path, capsys, case, command):
+    data, message = MALFORMED[case]
+    bad = run_folder(tmp_path, "bad", data)
+    good = run_folder(tmp_path, "good", HEADER + GOOD_ROWS)
+    argv = {"compare": ["compare", str(good), str(bad)], "report": ["report", str(bad), "--out", str(tmp_path / "rep")],
+            "baseline": ["baseline", str(bad), "--to", str(tmp_path / "baseline")],
+            "history": ["history", "append", str(bad)]}[command]
+    assert main(argv) == 2
+    one_line_error(capsys, str(bad / "results.csv"), message)
+    assert not (tmp_path / "baseline").exists() and not (tmp_path / "rep" / "bad").exists()
+
+
+def test_report_shows_a_variant_with_no_timing_number_as_missing(tmp_path):
+    rows = ("accuracy,buddha,mt-dda-exact,frame_s,,s,0\n"
+            "accuracy,buddha,mt64-dda-exact,frame_s,0.01,s,0\n"
+            "accuracy,buddha,mt64-dda-exact,differ_share,0.0,share,0\n")
+    run = run_folder(tmp_path, "acc", HEADER + rows, {"run_id": "acc", "artefacts": ["accuracy"], "testbed": {}})
+    assert main(["report", str(run), "--out", str(tmp_path / "rep")]) == 0
+    assert "mt64-dda-exact" in (tmp_path / "rep" / "acc" / "index.html").read_text()
