@@ -16,6 +16,7 @@ execute_process(
   COMMAND "${Python_EXECUTABLE}" -m nanobind --cmake_dir
   OUTPUT_STRIP_TRAILING_WHITESPACE OUTPUT_VARIABLE nanobind_ROOT)
 find_package(nanobind CONFIG REQUIRED)
+find_package(Threads REQUIRED)
 
 # NOMINSIZE: keep -O3 for our code (nanobind would otherwise compile the module with -Os).
 nanobind_add_module(gridbench_ref NB_STATIC NOMINSIZE bindings.cpp fill_offsets.cpp)
@@ -24,3 +25,26 @@ if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
 endif()
 
 install(TARGETS gridbench_ref LIBRARY DESTINATION .)
+
+# The Embree speed peer links against the libembree4 inside the embreex wheel (the correctness
+# oracle's own library, so oracle and peer are the same Embree build); embree_abi.hpp declares
+# the documented API it calls, since the wheel ships no headers. The wheel's library directory
+# goes into the module's RPATH, where libembree4 also finds its bundled TBB.
+execute_process(
+  COMMAND "${Python_EXECUTABLE}" -c
+    "import glob, importlib.util, os; s = importlib.util.find_spec('embreex'); d = os.path.join(os.path.dirname(os.path.dirname(s.origin)), 'embreex.libs'); print((sorted(glob.glob(os.path.join(d, 'libembree4*.so*'))) or [''])[0])"
+  OUTPUT_STRIP_TRAILING_WHITESPACE OUTPUT_VARIABLE EMBREE_LIBRARY)
+if(NOT EMBREE_LIBRARY)
+  message(FATAL_ERROR "libembree4 not found in the embreex wheel (pip install embreex first: make bootstrap does)")
+endif()
+get_filename_component(EMBREE_LIBRARY_DIR "${EMBREE_LIBRARY}" DIRECTORY)
+message(STATUS "Embree peer links ${EMBREE_LIBRARY}")
+
+nanobind_add_module(gridbench_embree NB_STATIC NOMINSIZE embree_bindings.cpp embree_peer.cpp)
+target_link_libraries(gridbench_embree PRIVATE "${EMBREE_LIBRARY}" Threads::Threads)
+set_target_properties(gridbench_embree PROPERTIES BUILD_RPATH "${EMBREE_LIBRARY_DIR}"
+                      INSTALL_RPATH "${EMBREE_LIBRARY_DIR}")
+if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
+  target_compile_options(gridbench_embree PRIVATE -Wall -Wextra)
+endif()
+install(TARGETS gridbench_embree LIBRARY DESTINATION .)

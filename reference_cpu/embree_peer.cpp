@@ -1,0 +1,305 @@
+// See embree_peer.hpp. Packets follow Embree's structure-of-arrays layout: for N lanes, the 12 ray
+// fields (org_x .. flags) of N words each, then the hit fields Ng_x .. geomID of N words each,
+// then instance ids, whose count depends on Embree's build options (embree_abi.hpp): `kHitSlack`
+// spare words per lane leave room for up to eight instance levels with instance-array ids.
+#include "embree_peer.hpp"
+
+#include <unistd.h>
+#include <xmmintrin.h>
+
+#include <algorithm>
+#include <chrono>
+#include <cmath>
+#include <cstdio>
+#include <cstring>
+#include <limits>
+#include <stdexcept>
+#include <thread>
+#include <vector>
+
+namespace gridbench {
+namespace {
+
+constexpr std::size_t kRayWords = 12;
+constexpr std::size_t kHitWords = 7;  // Ng_x, Ng_y, Ng_z, u, v, primID, geomID
+constexpr std::size_t kHitSlack = 16;
+constexpr float kInf = std::numeric_limits<float>::infinity();
+
+// Embree asks every thread that calls it to run with flush-to-zero and denormals-are-zero set
+// (denormal arithmetic in its traversal is otherwise slow); the guard restores the caller's MXCSR,
+// so a Python thread that traces through the peer keeps its own floating-point mode.
+struct FlushDenormals {
+    unsigned saved = _mm_getcsr();
+    FlushDenormals() { _mm_setcsr(saved | 0x8040u); }  // FTZ (bit 15) | DAZ (bit 6)
+    ~FlushDenormals() { _mm_setcsr(saved); }
+};
+
+// Field f of lane i in an N-lane structure-of-arrays block.
+template <typename T>
+inline T& lane(void* block, std::size_t N, std::size_t f, std::size_t i) {
+    return reinterpret_cast<T*>(block)[f * N + i];
+}
+
+RTCQueryArguments query_arguments(bool coherent) {
+    RTCQueryArguments a;
+    std::memset(&a, 0, sizeof a);
+    a.flags = coherent ? RTC_RAY_QUERY_FLAG_COHERENT : RTC_RAY_QUERY_FLAG_INCOHERENT;
+    a.feature_mask = RTC_FEATURE_FLAG_ALL;
+    return a;
+}
+
+// Writes ray j of `rays` into lane i of an N-lane block (N = 1 is the single-ray RTCRay layout,
+// which is the same as one lane of N = 1).
+inline void put_ray(void* block, std::size_t N, std::size_t i, const RayArrays& rays, std::size_t j) {
+    lane<float>(block, N, 0, i) = rays.org[3 * j];
+    lane<float>(block, N, 1, i) = rays.org[3 * j + 1];
+    lane<float>(block, N, 2, i) = rays.org[3 * j + 2];
+    lane<float>(block, N, 3, i) = rays.tmin[j];
+    lane<float>(block, N, 4, i) = rays.dir[3 * j];
+    lane<float>(block, N, 5, i) = rays.dir[3 * j + 1];
+    lane<float>(block, N, 6, i) = rays.dir[3 * j + 2];
+    lane<float>(block, N, 7, i) = 0.0f;
+    lane<float>(block, N, 8, i) = rays.tmax[j];
+    lane<uint32_t>(block, N, 9, i) = 0xffffffffu;
+    lane<uint32_t>(block, N, 10, i) = static_cast<uint32_t>(j);
+    lane<uint32_t>(block, N, 11, i) = 0;
+    lane<uint32_t>(block, N, kRayWords + 6, i) = RTC_INVALID_GEOMETRY_ID;  // geomID
+}
+
+inline void get_hit(void* block, std::size_t N, std::size_t i, const HitArrays& hits, std::size_t j) {
+    const bool hit = lane<uint32_t>(block, N, kRayWords + 6, i) != RTC_INVALID_GEOMETRY_ID;
+    hits.t[j] = hit ? lane<float>(block, N, 8, i) : kInf;
+    hits.prim[j] = hit ? static_cast<int32_t>(lane<uint32_t>(block, N, kRayWords + 5, i)) : -1;
+    hits.u[j] = hit ? lane<float>(block, N, kRayWords + 3, i) : 0.0f;
+    hits.v[j] = hit ? lane<float>(block, N, kRayWords + 4, i) : 0.0f;
+}
+
+void call_intersect(int N, const int* valid, RTCScene s, void* b, RTCQueryArguments* a) {
+    switch (N) {
+        case 1: rtcIntersect1(s, b, a); break;
+        case 4: rtcIntersect4(valid, s, b, a); break;
+        case 8: rtcIntersect8(valid, s, b, a); break;
+        default: rtcIntersect16(valid, s, b, a); break;
+    }
+}
+
+void call_occluded(int N, const int* valid, RTCScene s, void* b, RTCQueryArguments* a) {
+    switch (N) {
+        case 1: rtcOccluded1(s, b, a); break;
+        case 4: rtcOccluded4(valid, s, b, a); break;
+        case 8: rtcOccluded8(valid, s, b, a); break;
+        default: rtcOccluded16(valid, s, b, a); break;
+    }
+}
+
+void check_options(const TraceOptions& opt) {
+    if (opt.packet != 1 && opt.packet != 4 && opt.packet != 8 && opt.packet != 16)
+        throw std::invalid_argument("Embree peer: packet must be 1, 4, 8 or 16 rays, got " +
+                                    std::to_string(opt.packet));
+    if (opt.threads < 0 || opt.threads > 1024)
+        throw std::invalid_argument("Embree peer: threads must be 0 (all cores) to 1024, got " +
+                                    std::to_string(opt.threads));
+    if (opt.chunk == 0 || opt.chunk % static_cast<std::size_t>(opt.packet) != 0)
+        throw std::invalid_argument("Embree peer: chunk must be a positive multiple of the packet size");
+}
+
+// Rays Embree leaves undefined are refused rather than traced (the oracle reports them as misses).
+void check_rays(const RayArrays& r) {
+    for (std::size_t j = 0; j < r.n; ++j) {
+        bool ok = std::isfinite(r.tmin[j]) && !std::isnan(r.tmax[j]) && r.tmin[j] <= r.tmax[j];
+        for (int k = 0; k < 3 && ok; ++k) ok = std::isfinite(r.org[3 * j + k]) && std::isfinite(r.dir[3 * j + k]);
+        if (!ok)
+            throw std::invalid_argument(
+                "Embree peer: ray " + std::to_string(j) +
+                " has a non-finite origin, direction or tmin, a NaN tmax, or tmin > tmax; such rays are not traced");
+    }
+}
+
+// Runs body(first, last, block) over chunks of rays on `threads` threads; returns the wall time.
+template <typename Body>
+double parallel_chunks(std::size_t n, const TraceOptions& opt, Body body) {
+    const unsigned hw = std::max(1u, std::thread::hardware_concurrency());
+    const unsigned threads = opt.threads > 0 ? static_cast<unsigned>(opt.threads) : hw;
+    std::atomic<std::size_t> next{0};
+    const std::size_t N = static_cast<std::size_t>(opt.packet);
+    auto worker = [&] {
+        FlushDenormals ftz;
+        // 64-byte aligned scratch for one packet: ray, hit and slack words, N lanes each.
+        std::vector<float> scratch((kRayWords + kHitWords + kHitSlack) * N + 16);
+        void* block = reinterpret_cast<void*>((reinterpret_cast<uintptr_t>(scratch.data()) + 63) & ~uintptr_t(63));
+        for (;;) {
+            const std::size_t a = next.fetch_add(opt.chunk);
+            if (a >= n) break;
+            body(a, std::min(n, a + opt.chunk), block);
+        }
+    };
+    const auto t0 = std::chrono::steady_clock::now();
+    if (threads == 1) {
+        worker();
+    } else {
+        std::vector<std::thread> pool;
+        pool.reserve(threads);
+        for (unsigned k = 0; k < threads; ++k) pool.emplace_back(worker);
+        for (auto& th : pool) th.join();
+    }
+    return std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+}
+
+}  // namespace
+
+bool EmbreePeer::memory_monitor(void* self, ssize_t bytes, bool /*post*/) {
+    auto* p = static_cast<EmbreePeer*>(self);
+    const int64_t now = p->memory_.fetch_add(bytes) + bytes;
+    int64_t seen = p->memory_max_.load();
+    while (now > seen && !p->memory_max_.compare_exchange_weak(seen, now)) {
+    }
+    return true;  // never refuse an allocation: the peer measures, it does not limit
+}
+
+void EmbreePeer::on_error(void* self, RTCError code, const char* message) {
+    auto* p = static_cast<EmbreePeer*>(self);
+    std::lock_guard<std::mutex> lock(p->error_mutex_);
+    p->last_error_ = "Embree error " + std::to_string(static_cast<int>(code)) + ": " + (message ? message : "");
+}
+
+void EmbreePeer::check(const char* what) const {
+    if (rtcGetDeviceError(device_) == RTC_ERROR_NONE) return;
+    std::lock_guard<std::mutex> lock(error_mutex_);
+    throw std::runtime_error(std::string("Embree peer: ") + what + " failed: " + last_error_);
+}
+
+EmbreePeer::EmbreePeer(const float* vertices, std::size_t n_vertices, const uint32_t* faces, std::size_t n_faces,
+                       bool robust, RTCBuildQuality quality, int build_threads)
+    : n_faces_(n_faces) {
+    if (n_faces == 0) throw std::invalid_argument("Embree peer: the mesh has no triangles");
+    if (n_vertices == 0) throw std::invalid_argument("Embree peer: the mesh has no vertices");
+    if (n_faces > 0xffffffffu || n_vertices > 0xffffffffu)
+        throw std::invalid_argument("Embree peer: more than 2^32 - 1 triangles or vertices");
+    for (std::size_t k = 0; k < 3 * n_faces; ++k)
+        if (faces[k] >= n_vertices)
+            throw std::invalid_argument("Embree peer: face " + std::to_string(k / 3) + " names vertex " +
+                                        std::to_string(faces[k]) + " of " + std::to_string(n_vertices));
+    const std::string config = build_threads > 0 ? "threads=" + std::to_string(build_threads) : "";
+    device_ = rtcNewDevice(config.c_str());
+    if (!device_) throw std::runtime_error("Embree peer: rtcNewDevice failed (unsupported CPU?)");
+    rtcSetDeviceErrorFunction(device_, &EmbreePeer::on_error, this);
+    rtcSetDeviceMemoryMonitorFunction(device_, &EmbreePeer::memory_monitor, this);
+
+    RTCGeometry geom = rtcNewGeometry(device_, RTC_GEOMETRY_TYPE_TRIANGLE);
+    auto* vb = static_cast<float*>(
+        rtcSetNewGeometryBuffer(geom, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3, 3 * sizeof(float), n_vertices));
+    auto* ib = static_cast<uint32_t*>(
+        rtcSetNewGeometryBuffer(geom, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, 3 * sizeof(uint32_t), n_faces));
+    if (!vb || !ib) {
+        rtcReleaseGeometry(geom);
+        check("allocating the geometry buffers");
+        throw std::runtime_error("Embree peer: allocating the geometry buffers failed");
+    }
+    std::memcpy(vb, vertices, 3 * sizeof(float) * n_vertices);
+    std::memcpy(ib, faces, 3 * sizeof(uint32_t) * n_faces);
+    rtcSetGeometryBuildQuality(geom, quality);
+    rtcCommitGeometry(geom);
+    scene_ = rtcNewScene(device_);
+    rtcSetSceneFlags(scene_, robust ? RTC_SCENE_FLAG_ROBUST : RTC_SCENE_FLAG_NONE);
+    rtcSetSceneBuildQuality(scene_, quality);
+    rtcAttachGeometry(scene_, geom);
+    rtcReleaseGeometry(geom);
+    check("creating the scene");
+    memory_max_.store(memory_.load());
+    FlushDenormals ftz;
+    const auto t0 = std::chrono::steady_clock::now();
+    rtcCommitScene(scene_);
+    build_seconds_ = std::chrono::duration<double>(std::chrono::steady_clock::now() - t0).count();
+    check("rtcCommitScene");
+    memory_after_build_ = memory_.load();
+    memory_peak_ = memory_max_.load();
+}
+
+EmbreePeer::~EmbreePeer() {
+    if (scene_) rtcReleaseScene(scene_);
+    if (device_) rtcReleaseDevice(device_);
+}
+
+double EmbreePeer::intersect(const RayArrays& rays, const HitArrays& hits, const TraceOptions& opt) const {
+    check_options(opt);
+    check_rays(rays);
+    const std::size_t N = static_cast<std::size_t>(opt.packet);
+    RTCScene scene = scene_;
+    const double s = parallel_chunks(rays.n, opt, [&](std::size_t a, std::size_t b, void* block) {
+        RTCQueryArguments args = query_arguments(opt.coherent);
+        alignas(64) int valid[16];
+        for (std::size_t p = a; p < b; p += N) {
+            const std::size_t m = std::min(N, b - p);
+            for (std::size_t i = 0; i < N; ++i) {
+                valid[i] = i < m ? -1 : 0;
+                put_ray(block, N, i, rays, i < m ? p + i : p);
+            }
+            call_intersect(opt.packet, valid, scene, block, &args);
+            for (std::size_t i = 0; i < m; ++i) get_hit(block, N, i, hits, p + i);
+        }
+    });
+    check("rtcIntersect");
+    return s;
+}
+
+double EmbreePeer::occluded(const RayArrays& rays, uint8_t* occluded, const TraceOptions& opt) const {
+    check_options(opt);
+    check_rays(rays);
+    const std::size_t N = static_cast<std::size_t>(opt.packet);
+    RTCScene scene = scene_;
+    const double s = parallel_chunks(rays.n, opt, [&](std::size_t a, std::size_t b, void* block) {
+        RTCQueryArguments args = query_arguments(opt.coherent);
+        alignas(64) int valid[16];
+        for (std::size_t p = a; p < b; p += N) {
+            const std::size_t m = std::min(N, b - p);
+            for (std::size_t i = 0; i < N; ++i) {
+                valid[i] = i < m ? -1 : 0;
+                put_ray(block, N, i, rays, i < m ? p + i : p);
+            }
+            call_occluded(opt.packet, valid, scene, block, &args);
+            // Embree sets tfar to -inf for an occluded ray.
+            for (std::size_t i = 0; i < m; ++i) occluded[p + i] = lane<float>(block, N, 8, i) == -kInf ? 1 : 0;
+        }
+    });
+    check("rtcOccluded");
+    return s;
+}
+
+int embree_version() {
+    RTCDevice d = rtcNewDevice("");
+    if (!d) return 0;
+    const int v = static_cast<int>(rtcGetDeviceProperty(d, RTC_DEVICE_PROPERTY_VERSION));
+    rtcReleaseDevice(d);
+    return v;
+}
+
+// Embree prints its verbose report on stdout; it is captured through a temporary file that
+// stands in for file descriptor 1 while the device is created.
+std::string embree_device_report() {
+    std::fflush(stdout);
+    FILE* tmp = std::tmpfile();
+    if (!tmp) return "";
+    const int saved = dup(1);
+    dup2(fileno(tmp), 1);
+    RTCDevice d = rtcNewDevice("verbose=1");
+    std::fflush(stdout);
+    dup2(saved, 1);
+    close(saved);
+    std::string text;
+    if (d) {
+        text += "native packets:";
+        if (rtcGetDeviceProperty(d, RTC_DEVICE_PROPERTY_NATIVE_RAY4_SUPPORTED)) text += " 4";
+        if (rtcGetDeviceProperty(d, RTC_DEVICE_PROPERTY_NATIVE_RAY8_SUPPORTED)) text += " 8";
+        if (rtcGetDeviceProperty(d, RTC_DEVICE_PROPERTY_NATIVE_RAY16_SUPPORTED)) text += " 16";
+        text += "\n";
+        rtcReleaseDevice(d);
+    }
+    std::rewind(tmp);
+    char buf[4096];
+    std::size_t k;
+    while ((k = std::fread(buf, 1, sizeof buf, tmp)) > 0) text.append(buf, k);
+    std::fclose(tmp);
+    return text;
+}
+
+}  // namespace gridbench

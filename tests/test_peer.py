@@ -1,0 +1,117 @@
+"""The C++ Embree peer: same hits as the embreex oracle in every mode, occlusion, and clear errors."""
+
+import numpy as np
+import pytest
+
+from harness.errors import GridbenchError
+from harness.oracle import EmbreeOracle, agreement
+from harness.scenes import load_scene
+from harness.scenes.mesh import Mesh
+from harness.trace.peer import ALL_MODES, EmbreePeer, PeerMode, PeerScenes, is_peer_variant, peer_info
+from harness.trace.rays import Rays, camera_rays
+
+
+@pytest.fixture(scope="module")
+def standin():
+    """A small conference stand-in (thin walls, chairs: many near-ties) and its tile-ordered camera rays."""
+    scene = load_scene("conference", scale=0.02)
+    rays, _ = camera_rays(scene.camera, 96, 96)
+    diag = float(np.linalg.norm(scene.mesh.vertices.max(0).astype(np.float64) - scene.mesh.vertices.min(0)))
+    return scene.mesh, rays, EmbreeOracle(scene.mesh).trace(rays, 2), diag
+
+
+def test_every_mode_matches_the_oracle(standin):
+    mesh, rays, ref, diag = standin
+    scenes = PeerScenes(mesh, ALL_MODES)
+    assert len(scenes.modes) == 30
+    for mode in scenes.modes:
+        hits = scenes.scene(mode).run(mode, rays)
+        a = agreement(hits, ref, diag)
+        assert a["agree_share"] >= 0.9999, (mode.name, a)
+        both = (hits.prim >= 0) & (ref.prim >= 0)
+        assert np.all(np.abs(hits.t[both].astype(np.float64) - ref.t[both]) <= 1e-5 * diag), mode.name
+        assert scenes.scene(mode).last_seconds > 0
+    assert len(scenes.scenes) == 6  # one committed scene per (robust, quality)
+
+
+def test_threads_and_packets_give_identical_hits(standin):
+    mesh, rays, _, _ = standin
+    peer = EmbreePeer(mesh, robust=True)
+    first = peer.trace(rays, packet=16, threads=1)
+    for packet, threads in ((16, 2), (8, 2), (1, 3)):
+        other = peer.trace(rays, packet=packet, threads=threads)
+        assert np.array_equal(first.prim, other.prim) and np.array_equal(first.t, other.t), (packet, threads)
+
+
+def test_occlusion_equals_a_closest_hit_inside_the_range(standin):
+    mesh, rays, ref, _ = standin
+    peer = EmbreePeer(mesh, robust=True)
+    # Segments ending halfway to the closest hit are free; ones ending past it are blocked.
+    t = np.where(ref.prim >= 0, ref.t, 1.0).astype(np.float32)
+    short = Rays(rays.origins, rays.directions, rays.tmin, 0.5 * t)
+    long = Rays(rays.origins, rays.directions, rays.tmin, 1.5 * t)
+    for packet in (1, 16):
+        assert not peer.occluded(short, packet).any()
+        assert np.array_equal(peer.occluded(long, packet), ref.prim >= 0)
+
+
+def test_memory_and_build_time_come_from_embree(standin):
+    mesh = standin[0]
+    peer = EmbreePeer(mesh, robust=False, quality="high")
+    # At least the vertex and index buffers Embree holds; a BVH adds tens of bytes per triangle.
+    assert peer.memory_bytes > 12 * len(mesh.vertices) + 12 * mesh.n_triangles
+    assert peer.peak_memory_bytes >= peer.memory_bytes
+    assert peer.build_seconds > 0
+
+
+def test_hits_are_those_of_a_known_quad():
+    v = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], np.float32)
+    quad = Mesh.checked("quad", v, [[0, 1, 2], [0, 2, 3]])
+    rays = Rays.checked([[0.7, 0.2, 1], [0.2, 0.7, 1], [2, 2, 1], [0.7, 0.2, 1]], [[0, 0, -1]] * 4,
+                        tmin=[0, 0, 0, 1.5], tmax=[np.inf, np.inf, np.inf, 3])
+    for packet in (1, 4, 8, 16):  # 4 rays: one partial packet for 8 and 16
+        h = EmbreePeer(quad).trace(rays, packet=packet)
+        assert h.prim.tolist() == [0, 1, -1, -1]
+        np.testing.assert_allclose(h.t[:2], [1, 1])
+        np.testing.assert_allclose([h.u[0], h.v[0]], [0.5, 0.2], atol=1e-6)
+
+
+def test_bad_calls_give_clear_errors():
+    import gridbench_embree
+
+    v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0]], np.float32)
+    with pytest.raises(GridbenchError, match="empty: the Embree peer needs at least one triangle"):
+        EmbreePeer(Mesh("empty", v, np.zeros((0, 3), np.uint32)))
+    # The C++ layer checks for itself what the wrapper does not.
+    with pytest.raises(ValueError, match="the mesh has no triangles"):
+        gridbench_embree.Scene(v, np.zeros((0, 3), np.uint32), True, "medium")
+    with pytest.raises(ValueError, match="face 0 names vertex 7 of 3"):
+        gridbench_embree.Scene(v, np.array([[0, 1, 7]], np.uint32), True, "medium")
+    tri = Mesh.checked("tri", v, [[0, 1, 2]])
+    peer = EmbreePeer(tri)
+    nan = Rays.checked([[0.2, 0.2, 1], [0.2, 0.2, 1]], [[0, 0, -1], [np.nan, 0, -1]])
+    with pytest.raises(GridbenchError, match="ray 1 has a non-finite origin, direction or tmin"):
+        peer.trace(nan)
+    backwards = Rays.checked([[0.2, 0.2, 1]], [[0, 0, -1]], tmin=[2.0], tmax=[1.0])
+    with pytest.raises(GridbenchError, match="tmin > tmax"):
+        peer.occluded(backwards)
+    with pytest.raises(GridbenchError, match="packet must be 1, 4, 8 or 16"):
+        peer.trace(Rays.checked([[0.2, 0.2, 1]], [[0, 0, -1]]), packet=2)
+    with pytest.raises(GridbenchError, match="build quality must be one of low, medium, high"):
+        EmbreePeer(tri, quality="best")
+
+
+def test_mode_names_round_trip():
+    assert {PeerMode.parse(m).name for m in ALL_MODES} == set(ALL_MODES)
+    m = PeerMode.parse("16c-fast-high")
+    assert (m.packet, m.coherent, m.robust, m.quality) == (16, True, False, "high")
+    assert is_peer_variant(m.variant) and not is_peer_variant("embree_2t") and not is_peer_variant("compressed")
+    for bad in ("16x-fast-high", "2c-fast-medium", "16c-robust", ""):
+        with pytest.raises(GridbenchError, match="is not <packet><c|i>"):
+            PeerMode.parse(bad)
+
+
+def test_peer_info_names_version_and_isa():
+    info = peer_info()
+    assert info["version"].startswith("4.") and "16" in info["native_packets"]
+    assert info["isa"] and info["tasking"]
