@@ -274,11 +274,16 @@ def register(sub) -> None:
 
 def _compare_cli(args) -> int:
     import json
+
+    from harness.outputs import atomic_write, check_output
+    if args.json:
+        check_output(args.json, "--json")
     c = compare_runs(args.base, args.new, args.effect, args.alpha)
     print(f"compare BASE {args.base} NEW {args.new}")
     print(table(c, args.changes))
     if args.json:
-        args.json.write_text(json.dumps([dict(asdict(v), fails=v.fails) for v in c.verdicts], indent=1) + "\n")
+        text = json.dumps([dict(asdict(v), fails=v.fails) for v in c.verdicts], indent=1) + "\n"
+        atomic_write(args.json, lambda p: p.write_text(text), "--json")
     return 1 if c.failed else 0
 
 
@@ -306,6 +311,9 @@ def save_baseline(run_dir: Path, to: Path) -> Path:
     and the rows can gate (`baseline_problems`)."""
     import os
     import shutil
+    to = Path(to)
+    if to.exists() and not to.is_dir():
+        raise GridbenchError(f"--to {to}: is a file, not a baseline folder")
     df, _ = load_run(run_dir)
     problems = baseline_problems(df)
     if problems:

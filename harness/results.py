@@ -49,9 +49,8 @@ def row(experiment: str, scene: str, variant: str, metric: str, value, unit: str
 
 
 def _atomic_write(path: Path, write) -> None:
-    tmp = path.with_name(f".{path.name}.tmp{os.getpid()}")
-    write(tmp)
-    tmp.replace(path)
+    from harness.outputs import atomic_write
+    atomic_write(path, write, "results file")
 
 
 def write_json(path: Path, data) -> None:

@@ -122,3 +122,85 @@ def test_report_shows_a_variant_with_no_timing_number_as_missing(tmp_path):
     run = run_folder(tmp_path, "acc", HEADER + rows, {"run_id": "acc", "artefacts": ["accuracy"], "testbed": {}})
     assert main(["report", str(run), "--out", str(tmp_path / "rep")]) == 0
     assert "mt64-dda-exact" in (tmp_path / "rep" / "acc" / "index.html").read_text()
+
+
+# -- 3. output paths are checked before the work; nothing half-written, no temporary file left ------
+
+def _bad_outputs(tmp_path):
+    (tmp_path / "a_file").write_text("x")
+    return {"missing folder": (tmp_path / "missing" / "out.npz", "folder"),
+            "a directory": (tmp_path, "is a folder"),
+            "under a file": (tmp_path / "a_file" / "out.npz", "is not a folder")}
+
+
+def _no_temporaries(folder):
+    left = [p.name for p in folder.rglob("*") if ".partial" in p.name or ".tmp" in p.name]
+    assert not left, left
+
+
+@pytest.mark.parametrize("case", ["missing folder", "a directory", "under a file"])
+def test_trace_and_build_refuse_a_bad_output_before_the_work(tmp_path, capsys, case):
+    out, message = _bad_outputs(tmp_path)[case]
+    # the rays file does not exist either: the output is checked first, before anything is read or built
+    assert main(["trace", "--scene", "single_triangle", "--rays", str(tmp_path / "none.npz"), "--out", str(out)]) == 2
+    one_line_error(capsys, "--out", str(out), message)
+    assert main(["build", "--scene", "no_such_scene", "--export", str(out)]) == 2
+    one_line_error(capsys, "--export", str(out), message)
+    _no_temporaries(tmp_path)
+
+
+def test_unwritable_output_folder_is_named(tmp_path, capsys):
+    import os
+    target = tmp_path / "ro"
+    target.mkdir()
+    target.chmod(0o500)
+    folder = target if os.geteuid() != 0 else __import__("pathlib").Path("/sys")  # root ignores permission bits
+    assert main(["trace", "--scene", "single_triangle", "--rays", "none.npz", "--out", str(folder / "h.npz")]) == 2
+    one_line_error(capsys, "--out", f"cannot write in {folder}")
+    target.chmod(0o700)
+
+
+def test_render_checks_both_images_first_and_writes_both_or_neither(tmp_path, capsys):
+    png = tmp_path / "f.png"
+    assert main(["render", "--scene", "no_such_scene", "--size", "8", "--out", str(png),
+                 "--exr", str(tmp_path / "missing" / "f.exr")]) == 2
+    one_line_error(capsys, "--exr", "does not exist")
+    assert main(["render", "--scene", "no_such_scene", "--size", "8", "--out", str(tmp_path / "f.jpeg2")]) == 2
+    one_line_error(capsys, "--out", "no image format")
+    assert not png.exists()
+    from harness.errors import GridbenchError
+    from harness.outputs import write_all
+
+    def fails(path):
+        path.write_bytes(b"half")
+        raise OSError(28, "No space left on device")
+    png.write_text("old frame")
+    with pytest.raises(GridbenchError, match="No space left"):
+        write_all([(png, lambda p: p.write_text("new frame")), (tmp_path / "f.exr", fails)], "image")
+    assert png.read_text() == "old frame" and not (tmp_path / "f.exr").exists()
+    _no_temporaries(tmp_path)
+
+
+def test_render_writes_png_and_exr(tmp_path, capsys):
+    png, exr = tmp_path / "f.png", tmp_path / "f.exr"
+    assert main(["render", "--scene", "single_triangle", "--size", "8", "--out", str(png), "--exr", str(exr)]) == 0
+    assert png.stat().st_size and exr.stat().st_size
+    _no_temporaries(tmp_path)
+
+
+def test_compare_json_run_results_and_report_out_are_checked_first(tmp_path, capsys):
+    good = run_folder(tmp_path, "good", HEADER + GOOD_ROWS)
+    assert main(["compare", str(good), str(good), "--json", str(tmp_path / "missing" / "v.json")]) == 2
+    one_line_error(capsys, "--json", "does not exist")
+    a_file = tmp_path / "a_file"
+    a_file.write_text("x")
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('[run]\nname = "c"\n[[scenes]]\nname = "single_triangle"\n')
+    assert main(["run", str(cfg), "--results", str(a_file)]) == 2
+    one_line_error(capsys, "--results", "is a file, not a folder")
+    assert main(["report", str(good), "--out", str(a_file)]) == 2
+    one_line_error(capsys, "--out", "is a file, not a folder")
+    assert main(["baseline", str(good), "--to", str(a_file)]) == 2
+    one_line_error(capsys, "--to", "is a file")
+    assert a_file.read_text() == "x"
+    _no_temporaries(tmp_path)

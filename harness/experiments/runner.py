@@ -72,6 +72,8 @@ def run_config(cfg: Config, *, only=None, resume: str | None = None, root: Path 
         raise GridbenchError(f"{cfg.path}: [experiments] switches every artefact off, so the run would measure "
                              f"nothing; switch one on ({', '.join(ARTEFACTS)}) or pass --only")
     measurements = measurements_for(artefacts)
+    from harness.outputs import check_folder
+    check_folder(root, "--results")  # before the device and the scenes: a file in the way fails now
     progress = sys.stderr.isatty() if progress is None else progress
     device = Device(cfg.run.device or None)
     run = resume_run(resume, root) if resume else new_run(cfg.run.name, root)

@@ -42,6 +42,9 @@ def run(args) -> int:
     if args.repeat < 1:
         raise GridbenchError(f"--repeat must be at least 1, got {args.repeat}")
     layouts = _layouts(args.layout)
+    if args.export:
+        from harness.outputs import check_output
+        check_output(args.export, "--export")
     if args.export and "compressed" not in layouts:
         layouts = ("compressed",) + layouts
     scene = load_scene(args.scene, scale=args.scale, progress=sys.stderr.isatty())

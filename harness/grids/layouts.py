@@ -194,7 +194,9 @@ def export_npz(grid, path: Path) -> None:
         arrays.update(D=grid.D, R=grid.R, C=grid.C, L=grid.L, block_words=np.int64(grid.block_words))
     else:
         arrays.update(cells=grid.cells, L=grid.L)
-    path = Path(path)
-    tmp = path.with_name(path.name + ".partial.npz")
-    np.savez(tmp, **arrays)
-    tmp.replace(path)
+    from harness.outputs import atomic_write
+
+    def write(tmp: Path) -> None:
+        with open(tmp, "wb") as fh:  # a file object: savez would append .npz to a name without it
+            np.savez(fh, **arrays)
+    atomic_write(path, write, "grid export")

@@ -18,6 +18,7 @@ from harness.errors import GridbenchError
 from harness.report import accuracy, figsections, history, sections, variants
 from harness.report.data import RunData
 from harness.report.html import esc, page
+from harness.outputs import check_folder
 from harness.results import latest_run, load_run
 
 REPORTS = ROOT / "reports"
@@ -96,8 +97,7 @@ def build_report(run_dir: str | Path | None = None, out_root: str | Path = REPOR
     if not run_dir.is_dir():
         raise GridbenchError(f"{run_dir}: no such run folder")
     df, meta = load_run(run_dir)
-    root = Path(out_root)
-    root.mkdir(parents=True, exist_ok=True)
+    root = check_folder(out_root, "--out")
     final = root / run_dir.name
     if final.exists() and not _same_run(final, run_dir):
         raise GridbenchError(f"{final} holds the report of a different run with the same id; "

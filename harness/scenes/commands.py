@@ -53,16 +53,23 @@ def cmd_scene(args) -> int:
 
     from harness.scenes import load_scene
 
+    from harness.outputs import atomic_write, check_output
+
     out = Path(args.export)
     if out.suffix.lower() not in (".ply", ".obj", ".stl", ".glb"):
         raise GridbenchError(f"{out}: export format {out.suffix!r} not supported; use .ply, .obj, .stl or .glb")
+    check_output(out, "--export")
     scene = load_scene(args.name, scale=args.scale, seed=args.seed, progress=True)
     m = scene.mesh
     tm = trimesh.Trimesh(m.vertices, m.faces, vertex_normals=m.normals, process=False)
-    out.parent.mkdir(parents=True, exist_ok=True)
-    try:
-        tm.export(str(out))
-    except Exception as exc:
-        raise GridbenchError(f"{out}: cannot write ({type(exc).__name__}: {exc})") from None
+
+    def write(tmp: Path) -> None:
+        try:
+            tm.export(str(tmp), file_type=out.suffix.lower()[1:])
+        except OSError:
+            raise
+        except Exception as exc:
+            raise GridbenchError(f"{out}: cannot write ({type(exc).__name__}: {exc})") from None
+    atomic_write(out, write, "--export")
     print(f"wrote {out}: {m.n_triangles} triangles, {m.n_vertices} vertices ({scene.description})")
     return 0

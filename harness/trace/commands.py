@@ -9,6 +9,8 @@ Heavy imports stay inside the functions (see harness/cli.py).
 
 from __future__ import annotations
 
+from pathlib import Path
+
 LAYOUT_CHOICES = ("compressed", "uncompressed", "compact", "rank")  # rank: a variant (no FILLOFFSETS)
 INTERSECT_CHOICES = ("mt", "watertight", "mt64")  # harness.trace.tracer.INTERSECTIONS
 TRAVERSAL_CHOICES = ("dda", "robust", "slices")  # harness.trace.tracer.TRAVERSALS
@@ -77,19 +79,26 @@ def _slice_options(args) -> dict:
 
 def render_command(args) -> int:
     from harness.errors import GridbenchError
-    from harness.trace.images import write_exr, write_png
+    from harness.outputs import write_all
+    from harness.trace.images import check_image_path, exr_writer, png_writer
     from harness.trace.shading import Renderer
 
     if args.size < 1:
         raise GridbenchError(f"--size must be positive, got {args.size}")
+    check_image_path(args.out, "--out")  # before the work: a bad path fails now, not after the frame
+    if args.exr:
+        check_image_path(args.exr, "--exr")
+        if Path(args.exr).resolve() == Path(args.out).resolve():
+            raise GridbenchError(f"--exr {args.exr} is the same file as --out")
     scene, device, grid = _scene_and_grid(args)
     effects = args.effects.split(",") if args.effects else scene.effects
     r = Renderer(device, scene.mesh, grid, scene.camera, scene.light, effects, args.size,
                  intersect=args.intersect, traversal=args.traversal, skip=args.skip, **_slice_options(args))
     frame = r.render()
-    write_png(args.out, frame.rgba)
+    images = [(args.out, png_writer(frame.rgba))]
     if args.exr:
-        write_exr(args.exr, frame.depth, frame.prim)
+        images.append((args.exr, exr_writer(frame.depth, frame.prim)))
+    write_all(images, "image")  # both images or neither
     stages = ", ".join(f"{k} {v * 1e3:.1f} ms" for k, v in frame.stage_seconds.items())
     print(f"{scene.name}: {args.size}x{args.size}, {args.layout}, {args.intersect}/{args.traversal}/{args.overlap}, effects {'+'.join(r.effects.names)}; "
           f"{stages}; rays {frame.rays}; wrote {args.out}")
@@ -97,9 +106,11 @@ def render_command(args) -> int:
 
 
 def trace_command(args) -> int:
+    from harness.outputs import check_output
     from harness.trace.rays import load_rays, save_hits
     from harness.trace.tracer import GridTracer
 
+    check_output(args.out, "--out")
     rays = load_rays(args.rays)
     scene, device, grid = _scene_and_grid(args)
     hits = GridTracer(device, scene.mesh, grid, intersect=args.intersect, traversal=args.traversal,

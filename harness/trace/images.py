@@ -1,48 +1,64 @@
 """Frame images through OpenImageIO: an 8-bit PNG of the shaded frame and a float EXR with depth
 (t, inf on a miss) and triangle id (-1 on a miss, stored as float: exact below 2^24) channels.
-Both are written to a temporary name in the target folder and renamed, so a reader never sees a
-partial file."""
+Both are written to a temporary name in the target folder and renamed (harness.outputs), so a
+reader never sees a partial file; a frame's PNG and EXR are renamed together or not at all."""
 
 from __future__ import annotations
 
-import os
 from pathlib import Path
 
 import numpy as np
 
 from harness.errors import GridbenchError
+from harness.outputs import atomic_write, check_output
 
 
-def _write(path: Path, pixels: np.ndarray, fmt, channels: list[str] | None = None) -> None:
+def _writer(pixels: np.ndarray, fmt, channels: list[str] | None = None):
+    """A function writing `pixels` to the path it is given (the format follows its suffix)."""
+    def write(path: Path) -> None:
+        import OpenImageIO as oiio
+        h, w, c = pixels.shape
+        spec = oiio.ImageSpec(w, h, c, fmt)
+        if channels:
+            spec.channelnames = tuple(channels)
+        out = oiio.ImageOutput.create(str(path))
+        if out is None or not out.open(str(path), spec):
+            raise GridbenchError(f"{path}: cannot write image: {oiio.geterror()}")
+        ok = out.write_image(np.ascontiguousarray(pixels))
+        out.close()
+        if not ok:
+            raise GridbenchError(f"{path}: writing the image failed: {oiio.geterror()}")
+    return write
+
+
+def check_image_path(path, what: str = "image") -> Path:
+    """Before the work: the path is writable and OpenImageIO has a writer for its suffix."""
     import OpenImageIO as oiio
+    p = check_output(path, what)
+    if not p.suffix or oiio.ImageOutput.create(str(p)) is None:
+        oiio.geterror()  # clear it
+        raise GridbenchError(f"{what} {p}: no image format for suffix {p.suffix or '(none)'!r}; use .png or .exr")
+    return p
 
-    path = Path(path)
-    h, w, c = pixels.shape
-    spec = oiio.ImageSpec(w, h, c, fmt)
-    if channels:
-        spec.channelnames = tuple(channels)
-    tmp = path.with_name(f".{path.stem}.{os.getpid()}.partial{path.suffix}")
-    out = oiio.ImageOutput.create(str(tmp))
-    if out is None or not out.open(str(tmp), spec):
-        raise GridbenchError(f"{path}: cannot write image: {oiio.geterror()}")
-    ok = out.write_image(np.ascontiguousarray(pixels))
-    out.close()
-    if not ok:
-        tmp.unlink(missing_ok=True)
-        raise GridbenchError(f"{path}: writing the image failed: {oiio.geterror()}")
-    os.replace(tmp, path)
+
+def png_writer(rgba: np.ndarray):
+    """RGB only: frames are opaque, and an alpha channel would make readers (un)premultiply."""
+    import OpenImageIO as oiio
+    return _writer(np.ascontiguousarray(np.asarray(rgba, np.uint8)[..., :3]), oiio.UINT8, ["R", "G", "B"])
+
+
+def exr_writer(depth: np.ndarray, prim: np.ndarray):
+    import OpenImageIO as oiio
+    px = np.stack([np.asarray(depth, np.float32), np.asarray(prim, np.float32)], axis=-1)
+    return _writer(px, oiio.FLOAT, ["Z", "id"])
 
 
 def write_png(path, rgba: np.ndarray) -> None:
-    """RGB only: frames are opaque, and an alpha channel would make readers (un)premultiply."""
-    import OpenImageIO as oiio
-    _write(path, np.ascontiguousarray(np.asarray(rgba, np.uint8)[..., :3]), oiio.UINT8, ["R", "G", "B"])
+    atomic_write(path, png_writer(rgba), "image")
 
 
 def write_exr(path, depth: np.ndarray, prim: np.ndarray) -> None:
-    import OpenImageIO as oiio
-    px = np.stack([np.asarray(depth, np.float32), np.asarray(prim, np.float32)], axis=-1)
-    _write(path, px, oiio.FLOAT, ["Z", "id"])
+    atomic_write(path, exr_writer(depth, prim), "image")
 
 
 def read_image(path) -> tuple[np.ndarray, list[str]]:

@@ -10,7 +10,6 @@ per-ray counters (cells visited, triangles tested).
 
 from __future__ import annotations
 
-import os
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -143,6 +142,9 @@ def save_hits(hits: Hits, path) -> None:
     arrays = {"t": hits.t, "prim": hits.prim, "u": hits.u, "v": hits.v}
     if hits.cells is not None:
         arrays.update(cells_visited=hits.cells, triangles_tested=hits.tests)
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.partial.npz")
-    np.savez(tmp, **arrays)
-    os.replace(tmp, path)
+    from harness.outputs import atomic_write
+
+    def write(tmp: Path) -> None:
+        with open(tmp, "wb") as fh:  # a file object: savez would append .npz to a name without it
+            np.savez(fh, **arrays)
+    atomic_write(path, write, "hits")
