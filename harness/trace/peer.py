@@ -144,17 +144,23 @@ def _ray_arrays(rays: Rays):
 
 
 class PeerScenes:
-    """The committed scenes the given modes need, built once each and released with this object."""
+    """The committed scenes that the given modes need, built on first use. `fastest` holds at most
+    two at a time (the one being measured and the best so far): a scan's BVH takes gigabytes."""
 
     def __init__(self, mesh, modes):
         self.mesh = mesh
         self.modes = [m if isinstance(m, PeerMode) else PeerMode.parse(m) for m in modes]
+        if not self.modes:
+            raise GridbenchError("no Embree mode to measure")
         self.scenes: dict[tuple[bool, str], EmbreePeer] = {}
+        self.builds: dict[tuple[bool, str], tuple[float, int]] = {}  # key -> (build seconds, bytes)
 
     def scene(self, mode: PeerMode) -> EmbreePeer:
-        if mode.scene_key not in self.scenes:
-            self.scenes[mode.scene_key] = EmbreePeer(self.mesh, *mode.scene_key)
-        return self.scenes[mode.scene_key]
+        key = mode.scene_key
+        if key not in self.scenes:
+            peer = self.scenes[key] = EmbreePeer(self.mesh, *key)
+            self.builds.setdefault(key, (peer.build_seconds, peer.memory_bytes))
+        return self.scenes[key]
 
     def time(self, mode: PeerMode, rays: Rays) -> float:
         """C++ seconds of one trace of the rays in this mode."""
@@ -164,11 +170,16 @@ class PeerScenes:
 
     def fastest(self, rays: Rays, repeats: int = 3) -> tuple[PeerMode, dict[PeerMode, float]]:
         """The mode with the lowest median trace time on these rays, and every mode's median."""
-        med = {}
-        for mode in self.modes:
-            self.time(mode, rays)  # warm-up: first-touch of the BVH pages
-            med[mode] = statistics.median(self.time(mode, rays) for _ in range(max(1, repeats)))
-        return min(med, key=med.get), med
+        med: dict[PeerMode, float] = {}
+        keys = list(dict.fromkeys(m.scene_key for m in self.modes))
+        for key in keys:
+            for mode in (m for m in self.modes if m.scene_key == key):
+                self.time(mode, rays)  # warm-up: first touch of the BVH pages
+                med[mode] = statistics.median(self.time(mode, rays) for _ in range(max(1, repeats)))
+            best = min(med, key=med.get)
+            for k in [k for k in self.scenes if k != best.scene_key]:
+                del self.scenes[k]
+        return best, med
 
 
 @lru_cache(maxsize=1)
