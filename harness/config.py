@@ -7,7 +7,7 @@ mesh files are caught here too, before anything runs.
 
     [run]          name, device, repeats, frames, warmup
     [grid]         rho, overlap, row_order
-    [render]       size, layouts, embree_threads, skip, slices, slice_packets, slice_culls
+    [render]       size, layouts, embree_threads, embree_modes, skip, slices, slice_packets, slice_culls
     [[scenes]]     name (a stand-in or hard case, or a mesh file), scale, seed, label
     [experiments]  which artefacts to produce: table1, table2, figure1, figure3, figure4, figure5
     [figure5]      scene, scales (the FILLOFFSETS sweep), repeats
@@ -25,8 +25,9 @@ import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from harness import ROOT
+from harness import ROOT, limits
 from harness.errors import GridbenchError
+from harness.trace.peer import ALL_MODES
 
 ARTEFACTS = ("table1", "table2", "figure1", "figure3", "figure4", "figure5", "accuracy")
 MESH_SUFFIXES = (".ply", ".obj", ".stl", ".glb", ".gltf")
@@ -52,7 +53,9 @@ class GridSection:
 class RenderSection:
     size: int = 1024
     layouts: tuple[str, ...] = ("compressed", "uncompressed", "compact")
-    embree_threads: tuple[int, ...] = (1, 2)
+    embree_threads: tuple[int, ...] = (1, 2)  # the embreex oracle's threads (the largest is used)
+    # The C++ Embree peer's modes (harness.trace.peer): the fastest on each scene is the speed peer.
+    embree_modes: tuple[str, ...] = ("1i-robust-medium", "16c-robust-medium", "1i-fast-medium", "16c-fast-medium")
     skip: tuple[int, ...] = ()  # block edges of extra compressed and rank frames with empty-space skipping
     slices: tuple[int, ...] = ()  # block edges (0: none) of extra compressed and rank frames with the slice walk
     slice_packets: tuple[int, ...] = (8,)  # rays per packet of the slice walk (8: float8 lanes, 16: float16)
@@ -122,6 +125,7 @@ CHOICES = {
     "render.slices": (0, 2, 4, 8, 16),
     "render.slice_packets": (8, 16),
     "render.slice_culls": ("bounds", "boxes"),
+    "render.embree_modes": ALL_MODES,
     "accuracy.intersections": ("mt", "watertight", "mt64"),
     "accuracy.traversals": ("dda", "robust"),
     "accuracy.overlaps": ("bbox", "exact"),
@@ -130,6 +134,12 @@ CHOICES = {
 POSITIVE = {"run.repeats", "run.frames", "grid.rho", "render.size", "scenes.scale", "figure5.scales",
             "figure5.repeats", "render.embree_threads", "accuracy.size", "accuracy.frames",
             "accuracy.crack_directions"}
+# Upper bounds (harness.limits says where each comes from); every float must also be finite.
+BOUNDS = {"run.repeats": limits.check_repeats, "run.frames": limits.check_repeats,
+          "figure5.repeats": limits.check_repeats, "accuracy.frames": limits.check_repeats,
+          "accuracy.crack_directions": limits.check_repeats, "render.embree_threads": limits.check_threads,
+          "render.size": limits.check_size, "accuracy.size": limits.check_size}
+RUN_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")  # a folder name under results/, never hidden or a path
 
 
 def _type_name(tp) -> str:
@@ -172,6 +182,9 @@ def _section(where: str, prefix: str, cls, table) -> object:
                 raise GridbenchError(f"{where}: {at} = {item!r} is not one of {', '.join(map(str, CHOICES[rule]))}")
             if rule in POSITIVE and not item > 0:
                 raise GridbenchError(f"{where}: {at} must be positive, got {item!r}")
+            limits.check_finite(f"{where}: {at}", item)
+            if rule in BOUNDS:
+                BOUNDS[rule](f"{where}: {at}", item)
         values[name] = v
     try:
         return cls(**values)
@@ -192,13 +205,26 @@ def _check_scene(where: str, key: str, name: str, base: Path) -> str:
     return name
 
 
+def _check_sizes(where: str, sized, rho: float) -> None:
+    """Stand-ins have known triangle counts: check their memory and the grid's cells before the run."""
+    from harness.scenes import STANDINS, standin_count
+    for key, name, scale in sized:
+        if name in STANDINS:
+            n = standin_count(name, scale)
+            limits.check_triangles(f"{where}: {key} ({name})", n)
+            limits.check_cells(f"{where}: grid.rho", rho, n)
+
+
 def load_config(path: str | Path) -> Config:
     path = Path(path)
     where = str(path)
     try:
-        text = path.read_text()
+        text = path.read_text(encoding="utf-8")
     except OSError as exc:
         raise GridbenchError(f"cannot read config {where}: {exc.strerror}") from None
+    except UnicodeDecodeError as exc:
+        line = path.read_bytes()[:exc.start].count(b"\n") + 1
+        raise GridbenchError(f"{where}, line {line}: not UTF-8 text (byte {exc.start}); a config is TOML in UTF-8") from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
@@ -223,6 +249,13 @@ def load_config(path: str | Path) -> Config:
         raise GridbenchError(f"{where}: scene {dupes[0]!r} is listed twice in [[scenes]]")
     f5 = parsed["figure5"]
     _check_scene(where, "figure5.scene", f5.scene, path.parent)
+    if not RUN_NAME.fullmatch(parsed["run"].name):
+        raise GridbenchError(f"{where}: run.name = {parsed['run'].name!r} must be a plain folder name (letters, digits, "
+                             "'_', '.', '-', not starting with '.' or '-')")
+    rho = parsed["grid"].rho
+    sized = [(f"scenes[{i}].scale = {s.scale:g}", s.name, s.scale) for i, s in enumerate(scenes)]
+    sized += [(f"figure5.scales[{i}] = {x:g}", f5.scene, x) for i, x in enumerate(f5.scales)]  # also for --only
+    _check_sizes(where, sized, rho)
     for i, name in enumerate(parsed["accuracy"].crack_scenes):
         _check_scene(where, f"accuracy.crack_scenes[{i}]", name, path.parent)
     digest = hashlib.sha256(text.encode()).hexdigest()[:12]

@@ -1,7 +1,8 @@
 """Performance history: one JSON line per run in `<results root>/history.jsonl`, keyed by testbed.
 
 `python -m harness history append RUN_DIR` adds the run's medians (with min, max and the number of
-repeats) of every metric, its testbed key, commit and versions; `make perf-check` appends each CI
+repeats) of every metric (the Embree peer's modes among them), its testbed key, commit, versions and
+the peer's Embree version and ISA, so that a change of the peer shows in the trend; `make perf-check` appends each CI
 run. A run already in the file is not added twice. The file lives beside the run folders and is
 not committed: a trend is only meaningful on one machine, so each machine keeps its own (CI can
 keep it as an artefact). The report's history section draws it for the report's testbed.
@@ -35,6 +36,7 @@ def entry(run_dir: Path) -> dict:
             "testbed_key": testbed_key(tb), "cpu": tb.get("cpu", ""), "cl_device": tb.get("cl_device", ""),
             "git_commit": tb.get("git_commit", ""), "git_dirty": tb.get("git_dirty", ""),
             "config_path": meta.get("config_path", ""), "config_hash": meta.get("config_hash", ""),
+            "embree": {k.removeprefix("embree_"): v for k, v in tb.items() if k.startswith("embree_")},
             "versions": meta.get("versions") or {}, "metrics": metrics}
 
 

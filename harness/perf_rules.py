@@ -10,6 +10,7 @@ loosening a tolerance.
 from __future__ import annotations
 
 from dataclasses import dataclass
+from fnmatch import fnmatchcase
 
 TIMING_UNITS = ("s",)
 # Tolerance per unit: |new - base| <= abs + rel * |base|. Bytes and counts are exact; means and
@@ -27,11 +28,13 @@ GATED_TIMINGS = {("build", "compressed", "build_total_s"), ("build", "uncompress
                  ("render", "compressed", "frame_s"), ("render", "uncompressed", "frame_s"),
                  ("render", "compact", "frame_s")}
 
-# (experiment, variant, metric) -> why it is shown but not judged. "*" matches any.
+# (experiment, variant, metric) -> why it is shown but not judged; shell patterns ("*", "embree-*").
 INFORMATIONAL = {
-    ("render", "embree", "bytes_total"): "Embree's memory is measured from the process RSS, which moves run to run",
-    ("accuracy", "embree-robust", "bytes_total"): "Embree's memory is measured as RSS growth, which moves run to run",
-    ("accuracy", "embree-fast", "bytes_total"): "Embree's memory is measured as RSS growth, which moves run to run",
+    ("render", "*", "peer_ratio"): "a ratio of two timings (ours against the fastest Embree, paired per frame)",
+    ("render", "embree-*", "bytes_total"): "the peer's memory, Embree's own count: it depends on Embree's build "
+                                           "threads, and the gate judges our code, not the peer's",
+    ("accuracy", "embree-*", "bytes_total"): "the peer's memory, Embree's own count: it depends on Embree's build "
+                                             "threads, and the gate judges our code, not the peer's",
 }
 
 # Which way is worse for a deterministic metric. A metric in neither set moved in no known good
@@ -63,7 +66,7 @@ def direction(metric: str) -> int:
 
 def rule(experiment: str, variant: str, metric: str, unit: str) -> Rule:
     for (e, v, m), why in INFORMATIONAL.items():
-        if e in (experiment, "*") and v in (variant, "*") and m in (metric, "*"):
+        if fnmatchcase(experiment, e) and fnmatchcase(variant, v) and fnmatchcase(metric, m):
             return Rule("info", why)
     if unit in TIMING_UNITS:
         gated = (experiment, variant, metric) in GATED_TIMINGS

@@ -258,6 +258,8 @@ def testbed(device=None) -> dict[str, str]:
             out[f"version_{lib}"] = ""
     if device is not None:
         out.update(device.testbed())
+    from harness.trace.peer import peer_info  # the speed peer: Embree's version, ISA and threading
+    out.update({f"embree_{k}": v for k, v in peer_info().items()})
     out.update(_git())
     return out
 

@@ -31,7 +31,7 @@ def make_run(root, *, refs=1000, nbytes=50_000, agreement=1.0, times=None, frame
     build += [row("build", "lucy", "compressed", "build_total_s", t, "s", i) for i, t in enumerate(times)]
     render = [row("render", "lucy", "compressed", "agreement", agreement, "share"),
               row("render", "lucy", "compressed", "cells_per_ray", 10.5, "mean"),
-              row("render", "lucy", "embree", "bytes_total", embree_bytes, "B")]
+              row("render", "lucy", "embree-16c-fast-medium", "bytes_total", embree_bytes, "B")]
     render += [row("render", "lucy", "compressed", "frame_s", t, "s", i) for i, t in enumerate(frame)]
     run = new_run("synthetic", root)
     run.write_part("build", "lucy", [r for r in build if r["metric"] not in drop])
@@ -140,11 +140,12 @@ def test_changed_kernels_are_compared_and_named(tmp_path):
 
 
 def test_missing_metric_fails_and_informational_is_never_judged(tmp_path):
-    assert ("render", "embree", "bytes_total") in INFORMATIONAL
-    assert rule("render", "embree", "bytes_total", "B").kind == "info"
+    assert ("render", "embree-*", "bytes_total") in INFORMATIONAL
+    assert rule("render", "embree-16c-fast-medium", "bytes_total", "B").kind == "info"
+    assert rule("render", "compressed", "bytes_total", "B").kind == "deterministic"
     c = compare_runs(make_run(tmp_path), make_run(tmp_path, drop=("cells_per_ray",), embree_bytes=4e7))
     assert status(c, "render/lucy/compressed/cells_per_ray").status == "MISSING"
-    assert status(c, "render/lucy/embree/bytes_total").status == "INFO"
+    assert status(c, "render/lucy/embree-16c-fast-medium/bytes_total").status == "INFO"
     assert [v.name for v in c.failures] == ["render/lucy/compressed/cells_per_ray"]
 
 

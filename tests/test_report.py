@@ -51,16 +51,19 @@ def scene_rows(scene: str, k: float, render: bool) -> dict[str, list]:
     if render:
         r = []
         for layout, ft in (("compressed", 0.05), ("uncompressed", 0.06), ("compact", 0.055),
-                           ("embree_1t", 0.2), ("embree_2t", 0.1)):
-            r += [row("render", scene, layout, "frame_s", ft * k, "s", i) for i in range(3)]
-        for layout in ("compressed", "uncompressed", "compact"):
+                           ("embree-1i-robust-medium", 0.2), ("embree-16c-fast-medium", 0.1)):
+            r += [row("render", scene, layout, m, ft * k, "s", i) for i in range(3) for m in ("frame_s", "trace_s")]
+        for layout, ft in (("compressed", 0.05), ("uncompressed", 0.06), ("compact", 0.055)):
+            r += [row("render", scene, layout, "peer_trace_s", 0.1 * k, "s", i) for i in range(3)]
+            r += [row("render", scene, layout, "peer_ratio", 0.1 / ft, "ratio", i) for i in range(3)]
             r += [row("render", scene, layout, "agreement", 0.99995, "ratio"),
                   row("render", scene, layout, "max_t_diff_rel", 1e-6, "ratio"),
                   row("render", scene, layout, "rays", 4096, "count"),
                   row("render", scene, layout, "cells_per_ray", 12.5, "count"),
                   row("render", scene, layout, "tris_per_ray", 3.25, "count")]
-        r += [row("render", scene, "embree", "bvh_build_s", 0.02, "s"),
-              row("render", scene, "embree", "bytes_total", 900_000 * k, "B")]
+        for mode, nbytes in (("1i-robust-medium", 900_000), ("16c-fast-medium", 800_000)):
+            r += [row("render", scene, f"embree-{mode}", "bvh_build_s", 0.02, "s"),
+                  row("render", scene, f"embree-{mode}", "bytes_total", nbytes * k, "B")]
         out["render"] = r
     return out
 
@@ -141,7 +144,13 @@ def test_tables_hold_the_expected_numbers(report):
     _, _, page = report
     text = text_of(page)
     assert "4.00 ×" in text  # uncompressed / compressed of the synthetic bytes
-    assert "2.50 ×" in text and "0.900 ×" in text  # compact / compressed, Embree / compressed
+    assert "2.50 ×" in text and "0.800 ×" in text  # compact / compressed, fastest Embree / compressed
+    # The headline opens the page, before the testbed, with ours against the fastest Embree (paired):
+    # compressed 0.1 / 0.05 = 2.00, the fastest of ours (compressed) and the fastest mode named.
+    glance = text[text.index("At a glance"):]
+    assert text.index("At a glance") < text.index("Testbed") or "Testbed" not in text
+    assert "2.00 ×" in glance[:2000] and "16c-fast-medium" in glance[:2000]
+    assert "16c-fast-medium (fastest)" in text and "1i-robust-medium" in text
     assert f"{11.22 / 5.41:.3g} ×" in text  # the paper's Fairy Forest ratio
     assert "64.77 ms" in text and "28.30 fps" in text  # paper's Table 2 beside ours
     # Fairy Forest (k = 1): medians are repeat 1 (x 1.1): total 16.4 ms x 1.1, OpenCL fill 9.9, C++ fill 3.3

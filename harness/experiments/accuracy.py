@@ -1,7 +1,7 @@
 """Experiment "accuracy": what each numerical shortcut costs in wrong rays, and each safeguard in time.
 
 Per scene, for every combination of [accuracy] intersections x traversals x overlaps (one layout),
-and for Embree with its robust mode on and off: the device time of `frames` traces of the
+and for Embree (the C++ peer, 16-ray coherent packets on all cores) with its robust mode on and off: the device time of `frames` traces of the
 `size`² primary rays (after one warm-up trace, whose hits are the ones compared), the grid's
 references and bytes, and the error against the float64 reference of the same rays, computed in
 the same run: Moller-Trumbore in float64 with the robust DDA on the exact-overlap grid
@@ -75,9 +75,8 @@ def combinations(acc):
 
 
 def measure(ctx, scene) -> list[dict]:
-    from harness.experiments.frames import _rss_bytes
     from harness.grids.memory import grid_bytes
-    from harness.oracle import EmbreeOracle
+    from harness.trace.peer import EmbreePeer
     from harness.trace.rays import camera_rays
     cfg, acc, name = ctx.config, ctx.config.accuracy, scene.name
     rays, _ = camera_rays(scene.camera, acc.size, acc.size)
@@ -94,21 +93,19 @@ def measure(ctx, scene) -> list[dict]:
                 row(EXPERIMENT, name, v, "bytes_total", sum(grid_bytes(grid).values()), "B")]
         out += [row(EXPERIMENT, name, v, k, x, "share" if k == "differ_share" else "count" if "differ" in k else "ratio")
                 for k, x in errors(hits, ref).items()]
-    if acc.embree:
-        threads = max(cfg.render.embree_threads)
+    if acc.embree:  # the C++ peer in Embree's recommended primary-ray mode, robust on and off
         for robust in (True, False):
-            rss0 = _rss_bytes()
-            orc = EmbreeOracle(scene.mesh, robust=robust)
+            peer = EmbreePeer(scene.mesh, robust=robust)
             v = "embree-robust" if robust else "embree-fast"
-            out.append(row(EXPERIMENT, name, v, "bytes_total", max(0, _rss_bytes() - rss0), "B"))
-            hits = orc.trace(rays, threads)
+            out.append(row(EXPERIMENT, name, v, "bytes_total", peer.memory_bytes, "B"))
+            hits = peer.trace(rays)
             for i in range(acc.frames):
-                orc.trace(rays, threads)
-                out.append(row(EXPERIMENT, name, v, "frame_s", orc.last_seconds, "s", i))
+                peer.trace(rays)
+                out.append(row(EXPERIMENT, name, v, "frame_s", peer.last_seconds, "s", i))
             out.append(row(EXPERIMENT, name, v, "rays", rays.n, "count"))
             out += [row(EXPERIMENT, name, v, k, x, "share" if k == "differ_share" else "count" if "differ" in k else "ratio")
                     for k, x in errors(hits, ref).items()]
-            del orc
+            del peer
     if cfg.scenes and cfg.scenes[0].name == name:
         out += crack_test(ctx)
     return out

@@ -7,8 +7,14 @@ declared effects and diffuse shading; a frame's time is the device time of all i
 Beyond the paper, the compressed and rank grids are also traced with empty-space skipping
 (`render.skip`) and by the slice walk (`render.slices`, `render.slice_packets`, `render.slice_culls`,
 kernels/trace_slices.h).
-Embree traces the same ray buffer on 1 and 2 threads (wall time; embreex has no shading step,
-so its frame is the trace alone and `trace_s` is the like-for-like comparison).
+The speed peer is Embree from C++ (`harness.trace.peer`) on the same ray buffer, in each mode of
+`render.embree_modes` (variants `embree-<mode>`: C++ wall time of `run.frames` traces after a
+warm-up, its BVH build and Embree's own memory count); Embree has no shading step, so its frame is
+the trace alone and `trace_s` is the like-for-like comparison. The fastest mode (lowest median) is
+then traced right after each of our timed frames: `peer_trace_s` and `peer_ratio` (its time over
+ours, so above 1 means faster than the fastest Embree) are paired per frame, because this
+machine's speed drifts within minutes and paired runs see the same drift. The embreex oracle
+traces the rays once, for the agreement rows.
 """
 
 from __future__ import annotations
@@ -19,12 +25,6 @@ from harness.cl import StageTimes
 from harness.results import row
 
 EXPERIMENT = "render"
-
-
-def _rss_bytes() -> int:
-    with open("/proc/self/statm") as f:
-        import os
-        return int(f.read().split()[1]) * os.sysconf("SC_PAGE_SIZE")
 
 
 def grids_for(ctx, scene) -> dict:
@@ -54,16 +54,14 @@ def slices_variant(layout: str, block: int, packet: int, cull: str = "bounds") -
     return f"{layout}+slices{packet}" + (f"+skip{block}" if block else "") + ("+boxes" if cull == "boxes" else "")
 
 
-def _frames(ctx, scene, variant: str, grid, oracle, reference, **tracer_kw):
-    """Rows of one traced variant: agreement with Embree, counters, frame and stage times; returns
-    (rows, rays, Embree's hits on them)."""
+def _frames(ctx, scene, variant: str, grid, reference, peer, **tracer_kw):
+    """Rows of one traced variant: agreement with Embree, counters, frame and stage times, each
+    frame paired with a trace of the fastest Embree mode (`peer`: a callable timing one trace)."""
     from harness.oracle import agreement
     from harness.trace.shading import Renderer
     cfg, name = ctx.config, scene.name
     r = Renderer(ctx.device, scene.mesh, grid, scene.camera, scene.light, scene.effects, cfg.render.size, **tracer_kw)
     first = r.render()
-    if reference is None:
-        reference = oracle.trace(r.rays, threads=max(cfg.render.embree_threads))
     ours = first.hits.take(r.order)  # back to the tile order Embree traced
     agree = agreement(ours, reference, r.diagonal)
     out = [row(EXPERIMENT, name, variant, "rays", r.n, "count"),
@@ -88,17 +86,36 @@ def _frames(ctx, scene, variant: str, grid, oracle, reference, **tracer_kw):
         out.append(row(EXPERIMENT, name, variant, "trace_s", secs["trace_primary"], "s", i))
         for stage, s in secs.items():
             out.append(row(EXPERIMENT, name, variant, f"stage_{stage}_s", s, "s", i))
-    return out, r.rays, reference
+        peer_s = peer()
+        out.append(row(EXPERIMENT, name, variant, "peer_trace_s", peer_s, "s", i))
+        out.append(row(EXPERIMENT, name, variant, "peer_ratio", peer_s / secs["trace_primary"], "ratio", i))
+    return out
+
+
+def _peer_rows(ctx, scene, rays):
+    """Rows of every configured Embree mode on the rays, the fastest mode and its scenes."""
+    from harness.trace.peer import PeerScenes
+    name = scene.name
+    peers = PeerScenes(scene.mesh, ctx.config.render.embree_modes)
+    best, times = peers.fastest(rays, ctx.config.run.frames)
+    out = []
+    for mode, ts in times.items():
+        build_s, nbytes = peers.builds[mode.scene_key]
+        out += [row(EXPERIMENT, name, mode.variant, "bvh_build_s", build_s, "s"),
+                row(EXPERIMENT, name, mode.variant, "bytes_total", nbytes, "B")]
+        for i, t in enumerate(ts):
+            out += [row(EXPERIMENT, name, mode.variant, "frame_s", t, "s", i),
+                    row(EXPERIMENT, name, mode.variant, "trace_s", t, "s", i)]
+    return out, best, peers
 
 
 def measure(ctx, scene) -> list[dict]:
     from harness.oracle import EmbreeOracle
-    cfg, name, out = ctx.config, scene.name, []
-    rss0 = _rss_bytes()
-    oracle = EmbreeOracle(scene.mesh)
-    out.append(row(EXPERIMENT, name, "embree", "bytes_total", max(0, _rss_bytes() - rss0), "B"))
-    out.append(row(EXPERIMENT, name, "embree", "bvh_build_s", oracle.build_seconds, "s"))
-    reference, rays = None, None
+    from harness.trace.rays import camera_rays
+    cfg, name = ctx.config, scene.name
+    rays, _ = camera_rays(scene.camera, cfg.render.size, cfg.render.size)  # the Renderer's rays and order
+    out, best, peers = _peer_rows(ctx, scene, rays)
+    reference = EmbreeOracle(scene.mesh).trace(rays, threads=max(cfg.render.embree_threads))
     grids = grids_for(ctx, scene)
     variants = [(layout, grid, {}) for layout, grid in grids.items() if layout in cfg.render.layouts]
     for layout in SKIP_LAYOUTS:  # beyond the paper: the same grids, traced with empty-space skipping
@@ -108,11 +125,5 @@ def measure(ctx, scene) -> list[dict]:
                           {"skip": b, "traversal": "slices", "packet": p, "cull": c})
                          for c in cfg.render.slice_culls for p in cfg.render.slice_packets for b in cfg.render.slices]
     for variant, grid, tracer_kw in variants:
-        rows, rays, reference = _frames(ctx, scene, variant, grid, oracle, reference, **tracer_kw)
-        out += rows
-    for threads in cfg.render.embree_threads:
-        for i in range(cfg.run.frames):
-            oracle.trace(rays, threads)
-            for metric in ("frame_s", "trace_s"):
-                out.append(row(EXPERIMENT, name, f"embree_{threads}t", metric, oracle.last_seconds, "s", i))
+        out += _frames(ctx, scene, variant, grid, reference, lambda: peers.time(best, rays), **tracer_kw)
     return out

@@ -105,8 +105,8 @@ def accuracy(ctx: Ctx) -> str | None:
                         "hit/miss", "triangle", "max rel. t err", "mean rel. t err"], rows,
                        "Median device trace time per frame (primary rays) over the timed repeats, every variant on "
                        "the one-ray kernel so that the ratio is the cost of the test and walk themselves (the 8-ray "
-                       "packet kernel of the render experiment exists for mt + dda only); Embree: wall time on its "
-                       "threads. Errors from the warm-up frame's hits.", "text2")]
+                       "packet kernel of the render experiment exists for mt + dda only); Embree: C++ wall time of its "
+                       "16-ray coherent packets on all cores. Errors from the warm-up frame's hits.", "text2")]
     if crack:
         crows = []
         for s in crack:

@@ -91,6 +91,18 @@ class RunData:
         return known + [s for s in found if s not in known]
 
 
+def peer_variants(d: RunData, scene: str) -> list[str]:
+    """The Embree peer's modes traced on a scene (render variants embree-<mode>)."""
+    from harness.trace.peer import is_peer_variant
+    return [v for v in d.variants("render", scene, "trace_s") if is_peer_variant(v)]
+
+
+def fastest_peer(d: RunData, scene: str) -> str | None:
+    """The Embree mode with the lowest median trace time on a scene: the speed peer of its ratios."""
+    timed = [(t, v) for v in peer_variants(d, scene) if (t := d.med("render", scene, v, "trace_s")) is not None]
+    return min(timed)[1] if timed else None
+
+
 def base_scene(scene: str) -> str:
     """`thai_statue@0.01` -> `thai_statue`; the key into the paper's tables."""
     return scene.split("@", 1)[0]

@@ -9,7 +9,8 @@ import shutil
 import numpy as np
 
 from harness.report import figures, paper
-from harness.report.data import base_scene, crossovers, fps
+from harness.report.data import base_scene, crossovers, fastest_peer, fps
+from harness.trace.peer import is_peer_variant
 from harness.report.html import MB, MISSING, count, esc, figure, mbytes, ms, note, num, pct, section, table
 from harness.report.sections import Ctx
 
@@ -73,9 +74,11 @@ def figure4(ctx: Ctx) -> str | None:
     else:
         body.append(note("Memory rows (experiment “build”, bytes_total) are missing.", "warn"))
     series = {}
-    for s in render:
+    for s in render:  # ours per variant, and Embree in its fastest mode on the scene
+        peer = fastest_peer(d, s)
         for v in d.variants("render", s, "frame_s"):
-            series.setdefault(v, {})[s] = fps(d.med("render", s, v, "frame_s"))
+            if v == peer or not is_peer_variant(v):
+                series.setdefault("Embree, fastest mode" if v == peer else v, {})[s] = fps(d.med("render", s, v, "frame_s"))
     if series:
         labels = [paper.label(s) for s in render]
         plotted = {v: [vals.get(s) for s in render] for v, vals in series.items()}
@@ -83,8 +86,9 @@ def figure4(ctx: Ctx) -> str | None:
                                [paper.table2(base_scene(s)).get("frame_rate_fps") for s in render], ctx.device)
         rows = [[esc(labels[i])] + [num(plotted[v][i], 3, "fps") for v in plotted] for i in range(len(render))]
         body += ["<h3>(b) Frame rates</h3>", figure(png, "frame rates per scene and layout",
-                 f"Frames per second (1 / median frame time) per layout on {esc(ctx.device)}, Embree on the CPU "
-                 "with 1 and 2 threads; diamonds: the paper's compressed grid on a GTX 660 Ti."),
+                 f"Frames per second (1 / median frame time) per layout on {esc(ctx.device)}; Embree from C++ "
+                 "on all cores in the scene's fastest mode (section “The speed peer”); diamonds: the paper's "
+                 "compressed grid on a GTX 660 Ti."),
                  table(["scene"] + list(plotted), rows)]
     else:
         body.append(note("Frame rates are missing: this run has no render rows (experiment “render”).", "warn"))

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from harness import ROOT
 from harness.errors import GridbenchError
-from harness.report import accuracy, figsections, history, sections, variants
+from harness.report import accuracy, figsections, history, peer, sections, variants
 from harness.report.data import RunData
 from harness.report.html import esc, page
 from harness.outputs import check_folder
@@ -23,7 +23,7 @@ from harness.results import latest_run, load_run
 
 REPORTS = ROOT / "reports"
 RAW = ("results.csv", "meta.json")
-TITLES = {"table2": "Table 2", "table1": "Table 1", "figure3": "Figure 3", "figure4": "Figure 4",
+TITLES = {"headline": "At a glance", "peer": "The speed peer: Embree from C++", "table2": "Table 2", "table1": "Table 1", "figure3": "Figure 3", "figure4": "Figure 4",
           "figure5": "Figure 5", "figure1": "Figure 1", "agreement": "Agreement with Embree",
           "accuracy": "Accuracy", "variants": "Beyond the paper: build and trace speed",
           "history": "Performance history"}
@@ -38,9 +38,10 @@ def render(run_dir: Path, out: Path, df, meta: dict) -> None:
     if ctx.config["text"]:
         (out / "config.toml").write_text(ctx.config["text"])
         raw.append("config.toml")
-    built = {"table2": sections.table2(ctx), "table1": sections.table1(ctx), "figure3": figsections.figure3(ctx),
+    built = {"headline": peer.headline(ctx), "table2": sections.table2(ctx), "table1": sections.table1(ctx), "figure3": figsections.figure3(ctx),
              "figure4": figsections.figure4(ctx), "figure5": figsections.figure5(ctx),
-             "figure1": figsections.figure1(ctx, run_dir), "agreement": sections.agreement(ctx)}
+             "figure1": figsections.figure1(ctx, run_dir), "agreement": sections.agreement(ctx),
+             "peer": peer.peer_section(ctx)}
     beyond = variants.variants(ctx)  # our variants: shown when the run measured them, never "missing"
     if beyond is not None:
         built["variants"] = beyond
@@ -57,7 +58,8 @@ def render(run_dir: Path, out: Path, df, meta: dict) -> None:
             "<p>Reproduction of “Compressed Grids for GPU Ray Tracing of Large Models”: the paper's published "
             "numbers (brown) beside this run's.</p>",
             f"<nav><ol>{toc}<li><a href=\"#raw\">Raw results</a></li></ol></nav>", gap,
-            sections.header(ctx), sections.differences(ctx), *(v for v in built.values() if v),
+            *([built["headline"]] if built["headline"] else []), sections.header(ctx), sections.differences(ctx),
+            *(v for k, v in built.items() if v and k != "headline"),
             sections.raw(ctx, raw)]
     (out / "index.html").write_text(page(f"gridbench report {run_dir.name}", "\n".join(body)), encoding="utf-8")
 

@@ -9,7 +9,7 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from harness.report import paper
-from harness.report.data import RunData, base_scene, fps
+from harness.report.data import RunData, base_scene, fastest_peer, fps
 from harness.report.html import (MISSING, count, esc, exact, small, kv_table, mbytes, ms, note, num, paper_mb, pct, printed, ratio,
                                  section, table)
 
@@ -123,7 +123,8 @@ def table2(ctx: Ctx) -> str | None:
         p = paper.table2(base_scene(s))
         unc, comp = _mem(ctx, s, "uncompressed"), _mem(ctx, s, "compressed")
         p_ratio = p["uncompressed_grid_memory_mb"] / p["compressed_grid_memory_mb"] if p else None
-        embree, compact = d.med("render", s, "embree", "bytes_total"), _mem(ctx, s, "compact")
+        peer = fastest_peer(d, s)
+        embree, compact = d.med("render", s, peer, "bytes_total") if peer else None, _mem(ctx, s, "compact")
         rank = _mem(ctx, s, "rank")
         mem.append([esc(paper.label(s)), count(d.med("build", s, "compressed", "triangles")), _paper(count(p.get("triangles"))),
                     mbytes(_mem(ctx, s, "scene")), _paper(paper_mb(p.get("scene_memory_mb"))),
@@ -132,7 +133,8 @@ def table2(ctx: Ctx) -> str | None:
                     ratio(unc / comp if unc and comp else None), _paper(ratio(p_ratio))])
         other.append([esc(paper.label(s)), mbytes(comp), mbytes(compact), ratio(compact / comp if compact and comp else None),
                       mbytes(rank), ratio(rank / comp if rank and comp else None),
-                      mbytes(embree), ratio(embree / comp if embree and comp else None)])
+                      mbytes(embree), ratio(embree / comp if embree and comp else None),
+                      esc(peer.removeprefix("embree-") if peer else MISSING)])
         frame = d.med("render", s, "compressed", "frame_s")
         speed.append([esc(paper.label(s)), ms(d.med("build", s, "compressed", "build_total_s")),
                       _paper(printed(p.get("build_time_ms"), "ms", 2)), ms(d.med("build", s, "rank", "build_total_s")),
@@ -143,10 +145,11 @@ def table2(ctx: Ctx) -> str | None:
                   "Memory. Ours: bytes of the arrays actually allocated, 1 MB = 2^20 B. Uncompressed = KS09 "
                   "(8 B per cell + L); compressed = D + O + H + L. Paper columns in brown (GTX 660 Ti)."),
             table(["scene", "compressed grid", "compact grid [LD08]", "compact / compressed", "rank grid (ours)",
-                   "rank / compressed", "Embree BVH + geometry", "Embree / compressed"], other,
+                   "rank / compressed", "Embree BVH + geometry", "Embree / compressed", "Embree mode"], other,
                   "Other structures of this run: the compact grid is 4 (M + 1) + L; the rank grid, our variant "
                   "with no FILLOFFSETS, is D + R (a prefix count per 256 cells) + C (nonEmpty + 1) + L; "
-                  "Embree's is its measured memory (the paper gives none of them).")]
+                  "Embree's is its own count (device memory monitor) of geometry plus BVH for the fastest mode "
+                  "(the paper gives none of them).")]
     body.append(table(["scene", "build time, compressed", "paper (GTX 660 Ti)", "build time, rank",
                        "frame rate, compressed", "paper (GTX 660 Ti)", "frame rate, rank"], speed,
                       f"Ours on {ctx.device}. Build time: median of the build's total over the repeats "

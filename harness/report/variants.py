@@ -5,7 +5,8 @@ Three questions, each answered from the build and render rows of the same run:
   (first-fit-decreasing) on the same D, the single-threaded C++ reference, and the rank layout's
   replacement for the whole stage (a popcount per 256 cells and its scan) — time, NH, memory.
 - Build throughput in triangles per second, compressed and rank.
-- Build plus one frame, ours against Embree's BVH build plus the same frame on 2 threads.
+- Build plus one frame, ours against the fastest Embree mode's BVH build plus its trace of the
+  same rays (Embree from C++, harness.trace.peer).
 And two about tracing: what empty-space skipping (render variants <layout>+skipB, the same
 grid plus one bit per block of B^3 cells) buys over the paper's cell-by-cell walk, and what the
 slice walk (<layout>+slicesP[+skipB][+boxes]: P = 8 or 16 coherent rays per packet walk the grid
@@ -16,6 +17,7 @@ buys over both.
 from __future__ import annotations
 
 from harness.report import paper
+from harness.report.data import fastest_peer
 from harness.report.html import count, esc, mbytes, ms, num, ratio, section, table
 from harness.report.sections import Ctx
 
@@ -51,12 +53,13 @@ def variants(ctx: Ctx) -> str | None:
         tris = d.med("build", s, "compressed", "triangles")
         comp, rank = d.med("build", s, "compressed", "build_total_s"), d.med("build", s, "rank", "build_total_s")
         frame, rank_frame = d.med("render", s, "compressed", "frame_s"), d.med("render", s, "rank", "frame_s")
-        embree = _sum(d.med("render", s, "embree", "bvh_build_s"), d.med("render", s, "embree_2t", "frame_s"))
+        peer = fastest_peer(d, s)
+        embree = _sum(d.med("render", s, peer, "bvh_build_s"), d.med("render", s, peer, "trace_s")) if peer else None
         ours = min((v for v in (_sum(rank, rank_frame), _sum(comp, frame), _sum(comp, _best_frame(d, s, "compressed")),
                                 _sum(rank, _best_frame(d, s, "rank"))) if v is not None), default=None)
         speed_rows.append([esc(paper.label(s)), num(_div(_div(tris, comp), 1e6), 3, "M/s"),
                            num(_div(_div(tris, rank), 1e6), 3, "M/s"), ms(_sum(comp, frame)), ms(_sum(rank, rank_frame)),
-                           ms(embree), ratio(_div(ours, embree))])
+                           ms(embree), esc(peer.removeprefix("embree-") if peer else "—"), ratio(_div(embree, ours))])
     order_name = ffd.removeprefix("compressed_")
     body = [table(["scene", "FILLOFFSETS, paper's order", "NH", f"FILLOFFSETS, {order_name} order", "NH",
                    "compressed memory", f"memory, {order_name}", "C++ FILLOFFSETS", "rank: its replacement",
@@ -65,12 +68,13 @@ def variants(ctx: Ctx) -> str | None:
                   "domain bits; the rank layout has no FILLOFFSETS, only a popcount per 256 cells and a scan. "
                   "best / C++ below 1 means a variant beats the single-threaded C++ reference."),
             table(["scene", "build throughput, compressed", "rank", "build + frame, compressed",
-                   "build + frame, rank", "Embree BVH + frame (2T)", "ours / Embree"], speed_rows,
+                   "build + frame, rank", "fastest Embree: BVH + trace", "its mode",
+                   "speed-up over Embree"], speed_rows,
                   "Triangles per second of the whole build (sum of stage medians); build plus one frame at the run's "
                   "size, ours (the best of compressed and rank, each with the paper's walk, with skipping and with "
                   "the slice walk, whose block bits and boxed references count as build, where measured) against "
-                  "Embree's BVH build (scene commit) plus its 2-thread trace of the same rays. A dash where the run "
-                  "lacks the rows.")]
+                  "the fastest Embree mode's BVH build (rtcCommitScene, timed in C++) plus its trace of the same "
+                  "rays on all cores; above 1 means ours is done first. A dash where the run lacks the rows.")]
     body += [t for t in (skip_table(ctx), slices_table(ctx)) if t]
     return section("variants", "Beyond the paper: build and trace speed", "\n".join(body))
 
@@ -110,11 +114,10 @@ def _best_frame(d, s, layout: str):
 
 
 def skip_table(ctx: Ctx) -> str | None:
-    """Primary-ray speed with and without empty-space skipping, beside Embree on 2 threads."""
+    """Primary-ray speed with and without empty-space skipping, beside the fastest Embree."""
     d = ctx.data
     rows = []
     for s in d.scenes("render"):
-        emb = d.med("render", s, "embree_2t", "trace_s")
         skipped = dict.fromkeys(v.partition("+skip")[0] for v in d.variants("render", s, "trace_s")
                                 if "+skip" in v and "+slices" not in v)
         for layout in skipped:
@@ -125,25 +128,25 @@ def skip_table(ctx: Ctx) -> str | None:
                              num(_div(_div(rays, plain), 1e6), 3, "M/s"), num(_div(_div(rays, t), 1e6), 3, "M/s"),
                              ratio(_div(plain, t)), num(d.med("render", s, layout, "cells_per_ray"), 3),
                              num(d.med("render", s, v, "cells_per_ray"), 3), ms(d.med("render", s, v, "block_bits_s")),
-                             count(d.med("render", s, v, "bytes_block_bits")), ratio(_div(emb, plain)), ratio(_div(emb, t))])
+                             count(d.med("render", s, v, "bytes_block_bits")),
+                             ratio(d.med("render", s, layout, "peer_ratio")), ratio(d.med("render", s, v, "peer_ratio"))])
     if not rows:
         return None
     return table(["scene", "layout", "block edge (cells)", "primary rays, cell by cell", "with skipping", "speed-up",
                   "cells looked up per ray", "with skipping", "block bits build", "block bits (B)",
-                  "cell by cell / Embree 2T", "skipping / Embree 2T"], rows,
+                  "cell by cell / fastest Embree", "skipping / fastest Embree"], rows,
                  f"Empty-space skipping on {ctx.device}: the same grid and rays; one extra bit per block "
                  "of cells marks blocks with a non-empty cell, and the walk jumps through an empty block to its last "
                  "cell on the ray instead of stepping and looking up every cell. Hits agree with Embree as the plain "
-                 "walk's do (agreement table). Mrays/s from the median trace time; ratios above 1 mean faster than "
-                 "Embree on 2 threads.")
+                 "walk's do (agreement table). Mrays/s from the median trace time; ratios against Embree are "
+                 "speed against the scene's fastest Embree mode from paired frames, above 1 meaning faster.")
 
 
 def slices_table(ctx: Ctx) -> str | None:
-    """Primary-ray speed of the slice walk beside the paper's walk, skipping and Embree on 2 threads."""
+    """Primary-ray speed of the slice walk beside the paper's walk, skipping and the fastest Embree."""
     d = ctx.data
     rows = []
     for s in d.scenes("render"):
-        emb = d.med("render", s, "embree_2t", "trace_s")
         walked = dict.fromkeys(v.partition("+slices")[0] for v in d.variants("render", s, "trace_s") if "+slices" in v)
         for layout in walked:
             rays, plain = d.med("render", s, layout, "rays"), d.med("render", s, layout, "trace_s")
@@ -157,14 +160,14 @@ def slices_table(ctx: Ctx) -> str | None:
                              num(_div(_div(rays, t), 1e6), 3, "M/s"), ratio(_div(plain, t)),
                              num(d.med("render", s, layout, "tris_per_ray"), 3), num(d.med("render", s, v, "tris_per_ray"), 3),
                              num(d.med("render", s, v, "cells_per_ray"), 3), ms(d.med("render", s, v, "ref_boxes_s")),
-                             count(d.med("render", s, v, "bytes_ref_boxes")), ratio(_div(emb, t))])
+                             count(d.med("render", s, v, "bytes_ref_boxes")), ratio(d.med("render", s, v, "peer_ratio"))])
     if not rows:
         return None
     return table(["scene", "layout", "rays per packet", "skipping blocks", "cull", "primary rays, paper's walk",
                   "best DDA with skipping",
                   "slice walk", "speed-up over the paper's walk", "triangles tested per ray, paper's walk",
                   "slice walk", "cells looked up per ray, slice walk", "boxed references build", "boxed references (B)",
-                  "slice walk / Embree 2T"], rows,
+                  "slice walk / fastest Embree"], rows,
                  f"The slice walk on {ctx.device}: the same grid and rays; the 8 rays of a 4 x 2 pixel block (or the "
                  "16 of a 4 x 4 block) walk the grid together, slice by slice along their dominant axis, and test "
                  "every triangle of the cells their segments cross against all of them at once (a triangle whose "
@@ -172,5 +175,6 @@ def slices_table(ctx: Ctx) -> str | None:
                  "this, cull boxes reads its boxed reference instead: the triangle id and its bounds in the cell, "
                  "16 steps per cell and axis, 8 B per reference, built once like the block bits). A ray's counts are the lookups and tests done while it was "
                  "live, each shared by the packet's live rays (cells: often more than the one-ray walk's; tests: "
-                 "fewer where the bounds cull removes more than the packet adds). Hits agree with Embree (agreement table). Ratios above 1 mean faster than Embree on "
-                 "2 threads.")
+                 "fewer where the bounds cull removes more than the packet adds). Hits agree with Embree (agreement table). "
+                 "Ratios against Embree are speed against the scene's fastest Embree mode from paired frames, "
+                 "above 1 meaning faster.")

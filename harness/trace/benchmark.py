@@ -46,7 +46,8 @@ def bench_scene(device, name: str, scale: float, size: int, frames: int, layouts
     orc = EmbreeOracle(mesh)
     rays, _ = camera_rays(scene.camera, size, size)  # the Renderer's rays, in the same tile order
     peers = PeerScenes(mesh, embree_modes)
-    best, peer_s = peers.fastest(rays)
+    best, peer_times = peers.fastest(rays)
+    peer_s = {m: statistics.median(t) for m, t in peer_times.items()}
     peer_rows = [{"scene": name, "mode": m.name, "call": m.describe(), "mrays": rays.n / t / 1e6,
                   "build_s": peers.builds[m.scene_key][0], "bytes": peers.builds[m.scene_key][1], "best": m == best}
                  for m, t in peer_s.items()]

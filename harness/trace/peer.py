@@ -168,18 +168,18 @@ class PeerScenes:
         peer.run(mode, rays)
         return peer.last_seconds
 
-    def fastest(self, rays: Rays, repeats: int = 3) -> tuple[PeerMode, dict[PeerMode, float]]:
-        """The mode with the lowest median trace time on these rays, and every mode's median."""
-        med: dict[PeerMode, float] = {}
-        keys = list(dict.fromkeys(m.scene_key for m in self.modes))
-        for key in keys:
+    def fastest(self, rays: Rays, repeats: int = 3) -> tuple[PeerMode, dict[PeerMode, list[float]]]:
+        """Every mode's trace times on these rays (`repeats` after a warm-up) and the mode with
+        the lowest median: the speed peer. Only the best mode's scene is kept afterwards."""
+        times: dict[PeerMode, list[float]] = {}
+        for key in dict.fromkeys(m.scene_key for m in self.modes):
             for mode in (m for m in self.modes if m.scene_key == key):
                 self.time(mode, rays)  # warm-up: first touch of the BVH pages
-                med[mode] = statistics.median(self.time(mode, rays) for _ in range(max(1, repeats)))
-            best = min(med, key=med.get)
+                times[mode] = [self.time(mode, rays) for _ in range(max(1, repeats))]
+            best = min(times, key=lambda m: statistics.median(times[m]))
             for k in [k for k in self.scenes if k != best.scene_key]:
                 del self.scenes[k]
-        return best, med
+        return best, times
 
 
 @lru_cache(maxsize=1)
