@@ -9,6 +9,7 @@ above 1 means faster than Embree at its best in this run.
 from __future__ import annotations
 
 from harness.report import paper
+from harness.report.accuracy import PAPER_VARIANT
 from harness.report.data import RunData, base_scene, fastest_peer, fps, peer_variants
 from harness.report.html import MISSING, count, esc, mbytes, ms, num, pct, ratio, section, table
 from harness.report.sections import Ctx, _paper
@@ -51,14 +52,18 @@ def headline(ctx: Ctx) -> str | None:
                      num(fps(d.med("render", s, "compressed", "frame_s")), 3, "fps"),
                      ratio(d.med("render", s, "compressed", "peer_ratio")), esc(best or MISSING),
                      ratio(d.med("render", s, best, "peer_ratio") if best else None),
-                     esc(mode_name(fastest_peer(d, s))), pct(min(agree), 3) if agree else MISSING])
+                     esc(mode_name(fastest_peer(d, s))), pct(min(agree), 3) if agree else MISSING,
+                     pct(d.med("accuracy", s, PAPER_VARIANT, "differ_share"), 4)])
     return section("headline", "At a glance", table(
         ["scene", "triangles", "compressed grid", "uncompressed / compressed", "paper", "build (compressed)",
          "frame rate (paper's walk)", "paper's walk / fastest Embree", "our fastest variant", "it / fastest Embree",
-         "fastest Embree mode", "rays agreeing with Embree (worst variant)"], rows,
+         "fastest Embree mode", "rays agreeing with Embree (worst variant)",
+         "paper's test: rays differing from float64"], rows,
         f"Ours on {ctx.device}; ratios are speed against the fastest Embree mode of each scene in this run "
         f"({peer_caption(ctx)}), from paired frames: above 1 means faster than Embree at its best. Paper columns in "
-        "brown (GTX 660 Ti). Details in the sections below."))
+        "brown (GTX 660 Ti). The last column is the accuracy experiment's share of rays whose hit differs from the "
+        "float64 reference with the paper's Moller-Trumbore and walk (a dash when the run has no accuracy rows). "
+        "Details in the sections below."))
 
 
 def peer_section(ctx: Ctx) -> str | None:
