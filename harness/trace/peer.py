@@ -32,7 +32,6 @@ import numpy as np
 from harness.errors import GridbenchError
 from harness.trace.rays import Hits, Rays
 
-PACKETS = (1, 4, 8, 16)
 QUALITIES = ("low", "medium", "high")
 # What Embree's documentation recommends for coherent primary rays, and what the report names first.
 RECOMMENDED = "16c-fast-medium"
@@ -184,7 +183,7 @@ class PeerScenes:
 
 @lru_cache(maxsize=1)
 def peer_info() -> dict[str, str]:
-    """Embree's version, the ISA it runs and its threading, for meta.json (empty if not built)."""
+    """Embree's version, the ISA it runs and its threading, for meta.json ({"error": why} if not built)."""
     try:
         ext = _extension()
     except GridbenchError as e:
