@@ -1,8 +1,10 @@
 """OpenCL context, program cache and profiled launches.
 
 The default device is PoCL's CPU device from `pocl-binary-distribution`, so a fresh machine needs
-no system OpenCL. Any platform/device can be chosen with a spec ("pocl:0", "NVIDIA", "1:0") in a
-config or on the command line, or with PYOPENCL_CTX as pyopencl documents it.
+no system OpenCL; Intel's CPU runtime, when `make` installed it into the environment, is a second
+one. Any platform/device can be chosen with a spec ("pocl", "intel", "nvidia", "amd", "gpu", an
+index, "1:0", part of a name) in a config, on the command line or in PYOPENCL_CTX; a spec that
+names nothing raises GridbenchError listing the devices there are.
 
 Every timed stage is its own launch on one in-order profiling queue; `Launcher.launch` records
 the event under the stage's stable name, and `StageTimes` sums the events of a stage from their
@@ -14,47 +16,222 @@ from __future__ import annotations
 
 import hashlib
 import os
+import sys
 import warnings
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, replace
 from functools import lru_cache
+from pathlib import Path
 
-import numpy as np
-import pyopencl as cl
 
-from harness import KERNELS
-from harness.errors import GridbenchError
+def _register_venv_icds() -> None:
+    """Make the OpenCL runtimes installed in this virtual environment visible to the ICD loader.
+
+    pyopencl's wheel bundles ocl-icd, patched to also load the `.icd` files beside it (PoCL's).
+    Intel's CPU runtime from PyPI (`intel-opencl-rt`, installed by `make`) puts libintelocl.so in
+    the environment's lib/, and its own .icd file names a conda build path, so we name the
+    library in OCL_ICD_FILENAMES, which ocl-icd loads in addition to the vendors directory
+    (/etc/OpenCL/vendors or OCL_ICD_VENDORS): system drivers (a GPU's) stay visible and nothing
+    outside the environment is touched. The loader reads the variable at its first platform
+    query, so this runs before anything asks for platforms."""
+    lib = Path(sys.prefix) / "lib" / "libintelocl.so"
+    if not lib.is_file():
+        return
+    names = [n for n in os.environ.get("OCL_ICD_FILENAMES", "").split(":") if n]
+    if str(lib) not in names:
+        os.environ["OCL_ICD_FILENAMES"] = ":".join(names + [str(lib)])
+
+
+_register_venv_icds()
+
+import numpy as np  # noqa: E402
+import pyopencl as cl  # noqa: E402
+
+from harness import KERNELS  # noqa: E402
+from harness.errors import GridbenchError  # noqa: E402
 
 BASE_OPTIONS = ("-cl-std=CL1.2",)
 
+# Names a user types for a platform, matched against the platform's name and vendor. "intel" is
+# Intel's own runtimes (CPU or GPU), not PoCL, whose device names also say Intel on an Intel CPU.
+PLATFORM_ALIASES = {
+    "pocl": ("portable computing language", "pocl"),
+    "intel": ("intel(r) opencl", "intel(r) corporation"),
+    "nvidia": ("nvidia",),
+    "amd": ("amd accelerated parallel processing", "advanced micro devices", "amd"),
+    "rusticl": ("rusticl",),
+}
+TYPE_ALIASES = {"cpu": cl.device_type.CPU, "gpu": cl.device_type.GPU, "accelerator": cl.device_type.ACCELERATOR}
+
+
+def _platforms() -> list:
+    """Platforms with at least one device, a runtime listed twice (an .icd in the system and
+    one in the environment) kept once."""
+    try:
+        platforms = cl.get_platforms()
+    except cl.Error:
+        platforms = []
+    out, seen = [], set()
+    for p in platforms:
+        try:
+            devs = p.get_devices()
+        except cl.Error:
+            continue
+        key = (p.name, p.version, tuple(d.name for d in devs))
+        if devs and key not in seen:
+            seen.add(key)
+            out.append(p)
+    return out
+
+
+def alias_of(platform) -> str:
+    """The short name a user types for this platform ("pocl", "intel", ...), or its index form."""
+    text = f"{platform.name} {platform.vendor}".lower()
+    for alias, needles in PLATFORM_ALIASES.items():
+        if any(n in text for n in needles):
+            return alias
+    return ""
+
+
+def device_list() -> list[tuple[str, object]]:
+    """(spec, device) for every device: spec is "P:D", with the alias in front where there is one."""
+    out = []
+    for pi, p in enumerate(_platforms()):
+        alias = alias_of(p)
+        for di, d in enumerate(p.get_devices()):
+            out.append((f"{pi}:{di}" + (f" ({alias}{'' if di == 0 else f':{di}'})" if alias else ""), d))
+    return out
+
+
+def device_kind(d) -> str:
+    """"gpu", "cpu", "accelerator" or "other" (a device's type bits can carry DEFAULT beside them)."""
+    for name, bit in (("gpu", cl.device_type.GPU), ("cpu", cl.device_type.CPU),
+                      ("accelerator", cl.device_type.ACCELERATOR)):
+        if d.type & bit:
+            return name
+    return "other"
+
+
+def describe_devices() -> str:
+    lines = [f"  {spec}: {d.platform.name} / {d.name} ({device_kind(d)})"
+             for spec, d in device_list()]
+    return "\n".join(lines) or "  (none: is pocl-binary-distribution installed?)"
+
+
+def _bad(spec: str, why: str) -> GridbenchError:
+    return GridbenchError(f"OpenCL device {spec!r}: {why}; the devices here are (use an alias, "
+                          f"a platform index, P:D, cpu or gpu):\n{describe_devices()}")
+
 
 def _pick(spec: str | None):
-    platforms = cl.get_platforms()
+    """The device a spec names. None: PYOPENCL_CTX if set, else PoCL (else the first device).
+
+    A spec is `PLATFORM[:DEVICE]`: PLATFORM is an index, an alias (pocl, intel, nvidia, amd,
+    rusticl), a device type (cpu, gpu) or any part of a platform or device name (case ignored);
+    DEVICE is an index among that platform's devices (default 0)."""
+    platforms = _platforms()
     if not platforms:
-        raise GridbenchError("no OpenCL platform found (is pocl-binary-distribution installed?)")
-    if spec is None and not os.environ.get("PYOPENCL_CTX"):
-        for p in platforms:
-            if "portable computing language" in p.name.lower() or "pocl" in p.name.lower():
-                return p.get_devices()[0]
-        return platforms[0].get_devices()[0]
-    spec = spec or os.environ["PYOPENCL_CTX"]
-    head, _, tail = spec.partition(":")
-    candidates = []
-    for pi, p in enumerate(platforms):
-        if head.isdigit() and int(head) != pi:
-            continue
-        if not head.isdigit() and head and head.lower() not in p.name.lower() and not any(
-            head.lower() in d.name.lower() for d in p.get_devices()):
-            continue
-        devs = p.get_devices()
-        if tail:
-            if not tail.isdigit() or int(tail) >= len(devs):
-                raise GridbenchError(f"device spec {spec!r}: platform {p.name!r} has {len(devs)} devices")
-            devs = [devs[int(tail)]]
-        candidates += devs
-    if not candidates:
-        names = ", ".join(f"{i}: {p.name}" for i, p in enumerate(platforms))
-        raise GridbenchError(f"device spec {spec!r} matches no OpenCL device (platforms: {names})")
-    return candidates[0]
+        raise GridbenchError("no OpenCL platform found (is pocl-binary-distribution installed in .venv?)")
+    if spec is None:
+        spec = os.environ.get("PYOPENCL_CTX") or None
+        if spec is None:
+            for p in platforms:
+                if alias_of(p) == "pocl":
+                    return p.get_devices()[0]
+            return platforms[0].get_devices()[0]
+        origin = f"PYOPENCL_CTX={spec!r}: "
+    else:
+        origin = ""
+    text = spec.strip()
+    if not text:
+        raise _bad(spec, origin + "an empty name names no device")
+    head, colon, tail = (s.strip() for s in text.partition(":"))
+    if not head:
+        raise _bad(spec, origin + "no platform before ':'")
+    if colon and not tail.isdigit():
+        raise _bad(spec, origin + f"after ':' comes a device index, not {tail!r}")
+    key = head.lower()
+    if head.isdigit():
+        if int(head) >= len(platforms):
+            raise _bad(spec, origin + f"there is no platform {head} ({len(platforms)} platforms)")
+        devs = platforms[int(head)].get_devices()
+    elif key in TYPE_ALIASES:
+        devs = [d for p in platforms for d in p.get_devices() if d.type & TYPE_ALIASES[key]]
+    elif key in PLATFORM_ALIASES:
+        devs = [d for p in platforms if alias_of(p) == key for d in p.get_devices()]
+    else:
+        devs = [d for p in platforms for d in p.get_devices()
+                if key in f"{p.name} {p.vendor}".lower() or key in d.name.lower()]
+    if not devs:
+        extra = (" (make installs Intel's CPU runtime into .venv: run make test or make bootstrap)"
+                 if key == "intel" else "")
+        raise _bad(spec, origin + f"matches no OpenCL device{extra}")
+    if colon:
+        if int(tail) >= len(devs):
+            raise _bad(spec, origin + f"{head!r} has {len(devs)} device(s), no device {tail}")
+        return devs[int(tail)]
+    return devs[0]
+
+
+@dataclass(frozen=True)
+class Tuning:
+    """Launch shapes and kernel choices of one device, so that each implementation gets the
+    project's fastest variant on it rather than PoCL's (`python -m harness.tune` measures them
+    A/B in one process; the numbers behind each choice are in `TUNINGS`' comments).
+
+    tri_wg: work-group of the build's data-parallel kernels (per triangle, scan chunks);
+    fill_shape: FILLOFFSETS (work-items, 64-offset windows per item and round);
+    trace_local: work-group of the trace and shading kernels;
+    dda_packet: rays per work-item of the mt + dda trace (8: float8 lanes, 1: one ray);
+    slice_packet: rays per packet of the slice walk when none is named (8 or 16)."""
+    family: str
+    tri_wg: int = 64
+    fill_shape: tuple[int, int] = (8, 4)
+    trace_local: int = 64
+    dda_packet: int = 8
+    slice_packet: int = 8
+
+
+TUNINGS = {
+    # PoCL vectorises across work-items only for groups of 8 or more and cannot vectorise the
+    # walk, so the trace runs 8 rays per item in float8 lanes (buddha stand-in: 1.6-1.8x the one-ray
+    # kernel); it runs a group's items one after another, so FILLOFFSETS uses 8 items.
+    "pocl-cpu": Tuning("pocl-cpu"),
+    # Intel's CPU runtime vectorises implicitly, 16 work-items wide, and does it well for the
+    # one-ray walk but badly for the explicit float8 packet (buddha 0.1, 512^2, one process:
+    # one ray 0.65 Mrays/s, packet 0.19, slice walk 8 rays 0.65, 16 rays 0.57) and for the
+    # build's per-triangle loops with atomics, which run faster unvectorised in groups of 8
+    # (compute_offsets 27-56 ms at 8 items against 86-194 ms at 16-64).
+    "intel-cpu": Tuning("intel-cpu", tri_wg=8, dda_packet=1, slice_packet=8),
+    # A CPU runtime not measured here: the one-ray kernel, which any implicit vectoriser handles.
+    "cpu": Tuning("cpu", dda_packet=1),
+    # GPUs run one ray per work-item in wavefronts of 32-64 and want many items per group and
+    # many candidate offsets per FILLOFFSETS round.
+    "gpu": Tuning("gpu", tri_wg=128, fill_shape=(64, 16), trace_local=64, dda_packet=1, slice_packet=8),
+}
+
+
+def tuning_for(device) -> Tuning:
+    """The tuning of a cl.Device, by its platform and type; GRIDBENCH_TUNING ("tri_wg=8,dda_packet=1")
+    overrides single fields, for A/B runs."""
+    kind = device_kind(device)
+    alias = alias_of(device.platform)
+    family = "gpu" if kind == "gpu" else (f"{alias}-cpu" if f"{alias}-cpu" in TUNINGS else "cpu")
+    t = TUNINGS[family]
+    over = os.environ.get("GRIDBENCH_TUNING", "").strip()
+    if over:
+        fields = {}
+        for item in over.split(","):
+            k, _, v = item.partition("=")
+            k = k.strip()
+            if k not in Tuning.__dataclass_fields__ or k == "family" or not v.strip():
+                raise GridbenchError(f"GRIDBENCH_TUNING={over!r}: {item!r} is not FIELD=VALUE with FIELD one of "
+                                     f"tri_wg, fill_shape, trace_local, dda_packet, slice_packet")
+            try:
+                fields[k] = tuple(int(x) for x in v.split("x")) if k == "fill_shape" else int(v)
+            except ValueError:
+                raise GridbenchError(f"GRIDBENCH_TUNING={over!r}: {v!r} is not a number") from None
+        t = replace(t, family=f"{t.family}+env", **fields)
+    return t
 
 
 @dataclass
@@ -97,12 +274,28 @@ class Kernels:
 class Device:
     """A context and in-order profiling queue on one device, with a program cache."""
 
-    def __init__(self, spec: str | None = None):
+    def __init__(self, spec: str | None = None, tuning: Tuning | None = None):
+        self.spec = spec
         self.device = _pick(spec)
         self.platform = self.device.platform
+        self.tuning = tuning or tuning_for(self.device)
         self.context = cl.Context([self.device])
         self.queue = cl.CommandQueue(self.context, properties=cl.command_queue_properties.PROFILING_ENABLE)
         self._programs: dict[str, Kernels] = {}
+
+    @property
+    def alias(self) -> str:
+        """What a user types for this device's platform ("pocl", "intel", ...; "" if none)."""
+        return alias_of(self.platform)
+
+    @property
+    def label(self) -> str:
+        """A short name for tables and file names: the alias, else the platform's first word."""
+        return self.alias or (self.platform.name.split() or ["device"])[0].lower()
+
+    @property
+    def kind(self) -> str:
+        return device_kind(self.device)
 
     @property
     def has_fp64(self) -> bool:
@@ -160,7 +353,8 @@ class Device:
         return {
             "cl_platform": p.name, "cl_platform_version": p.version,
             "cl_device": d.name, "cl_device_version": d.version, "cl_driver_version": d.driver_version,
-            "cl_compute_units": str(d.max_compute_units),
+            "cl_compute_units": str(d.max_compute_units), "cl_device_label": self.label,
+            "cl_tuning": self.tuning.family,
             "pocl_settings": " ".join(f"{k}={v}" for k, v in sorted(os.environ.items())
                                       if k.startswith(("POCL_", "PYOPENCL_"))),
         }

@@ -31,7 +31,7 @@ from harness.grids.resolution import DEFAULT_RHO, GridGeometry, grid_geometry
 from harness.scenes.mesh import Mesh
 
 ROW_ORDERS = ("increasing", "decreasing")
-TRI_WG = 64  # work-group size of the per-triangle kernels (PoCL vectorises at >= 8)
+TRI_WG = 64  # work-group of the per-triangle and scan kernels on PoCL (it vectorises at >= 8); per device: Tuning.tri_wg
 # FILLOFFSETS work-group: candidate offsets tested in parallel per round. A GPU wants many; on a
 # CPU device PoCL runs the group's work-items one after another, so every item beyond the one
 # that finds the fit is wasted work. Buddha stand-in, PoCL CPU (median of 2): 8 items, 4 windows
@@ -80,7 +80,15 @@ def _check_options(layout: str, overlap: str, row_order: str) -> None:
 
 
 def fill_shape(device: Device) -> tuple[int, int]:
+    tuning = getattr(device, "tuning", None)
+    if tuning is not None:
+        return tuple(tuning.fill_shape)
     return FILL_SHAPE_CPU if device.device.type & cl.device_type.CPU else FILL_SHAPE_GPU
+
+
+def tri_wg(device: Device) -> int:
+    """The work-group of the build's data-parallel kernels on this device (harness.cl.Tuning)."""
+    return int(getattr(getattr(device, "tuning", None), "tri_wg", TRI_WG))
 
 
 def _program(device: Device, filename: str, overlap: str, **extra) -> Kernels:
@@ -111,7 +119,7 @@ class _Build:
         self.pool_used = self.dev.zeros(1)
 
     def per_triangle(self, kernel: cl.Kernel, stage: str, *extra) -> None:
-        self.dev.launch(self.times, stage, kernel, int(self.ntri), TRI_WG, self.dmesh.verts,
+        self.dev.launch(self.times, stage, kernel, int(self.ntri), tri_wg(self.dev), self.dmesh.verts,
                         self.dmesh.faces, self.ntri, self.gp, *self.res, *extra, self.masks, self.pool,
                         self.pool_used, np.uint32(self.pool_words))
 
@@ -121,13 +129,13 @@ class _Build:
         chunk = (n + parts - 1) // parts
         partial = self.dev.buffer(8 * (parts + 1))
         args = (data, np.uint64(n), np.uint64(chunk), np.uint32(parts))
-        self.dev.launch(self.times, stage, prog.scan_reduce_chunks, parts, TRI_WG, *args, partial)
+        self.dev.launch(self.times, stage, prog.scan_reduce_chunks, parts, tri_wg(self.dev), *args, partial)
         self.dev.launch(self.times, stage, prog.scan_partials, 1, None, partial, np.uint32(parts))
         total = int(self.dev.read(partial, parts + 1, np.uint64)[-1])
         if total > MAX_U32:
             raise GridbenchError(f"{self.dmesh.mesh.name}: {total} triangle references exceed the uint32 "
                                  f"index range of L; lower rho or use a smaller scene")
-        self.dev.launch(self.times, stage, prog.scan_apply_chunks, parts, TRI_WG, *args, partial)
+        self.dev.launch(self.times, stage, prog.scan_apply_chunks, parts, tri_wg(self.dev), *args, partial)
         return total
 
     def counts_scan_insert(self, prog: Kernels, O: cl.Buffer | tuple, slots: int) -> tuple[cl.Buffer, cl.Buffer, int]:
@@ -210,7 +218,7 @@ def _build_compressed(b: _Build, row_order: str) -> CompressedGrid:
     total = dev.zeros(1)
     parts = max(1, min(POPCOUNT_PARTS, nwords))
     chunk = (nwords + parts - 1) // parts
-    dev.launch(b.times, "count_nonempty_cells", prog.count_nonempty_cells, parts, TRI_WG, D,
+    dev.launch(b.times, "count_nonempty_cells", prog.count_nonempty_cells, parts, tri_wg(dev), D,
                np.uint32(nwords), np.uint32(chunk), total)
     non_empty = int(dev.read(total, 1)[0])
     D_host = dev.read(D, nwords)
@@ -229,7 +237,7 @@ def _build_uniform(b: _Build, layout: str) -> UniformGrid:
     if layout == "compact":
         return UniformGrid(geom, b.overlap, layout, dev.read(offsets, geom.cells + 1), dev.read(L, nl))
     ranges = dev.buffer(8 * geom.cells)
-    dev.launch(b.times, "write_cell_ranges", prog.write_cell_ranges, geom.cells, TRI_WG, offsets,
+    dev.launch(b.times, "write_cell_ranges", prog.write_cell_ranges, geom.cells, tri_wg(dev), offsets,
                np.uint32(geom.cells), ranges)
     offsets.release()
     cells = dev.read(ranges, 2 * geom.cells).reshape(-1, 2)
@@ -251,7 +259,7 @@ def _build_rank(b: _Build, block_words: int = RANK_BLOCK_WORDS) -> RankGrid:
     D = dev.zeros(nwords)
     b.per_triangle(bits_prog.compute_domain_bits, "compute_domain_bits", D)
     R = dev.buffer(4 * (nblocks + 1))
-    dev.launch(b.times, "count_block_bits", prog.count_block_bits, max(1, nblocks), TRI_WG, D,
+    dev.launch(b.times, "count_block_bits", prog.count_block_bits, max(1, nblocks), tri_wg(dev), D,
                np.uint32(nwords), np.uint32(nblocks), R)
     non_empty = b.prefix_sum(prog, R, nblocks + 1, "scan_block_bits")
     C, L, nl = b.counts_scan_insert(prog, (D, R), non_empty)

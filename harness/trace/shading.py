@@ -22,7 +22,7 @@ import numpy as np
 from harness.cl import StageTimes
 from harness.errors import GridbenchError
 from harness.trace.rays import Hits, camera_rays
-from harness.trace.tracer import DEFAULT_LOCAL_SIZE, DeviceRays, GridTracer
+from harness.trace.tracer import DeviceRays, GridTracer
 
 EFFECTS = ("diffuse", "shadows", "ao")
 DEFAULT_AO_SAMPLES = 8
@@ -91,7 +91,7 @@ class Renderer:
     """One scene, grid and camera at a fixed size: rays and buffers are made once, frames often."""
 
     def __init__(self, device, mesh, grid, camera, light, effects=("diffuse",), width: int = 1024,
-                 height: int | None = None, local_size: int = DEFAULT_LOCAL_SIZE, tile: int = 16, **tracer_kw):
+                 height: int | None = None, local_size: int | None = None, tile: int = 16, **tracer_kw):
         self.device = device
         self.effects = effects if isinstance(effects, Effects) else Effects.parse(effects)
         self.width, self.height = int(width), int(height or width)

@@ -71,6 +71,17 @@ def default_packet(intersect: str, traversal: str) -> int:
     return PACKET if intersect == "mt" and traversal in ("dda", "slices") else 1
 
 
+def device_packet(device, intersect: str, traversal: str) -> int:
+    """`default_packet` as the device's tuning has it (`harness.cl.Tuning`): the dda walk's packet
+    of 8 float8 lanes where it is the fastest (PoCL), one ray per work-item where the runtime
+    vectorises across work-items itself (Intel's CPU runtime, GPUs), and the slice walk's width."""
+    p = default_packet(intersect, traversal)
+    tuning = getattr(device, "tuning", None)
+    if tuning is None or p == 1:
+        return p
+    return tuning.slice_packet if traversal == "slices" else tuning.dda_packet
+
+
 def trace_defines(layout: str, intersect: str = "mt", traversal: str = "dda", fp64: bool = False,
                   packet: int = 1, skip: int = 0, cull: str = "bounds") -> dict[str, object]:
     """The program's defines; `fp64` (the device has cl_khr_fp64) is required by mt64 and gives the
@@ -124,7 +135,7 @@ class DeviceRays:
 
 class GridTracer:
     def __init__(self, device, mesh, grid, *, intersect: str = "mt", traversal: str = "dda",
-                 local_size: int = DEFAULT_LOCAL_SIZE, defines: dict[str, object] | None = None,
+                 local_size: int | None = None, defines: dict[str, object] | None = None,
                  guard: bool = False, packet: int | None = None, skip: int = 0, cull: str = "bounds"):
         self.device = device
         self.intersect, self.traversal = intersect, traversal
@@ -132,8 +143,8 @@ class GridTracer:
         self.mesh = mesh
         self.grid = grid
         self.layout = grid.layout
-        self.local_size = local_size
-        self.packet = default_packet(intersect, traversal) if packet is None else int(packet)
+        self.local_size = int(local_size or getattr(getattr(device, "tuning", None), "trace_local", DEFAULT_LOCAL_SIZE))
+        self.packet = device_packet(device, intersect, traversal) if packet is None else int(packet)
         fp64 = bool(getattr(device, "has_fp64", False))
         self.skip = int(skip)
         self.cull = cull
