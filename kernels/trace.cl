@@ -4,7 +4,10 @@
  * cells in t order, tests every triangle of each non-empty cell and keeps the closest hit over
  * all tested triangles. The walk ends only when that hit lies inside the current cell's t
  * interval (t <= the cell's exit), so a hit found in an earlier cell but lying beyond it can
- * never hide a closer one in a later cell. Writes t (INFINITY on a miss), prim (-1), u, v and
+ * never hide a closer one in a later cell. Equal t resolves to the smaller triangle id (a cell's
+ * closest hit is the least (t, id) over its triangles and the best so far), so the hits do not
+ * depend on the order of a cell's references, which INSERTINDICES's atomics leave to chance: the
+ * same rays give the same hits on every run and layout. Writes t (INFINITY on a miss), prim (-1), u, v and
  * the counters (cells visited, triangles tested). The mesh is the flat triangle array tris
  * (TR_TRI = 12 floats per triangle: v0, v1, v2 as float4; harness/trace/tracer.py flat_triangles).
  *
@@ -230,7 +233,7 @@ inline int tr_walk(float ox, float oy, float oz, float dx, float dy, float dz, f
                 TR_REAL tt;
                 float uu, vv;
                 tests++;
-                if (tr_intersect(ox, oy, oz, tb, dx, dy, dz, &pre, tris, tri, rmin, rbest, &tt, &uu, &vv)) {
+                if (tr_intersect(ox, oy, oz, tb, dx, dy, dz, &pre, tris, tri, rmin, rbest, (int)tri < prim, &tt, &uu, &vv)) {
                     prim = (int)tri;
                     found = true;
                     rbest = tt;
@@ -353,10 +356,13 @@ inline __attribute__((always_inline)) bool tr_lane_ray(uint i, uint n, __global 
         counters[2 * i + 1] = Tests.s##l;                                                        \
     }
 
+#if defined(TR_PACKET)
+#include "trace_lanes.h"
+#endif
 #if defined(TRAVERSAL_SLICES)
 #include "trace_slices.h"
 #elif defined(TR_PACKET)
-/* Packet variant (TR_PACKET=8, the host's default for mt + dda): one work-item traces 8
+/* Packet variant (TR_PACKET=8, the host's default for dda): one work-item traces 8
  * consecutive rays (neighbours in a 16 x 16 pixel tile) in the lanes of float8/int8 vectors.
  * PoCL cannot vectorise across work-items here (the walk's trip count varies per ray, so it runs
  * one ray at a time); the explicit lanes get the 8-wide arithmetic back, and the lanes' loads
@@ -365,8 +371,8 @@ inline __attribute__((always_inline)) bool tr_lane_ray(uint i, uint n, __global 
  * lane one step: a lane with triangles left in its cell tests the next one (phase T), a lane
  * whose cell is done closes it, stops or advances to the next cell and looks its range up
  * (phase C); a phase no lane needs is skipped. Lanes are int8 masks (-1 / 0). */
-#if TR_PACKET != 8 || !defined(INTERSECT_MT) || !defined(TRAVERSAL_DDA)
-#error "TR_PACKET=8 needs INTERSECT_MT and TRAVERSAL_DDA"
+#if TR_PACKET != 8 || !defined(TRAVERSAL_DDA)
+#error "TR_PACKET=8 needs TRAVERSAL_DDA"
 #endif
 #ifndef TR_CSTEPS /* cell steps per pass: lanes in empty cells step on while others wait */
 #define TR_CSTEPS 4
@@ -376,12 +382,12 @@ inline __attribute__((always_inline)) bool tr_lane_ray(uint i, uint n, __global 
 #define TR_TESTS 2
 #endif
 
-/* tr_intersect (INTERSECT_MT) on 8 lanes, operation for operation, for triangle L[kk] of each lane
- * in m (masked lanes read L[0]); returns the lanes that pass all but the t range test, whose t,
- * u, v and triangle id are written out. */
-inline __attribute__((always_inline)) int8 tr_mt8(int8 m, uint8 kk, __global const uint *restrict L, __global const float *restrict tris,
+/* tr_intersect (the compiled variant) on 8 lanes, operation for operation, for triangle L[kk] of
+ * each lane in m (masked lanes read L[0]); returns the lanes that pass all but the t range test,
+ * whose t, u, v and triangle id are written out. */
+inline __attribute__((always_inline)) int8 tr_test8(int8 m, uint8 kk, __global const uint *restrict L, __global const float *restrict tris,
                    float8 Ox, float8 Oy, float8 Oz, float8 Dx, float8 Dy, float8 Dz, float8 Tb,
-                   uint8 *tri_out, float8 *tt_out, float8 *uu_out, float8 *vv_out) {
+                   const tr_pre_lanes *pre, uint8 *tri_out, TRR *tt_out, float8 *uu_out, float8 *vv_out) {
     uint8 tri;
     float8 Ax, Ay, Az, Bx, By, Bz, Qx, Qy, Qz;
 #define TR_GATHER(l, j)                                                                           \
@@ -395,7 +401,11 @@ inline __attribute__((always_inline)) int8 tr_mt8(int8 m, uint8 kk, __global con
     }
     TR_LANES(TR_GATHER)
 #undef TR_GATHER
+#if defined(INTERSECT_MT)
     TR_MT_LANES(float8, int8, Ax, Ay, Az, Bx, By, Bz, Qx, Qy, Qz, m, *tt_out, *uu_out, *vv_out)
+#else
+    int8 ok = tr_test_lanes(m, Ax, Ay, Az, Bx, By, Bz, Qx, Qy, Qz, Ox, Oy, Oz, Dx, Dy, Dz, Tb, pre, tt_out, uu_out, vv_out);
+#endif
     *tri_out = tri;
     return ok;
 }
@@ -422,7 +432,9 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
         Itdx.s##l = r.itdx, Itdy.s##l = r.itdy, Itdz.s##l = r.itdz;                              \
         Cx.s##l = r.cx, Cy.s##l = r.cy, Cz.s##l = r.cz, Sx.s##l = r.sx, Sy.s##l = r.sy, Sz.s##l = r.sz; \
         Act.s##l = ok ? -1 : 0;                                                                  \
+        TR_PRE_LANE(Pre, l, d[0], d[1], d[2])                                                    \
     }
+    tr_pre_lanes Pre;
     TR_LANES(TR_SETUP)
 #undef TR_SETUP
     uint8 K = 0, Le = 0, Cells = 0, Tests = 0;
@@ -535,7 +547,7 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
         TR_LOOKUP_ALL
         Cells -= as_uint8(nl);
     }
-    float8 Rmin = Tmin - Tb, Rbest = Tbest - Tb;
+    TRR Rmin = TR_R(Tmin) - TR_R(Tb), Rbest = TR_R(Tbest) - TR_R(Tb);
     while (tr_any8(Act)) {
         int8 mT = Act & (K < Le);
         if (tr_any8(mT)) {
@@ -543,19 +555,22 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
              * overlap), and their results are applied in list order, so the hits are those of the
              * one-by-one walk. */
             uint8 tri;
-            float8 tt, uu, vv;
-            int8 ok = tr_mt8(mT, mT ? K : (uint8)0, L, tris, Ox, Oy, Oz, Dx, Dy, Dz, Tb, &tri, &tt, &uu, &vv);
+            TRR tt;
+            float8 uu, vv;
+            int8 ok = tr_test8(mT, mT ? K : (uint8)0, L, tris, Ox, Oy, Oz, Dx, Dy, Dz, Tb, &Pre, &tri, &tt, &uu, &vv);
 #if TR_TESTS == 2
             int8 mT2 = mT & (K + 1u < Le);
             uint8 tri2;
-            float8 tt2, uu2, vv2;
-            int8 ok2 = tr_mt8(mT2, mT2 ? K + 1u : (uint8)0, L, tris, Ox, Oy, Oz, Dx, Dy, Dz, Tb, &tri2, &tt2, &uu2, &vv2);
+            TRR tt2;
+            float8 uu2, vv2;
+            int8 ok2 = tr_test8(mT2, mT2 ? K + 1u : (uint8)0, L, tris, Ox, Oy, Oz, Dx, Dy, Dz, Tb, &Pre, &tri2, &tt2, &uu2, &vv2);
 #endif
-/* A passing test in [Rmin, Rbest) becomes the lane's closest hit; the lane moves to its next triangle. */
+/* A passing test in [Rmin, Rbest), or at Rbest with a smaller triangle id, becomes the lane's
+ * closest hit (tr_walk's rule); the lane moves to its next triangle. */
 #define TR_ACCEPT(ok, tt, uu, vv, tri, m)                                                        \
     {                                                                                            \
-        ok &= (tt >= Rmin) & (tt < Rbest);                                                       \
-        Rbest = ok ? tt : Rbest;                                                                 \
+        ok &= TR_RM(tt >= Rmin) & (TR_RM(tt < Rbest) | (TR_RM(tt == Rbest) & (as_int8(tri) < Prim))); \
+        Rbest = TR_RS(ok) ? tt : Rbest;                                                          \
         Prim = ok ? as_int8(tri) : Prim;                                                         \
         Hu = ok ? uu : Hu;                                                                       \
         Hv = ok ? vv : Hv;                                                                       \
@@ -574,7 +589,7 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
             if (!tr_any8(mC))
                 break;
             float8 Tc = tr_min8(tr_min8(Tnx, Tny), Tnz);
-            Tbest = (mC & Found) ? Tb + Rbest : Tbest;
+            Tbest = (mC & Found) ? TR_RF(TR_R(Tb) + Rbest) : Tbest;
             int8 stop = mC & (((Prim >= 0) & (Tbest <= Tc)) | (Tc >= T1));
             int8 adv = mC & ~stop;
             int8 mxs = adv & (Tnx == Tc);
@@ -595,8 +610,8 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
             TR_LOOKUP_ALL
             Cells -= as_uint8(nl);
             Found = nw ? (int8)0 : Found;
-            Rmin = nw ? Tmin - Tb : Rmin;
-            Rbest = nw ? Tbest - Tb : Rbest;
+            Rmin = TR_RS(nw) ? TR_R(Tmin) - TR_R(Tb) : Rmin;
+            Rbest = TR_RS(nw) ? TR_R(Tbest) - TR_R(Tb) : Rbest;
         }
     }
 #undef TR_LOOKUP

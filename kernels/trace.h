@@ -111,7 +111,8 @@ inline void tr_cell_range(__global const uint *restrict g0, __global const uint 
 /* ---------------------------------------------------------------- intersection variants
  * Each variant provides TR_REAL (the type of the per-cell origin and of t inside the test), a
  * per-ray precomputation tr_pre / tr_setup (done once per ray, outside the cell loop) and
- * tr_intersect, which accepts t in [tmin, tbest) measured from the point o + tb * d, the ray's
+ * tr_intersect, which accepts t in [tmin, tbest) (and t == tbest when `tie`: the caller's rule
+ * that equal t goes to the smaller triangle id) measured from the point o + tb * d, the ray's
  * point at the current cell's entry (see trace.cl). That point is never rounded to a float:
  * vertex - o is formed first (exact or nearly so when both are far from 0, as in the offset_1e6
  * hard case, where rounding o + tb * d to float moved it off the ray by 0.06 units and gave t
@@ -151,7 +152,7 @@ inline void tr_setup(float dx, float dy, float dz, tr_pre *p) { p->unused = 0; }
  * so that NaN fails them. */
 inline bool tr_intersect(float ox, float oy, float oz, TR_REAL tb, float fdx, float fdy, float fdz,
                          const tr_pre *pre, __global const float *restrict tris, uint tri,
-                         TR_REAL tmin, TR_REAL tbest, TR_REAL *t, float *u, float *v) {
+                         TR_REAL tmin, TR_REAL tbest, bool tie, TR_REAL *t, float *u, float *v) {
     __global const float *w = tris + TR_TRI * (size_t)tri;
     TR_REAL dx = fdx, dy = fdy, dz = fdz;
     TR_REAL ax = w[0], ay = w[1], az = w[2];
@@ -171,7 +172,7 @@ inline bool tr_intersect(float ox, float oy, float oz, TR_REAL tb, float fdx, fl
     if (!(vv >= -(TR_REAL)MT_EPS && uu + vv <= (TR_REAL)1 + (TR_REAL)MT_EPS))
         return false;
     TR_REAL tt = (e2x * qx + e2y * qy + e2z * qz) * inv;
-    if (!(tt >= tmin && tt < tbest))
+    if (!(tt >= tmin && (tt < tbest || (tie && tt == tbest))))
         return false;
     *t = tt;
     *u = (float)uu;
@@ -211,7 +212,7 @@ inline void tr_setup(float dx, float dy, float dz, tr_pre *p) {
 
 inline bool tr_intersect(float ox, float oy, float oz, float tb, float dx, float dy, float dz,
                          const tr_pre *p, __global const float *restrict tris, uint tri,
-                         float tmin, float tbest, float *t, float *u, float *v) {
+                         float tmin, float tbest, bool tie, float *t, float *u, float *v) {
     __global const float *w = tris + TR_TRI * (size_t)tri;
     float bx0 = tb * dx, by0 = tb * dy, bz0 = tb * dz;
     float a0 = (w[0] - ox) - bx0, a1 = (w[1] - oy) - by0, a2 = (w[2] - oz) - bz0;
@@ -239,7 +240,7 @@ inline bool tr_intersect(float ox, float oy, float oz, float tb, float dx, float
     float T = U * (p->sz * az) + V * (p->sz * bz) + W * (p->sz * cz);
     float inv = 1.0f / det;
     float tt = T * inv;
-    if (!(tt >= tmin && tt < tbest))
+    if (!(tt >= tmin && (tt < tbest || (tie && tt == tbest))))
         return false;
     *t = tt;
     *u = V * inv;

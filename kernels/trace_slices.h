@@ -46,63 +46,28 @@
  * the slices) is traced one ray at a time by tr_walk, the one-ray DDA walk.
  * Counters per ray: the cells looked up and the triangles tested (past the bounds cull) while the
  * ray was live; each lookup and test serves all live rays of the packet at once. */
-#if !defined(INTERSECT_MT) || (TR_PACKET != 8 && TR_PACKET != 16)
-#error "TRAVERSAL_SLICES needs INTERSECT_MT and TR_PACKET=8 or 16"
+#if TR_PACKET != 8 && TR_PACKET != 16
+#error "TRAVERSAL_SLICES needs TR_PACKET=8 or 16"
 #endif
 
 #define TR_BATCH 32 /* candidates per cull pass (thai stand-in: 32 vs one at a time, 6.9 vs 6.2 Mrays/s) */
 #define TR_RECT 16  /* cells per lookup pass of the boxed cull (their references prefetched together) */
 #define TR_KEEP 64  /* survivors of the boxed cull per test pass (their triangles prefetched as kept) */
 
-/* The packet's lane types and helpers: TR_PACKET rays per work-item (8: float8, 16: float16), a
- * statement per lane X(component, index), any, min, and horizontal min, max, sum. */
-inline float tr_hmin8(float8 a) {
-    float4 b = a.lo < a.hi ? a.lo : a.hi;
-    float2 c = b.lo < b.hi ? b.lo : b.hi;
-    return c.x < c.y ? c.x : c.y;
-}
-inline float tr_hmax8(float8 a) {
-    float4 b = a.lo > a.hi ? a.lo : a.hi;
-    float2 c = b.lo > b.hi ? b.lo : b.hi;
-    return c.x > c.y ? c.x : c.y;
-}
-inline float tr_hsum8(float8 a) {
-    float4 b = a.lo + a.hi;
-    float2 c = b.lo + b.hi;
-    return c.x + c.y;
-}
-#if TR_PACKET == 8
-typedef float8 TRF;
-typedef int8 TRI;
-typedef uint8 TRU;
-#define TR_AS_U as_uint8
-#define TR_ANY tr_any8
-#define TR_MIN tr_min8
-#define tr_hmin tr_hmin8
-#define tr_hmax tr_hmax8
-#define tr_hsum tr_hsum8
-#define TR_SLANES TR_LANES
-#else
-typedef float16 TRF;
-typedef int16 TRI;
-typedef uint16 TRU;
-#define TR_AS_U as_uint16
-inline bool TR_ANY(int16 m) { return tr_any8(m.lo | m.hi); }
-inline float16 TR_MIN(float16 a, float16 b) { return a < b ? a : b; }
-inline float tr_hmin(float16 a) { return tr_hmin8(a.lo < a.hi ? a.lo : a.hi); }
-inline float tr_hmax(float16 a) { return tr_hmax8(a.lo > a.hi ? a.lo : a.hi); }
-inline float tr_hsum(float16 a) { return tr_hsum8(a.lo + a.hi); }
-#define TR_SLANES(X) TR_LANES(X) X(8, 8) X(9, 9) X(a, 10) X(b, 11) X(c, 12) X(d, 13) X(e, 14) X(f, 15)
-#endif
-inline TRF tr_pickv(TRF x, TRF y, TRF z, int k) { return k == 0 ? x : (k == 1 ? y : z); }
 
-/* tr_intersect (INTERSECT_MT) for one triangle (corners a, b, c) against the packet, operation
- * for operation; returns the lanes that pass all but the t range test. */
-inline __attribute__((always_inline)) TRI tr_mt_shared(float4 a, float4 b, float4 c, TRF Ox, TRF Oy,
-                                                        TRF Oz, TRF Dx, TRF Dy, TRF Dz, TRF Tb,
-                                                        TRF *tt, TRF *uu, TRF *vv) {
-    TR_MT_LANES(TRF, TRI, a.x, a.y, a.z, b.x, b.y, b.z, c.x, c.y, c.z, (TRI)(-1), *tt, *uu, *vv)
+/* tr_intersect (the compiled variant) for one triangle (corners a, b, c) against the lanes of m,
+ * operation for operation; returns the lanes that pass all but the t range test. Möller–Trumbore
+ * forms the edges once (scalar corners); the other tests take the corners broadcast to lanes. */
+inline __attribute__((always_inline)) TRI tr_test_shared(TRI m, float4 a, float4 b, float4 c, TRF Ox, TRF Oy,
+                                                          TRF Oz, TRF Dx, TRF Dy, TRF Dz, TRF Tb,
+                                                          const tr_pre_lanes *pre, TRR *tt, TRF *uu, TRF *vv) {
+#if defined(INTERSECT_MT)
+    TR_MT_LANES(TRF, TRI, a.x, a.y, a.z, b.x, b.y, b.z, c.x, c.y, c.z, m, *tt, *uu, *vv)
     return ok;
+#else
+    return tr_test_lanes(m, (TRF)a.x, (TRF)a.y, (TRF)a.z, (TRF)b.x, (TRF)b.y, (TRF)b.z, (TRF)c.x, (TRF)c.y,
+                         (TRF)c.z, Ox, Oy, Oz, Dx, Dy, Dz, Tb, pre, tt, uu, vv);
+#endif
 }
 
 /* The (u, v) cell rectangle [*u0, *u1] x [*v0, *v1] covering the segments [a, b] of the lanes in
@@ -128,11 +93,12 @@ inline void tr_rect(TRI seg, TRF a, TRF b, TRF oU, TRF dU, TRF oV, TRF dV, float
     for (uint j = 0; j < (nk); j++) {                                                            \
         uint tri = keep[j];                                                                      \
         __global const float4 *w = tris4 + 3 * (size_t)tri;                                      \
-        TRF tt, uu, vv;                                                                          \
+        TRR tt;                                                                                  \
+        TRF uu, vv;                                                                              \
         Tests += live;                                                                           \
-        TRI ok = Act & tr_mt_shared(w[0], w[1], w[2], Ox, Oy, Oz, Dx, Dy, Dz, Tb, &tt, &uu, &vv); \
-        ok &= (tt >= Rmin) & ((tt < Rbest) | ((tt == Rbest) & ((int)tri < Prim)));               \
-        Rbest = ok ? tt : Rbest;                                                                 \
+        TRI ok = tr_test_shared(Act, w[0], w[1], w[2], Ox, Oy, Oz, Dx, Dy, Dz, Tb, &Pre, &tt, &uu, &vv); \
+        ok &= TR_RM(tt >= Rmin) & (TR_RM(tt < Rbest) | (TR_RM(tt == Rbest) & ((int)tri < Prim))); \
+        Rbest = TR_RS(ok) ? tt : Rbest;                                                          \
         Prim = ok ? (TRI)(int)tri : Prim;                                                        \
         Hu = ok ? uu : Hu;                                                                       \
         Hv = ok ? vv : Hv;                                                                       \
@@ -166,7 +132,9 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
         Dy.s##l = ok ? d[1] : 0.0f, Dz.s##l = ok ? d[2] : 0.0f;                                  \
         Tmin.s##l = tn, Tbest.s##l = tx, T0.s##l = ok ? r.tbase : 0.0f, T1.s##l = ok ? r.t1 : 0.0f; \
         Act.s##l = ok ? -1 : 0;                                                                  \
+        TR_PRE_LANE(Pre, l, d[0], d[1], d[2])                                                    \
     }
+    tr_pre_lanes Pre;
     TR_SLANES(TR_SETUP)
 #undef TR_SETUP
     float ax = tr_hsum(Dx), ay = tr_hsum(Dy), az = tr_hsum(Dz);
@@ -256,7 +224,7 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
             bLo.x -= K == 0 ? ek : 0.0f, bLo.y -= K == 1 ? ek : 0.0f, bLo.z -= K == 2 ? ek : 0.0f;
             bHi.x += K == 0 ? ek : 0.0f, bHi.y += K == 1 ? ek : 0.0f, bHi.z += K == 2 ? ek : 0.0f;
             bLo.w = -1.0f, bHi.w = 1.0f;
-            TRF Rmin = Tmin - Tb, Rbest = Tbest - Tb;
+            TRR Rmin = TR_R(Tmin) - TR_R(Tb), Rbest = TR_R(Tbest) - TR_R(Tb);
             TRI Found = 0;
             TRU live = TR_AS_U(Act) & 1u;
 #if defined(TR_REFBOX)
@@ -324,7 +292,7 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
                     }
                 }
 #endif
-            Tbest = Found ? Tb + Rbest : Tbest;
+            Tbest = Found ? TR_RF(TR_R(Tb) + Rbest) : Tbest;
         }
         Act &= ~(((Prim >= 0) & (Tbest <= tOut)) | (tOut >= T1));
     }

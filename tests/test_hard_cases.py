@@ -5,21 +5,24 @@ reference (mt64 + robust DDA) and with Embree."""
 import numpy as np
 import pytest
 
-from harness.cl import default_device
 from harness.oracle import EmbreeOracle
 from harness.scenes import load_scene
 from harness.scenes.mesh import Mesh
 from harness.trace.cracks import crack_rays, miss_shares
 from harness.trace.rays import Rays, camera_rays
-from harness.trace.tracer import INTERSECTIONS, TRAVERSALS, GridTracer, build_grid
+from harness.trace.tracer import INTERSECTIONS, GridTracer, build_grid
 
-# (intersection, traversal); the slice walk (mt only) with either cull, "slices" being its bounds cull
-VARIANTS = [(i, t) for i in INTERSECTIONS for t in TRAVERSALS if t != "slices" or i == "mt"] + [("mt", "slices+boxes")]
+# (intersection, walk) for every intersection test: the DDA walk (the 8-ray packet kernel, bit for bit
+# the one-ray kernel), the robust DDA, the 8-ray slice walk with its bounds cull and the 16-ray one
+# with boxed references
+WALKS = {"dda": ("dda", 8, "bounds"), "robust": ("robust", 1, "bounds"), "slices": ("slices", 8, "bounds"),
+         "slices16+boxes": ("slices", 16, "boxes")}
+VARIANTS = [(i, w) for i in INTERSECTIONS for w in WALKS]
 
 
 @pytest.fixture(scope="module")
-def device():
-    d = default_device()
+def device(device):
+    d = device
     if not d.has_fp64:
         pytest.skip("the float64 reference needs cl_khr_fp64")
     return d
@@ -30,8 +33,8 @@ def trace_all(device, mesh, rays, grid=None, overlap="exact"):
     grid = grid if grid is not None else build_grid(device, mesh, "compressed", overlap=overlap)[0]
     out = {}
     for intersect, traversal in VARIANTS:
-        walk, _, cull = traversal.partition("+")
-        tr = GridTracer(device, mesh, grid, intersect=intersect, traversal=walk, guard=True, cull=cull or "bounds")
+        walk, packet, cull = WALKS[traversal]
+        tr = GridTracer(device, mesh, grid, intersect=intersect, traversal=walk, guard=True, packet=packet, cull=cull)
         h = tr.trace(rays)
         assert tr.check_guards() == {}, (intersect, traversal)
         hit = h.prim >= 0
@@ -138,15 +141,21 @@ def test_rays_grazing_the_box(device):
 
 
 @pytest.mark.parametrize("name", ["watertight_sphere", "offset_1e6", "scaled_1e-6"])
-def test_shared_edges_and_vertices_have_no_cracks_with_the_watertight_test(device, name):
+def test_shared_edges_and_vertices_have_no_cracks_with_the_watertight_and_float64_tests(device, name):
+    """On every walk, from near (2 box diagonals) and from 1e4 scene sizes away, where float32
+    Moller-Trumbore lets some rays through (counted, not asserted: it is the paper's test)."""
     mesh = load_scene(name).mesh
-    rays, kinds = crack_rays(mesh, directions=4, seed=7)
     grid = build_grid(device, mesh, "compressed")[0]
-    for traversal in (t for t in TRAVERSALS if t != "slices"):
-        tr = GridTracer(device, mesh, grid, intersect="watertight", traversal=traversal, guard=True)
-        h = tr.trace(rays)
-        assert tr.check_guards() == {}
-        assert miss_shares(h.prim, kinds) == {"all": 0.0, "vertex": 0.0, "edge": 0.0, "near": 0.0}, traversal
+    for distance in (2.0, 1e4):
+        rays, kinds = crack_rays(mesh, directions=1, seed=7, distance=distance)
+        for intersect in ("watertight", "mt64"):
+            for w, (walk, packet, cull) in WALKS.items():
+                tr = GridTracer(device, mesh, grid, intersect=intersect, traversal=walk, packet=packet, cull=cull,
+                                guard=True)
+                h = tr.trace(rays)
+                assert tr.check_guards() == {}
+                assert miss_shares(h.prim, kinds) == {"all": 0.0, "vertex": 0.0, "edge": 0.0, "near": 0.0}, \
+                    (intersect, w, distance)
 
 
 @pytest.mark.parametrize("name", ["needles_slivers", "zero_area", "flat_plane", "cell_plane_triangles",

@@ -6,7 +6,7 @@ import sys
 import numpy as np
 import pytest
 
-from harness.cl import Device, StageTimes
+from harness.cl import StageTimes
 from harness.errors import GridbenchError
 from harness.grids.reference import build_compressed, build_uniform
 from harness.grids.resolution import GridGeometry, grid_geometry
@@ -17,11 +17,6 @@ from harness.trace.shading import Effects, Renderer
 from harness.trace.tracer import GridTracer, build_grid
 
 LAYOUTS = ("compressed", "uncompressed", "compact")
-
-
-@pytest.fixture(scope="module")
-def device():
-    return Device()
 
 
 def reference_grids(mesh, geom=None):

@@ -4,7 +4,6 @@ one-ray kernel, and empty-space skipping (TR_SKIP) against the plain walk, Embre
 import numpy as np
 import pytest
 
-from harness.cl import Device
 from harness.errors import GridbenchError
 from harness.grids.reference import build_rank
 from harness.grids.resolution import GridGeometry, grid_geometry
@@ -16,11 +15,6 @@ from harness.trace.tracer import GridTracer, build_grid, trace_defines
 from tests.test_trace import random_rays, random_soup, reference_grids
 
 FIELDS = ("t", "prim", "u", "v", "cells", "tests")
-
-
-@pytest.fixture(scope="module")
-def device():
-    return Device()
 
 
 def clustered_soup(seed, n=2000, clusters=6):
@@ -48,14 +42,21 @@ def same(a, b, fields=FIELDS):
     return all(np.array_equal(getattr(a, f), getattr(b, f)) for f in fields)
 
 
-@pytest.mark.parametrize("skip", [0, 4])
-def test_packet_kernel_equals_one_ray_kernel(device, skip):
-    """Bit for bit, counters included, on rays of every kind and a count that is not a multiple of 8."""
+@pytest.mark.parametrize("intersect,skip,layouts", [
+    ("mt", 0, "all"), ("mt", 4, "all"), ("watertight", 4, "compressed"), ("mt64", 0, "compressed"),
+    pytest.param("watertight", 0, "all", marks=pytest.mark.slow), pytest.param("mt64", 4, "all", marks=pytest.mark.slow)])
+def test_packet_kernel_equals_one_ray_kernel(device, intersect, skip, layouts):
+    """Bit for bit, counters included, on rays of every kind and a count that is not a multiple of 8,
+    for every intersection test (kernels/trace_lanes.h)."""
+    if intersect == "mt64" and not device.has_fp64:
+        pytest.skip("no cl_khr_fp64")
     mesh = clustered_soup(3)
     rays = aimed_rays(mesh, 13, 10003)
-    for grid in reference_grids(mesh).values():
-        one = GridTracer(device, mesh, grid, packet=1, skip=skip).trace(rays)
-        eight = GridTracer(device, mesh, grid, packet=8, skip=skip).trace(rays)
+    for layout, grid in reference_grids(mesh).items():
+        if layouts != "all" and layout != layouts:
+            continue
+        one = GridTracer(device, mesh, grid, intersect=intersect, packet=1, skip=skip).trace(rays)
+        eight = GridTracer(device, mesh, grid, intersect=intersect, packet=8, skip=skip).trace(rays)
         assert same(one, eight), grid.layout
 
 
@@ -290,12 +291,16 @@ def test_slices_on_a_standin_with_effects(device):
 
 
 def test_slices_choices_are_checked():
-    with pytest.raises(GridbenchError, match="traversal slices walks packets of 8 or 16 rays with intersection mt"):
-        trace_defines("compressed", intersect="watertight", traversal="slices")
-    with pytest.raises(GridbenchError, match="got intersection 'mt', packet 1"):
-        trace_defines("compressed", traversal="slices", packet=1)
-    with pytest.raises(GridbenchError, match="packet 16: choose 1, or 8 with intersection mt and traversal dda"):
+    with pytest.raises(GridbenchError, match="traversal slices walks packets of 8 or 16 rays \\(got packet 1\\)"):
+        trace_defines("compressed", intersect="watertight", traversal="slices", packet=1)
+    with pytest.raises(GridbenchError, match="packet 16: choose 1, or 8 with traversal dda"):
         trace_defines("compressed", packet=16)
+    with pytest.raises(GridbenchError, match="packet 8: choose 1, or 8 with traversal dda"):
+        trace_defines("compressed", traversal="robust", packet=8)
+    for intersect in ("watertight", "mt64"):  # every test has its lanes in both packet walks
+        d = trace_defines("compressed", intersect=intersect, traversal="slices", fp64=True, packet=16)
+        assert d[f"INTERSECT_{intersect.upper()}"] and d["TR_PACKET"] == 16
+        assert trace_defines("compressed", intersect=intersect, fp64=True, packet=8)["TR_PACKET"] == 8
     d = trace_defines("compressed", traversal="slices", packet=16, skip=4)
     assert d["TRAVERSAL_SLICES"] and d["TR_PACKET"] == 16 and d["TR_SKIP"] == 2 and "TR_REFBOX" not in d
     assert trace_defines("rank", traversal="slices", packet=8, cull="boxes")["TR_REFBOX"]

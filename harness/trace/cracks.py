@@ -5,8 +5,9 @@ must hit some triangle, so any miss is a crack between neighbours. `crack_rays` 
 `directions` random directions within 60 degrees of the inward normal (so no ray merely grazes a
 silhouette), at: every vertex exactly; every shared edge at its float32 midpoint and at a random
 point; and a copy of each target moved by 1 to 4 float32 ulps on every axis (random signs). The
-origin is the target moved back by twice the box diagonal, outside the box. Kinds: 0 vertex,
-1 edge, 2 near (ulps away).
+origin is the target moved back by `distance` box diagonals (2 by default, outside the box; 1e4
+puts the camera far away, where float32 origins are coarse). Kinds: 0 vertex, 1 edge, 2 near
+(ulps away).
 """
 
 from __future__ import annotations
@@ -46,7 +47,7 @@ def _cone(normals: np.ndarray, rng, cos_max: float = 0.5) -> np.ndarray:
     return r[:, None] * np.cos(phi)[:, None] * u + r[:, None] * np.sin(phi)[:, None] * v + z[:, None] * w
 
 
-def crack_rays(mesh, directions: int = 8, seed: int = 0) -> tuple[Rays, np.ndarray]:
+def crack_rays(mesh, directions: int = 8, seed: int = 0, distance: float = 2.0) -> tuple[Rays, np.ndarray]:
     """(rays, kind per ray) for a closed mesh; see the module docstring."""
     rng = np.random.default_rng(seed)
     v32 = np.ascontiguousarray(mesh.vertices, np.float32)
@@ -68,7 +69,7 @@ def crack_rays(mesh, directions: int = 8, seed: int = 0) -> tuple[Rays, np.ndarr
     d = _cone(normals, rng)
     lo, hi = mesh.bounds
     diag = float(np.linalg.norm(np.asarray(hi, np.float64) - lo))
-    o = targets.astype(np.float64) - 2 * diag * d
+    o = targets.astype(np.float64) - distance * diag * d
     return Rays.checked(o.astype(np.float32), d.astype(np.float32)), kinds
 
 

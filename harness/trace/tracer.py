@@ -12,11 +12,13 @@ block bits of empty-space skipping (`mb`) and the slice walk's boxed references 
 
 `trace` uploads rays, launches one 1D kernel with a fixed work-group size (PoCL vectorises only
 work-groups of 8 or more; 64 measured best) under a stable stage name, and reads the hit records.
-For mt + dda `trace_closest` is the packet kernel (`packet` = 8 rays per work-item in float8 lanes,
-hits bit for bit those of the one-ray kernel, which `packet=1` selects); traversal `slices` is the
-8- or 16-ray slice walk of kernels/trace_slices.h (the same closest hits up to rounding and shared-edge
-ties; packets that are not coherent fall back to the one-ray walk), culling a cell's triangles by
-their bounds or by boxed references.
+For dda `trace_closest` is the packet kernel (`packet` = 8 rays per work-item in float8 lanes,
+hits bit for bit those of the one-ray kernel, which `packet=1` selects), for every intersection
+test; traversal `slices` is the 8- or 16-ray slice walk of kernels/trace_slices.h (the same closest
+hits up to rounding and shared-edge ties; packets that are not coherent fall back to the one-ray
+walk), culling a cell's triangles by their bounds or by boxed references, for every test too.
+Equal t resolves to the smaller triangle id on every walk, so hits do not depend on the order of
+a cell's references (which the build's atomics leave to chance).
 `DeviceRays` keeps rays resident for repeated frames.
 """
 
@@ -35,7 +37,7 @@ from harness.trace.rays import Hits, Rays
 GRID_PARAMS = ("lo", "hi", "inv_cell", "cell")  # 3 float32 each, in this order (trace.cl GP_*)
 INTERSECTIONS = ("mt", "watertight", "mt64")  # Moller-Trumbore f32 (the paper), Woop et al. 2013, MT f64
 # incremental Amanatides-Woo (the paper), recomputed and monotonic, and the packet's slice walk
-# (kernels/trace_slices.h: 8 or 16 coherent rays through the grid slice by slice, mt only; beyond the paper)
+# (kernels/trace_slices.h: 8 or 16 coherent rays through the grid slice by slice; beyond the paper)
 TRAVERSALS = ("dda", "robust", "slices")
 DEFAULT_LOCAL_SIZE = 64
 PACKET = 8  # rays per work-item of the packet trace_closest (float8 lanes)
@@ -67,8 +69,9 @@ def grid_params(geom) -> np.ndarray:
 
 
 def default_packet(intersect: str, traversal: str) -> int:
-    """Rays per work-item of `trace_closest` by default: 8 (float8 lanes) for mt + dda or slices, else 1."""
-    return PACKET if intersect == "mt" and traversal in ("dda", "slices") else 1
+    """Rays per work-item of `trace_closest` by default: 8 (float8 lanes) for dda or slices, else 1
+    (every intersection test has its lanes: kernels/trace_lanes.h)."""
+    return PACKET if traversal in ("dda", "slices") else 1
 
 
 def device_packet(device, intersect: str, traversal: str) -> int:
@@ -86,8 +89,8 @@ def trace_defines(layout: str, intersect: str = "mt", traversal: str = "dda", fp
                   packet: int = 1, skip: int = 0, cull: str = "bounds") -> dict[str, object]:
     """The program's defines; `fp64` (the device has cl_khr_fp64) is required by mt64 and gives the
     watertight test its float64 fallback for edge functions that round to exactly 0; `packet` 8
-    compiles a packet `trace_closest` (TR_PACKET: the per-lane DDA for mt + dda, the slice walk for
-    mt + slices), 1 the one-ray-per-item one; `skip` > 0 compiles empty-space skipping over blocks
+    compiles a packet `trace_closest` (TR_PACKET: the per-lane DDA for dda, the slice walk for
+    slices, 8 or 16; any intersection test), 1 the one-ray-per-item one; `skip` > 0 compiles empty-space skipping over blocks
     of skip^3 cells (TR_SKIP, dda or slices); `cull` "boxes" the slice walk's cull by boxed
     references (TR_REFBOX)."""
     if layout not in ("compressed", "uncompressed", "compact", "rank"):
@@ -98,11 +101,11 @@ def trace_defines(layout: str, intersect: str = "mt", traversal: str = "dda", fp
         raise GridbenchError(f"unknown traversal {traversal!r} (choose {', '.join(TRAVERSALS)})")
     if intersect == "mt64" and not fp64:
         raise GridbenchError("intersection mt64 needs a device with cl_khr_fp64")
-    if traversal == "slices" and (intersect != "mt" or packet not in SLICE_PACKETS):
-        raise GridbenchError(f"traversal slices walks packets of {' or '.join(map(str, SLICE_PACKETS))} rays with "
-                             f"intersection mt (got intersection {intersect!r}, packet {packet})")
-    if traversal != "slices" and (packet not in (1, PACKET) or (packet > 1 and (intersect, traversal) != ("mt", "dda"))):
-        raise GridbenchError(f"packet {packet}: choose 1, or {PACKET} with intersection mt and traversal dda")
+    if traversal == "slices" and packet not in SLICE_PACKETS:
+        raise GridbenchError(f"traversal slices walks packets of {' or '.join(map(str, SLICE_PACKETS))} rays "
+                             f"(got packet {packet})")
+    if traversal != "slices" and (packet not in (1, PACKET) or (packet > 1 and traversal != "dda")):
+        raise GridbenchError(f"packet {packet}: choose 1, or {PACKET} with traversal dda")
     if skip not in SKIP_BLOCKS:
         raise GridbenchError(f"skip {skip}: choose a block edge from {', '.join(map(str, SKIP_BLOCKS))} (0: off)")
     if cull not in SLICE_CULLS:
@@ -136,7 +139,10 @@ class DeviceRays:
 class GridTracer:
     def __init__(self, device, mesh, grid, *, intersect: str = "mt", traversal: str = "dda",
                  local_size: int | None = None, defines: dict[str, object] | None = None,
-                 guard: bool = False, packet: int | None = None, skip: int = 0, cull: str = "bounds"):
+                 guard: bool = False, packet: int | None = None, skip: int = 0, cull: str = "bounds",
+                 shared: dict | None = None):
+        """`shared`: a dict that tracers of the same mesh and grid pass alike, so that they upload its
+        device buffers (triangles, grid arrays, block bits, boxed references) once between them."""
         self.device = device
         self.intersect, self.traversal = intersect, traversal
         self.guard = guard  # test aid: outputs get GUARD sentinel words each side (check_guards)
@@ -156,26 +162,42 @@ class GridTracer:
         self._kernels: dict[str, object] = {}
         geom = grid.geometry
         self.res = tuple(int(m) for m in geom.res)
-        self.tris = device.buffer(flat_triangles(mesh))
-        self.gp = device.buffer(grid_params(geom))
-        if isinstance(grid, CompressedGrid):
-            arrays = (grid.D, grid.O, grid.H)
-        elif isinstance(grid, RankGrid):
-            arrays = (grid.D, grid.R, grid.C)
-        elif isinstance(grid, UniformGrid):
-            arrays = (grid.cells, np.zeros(1, np.uint32), np.zeros(1, np.uint32))
-        else:
+        if not isinstance(grid, (CompressedGrid, RankGrid, UniformGrid)):
             raise GridbenchError(f"cannot trace a {type(grid).__name__}")
-        self.g = tuple(device.buffer(np.ascontiguousarray(a, np.uint32).ravel()) for a in arrays)
-        self.L = device.buffer(np.ascontiguousarray(grid.L, np.uint32))
+
+        def once(key, make):
+            if shared is None:
+                return make()
+            if key not in shared:
+                shared[key] = make()
+            return shared[key]
+        self.tris = once("tris", lambda: device.buffer(flat_triangles(mesh)))
+        self.gp = once("gp", lambda: device.buffer(grid_params(geom)))
+        self.g = once("g", lambda: tuple(device.buffer(np.ascontiguousarray(a, np.uint32).ravel())
+                                         for a in self._grid_arrays(grid)))
+        self.L = once("L", lambda: device.buffer(np.ascontiguousarray(grid.L, np.uint32)))
         self.block_bits_seconds, self.block_bits_bytes = 0.0, 0
-        self.mb = self._block_bits() if self.skip else device.buffer(np.zeros(1, np.uint32))
         self.ref_boxes_seconds, self.ref_boxes_bytes = 0.0, 0
-        self.rb = self._ref_boxes() if cull == "boxes" else device.buffer(np.zeros(2, np.uint32))
+        if self.skip:
+            self.mb, self.block_bits_seconds, self.block_bits_bytes = once(f"mb{self.skip}", self._block_bits)
+        else:
+            self.mb = once("mb0", lambda: device.buffer(np.zeros(1, np.uint32)))
+        if cull == "boxes":
+            self.rb, self.ref_boxes_seconds, self.ref_boxes_bytes = once("rb", self._ref_boxes)
+        else:
+            self.rb = once("rb0", lambda: device.buffer(np.zeros(2, np.uint32)))
+
+    @staticmethod
+    def _grid_arrays(grid) -> tuple:
+        if isinstance(grid, CompressedGrid):
+            return grid.D, grid.O, grid.H
+        if isinstance(grid, RankGrid):
+            return grid.D, grid.R, grid.C
+        return grid.cells, np.zeros(1, np.uint32), np.zeros(1, np.uint32)
 
     def _block_bits(self):
-        """The block bitmap of empty-space skipping (kernel block_bits); its device time and size
-        are kept in `block_bits_seconds` and `block_bits_bytes` (part of the tracer's set-up, not
+        """The block bitmap of empty-space skipping (kernel block_bits), its device time and size
+        (kept in `block_bits_seconds` and `block_bits_bytes`: part of the tracer's set-up, not
         of the paper's grid)."""
         blocks = 1
         for m in self.res:
@@ -185,22 +207,18 @@ class GridTracer:
         times = StageTimes()
         self.device.launch(times, "block_bits", self.kernel("block_bits"), words, self.local_size,
                            *(np.int32(m) for m in self.res), *self.g, np.uint32(words), mb)
-        self.block_bits_seconds = times.seconds()["block_bits"]
-        self.block_bits_bytes = 4 * words
-        return mb
+        return mb, times.seconds()["block_bits"], 4 * words
 
     def _ref_boxes(self):
         """The boxed references of the slice walk's cull "boxes" (kernel ref_boxes: triangle id and
-        its bounds in the cell, 8 B per reference of L); device time and size in
-        `ref_boxes_seconds` and `ref_boxes_bytes` (part of the tracer's set-up, like block bits)."""
+        its bounds in the cell, 8 B per reference of L), device time and size (kept in
+        `ref_boxes_seconds` and `ref_boxes_bytes`: part of the tracer's set-up, like block bits)."""
         n = max(len(self.grid.L), 1)
         rb = self.device.buffer(8 * n)
         times = StageTimes()
         self.device.launch(times, "ref_boxes", self.kernel("ref_boxes"), self.res[1] * self.res[2], self.local_size, self.gp,
                            *(np.int32(m) for m in self.res), *self.g, self.L, self.tris, rb)
-        self.ref_boxes_seconds = times.seconds()["ref_boxes"]
-        self.ref_boxes_bytes = 8 * len(self.grid.L)
-        return rb
+        return rb, times.seconds()["ref_boxes"], 8 * len(self.grid.L)
 
     @property
     def kernel_names(self) -> set[str]:
