@@ -127,7 +127,8 @@ CHOICES = {
     "render.slice_culls": ("bounds", "boxes"),
     "render.embree_modes": ALL_MODES,
     "accuracy.intersections": ("mt", "watertight", "mt64"),
-    "accuracy.traversals": ("dda", "robust"),
+    # walks of harness.experiments.accuracy.WALKS: one-ray dda and robust, the 8-ray DDA packet, the slice walk
+    "accuracy.traversals": ("dda", "robust", "packet", "slices", "slices+boxes", "slices16", "slices16+boxes"),
     "accuracy.overlaps": ("bbox", "exact"),
     "accuracy.layout": ("compressed", "uncompressed", "compact"),
 }

@@ -35,6 +35,8 @@ def test_errors_and_pareto():
 
 
 def test_measure_tiny_scene(device):
+    """Every test on the one-ray and packet DDA and the slice walk, timed in alternating rounds; the
+    packet's hits are the one-ray walk's, so its errors are too; the crack test near and far."""
     if not device.has_fp64:
         pytest.skip("the float64 reference needs cl_khr_fp64")
     from types import SimpleNamespace
@@ -43,13 +45,57 @@ def test_measure_tiny_scene(device):
     from harness.scenes import load_scene
     import dataclasses
     cfg = load_config("configs/smoke.toml")
-    cfg = dataclasses.replace(cfg, accuracy=dataclasses.replace(cfg.accuracy, size=24, frames=1),
-                              scenes=cfg.scenes[:1])
+    acc = dataclasses.replace(cfg.accuracy, size=24, frames=2, traversals=("dda", "packet", "slices16+boxes"),
+                              crack_directions=1)
+    cfg = dataclasses.replace(cfg, accuracy=acc, scenes=cfg.scenes[:1])
     ctx = SimpleNamespace(config=cfg, device=device, grids={})
     rows = accuracy.measure(ctx, load_scene(cfg.scenes[0].name, scale=cfg.scenes[0].scale))
-    by = {(r["scene"], r["variant"], r["metric"]): r["value"] for r in rows}
-    ref = "-".join(REFERENCE)
+    by = {(r["scene"], r["variant"], r["metric"], r.get("repeat")): r["value"] for r in rows}
+    one = {(k[0], k[1], k[2]): v for k, v in by.items()}
     scene = cfg.scenes[0].name
-    assert by[(scene, ref, "differ_share")] == 0 and by[(scene, ref, "t_rel_max")] == 0
-    assert (scene, "embree-fast", "frame_s") in by and (scene, "mt-dda-bbox", "references") in by
-    assert by[("watertight_sphere", "watertight-robust-exact", "crack_miss_all")] == 0
+    assert one[(scene, "mt-dda-exact", "t_rel_max")] >= 0
+    assert (scene, "embree-fast", "frame_s") in one and (scene, "mt-dda-bbox", "references") in one
+    for v in ("mt-packet-exact", "watertight-packet-bbox", "mt64-slices16+boxes-exact"):
+        assert sum(1 for k in by if k[:3] == (scene, v, "frame_s")) == 2  # one per round
+    for test in ("mt", "watertight", "mt64"):
+        for m in ("differ_share", "t_rel_max", "t_rel_mean"):
+            assert one[(scene, f"{test}-packet-exact", m)] == one[(scene, f"{test}-dda-exact", m)]
+    for walk in ("dda", "packet", "slices16+boxes"):
+        for test in ("watertight", "mt64"):
+            v = f"{test}-{walk}-exact"
+            assert one[("watertight_sphere", v, "crack_miss_all")] == 0
+            assert one[("watertight_sphere", v, "crack_far_miss_all")] == 0
+
+
+def test_report_section_on_every_walk(tmp_path):
+    """The section from synthetic rows: the cost-per-walk table, the pick sentence, the plot."""
+    import pandas as pd
+    from harness.report.accuracy import accuracy, split_variant
+    from harness.report.data import RunData
+    from harness.report.sections import Ctx
+    from harness.results import row
+    assert split_variant("mt64-slices16+boxes-bbox") == ("mt64", "slices16+boxes", "bbox")
+    assert split_variant("embree-fast") == ("embree", "fast(embree)", "")
+    rows, k = [], 0
+    for walk, base in (("dda", 4.0), ("packet", 2.0), ("slices+boxes", 1.0)):
+        for test, cost in (("mt", 1.0), ("watertight", 1.25), ("mt64", 1.5)):
+            for overlap in ("bbox", "exact"):
+                v = f"{test}-{walk}-{overlap}"
+                for i in range(3):
+                    rows.append(row("accuracy", "bunny", v, "frame_s", base * cost * (1 + 0.01 * i), "s", i))
+                err = 0.0 if test == "mt64" else 1e-7 * (1 + k % 3)
+                rows += [row("accuracy", "bunny", v, "differ_share", 0.0 if test == "mt64" else 1e-4, "share"),
+                         row("accuracy", "bunny", v, "t_rel_max", err, "ratio"),
+                         row("accuracy", "bunny", v, "t_rel_mean", err / 10, "ratio")]
+                rows += [row("accuracy", "watertight_sphere", v, "crack_rays", 100, "count"),
+                         row("accuracy", "watertight_sphere", v, "crack_miss_all", 0.0 if test != "mt" else 0.01, "share"),
+                         row("accuracy", "watertight_sphere", v, "crack_far_miss_all", 0.0 if test != "mt" else 0.02, "share")]
+                k += 1
+    ctx = Ctx(RunData(pd.DataFrame(rows)), {}, "synthetic", tmp_path)
+    html = accuracy(ctx)
+    assert (tmp_path / "accuracy.png").stat().st_size > 0
+    assert "<code>slices+boxes</code>" in html and "1.25× (1.25–1.25)" in html and "1.50× (1.50–1.50)" in html
+    assert "for speed: <code>mt-slices+boxes-bbox</code>" in html
+    assert "no crack ray missed, near or far): <code>watertight-slices+boxes-" in html
+    assert "float64 hits" in html and "<code>mt64-slices+boxes-" in html
+    assert "missed from 1e4 sizes away" in html

@@ -8,9 +8,18 @@ the same run: Moller-Trumbore in float64 with the robust DDA on the exact-overla
 (`REFERENCE`). Errors: the share of rays whose hit/miss or triangle differs, and the largest and
 mean relative t error |t - t_ref| / t_ref over rays both hit.
 
+"Traversals" are the walks of `WALKS`: the one-ray DDA (the paper's, "dda") and robust DDA, the
+8-ray DDA packet kernel ("packet": the one-ray hits bit for bit, in float8 lanes) and the slice
+walk with 8 or 16 rays per packet and either cull, so that the cost of accuracy shows on the walks
+a user runs for speed too. The timed traces alternate: every variant is set up and warmed first
+(the tracers of one grid share its device buffers), then each of the `frames` rounds traces every
+variant once in turn, so that drift and load on the machine fall on all of them alike; the report
+takes medians.
+
 The crack test runs once per run, with the first [[scenes]] entry's part, on the closed meshes of
 [accuracy] crack_scenes: rays aimed at every shared edge and vertex and a few ulps away
-(harness.trace.cracks); a miss is a crack. Rows carry the crack mesh's name as their scene.
+(harness.trace.cracks), from 2 box diagonals away (crack_miss_*) and from `FAR` = 1e4 diagonals
+away (crack_far_miss_*); a miss is a crack. Rows carry the crack mesh's name as their scene.
 """
 
 from __future__ import annotations
@@ -22,6 +31,11 @@ from harness.results import row
 
 EXPERIMENT = "accuracy"
 REFERENCE = ("mt64", "robust", "exact")
+# walk -> GridTracer (traversal, packet, cull); the choices of harness.config's accuracy.traversals
+WALKS = {"dda": ("dda", 1, "bounds"), "robust": ("robust", 1, "bounds"), "packet": ("dda", 8, "bounds"),
+         "slices": ("slices", 8, "bounds"), "slices+boxes": ("slices", 8, "boxes"),
+         "slices16": ("slices", 16, "bounds"), "slices16+boxes": ("slices", 16, "boxes")}
+FAR = 1e4  # the crack test's far origins, in box diagonals
 
 
 def variant_name(intersect: str, traversal: str, overlap: str) -> str:
@@ -52,22 +66,40 @@ def _grid(ctx, scene, overlap: str, cache: dict):
     return cache[overlap]
 
 
-def _trace(ctx, mesh, grid, rays, intersect, traversal, frames: int):
-    """(hits of the warm-up trace, device seconds of each timed trace). Every variant runs on the
-    one-ray kernel: the 8-ray packet kernel exists for mt + dda only (same hits, bit for bit), and
-    timing it against one-ray kernels would credit the paper's test with the vectorisation."""
+def tracer(device, mesh, grid, intersect: str, walk: str, shared: dict | None = None):
+    """The GridTracer of intersection test `intersect` on walk `walk` (a WALKS name)."""
     from harness.trace.tracer import GridTracer
-    tr = GridTracer(ctx.device, mesh, grid, intersect=intersect, traversal=traversal, packet=1)
-    dr = tr.upload(rays)
-    out = tr.alloc_hits(dr.n)
-    tr.launch_closest(dr, out)
-    hits = tr.read_hits(out, dr.n)
-    secs = []
-    for _ in range(frames):
+    traversal, packet, cull = WALKS[walk]
+    return GridTracer(device, mesh, grid, intersect=intersect, traversal=traversal, packet=packet, cull=cull,
+                      shared=shared)
+
+
+class Timed:
+    """A variant ready for repeated frames: its tracer, resident rays and hit buffers."""
+
+    def __init__(self, tracer, rays):
+        self.tracer = tracer
+        self.rays = tracer.upload(rays)
+        self.out = tracer.alloc_hits(self.rays.n)
+
+    def hits(self):
+        self.tracer.launch_closest(self.rays, self.out)
+        return self.tracer.read_hits(self.out, self.rays.n)
+
+    def frame(self) -> float:
+        """Device seconds of one trace of the rays."""
         st = StageTimes()
-        tr.launch_closest(dr, out, st)
-        secs.append(st.seconds()["trace_primary"])
-    return hits, secs
+        self.tracer.launch_closest(self.rays, self.out, st)
+        return st.seconds()["trace_primary"]
+
+
+def alternate(timed: list, frames: int) -> dict[str, list[float]]:
+    """`frames` rounds, each timing every (name, Timed) once in turn: name -> seconds per round."""
+    secs: dict[str, list[float]] = {v: [] for v, _ in timed}
+    for _ in range(frames):
+        for v, t in timed:
+            secs[v].append(t.frame())
+    return secs
 
 
 def combinations(acc):
@@ -81,18 +113,25 @@ def measure(ctx, scene) -> list[dict]:
     cfg, acc, name = ctx.config, ctx.config.accuracy, scene.name
     rays, _ = camera_rays(scene.camera, acc.size, acc.size)
     grids: dict = {}
-    ref, _ = _trace(ctx, scene.mesh, _grid(ctx, scene, REFERENCE[2], grids), rays, *REFERENCE[:2], 0)
-    out = []
+    shared: dict = {}  # per overlap, the device buffers its tracers share
+    ref = Timed(tracer(ctx.device, scene.mesh, _grid(ctx, scene, REFERENCE[2], grids), *REFERENCE[:2],
+                       shared.setdefault(REFERENCE[2], {})), rays).hits()
+    out, timed, warm = [], [], {}
     for intersect, traversal, overlap in combinations(acc):
         grid = _grid(ctx, scene, overlap, grids)
-        hits, secs = _trace(ctx, scene.mesh, grid, rays, intersect, traversal, acc.frames)
         v = variant_name(intersect, traversal, overlap)
+        t = Timed(tracer(ctx.device, scene.mesh, grid, intersect, traversal, shared.setdefault(overlap, {})), rays)
+        warm[v] = (grid, t.hits())  # the warm-up frame: its hits are the compared ones
+        timed.append((v, t))
+    for v, secs in alternate(timed, acc.frames).items():
+        grid, hits = warm[v]
         out += [row(EXPERIMENT, name, v, "frame_s", s, "s", i) for i, s in enumerate(secs)]
         out += [row(EXPERIMENT, name, v, "rays", rays.n, "count"),
                 row(EXPERIMENT, name, v, "references", len(grid.L), "count"),
                 row(EXPERIMENT, name, v, "bytes_total", sum(grid_bytes(grid).values()), "B")]
         out += [row(EXPERIMENT, name, v, k, x, "share" if k == "differ_share" else "count" if "differ" in k else "ratio")
                 for k, x in errors(hits, ref).items()]
+    del timed, shared
     if acc.embree:  # the C++ peer in Embree's recommended primary-ray mode, robust on and off
         for robust in (True, False):
             peer = EmbreePeer(scene.mesh, robust=robust)
@@ -116,24 +155,29 @@ def crack_test(ctx) -> list[dict]:
     from harness.oracle import EmbreeOracle
     from harness.scenes import load_scene
     from harness.trace.cracks import crack_rays, miss_shares
-    from harness.trace.tracer import GridTracer
     cfg, acc, out = ctx.config, ctx.config.accuracy, []
     for cname in acc.crack_scenes:
         mesh = load_scene(cname).mesh
         rays, kinds = crack_rays(mesh, acc.crack_directions)
+        far, kinds_far = crack_rays(mesh, acc.crack_directions, distance=FAR)
         variants = []
         for overlap in acc.overlaps:
             grid = build_grid(ctx.device, mesh, acc.layout, rho=cfg.grid.rho, overlap=overlap).grid
+            shared: dict = {}
             for intersect in acc.intersections:
                 for traversal in acc.traversals:
-                    h = GridTracer(ctx.device, mesh, grid, intersect=intersect, traversal=traversal).trace(rays)
-                    variants.append((variant_name(intersect, traversal, overlap), h.prim))
+                    tr = tracer(ctx.device, mesh, grid, intersect, traversal, shared)
+                    variants.append((variant_name(intersect, traversal, overlap), tr.trace(rays).prim,
+                                     tr.trace(far).prim))
         if acc.embree:
             for robust in (True, False):
-                variants.append(("embree-robust" if robust else "embree-fast",
-                                 EmbreeOracle(mesh, robust=robust).trace(rays, 2).prim))
-        for v, prim in variants:
+                orc = EmbreeOracle(mesh, robust=robust)
+                variants.append(("embree-robust" if robust else "embree-fast", orc.trace(rays, 2).prim,
+                                 orc.trace(far, 2).prim))
+        for v, prim, prim_far in variants:
             out.append(row(EXPERIMENT, cname, v, "crack_rays", rays.n, "count"))
             for kind, share in miss_shares(prim, kinds).items():
                 out.append(row(EXPERIMENT, cname, v, f"crack_miss_{kind}", share, "share"))
+            for kind, share in miss_shares(prim_far, kinds_far).items():
+                out.append(row(EXPERIMENT, cname, v, f"crack_far_miss_{kind}", share, "share"))
     return out
