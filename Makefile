@@ -9,6 +9,7 @@ VENV := .venv
 PYTHON := $(VENV)/bin/python
 STAMP := $(VENV)/.installed
 REF_STAMP := $(VENV)/.reference_cpu
+INTEL_STAMP := $(VENV)/.intel_opencl
 REF_SOURCES := $(wildcard reference_cpu/*.cpp reference_cpu/*.hpp reference_cpu/CMakeLists.txt reference_cpu/pyproject.toml)
 
 ARTEFACTS := table1 table2 figure1 figure3 figure4 figure5 accuracy
@@ -32,7 +33,13 @@ $(REF_STAMP): $(STAMP) $(REF_SOURCES)
 	$(PYTHON) -m pip install -q --no-build-isolation --no-deps ./reference_cpu
 	touch $@
 
-bootstrap: $(REF_STAMP)
+# Intel's OpenCL CPU runtime, optional: PoCL stays the default and the Intel tests skip without it.
+$(INTEL_STAMP): $(STAMP) requirements-intel.txt
+	$(PYTHON) -m pip install -q -r requirements-intel.txt || \
+	  echo "make: Intel's OpenCL CPU runtime did not install (see above); PoCL only, the Intel tests skip"
+	touch $@
+
+bootstrap: $(REF_STAMP) $(INTEL_STAMP)
 
 # A run prints its folder last; the report is built from exactly that run.
 define run_and_report
