@@ -30,7 +30,7 @@ def _common(p) -> None:
                    help="ray-triangle test: mt (float32, the paper), watertight (Woop et al. 2013), mt64 (float64)")
     p.add_argument("--traversal", choices=TRAVERSAL_CHOICES, default="dda",
                    help="grid walk: dda (incremental, the paper), robust (recomputed, never steps back) or "
-                        "slices (8 or 16 coherent rays slice by slice, beyond the paper; mt only)")
+                        "slices (8 or 16 coherent rays slice by slice, beyond the paper); every --intersect test runs on each")
     p.add_argument("--overlap", choices=OVERLAP_CHOICES, default="exact", help="triangle-cell test of the build")
     p.add_argument("--skip", type=int, choices=SKIP_CHOICES, default=0,
                    help="empty-space skipping over blocks of this many cells per edge (0: off, the paper's walk; dda or slices)")
