@@ -20,6 +20,7 @@ COMMAND_MODULES = (
     "harness.experiments.runner",
     "harness.report.commands",
     "harness.perf",
+    "harness.devices",
 )
 
 

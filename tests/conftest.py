@@ -30,6 +30,7 @@ EVERY_DEVICE = (
     "test_trace.py::test_random_soups_agree_with_embree",
     "test_trace_variants.py::test_slices_agree_with_embree_and_the_dda_walk",
     "test_trace.py::test_effects_are_compiled_and_cast_only_when_declared",
+    "test_cl.py::test_the_tracer_and_build_take_the_device_tuning",
 )
 
 

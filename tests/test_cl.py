@@ -1,0 +1,91 @@
+"""Choosing a device by the names a user types, the errors for names that match nothing, the
+registration of the environment's runtimes and the per-device tuning."""
+
+import os
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+from harness.cl import TUNINGS, Tuning, _pick, alias_of, device_list, tuning_for
+from harness.errors import GridbenchError
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def intel_installed() -> bool:
+    return any(alias_of(d.platform) == "intel" for _, d in device_list())
+
+
+def test_pocl_by_its_alias_index_and_default(monkeypatch):
+    monkeypatch.delenv("PYOPENCL_CTX", raising=False)
+    pocl = _pick("pocl")
+    assert "Portable Computing Language" in pocl.platform.name
+    assert _pick(None) == pocl  # the default
+    assert _pick("POCL:0") == pocl
+    index = next(s for s, d in device_list() if d == pocl).split()[0]
+    assert _pick(index) == pocl and _pick(index.split(":")[0]) == pocl
+    assert _pick("portable") == pocl  # part of the platform's name
+
+
+@pytest.mark.parametrize("spec, words", [
+    ("", "empty"), ("   ", "empty"), (":", "no platform before"), (":0", "no platform before"),
+    ("pocl:", "device index"), ("pocl:x", "device index"), ("pocl:7", "no device 7"), ("99", "no platform 99"),
+    ("no-such-gpu", "matches no OpenCL device"), ("nvidia", "matches no OpenCL device"),
+])
+def test_bad_names_get_an_error_listing_the_devices(spec, words):
+    if spec == "nvidia" and any(alias_of(d.platform) == "nvidia" for _, d in device_list()):
+        pytest.skip("this machine has an NVIDIA OpenCL driver")
+    with pytest.raises(GridbenchError) as exc:
+        _pick(spec)
+    msg = str(exc.value)
+    assert words in msg and "(pocl)" in msg and "Portable Computing Language" in msg, msg
+
+
+def test_pyopencl_ctx_is_honoured_and_checked(monkeypatch):
+    monkeypatch.setenv("PYOPENCL_CTX", "pocl")
+    assert "Portable" in _pick(None).platform.name
+    monkeypatch.setenv("PYOPENCL_CTX", "bogus")
+    with pytest.raises(GridbenchError, match="PYOPENCL_CTX='bogus'"):
+        _pick(None)
+
+
+def test_intel_by_its_alias():
+    if not intel_installed():
+        pytest.skip("Intel's CPU runtime is not installed in this environment (requirements-intel.txt)")
+    d = _pick("intel")
+    assert d.platform.name == "Intel(R) OpenCL" and "pthread" not in d.name  # not PoCL's device on an Intel CPU
+    assert tuning_for(d).family == "intel-cpu" and tuning_for(d).dda_packet == 1
+    assert os.path.join(sys.prefix, "lib", "libintelocl.so") in os.environ["OCL_ICD_FILENAMES"].split(":")
+
+
+def test_a_bad_name_on_the_command_line_exits_2_with_the_list():
+    r = subprocess.run([sys.executable, "-m", "harness", "build", "--scene", "watertight_sphere", "--device", ":"],
+                       capture_output=True, text=True, cwd=ROOT, timeout=120)
+    assert r.returncode == 2, r.stderr
+    assert "no platform before ':'" in r.stderr and "(pocl)" in r.stderr, r.stderr
+
+
+def test_tuning_per_family_and_its_override(monkeypatch):
+    pocl = _pick("pocl")
+    assert tuning_for(pocl) == TUNINGS["pocl-cpu"] and TUNINGS["pocl-cpu"].dda_packet == 8
+    assert TUNINGS["gpu"].dda_packet == 1 and TUNINGS["gpu"].fill_shape == (64, 16)
+    monkeypatch.setenv("GRIDBENCH_TUNING", "tri_wg=16, fill_shape=16x4,dda_packet=1")
+    t = tuning_for(pocl)
+    assert (t.tri_wg, t.fill_shape, t.dda_packet, t.family) == (16, (16, 4), 1, "pocl-cpu+env")
+    for bad in ("tri_wg", "family=x", "speed=3", "tri_wg=fast"):
+        monkeypatch.setenv("GRIDBENCH_TUNING", bad)
+        with pytest.raises(GridbenchError, match="GRIDBENCH_TUNING"):
+            tuning_for(pocl)
+
+
+def test_the_tracer_and_build_take_the_device_tuning(device):
+    from harness.grids.build import fill_shape, tri_wg
+    from harness.trace.tracer import device_packet
+    t = device.tuning
+    assert isinstance(t, Tuning)
+    assert tri_wg(device) == t.tri_wg and fill_shape(device) == t.fill_shape
+    assert device_packet(device, "mt", "dda") == t.dda_packet
+    assert device_packet(device, "mt", "slices") == t.slice_packet
+    assert device_packet(device, "mt", "robust") == 1
