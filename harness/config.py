@@ -8,7 +8,7 @@ mesh files are caught here too, before anything runs.
     [run]          name, device, repeats, frames, warmup
     [grid]         rho, overlap, row_order
     [render]       size, layouts, embree_threads, embree_modes, skip, slices, slice_packets, slice_culls
-    [[scenes]]     name (a stand-in or hard case, or a mesh file), scale, seed, label
+    [[scenes]]     name (a stand-in or hard case, or a mesh file), scale, seed, label, effects
     [experiments]  which artefacts to produce: table1, table2, figure1, figure3, figure4, figure5
     [figure5]      scene, scales (the FILLOFFSETS sweep), repeats
     [accuracy]     intersections, traversals, overlaps, layout, size, frames, crack_scenes,
@@ -27,6 +27,7 @@ from pathlib import Path
 
 from harness import ROOT, limits
 from harness.errors import GridbenchError
+from harness.trace.effects import Effects
 from harness.trace.peer import ALL_MODES
 
 ARTEFACTS = ("table1", "table2", "figure1", "figure3", "figure4", "figure5", "accuracy")
@@ -68,6 +69,9 @@ class SceneEntry:
     scale: float = 1.0
     seed: int = 0
     label: str = ""  # display name; default: the paper's scene name
+    # what a frame of the scene simulates (harness.trace.effects): "diffuse" as in the paper, plus
+    # "shadows" and "ao" / "ao:N" (N rays per hit); only declared effects are compiled and run
+    effects: tuple[str, ...] = ("diffuse",)
 
 
 @dataclass(frozen=True)
@@ -243,6 +247,10 @@ def load_config(path: str | Path) -> Config:
     scenes = []
     for i, entry in enumerate(raw_scenes):
         s = _section(where, f"scenes[{i}]", SceneEntry, entry)
+        try:
+            Effects.parse(s.effects)
+        except GridbenchError as exc:
+            raise GridbenchError(f"{where}: scenes[{i}].effects: {exc}") from None
         scenes.append(dataclasses.replace(s, name=_check_scene(where, f"scenes[{i}].name", s.name, path.parent)))
     names = [s.name for s in scenes]
     dupes = sorted({n for n in names if names.count(n) > 1})

@@ -119,8 +119,8 @@ def register(sub) -> None:
 
 def _cli(args) -> int:
     from harness.perf import compare_runs, table
-    if args.rounds < 1:
-        raise GridbenchError("--rounds must be at least 1")
+    from harness.limits import check_repeats
+    check_repeats("--rounds", args.rounds)
     out = args.out or RESULTS / f"ab-{time.strftime('%Y%m%d-%H%M%S')}"
     if out.exists():
         raise GridbenchError(f"{out} exists; choose another --out")

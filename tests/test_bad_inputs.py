@@ -204,3 +204,49 @@ def test_compare_json_run_results_and_report_out_are_checked_first(tmp_path, cap
     one_line_error(capsys, "--to", "is a file")
     assert a_file.read_text() == "x"
     _no_temporaries(tmp_path)
+
+
+# -- 5. options are bounded, in the config check and on the command line, before any work ----------
+
+CONFIG = '[run]\nname = "t"\nrepeats = 2\n[grid]\nrho = 5.0\n[render]\nsize = 64\n[[scenes]]\nname = "buddha"\nscale = 0.01\n'
+
+
+@pytest.mark.parametrize("edit, message", [
+    (("size = 64", "size = 100000"), r"render\.size = 100000 is too large: a frame needs about 200 B per pixel"),
+    (("repeats = 2", "repeats = 100000000000000000000"), r"run\.repeats = 100000000000000000000 is more than 1000"),
+    (("repeats = 2", "repeats = 2\nframes = 5000"), r"run\.frames = 5000 is more than 1000"),
+    (("rho = 5.0", "rho = inf"), r"grid\.rho must be a finite number, got inf"),
+    (("scale = 0.01", "scale = inf"), r"scenes\[0\]\.scale must be a finite number, got inf"),
+    (("scale = 0.01", "scale = 1e6"), r"scenes\[0\]\.scale = 1e\+06 \(buddha\) gives 1,090,000,000,000 triangles"),
+    (("rho = 5.0", "rho = 1e7"), r"grid\.rho = 1e\+07 with 10,900 triangles gives about 1.09e\+11 cells, beyond the uint32"),
+    (('name = "t"', 'name = "../x"'), r"run\.name = '\.\./x' must be a plain folder name"),
+    (("size = 64", "size = 64\nembree_threads = [1, 100000]"), r"render\.embree_threads\[1\] = 100000 threads"),
+])
+def test_config_bounds_name_file_key_and_limit(tmp_path, edit, message):
+    from harness.config import load_config
+    from harness.errors import GridbenchError
+    p = tmp_path / "c.toml"
+    p.write_text(CONFIG.replace(*edit))
+    with pytest.raises(GridbenchError, match=message) as e:
+        load_config(p)
+    assert str(e.value).startswith(str(p))
+
+
+def test_config_that_is_not_utf8_is_named(tmp_path, capsys):
+    p = tmp_path / "c.toml"
+    p.write_bytes(CONFIG.encode() + b'# caf\xe9\n')
+    assert main(["run", str(p), "--results", str(tmp_path / "r")]) == 2
+    one_line_error(capsys, str(p), "line 11: not UTF-8")
+
+
+@pytest.mark.parametrize("argv, message", [
+    (["render", "--scene", "single_triangle", "--size", "100000", "--out", "{tmp}/f.png"], "--size = 100000 is too large"),
+    (["build", "--scene", "single_triangle", "--repeat", str(10**20)], "--repeat = 100000000000000000000 is more than 1000"),
+    (["build", "--scene", "single_triangle", "--rho", "inf"], "--rho must be a finite number, got inf"),
+    (["build", "--scene", "single_triangle", "--rho", "nan"], "--rho must be a finite number, got nan"),
+    (["render", "--scene", "lucy", "--scale", "5", "--size", "8", "--out", "{tmp}/f.png"], "scene lucy: scale 5 gives 140,300,000 triangles"),
+])
+def test_command_line_bounds_fail_before_the_work(tmp_path, capsys, argv, message):
+    assert main([a.format(tmp=tmp_path) for a in argv]) == 2
+    one_line_error(capsys, message)
+    assert not list(tmp_path.iterdir())

@@ -39,8 +39,11 @@ def run(args) -> int:
     from harness.grids.layouts import export_npz
     from harness.grids.summary import summarize_build
     from harness.scenes import load_scene
-    if args.repeat < 1:
-        raise GridbenchError(f"--repeat must be at least 1, got {args.repeat}")
+    from harness.limits import check_finite, check_repeats
+    check_repeats("--repeat", args.repeat)
+    check_finite("--rho", args.rho)
+    if not args.rho > 0:
+        raise GridbenchError(f"--rho must be positive, got {args.rho}")
     layouts = _layouts(args.layout)
     if args.export:
         from harness.outputs import check_output

@@ -104,6 +104,8 @@ def _load_standin(name: str, scale: float, seed: int, cache: bool, progress: boo
     if n < 1000:
         raise GridbenchError(f"scene {name}: scale {scale} gives {n} triangles; use a scale of at least "
                              f"{1000 / PAPER_TRIANGLES[name]:.2g}")
+    from harness.limits import check_triangles
+    check_triangles(f"scene {name}: scale {scale:g}", n)
     path = sc.cache_path(name, GENERATOR_VERSION, scale, seed)
     hit = sc.load_cached(path) if cache else None
     gen_s = None

@@ -83,8 +83,8 @@ def render_command(args) -> int:
     from harness.trace.images import check_image_path, exr_writer, png_writer
     from harness.trace.shading import Renderer
 
-    if args.size < 1:
-        raise GridbenchError(f"--size must be positive, got {args.size}")
+    from harness.limits import check_size
+    check_size("--size", args.size)
     check_image_path(args.out, "--out")  # before the work: a bad path fails now, not after the frame
     if args.exr:
         check_image_path(args.exr, "--exr")

@@ -1,0 +1,112 @@
+"""Bounds on the sizes a user may ask for, in one place for the config and every command.
+
+Each bound follows from something measurable and its message says which:
+- image size: about BYTES_PER_PIXEL bytes of host memory per pixel at peak (rays, hits, counters
+  and the shaded frame; 173 B measured from the peak RSS of `render --size 512` and `--size 2048`
+  on PoCL), so size^2 * BYTES_PER_PIXEL must fit in this machine's memory; and the ray index is a
+  32-bit int in the kernels.
+- triangles (a stand-in's scale): about BYTES_PER_TRIANGLE bytes per triangle at peak while it is
+  generated, built in every layout and handed to Embree (453 B measured from `build --scene buddha
+  --layout all` at scales 0.05 and 0.2, plus Embree's 82-112 B per triangle).
+- grid cells: rho * triangles is about the cell count, whose indices are uint32
+  (harness.grids.resolution.MAX_CELLS).
+- repeats: the median of more than MAX_REPEATS timed repeats says nothing the first thousand did
+  not, and a run that asks for 10^20 would never end.
+- every float is finite (`inf` is a TOML float).
+"""
+
+from __future__ import annotations
+
+import math
+import os
+
+from harness.errors import GridbenchError
+
+BYTES_PER_PIXEL = 200
+BYTES_PER_TRIANGLE = 600
+MAX_RAYS = 2**31 - 1  # the ray index is an int in the kernels
+MAX_REPEATS = 1000
+
+
+def memory_bytes() -> int:
+    """This machine's physical memory (MemTotal), the budget every size bound is taken from."""
+    try:
+        with open("/proc/meminfo") as f:
+            for line in f:
+                if line.startswith("MemTotal:"):
+                    return int(line.split()[1]) * 1024
+    except (OSError, ValueError, IndexError):
+        pass
+    try:
+        return os.sysconf("SC_PAGE_SIZE") * os.sysconf("SC_PHYS_PAGES")
+    except (OSError, ValueError, AttributeError):
+        return 2**40  # unknown: only the index bounds apply
+
+
+def _gib(n: float) -> str:
+    return f"{n / 2**30:.1f} GiB"
+
+
+def max_size() -> int:
+    """The largest square image a frame may have here."""
+    by_memory = math.isqrt(memory_bytes() // BYTES_PER_PIXEL)
+    return min(by_memory, math.isqrt(MAX_RAYS))
+
+
+def max_triangles() -> int:
+    return memory_bytes() // BYTES_PER_TRIANGLE
+
+
+def check_finite(what: str, value) -> None:
+    if isinstance(value, float) and not math.isfinite(value):
+        raise GridbenchError(f"{what} must be a finite number, got {value!r}")
+
+
+def check_size(what: str, size: int) -> int:
+    """A square image's edge in pixels."""
+    if size < 1:
+        raise GridbenchError(f"{what} must be positive, got {size}")
+    limit = max_size()
+    if size > limit:
+        raise GridbenchError(f"{what} = {size} is too large: a frame needs about {BYTES_PER_PIXEL} B per pixel, "
+                             f"{_gib(size * size * BYTES_PER_PIXEL)} at this size, and this machine has "
+                             f"{_gib(memory_bytes())}; the largest size here is {limit}")
+    return size
+
+
+def check_repeats(what: str, n: int) -> int:
+    if n < 1:
+        raise GridbenchError(f"{what} must be at least 1, got {n}")
+    if n > MAX_REPEATS:
+        raise GridbenchError(f"{what} = {n} is more than {MAX_REPEATS} repeats: a median over more says nothing "
+                             f"new and the run would not end in reasonable time")
+    return n
+
+
+MAX_THREADS = 1024
+
+
+def check_threads(what: str, n: int) -> int:
+    if n > MAX_THREADS:
+        raise GridbenchError(f"{what} = {n} threads is more than {MAX_THREADS}")
+    return n
+
+
+def check_triangles(what: str, n: int) -> int:
+    """A scene's triangle count (a stand-in's scale times its paper count)."""
+    limit = max_triangles()
+    if n > limit:
+        raise GridbenchError(f"{what} gives {n:,} triangles: at about {BYTES_PER_TRIANGLE} B per triangle "
+                             f"({_gib(n * BYTES_PER_TRIANGLE)}) that does not fit in this machine's "
+                             f"{_gib(memory_bytes())}; the most here is {limit:,} triangles")
+    return n
+
+
+def check_cells(what: str, rho: float, n: int) -> None:
+    """rho * triangles is about the cell count of the paper's heuristic; cell indices are uint32."""
+    from harness.grids.resolution import MAX_CELLS
+    check_finite(what, rho)
+    if rho * n > MAX_CELLS:
+        raise GridbenchError(f"{what} = {rho:g} with {n:,} triangles gives about {rho * n:.3g} cells, beyond the "
+                             f"uint32 cell index limit {MAX_CELLS:,}; the largest rho for this scene is "
+                             f"{MAX_CELLS / n:.4g}")
