@@ -3,7 +3,9 @@
 Per scene and layout: one warm-up frame (PoCL compiles per local size), whose hits are checked
 against Embree (agreement share and largest t difference where the triangle ids differ), then
 `run.frames` timed frames of `render.size`² primary rays, one per pixel, with the scene's
-declared effects and diffuse shading; a frame's time is the device time of all its launches.
+declared effects (a [[scenes]] entry's `effects`: diffuse as in the paper, shadows, ao:N) and
+diffuse shading; a frame's time is the device time of all its launches, each effect's stages are
+rows of their own, and Embree's occlusion queries on the same secondary rays are timed beside them.
 Beyond the paper, the compressed and rank grids are also traced with empty-space skipping
 (`render.skip`) and by the slice walk (`render.slices`, `render.slice_packets`, `render.slice_culls`,
 kernels/trace_slices.h).
@@ -54,9 +56,11 @@ def slices_variant(layout: str, block: int, packet: int, cull: str = "bounds") -
     return f"{layout}+slices{packet}" + (f"+skip{block}" if block else "") + ("+boxes" if cull == "boxes" else "")
 
 
-def _frames(ctx, scene, variant: str, grid, reference, peer, **tracer_kw):
+def _frames(ctx, scene, variant: str, grid, reference, peer, occluded=None, **tracer_kw):
     """Rows of one traced variant: agreement with Embree, counters, frame and stage times, each
-    frame paired with a trace of the fastest Embree mode (`peer`: a callable timing one trace)."""
+    frame paired with a trace of the fastest Embree mode (`peer`: a callable timing one trace)
+    and, for each declared effect, with Embree's occlusion queries on the frame's own shadow or AO
+    rays (`occluded`: a callable timing them; rows peer_occluded_<shadow|ao>_s)."""
     from harness.oracle import agreement
     from harness.trace.shading import Renderer
     cfg, name = ctx.config, scene.name
@@ -88,6 +92,8 @@ def _frames(ctx, scene, variant: str, grid, reference, peer, **tracer_kw):
             out.append(row(EXPERIMENT, name, variant, f"stage_{stage}_s", s, "s", i))
         peer_s = peer()
         out.append(row(EXPERIMENT, name, variant, "peer_trace_s", peer_s, "s", i))
+        for kind in (k for k in ("shadow", "ao") if occluded is not None and k in first.rays):
+            out.append(row(EXPERIMENT, name, variant, f"peer_occluded_{kind}_s", occluded(r.secondary_rays(kind)), "s", i))
         out.append(row(EXPERIMENT, name, variant, "peer_ratio", peer_s / secs["trace_primary"], "ratio", i))
     return out
 
@@ -124,6 +130,10 @@ def measure(ctx, scene) -> list[dict]:
             variants += [(slices_variant(layout, b, p, c), grids[layout],
                           {"skip": b, "traversal": "slices", "packet": p, "cull": c})
                          for c in cfg.render.slice_culls for p in cfg.render.slice_packets for b in cfg.render.slices]
+    def occluded(secondary):  # Embree's any-hit queries (16-ray packets, incoherent) in the peer's scene
+        p = peers.scene(best)
+        p.occluded(secondary)
+        return p.last_seconds
     for variant, grid, tracer_kw in variants:
-        out += _frames(ctx, scene, variant, grid, reference, lambda: peers.time(best, rays), **tracer_kw)
+        out += _frames(ctx, scene, variant, grid, reference, lambda: peers.time(best, rays), occluded, **tracer_kw)
     return out

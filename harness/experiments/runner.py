@@ -66,7 +66,6 @@ def _check_resume(run: Run, cfg: Config) -> None:
 def run_config(cfg: Config, *, only=None, resume: str | None = None, root: Path = RESULTS,
                progress: bool | None = None) -> Path:
     from harness.cl import Device
-    from harness.scenes import load_scene
     artefacts = tuple(only) if only else cfg.experiments.enabled()
     if not artefacts:
         raise GridbenchError(f"{cfg.path}: [experiments] switches every artefact off, so the run would measure "
@@ -94,7 +93,7 @@ def run_config(cfg: Config, *, only=None, resume: str | None = None, root: Path 
             todo.append("figure1")  # right after the scene's builds, reusing its grids
         if not todo:
             continue
-        scene = load_scene(entry.name, scale=entry.scale, seed=entry.seed, progress=progress)
+        scene = entry_scene(entry, progress)
         for m in todo:
             run.write_part(m, entry.name, modules[m].measure(ctx, scene))
         ctx.grids.pop(scene.name, None)
@@ -105,6 +104,15 @@ def run_config(cfg: Config, *, only=None, resume: str | None = None, root: Path 
     # Metric identity for harness.perf: hashes of what produced each experiment's rows.
     meta["versions"] = versions(cfg, {m: MODULES[m] for m in measurements}, device)
     return run.finish(meta)
+
+
+def entry_scene(entry, progress: bool = False):
+    """The scene of a [[scenes]] entry, with the effects the entry declares (diffuse by default)."""
+    import dataclasses
+
+    from harness.scenes import load_scene
+    scene = load_scene(entry.name, scale=entry.scale, seed=entry.seed, progress=progress)
+    return dataclasses.replace(scene, effects=tuple(entry.effects))
 
 
 def register(sub) -> None:

@@ -15,7 +15,7 @@ from pathlib import Path
 
 from harness import ROOT
 from harness.errors import GridbenchError
-from harness.report import accuracy, figsections, history, peer, sections, variants
+from harness.report import accuracy, effects, figsections, history, peer, sections, variants
 from harness.report.data import RunData
 from harness.report.html import esc, page
 from harness.outputs import check_folder
@@ -25,7 +25,7 @@ REPORTS = ROOT / "reports"
 RAW = ("results.csv", "meta.json")
 TITLES = {"headline": "At a glance", "peer": "The speed peer: Embree from C++", "table2": "Table 2", "table1": "Table 1", "figure3": "Figure 3", "figure4": "Figure 4",
           "figure5": "Figure 5", "figure1": "Figure 1", "agreement": "Agreement with Embree",
-          "accuracy": "Accuracy", "variants": "Beyond the paper: build and trace speed",
+          "accuracy": "Accuracy", "variants": "Beyond the paper: build and trace speed", "effects": "Effects",
           "history": "Performance history"}
 
 
@@ -45,6 +45,9 @@ def render(run_dir: Path, out: Path, df, meta: dict) -> None:
     beyond = variants.variants(ctx)  # our variants: shown when the run measured them, never "missing"
     if beyond is not None:
         built["variants"] = beyond
+    eff = effects.effects(ctx)  # only for scenes whose config entry declares shadows or AO
+    if eff is not None:
+        built["effects"] = eff
     acc = accuracy.accuracy(ctx)  # opt-in artefact: missing only when the run asked for it
     if acc is not None or "accuracy" in (meta.get("artefacts") or []):
         built["accuracy"] = acc

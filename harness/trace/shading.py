@@ -1,6 +1,7 @@
 """Shading and per-scene effects, and `Renderer`, which makes frames.
 
-A scene declares its effects (`Scene.effects`, `("diffuse",)` by default as in the paper):
+A scene declares its effects (`Scene.effects`, `("diffuse",)` by default as in the paper; a config's
+[[scenes]] entry sets them with `effects = [...]`; harness.trace.effects parses them):
 - `diffuse`: Lambertian shading with the viewer-facing geometric normal and the scene's point
   light, in its own kernel (`shade_diffuse`) after the primary trace. Always on.
 - `shadows`: one shadow ray per primary hit towards the light (`make_shadow_rays`, then the any-hit
@@ -21,52 +22,13 @@ import numpy as np
 
 from harness.cl import StageTimes
 from harness.errors import GridbenchError
-from harness.trace.rays import Hits, camera_rays
+from harness.trace.effects import DEFAULT_AO_SAMPLES, EFFECTS, Effects  # noqa: F401 (re-exported)
+from harness.trace.rays import Hits, Rays, camera_rays
 from harness.trace.tracer import DeviceRays, GridTracer
 
-EFFECTS = ("diffuse", "shadows", "ao")
-DEFAULT_AO_SAMPLES = 8
 SECONDARY_OFFSET = 1e-5  # secondary ray origins move off the surface by this share of the diagonal
 AO_RADIUS = 0.1  # AO rays reach this share of the diagonal
 AMBIENT = 0.2
-
-
-@dataclass(frozen=True)
-class Effects:
-    shadows: bool = False
-    ao_samples: int = 0  # 0: no ambient occlusion
-
-    @classmethod
-    def parse(cls, effects) -> "Effects":
-        shadows, ao = False, 0
-        for e in effects or ("diffuse",):
-            name, _, arg = str(e).replace("=", ":").partition(":")
-            if name == "diffuse" and not arg:
-                continue
-            if name == "shadows" and not arg:
-                shadows = True
-            elif name == "ao":
-                try:
-                    ao = int(arg) if arg else DEFAULT_AO_SAMPLES
-                except ValueError:
-                    ao = -1
-                if not 1 <= ao <= 256:
-                    raise GridbenchError(f"effect {e!r}: ao takes a ray count from 1 to 256 (ao:16)")
-            else:
-                raise GridbenchError(f"unknown effect {e!r}: choose from {', '.join(EFFECTS)} (ao:N for N rays)")
-        return cls(shadows, ao)
-
-    def defines(self) -> dict[str, object]:
-        d: dict[str, object] = {}
-        if self.shadows:
-            d["EFFECT_SHADOWS"] = True
-        if self.ao_samples:
-            d.update(EFFECT_AO=True, AO_SAMPLES=self.ao_samples)
-        return d
-
-    @property
-    def names(self) -> tuple[str, ...]:
-        return ("diffuse",) + (("shadows",) if self.shadows else ()) + ((f"ao:{self.ao_samples}",) if self.ao_samples else ())
 
 
 @dataclass
@@ -156,3 +118,13 @@ class Renderer:
             rays["ao"] = n_hits * self.effects.ao_samples
         return Frame(self.width, self.height, image.reshape(self.height, self.width, 4),
                      hits.scattered(self.order), times.seconds(), rays)
+
+    def secondary_rays(self, kind: str) -> Rays:
+        """The last frame's shadow or AO rays ("shadow", "ao") as host arrays, e.g. for Embree's
+        occlusion queries on the same rays; misses' rays have an empty t range (tmax < tmin)."""
+        if kind not in ("shadow", "ao") or (kind == "shadow" and not self.effects.shadows) or \
+                (kind == "ao" and not self.effects.ao_samples):
+            raise GridbenchError(f"no {kind} rays: the renderer's effects are {'+'.join(self.effects.names)}")
+        r, d = (self.shadow if kind == "shadow" else self.ao), self.device
+        return Rays(d.read(r.org, 3 * r.n, np.float32).reshape(-1, 3), d.read(r.dir, 3 * r.n, np.float32).reshape(-1, 3),
+                    d.read(r.tmin, r.n, np.float32), d.read(r.tmax, r.n, np.float32))
