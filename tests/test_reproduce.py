@@ -14,7 +14,7 @@ from harness.results import load_run
 EXPECTED = {
     "build": {"stage_fill_offsets_s", "build_total_s", "bytes_total", "nh", "non_empty", "references",
               "fill_offsets_s", "mx", "stage_count_block_bits_s"},
-    "render": {"frame_s", "trace_s", "agreement", "cells_per_ray", "tris_per_ray", "bvh_build_s"},
+    "render": {"frame_s", "trace_s", "agreement", "cells_per_ray", "tris_per_ray", "bvh_build_s", "peer_ratio"},
     "figure5": {"fill_offsets_s", "mx", "triangles"},
     "figure1": {"bytes_total"},
 }
@@ -43,6 +43,11 @@ def test_smoke_run_has_every_artefact(smoke_run):
     assert set(ffd.scene) == scenes
     render = df[(df.experiment == "render") & (df.metric == "agreement")]
     assert (render.value >= 0.999).all(), render
+    # Every configured Embree mode ran on every scene, with its build and Embree's own memory count.
+    peer = df[(df.experiment == "render") & df.variant.str.startswith("embree-")]
+    assert set(peer.variant) == {f"embree-{m}" for m in cfg.render.embree_modes}
+    assert {"trace_s", "bvh_build_s", "bytes_total"} <= set(peer.metric) and set(peer.scene) == scenes
+    assert (peer[peer.metric == "bytes_total"].value > 0).all()
     for variant in ("compressed+skip8", "rank+skip8", "compressed+slices8+skip4", "rank+slices16+skip4"):  # smoke.toml
         skip = df[(df.experiment == "render") & (df.variant == variant)]
         assert {"trace_s", "block_bits_s", "bytes_block_bits", "agreement"} <= set(skip.metric), variant
@@ -62,8 +67,8 @@ def test_report_files_and_links(smoke_run, tmp_path):
     index = Path(build_report(run_dir, tmp_path))
     html = index.read_text()
     for section in ("Table 1", "Table 2", "Figure 1", "Figure 3", "Figure 4", "Figure 5", "Embree",
-                    "Beyond the paper: build and trace speed", "skipping / Embree 2T", "slice walk / Embree 2T",
-                    "boxed references build"):
+                    "Beyond the paper: build and trace speed", "skipping / fastest Embree", "slice walk / fastest Embree",
+                    "At a glance", "The speed peer: Embree from C++", "boxed references build"):
         assert section in html, section
     links = re.findall(r'(?:src|href)="([^"#]+)"', html)
     assert links
