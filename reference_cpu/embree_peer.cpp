@@ -104,16 +104,20 @@ void check_options(const TraceOptions& opt) {
 }
 
 // Rays Embree leaves undefined are refused rather than traced (the oracle reports them as misses).
+// An empty range (tmin > tmax) is legal: such a ray is inactive, as the secondary rays of pixels
+// that hit nothing are, and misses (is not occluded) without a call to Embree.
 void check_rays(const RayArrays& r) {
     for (std::size_t j = 0; j < r.n; ++j) {
-        bool ok = std::isfinite(r.tmin[j]) && !std::isnan(r.tmax[j]) && r.tmin[j] <= r.tmax[j];
+        bool ok = std::isfinite(r.tmin[j]) && !std::isnan(r.tmax[j]);
         for (int k = 0; k < 3 && ok; ++k) ok = std::isfinite(r.org[3 * j + k]) && std::isfinite(r.dir[3 * j + k]);
         if (!ok)
-            throw std::invalid_argument(
-                "Embree peer: ray " + std::to_string(j) +
-                " has a non-finite origin, direction or tmin, a NaN tmax, or tmin > tmax; such rays are not traced");
+            throw std::invalid_argument("Embree peer: ray " + std::to_string(j) +
+                                        " has a non-finite origin, direction or tmin, or a NaN tmax; such rays are "
+                                        "not traced");
     }
 }
+
+inline bool active(const RayArrays& r, std::size_t j) { return r.tmin[j] <= r.tmax[j]; }
 
 // Runs body(first, last, block) over chunks of rays on `threads` threads; returns the wall time.
 template <typename Body>
@@ -230,12 +234,14 @@ double EmbreePeer::intersect(const RayArrays& rays, const HitArrays& hits, const
         alignas(64) int valid[16];
         for (std::size_t p = a; p < b; p += N) {
             const std::size_t m = std::min(N, b - p);
+            bool any = false;
             for (std::size_t i = 0; i < N; ++i) {
-                valid[i] = i < m ? -1 : 0;
+                valid[i] = i < m && active(rays, p + i) ? -1 : 0;
+                any |= valid[i] != 0;
                 put_ray(block, N, i, rays, i < m ? p + i : p);
             }
-            call_intersect(opt.packet, valid, scene, block, &args);
-            for (std::size_t i = 0; i < m; ++i) get_hit(block, N, i, hits, p + i);
+            if (any) call_intersect(opt.packet, valid, scene, block, &args);
+            for (std::size_t i = 0; i < m; ++i) get_hit(block, N, i, hits, p + i);  // geomID stays invalid if inactive
         }
     });
     check("rtcIntersect");
@@ -252,11 +258,13 @@ double EmbreePeer::occluded(const RayArrays& rays, uint8_t* occluded, const Trac
         alignas(64) int valid[16];
         for (std::size_t p = a; p < b; p += N) {
             const std::size_t m = std::min(N, b - p);
+            bool any = false;
             for (std::size_t i = 0; i < N; ++i) {
-                valid[i] = i < m ? -1 : 0;
+                valid[i] = i < m && active(rays, p + i) ? -1 : 0;
+                any |= valid[i] != 0;
                 put_ray(block, N, i, rays, i < m ? p + i : p);
             }
-            call_occluded(opt.packet, valid, scene, block, &args);
+            if (any) call_occluded(opt.packet, valid, scene, block, &args);
             // Embree sets tfar to -inf for an occluded ray.
             for (std::size_t i = 0; i < m; ++i) occluded[p + i] = lane<float>(block, N, 8, i) == -kInf ? 1 : 0;
         }

@@ -92,9 +92,14 @@ def test_bad_calls_give_clear_errors():
     nan = Rays.checked([[0.2, 0.2, 1], [0.2, 0.2, 1]], [[0, 0, -1], [np.nan, 0, -1]])
     with pytest.raises(GridbenchError, match="ray 1 has a non-finite origin, direction or tmin"):
         peer.trace(nan)
-    backwards = Rays.checked([[0.2, 0.2, 1]], [[0, 0, -1]], tmin=[2.0], tmax=[1.0])
-    with pytest.raises(GridbenchError, match="tmin > tmax"):
-        peer.occluded(backwards)
+    inf_origin = Rays.checked([[np.inf, 0.2, 1]], [[0, 0, -1]])
+    with pytest.raises(GridbenchError, match="ray 0 has a non-finite origin"):
+        peer.occluded(inf_origin)
+    # An empty t range is an inactive ray (a secondary ray of a pixel that hit nothing), not an error.
+    empty = Rays.checked([[0.2, 0.2, 1]] * 2, [[0, 0, -1]] * 2, tmin=[2.0, 0.0], tmax=[-1.0, 2.0])
+    for packet in (1, 16):
+        assert peer.trace(empty, packet).prim.tolist() == [-1, 0]
+        assert peer.occluded(empty, packet).tolist() == [False, True]
     with pytest.raises(GridbenchError, match="packet must be 1, 4, 8 or 16"):
         peer.trace(Rays.checked([[0.2, 0.2, 1]], [[0, 0, -1]]), packet=2)
     with pytest.raises(GridbenchError, match="build quality must be one of low, medium, high"):

@@ -16,8 +16,9 @@ A mode is written `<packet><c|i>-<robust|fast>-<quality>`, e.g. `16c-fast-high`;
 variant is `embree-<mode>`. The C++ module links the libembree4 of the embreex wheel, so the
 oracle (embreex, single rays from Python) and the peer are the same Embree build. Memory is
 Embree's own count (its device memory monitor callback): geometry plus BVH after the build.
-The peer refuses rays Embree leaves undefined (non-finite components, NaN tmax, tmin > tmax)
-with an error; the oracle is the tool for such hard cases.
+The peer refuses rays Embree leaves undefined (non-finite components or tmin, NaN tmax) with an
+error, the oracle being the tool for such hard cases; a ray with an empty range (tmin > tmax, as
+the secondary rays of pixels that hit nothing) is inactive and misses.
 """
 
 from __future__ import annotations
