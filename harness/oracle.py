@@ -1,10 +1,12 @@
-"""Intel Embree (through embreex) as the tracer's oracle and its speed peer.
+"""Intel Embree (through embreex) as the tracer's correctness oracle.
 
-`EmbreeOracle(mesh)` uploads the mesh and commits Embree's BVH; the commit is what is timed as
-Embree's build (`build_seconds`), measured as the first 1-ray query, because embreex's upload
-copies triangle by triangle (about 1 us each) and would otherwise dominate (DESIGN.md, "Platform
-notes"). `trace(rays, threads)` runs the same float32 rays with `rtcIntersect1`, one ray at a time,
-on `threads` Python threads over contiguous chunks (embreex releases the GIL).
+The speed peer is the C++ one (`harness.trace.peer`): embreex calls `rtcIntersect1`, one ray at a
+time from Python, Embree's slowest way for coherent rays, so its times are no fair peer. Here
+Embree answers what the closest hit of each ray is. `EmbreeOracle(mesh)` uploads the mesh and
+commits Embree's BVH (`build_seconds`: the commit, measured as the first 1-ray query, because
+embreex's upload copies triangle by triangle, about 1 us each). `trace(rays, threads)` runs the
+same float32 rays with `rtcIntersect1` on `threads` Python threads over contiguous chunks
+(embreex releases the GIL).
 
 Embree's rays start at t = 0 (embreex exposes no tnear), so a ray with a t range [tmin, tmax] is
 traced from `origin + tmin * direction` over `tmax - tmin` and its t shifted back; this differs
