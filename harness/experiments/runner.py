@@ -63,9 +63,54 @@ def _check_resume(run: Run, cfg: Config) -> None:
                                  f"now {cfg.text_hash}); start a new run instead")
 
 
+def device_specs(text: str) -> list[str]:
+    """`run.device` as a list: "" is the default device alone; "pocl, intel" names two."""
+    if "," not in text:
+        return [text.strip()]
+    specs = [s.strip() for s in text.split(",")]
+    if not all(specs):
+        raise GridbenchError(f"run.device {text!r}: an empty device name between commas")
+    return specs
+
+
+def run_devices(cfg: Config, specs: list[str], *, only=None, root: Path = RESULTS,
+                progress: bool | None = None) -> Path:
+    """The config once per device, each an ordinary run (`<name>-<label>-<stamp>`), and a folder
+    `<name>-devices-<stamp>/devices.json` listing them: what `harness report` shows side by side."""
+    import dataclasses
+    import json
+
+    from harness.cl import Device
+    from harness.report.devices import DEVICES_FILE
+    labels: list[str] = []
+    for spec in specs:  # every device is checked before anything runs
+        label = Device(spec).label
+        labels.append(label if label not in labels else f"{label}{len(labels)}")
+    root.mkdir(parents=True, exist_ok=True)
+    base = f"{cfg.run.name}-devices-{time.strftime('%Y%m%d-%H%M%S')}"
+    group, n = root / base, 1
+    while group.exists():
+        n += 1
+        group = root / f"{base}-{n}"
+    group.mkdir()
+    entries = []
+    for spec, label in zip(specs, labels):
+        sub = dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, name=f"{cfg.run.name}-{label}", device=spec))
+        child = run_config(sub, only=only, root=root, progress=progress)
+        entries.append({"spec": spec, "label": label, "run": child.name})
+        write_json(group / DEVICES_FILE, {"config_path": cfg.path, "config_hash": cfg.text_hash, "devices": entries})
+    return group
+
+
 def run_config(cfg: Config, *, only=None, resume: str | None = None, root: Path = RESULTS,
                progress: bool | None = None) -> Path:
     from harness.cl import Device
+    specs = device_specs(cfg.run.device)
+    if len(specs) > 1:
+        if resume:
+            raise GridbenchError(f"--resume continues one device's run: resume {resume} with --device and that "
+                                 f"device's name (this config names {', '.join(specs)})")
+        return run_devices(cfg, specs, only=only, root=root, progress=progress)
     artefacts = tuple(only) if only else cfg.experiments.enabled()
     if not artefacts:
         raise GridbenchError(f"{cfg.path}: [experiments] switches every artefact off, so the run would measure "
@@ -74,7 +119,7 @@ def run_config(cfg: Config, *, only=None, resume: str | None = None, root: Path 
     from harness.outputs import check_folder
     check_folder(root, "--results")  # before the device and the scenes: a file in the way fails now
     progress = sys.stderr.isatty() if progress is None else progress
-    device = Device(cfg.run.device or None)
+    device = Device(specs[0] or None)
     run = resume_run(resume, root) if resume else new_run(cfg.run.name, root)
     if resume:
         _check_resume(run, cfg)
@@ -121,12 +166,21 @@ def register(sub) -> None:
     p.add_argument("--only", action="append", choices=ARTEFACTS, help="produce only these artefacts")
     p.add_argument("--resume", metavar="RUN_ID", help="continue an interrupted run")
     p.add_argument("--results", default=str(RESULTS), help="results root folder")
+    p.add_argument("--device", default=None,
+                   help="OpenCL device(s) instead of the config's run.device: a name, or several "
+                        "comma-separated (pocl,intel) for one run per device and a side-by-side report")
     p.set_defaults(func=_cli)
 
 
 def _cli(args) -> int:
+    import dataclasses
+
     from harness.config import config_path, load_config
     cfg = load_config(config_path(args.config))
+    if args.device is not None:
+        if not args.device.strip():
+            raise GridbenchError("--device '': name an OpenCL device (see `python -m harness devices`)")
+        cfg = dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, device=args.device))
     out = run_config(cfg, only=args.only, resume=args.resume, root=Path(args.results))
     print(out)
     return 0

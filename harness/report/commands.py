@@ -13,7 +13,11 @@ def register(sub) -> None:
 
 
 def run(args) -> int:
+    from harness.report.devices import build_multi_report, is_multi_device
     from harness.report.publish import REPORTS, build_report
-    index = build_report(args.run_dir, args.out or REPORTS)
+    if args.run_dir is not None and is_multi_device(args.run_dir):  # a run over several devices
+        index = build_multi_report(args.run_dir, args.out or REPORTS)
+    else:
+        index = build_report(args.run_dir, args.out or REPORTS)
     print(index)
     return 0
