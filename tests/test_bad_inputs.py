@@ -250,3 +250,80 @@ def test_command_line_bounds_fail_before_the_work(tmp_path, capsys, argv, messag
     assert main([a.format(tmp=tmp_path) for a in argv]) == 2
     one_line_error(capsys, message)
     assert not list(tmp_path.iterdir())
+
+
+# -- 2. coordinates float32 cannot trace: measured limits, refused or traced in float64, never silent --
+
+def _sphere_file(tmp_path, name, scale=1.0, offset=0.0):
+    import numpy as np
+    import trimesh
+    from harness.scenes.hardcases import sphere_part
+    v, f = sphere_part()
+    path = tmp_path / f"{name}.ply"
+    trimesh.Trimesh(np.asarray(v, np.float64) * scale + offset, f, process=False).export(str(path))  # binary PLY
+    return path
+
+
+def test_float32_limits_match_the_measurement(device):
+    """The limits in harness.trace.precision sit inside the range where the float32 tests hit every
+    aimed ray, and the measured loss lies beyond them (rerun `python -m harness.trace.precision`)."""
+    from harness.trace import precision
+    inside = precision.measure_case(device, precision.FLOAT32_MAX_COORD / 3, 0.0)  # rays start at 3 r
+    assert inside == {"mt": 64, "watertight": 64, "mt64": 64}
+    beyond = precision.measure_case(device, 2e14, 0.0)  # coordinates 6e14: the first measured loss
+    assert beyond["mt"] < 64 and beyond["watertight"] < 64 and beyond["mt64"] == 64
+    tiny = precision.measure_case(device, precision.FLOAT32_MIN_EXTENT / 2, 0.0)
+    assert tiny == {"mt": 64, "watertight": 64, "mt64": 64}
+    assert precision.measure_case(device, 5e-19, 0.0)["mt"] == 0
+
+
+def test_render_beyond_float32_switches_to_mt64_and_says_so(tmp_path, capsys):
+    big = _sphere_file(tmp_path, "big", scale=1e15)
+    png = tmp_path / "big.png"
+    assert main(["render", "--scene", str(big), "--size", "16", "--out", str(png)]) == 0
+    cap = capsys.readouterr()
+    assert "beyond 1e+14 the float32 mt test overflows" in cap.err and "tracing with mt64 instead" in cap.err
+    assert "mt64/dda" in cap.out
+    from harness.trace.images import read_image
+    px, _ = read_image(png)
+    assert px.reshape(-1, px.shape[-1]).max() > 0  # not a blank frame
+    assert main(["render", "--scene", str(big), "--size", "16", "--intersect", "watertight", "--out", str(png)]) == 2
+    one_line_error(capsys, "beyond 1e+14 the float32 watertight test", "use --intersect mt64")
+
+
+def test_trace_beyond_float32_hits_every_aimed_ray(tmp_path, capsys):
+    import numpy as np
+    from harness.scenes.hardcases import sphere_part
+    from harness.trace import precision
+    v, f = sphere_part()
+    big = _sphere_file(tmp_path, "big", scale=1e15)
+    o, d = precision.aimed_rays(np.asarray(v, np.float64) * 1e15, np.asarray(f), np.zeros(3), 2e15)
+    np.savez(tmp_path / "rays.npz", origins=o, directions=d)
+    assert main(["trace", "--scene", str(big), "--rays", str(tmp_path / "rays.npz"), "--out", str(tmp_path / "h.npz")]) == 0
+    assert "tracing with mt64" in capsys.readouterr().err
+    assert (np.load(tmp_path / "h.npz")["prim"] >= 0).all()
+    # a float32 test through the library is refused, not wrong
+    from harness.errors import GridbenchError
+    from harness.scenes import load_scene
+    from harness.trace.tracer import GridTracer
+    with pytest.raises(GridbenchError, match="float32 mt test overflows"):
+        GridTracer(None, load_scene(str(big)).mesh, None, intersect="mt")
+
+
+def test_models_float32_cannot_hold_are_refused_at_load(tmp_path, capsys):
+    import numpy as np
+    from harness.errors import GridbenchError
+    from harness.scenes.hardcases import sphere_part
+    from harness.scenes.mesh import Mesh
+    v, f = sphere_part()
+    v = np.asarray(v, np.float64)
+    with pytest.raises(GridbenchError, match=r"collapses to the single float32 point .* extent 2"):
+        Mesh.checked("far", v + 1e8, f)  # distinct in float64, one point in float32
+    far = _sphere_file(tmp_path, "far", offset=1e8)  # the PLY itself holds float32: one point already
+    assert main(["build", "--scene", str(far)]) == 2
+    one_line_error(capsys, "every vertex is the same point", "zero-size bounding box")
+    off = _sphere_file(tmp_path, "off", offset=3e6)  # ratio 1.5e6: beyond the measured 1e6
+    assert main(["render", "--scene", str(off), "--size", "8", "--intersect", "mt64", "--out", str(tmp_path / "o.png")]) == 2
+    one_line_error(capsys, "beyond 1e+06 float32 vertices lose the shape")
+    Mesh.checked("near", v + 1e6, f)  # accepted, with a warning: some corners merge
+    assert "48 of 4800 triangles lose a corner in float32" in capsys.readouterr().err

@@ -12,7 +12,7 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from harness.errors import GridbenchError
+from harness.errors import GridbenchError, warn
 
 BYTES_PER_TRIANGLE = 12  # three uint32 vertex indices (the paper's layout)
 BYTES_PER_VERTEX = 12  # three float32 coordinates
@@ -85,6 +85,7 @@ class Mesh:
             raise GridbenchError(
                 f"{where}: face index {bad_idx} is out of range for {v.shape[0]} vertices"
             )
+        _check_float32_shape(where, v, v32, f)
         n32 = None
         if normals is not None:
             n = np.asarray(normals)
@@ -92,3 +93,35 @@ class Mesh:
                 raise GridbenchError(f"{where}: normals shape {n.shape} differs from vertices {v.shape}")
             n32 = np.ascontiguousarray(n, dtype=np.float32)
         return cls(name, v32, np.ascontiguousarray(f, dtype=np.uint32), n32, source)
+
+
+def _repeated_corner(tri: np.ndarray) -> np.ndarray:
+    """(T,) True where two corners of a triangle are the same point."""
+    a, b, c = tri[:, 0], tri[:, 1], tri[:, 2]
+    return (a == b).all(1) | (b == c).all(1) | (a == c).all(1)
+
+
+def _check_float32_shape(where: str, v: np.ndarray, v32: np.ndarray, f: np.ndarray, chunk: int = 1 << 20) -> None:
+    """The kernels read float32: a box that float32 shrinks to a point is an error (nothing can be
+    traced or framed), and triangles whose corners float32 merges are reported (a model far from the
+    origin, harness.trace.precision). Every-vertex-the-same-point is an error in any precision."""
+    used = v32
+    lo32, hi32 = used.min(axis=0), used.max(axis=0)
+    if (hi32 > lo32).any():
+        collapsed = 0
+        if v.dtype != np.float32:  # what float32 rounding merged (float32 input was already seen as is)
+            for s in range(0, f.shape[0], chunk):
+                fc = f[s:s + chunk]
+                collapsed += int((_repeated_corner(v32[fc]) & ~_repeated_corner(v[fc])).sum())
+        if collapsed:
+            warn(f"{where}: {collapsed} of {f.shape[0]} triangles lose a corner in float32 (coordinates reach "
+                 f"{float(np.abs(used).max()):.3g}, extent {float((hi32 - lo32).max()):.3g}): the model is too far "
+                 "from the origin for its detail; move it nearer")
+        return
+    point = tuple(float(x) for x in lo32)
+    v64 = np.asarray(v, np.float64)
+    if (v64.max(axis=0) > v64.min(axis=0)).any():
+        raise GridbenchError(f"{where}: the whole model collapses to the single float32 point {point} (coordinates "
+                             f"reach {float(np.abs(v64).max()):.3g}, extent {float((v64.max(axis=0) - v64.min(axis=0)).max()):.3g}): "
+                             "float32 keeps 24 bits; move the model nearer the origin")
+    raise GridbenchError(f"{where}: every vertex is the same point {point}: a zero-size bounding box, nothing to trace")

@@ -26,8 +26,9 @@ def _common(p) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--layout", choices=LAYOUT_CHOICES, default="compressed")
     p.add_argument("--device", default=None, help="OpenCL device spec (default: PoCL CPU)")
-    p.add_argument("--intersect", choices=INTERSECT_CHOICES, default="mt",
-                   help="ray-triangle test: mt (float32, the paper), watertight (Woop et al. 2013), mt64 (float64)")
+    p.add_argument("--intersect", choices=INTERSECT_CHOICES, default=None,
+                   help="ray-triangle test: mt (float32, the paper; the default), watertight (Woop et al. 2013), "
+                        "mt64 (float64; the default for scenes beyond float32, see harness.trace.precision)")
     p.add_argument("--traversal", choices=TRAVERSAL_CHOICES, default="dda",
                    help="grid walk: dda (incremental, the paper), robust (recomputed, never steps back) or "
                         "slices (8 or 16 coherent rays slice by slice, beyond the paper); every --intersect test runs on each")
@@ -57,12 +58,25 @@ def register(subparsers) -> None:
     p.set_defaults(func=trace_command)
 
 
-def _scene_and_grid(args):
+def _scene_and_grid(args, origins=None):
+    """The scene, device and grid; sets args.intersect (mt, or mt64 for a scene beyond float32, said
+    on stderr) before the build, so a scene no test can trace is refused before the work."""
+    import numpy as np
+
     from harness.cl import Device
+    from harness.errors import warn
     from harness.scenes import load_scene
+    from harness.trace.precision import choose_intersect
     from harness.trace.tracer import build_grid
 
     scene = load_scene(args.scene, scale=args.scale, seed=args.seed)
+    if args.traversal == "slices" and args.intersect is None:
+        args.intersect = "mt"  # the slice walk is mt only: refused below if the scene is beyond float32
+    if origins is None:  # a render's rays start at the camera
+        origins = np.asarray([scene.camera.eye], np.float64)
+    args.intersect, note = choose_intersect(scene.mesh, args.intersect, origins)
+    if note:
+        warn(note)
     device = Device(args.device)
     grid, _ = build_grid(device, scene.mesh, args.layout, overlap=args.overlap)
     return scene, device, grid
@@ -112,7 +126,7 @@ def trace_command(args) -> int:
 
     check_output(args.out, "--out")
     rays = load_rays(args.rays)
-    scene, device, grid = _scene_and_grid(args)
+    scene, device, grid = _scene_and_grid(args, rays.origins)
     hits = GridTracer(device, scene.mesh, grid, intersect=args.intersect, traversal=args.traversal,
                       skip=args.skip, **_slice_options(args)).trace(rays)
     save_hits(hits, args.out)

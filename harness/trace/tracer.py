@@ -32,6 +32,7 @@ import pyopencl as cl
 from harness.cl import StageTimes
 from harness.errors import GridbenchError
 from harness.grids.layouts import CompressedGrid, RankGrid, UniformGrid
+from harness.trace import precision
 from harness.trace.rays import Hits, Rays
 
 GRID_PARAMS = ("lo", "hi", "inv_cell", "cell")  # 3 float32 each, in this order (trace.cl GP_*)
@@ -140,11 +141,16 @@ class GridTracer:
     def __init__(self, device, mesh, grid, *, intersect: str = "mt", traversal: str = "dda",
                  local_size: int | None = None, defines: dict[str, object] | None = None,
                  guard: bool = False, packet: int | None = None, skip: int = 0, cull: str = "bounds",
-                 shared: dict | None = None):
+                 shared: dict | None = None, check_precision: bool = True):
         """`shared`: a dict that tracers of the same mesh and grid pass alike, so that they upload its
-        device buffers (triangles, grid arrays, block bits, boxed references) once between them."""
+        device buffers (triangles, grid arrays, block bits, boxed references) once between them.
+        `check_precision`: refuse a float32 test on a scene beyond its measured range (off only for
+        that measurement itself, harness.trace.precision)."""
         self.device = device
         self.intersect, self.traversal = intersect, traversal
+        self.check_precision = check_precision
+        if check_precision:  # float32 tests beyond their measured range are refused
+            precision.check_scene(mesh, intersect)
         self.guard = guard  # test aid: outputs get GUARD sentinel words each side (check_guards)
         self.mesh = mesh
         self.grid = grid
@@ -277,6 +283,8 @@ class GridTracer:
 
     def trace(self, rays: Rays | DeviceRays, times=None, stage: str = "trace_primary") -> Hits:
         """Closest hits of the rays, with per-ray counters."""
+        if self.check_precision and isinstance(rays, Rays) and self.intersect in precision.FLOAT32_TESTS:
+            precision.check_scene(self.mesh, self.intersect, rays.origins)  # far ray origins overflow too
         dr = self.upload(rays) if isinstance(rays, Rays) else rays
         if dr.n == 0:
             z = np.zeros(0, np.float32)

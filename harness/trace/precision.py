@@ -1,0 +1,164 @@
+"""Where float32 ray tracing stops being right, measured, and the check that keeps scenes inside it.
+
+Möller–Trumbore and the watertight test in float32 multiply coordinates together: t = e2 · (T × e1)
+grows as (distance) x (edge)^2, so a scene whose coordinates reach about 1e15 overflows float32
+(3.4e38) and its hits vanish without an error, and one whose triangles are tiny (extent about
+1e-18) underflows it. A model far from the origin loses its shape already in its vertices: float32
+keeps 24 bits, so where offset / extent nears 1e7 neighbouring vertices merge and triangles become
+degenerate for every test (mt64 reads the same float32 vertices).
+
+`python -m harness.trace.precision` measures this on a device: a closed sphere (the
+watertight_sphere lattice, 4800 triangles) of radius r about the origin, and of radius 1 offset by
+o on every axis, each hit by 64 rays aimed from 2 r outside at triangle centroids (every one must
+hit), through the compressed grid with mt, watertight and mt64. Measured on PoCL 3.0 CPU (the
+tree of 2026-12-16; HEAD's kernels and the kernels then in progress gave the same table):
+
+    largest |coordinate| (vertices, ray origins)   mt    watertight   mt64
+    3e14 (r = 1e14)                                64    64           64
+    6e14 (r = 2e14)                                14     7           64
+    1.5e15 and beyond, up to 3e30                   0     0           64
+    extent 2e-18 (r = 1e-18)                       64    64           64
+    extent 1e-18 and below, down to 2e-21           0     0           64
+    offset / extent 5e6 (o = 1e7)                  64    64           64
+    offset / extent 1e7 (o = 2e7)                   0    64 (*)        0
+    offset / extent 5e7 (o = 1e8) and beyond        0     0            0
+    (*) the whole sphere is one float32 point there: the watertight test "hits" its degenerate triangles
+
+The limits below keep a margin of 3-6 below the first loss. `check_scene(mesh, intersect)` is
+the gate the tracer applies: beyond them a float32 test is refused with the limit in the message,
+naming mt64 where that is right; the render and trace commands switch to mt64 themselves (and
+say so) when the user did not choose the test. A model that float32 shrinks to a point, or whose
+triangles lose corners to float32, is caught when it is loaded (harness.scenes.mesh).
+"""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+
+from harness.errors import GridbenchError
+
+# From `python -m harness.trace.precision` (the decades of MEASURED at which 64 of 64 rays hit).
+FLOAT32_MAX_COORD = 1e14  # largest |coordinate| (vertices and ray origins) for mt and watertight
+FLOAT32_MIN_EXTENT = 1e-17  # smallest scene extent for mt and watertight (tiny triangles underflow)
+MAX_OFFSET_RATIO = 1e6  # largest (largest |vertex coordinate|) / extent for every test (float32 vertices)
+FLOAT32_TESTS = ("mt", "watertight")
+
+
+def reach(mesh, origins: np.ndarray | None = None) -> tuple[float, float, float]:
+    """(largest |vertex coordinate|, largest finite |coordinate| of vertices and ray origins, extent)."""
+    lo, hi = (np.asarray(b, np.float64) for b in mesh.bounds)
+    vert = float(max(np.abs(lo).max(), np.abs(hi).max()))
+    coord = vert
+    if origins is not None and len(origins):
+        o = np.abs(np.asarray(origins, np.float32))
+        o = o[np.isfinite(o)]
+        if o.size:
+            coord = max(coord, float(o.max()))
+    return vert, coord, float((hi - lo).max())
+
+
+def problem(mesh, intersect: str, origins: np.ndarray | None = None) -> str:
+    """Why `intersect` cannot trace this scene correctly ("" when it can)."""
+    vert, coord, extent = reach(mesh, origins)
+    name = mesh.source or mesh.name
+    if extent > 0 and vert / extent > MAX_OFFSET_RATIO:
+        return (f"{name}: vertices reach {vert:.3g} with an extent of only {extent:.3g} (ratio {vert / extent:.3g}): "
+                f"beyond {MAX_OFFSET_RATIO:g} float32 vertices lose the shape and every test loses hits (measured); "
+                "move the model nearer the origin")
+    if intersect in FLOAT32_TESTS:
+        if coord > FLOAT32_MAX_COORD:
+            return (f"{name}: coordinates reach {coord:.3g}: beyond {FLOAT32_MAX_COORD:g} the float32 {intersect} test "
+                    "overflows and loses hits (measured); use --intersect mt64 or scale the model down")
+        if 0 < extent < FLOAT32_MIN_EXTENT:
+            return (f"{name}: extent {extent:.3g}: below {FLOAT32_MIN_EXTENT:g} the float32 {intersect} test "
+                    "underflows and loses hits (measured); use --intersect mt64 or scale the model up")
+    return ""
+
+
+def check_scene(mesh, intersect: str, origins: np.ndarray | None = None) -> None:
+    msg = problem(mesh, intersect, origins)
+    if msg:
+        raise GridbenchError(msg)
+
+
+def choose_intersect(mesh, chosen: str | None, origins: np.ndarray | None = None) -> tuple[str, str]:
+    """The test to trace with and a note for the user: the default (mt) unless the scene is beyond
+    float32, then mt64 (never silently); a test the user chose is kept, and refused if wrong."""
+    if chosen is not None:
+        check_scene(mesh, chosen, origins)
+        return chosen, ""
+    msg = problem(mesh, "mt", origins)
+    if not msg:
+        return "mt", ""
+    check_scene(mesh, "mt64", origins)  # an offset beyond float32 vertices: mt64 cannot help either
+    return "mt64", f"{msg.split('; use')[0]}; tracing with mt64 instead"
+
+
+# -- the measurement ---------------------------------------------------------------------------------
+
+def _sphere():
+    from harness.scenes.hardcases import sphere_part
+    v, f = sphere_part()
+    return np.asarray(v, np.float64), np.asarray(f)
+
+
+def aimed_rays(vertices: np.ndarray, faces: np.ndarray, centre, distance: float, n: int = 64, seed: int = 0):
+    """n rays from outside a convex mesh, each aimed at a triangle's centroid along its radius."""
+    rng = np.random.default_rng(seed)
+    pick = rng.choice(len(faces), n, replace=False)
+    c = vertices[faces[pick]].mean(axis=1)
+    out = c - np.asarray(centre, np.float64)
+    out /= np.linalg.norm(out, axis=1, keepdims=True)
+    return (c + distance * out).astype(np.float32), (-out).astype(np.float32)
+
+
+def measure_case(device, scale: float, offset: float, tests=("mt", "watertight", "mt64")) -> dict[str, int]:
+    """Hits of 64 aimed rays on the sphere of radius `scale` centred at (offset, offset, offset)."""
+    from harness.scenes.mesh import Mesh
+    from harness.trace.rays import Rays
+    from harness.trace.tracer import GridTracer, build_grid
+    v, f = _sphere()
+    centre = np.full(3, offset)
+    verts = v * scale + centre
+    o, d = aimed_rays(verts, f, centre, 2.0 * scale)
+    mesh = Mesh.checked("sphere", verts, f)
+    out = {}
+    try:
+        grid, _ = build_grid(device, mesh, "compressed")
+    except GridbenchError:
+        return {t: -1 for t in tests}
+    for t in tests:
+        hits = GridTracer(device, mesh, grid, intersect=t, check_precision=False).trace(Rays.checked(o, d))
+        out[t] = int((hits.prim >= 0).sum())
+    return out
+
+
+SCALES = [m * 10.0 ** k for k in range(-21, -16) for m in (1, 2, 5)] + [1e-9, 1e-6, 1e-3, 1.0, 1e3, 1e6, 1e9] + \
+         [m * 10.0 ** k for k in range(11, 16) for m in (1, 2, 5)] + [1e20, 1e30]
+OFFSETS = [m * 10.0 ** k for k in range(4, 9) for m in (1, 2, 5)]
+
+
+def main(argv=None) -> int:
+    import argparse
+    from harness.cl import default_device
+    p = argparse.ArgumentParser(prog="python -m harness.trace.precision", description=__doc__.splitlines()[0])
+    p.add_argument("--device", default=None)
+    args = p.parse_args(argv)
+    dev = default_device(args.device)
+    print(f"device: {dev.name if hasattr(dev, 'name') else dev}")
+    print("hits of 64 rays aimed at a closed sphere from outside (every one should hit); -1: grid refused")
+    print(f"{'case':<26}{'|coord| max':>12}{'extent':>10}{'ratio':>10}{'mt':>5}{'watertight':>11}{'mt64':>6}")
+    cases = [(s, 0.0) for s in SCALES] + [(1.0, o) for o in OFFSETS]
+    for scale, offset in cases:
+        r = measure_case(dev, scale, offset)
+        coord, extent = offset + 3 * scale, 2 * scale  # the ray origins lie 2 radii outside
+        what = f"radius {scale:g}" + (f" offset {offset:g}" if offset else "")
+        print(f"{what:<26}{coord:>12.3g}{extent:>10.3g}{coord / extent:>10.3g}{r['mt']:>5}{r['watertight']:>11}"
+              f"{r['mt64']:>6}", flush=True)
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())
