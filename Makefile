@@ -21,6 +21,8 @@ help:
 	@echo "make report      rebuild the latest run's report from its results (no OpenCL needed)"
 	@echo "make table1 ... figure5   one artefact of configs/paper.toml, then the report"
 	@echo "make accuracy    error of each intersection/traversal/overlap variant against float64, and its cost"
+	@echo "make reproduce DEVICES=pocl,intel   the same on both CPU implementations, one report with both"
+	@echo "make gpu         configs/paper.toml on a GPU's OpenCL driver (GPU_DEVICE, GPU_CONFIG), into gpu-out/"
 
 $(STAMP): requirements.txt
 	$(PY) -m venv $(VENV)
@@ -47,8 +49,14 @@ define run_and_report
 	$(PYTHON) -m harness report "$$run_dir"
 endef
 
+# DEVICES=pocl,intel: one run per device and one report with both side by side (default: PoCL).
+DEVICES ?=
 reproduce: bootstrap
-	$(call run_and_report,configs/paper.toml,)
+	$(call run_and_report,configs/paper.toml,$(if $(DEVICES),--device $(DEVICES),))
+
+# The paper's config on a GPU's OpenCL driver, results and report in gpu-out/ (.ci/gpu-run says more).
+gpu: bootstrap
+	bash .ci/gpu-run
 
 smoke: bootstrap
 	$(call run_and_report,configs/smoke.toml,)
@@ -65,7 +73,7 @@ test: bootstrap
 test-all: bootstrap
 	$(PYTHON) -m pytest -q -m ""
 
-.PHONY: help bootstrap test test-all reproduce smoke report $(ARTEFACTS)
+.PHONY: help bootstrap test test-all reproduce smoke report gpu $(ARTEFACTS)
 
 # Performance tracking (harness.perf). perf-check: the smoke config compared with the committed
 # results/baseline/ (deterministic regressions fail; timings from another testbed are shown, not
