@@ -70,8 +70,6 @@ def _scene_and_grid(args, origins=None):
     from harness.trace.tracer import build_grid
 
     scene = load_scene(args.scene, scale=args.scale, seed=args.seed)
-    if args.traversal == "slices" and args.intersect is None:
-        args.intersect = "mt"  # the slice walk is mt only: refused below if the scene is beyond float32
     if origins is None:  # a render's rays start at the camera
         origins = np.asarray([scene.camera.eye], np.float64)
     args.intersect, note = choose_intersect(scene.mesh, args.intersect, origins)
