@@ -327,3 +327,42 @@ def test_models_float32_cannot_hold_are_refused_at_load(tmp_path, capsys):
     one_line_error(capsys, "beyond 1e+06 float32 vertices lose the shape")
     Mesh.checked("near", v + 1e6, f)  # accepted, with a warning: some corners merge
     assert "48 of 4800 triangles lose a corner in float32" in capsys.readouterr().err
+
+
+# -- 6. mesh files trimesh would take in silence; run names that would escape results/ -------------
+
+VERTS = "v 0 0 0\nv 1 0 0\nv 0 1 0\nv 0 0 1\n"
+PLY_HEAD = ("ply\nformat ascii 1.0\nelement vertex 4\nproperty float x\nproperty float y\nproperty float z\n"
+            "element face 2\nproperty list uchar int vertex_indices\nend_header\n0 0 0\n1 0 0\n0 1 0\n0 0 1\n3 0 1 2\n")
+
+
+@pytest.mark.parametrize("name, text, message", [
+    ("zero.obj", VERTS + "f 1 2 3\nf 0 1 2\n", "line 6: face index 0: OBJ indices start at 1"),
+    ("float.obj", VERTS + "f 1 2 3\nf 1.5 2 4\n", "line 6: face index '1.5' is not an integer"),
+    ("count.ply", PLY_HEAD + "255 1 2 3\n", "line 14: face declares 255 indices but lists 3"),
+    ("float.ply", PLY_HEAD + "3 1.7 2 3\n", "line 14: face index '1.7' is not an integer"),
+    ("broken.gltf", '{"asset": {"version": "2.0"}, "meshes": [', "line 1: not valid glTF JSON"),
+    ("nobuffer.gltf", '{"asset": {"version": "2.0"}, "buffers": [{"byteLength": 36, "uri": "data.bin"}]}',
+     "buffers[0].uri 'data.bin'"),
+    ("cut.stl", b"\0" * 80 + (100).to_bytes(4, "little") + b"\1" * 1000, "header says 100 triangles (5084 bytes) but the file has 1084"),
+])
+def test_mesh_files_trimesh_would_misread_are_named(tmp_path, capsys, name, text, message):
+    path = tmp_path / name
+    path.write_bytes(text if isinstance(text, bytes) else text.encode())
+    assert main(["build", "--scene", str(path)]) == 2
+    one_line_error(capsys, str(path), message)
+
+
+def test_dropped_faces_are_reported(tmp_path, capsys):
+    from harness.scenes import load_scene
+    path = tmp_path / "two.obj"
+    path.write_text(VERTS + "f 1 2 3\nf 1 2\nf 2 3 4\n")
+    assert load_scene(str(path)).mesh.n_triangles == 2
+    assert "1 face(s) with fewer than 3 corners dropped (first at line 6)" in capsys.readouterr().err
+
+
+def test_a_run_name_cannot_leave_results(tmp_path, capsys):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('[run]\nname = "../x"\n[[scenes]]\nname = "single_triangle"\n')
+    assert main(["run", str(cfg), "--results", str(tmp_path / "r")]) == 2
+    one_line_error(capsys, "run.name = '../x' must be a plain folder name")

@@ -5,7 +5,9 @@ vertices and faces keep the file's order and nothing is merged or dropped; a mul
 concatenated in the file's node order. Vertex normals are kept when the file stores them (they cost
 12 bytes per vertex in the paper's scene memory) and never computed. Polygon faces are triangulated
 by trimesh as a fan. A missing, unreadable or corrupt file, or one without triangles (a point cloud,
-lines), raises `GridbenchError` naming the file.
+lines), raises `GridbenchError` naming the file; what trimesh would accept in silence (OBJ index 0,
+PLY counts that do not match, float indices, a broken glTF, a truncated STL) is checked first by
+`filecheck`, and faces with fewer than three corners are dropped with a warning.
 """
 
 from __future__ import annotations
@@ -14,7 +16,8 @@ from pathlib import Path
 
 import numpy as np
 
-from harness.errors import GridbenchError
+from harness.errors import GridbenchError, warn
+from harness.scenes.filecheck import check_file
 from harness.scenes.mesh import Mesh
 
 MESH_SUFFIXES = (".ply", ".obj", ".stl", ".glb", ".gltf")
@@ -45,6 +48,12 @@ def load_mesh_file(path: str | Path) -> Mesh:
         raise GridbenchError(f"{p}: unsupported mesh file type {p.suffix!r}; use one of {', '.join(MESH_SUFFIXES)}")
     if not p.is_file():
         raise GridbenchError(f"{p}: mesh file not found")
+    try:
+        notes = check_file(p)  # what trimesh would accept in silence (harness.scenes.filecheck)
+    except OSError as exc:
+        raise GridbenchError(f"{p}: cannot read mesh file: {exc.strerror}") from None
+    for note in notes:
+        warn(note)
     try:
         loaded = trimesh.load(str(p), process=False, maintain_order=True)
     except Exception as exc:  # trimesh raises anything from ValueError to struct.error on bad bytes
