@@ -276,6 +276,10 @@ def _compare_cli(args) -> int:
     import json
 
     from harness.outputs import atomic_write, check_output
+    if not (math.isfinite(args.effect) and args.effect >= 0):
+        raise GridbenchError(f"--effect must be a finite share >= 0 (0.10 = 10%), got {args.effect}")
+    if not 0 < args.alpha < 1:
+        raise GridbenchError(f"--alpha must lie in (0, 1), got {args.alpha}")
     if args.json:
         check_output(args.json, "--json")
     c = compare_runs(args.base, args.new, args.effect, args.alpha)

@@ -366,3 +366,21 @@ def test_a_run_name_cannot_leave_results(tmp_path, capsys):
     cfg.write_text('[run]\nname = "../x"\n[[scenes]]\nname = "single_triangle"\n')
     assert main(["run", str(cfg), "--results", str(tmp_path / "r")]) == 2
     one_line_error(capsys, "run.name = '../x' must be a plain folder name")
+
+
+# -- beyond the issue -----------------------------------------------------------------------------
+
+def test_more_bad_inputs_are_named(tmp_path, capsys):
+    path = tmp_path / "neg.obj"
+    path.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf -10 1 2\n")
+    assert main(["build", "--scene", str(path)]) == 2
+    one_line_error(capsys, "line 4: face index -10 counts back past the 3 vertices")
+    good = run_folder(tmp_path, "good", HEADER + GOOD_ROWS)
+    assert main(["compare", str(good), str(good), "--effect", "-1"]) == 2
+    one_line_error(capsys, "--effect must be a finite share")
+    assert main(["compare", str(good), str(good), "--alpha", "nan"]) == 2
+    one_line_error(capsys, "--alpha must lie in (0, 1)")
+    bad_meta = run_folder(tmp_path, "meta", HEADER + GOOD_ROWS)
+    (bad_meta / "meta.json").write_text("{bad")
+    assert main(["compare", str(good), str(bad_meta)]) == 2
+    one_line_error(capsys, "meta.json: not valid JSON")

@@ -35,9 +35,12 @@ def _int_token(where: str, tok: str, what: str) -> int:
 
 
 def check_obj(path: Path) -> list[str]:
-    dropped, first = 0, None
+    dropped, first, verts = 0, None, 0
     with open(path, "rb") as fh:
         for n, raw in enumerate(fh, 1):
+            if raw.startswith(b"v ") or raw.startswith(b"v\t"):
+                verts += 1
+                continue
             if not raw.startswith(b"f ") and not raw.startswith(b"f\t"):
                 continue
             corners = raw.split(b"#", 1)[0].split()[1:]
@@ -46,6 +49,9 @@ def check_obj(path: Path) -> list[str]:
                 idx = _int_token(f"{path}, line {n}", tok, "face index")
                 if idx == 0:
                     raise GridbenchError(f"{path}, line {n}: face index 0: OBJ indices start at 1 (negative ones count back)")
+                if idx < -verts:
+                    raise GridbenchError(f"{path}, line {n}: face index {idx} counts back past the {verts} vertices "
+                                         "defined before it")
             if len(corners) < 3:
                 dropped += 1
                 first = first or n
