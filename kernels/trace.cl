@@ -362,7 +362,7 @@ inline __attribute__((always_inline)) bool tr_lane_ray(uint i, uint n, __global 
 #if defined(TRAVERSAL_SLICES)
 #include "trace_slices.h"
 #elif defined(TR_PACKET)
-/* Packet variant (TR_PACKET=8, the host's default for dda): one work-item traces 8
+/* Packet variant (TR_PACKET=8, the host's default for dda and robust): one work-item traces 8
  * consecutive rays (neighbours in a 16 x 16 pixel tile) in the lanes of float8/int8 vectors.
  * PoCL cannot vectorise across work-items here (the walk's trip count varies per ray, so it runs
  * one ray at a time); the explicit lanes get the 8-wide arithmetic back, and the lanes' loads
@@ -371,8 +371,8 @@ inline __attribute__((always_inline)) bool tr_lane_ray(uint i, uint n, __global 
  * lane one step: a lane with triangles left in its cell tests the next one (phase T), a lane
  * whose cell is done closes it, stops or advances to the next cell and looks its range up
  * (phase C); a phase no lane needs is skipped. Lanes are int8 masks (-1 / 0). */
-#if TR_PACKET != 8 || !defined(TRAVERSAL_DDA)
-#error "TR_PACKET=8 needs TRAVERSAL_DDA"
+#if TR_PACKET != 8 || !(defined(TRAVERSAL_DDA) || defined(TRAVERSAL_ROBUST))
+#error "TR_PACKET=8 needs TRAVERSAL_DDA or TRAVERSAL_ROBUST"
 #endif
 #ifndef TR_CSTEPS /* cell steps per pass: lanes in empty cells step on while others wait */
 #define TR_CSTEPS 4
@@ -420,6 +420,13 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
         return;
     float8 Ox, Oy, Oz, Dx, Dy, Dz, Tmin, Tbest, T1, Tb, Tnx, Tny, Tnz, Tdx, Tdy, Tdz, Itdx, Itdy, Itdz;
     int8 Cx, Cy, Cz, Sx, Sy, Sz, Act;
+#if defined(TRAVERSAL_ROBUST) /* TR_ADVANCE's plane positions need the step offsets and 1 / d */
+    int8 Ox1, Oy1, Oz1;
+    float8 Idx, Idy, Idz;
+#define TR_ROBUST_LANE(l) Ox1.s##l = r.ox1, Oy1.s##l = r.oy1, Oz1.s##l = r.oz1, Idx.s##l = r.idx, Idy.s##l = r.idy, Idz.s##l = r.idz;
+#else
+#define TR_ROBUST_LANE(l)
+#endif
 #define TR_SETUP(l, j)                                                                           \
     {                                                                                            \
         float o[3], d[3], tn, tx;                                                                \
@@ -430,6 +437,7 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
         Tnx.s##l = r.tnx, Tny.s##l = r.tny, Tnz.s##l = r.tnz;                                    \
         Tdx.s##l = r.tdx, Tdy.s##l = r.tdy, Tdz.s##l = r.tdz;                                    \
         Itdx.s##l = r.itdx, Itdy.s##l = r.itdy, Itdz.s##l = r.itdz;                              \
+        TR_ROBUST_LANE(l)                                                                        \
         Cx.s##l = r.cx, Cy.s##l = r.cy, Cz.s##l = r.cz, Sx.s##l = r.sx, Sy.s##l = r.sy, Sz.s##l = r.sz; \
         Act.s##l = ok ? -1 : 0;                                                                  \
         TR_PRE_LANE(Pre, l, d[0], d[1], d[2])                                                    \
@@ -601,9 +609,18 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
             Cz += mzs & Sz;
             int8 oob = (mxs & (as_uint8(Cx) >= (uint)mx)) | (mys & (as_uint8(Cy) >= (uint)my)) |
                        (mzs & (as_uint8(Cz) >= (uint)mz));
+#if defined(TRAVERSAL_ROBUST) /* TR_ADVANCE on lanes: the crossing recomputed from the cell index */
+            float8 Ax_ = (gp[GP_LO] + convert_float8(Cx + Ox1) * gp[GP_CELL] - Ox) * Idx;
+            float8 Ay_ = (gp[GP_LO + 1] + convert_float8(Cy + Oy1) * gp[GP_CELL + 1] - Oy) * Idy;
+            float8 Az_ = (gp[GP_LO + 2] + convert_float8(Cz + Oz1) * gp[GP_CELL + 2] - Oz) * Idz;
+            Tnx = mxs ? (Ax_ > Tc ? Ax_ : Tc) : Tnx;
+            Tny = mys ? (Ay_ > Tc ? Ay_ : Tc) : Tny;
+            Tnz = mzs ? (Az_ > Tc ? Az_ : Tc) : Tnz;
+#else
             Tnx = mxs ? Tnx + Tdx : Tnx;
             Tny = mys ? Tny + Tdy : Tny;
             Tnz = mzs ? Tnz + Tdz : Tnz;
+#endif
             Act &= ~(stop | oob);
             int8 nw = adv & ~oob, nl;
             TR_SKIP_EMPTY

@@ -11,7 +11,8 @@
  *   intersection: INTERSECT_MT (Moller-Trumbore, as in the paper) | INTERSECT_WATERTIGHT |
  *                 INTERSECT_MT64 (below)
  *   traversal:    TRAVERSAL_DDA (incremental, as the paper) | TRAVERSAL_ROBUST (trace.cl)
- *   optional:     TR_PACKET=8 (8 rays per work-item, mt + dda), TR_SKIP (empty-space skipping, dda)
+ *   optional:     TR_PACKET=8 or 16 (rays per work-item: the DDA packet, dda or robust, 8; the slice
+ *                 walk, 8 or 16; any intersection test, trace_lanes.h), TR_SKIP (empty-space skipping)
  * A later variant adds its own #elif branch next to the one it replaces. */
 #ifndef GRIDBENCH_TRACE_H
 #define GRIDBENCH_TRACE_H

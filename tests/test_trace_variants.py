@@ -42,12 +42,16 @@ def same(a, b, fields=FIELDS):
     return all(np.array_equal(getattr(a, f), getattr(b, f)) for f in fields)
 
 
-@pytest.mark.parametrize("intersect,skip,layouts", [
-    ("mt", 0, "all"), ("mt", 4, "all"), ("watertight", 4, "compressed"), ("mt64", 0, "compressed"),
-    pytest.param("watertight", 0, "all", marks=pytest.mark.slow), pytest.param("mt64", 4, "all", marks=pytest.mark.slow)])
-def test_packet_kernel_equals_one_ray_kernel(device, intersect, skip, layouts):
+@pytest.mark.parametrize("intersect,skip,layouts,traversal", [
+    ("mt", 0, "all", "dda"), ("mt", 4, "all", "dda"), ("watertight", 4, "compressed", "dda"),
+    ("mt64", 0, "compressed", "dda"), ("watertight", 0, "compressed", "robust"),
+    pytest.param("watertight", 0, "all", "dda", marks=pytest.mark.slow),
+    pytest.param("mt64", 4, "all", "dda", marks=pytest.mark.slow),
+    pytest.param("mt", 0, "all", "robust", marks=pytest.mark.slow),
+    pytest.param("mt64", 0, "all", "robust", marks=pytest.mark.slow)])
+def test_packet_kernel_equals_one_ray_kernel(device, intersect, skip, layouts, traversal):
     """Bit for bit, counters included, on rays of every kind and a count that is not a multiple of 8,
-    for every intersection test (kernels/trace_lanes.h)."""
+    for every intersection test (kernels/trace_lanes.h) and the DDA and robust steps."""
     if intersect == "mt64" and not device.has_fp64:
         pytest.skip("no cl_khr_fp64")
     mesh = clustered_soup(3)
@@ -55,8 +59,9 @@ def test_packet_kernel_equals_one_ray_kernel(device, intersect, skip, layouts):
     for layout, grid in reference_grids(mesh).items():
         if layouts != "all" and layout != layouts:
             continue
-        one = GridTracer(device, mesh, grid, intersect=intersect, packet=1, skip=skip).trace(rays)
-        eight = GridTracer(device, mesh, grid, intersect=intersect, packet=8, skip=skip).trace(rays)
+        kw = dict(intersect=intersect, traversal=traversal, skip=skip)
+        one = GridTracer(device, mesh, grid, packet=1, **kw).trace(rays)
+        eight = GridTracer(device, mesh, grid, packet=8, **kw).trace(rays)
         assert same(one, eight), grid.layout
 
 
@@ -293,10 +298,9 @@ def test_slices_on_a_standin_with_effects(device):
 def test_slices_choices_are_checked():
     with pytest.raises(GridbenchError, match="traversal slices walks packets of 8 or 16 rays \\(got packet 1\\)"):
         trace_defines("compressed", intersect="watertight", traversal="slices", packet=1)
-    with pytest.raises(GridbenchError, match="packet 16: choose 1, or 8 with traversal dda"):
-        trace_defines("compressed", packet=16)
-    with pytest.raises(GridbenchError, match="packet 8: choose 1, or 8 with traversal dda"):
-        trace_defines("compressed", traversal="robust", packet=8)
+    with pytest.raises(GridbenchError, match="packet 16: choose 1, or 8 with traversal dda or robust"):
+        trace_defines("compressed", traversal="robust", packet=16)
+    assert trace_defines("compressed", traversal="robust", packet=8)["TR_PACKET"] == 8
     for intersect in ("watertight", "mt64"):  # every test has its lanes in both packet walks
         d = trace_defines("compressed", intersect=intersect, traversal="slices", fp64=True, packet=16)
         assert d[f"INTERSECT_{intersect.upper()}"] and d["TR_PACKET"] == 16

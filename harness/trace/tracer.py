@@ -12,9 +12,9 @@ block bits of empty-space skipping (`mb`) and the slice walk's boxed references 
 
 `trace` uploads rays, launches one 1D kernel with a fixed work-group size (PoCL vectorises only
 work-groups of 8 or more; 64 measured best) under a stable stage name, and reads the hit records.
-For dda `trace_closest` is the packet kernel (`packet` = 8 rays per work-item in float8 lanes,
-hits bit for bit those of the one-ray kernel, which `packet=1` selects), for every intersection
-test; traversal `slices` is the 8- or 16-ray slice walk of kernels/trace_slices.h (the same closest
+For dda and robust `trace_closest` is the packet kernel (`packet` = 8 rays per work-item in float8
+lanes, hits bit for bit those of the one-ray kernel, which `packet=1` selects), for every
+intersection test; traversal `slices` is the 8- or 16-ray slice walk of kernels/trace_slices.h (the same closest
 hits up to rounding and shared-edge ties; packets that are not coherent fall back to the one-ray
 walk), culling a cell's triangles by their bounds or by boxed references, for every test too.
 Equal t resolves to the smaller triangle id on every walk, so hits do not depend on the order of
@@ -70,9 +70,9 @@ def grid_params(geom) -> np.ndarray:
 
 
 def default_packet(intersect: str, traversal: str) -> int:
-    """Rays per work-item of `trace_closest` by default: 8 (float8 lanes) for dda or slices, else 1
-    (every intersection test has its lanes: kernels/trace_lanes.h)."""
-    return PACKET if traversal in ("dda", "slices") else 1
+    """Rays per work-item of `trace_closest` by default: 8 (float8 lanes) on every walk (every
+    intersection test has its lanes: kernels/trace_lanes.h; the robust DDA its own step)."""
+    return PACKET if traversal in ("dda", "robust", "slices") else 1
 
 
 def device_packet(device, intersect: str, traversal: str) -> int:
@@ -90,8 +90,8 @@ def trace_defines(layout: str, intersect: str = "mt", traversal: str = "dda", fp
                   packet: int = 1, skip: int = 0, cull: str = "bounds") -> dict[str, object]:
     """The program's defines; `fp64` (the device has cl_khr_fp64) is required by mt64 and gives the
     watertight test its float64 fallback for edge functions that round to exactly 0; `packet` 8
-    compiles a packet `trace_closest` (TR_PACKET: the per-lane DDA for dda, the slice walk for
-    slices, 8 or 16; any intersection test), 1 the one-ray-per-item one; `skip` > 0 compiles empty-space skipping over blocks
+    compiles a packet `trace_closest` (TR_PACKET: the per-lane DDA for dda and robust, the slice
+    walk for slices, 8 or 16; any intersection test), 1 the one-ray-per-item one; `skip` > 0 compiles empty-space skipping over blocks
     of skip^3 cells (TR_SKIP, dda or slices); `cull` "boxes" the slice walk's cull by boxed
     references (TR_REFBOX)."""
     if layout not in ("compressed", "uncompressed", "compact", "rank"):
@@ -105,8 +105,8 @@ def trace_defines(layout: str, intersect: str = "mt", traversal: str = "dda", fp
     if traversal == "slices" and packet not in SLICE_PACKETS:
         raise GridbenchError(f"traversal slices walks packets of {' or '.join(map(str, SLICE_PACKETS))} rays "
                              f"(got packet {packet})")
-    if traversal != "slices" and (packet not in (1, PACKET) or (packet > 1 and traversal != "dda")):
-        raise GridbenchError(f"packet {packet}: choose 1, or {PACKET} with traversal dda")
+    if traversal != "slices" and packet not in (1, PACKET):
+        raise GridbenchError(f"packet {packet}: choose 1, or {PACKET} with traversal dda or robust")
     if skip not in SKIP_BLOCKS:
         raise GridbenchError(f"skip {skip}: choose a block edge from {', '.join(map(str, SKIP_BLOCKS))} (0: off)")
     if cull not in SLICE_CULLS:
