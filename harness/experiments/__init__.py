@@ -19,17 +19,20 @@ experiment "render" (harness.experiments.frames), per scene:
     variant <layout>    (each of render.layouts, rank included where configured)
                         frame_s (s, repeat i), rays (count), cells_per_ray, tris_per_ray (mean),
                         agreement (share of rays whose hit/miss and triangle equal Embree's),
-                        max_t_diff_rel (largest |t - t_embree| / scene diagonal where ids differ)
-    variant embree_<n>t frame_s (s, repeat i) for n = 1, 2 threads
-    variant embree      bvh_build_s (s, repeat i), bytes_total (B, measured)
+                        max_t_diff_rel (largest |t - t_embree| / scene diagonal where ids differ),
+                        peer_trace_s (s, repeat i: the fastest Embree mode traced right after frame i),
+                        peer_ratio (ratio, repeat i: peer_trace_s / trace_s, above 1 = ours faster)
+    variant embree-<mode> (each of render.embree_modes: the C++ Embree peer, harness.trace.peer)
+                        frame_s = trace_s (s, repeat i: C++ wall time), bvh_build_s (s),
+                        bytes_total (B: Embree's own count of geometry + BVH)
 experiment "figure5" (harness.experiments.sweep), scene "<name>@<scale>":
     variant opencl|cpp  fill_offsets_s (s, repeat i)
     variant grid        triangles, mx, rows, non_empty, nh (count)
 experiment "accuracy" (harness.experiments.accuracy), per scene; variant <intersect>-<traversal>-<overlap>
     (mt|watertight|mt64, dda|robust, bbox|exact) or embree-robust|embree-fast:
                         frame_s (s, repeat i: device trace time of accuracy.size² primary rays; Embree:
-                        wall time), rays (count), references (count), bytes_total (B: the grid; Embree:
-                        measured RSS growth), differ_share (share of rays whose hit/miss or triangle
+                        C++ wall time), rays (count), references (count), bytes_total (B: the grid; Embree:
+                        its own count), differ_share (share of rays whose hit/miss or triangle
                         differs from the float64 reference mt64-robust-exact), hit_miss_differ,
                         prim_differ (count), t_rel_max, t_rel_mean (ratio |t - t_ref| / t_ref over rays
                         both hit); crack test rows (scene = a closed mesh of accuracy.crack_scenes,
