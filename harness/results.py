@@ -138,7 +138,7 @@ def read_results(path: str | Path) -> pd.DataFrame:
     try:
         raw = path.read_bytes()
     except FileNotFoundError:
-        raise
+        raise  # load_run names the missing file as "not a complete run"
     except OSError as exc:
         raise GridbenchError(f"{path}: cannot read: {exc.strerror}") from None
     nul = raw.find(b"\0")
