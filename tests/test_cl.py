@@ -82,10 +82,13 @@ def test_tuning_per_family_and_its_override(monkeypatch):
 
 def test_the_tracer_and_build_take_the_device_tuning(device):
     from harness.grids.build import fill_shape, tri_wg
-    from harness.trace.tracer import device_packet
+    from harness.trace.tracer import default_packet, device_packet
     t = device.tuning
     assert isinstance(t, Tuning)
     assert tri_wg(device) == t.tri_wg and fill_shape(device) == t.fill_shape
     assert device_packet(device, "mt", "dda") == t.dda_packet
     assert device_packet(device, "mt", "slices") == t.slice_packet
-    assert device_packet(device, "mt", "robust") == 1
+    for walk in ("dda", "robust"):  # a walk with a packet kernel takes the device's width; the others 1
+        for test in ("mt", "watertight"):
+            want = t.dda_packet if default_packet(test, walk) > 1 else 1
+            assert device_packet(device, test, walk) == want, (test, walk)
