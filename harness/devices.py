@@ -3,7 +3,7 @@
 `devices` lists every device with the spec to type for it (`--device`, `run.device`,
 PYOPENCL_CTX) and the tuning (`harness.cl.Tuning`) the harness uses on it.
 
-`tune` times the project's variants on one device, interleaved round by round in one process
+`tune` times the project's variants on one device or several, interleaved round by round in one process
 (this machine's speed drifts by 10-20 % within minutes, so only ratios measured together mean
 anything): the builds (compressed and rank) with each work-group of the data-parallel build
 kernels and each FILLOFFSETS shape, then the trace of one scene's primary rays by the one-ray
@@ -24,7 +24,8 @@ def register(sub) -> None:
     p = sub.add_parser("devices", help="list the OpenCL devices, the names to choose them by, and their tuning")
     p.set_defaults(func=run_devices)
     t = sub.add_parser("tune", help="time build and trace variants on one device, interleaved (A/B in one process)")
-    t.add_argument("--device", default=None, help="OpenCL device (default PoCL; see `devices`)")
+    t.add_argument("--device", default=None,
+                   help="OpenCL device, or several comma-separated (pocl,intel), interleaved (default PoCL)")
     t.add_argument("--scene", default="buddha", help="scene name or mesh file")
     t.add_argument("--scale", type=float, default=0.1, help="triangle-count scale of a stand-in")
     t.add_argument("--size", type=int, default=512, help="image edge of the traced frame")
@@ -62,81 +63,122 @@ def _table(title: str, medians: dict[str, float], default: str, unit: str, highe
     return out
 
 
-def tune_builds(device, mesh, rounds: int) -> tuple[dict[str, float], str]:
-    """Median total build time (ms) of compressed + rank per (build work-group, FILLOFFSETS shape)."""
-    from harness.grids.build import DeviceMesh, build_grid
+def build_variants(device) -> tuple[dict, str]:
+    """Tunings to time the builds with: each build work-group at the device's FILLOFFSETS shape,
+    and each FILLOFFSETS shape at its work-group; and the name of the device's own."""
     base = device.tuning
     pairs = [(wg, base.fill_shape) for wg in sorted({base.tri_wg, 8, 16, 64})]
     pairs += [(base.tri_wg, fs) for fs in sorted({(8, 4), (16, 4), (64, 16)} - {base.fill_shape})]
-    variants = {f"wg{wg} fill{fs[0]}x{fs[1]}": replace(base, tri_wg=wg, fill_shape=fs) for wg, fs in pairs}
-    default = f"wg{base.tri_wg} fill{base.fill_shape[0]}x{base.fill_shape[1]}"
-    dmesh = DeviceMesh(device, mesh)
-    times: dict[str, list[float]] = {k: [] for k in variants}
-    try:
-        for r in range(rounds + 1):  # round 0 compiles every program (not timed)
-            for name, t in variants.items():
-                device.tuning = t
-                total = sum(build_grid(device, dmesh, layout).total_seconds for layout in ("compressed", "rank"))
-                if r:
-                    times[name].append(total * 1e3)
-    finally:
-        device.tuning = base
-    return {k: statistics.median(v) for k, v in times.items()}, default
+    return ({f"wg{wg} fill{fs[0]}x{fs[1]}": replace(base, tri_wg=wg, fill_shape=fs) for wg, fs in pairs},
+            f"wg{base.tri_wg} fill{base.fill_shape[0]}x{base.fill_shape[1]}")
 
 
-def tune_traces(device, scene, size: int, rounds: int, skip: int) -> tuple[dict[str, float], str]:
-    """Median Mrays/s of the primary rays per trace variant (compressed grid)."""
+def tune_builds(devices, mesh, rounds: int) -> dict[str, tuple[dict[str, dict[str, float]], str]]:
+    """Per device: median stage times (ms) of the compressed + rank builds per tuning variant
+    ("total" is their sum), all devices and variants interleaved round by round."""
+    from harness.grids.build import DeviceMesh, build_grid
+    plan = {d.label: (d, DeviceMesh(d, mesh), *build_variants(d)) for d in devices}
+    runs: dict = {(lab, name): [] for lab, (_, _, vs, _) in plan.items() for name in vs}
+    for r in range(rounds + 1):  # round 0 compiles every program (not timed)
+        for lab, (d, dmesh, variants, _) in plan.items():
+            base = d.tuning
+            try:
+                for name, t in variants.items():
+                    d.tuning = t
+                    stages: dict[str, float] = {}
+                    for layout in ("compressed", "rank"):
+                        for k, v in build_grid(d, dmesh, layout).stage_seconds.items():
+                            stages[f"{layout}:{k}"] = v * 1e3
+                    stages["total"] = sum(stages.values())
+                    if r:
+                        runs[(lab, name)].append(stages)
+            finally:
+                d.tuning = base
+    out = {}
+    for lab, (_, _, variants, default) in plan.items():
+        med = {name: {k: statistics.median(run[k] for run in runs[(lab, name)]) for k in runs[(lab, name)][0]}
+               for name in variants}
+        out[lab] = (med, default)
+    return out
+
+
+TRACE_VARIANTS = {"dda one-ray wg16": dict(packet=1, local_size=16), "dda one-ray wg64": dict(packet=1, local_size=64),
+                  "dda one-ray wg128": dict(packet=1, local_size=128), "dda packet8 wg64": dict(packet=8, local_size=64),
+                  "robust one-ray wg64": dict(traversal="robust", packet=1, local_size=64),
+                  "robust packet8 wg64": dict(traversal="robust", packet=8, local_size=64)}
+
+
+def tune_traces(devices, scene, size: int, rounds: int, skip: int) -> dict[str, tuple[dict[str, float], str]]:
+    """Per device: median Mrays/s of the primary rays (compressed grid) per trace variant, all
+    devices and variants interleaved frame by frame; the one-ray and packet kernels' hits are
+    checked equal first."""
     import numpy as np
 
     from harness.cl import StageTimes
     from harness.grids.build import build_grid
     from harness.trace.shading import Renderer
-    grid = build_grid(device, scene.mesh, "compressed").grid
-    t = device.tuning
-    variants = {f"dda one-ray wg{ls}": dict(packet=1, local_size=ls) for ls in (16, 64, 128)}
-    variants["dda packet8 wg64"] = dict(packet=8, local_size=64)
+    from harness.trace.tracer import default_packet
+    variants = dict(TRACE_VARIANTS)
+    if default_packet("mt", "robust") == 1:  # no robust packet kernel in this tree
+        variants.pop("robust packet8 wg64")
     for p in (8, 16):
         variants[f"slices{p}+skip{skip}"] = dict(traversal="slices", packet=p, skip=skip)
-    default = f"dda one-ray wg{t.trace_local}" if t.dda_packet == 1 else f"dda packet8 wg{t.trace_local}"
-    renderers, hits = {}, {}
-    for name, kw in variants.items():
-        r = Renderer(device, scene.mesh, grid, scene.camera, scene.light, ("diffuse",), size, **kw)
-        hits[name] = r.render().hits  # compiles, and is the frame checked below
-        renderers[name] = r
-    ref = hits["dda one-ray wg64"]
-    for name in ("dda one-ray wg16", "dda one-ray wg128", "dda packet8 wg64"):
-        if not (np.array_equal(hits[name].prim, ref.prim) and np.array_equal(hits[name].t, ref.t)):
-            raise RuntimeError(f"{name}: hits differ from the one-ray kernel's on {device.label}")
-    times: dict[str, list[float]] = {k: [] for k in variants}
+    plan = {}
+    for d in devices:
+        grid = build_grid(d, scene.mesh, "compressed").grid
+        t = d.tuning
+        default = f"dda one-ray wg{t.trace_local}" if t.dda_packet == 1 else f"dda packet8 wg{t.trace_local}"
+        renderers, hits = {}, {}
+        for name, kw in variants.items():
+            r = Renderer(d, scene.mesh, grid, scene.camera, scene.light, ("diffuse",), size, **kw)
+            hits[name] = r.render().hits  # compiles, and is the frame checked below
+            renderers[name] = r
+        for name in variants:
+            walk = name.split()[0]
+            if walk in ("dda", "robust") and name != f"{walk} one-ray wg64":
+                ref = hits[f"{walk} one-ray wg64"]
+                if not (np.array_equal(hits[name].prim, ref.prim) and np.array_equal(hits[name].t, ref.t)):
+                    raise RuntimeError(f"{name}: hits differ from the one-ray kernel's on {d.label}")
+        plan[d.label] = (renderers, default)
+    times: dict = {(lab, name): [] for lab, (rs, _) in plan.items() for name in rs}
     for _ in range(rounds):
-        for name, r in renderers.items():
-            st = StageTimes()
-            r.launch(st)
-            times[name].append(r.n / st.seconds()["trace_primary"] / 1e6)
-    return {k: statistics.median(v) for k, v in times.items()}, default
+        for lab, (renderers, _) in plan.items():
+            for name, r in renderers.items():
+                st = StageTimes()
+                r.launch(st)
+                times[(lab, name)].append(r.n / st.seconds()["trace_primary"] / 1e6)
+    return {lab: ({name: statistics.median(times[(lab, name)]) for name in rs}, default)
+            for lab, (rs, default) in plan.items()}
 
 
 def run_tune(args) -> int:
     from harness.cl import Device
     from harness.errors import GridbenchError
+    from harness.experiments.runner import device_specs
     from harness.scenes import load_scene
     if not 1 <= args.rounds <= 1000:
         raise GridbenchError(f"--rounds must be 1 to 1000, got {args.rounds}")
-    device = Device(args.device)
+    devices = [Device(s or None) for s in device_specs(args.device or "")]
+    if len({d.label for d in devices}) < len(devices):
+        raise GridbenchError(f"--device {args.device!r} names one device twice")
     scene = load_scene(args.scene, scale=args.scale)
-    print(f"device {device.label}: {device.platform.name} / {device.device.name}; tuning {device.tuning.family}; "
-          f"{scene.name} ({scene.mesh.n_triangles} triangles), {args.rounds} interleaved rounds")
-    out = {"device": device.testbed(), "tuning": asdict(device.tuning), "scene": scene.name,
-           "triangles": scene.mesh.n_triangles}
+    for d in devices:
+        print(f"device {d.label}: {d.platform.name} / {d.device.name}; tuning {d.tuning.family}")
+    print(f"{scene.name} ({scene.mesh.n_triangles} triangles), {args.rounds} interleaved rounds")
+    out = {"scene": scene.name, "triangles": scene.mesh.n_triangles, "rounds": args.rounds,
+           "devices": {d.label: {"testbed": d.testbed(), "tuning": asdict(d.tuning)} for d in devices}}
     if not args.no_build:
-        med, default = tune_builds(device, scene.mesh, args.rounds)
-        print("\n".join(_table("build, compressed + rank (median total)", med, default, "ms", False)), flush=True)
-        out["build_ms"] = med
+        for lab, (med, default) in tune_builds(devices, scene.mesh, args.rounds).items():
+            totals = {name: m["total"] for name, m in med.items()}
+            print("\n".join(_table(f"{lab}: build, compressed + rank (median total)", totals, default, "ms", False)))
+            print(f"  {lab} default, stages (ms): " + ", ".join(f"{k} {v:.1f}" for k, v in med[default].items()
+                                                              if k != "total" and v >= 0.05), flush=True)
+            out["devices"][lab]["build_ms"] = med
     if not args.no_trace:
-        med, default = tune_traces(device, scene, args.size, args.rounds, args.skip)
-        print("\n".join(_table(f"trace, {args.size}x{args.size} primary rays, compressed (median)", med, default,
-                               "Mrays/s", True)))
-        out["trace_mrays"] = med
+        for lab, (med, default) in tune_traces(devices, scene, args.size, args.rounds, args.skip).items():
+            print("\n".join(_table(f"{lab}: trace, {args.size}x{args.size} primary rays, compressed (median)", med,
+                                   default, "Mrays/s", True)))
+            out["devices"][lab]["trace_mrays"] = med
     if args.json:
         with open(args.json, "w") as f:
             json.dump(out, f, indent=1)
