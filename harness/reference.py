@@ -2,7 +2,7 @@
 
 This is the CPU baseline of the paper's GPU-vs-CPU FILLOFFSETS comparison: deterministic first-fit
 with exactly the semantics of `harness.grids.reference.fill_offsets` (the numpy oracle) and of the
-OpenCL kernel (see DESIGN.md, "Data-structure invariants"): rows in the given order (default
+OpenCL kernel (docs/ARCHITECTURE.md, section 2): rows in the given order (default
 increasing r = y + My*z), each non-empty row gets the smallest offset o >= 0 such that no non-empty
 cell x of the row lands on an occupied slot o + x; empty rows get O = 0; NH = 1 + max(o + x), 0 for
 an empty grid. The slot capacity starts at `capacity` (default 2 * popcount(D), the paper's NbH)

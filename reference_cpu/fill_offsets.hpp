@@ -1,7 +1,7 @@
 // Single-threaded FILLOFFSETS: the CPU reference of the paper's compressed-grid row packing.
 //
-// Semantics (identical to harness.grids.reference.fill_offsets, see DESIGN.md "Data-structure
-// invariants"): rows r = y + My*z, each the bit slice [r*Mx, (r+1)*Mx) of the domain bits D, are
+// Semantics (identical to harness.grids.reference.fill_offsets, see docs/ARCHITECTURE.md,
+// section 2): rows r = y + My*z, each the bit slice [r*Mx, (r+1)*Mx) of the domain bits D, are
 // visited in `order`; each non-empty row gets the smallest offset o >= 0 such that no non-empty
 // cell x of the row lands on an occupied slot o + x, and those slots become occupied. Empty rows
 // get O = 0. NH = 1 + max(o + x) over all non-empty cells (0 when there is none).

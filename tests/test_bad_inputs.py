@@ -1,4 +1,4 @@
-"""Bad inputs of issue 15: each gives one line naming the file, field or value and exit 2 (or, for
+"""Bad inputs: each gives one line naming the file, field or value and exit 2 (or, for
 the performance gate, a failing comparison), before any work, with nothing half-written."""
 
 import json

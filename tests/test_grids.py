@@ -1,6 +1,6 @@
 """The OpenCL grid builds against the numpy references, on seeded random scenes and hard inputs.
 
-Checks the DESIGN.md invariants: D equals the numpy overlap reference bit for bit; the per-cell
+Checks the invariants of docs/ARCHITECTURE.md, section 2: D equals the numpy overlap reference bit for bit; the per-cell
 triangle sets of the three layouts equal the reference; every point sampled on a triangle lies in
 a cell listing it; no two non-empty cells share an H slot; H[NH] == NL == total references.
 """

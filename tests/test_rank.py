@@ -1,4 +1,4 @@
-"""The rank layout (issue 8 item 3: no FILLOFFSETS) held to the compressed layout's invariants.
+"""The rank layout (no FILLOFFSETS) held to the compressed layout's invariants.
 
 Same seeded scenes as tests/test_grids.py: D equal to the numpy reference bit for bit; per-cell
 triangle sets equal to the reference and to the compressed grid; every point sampled on a

@@ -1,6 +1,6 @@
 """The C++ FILLOFFSETS reference (reference_cpu/, wrapped by harness.reference) against the numpy
-oracle, against an independent brute force, and on its own invariants (DESIGN.md, "Data-structure
-invariants"). Needs the extension: `make bootstrap` builds it."""
+oracle, against an independent brute force, and on its own invariants (docs/ARCHITECTURE.md,
+section 2). Needs the extension: `make bootstrap` builds it."""
 
 from __future__ import annotations
 

@@ -31,7 +31,7 @@ def measure(ctx, scene) -> list[dict]:
 
 
 def row_order_rows(ctx, scene: str, grid) -> list[dict]:
-    """The other FILLOFFSETS row order on the same D (issue 8: first-fit-decreasing packs the
+    """The other FILLOFFSETS row order on the same D (first-fit-decreasing packs the
     rows with most cells first, as parser-table packing does): its NH, the compressed memory that
     NH gives, and the stage's time, as variant `compressed_<order>`."""
     out = []

@@ -1,10 +1,10 @@
 """The grid layouts as host-side data, and their canonical per-cell triangle lists.
 
-All arrays are exactly what the kernels wrote (uint32, see DESIGN.md's invariants):
+All arrays are exactly what the kernels wrote (uint32; invariants in docs/ARCHITECTURE.md, section 2):
 - `CompressedGrid`: D (ceil(M/32) words), O (My*Mz row offsets), H (NH+1 slot starts), L.
 - `UniformGrid` with layout "uncompressed": KS09's (begin, end) pair per cell, plus L.
 - `UniformGrid` with layout "compact": Lagae–Dutré's M+1 offsets, plus L.
-- `RankGrid` (a variant, not the paper's; issue 8 item 3): D, R (ceil(words / W) + 1 prefix
+- `RankGrid` (a variant, not the paper's): D, R (ceil(words / W) + 1 prefix
   counts of D's set bits per block of W words), C (nonEmpty + 1 dense cell starts), L.
 
 `LAYOUTS` are the paper's three, which every table and figure shows; `VARIANT_LAYOUTS` are ours,

@@ -1,4 +1,4 @@
-"""Memory accounting per array, from the sizes of the arrays the build allocated (DESIGN.md).
+"""Memory accounting per array, from the sizes of the arrays the build allocated (docs/ARCHITECTURE.md, section 2).
 
 compressed   = D (bits) + O (offsets) + H (cells) + L (references)
 uncompressed = 8 bytes per cell (KS09 begin/end pair) + L

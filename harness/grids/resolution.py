@@ -1,4 +1,4 @@
-"""Grid resolution and geometry (DESIGN.md, "Resolution").
+"""Grid resolution and geometry (docs/ARCHITECTURE.md, section 2).
 
 `M_i = max(1, floor(S_i * cbrt(rho * N / V)))` with `rho = 5` by default. An axis of zero extent
 (a flat scene) would make `V = 0`; such axes get one cell and the density is taken over the

@@ -1,4 +1,4 @@
-"""Report section "Beyond the paper": what the build-speed variants (issue 8) buy.
+"""Report section "Beyond the paper": what the build-speed variants buy.
 
 Three questions, each answered from the build and render rows of the same run:
 - FILLOFFSETS: the paper's first fit in row order on OpenCL, the other row order

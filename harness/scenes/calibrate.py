@@ -3,7 +3,7 @@
 For each stand-in this builds the paper's grid (rho = 5, `exact` triangle–cell overlap) in numpy
 chunks, counts the non-empty cells and references, runs first-fit FILLOFFSETS for NH (the C++
 reference when it is built, else the numpy one), and prints the memory of the uncompressed (KS09:
-8 bytes per cell + L) and compressed (D + O + H + L) grids as DESIGN.md accounts them, and their
+8 bytes per cell + L) and compressed (D + O + H + L) grids as docs/ARCHITECTURE.md (section 2) accounts them, and their
 ratio beside the paper's. The ratios depend on the scale (smaller triangles per cell at full
 scale), so the calibration that counts is `--scale 1`.
 """

@@ -1,6 +1,6 @@
 """Pinhole camera per scene, and the primary rays it generates as plain float32 buffers.
 
-Rays are data (DESIGN.md, "Tracing"): `primary_rays` returns origins and directions that the
+Rays are data (docs/ARCHITECTURE.md, section 3): `primary_rays` returns origins and directions that the
 OpenCL tracer and Embree both consume unchanged, so they trace exactly the same rays.
 Pixel (i, j) (column i, row j from the top) gets its ray through the pixel centre; the
 ray index is `i + width * j`.
