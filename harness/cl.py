@@ -200,7 +200,10 @@ TUNINGS = {
     # one-ray walk but badly for the explicit float8 packet (buddha 0.1, 512^2, one process:
     # one ray 0.65 Mrays/s, packet 0.19, slice walk 8 rays 0.65, 16 rays 0.57) and for the
     # build's per-triangle loops with atomics, which run faster unvectorised in groups of 8
-    # (compute_offsets 27-56 ms at 8 items against 86-194 ms at 16-64).
+    # (compute_offsets 27-56 ms at 8 items against 86-194 ms at 16-64). Again at 250-280 K
+    # triangles (buddha, thai, lucy; `harness tune --device pocl,intel`, 3 rounds, busy machine):
+    # packet 32-36 % of the one-ray speed, slice walk 66-84 %; compressed + rank builds at 8 items
+    # 1.4-2.7x faster than at 16 or 64.
     "intel-cpu": Tuning("intel-cpu", tri_wg=8, dda_packet=1, slice_packet=8),
     # A CPU runtime not measured here: the one-ray kernel, which any implicit vectoriser handles.
     "cpu": Tuning("cpu", dda_packet=1),
