@@ -57,7 +57,7 @@ def test_an_undeclared_effect_is_neither_compiled_nor_run(tmp_path, device):
         rays, _ = camera_rays(scene.camera, cfg.render.size, cfg.render.size)
         reference = EmbreeOracle(scene.mesh).trace(rays)
         calls = []
-        occluded = lambda secondary: calls.append(secondary.n) or 1e-3  # noqa: E731
+        occluded = lambda kind, secondary: calls.append(secondary.n) or 1e-3  # noqa: E731
         rows = frames._frames(ctx, scene, "compressed", grid, reference, lambda: 1e-3, occluded)
         metrics = {r["metric"] for r in rows}
         kernels = Renderer(device, scene.mesh, grid, scene.camera, scene.light, scene.effects, 8).tracer.kernel_names
@@ -104,8 +104,28 @@ def test_effects_section():
                      row("render", "fairy_forest", v, "peer_occluded_shadow_s", 0.01, "s", i),
                      row("render", "buddha", v, "stage_trace_primary_s", 0.03, "s", i)]
         rows.append(row("render", "fairy_forest", v, "rays_shadow", 1e6, "count"))
+    for mode, t in (("1i-fast-medium", 0.02), ("16i-fast-medium", 0.01), ("16c-fast-medium", 0.015)):
+        rows += [row("render", "fairy_forest", f"embree-{mode}", "occluded_shadow_s", t, "s", i) for i in range(3)]
     html = effects(Ctx(RunData(pd.DataFrame(rows)), {}, "synthetic", "."))
     assert "<code>rank+slices16+boxes+skip4</code>" in html and "20.0 ms" in html and "buddha" not in html.lower()
     assert "20.0 %" in html and "40.0 %" in html  # the shadow stages' share of each variant's frame
-    assert "10.0 ms (100)" in html  # Embree: 1e6 rays in 10 ms
+    assert "10.0 ms (100, 16i-fast-medium)" in html  # Embree: 1e6 rays in 10 ms, in its fastest occlusion mode
     assert effects(Ctx(RunData(pd.DataFrame([r for r in rows if "shadow" not in r["metric"]])), {}, "s", ".")) is None
+
+
+def test_embree_occlusion_runs_in_its_fastest_mode_for_each_ray_kind():
+    """The render experiment's occlusion timer: each candidate mode measured once per ray kind on the
+    first rays it is given (rows embree-<mode> occluded_<kind>_s), then one query per call."""
+    from harness.trace.peer import PeerMode, PeerScenes
+    from harness.trace.rays import Rays
+    mesh = entry_scene(SimpleNamespace(name="watertight_sphere", scale=1.0, seed=0, effects=("diffuse",))).mesh
+    best = PeerMode.parse("16c-fast-medium")
+    timer = frames._FastestOcclusion(PeerScenes(mesh, [best]), best, "sphere", 2)
+    rng = np.random.default_rng(1)
+    rays = Rays.checked(rng.uniform(-3, 3, (500, 3)), rng.normal(size=(500, 3)), tmin=0.0, tmax=10.0)
+    assert timer("shadow", rays) > 0 and timer("shadow", rays) > 0
+    assert len(timer.rows) == 3 * 2 and {r["metric"] for r in timer.rows} == {"occluded_shadow_s"}
+    assert {r["variant"] for r in timer.rows} == {"embree-1i-fast-medium", "embree-16i-fast-medium",
+                                                  "embree-16c-fast-medium"}
+    timer("ao", rays)
+    assert len(timer.rows) == 12 and set(timer.mode) == {"shadow", "ao"}

@@ -60,7 +60,7 @@ def _frames(ctx, scene, variant: str, grid, reference, peer, occluded=None, **tr
     """Rows of one traced variant: agreement with Embree, counters, frame and stage times, each
     frame paired with a trace of the fastest Embree mode (`peer`: a callable timing one trace)
     and, for each declared effect, with Embree's occlusion queries on the frame's own shadow or AO
-    rays (`occluded`: a callable timing them; rows peer_occluded_<shadow|ao>_s)."""
+    rays (`occluded(kind, rays)`: a callable timing them; rows peer_occluded_<shadow|ao>_s)."""
     from harness.oracle import agreement
     from harness.trace.shading import Renderer
     cfg, name = ctx.config, scene.name
@@ -93,7 +93,8 @@ def _frames(ctx, scene, variant: str, grid, reference, peer, occluded=None, **tr
         peer_s = peer()
         out.append(row(EXPERIMENT, name, variant, "peer_trace_s", peer_s, "s", i))
         for kind in (k for k in ("shadow", "ao") if occluded is not None and k in first.rays):
-            out.append(row(EXPERIMENT, name, variant, f"peer_occluded_{kind}_s", occluded(r.secondary_rays(kind)), "s", i))
+            out.append(row(EXPERIMENT, name, variant, f"peer_occluded_{kind}_s", occluded(kind, r.secondary_rays(kind)),
+                           "s", i))
         out.append(row(EXPERIMENT, name, variant, "peer_ratio", peer_s / secs["trace_primary"], "ratio", i))
     return out
 
@@ -130,10 +131,40 @@ def measure(ctx, scene) -> list[dict]:
             variants += [(slices_variant(layout, b, p, c), grids[layout],
                           {"skip": b, "traversal": "slices", "packet": p, "cull": c})
                          for c in cfg.render.slice_culls for p in cfg.render.slice_packets for b in cfg.render.slices]
-    def occluded(secondary):  # Embree's any-hit queries (16-ray packets, incoherent) in the peer's scene
-        p = peers.scene(best)
-        p.occluded(secondary)
-        return p.last_seconds
+    occlusion = _FastestOcclusion(peers, best, name, cfg.run.frames)
     for variant, grid, tracer_kw in variants:
-        out += _frames(ctx, scene, variant, grid, reference, lambda: peers.time(best, rays), occluded, **tracer_kw)
-    return out
+        out += _frames(ctx, scene, variant, grid, reference, lambda: peers.time(best, rays), occlusion, **tracer_kw)
+    return out + occlusion.rows
+
+
+class _FastestOcclusion:
+    """Embree's occlusion queries on a frame's shadow or AO rays, in the peer's fastest scene and the
+    fastest of rtcOccluded1 / rtcOccluded16 incoherent / rtcOccluded16 coherent for that ray kind:
+    measured once per kind on the first frame's rays (rows embree-<mode> occluded_<kind>_s), then
+    called once per frame (`peer_occluded_<kind>_s` of each variant)."""
+
+    CANDIDATES = ((1, False), (16, False), (16, True))
+
+    def __init__(self, peers, best, scene: str, repeats: int):
+        self.peers, self.best, self.scene, self.repeats = peers, best, scene, max(1, repeats)
+        self.mode: dict[str, object] = {}
+        self.rows: list[dict] = []
+
+    def __call__(self, kind: str, secondary) -> float:
+        from harness.trace.peer import PeerMode
+        peer = self.peers.scene(self.best)
+        if kind not in self.mode:
+            med = {}
+            for packet, coherent in self.CANDIDATES:
+                mode = PeerMode(packet, coherent, self.best.robust, self.best.quality)
+                peer.occluded(secondary, packet, coherent)  # warm-up
+                times = []
+                for i in range(self.repeats):
+                    peer.occluded(secondary, packet, coherent)
+                    times.append(peer.last_seconds)
+                    self.rows.append(row(EXPERIMENT, self.scene, mode.variant, f"occluded_{kind}_s", times[-1], "s", i))
+                med[mode] = sorted(times)[len(times) // 2]
+            self.mode[kind] = min(med, key=med.get)
+        mode = self.mode[kind]
+        peer.occluded(secondary, mode.packet, mode.coherent)
+        return peer.last_seconds

@@ -5,8 +5,8 @@ For every scene of the render experiment whose frames simulate more than diffuse
 median device time per frame of the primary trace, of each effect's stages (shadows: generating
 the shadow rays and their any-hit walk; AO: the same for its rays) and of the shading, with the
 effect's share of the frame and its secondary rays per second; beside them, Embree's occlusion
-queries (C++, 16-ray packets, the run's fastest Embree scene) on the same frame's same rays, paired
-per frame. A scene that declares no effect has no rows here, and no effect code ran for it.
+queries (C++, the fastest of rtcOccluded1 and rtcOccluded16 incoherent or coherent for that ray
+kind, in the run's fastest Embree scene) on the same frame's same rays, paired per frame. A scene that declares no effect has no rows here, and no effect code ran for it.
 """
 
 from __future__ import annotations
@@ -22,6 +22,13 @@ KINDS = (("shadow", "shadows", ("make_shadow_rays", "trace_shadow")), ("ao", "AO
 def _stage(d, s, v, stages) -> float | None:
     parts = [d.med(EXP, s, v, f"stage_{st}_s") for st in stages]
     return sum(parts) if all(p is not None for p in parts) else None
+
+
+def _fastest(d, s, kind: str) -> str:
+    """The Embree occlusion mode with the lowest median time on the scene's rays of this kind."""
+    timed = [(t, v) for v in d.variants(EXP, s, f"occluded_{kind}_s")
+             if (t := d.med(EXP, s, v, f"occluded_{kind}_s")) is not None]
+    return min(timed)[1].removeprefix("embree-") if timed else "mode not recorded"
 
 
 def effects(ctx: Ctx) -> str | None:
@@ -44,19 +51,21 @@ def effects(ctx: Ctx) -> str | None:
                 peer = d.med(EXP, s, v, f"peer_occluded_{kind}_s")
                 cells += [ms(cost), num(cost / frame * 100, 3, "%") if cost and frame else MISSING,
                           num(n / trace / 1e6, 3) if n and trace else MISSING,
-                          f"{ms(peer)} ({num(n / peer / 1e6, 3)})" if peer and n else MISSING]
+                          f"{ms(peer)} ({num(n / peer / 1e6, 3)}, {esc(_fastest(d, s, kind))})" if peer and n
+                          else MISSING]
             cells.append(ms(d.med(EXP, s, v, "stage_shade_diffuse_s")))
             rows.append(cells)
     if not rows:
         return None
     head = ["scene", "variant", "frame", "primary trace"]
     for _, label, _ in KINDS:
-        head += [f"{label}", f"{label} share", f"{label} Mrays/s", f"Embree occlusion (Mrays/s)"]
+        head += [f"{label}", f"{label} share", f"{label} Mrays/s", "fastest Embree occlusion (Mrays/s, mode)"]
     head.append("shading")
     return section("effects", "Effects: what shadows and ambient occlusion cost per frame", table(
         head, rows, f"Median device time per frame on {esc(ctx.device)} of each declared effect's stages "
         "(ray generation and the any-hit walk of the grid, one ray per work-item on every variant: secondary rays "
         "are not coherent enough for the packet walks), its share of the frame and its secondary rays per second; "
-        "Embree: C++ wall time of rtcOccluded16 on the same frame's same rays in the run's fastest Embree scene, "
-        "timed right after each frame. Scenes declare their effects in the config's [[scenes]] entries; the paper's "
+        "Embree: C++ wall time on all cores of its fastest occlusion mode for that ray kind (rtcOccluded1, or "
+        "rtcOccluded16 with the incoherent or the coherent flag, measured on the first frame's rays) in the run's "
+        "fastest Embree scene, on the same frame's same rays, timed right after each frame. Scenes declare their effects in the config's [[scenes]] entries; the paper's "
         "scenes are diffuse only.", "text2"))
