@@ -53,8 +53,10 @@ def bench_scene(device, name: str, scale: float, size: int, frames: int, layouts
                  for m, t in peer_s.items()]
     ref = orc.trace(rays, threads=2)
     rows = []
-    runs = [(layout, layout, 0, "dda", 8, "bounds") for layout in layouts]
-    runs += [(skip_variant(layout, b), layout, b, "dda", 8, "bounds") for layout in layouts if layout in SKIP_LAYOUTS
+    # The DDA walks take the device's own packet (harness.cl.Tuning: 8 rays per work-item on PoCL,
+    # the one-ray kernel where a runtime vectorises across work-items itself).
+    runs = [(layout, layout, 0, "dda", None, "bounds") for layout in layouts]
+    runs += [(skip_variant(layout, b), layout, b, "dda", None, "bounds") for layout in layouts if layout in SKIP_LAYOUTS
              for b in skips]
     runs += [(slices_variant(layout, b, p, c), layout, b, "slices", p, c) for layout in layouts if layout in SKIP_LAYOUTS
              for c in slice_culls for p in slice_packets for b in slices]
