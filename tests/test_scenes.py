@@ -302,3 +302,12 @@ def test_cli_list_and_export(tmp_path, capsys):
     back = load_scene(str(ply)).mesh
     assert back.n_triangles == standin_count("fairy_forest", 0.01)
     assert main(["scene", "nope", "--export", str(ply)]) == 2
+
+
+def test_small_scales_that_the_fixed_parts_exceed_are_named():
+    """A game-like stand-in has fixed parts (walls, a fairy, tables): a scale whose triangle count they
+    alone exceed is a clear error naming the scene, not a numpy traceback; the scales around work."""
+    for name, scale in (("fairy_forest", 0.006), ("conference", 0.008)):
+        with pytest.raises(GridbenchError, match=f"scene {name}: scale {scale:g}: .*fixed parts.*larger scale"):
+            load_scene(name, scale=scale, cache=False)
+    assert load_scene("conference", scale=0.007, cache=False).mesh.n_triangles == 1979

@@ -122,7 +122,10 @@ def _load_standin(name: str, scale: float, seed: int, cache: bool, progress: boo
                 bar.update(max(0, int(100 * frac) - bar.n))
 
         t0 = time.perf_counter()
-        verts, faces = _generate_standin(name, n, np.random.default_rng([seed, GENERATOR_VERSION]), report)
+        try:
+            verts, faces = _generate_standin(name, n, np.random.default_rng([seed, GENERATOR_VERSION]), report)
+        except GridbenchError as e:
+            raise GridbenchError(f"scene {name}: scale {scale:g}: {e}") from None
         gen_s = time.perf_counter() - t0
         if bar is not None:
             bar.close()

@@ -14,6 +14,8 @@ from __future__ import annotations
 
 import numpy as np
 
+from harness.errors import GridbenchError
+
 from harness.scenes.primitives import (Part, box_lattice, instance, merge, quad_grid, rotation_y, strip,
                                        to_ellipsoid, wave_noise)
 
@@ -61,7 +63,8 @@ def _cards(k: int, rng: np.random.Generator, width: float, height: float, area: 
 def _fill(parts: list[Part], target: int, p0, along, across) -> Part:
     have = sum(len(f) for _, f in parts)
     if have > target:
-        raise ValueError(f"stand-in parts already have {have} > {target} triangles")
+        raise GridbenchError(f"this stand-in's fixed parts alone have {have} triangles, more than the {target} "
+                             "asked for: use a larger scale")
     return strip(target - have, np.asarray(p0, float), np.asarray(along, float), np.asarray(across, float))
 
 
@@ -144,9 +147,9 @@ def fairy_forest(n_triangles: int, rng: np.random.Generator, progress=None) -> P
     # grass blades and fern cards: mid-size triangles spanning a few cells
     have = sum(len(f) for _, f in parts)
     rest = n_triangles - have
-    ferns = int(rest * 0.25) // 8
+    ferns = max(0, int(rest * 0.25) // 8)
     parts.append(_cards(ferns, rng, 0.5, 1.2, (-9.5, 9.5, -9.5, 9.5), ground_fn, 0.6, 4, clear=3.0))
-    blades = (n_triangles - have - 8 * ferns) // 2 - 1
+    blades = max(0, (n_triangles - have - 8 * ferns) // 2 - 1)
     parts.append(_cards(blades, rng, 0.08, 1.2, (-9.8, 9.8, -9.8, 9.8), ground_fn, 0.3, 1, clear=2.5))
     parts.append(_fill(parts, n_triangles, (-9.9, -1.0, -9.9), (0.01, 0, 0), (0, 0, 0.01)))
     if progress:

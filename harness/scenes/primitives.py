@@ -134,6 +134,8 @@ def instance(part: Part, rotations: np.ndarray, scales: np.ndarray, translations
     """K copies of a part: v_k = R_k (s_k * v) + t_k, faces offset per copy (one array op)."""
     v, f = part
     k = len(translations)
+    if k == 0:
+        return np.zeros((0, 3), v.dtype), np.zeros((0, 3), f.dtype)
     s = np.broadcast_to(np.asarray(scales, np.float64).reshape(k, -1), (k, 3))
     vk = np.einsum("kij,kvj->kvi", rotations, v[None, :, :] * s[:, None, :]) + translations[:, None, :]
     fk = f[None, :, :] + (np.arange(k) * len(v))[:, None, None]
