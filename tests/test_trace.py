@@ -1,8 +1,5 @@
 """The OpenCL tracer against Embree, across layouts, with hand-counted counters and the effects rule."""
 
-import subprocess
-import sys
-
 import numpy as np
 import pytest
 
@@ -232,10 +229,17 @@ def test_images_round_trip(tmp_path):
     assert sorted(p.name for p in tmp_path.iterdir()) == ["f.exr", "f.png"]
 
 
-def test_cli_trace_and_render(tmp_path):
-    pytest.importorskip("harness.scenes")
+def test_cli_trace_and_render(tmp_path, capsys):
+    """The commands in-process (harness.cli.main, as `python -m harness` runs them): exit status and stderr."""
+    from types import SimpleNamespace
+
+    from harness.cli import main
     rays = _write_rays(tmp_path / "rays.npz", 300)
-    run = lambda *a: subprocess.run([sys.executable, "-m", "harness", *a], capture_output=True, text=True, timeout=300)
+
+    def run(*argv):
+        code = main(list(argv))
+        return SimpleNamespace(returncode=code, stderr=capsys.readouterr().err)
+
     r = run("trace", "--scene", "watertight_sphere", "--rays", str(rays), "--out", str(tmp_path / "hits.npz"),
             "--layout", "compact")
     assert r.returncode == 0, r.stderr
