@@ -1,5 +1,6 @@
 """End to end: the smoke config into a temporary results folder, then its report."""
 
+import dataclasses
 import re
 from pathlib import Path
 
@@ -22,8 +23,12 @@ EXPECTED = {
 
 @pytest.fixture(scope="module")
 def smoke_run(tmp_path_factory):
+    """The smoke config end to end, on two of its scenes (a game-like one and a scan) and three of
+    its Figure 5 scales: every experiment and variant, at less cost (CI's perf-check runs it whole)."""
     root = tmp_path_factory.mktemp("results")
     cfg = load_config(config_path("smoke"))
+    cfg = dataclasses.replace(cfg, scenes=(cfg.scenes[0], cfg.scenes[-1]),
+                              figure5=dataclasses.replace(cfg.figure5, scales=cfg.figure5.scales[:3]))
     return cfg, run_config(cfg, root=root, progress=False)
 
 
@@ -37,7 +42,7 @@ def test_smoke_run_has_every_artefact(smoke_run):
     scenes = {s.name for s in cfg.scenes}
     for experiment in ("build", "render"):
         assert set(df[df.experiment == experiment].scene) == scenes
-    assert df[df.experiment == "figure5"].scene.nunique() == len(cfg.figure5.scales) >= 8
+    assert df[df.experiment == "figure5"].scene.nunique() == len(cfg.figure5.scales) == 3
     ffd = df[(df.experiment == "build") & (df.variant == "compressed_decreasing")]
     assert {"nh", "bytes_total", "stage_fill_offsets_s"} <= set(ffd.metric)
     assert set(ffd.scene) == scenes
