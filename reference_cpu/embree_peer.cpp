@@ -224,11 +224,15 @@ EmbreePeer::~EmbreePeer() {
     if (device_) rtcReleaseDevice(device_);
 }
 
-double EmbreePeer::intersect(const RayArrays& rays, const HitArrays& hits, const TraceOptions& opt) const {
+// The packet loop both queries share: for every chunk a thread takes, each packet of N consecutive
+// rays is written into the block with its valid mask, `query(valid, block)` is called when a lane
+// is active, and `read(block, lane, ray)` takes each ray's answer back out.
+template <typename Query, typename Read>
+double EmbreePeer::run_packets(const RayArrays& rays, const TraceOptions& opt, const char* what, Query query,
+                               Read read) const {
     check_options(opt);
     check_rays(rays);
     const std::size_t N = static_cast<std::size_t>(opt.packet);
-    RTCScene scene = scene_;
     const double s = parallel_chunks(rays.n, opt, [&](std::size_t a, std::size_t b, void* block) {
         RTCQueryArguments args = query_arguments(opt.coherent);
         alignas(64) int valid[16];
@@ -240,37 +244,34 @@ double EmbreePeer::intersect(const RayArrays& rays, const HitArrays& hits, const
                 any |= valid[i] != 0;
                 put_ray(block, N, i, rays, i < m ? p + i : p);
             }
-            if (any) call_intersect(opt.packet, valid, scene, block, &args);
-            for (std::size_t i = 0; i < m; ++i) get_hit(block, N, i, hits, p + i);  // geomID stays invalid if inactive
+            if (any) query(valid, block, &args);
+            for (std::size_t i = 0; i < m; ++i) read(block, i, p + i);
         }
     });
-    check("rtcIntersect");
+    check(what);
     return s;
 }
 
-double EmbreePeer::occluded(const RayArrays& rays, uint8_t* occluded, const TraceOptions& opt) const {
-    check_options(opt);
-    check_rays(rays);
+double EmbreePeer::intersect(const RayArrays& rays, const HitArrays& hits, const TraceOptions& opt) const {
     const std::size_t N = static_cast<std::size_t>(opt.packet);
-    RTCScene scene = scene_;
-    const double s = parallel_chunks(rays.n, opt, [&](std::size_t a, std::size_t b, void* block) {
-        RTCQueryArguments args = query_arguments(opt.coherent);
-        alignas(64) int valid[16];
-        for (std::size_t p = a; p < b; p += N) {
-            const std::size_t m = std::min(N, b - p);
-            bool any = false;
-            for (std::size_t i = 0; i < N; ++i) {
-                valid[i] = i < m && active(rays, p + i) ? -1 : 0;
-                any |= valid[i] != 0;
-                put_ray(block, N, i, rays, i < m ? p + i : p);
-            }
-            if (any) call_occluded(opt.packet, valid, scene, block, &args);
-            // Embree sets tfar to -inf for an occluded ray.
-            for (std::size_t i = 0; i < m; ++i) occluded[p + i] = lane<float>(block, N, 8, i) == -kInf ? 1 : 0;
-        }
-    });
-    check("rtcOccluded");
-    return s;
+    return run_packets(
+        rays, opt, "rtcIntersect",
+        [&](const int* valid, void* block, RTCQueryArguments* args) {
+            call_intersect(opt.packet, valid, scene_, block, args);
+        },
+        // An inactive ray's geomID stays invalid: a miss.
+        [&](void* block, std::size_t i, std::size_t j) { get_hit(block, N, i, hits, j); });
+}
+
+double EmbreePeer::occluded(const RayArrays& rays, uint8_t* occluded, const TraceOptions& opt) const {
+    const std::size_t N = static_cast<std::size_t>(opt.packet);
+    return run_packets(
+        rays, opt, "rtcOccluded",
+        [&](const int* valid, void* block, RTCQueryArguments* args) {
+            call_occluded(opt.packet, valid, scene_, block, args);
+        },
+        // Embree sets tfar to -inf for an occluded ray; an inactive one keeps its tmax.
+        [&](void* block, std::size_t i, std::size_t j) { occluded[j] = lane<float>(block, N, 8, i) == -kInf ? 1 : 0; });
 }
 
 int embree_version() {

@@ -63,6 +63,9 @@ public:
 
 private:
     void check(const char* what) const;
+    template <typename Query, typename Read>
+    double run_packets(const RayArrays& rays, const TraceOptions& opt, const char* what, Query query,
+                       Read read) const;
 
     RTCDevice device_ = nullptr;
     RTCScene scene_ = nullptr;

@@ -21,7 +21,8 @@ def mode_name(variant: str | None) -> str:
 
 def best_of_ours(d: RunData, scene: str) -> str | None:
     """Our variant with the highest paired ratio against the fastest Embree."""
-    rated = [(r, v) for v in d.variants("render", scene, "peer_ratio") if (r := d.med("render", scene, v, "peer_ratio")) is not None]
+    rated = [(r, v) for v in d.variants("render", scene, "peer_ratio")
+             if (r := d.med("render", scene, v, "peer_ratio")) is not None]
     return max(rated)[1] if rated else None
 
 
@@ -45,7 +46,8 @@ def headline(ctx: Ctx) -> str | None:
         unc, comp = d.med("build", s, "uncompressed", "bytes_total"), d.med("build", s, "compressed", "bytes_total")
         p_ratio = p["uncompressed_grid_memory_mb"] / p["compressed_grid_memory_mb"] if p else None
         best = best_of_ours(d, s)
-        agree = [a for v in d.variants("render", s, "agreement") if (a := d.med("render", s, v, "agreement")) is not None]
+        agree = [a for v in d.variants("render", s, "agreement")
+                 if (a := d.med("render", s, v, "agreement")) is not None]
         rows.append([esc(paper.label(s)), count(d.med("build", s, "compressed", "triangles")), mbytes(comp),
                      ratio(unc / comp if unc and comp else None), _paper(ratio(p_ratio)),
                      ms(d.med("build", s, "compressed", "build_total_s")),
@@ -78,7 +80,8 @@ def peer_section(ctx: Ctx) -> str | None:
         for v in peer_variants(d, s):
             t, nbytes = d.med("render", s, v, "trace_s"), d.med("render", s, v, "bytes_total")
             rows.append([esc(paper.label(s)), esc(mode_name(v) + (" (fastest)" if v == best else "")),
-                         num(rays / t / 1e6 if rays and t else None, 3, "M/s"), ms(d.med("render", s, v, "bvh_build_s")),
+                         num(rays / t / 1e6 if rays and t else None, 3, "M/s"),
+                         ms(d.med("render", s, v, "bvh_build_s")),
                          mbytes(nbytes), num(nbytes / tris if nbytes and tris else None, 3, "B")])
     if not rows:
         return None

@@ -107,12 +107,14 @@ def print_table(rows: list[dict], peer_rows: list[dict], device) -> None:
         print(f"{r['scene']:13s} {r['mode'] + ('*' if r['best'] else ''):18s} {r['mrays']:8.2f} {r['build_s']:7.2f} "
               f"{r['bytes'] / 2**20:8.1f}  {r['call']}")
     head = (f"{'scene':13s} {'tris':>9s} {'layout':34s} {'grid':>11s} {'build s':>8s} {'fps':>6s} {'Mrays/s':>8s} "
-            f"{'best Embree':>18s} {'E Mrays/s':>9s} {'ours/E':>7s} {'cells':>6s} {'tests':>6s} {'hit%':>5s} {'agree%':>8s}")
+            f"{'best Embree':>18s} {'E Mrays/s':>9s} {'ours/E':>7s} {'cells':>6s} {'tests':>6s} {'hit%':>5s} "
+            f"{'agree%':>8s}")
     print(head)
     for r in rows:
         b = "-" if r["build_s"] is None else f"{r['build_s']:.3f}"
         print(f"{r['scene']:13s} {r['triangles']:9d} {r['layout']:34s} {r['res']:>11s} {b:>8s} "
-              f"{r['fps']:6.2f} {r['mrays']:8.2f} {r['embree_mode']:>18s} {r['embree_mrays']:9.2f} {r['ratio_best']:7.2f} "
+              f"{r['fps']:6.2f} {r['mrays']:8.2f} {r['embree_mode']:>18s} {r['embree_mrays']:9.2f} "
+              f"{r['ratio_best']:7.2f} "
               f"{r['cells']:6.1f} {r['tests']:6.1f} {100 * r['hit_share']:5.1f} {100 * r['agree']:8.4f}")
 
 
