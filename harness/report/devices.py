@@ -14,8 +14,6 @@ devices ran one after another, so a ratio between columns carries this machine's
 from __future__ import annotations
 
 import json
-import os
-import shutil
 from pathlib import Path
 
 from harness.errors import GridbenchError
@@ -139,21 +137,12 @@ def render_page(run_dir: Path, entries: list[dict], out: Path, report_dirs: list
 def build_multi_report(run_dir: Path, out_root: Path) -> Path:
     """Every device's report, then the side-by-side page; `<out_root>/latest` points at it."""
     from harness.outputs import check_folder
-    from harness.report.publish import build_report, point_latest
+    from harness.report.publish import build_report, point_latest, replace_folder
     run_dir = Path(run_dir).resolve()
     entries = read_devices(run_dir)
     root = check_folder(out_root, "--out")
     report_dirs = [build_report(run_dir.parent / e["run"], root).parent.name for e in entries]
     final = root / run_dir.name
-    tmp = root / f".{run_dir.name}.tmp{os.getpid()}"
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir()
-    try:
-        render_page(run_dir, entries, tmp, report_dirs)
-        if final.exists():
-            shutil.rmtree(final)
-        os.replace(tmp, final)
-    finally:
-        shutil.rmtree(tmp, ignore_errors=True)
+    replace_folder(final, lambda tmp: render_page(run_dir, entries, tmp, report_dirs))
     point_latest(root, final)
     return final / "index.html"

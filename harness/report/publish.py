@@ -107,13 +107,21 @@ def build_report(run_dir: str | Path | None = None, out_root: str | Path = REPOR
     if final.exists() and not _same_run(final, run_dir):
         raise GridbenchError(f"{final} holds the report of a different run with the same id; "
                              f"refusing to overwrite it (move it away or choose another --out)")
-    tmp = root / f".{run_dir.name}.tmp{os.getpid()}"
+    replace_folder(final, lambda tmp: render(run_dir, tmp, df, meta))
+    point_latest(root, final)
+    return final / "index.html"
+
+
+def replace_folder(final: Path, write) -> None:
+    """`write(folder)` into a hidden temporary folder beside `final`, then put it in final's place
+    (an existing one is moved aside first and removed after), so a reader never sees half of it."""
+    tmp = final.parent / f".{final.name}.tmp{os.getpid()}"
     shutil.rmtree(tmp, ignore_errors=True)
     tmp.mkdir()
     try:
-        render(run_dir, tmp, df, meta)
+        write(tmp)
         if final.exists():
-            old = root / f".{run_dir.name}.old{os.getpid()}"
+            old = final.parent / f".{final.name}.old{os.getpid()}"
             os.replace(final, old)
             os.replace(tmp, final)
             shutil.rmtree(old, ignore_errors=True)
@@ -121,5 +129,3 @@ def build_report(run_dir: str | Path | None = None, out_root: str | Path = REPOR
             os.replace(tmp, final)
     finally:
         shutil.rmtree(tmp, ignore_errors=True)
-    point_latest(root, final)
-    return final / "index.html"
