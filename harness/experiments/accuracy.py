@@ -1,8 +1,8 @@
 """Experiment "accuracy": what each numerical shortcut costs in wrong rays, and each safeguard in time.
 
 Per scene, for every combination of [accuracy] intersections x traversals x overlaps (one layout),
-and for Embree (the C++ peer, 16-ray coherent packets on all cores) with its robust mode on and off: the device time of `frames` traces of the
-`size`² primary rays (after one warm-up trace, whose hits are the ones compared), the grid's
+and for Embree (the C++ peer, 16-ray coherent packets on all cores) with its robust mode on and
+off: the device time of `frames` traces of the `size`² primary rays (after one warm-up trace, whose hits are the ones compared), the grid's
 references and bytes, and the error against the float64 reference of the same rays, computed in
 the same run: Moller-Trumbore in float64 with the robust DDA on the exact-overlap grid
 (`REFERENCE`). Errors: the share of rays whose hit/miss or triangle differs, and the largest and
@@ -108,7 +108,7 @@ def combinations(acc):
 
 def measure(ctx, scene) -> list[dict]:
     from harness.grids.memory import grid_bytes
-    from harness.trace.peer import EmbreePeer
+    from harness.trace.peer import RECOMMENDED, PeerMode, PeerScenes
     from harness.trace.rays import camera_rays
     cfg, acc, name = ctx.config, ctx.config.accuracy, scene.name
     rays, _ = camera_rays(scene.camera, acc.size, acc.size)
@@ -133,8 +133,10 @@ def measure(ctx, scene) -> list[dict]:
                 for k, x in errors(hits, ref).items()]
     del timed, shared
     if acc.embree:  # the C++ peer in Embree's recommended primary-ray mode, robust on and off
+        # The render experiment's committed scenes when it ran on this scene: no second BVH build.
+        peers = getattr(ctx, "peers", {}).get(name) or PeerScenes(scene.mesh, [RECOMMENDED])
         for robust in (True, False):
-            peer = EmbreePeer(scene.mesh, robust=robust)
+            peer = peers.scene(PeerMode(16, True, robust, "medium"))
             v = "embree-robust" if robust else "embree-fast"
             out.append(row(EXPERIMENT, name, v, "bytes_total", peer.memory_bytes, "B"))
             hits = peer.trace(rays)
@@ -144,7 +146,6 @@ def measure(ctx, scene) -> list[dict]:
             out.append(row(EXPERIMENT, name, v, "rays", rays.n, "count"))
             out += [row(EXPERIMENT, name, v, k, x, "share" if k == "differ_share" else "count" if "differ" in k else "ratio")
                     for k, x in errors(hits, ref).items()]
-            del peer
     if cfg.scenes and cfg.scenes[0].name == name:
         out += crack_test(ctx)
     return out

@@ -104,7 +104,12 @@ def _peer_rows(ctx, scene, rays):
     from harness.trace.peer import PeerScenes
     name = scene.name
     peers = PeerScenes(scene.mesh, ctx.config.render.embree_modes)
-    best, times = peers.fastest(rays, ctx.config.run.frames)
+    # The scenes stay committed until the run moves to the next scene (the accuracy experiment
+    # traces the robust and fast ones too); where there is no run context, only the best is kept.
+    shared = getattr(ctx, "peers", None)
+    best, times = peers.fastest(rays, ctx.config.run.frames, release=shared is None)
+    if shared is not None:
+        shared[name] = peers
     out = []
     for mode, ts in times.items():
         build_s, nbytes = peers.builds[mode.scene_key]

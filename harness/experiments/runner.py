@@ -42,6 +42,7 @@ class RunContext:
     run: Run
     progress: bool = False
     grids: dict = field(default_factory=dict)  # scene -> {layout: grid}, shared by build and render
+    peers: dict = field(default_factory=dict)  # scene -> Embree's committed scenes, shared by render and accuracy
 
 
 def measurements_for(artefacts) -> list[str]:
@@ -142,6 +143,7 @@ def run_config(cfg: Config, *, only=None, resume: str | None = None, root: Path 
         for m in todo:
             run.write_part(m, entry.name, modules[m].measure(ctx, scene))
         ctx.grids.pop(scene.name, None)
+        ctx.peers.pop(scene.name, None)
     if "figure5" in modules:
         for point in tqdm(modules["figure5"].sweep_points(cfg), desc="figure5 sweep", disable=not progress):
             if not run.has_part("figure5", point):

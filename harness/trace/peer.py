@@ -168,16 +168,17 @@ class PeerScenes:
         peer.run(mode, rays)
         return peer.last_seconds
 
-    def fastest(self, rays: Rays, repeats: int = 3) -> tuple[PeerMode, dict[PeerMode, list[float]]]:
+    def fastest(self, rays: Rays, repeats: int = 3,
+                release: bool = True) -> tuple[PeerMode, dict[PeerMode, list[float]]]:
         """Every mode's trace times on these rays (`repeats` after a warm-up) and the mode with
-        the lowest median: the speed peer. Only the best mode's scene is kept afterwards."""
+        the lowest median: the speed peer. With `release`, only the best mode's scene is kept."""
         times: dict[PeerMode, list[float]] = {}
         for key in dict.fromkeys(m.scene_key for m in self.modes):
             for mode in (m for m in self.modes if m.scene_key == key):
                 self.time(mode, rays)  # warm-up: first touch of the BVH pages
                 times[mode] = [self.time(mode, rays) for _ in range(max(1, repeats))]
             best = min(times, key=lambda m: statistics.median(times[m]))
-            for k in [k for k in self.scenes if k != best.scene_key]:
+            for k in [k for k in self.scenes if release and k != best.scene_key]:
                 del self.scenes[k]
         return best, times
 
