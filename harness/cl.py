@@ -304,6 +304,11 @@ class Device:
     def has_fp64(self) -> bool:
         return "cl_khr_fp64" in self.device.extensions
 
+    @property
+    def programs(self) -> list[cl.Program]:
+        """Every program built so far, in build order (what a run compiled, for its identity)."""
+        return [k.program for k in self._programs.values()]
+
     def program(self, filename: str, defines: dict[str, object] | None = None) -> Kernels:
         source = (KERNELS / filename).read_text()
         opts = list(BASE_OPTIONS) + [f"-I{KERNELS}"]

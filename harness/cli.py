@@ -19,7 +19,7 @@ COMMAND_MODULES = (
     "harness.trace.commands",
     "harness.experiments.runner",
     "harness.report.commands",
-    "harness.perf",
+    "harness.perf.commands",
     "harness.devices",
 )
 

@@ -1,8 +1,9 @@
-"""Run results: the tidy schema, atomic writes, resumable runs and the testbed record.
+"""Run results: the tidy schema, atomic writes and resumable runs.
 
 A run lives in `results/<run-id>/`:
     results.csv   one row per (experiment, scene, variant, metric, repeat): value and unit
-    meta.json     the testbed, the config (path, hash, text), start/end time, status
+    meta.json     the testbed (harness.testbed), the metric identity (harness.perf.identity), the config
+                  (path, hash, text), start/end time, status
     files/        images and other artefacts the report links to
 
 While it runs the folder is `results/<run-id>.partial/`, and each finished (experiment, scene)
@@ -14,33 +15,23 @@ complete, a resumed run redoes only the parts it lacks, and no run overwrites an
 from __future__ import annotations
 
 import csv
-import dataclasses
-import hashlib
-import importlib.util
 import io
 import json
 import math
-import os
-import platform
 import re
-import subprocess
 import time
 from dataclasses import dataclass
-from importlib import metadata
 from pathlib import Path
 
 import numpy as np
 import pandas as pd
 
-from harness import KERNELS as KERNELS_DIR
 from harness import ROOT
 from harness.errors import GridbenchError
 
 COLUMNS = ["experiment", "scene", "variant", "metric", "value", "unit", "repeat"]
 RESULTS = ROOT / "results"
 PARTIAL = ".partial"
-LIBRARIES = ("numpy", "pyopencl", "pocl-binary-distribution", "embreex", "trimesh", "pandas",
-             "matplotlib", "OpenImageIO", "gridbench_ref")
 
 
 def row(experiment: str, scene: str, variant: str, metric: str, value, unit: str, repeat: int = 0) -> dict:
@@ -218,120 +209,3 @@ def latest_run(root: Path = RESULTS) -> Path:
     if not runs:
         raise GridbenchError(f"no complete run under {root}; run `make reproduce` or `make smoke` first")
     return max(runs, key=lambda p: (p / "meta.json").stat().st_mtime)
-
-
-def _git() -> dict[str, str]:
-    def git(*args):
-        try:
-            return subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True, timeout=10).stdout.strip()
-        except (OSError, subprocess.SubprocessError):
-            return ""
-    return {"git_commit": git("rev-parse", "HEAD"), "git_dirty": str(bool(git("status", "--porcelain", "--untracked-files=no")))}
-
-
-def _cpu_model() -> str:
-    try:
-        for line in Path("/proc/cpuinfo").read_text().splitlines():
-            if line.startswith("model name"):
-                return line.split(":", 1)[1].strip()
-    except OSError:
-        pass
-    return platform.processor() or platform.machine()
-
-
-def _memory_gib() -> str:
-    try:
-        kb = int(Path("/proc/meminfo").read_text().split()[1])
-        return f"{kb / 2**20:.1f}"
-    except (OSError, ValueError, IndexError):
-        return ""
-
-
-def testbed(device=None) -> dict[str, str]:
-    """Everything that identifies where a number was measured."""
-    out = {"cpu": _cpu_model(), "cpu_cores": str(os.cpu_count()), "memory_gib": _memory_gib(),
-           "os": platform.platform(), "python": platform.python_version(), "host": platform.node()}
-    for lib in LIBRARIES:
-        try:
-            out[f"version_{lib}"] = metadata.version(lib)
-        except metadata.PackageNotFoundError:
-            out[f"version_{lib}"] = ""
-    if device is not None:
-        out.update(device.testbed())
-    from harness.trace.peer import peer_info  # the speed peer: Embree's version, ISA and threading
-    out.update({f"embree_{k}": v for k, v in peer_info().items()})
-    out.update(_git())
-    return out
-
-
-def testbed_key(tb: dict) -> str:
-    """Runs whose timings may be compared: same CPU, cores, OpenCL device and driver."""
-    return "|".join(tb.get(k, "") for k in ("cpu", "cpu_cores", "cl_device", "cl_driver_version", "cl_platform_version"))
-
-
-# Metric identity (harness.perf): what produced an experiment's numbers, hashed at run time.
-WORKLOAD = {  # the config parts that define what an experiment measures (its inputs), per experiment
-    "build": ("scenes",), "render": ("scenes", "render"), "figure1": ("scenes", "render"), "figure5": ("figure5",)}
-SAMPLE_SIZE_KEYS = ("repeats", "frames", "warmup")  # change how often, not what, so not part of identity
-
-
-def _sha(*parts: str) -> str:
-    h = hashlib.sha256()
-    for p in parts:
-        h.update(p.encode())
-        h.update(b"\0")
-    return h.hexdigest()[:12]
-
-
-def _plain(x):
-    if dataclasses.is_dataclass(x):
-        return {k: _plain(v) for k, v in dataclasses.asdict(x).items() if k not in SAMPLE_SIZE_KEYS}
-    if isinstance(x, (list, tuple)):
-        return [_plain(v) for v in x]
-    return x
-
-
-def _compiled_programs(device) -> list[str]:
-    """Source and build options of every program in the device's cache, less the include path
-    (which names the checkout, not the program; the headers are in the `kernels` hash)."""
-    out = []
-    try:
-        import pyopencl as cl
-        for k in (getattr(device, "_programs", None) or {}).values():
-            prog = k.program
-            opts = prog.get_build_info(device.device, cl.program_build_info.OPTIONS)
-            words, kept = opts.split(), []
-            for i, w in enumerate(words):
-                if not (w.startswith("-I") or (i and words[i - 1] == "-I")):  # "-Ipath" and "-I path"
-                    kept.append(w)
-            opts = " ".join(kept)
-            out.append(f"{prog.get_info(cl.program_info.SOURCE)}\n{opts}")
-    except Exception:  # no device or another cache layout: identity falls back to the kernels hash
-        return []
-    return sorted(out)
-
-
-def versions(cfg, modules: dict[str, str], device=None) -> dict[str, dict[str, str]]:
-    """Per experiment, the hashes of what produced its metrics (recorded in meta.json as `versions`).
-
-    `benchmark` is the metric's identity, as airspeed velocity's benchmark version: the experiment
-    module's source and the config's workload for it (scenes, scales, seeds, image size; not the
-    repeat counts). Two runs whose `benchmark` differs measured different things and are never
-    compared. The code under test is hashed beside it but is not part of the identity, so that a
-    kernel change is compared with its old self and shows what it did: `kernels` (every file under
-    kernels/), `programs` (the source and build options, e.g. the -D defines, of every OpenCL
-    program the run compiled, from the device's program cache; partial on a resumed run), `config` (the grid and
-    render sections: overlap test, rho, row order, layouts).
-    """
-    kernels = _sha(*(f"{p.name}\n{p.read_text()}" for p in sorted(KERNELS_DIR.iterdir()) if p.is_file()))
-    programs = _sha(*_compiled_programs(device))
-    config = _sha(json.dumps({"grid": _plain(cfg.grid), "render": _plain(cfg.render)}, sort_keys=True))
-    out = {}
-    for experiment, module in modules.items():
-        spec = importlib.util.find_spec(module)
-        source = Path(spec.origin).read_text() if spec and spec.origin else module
-        parts = WORKLOAD.get(experiment) or ("scenes", *((experiment,) if hasattr(cfg, experiment) else ()))
-        workload = {part: _plain(getattr(cfg, part)) for part in parts}
-        out[experiment] = {"benchmark": _sha(module, source, json.dumps(workload, sort_keys=True)),
-                           "kernels": kernels, "programs": programs, "config": config}
-    return out

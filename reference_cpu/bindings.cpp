@@ -1,4 +1,4 @@
-// nanobind module `gridbench_ref`: the C++ FILLOFFSETS reference, wrapped by harness/reference.py.
+// nanobind module `gridbench_ref`: the C++ FILLOFFSETS reference, wrapped by harness/grids/cpu_reference.py.
 #include <nanobind/nanobind.h>
 #include <nanobind/ndarray.h>
 #include <nanobind/stl/optional.h>

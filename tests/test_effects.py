@@ -12,7 +12,7 @@ from harness.config import load_config
 from harness.errors import GridbenchError
 from harness.experiments import frames
 from harness.experiments.runner import entry_scene
-from harness.oracle import EmbreeOracle
+from harness.trace.oracle import EmbreeOracle
 from harness.trace.rays import camera_rays
 from harness.trace.shading import Renderer
 from harness.trace.tracer import build_grid

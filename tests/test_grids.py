@@ -194,7 +194,7 @@ def test_unknown_options_are_rejected(device):
 
 
 def test_opencl_fill_offsets_equals_cpp_reference(builds):
-    from harness.reference import cpu_fill_offsets
+    from harness.grids.cpu_reference import cpu_fill_offsets
     for (name, overlap), (mesh, geom, grids) in builds.items():
         g = grids["compressed"]
         cpu = cpu_fill_offsets(g.D, geom.res)
@@ -232,7 +232,7 @@ def test_repeated_builds_are_checked_for_determinism(device):
 
 def test_numpy_first_fit_grows_its_occupancy_while_searching():
     """A grid whose first fit needs NH beyond the initial 2 * nonEmpty + Mx slots."""
-    from harness.reference import cpu_fill_offsets
+    from harness.grids.cpu_reference import cpu_fill_offsets
     res = (194, 12, 1)
     bits = np.random.default_rng(0).random(194 * 12) < 0.3
     D = np.packbits(np.concatenate([bits, np.zeros(-len(bits) % 32, bool)]), bitorder="little").view(np.uint32)

@@ -5,7 +5,7 @@ reference (mt64 + robust DDA) and with Embree."""
 import numpy as np
 import pytest
 
-from harness.oracle import EmbreeOracle
+from harness.trace.oracle import EmbreeOracle
 from harness.scenes import load_scene
 from harness.scenes.mesh import Mesh
 from harness.trace.cracks import crack_rays, miss_shares

@@ -3,7 +3,7 @@
 import numpy as np
 import pytest
 
-from harness.oracle import EmbreeOracle, agreement
+from harness.trace.oracle import EmbreeOracle, agreement
 from harness.scenes.mesh import Mesh
 from harness.trace.rays import Hits, Rays
 

@@ -4,7 +4,7 @@ import numpy as np
 import pytest
 
 from harness.errors import GridbenchError
-from harness.oracle import EmbreeOracle, agreement
+from harness.trace.oracle import EmbreeOracle, agreement
 from harness.scenes import load_scene
 from harness.scenes.mesh import Mesh
 from harness.trace.peer import ALL_MODES, EmbreePeer, PeerMode, PeerScenes, is_peer_variant, peer_info

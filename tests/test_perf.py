@@ -6,10 +6,12 @@ import json
 import numpy as np
 import pytest
 
-from harness import perf_ab, perf_history
 from harness.cli import main
-from harness.perf import compare_runs, save_baseline, smallest_p, table
-from harness.perf_rules import INFORMATIONAL, rule
+from harness.perf import ab as perf_ab
+from harness.perf import history as perf_history
+from harness.perf.baseline import save_baseline
+from harness.perf.compare import compare_runs, smallest_p, table
+from harness.perf.rules import INFORMATIONAL, rule
 from harness.results import new_run, row
 
 TESTBED = {"cpu": "Test CPU", "cpu_cores": "2", "cl_device": "pocl-test", "cl_driver_version": "3.0",

@@ -11,7 +11,7 @@ import pytest
 
 from harness.errors import GridbenchError
 from harness.grids.reference import fill_offsets, row_masks, row_order
-from harness.reference import STRATEGIES, FillOffsetsResult, cpu_fill_offsets, popcount_cells
+from harness.grids.cpu_reference import STRATEGIES, FillOffsetsResult, cpu_fill_offsets, popcount_cells
 
 
 def pack(bits: np.ndarray) -> np.ndarray:

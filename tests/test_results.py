@@ -6,7 +6,6 @@ import pandas as pd
 import pytest
 
 from harness.errors import GridbenchError
-from harness import results
 from harness.results import COLUMNS, latest_run, load_run, new_run, resume_run, row
 
 
@@ -43,12 +42,3 @@ def test_load_run_rejects_missing_files(tmp_path):
     pd.DataFrame({"experiment": ["a"]}).to_csv(d / "results.csv", index=False)
     with pytest.raises(GridbenchError, match="missing columns"):
         load_run(d)
-
-
-def test_testbed_names_the_machine(device):
-    tb = results.testbed(device)
-    for key in ("cpu", "cpu_cores", "cl_platform", "cl_device", "cl_driver_version", "version_pyopencl", "git_commit"):
-        assert key in tb
-    assert "PoCL" in tb["cl_platform_version"] or tb["cl_platform_version"]
-    assert results.testbed_key(tb) == results.testbed_key(dict(tb, host="elsewhere"))
-    assert results.testbed_key(tb) != results.testbed_key(dict(tb, cl_device="another GPU"))

@@ -7,7 +7,7 @@ from harness.cl import StageTimes
 from harness.errors import GridbenchError
 from harness.grids.reference import build_compressed, build_uniform
 from harness.grids.resolution import GridGeometry, grid_geometry
-from harness.oracle import EmbreeOracle, agreement
+from harness.trace.oracle import EmbreeOracle, agreement
 from harness.scenes.mesh import Mesh
 from harness.trace.rays import Rays, load_rays, save_hits, tile_order
 from harness.trace.shading import Effects, Renderer

@@ -7,7 +7,7 @@ import pytest
 from harness.errors import GridbenchError
 from harness.grids.reference import build_rank
 from harness.grids.resolution import GridGeometry, grid_geometry
-from harness.oracle import EmbreeOracle, agreement
+from harness.trace.oracle import EmbreeOracle, agreement
 from harness.scenes.mesh import Mesh
 from harness.trace.rays import Rays
 from harness.trace.shading import Renderer

@@ -153,7 +153,7 @@ def measure(ctx, scene) -> list[dict]:
 
 def crack_test(ctx) -> list[dict]:
     from harness.grids.build import build_grid
-    from harness.oracle import EmbreeOracle
+    from harness.trace.oracle import EmbreeOracle
     from harness.scenes import load_scene
     from harness.trace.cracks import crack_rays, miss_shares
     cfg, acc, out = ctx.config, ctx.config.accuracy, []

@@ -61,7 +61,7 @@ def _frames(ctx, scene, variant: str, grid, reference, peer, occluded=None, **tr
     frame paired with a trace of the fastest Embree mode (`peer`: a callable timing one trace)
     and, for each declared effect, with Embree's occlusion queries on the frame's own shadow or AO
     rays (`occluded(kind, rays)`: a callable timing them; rows peer_occluded_<shadow|ao>_s)."""
-    from harness.oracle import agreement
+    from harness.trace.oracle import agreement
     from harness.trace.shading import Renderer
     cfg, name = ctx.config, scene.name
     r = Renderer(ctx.device, scene.mesh, grid, scene.camera, scene.light, scene.effects, cfg.render.size, **tracer_kw)
@@ -122,7 +122,7 @@ def _peer_rows(ctx, scene, rays):
 
 
 def measure(ctx, scene) -> list[dict]:
-    from harness.oracle import EmbreeOracle
+    from harness.trace.oracle import EmbreeOracle
     from harness.trace.rays import camera_rays
     cfg, name = ctx.config, scene.name
     rays, _ = camera_rays(scene.camera, cfg.render.size, cfg.render.size)  # the Renderer's rays and order

@@ -18,7 +18,9 @@ from tqdm import tqdm
 
 from harness.config import ARTEFACTS, Config
 from harness.errors import GridbenchError
-from harness.results import RESULTS, Run, new_run, resume_run, testbed, versions, write_json
+from harness.perf.identity import versions
+from harness.results import RESULTS, Run, new_run, resume_run, write_json
+from harness.testbed import testbed
 
 NEEDS = {
     "table1": ("build", "render"),

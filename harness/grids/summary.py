@@ -21,7 +21,7 @@ from harness.scenes.mesh import Mesh
 def cpu_fill_offsets_runs(grid: CompressedGrid, repeats: int) -> list[float]:
     """Seconds of each timed run of the C++ reference on the grid's D (after one warm-up run);
     raises if its O or NH differ from the OpenCL build's."""
-    from harness.reference import cpu_fill_offsets
+    from harness.grids.cpu_reference import cpu_fill_offsets
     geom = grid.geometry
     order = row_order_permutation(grid.D, geom.res, grid.row_order)
     runs = [cpu_fill_offsets(grid.D, geom.res, order) for _ in range(max(1, repeats) + 1)][1:]

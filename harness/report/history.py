@@ -1,5 +1,5 @@
 """The report's performance-history section: the trend of the main metrics across the runs that
-`python -m harness history append` recorded (harness.perf_history) on this run's testbed.
+`python -m harness history append` recorded (harness.perf.history) on this run's testbed.
 
 Only entries with the same testbed key and the same config file name are drawn, so that times
 from another machine and scenes at another scale never share a line; the run being reported is
@@ -16,11 +16,11 @@ import matplotlib
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 
-from harness import perf_history  # noqa: E402
+from harness.perf import history as perf_history  # noqa: E402
 from harness.report import paper  # noqa: E402
 from harness.report.figures import _log as readable_log  # noqa: E402  (the report's log-axis labels)
 from harness.report.html import MISSING, esc, figure, mbytes, ms, note, num, section, table  # noqa: E402
-from harness.results import testbed_key  # noqa: E402
+from harness.testbed import testbed_key  # noqa: E402
 
 # (experiment, variant, metric, title, formatter): what a change to a kernel moves first.
 MAIN = (("build", "compressed", "bytes_total", "compressed grid memory", mbytes),

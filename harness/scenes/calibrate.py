@@ -58,7 +58,7 @@ class GridStats:
 
 def first_fit_nh(D: np.ndarray, res: tuple[int, int, int]) -> tuple[int, str]:
     try:
-        from harness.reference import cpu_fill_offsets  # the C++ FILLOFFSETS, when built
+        from harness.grids.cpu_reference import cpu_fill_offsets  # the C++ FILLOFFSETS, when built
         return int(cpu_fill_offsets(D, res).nh), "c++ first fit"
     except Exception:  # not built yet, or a different signature: use the numpy loop
         from harness.grids.reference import fill_offsets

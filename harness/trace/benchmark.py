@@ -35,7 +35,7 @@ def bench_scene(device, name: str, scale: float, size: int, frames: int, layouts
                 embree_modes=ALL_MODES) -> tuple[list[dict], list[dict]]:
     """(a row per traced variant of ours, a row per Embree mode)."""
     from harness.cl import StageTimes
-    from harness.oracle import EmbreeOracle, agreement
+    from harness.trace.oracle import EmbreeOracle, agreement
     from harness.scenes import load_scene
     from harness.trace.rays import camera_rays
     from harness.trace.shading import Renderer

@@ -5,7 +5,7 @@ each revision is copied into a temporary folder (`git archive REV`, or the worki
 and untracked-but-not-ignored files for WORKTREE), and the config runs from each copy in turn,
 A B, B A, A B, ... for `--rounds` rounds, so that drift of the machine's load hits both sides
 alike. Each side's rounds are merged into one run whose samples are the rounds' medians (see
-`merge`) and compared with the timing gates of harness.perf; both sides ran on this machine, so
+`merge`) and compared with the timing gates of harness.perf.compare; both sides ran on this machine, so
 their testbeds are the same. Five rounds (the default) are the fewest at which the one-sided
 Mann-Whitney test can reach p < 0.05 on round medians (1/252; four give 1/70, three only 1/20).
 
@@ -30,7 +30,7 @@ import pandas as pd
 
 from harness import ROOT
 from harness.errors import GridbenchError
-from harness.results import COLUMNS, RESULTS, load_run, write_json
+from harness.results import COLUMNS, load_run, write_json
 
 WORKTREE = "WORKTREE"
 
@@ -104,28 +104,3 @@ def ab(a: str, b: str, config: str, rounds: int, only: list[str], out: Path, log
         return merge(runs["A"], out / "A"), merge(runs["B"], out / "B")
     finally:
         shutil.rmtree(work, ignore_errors=True)
-
-
-def register(sub) -> None:
-    p = sub.add_parser("ab", help="time two revisions interleaved in one job and compare them")
-    p.add_argument("--a", default="HEAD", help="revision A, the reference (default HEAD)")
-    p.add_argument("--b", default=WORKTREE, help=f"revision B (default {WORKTREE}: the working tree)")
-    p.add_argument("--config", default="configs/smoke.toml", help="config path inside each revision")
-    p.add_argument("--rounds", type=int, default=5, help="rounds of A and B (default 5)")
-    p.add_argument("--only", action="append", default=[], help="artefacts to run (default: the config's)")
-    p.add_argument("--out", type=Path, help="where the merged runs go (default results/ab-<time>)")
-    p.set_defaults(func=_cli)
-
-
-def _cli(args) -> int:
-    from harness.perf import compare_runs, table
-    from harness.limits import check_repeats
-    check_repeats("--rounds", args.rounds)
-    out = args.out or RESULTS / f"ab-{time.strftime('%Y%m%d-%H%M%S')}"
-    if out.exists():
-        raise GridbenchError(f"{out} exists; choose another --out")
-    a, b = ab(args.a, args.b, args.config, args.rounds, args.only, out)
-    c = compare_runs(a, b)
-    print(f"compare A {a} B {b}")
-    print(table(c, only_changes=True))
-    return 1 if c.failed else 0

@@ -13,8 +13,8 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
-from harness.errors import GridbenchError
-from harness.results import RESULTS, load_run, testbed_key
+from harness.results import RESULTS, load_run
+from harness.testbed import testbed_key
 
 HISTORY = RESULTS / "history.jsonl"
 
@@ -69,37 +69,3 @@ def append(run_dir: Path, path: Path | None = None) -> tuple[Path, bool]:
 
 def for_testbed(entries: list[dict], key: str) -> list[dict]:
     return [e for e in entries if e.get("testbed_key") == key]
-
-
-def register(sub) -> None:
-    p = sub.add_parser("history", help="the performance history: append a run, or show the trend")
-    hs = p.add_subparsers(dest="history_command", required=True)
-    a = hs.add_parser("append", help="append a complete run to <results>/history.jsonl")
-    a.add_argument("run_dir", type=Path)
-    a.add_argument("--file", type=Path, help="history file (default: history.jsonl beside the run)")
-    a.set_defaults(func=_append_cli)
-    s = hs.add_parser("show", help="print the main metrics of every entry")
-    s.add_argument("--file", type=Path, default=HISTORY)
-    s.add_argument("--metric", action="append", help="metric names (experiment/scene/variant/metric) to show")
-    s.set_defaults(func=_show_cli)
-
-
-def _append_cli(args) -> int:
-    path, added = append(args.run_dir, args.file)
-    print(f"{'appended' if added else 'already in'} {path}")
-    return 0
-
-
-def _show_cli(args) -> int:
-    entries = load(args.file)
-    if not entries:
-        raise GridbenchError(f"{args.file}: no history yet (make perf-check appends to it)")
-    names = args.metric or sorted({m for e in entries for m in e["metrics"]
-                                   if m.endswith(("compressed/bytes_total", "compressed/build_total_s"))
-                                   and m.startswith("build/")})
-    for e in entries:
-        print(f"{e['run_id']}  {e['git_commit'][:10]}{'+' if e.get('git_dirty') == 'True' else ''}  {e['testbed_key']}")
-        for m in names:
-            if m in e["metrics"]:
-                print(f"    {m} = {e['metrics'][m]['median']:.6g} {e['metrics'][m]['unit']}")
-    return 0

@@ -1,31 +1,30 @@
 """Compare two runs metric by metric and gate on regressions (`python -m harness compare BASE NEW`).
 
 A metric is identified by (experiment, scene, variant, metric) and its experiment's `benchmark`
-version (meta.json `versions`, see harness.results.versions): when the versions differ the
+version (meta.json `versions`, see harness.perf.identity): when the versions differ the
 benchmark itself changed and the metric is reported as "not compared", never as pass or fail.
 
 Deterministic metrics (bytes, counts, NH, references, agreement, counters per ray) are compared
-with the tolerance of their unit (harness.perf_rules); a move in the worse direction, or any move
+with the tolerance of their unit (harness.perf.rules); a move in the worse direction, or any move
 of a metric with no good direction, fails. Timings are judged only as the ratio of medians
 NEW / BASE with two gates together, an effect size and a one-sided Mann–Whitney U test over the
 repeats, and only when both runs have the same `testbed_key`; otherwise they are shown, not judged.
-Only the totals in perf_rules.GATED_TIMINGS can fail; other timings are shown with their verdict.
+Only the totals in rules.GATED_TIMINGS can fail; other timings are shown with their verdict.
 A metric present in BASE and absent from NEW fails ("missing"), and so does a comparison in which
 no metric of BASE was judged at all (an empty baseline, or every benchmark changed): a gate that
-compares nothing must not pass. `baseline` refuses a run with no rows or without its gated totals.
+compares nothing must not pass (and harness.perf.baseline refuses such a baseline).
 """
 
 from __future__ import annotations
 
 import math
-from dataclasses import asdict, dataclass, field
-from pathlib import Path
+from dataclasses import dataclass, field
 
 import numpy as np
 
-from harness.perf_rules import Rule, rule, tolerance_text
-from harness.errors import GridbenchError
-from harness.results import RESULTS, load_run, testbed_key
+from harness.perf.rules import Rule, rule, tolerance_text
+from harness.results import load_run
+from harness.testbed import testbed_key
 
 EFFECT, ALPHA = 0.10, 0.05
 KEY = ["experiment", "scene", "variant", "metric"]
@@ -237,7 +236,7 @@ def table(c: Comparison, only_changes: bool = False) -> str:
     out = [f"Rules: {tolerance_text()}; worse direction or any move of a metric with no good direction fails.",
            f"Timings (unit s): median ratio NEW/BASE beyond {c.effect:.0%} AND one-sided Mann-Whitney p < {c.alpha:g} "
            f"over the repeats, only on the same testbed ({'same' if c.same_testbed else 'NOT the same'} here); "
-           "only the totals in perf_rules.GATED_TIMINGS can fail, other timings are SHOWN.",
+           "only the totals in harness.perf.rules.GATED_TIMINGS can fail, other timings are SHOWN.",
            *(f"Note: {n}" for n in c.notes), "", line(head), line(["-" * w for w in widths] + ["-" * 3]),
            *(line(r) for r in rows), "",
            "Summary: " + ", ".join(f"{k} {n}" for k, n in sorted(counts.items()))]
@@ -250,92 +249,3 @@ def table(c: Comparison, only_changes: bool = False) -> str:
     elif not c.problem:
         out.append("OK: no regression.")
     return "\n".join(out)
-
-
-# -- commands ---------------------------------------------------------------------------------------
-
-def register(sub) -> None:
-    p = sub.add_parser("compare", help="compare two runs metric by metric; exit 1 on a regression")
-    p.add_argument("base", type=Path, help="the reference run folder (e.g. results/baseline)")
-    p.add_argument("new", type=Path, help="the run to judge")
-    p.add_argument("--effect", type=float, default=EFFECT, help="timing effect-size gate (default 0.10 = 10%%)")
-    p.add_argument("--alpha", type=float, default=ALPHA, help="timing significance gate (default 0.05)")
-    p.add_argument("--changes", action="store_true", help="list only metrics that are not exactly equal")
-    p.add_argument("--json", type=Path, help="also write the verdicts as JSON here")
-    p.set_defaults(func=_compare_cli)
-    b = sub.add_parser("baseline", help="copy a run's results.csv and meta.json to results/baseline/")
-    b.add_argument("run_dir", type=Path)
-    b.add_argument("--to", type=Path, default=RESULTS / "baseline")
-    b.set_defaults(func=_baseline_cli)
-    from harness import perf_ab, perf_history
-    perf_history.register(sub)
-    perf_ab.register(sub)
-
-
-def _compare_cli(args) -> int:
-    import json
-
-    from harness.outputs import atomic_write, check_output
-    if not (math.isfinite(args.effect) and args.effect >= 0):
-        raise GridbenchError(f"--effect must be a finite share >= 0 (0.10 = 10%), got {args.effect}")
-    if not 0 < args.alpha < 1:
-        raise GridbenchError(f"--alpha must lie in (0, 1), got {args.alpha}")
-    if args.json:
-        check_output(args.json, "--json")
-    c = compare_runs(args.base, args.new, args.effect, args.alpha)
-    print(f"compare BASE {args.base} NEW {args.new}")
-    print(table(c, args.changes))
-    if args.json:
-        text = json.dumps([dict(asdict(v), fails=v.fails) for v in c.verdicts], indent=1) + "\n"
-        atomic_write(args.json, lambda p: p.write_text(text), "--json")
-    return 1 if c.failed else 0
-
-
-def baseline_problems(df) -> list[str]:
-    """Why a run's rows cannot serve as the baseline: no rows, or a gated total missing (or not a
-    finite number) where its experiment and variant were measured for a scene."""
-    if df.empty:
-        return ["it has no rows (were all its experiments switched off?)"]
-    from harness.perf_rules import GATED_TIMINGS
-    out = []
-    present = set(map(tuple, df[["experiment", "scene", "variant"]].drop_duplicates().to_numpy()))
-    finite = df[np.isfinite(df["value"].to_numpy(dtype=float))]
-    measured = set(map(tuple, finite[["experiment", "scene", "variant", "metric"]].drop_duplicates().to_numpy()))
-    for e, s, v in sorted(present):
-        for ge, gv, gm in sorted(GATED_TIMINGS):
-            if (ge, gv) == (e, v) and (e, s, v, gm) not in measured:
-                out.append(f"gated metric {e}/{s}/{v}/{gm} is missing or not a number")
-    if not any((e, v, m) in GATED_TIMINGS for e, _s, v, m in measured):
-        out.append(f"it has none of the gated totals ({', '.join('/'.join(k) for k in sorted(GATED_TIMINGS))})")
-    return out
-
-
-def save_baseline(run_dir: Path, to: Path) -> Path:
-    """Replace `to` by a copy of the run's results.csv and meta.json, checked first: they parse,
-    and the rows can gate (`baseline_problems`)."""
-    import os
-    import shutil
-    to = Path(to)
-    if to.exists() and not to.is_dir():
-        raise GridbenchError(f"--to {to}: is a file, not a baseline folder")
-    df, _ = load_run(run_dir)
-    problems = baseline_problems(df)
-    if problems:
-        more = f" (and {len(problems) - 1} more)" if len(problems) > 1 else ""
-        raise GridbenchError(f"{run_dir}: refusing it as the baseline: {problems[0]}{more}")
-    tmp = to.with_name(f".{to.name}.tmp{os.getpid()}")
-    shutil.rmtree(tmp, ignore_errors=True)
-    tmp.mkdir(parents=True)
-    for f in ("results.csv", "meta.json"):
-        shutil.copyfile(Path(run_dir) / f, tmp / f)
-    old = to.with_name(f".{to.name}.old{os.getpid()}")
-    if to.exists():
-        os.replace(to, old)
-    os.replace(tmp, to)
-    shutil.rmtree(old, ignore_errors=True)
-    return to
-
-
-def _baseline_cli(args) -> int:
-    print(save_baseline(args.run_dir, args.to))
-    return 0

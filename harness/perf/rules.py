@@ -1,7 +1,7 @@
 """Which metrics CI judges and how: timing or deterministic, the tolerance, and which way is worse.
 
 A metric with unit "s" is a timing: it is judged only as a ratio of medians with two gates
-together (harness.perf). Every other unit (B, count, share, ratio, mean, px) is deterministic for
+together (harness.perf.compare). Every other unit (B, count, share, ratio, mean, px) is deterministic for
 the same build of the same rays and is compared with the tolerance of its unit. The exceptions,
 shown but never judged, are listed in INFORMATIONAL with the reason; add to it rather than
 loosening a tolerance.
@@ -70,7 +70,7 @@ def rule(experiment: str, variant: str, metric: str, unit: str) -> Rule:
             return Rule("info", why)
     if unit in TIMING_UNITS:
         gated = (experiment, variant, metric) in GATED_TIMINGS
-        return Rule("timing" if gated else "timing-shown", "" if gated else "not a gated total (perf_rules.GATED_TIMINGS)")
+        return Rule("timing" if gated else "timing-shown", "" if gated else "not a gated total (rules.GATED_TIMINGS)")
     abs_tol, rel_tol = TOLERANCE.get(unit, DEFAULT_TOLERANCE)
     return Rule("deterministic", abs_tol=abs_tol, rel_tol=rel_tol, direction=direction(metric))
 
