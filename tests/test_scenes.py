@@ -53,17 +53,17 @@ def test_standin_counts(name, scale):
 
 
 def test_paper_counts_at_full_scale():
-    from harness.scenes import PAPER_TRIANGLES
+    from harness.scenes import paper_triangles
     from harness.scenes.primitives import lattice_for
 
-    assert PAPER_TRIANGLES["lucy"] == 28_060_000
+    assert paper_triangles("lucy") == 28_060_000
     for name in ("buddha", "thai_statue", "lucy"):  # statues: the lattice count, without generating
         from harness.scenes.statues import SHAPES
-        n = lattice_for(PAPER_TRIANGLES[name], SHAPES[name].dims)
+        n = lattice_for(paper_triangles(name), SHAPES[name].dims)
         t = 4 * (n[0] * n[1] + n[1] * n[2] + n[2] * n[0])
-        assert abs(t - PAPER_TRIANGLES[name]) <= 0.005 * PAPER_TRIANGLES[name]
+        assert abs(t - paper_triangles(name)) <= 0.005 * paper_triangles(name)
     for name in ("fairy_forest", "conference"):
-        assert load_scene(name, cache=False).mesh.n_triangles == PAPER_TRIANGLES[name]
+        assert load_scene(name, cache=False).mesh.n_triangles == paper_triangles(name)
 
 
 @pytest.mark.parametrize("name", STANDINS)

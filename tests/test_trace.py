@@ -101,7 +101,7 @@ def test_closed_sphere_from_far_has_no_cracks(device):
 def test_standins_agree_with_embree(device, name):
     scenes = pytest.importorskip("harness.scenes")
     from harness.trace.rays import camera_rays
-    scene = scenes.load_scene(name, scale=min(1.0, 20000 / scenes.PAPER_TRIANGLES[name]))
+    scene = scenes.load_scene(name, scale=min(1.0, 20000 / scenes.paper_triangles(name)))
     rays, _ = camera_rays(scene.camera, 128, 128)
     extra = random_rays(scene.mesh, 5, 8000)
     both = Rays.checked(np.vstack([rays.origins, extra.origins]), np.vstack([rays.directions, extra.directions]),

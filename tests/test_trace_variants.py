@@ -134,8 +134,8 @@ def test_skipping_by_hand(device):
 
 def test_skipping_with_effects_and_a_standin(device):
     """Occlusion rays (shadows, AO) walk with skipping too; a stand-in frame keeps its hits."""
-    from harness.scenes import PAPER_TRIANGLES, load_scene
-    scene = load_scene("conference", scale=20000 / PAPER_TRIANGLES["conference"])
+    from harness.scenes import load_scene, paper_triangles
+    scene = load_scene("conference", scale=20000 / paper_triangles("conference"))
     grid = build_grid(device, scene.mesh, "compressed")[0]
     fx = ("diffuse", "shadows", "ao:2")
     a = Renderer(device, scene.mesh, grid, scene.camera, scene.light, fx, 96).render()
@@ -284,8 +284,8 @@ def test_slices_by_hand(device):
 def test_slices_on_a_standin_with_effects(device):
     """A camera's frame: the slice walk's primary hits are the DDA walk's; shadows and AO (the
     one-ray any-hit walk in the same program) shade the same image."""
-    from harness.scenes import PAPER_TRIANGLES, load_scene
-    scene = load_scene("conference", scale=20000 / PAPER_TRIANGLES["conference"])
+    from harness.scenes import load_scene, paper_triangles
+    scene = load_scene("conference", scale=20000 / paper_triangles("conference"))
     grid = build_grid(device, scene.mesh, "compressed")[0]
     fx = ("diffuse", "shadows", "ao:2")
     a = Renderer(device, scene.mesh, grid, scene.camera, scene.light, fx, 96, skip=4).render()

@@ -2,27 +2,10 @@
 
 from __future__ import annotations
 
-import tomllib
-from functools import lru_cache
-from pathlib import Path
-
-from harness import ROOT
-from harness.errors import GridbenchError
+from harness.paper_reference import reference
 from harness.report.data import PAPER_SCENES
 
-REFERENCE = ROOT / "configs" / "paper_reference.toml"
 SCENES = PAPER_SCENES
-
-
-@lru_cache(maxsize=4)
-def reference(path: Path = REFERENCE) -> dict:
-    try:
-        with open(path, "rb") as f:
-            return tomllib.load(f)
-    except FileNotFoundError:
-        raise GridbenchError(f"{path}: the paper's reference numbers are missing") from None
-    except tomllib.TOMLDecodeError as exc:
-        raise GridbenchError(f"{path}: {exc}") from None
 
 
 def table2(scene: str) -> dict:

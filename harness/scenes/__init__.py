@@ -1,11 +1,12 @@
 """Scenes: the paper's five models as procedural stand-ins, hard cases, and real mesh files.
 
 `load_scene(name_or_path)` is the one entry point. Stand-ins (`STANDINS`) have the paper's triangle
-counts (Table 2) times `scale`, are deterministic for a seed and are cached on disk (`cache.py`);
-hard cases (`HARD_CASES`, each < 50 K triangles, `scale` ignored) are rebuilt every time; a path
-ending in .ply/.obj/.stl/.glb/.gltf is read with trimesh (`files.py`). Every mesh goes through
-`Mesh.checked`. What each stand-in imitates, and how, is documented in `statues.py` and
-`gamelike.py`; `calibrate.py` compares their grids with the paper's.
+counts (Table 2, read from configs/paper_reference.toml) times `scale`, are deterministic for a seed
+and are cached on disk (`cache.py`); hard cases (`HARD_CASES`, each < 50 K triangles, `scale`
+ignored) are rebuilt every time; a path ending in .ply/.obj/.stl/.glb/.gltf is read with trimesh
+(`files.py`). Every mesh goes through `Mesh.checked`. What each stand-in imitates, and how, is
+documented in `statues.py` and `gamelike.py`; `calibrate.py` (`harness calibrate`) compares their
+grids with the paper's.
 """
 
 from __future__ import annotations
@@ -17,6 +18,7 @@ from pathlib import Path
 import numpy as np
 
 from harness.errors import GridbenchError
+from harness.paper_reference import paper_triangles
 from harness.scenes.camera import Camera, fit_camera
 from harness.scenes.mesh import Mesh
 
@@ -26,9 +28,6 @@ STANDINS = ("fairy_forest", "conference", "buddha", "thai_statue", "lucy")
 HARD_CASES = ("flat_plane", "single_triangle", "cell_plane_triangles", "needles_slivers", "zero_area",
               "watertight_sphere", "offset_1e6", "scaled_1e-6", "teapot_stadium")
 SCENES = STANDINS + HARD_CASES
-
-PAPER_TRIANGLES = {"fairy_forest": 173_980, "conference": 282_760, "buddha": 1_090_000,
-                   "thai_statue": 10_000_000, "lucy": 28_060_000}
 
 DESCRIPTIONS = {
     "fairy_forest": "Fairy Forest stand-in (game-like): a dense fairy, mushrooms and trees among grass "
@@ -92,7 +91,7 @@ def _generate_standin(name: str, n: int, rng: np.random.Generator, progress) -> 
 
 
 def standin_count(name: str, scale: float) -> int:
-    return int(round(PAPER_TRIANGLES[name] * scale))
+    return int(round(paper_triangles(name) * scale))
 
 
 def _load_standin(name: str, scale: float, seed: int, cache: bool, progress: bool) -> Scene:
@@ -103,7 +102,7 @@ def _load_standin(name: str, scale: float, seed: int, cache: bool, progress: boo
     n = standin_count(name, scale)
     if n < 1000:
         raise GridbenchError(f"scene {name}: scale {scale} gives {n} triangles; use a scale of at least "
-                             f"{1000 / PAPER_TRIANGLES[name]:.2g}")
+                             f"{1000 / paper_triangles(name):.2g}")
     from harness.limits import check_triangles
     check_triangles(f"scene {name}: scale {scale:g}", n)
     path = sc.cache_path(name, GENERATOR_VERSION, scale, seed)

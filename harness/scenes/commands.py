@@ -1,4 +1,5 @@
-"""`python -m harness scenes` (list every scene) and `python -m harness scene NAME --export out.ply`."""
+"""The scene commands: `scenes` (list every scene), `scene NAME --export out.ply`, `calibrate` (the
+stand-ins' grids beside the paper's Table 2) and `pictures` (an Embree picture of each stand-in)."""
 
 from __future__ import annotations
 
@@ -20,6 +21,18 @@ def register(sub) -> None:
     q.add_argument("--scale", type=float, default=1.0)
     q.add_argument("--seed", type=int, default=0)
     q.set_defaults(func=cmd_scene)
+    c = sub.add_parser("calibrate", help="grid memory of the stand-ins beside the paper's Table 2 (numpy, no OpenCL)")
+    c.add_argument("names", nargs="*", help="stand-ins to calibrate (default: all five)")
+    c.add_argument("--scale", type=float, default=1.0, help="stand-in triangle count multiplier (default 1)")
+    c.add_argument("--seed", type=int, default=0)
+    c.add_argument("--no-nh", action="store_true", help="estimate NH by the non-empty count (fast)")
+    c.set_defaults(func=cmd_calibrate)
+    pic = sub.add_parser("pictures", help="trace each stand-in with Embree from its camera and save a PNG")
+    pic.add_argument("names", nargs="*", help="scenes or mesh files (default: the five stand-ins)")
+    pic.add_argument("--size", type=int, default=512, help="image edge in pixels (default 512)")
+    pic.add_argument("--scale", type=float, default=1.0, help="stand-in triangle count multiplier (default 1)")
+    pic.add_argument("--out", type=Path, help="folder for <name>.png (default reports/standins)")
+    pic.set_defaults(func=cmd_pictures)
 
 
 def cmd_scenes(args) -> int:
@@ -72,4 +85,44 @@ def cmd_scene(args) -> int:
             raise GridbenchError(f"{out}: cannot write ({type(exc).__name__}: {exc})") from None
     atomic_write(out, write, "--export")
     print(f"wrote {out}: {m.n_triangles} triangles, {m.n_vertices} vertices ({scene.description})")
+    return 0
+
+
+def cmd_calibrate(args) -> int:
+    from harness.paper_reference import paper_memory_ratio
+    from harness.scenes import STANDINS, load_scene
+    from harness.scenes.calibrate import CALIBRATION_RHO, HEADER, calibration_line, grid_stats
+
+    names = args.names or list(STANDINS)
+    unknown = [n for n in names if n not in STANDINS]
+    if unknown:
+        raise GridbenchError(f"calibrate: {', '.join(unknown)} is not a stand-in; the paper's Table 2 has "
+                             f"{', '.join(STANDINS)}")
+    print(f"scale {args.scale:g}, rho {CALIBRATION_RHO:g}, exact overlap; memory in MB = 1e6 bytes")
+    print(HEADER)
+    for name in names:
+        scene = load_scene(name, scale=args.scale, seed=args.seed, cache=True, progress=True)
+        stats = grid_stats(scene.mesh, nh=not args.no_nh)
+        print(calibration_line(scene, stats, paper_memory_ratio(name)), flush=True)
+    return 0
+
+
+def cmd_pictures(args) -> int:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    from harness.limits import check_size
+    from harness.outputs import atomic_write, check_folder
+    from harness.scenes import STANDINS, load_scene
+    from harness.scenes.pictures import PICTURES, render
+
+    check_size("--size", args.size)
+    out = check_folder(args.out or PICTURES, "--out")
+    for name in args.names or list(STANDINS):
+        scene = load_scene(name, scale=args.scale, progress=True)
+        img, frac = render(scene, args.size)
+        path = atomic_write(out / f"{scene.name}.png", lambda p, img=img: plt.imsave(p, img), "--out")
+        print(f"{scene.name}: {scene.mesh.n_triangles} triangles, {frac:.1%} of pixels hit -> {path}", flush=True)
     return 0

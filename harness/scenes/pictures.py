@@ -1,19 +1,19 @@
-"""Pictures of the stand-ins: `python -m harness.scenes.pictures [--size 512] [--scale S] [names]`.
+"""Pictures of the stand-ins (`python -m harness pictures [--size 512] [--scale S] [names]`).
 
 Each scene is traced with Embree (embreex) from its own camera, one primary ray per pixel, and
 shaded with the paper's diffuse term from the scene's light plus a little headlight, so the
 picture shows what the camera frames and how the surface is carved. Written to
-`reports/standins/<name>.png`; also prints the fraction of pixels that hit the model.
+`reports/standins/<name>.png` (`PICTURES`) unless told otherwise, with the fraction of pixels that
+hit the model.
 """
 
 from __future__ import annotations
 
-import argparse
-from pathlib import Path
-
 import numpy as np
 
 from harness import ROOT
+
+PICTURES = ROOT / "reports" / "standins"
 
 
 def render(scene, size: int = 512) -> tuple[np.ndarray, float]:
@@ -45,32 +45,3 @@ def render(scene, size: int = 512) -> tuple[np.ndarray, float]:
     base = np.array([0.92, 0.85, 0.72])
     img[hit] = shade[:, None] * base
     return img.reshape(size, size, 3).clip(0, 1), float(hit.mean())
-
-
-def main(argv: list[str] | None = None) -> int:
-    import matplotlib
-
-    matplotlib.use("Agg")
-    import matplotlib.pyplot as plt
-
-    from harness.scenes import STANDINS, load_scene
-
-    p = argparse.ArgumentParser(prog="python -m harness.scenes.pictures", description=__doc__.splitlines()[0])
-    p.add_argument("--size", type=int, default=512)
-    p.add_argument("--scale", type=float, default=1.0)
-    p.add_argument("--out", default=str(ROOT / "reports" / "standins"))
-    p.add_argument("names", nargs="*", default=list(STANDINS))
-    args = p.parse_args(argv)
-    out = Path(args.out)
-    out.mkdir(parents=True, exist_ok=True)
-    for name in args.names:
-        scene = load_scene(name, scale=args.scale, progress=True)
-        img, frac = render(scene, args.size)
-        path = out / f"{name}.png"
-        plt.imsave(path, img)
-        print(f"{name}: {scene.mesh.n_triangles} triangles, {frac:.1%} of pixels hit -> {path}", flush=True)
-    return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
