@@ -186,7 +186,8 @@ def load_run(run_dir: str | Path) -> tuple[pd.DataFrame, dict]:
     """A complete run's results and meta; raises if it is incomplete or malformed."""
     d = Path(run_dir)
     if d.name.endswith(PARTIAL):
-        raise GridbenchError(f"{d} is an interrupted run; resume it with `python -m harness run CONFIG --resume {d.name}`")
+        raise GridbenchError(f"{d} is an interrupted run; resume it with "
+                             f"`python -m harness run CONFIG --resume {d.name}`")
     if not d.is_dir():
         raise GridbenchError(f"{d}: no such run folder")
     try:

@@ -13,6 +13,8 @@ from pathlib import Path
 
 from harness import ROOT
 
+# What must match for two runs' timings to be compared (the rest of the testbed is shown, not matched).
+TIMING_KEYS = ("cpu", "cpu_cores", "cl_device", "cl_driver_version", "cl_platform_version")
 LIBRARIES = ("numpy", "pyopencl", "pocl-binary-distribution", "embreex", "trimesh", "pandas",
              "matplotlib", "OpenImageIO", "gridbench_ref")
 
@@ -23,7 +25,8 @@ def _git() -> dict[str, str]:
             return subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True, timeout=10).stdout.strip()
         except (OSError, subprocess.SubprocessError):
             return ""
-    return {"git_commit": git("rev-parse", "HEAD"), "git_dirty": str(bool(git("status", "--porcelain", "--untracked-files=no")))}
+    dirty = bool(git("status", "--porcelain", "--untracked-files=no"))
+    return {"git_commit": git("rev-parse", "HEAD"), "git_dirty": str(dirty)}
 
 
 def _cpu_model() -> str:
@@ -63,4 +66,4 @@ def testbed(device=None) -> dict[str, str]:
 
 def testbed_key(tb: dict) -> str:
     """Runs whose timings may be compared: same CPU, cores, OpenCL device and driver."""
-    return "|".join(tb.get(k, "") for k in ("cpu", "cpu_cores", "cl_device", "cl_driver_version", "cl_platform_version"))
+    return "|".join(tb.get(k, "") for k in TIMING_KEYS)

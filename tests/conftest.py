@@ -91,6 +91,14 @@ def device(cl_spec):
     return d
 
 
+@pytest.fixture
+def scene_cache(tmp_path, monkeypatch):
+    """A stand-in cache of the test's own, so tests neither read nor fill the user's cache."""
+    path = tmp_path / "cache"
+    monkeypatch.setenv("GRIDBENCH_CACHE", str(path))
+    return path
+
+
 def random_soup(seed: int, n: int = 200, size: float = 0.15) -> Mesh:
     """n independent triangles of about `size` in the unit cube."""
     rng = np.random.default_rng(seed)

@@ -13,9 +13,7 @@ from harness.scenes import load_scene
 from harness.scenes.calibrate import grid_stats
 
 
-@pytest.fixture(autouse=True)
-def _tmp_cache(tmp_path, monkeypatch):
-    monkeypatch.setenv("GRIDBENCH_CACHE", str(tmp_path / "cache"))
+pytestmark = pytest.mark.usefixtures("scene_cache")
 
 
 def test_grid_stats_equal_the_numpy_build():

@@ -57,7 +57,8 @@ def test_planted_deterministic_regression_fails_and_names_the_metric(tmp_path, c
     base, new = make_run(tmp_path), make_run(tmp_path, refs=1300, nbytes=61_000)
     c = compare_runs(base, new)
     failed = {v.name: v.status for v in c.failures}
-    assert failed == {"build/lucy/compressed/references": "REGRESSION", "build/lucy/compressed/bytes_total": "REGRESSION",
+    assert failed == {"build/lucy/compressed/references": "REGRESSION",
+                      "build/lucy/compressed/bytes_total": "REGRESSION",
                       "build/lucy/compressed/references_per_triangle": "REGRESSION"}
     assert main(["compare", str(base), str(new)]) == 1
     out = capsys.readouterr().out

@@ -12,9 +12,7 @@ from harness.errors import GridbenchError
 from harness.scenes import (HARD_CASES, SCENES, STANDINS, load_scene, standin_count)
 
 
-@pytest.fixture(autouse=True)
-def _tmp_cache(tmp_path, monkeypatch):
-    monkeypatch.setenv("GRIDBENCH_CACHE", str(tmp_path / "cache"))
+pytestmark = pytest.mark.usefixtures("scene_cache")
 
 
 def _edges(faces: np.ndarray) -> np.ndarray:

@@ -80,7 +80,8 @@ def merge(runs: list[Path], out: Path) -> Path:
     frames = []
     for i, r in enumerate(runs):
         df, _ = load_run(r)
-        med = df.groupby(["experiment", "scene", "variant", "metric", "unit"], sort=False)["value"].median().reset_index()
+        by_metric = df.groupby(["experiment", "scene", "variant", "metric", "unit"], sort=False)
+        med = by_metric["value"].median().reset_index()
         frames.append(med.assign(repeat=i))
     _, meta = load_run(runs[0])
     out.mkdir(parents=True)

@@ -150,9 +150,11 @@ def _notes(base_meta: dict, new_meta: dict, experiments, same_testbed: bool) -> 
     for e in experiments:
         bv, nv = (base_meta.get("versions") or {}).get(e), (new_meta.get("versions") or {}).get(e)
         if not bv or not nv:
-            notes.append(f"{e}: no version recorded on the {'base' if not bv else 'new'} side; compared as the same benchmark")
+            side = "base" if not bv else "new"
+            notes.append(f"{e}: no version recorded on the {side} side; compared as the same benchmark")
         elif bv.get("benchmark") != nv.get("benchmark"):
-            notes.append(f"{e}: benchmark changed ({bv.get('benchmark')} -> {nv.get('benchmark')}): its metrics are not compared")
+            notes.append(f"{e}: benchmark changed ({bv.get('benchmark')} -> {nv.get('benchmark')}): "
+                         "its metrics are not compared")
         else:
             moved = [k for k in IMPLEMENTATION if bv.get(k) != nv.get(k)]
             if moved:
@@ -160,14 +162,16 @@ def _notes(base_meta: dict, new_meta: dict, experiments, same_testbed: bool) -> 
     return notes
 
 
-def compare(base_df, base_meta: dict, new_df, new_meta: dict, effect: float = EFFECT, alpha: float = ALPHA) -> Comparison:
+def compare(base_df, base_meta: dict, new_df, new_meta: dict, effect: float = EFFECT,
+            alpha: float = ALPHA) -> Comparison:
     same_testbed = testbed_key(base_meta.get("testbed", {})) == testbed_key(new_meta.get("testbed", {}))
     base, new = _groups(base_df), _groups(new_df)
     verdicts = []
     for key in sorted(set(base) | set(new)):
         unit = (base.get(key) or new.get(key))[0]
         r = rule(key[0], key[2], key[3], unit)
-        v = Verdict(*key, unit=unit, kind=r.kind, status="", base=base.get(key, ("", []))[1], new=new.get(key, ("", []))[1])
+        v = Verdict(*key, unit=unit, kind=r.kind, status="", base=base.get(key, ("", []))[1],
+                    new=new.get(key, ("", []))[1])
         bver, nver = _benchmark_version(base_meta, key[0]), _benchmark_version(new_meta, key[0])
         if bver and nver and bver != nver:
             v.status, v.why = "NOT-COMPARED", f"changed benchmark ({bver} -> {nver}), not compared"

@@ -48,7 +48,8 @@ def check_obj(path: Path) -> list[str]:
                 tok = c.split(b"/", 1)[0].decode("ascii", "replace")
                 idx = _int_token(f"{path}, line {n}", tok, "face index")
                 if idx == 0:
-                    raise GridbenchError(f"{path}, line {n}: face index 0: OBJ indices start at 1 (negative ones count back)")
+                    raise GridbenchError(f"{path}, line {n}: face index 0: OBJ indices start at 1 "
+                                         "(negative ones count back)")
                 if idx < -verts:
                     raise GridbenchError(f"{path}, line {n}: face index {idx} counts back past the {verts} vertices "
                                          "defined before it")
@@ -120,7 +121,8 @@ def check_gltf(path: Path) -> list[str]:
     except UnicodeDecodeError as exc:
         raise GridbenchError(f"{path}: not a glTF file (not UTF-8 JSON at byte {exc.start})") from None
     except json.JSONDecodeError as exc:
-        raise GridbenchError(f"{path}, line {exc.lineno}: not valid glTF JSON ({exc.msg}, column {exc.colno})") from None
+        raise GridbenchError(f"{path}, line {exc.lineno}: not valid glTF JSON "
+                             f"({exc.msg}, column {exc.colno})") from None
     if not isinstance(doc, dict):
         raise GridbenchError(f"{path}: not a glTF file (the JSON is not an object)")
     for i, b in enumerate(doc.get("buffers") or []):

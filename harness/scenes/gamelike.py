@@ -212,7 +212,8 @@ def conference(n_triangles: int, rng: np.random.Generator, progress=None) -> Par
     # ceiling lamps: rows of boxes
     lamp = _box((sub(6), 1, sub(2)))
     lt = np.array([[x, 8.6, z] for x in np.linspace(-12, 12, sub(7)) for z in (-5, 0, 5)], float)
-    parts.append(instance((lamp[0] * [1.0, 0.1, 0.3], lamp[1]), rotation_y(np.zeros(len(lt))), np.ones((len(lt), 3)), lt))
+    lamp_shade = (lamp[0] * [1.0, 0.1, 0.3], lamp[1])
+    parts.append(instance(lamp_shade, rotation_y(np.zeros(len(lt))), np.ones((len(lt), 3)), lt))
     # a potted plant in a corner: dense leaves
     pot = _blob((sub(12), sub(12), sub(12)), rng, 0.02)
     parts.append((pot[0] * [0.6, 0.6, 0.6] + [13, 0.6, 8], pot[1]))

@@ -122,6 +122,7 @@ def _check_float32_shape(where: str, v: np.ndarray, v32: np.ndarray, f: np.ndarr
     v64 = np.asarray(v, np.float64)
     if (v64.max(axis=0) > v64.min(axis=0)).any():
         raise GridbenchError(f"{where}: the whole model collapses to the single float32 point {point} (coordinates "
-                             f"reach {float(np.abs(v64).max()):.3g}, extent {float((v64.max(axis=0) - v64.min(axis=0)).max()):.3g}): "
+                             f"reach {float(np.abs(v64).max()):.3g}, "
+                             f"extent {float((v64.max(axis=0) - v64.min(axis=0)).max()):.3g}): "
                              "float32 keeps 24 bits; move the model nearer the origin")
     raise GridbenchError(f"{where}: every vertex is the same point {point}: a zero-size bounding box, nothing to trace")
