@@ -72,6 +72,11 @@ class Run:
     def has_part(self, experiment: str, scene: str) -> bool:
         return self.part_path(experiment, scene).exists()
 
+    def read_part(self, experiment: str, scene: str) -> pd.DataFrame:
+        """The rows of a part already written (e.g. the build experiment's, which the Figure 5
+        sweep reuses for a point that is a configured scene)."""
+        return read_results(self.part_path(experiment, scene))
+
     def write_part(self, experiment: str, scene: str, rows: list[dict]) -> None:
         df = pd.DataFrame(rows, columns=COLUMNS)
         path = self.part_path(experiment, scene)
