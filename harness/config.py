@@ -25,7 +25,7 @@ import typing
 from dataclasses import dataclass, field
 from pathlib import Path
 
-from harness import ROOT, limits
+from harness import ROOT, limits, options
 from harness.errors import GridbenchError
 from harness.trace.effects import Effects
 from harness.trace.peer import ALL_MODES
@@ -53,7 +53,7 @@ class GridSection:
 @dataclass(frozen=True)
 class RenderSection:
     size: int = 1024
-    layouts: tuple[str, ...] = ("compressed", "uncompressed", "compact")
+    layouts: tuple[str, ...] = options.LAYOUTS
     embree_threads: tuple[int, ...] = (1, 2)  # the embreex oracle's threads (the largest is used)
     # The C++ Embree peer's modes (harness.trace.peer): the fastest on each scene is the speed peer.
     embree_modes: tuple[str, ...] = ("1i-robust-medium", "16c-robust-medium", "1i-fast-medium", "16c-fast-medium")
@@ -97,9 +97,9 @@ class Figure5Section:
 
 @dataclass(frozen=True)
 class AccuracySection:
-    intersections: tuple[str, ...] = ("mt", "watertight", "mt64")
+    intersections: tuple[str, ...] = options.INTERSECTIONS
     traversals: tuple[str, ...] = ("dda", "robust")
-    overlaps: tuple[str, ...] = ("bbox", "exact")
+    overlaps: tuple[str, ...] = options.OVERLAPS
     layout: str = "compressed"
     size: int = 1024  # timed frames of size x size primary rays; their hits are the compared ones
     frames: int = 3  # timed traces per variant after one warm-up trace
@@ -121,20 +121,19 @@ class Config:
     accuracy: AccuracySection = field(default_factory=AccuracySection)
 
 
-CHOICES = {
-    "grid.overlap": ("bbox", "exact"),
-    "grid.row_order": ("increasing", "decreasing"),
-    "render.layouts": ("compressed", "uncompressed", "compact", "rank"),
-    "render.skip": (2, 4, 8, 16),
-    "render.slices": (0, 2, 4, 8, 16),
-    "render.slice_packets": (8, 16),
-    "render.slice_culls": ("bounds", "boxes"),
+CHOICES = {  # each option's values from harness.options, the one vocabulary
+    "grid.overlap": options.OVERLAPS,
+    "grid.row_order": options.ROW_ORDERS,
+    "render.layouts": options.ALL_LAYOUTS,
+    "render.skip": tuple(b for b in options.SKIP_BLOCKS if b),  # extra frames: 0 would repeat the plain walk
+    "render.slices": options.SKIP_BLOCKS,
+    "render.slice_packets": options.SLICE_PACKETS,
+    "render.slice_culls": options.SLICE_CULLS,
     "render.embree_modes": ALL_MODES,
-    "accuracy.intersections": ("mt", "watertight", "mt64"),
-    # walks of harness.experiments.accuracy.WALKS: one-ray dda and robust, the 8-ray DDA packet, the slice walk
-    "accuracy.traversals": ("dda", "robust", "packet", "slices", "slices+boxes", "slices16", "slices16+boxes"),
-    "accuracy.overlaps": ("bbox", "exact"),
-    "accuracy.layout": ("compressed", "uncompressed", "compact"),
+    "accuracy.intersections": options.INTERSECTIONS,
+    "accuracy.traversals": tuple(options.WALKS),
+    "accuracy.overlaps": options.OVERLAPS,
+    "accuracy.layout": options.LAYOUTS,
 }
 POSITIVE = {"run.repeats", "run.frames", "grid.rho", "render.size", "scenes.scale", "figure5.scales",
             "figure5.repeats", "render.embree_threads", "accuracy.size", "accuracy.frames",

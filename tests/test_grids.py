@@ -261,3 +261,24 @@ def test_large_triangles_keep_their_cells_through_the_overlap_cache(device, monk
     expect = ref.build_reference_lists(geom, mesh.triangle_vertices(), "exact")
     for layout in ("compressed", "rank", "compact"):
         assert build_grid(device, mesh, layout).grid.cell_lists().equals(expect), layout
+
+
+def test_every_layout_answers_through_its_layout_object(device):
+    """The registry's `Layout` of each layout: its numpy reference equals its OpenCL build, its
+    memory from counts equals the allocated arrays, its list ranges cover L, and its export and
+    tracer arrays are the stored ones."""
+    from harness.grids.layouts import ALL_LAYOUTS, layout_of
+    mesh = random_soup(7)
+    geom = grid_geometry(mesh.vertices, mesh.n_triangles)
+    for name in ALL_LAYOUTS:
+        kind = layout_of(name)
+        grid = build_grid(device, mesh, name).grid
+        assert layout_of(grid) is kind and grid.layout == name
+        assert kind.reference(geom, mesh.triangle_vertices(), "exact", "increasing").cell_lists().equals(grid.cell_lists())
+        counts = {"nh": getattr(grid, "nh", None), "non_empty": getattr(grid, "non_empty", None)}
+        assert kind.memory_from_counts(geom, grid.nl, **counts) == kind.memory(grid), name
+        begin, end = kind.list_ranges(grid)
+        assert int((end.astype(np.int64) - begin).sum()) == grid.nl, name
+        exported = kind.export_arrays(grid)
+        assert exported["L"] is grid.L and all(a.dtype == np.uint32 for a in kind.device_arrays(grid)), name
+        assert kind.trace_defines(grid)[f"LAYOUT_{name.upper()}"]

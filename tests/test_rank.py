@@ -87,8 +87,8 @@ def test_memory_accounting_equals_allocations(builds):
 @pytest.mark.parametrize("block_words", [1, 3, 16])
 def test_other_block_sizes(device, block_words):
     mesh = SCENES[12]  # a sphere: long runs of non-empty cells
-    build = b._Build(DeviceMesh(device, mesh), grid_geometry(mesh.vertices, mesh.n_triangles), "exact")
-    g = b._build_rank(build, block_words)
+    build = b.BuildState(DeviceMesh(device, mesh), grid_geometry(mesh.vertices, mesh.n_triangles), "exact")
+    g = b.build_rank(build, block_words)
     assert g.block_words == block_words
     assert np.array_equal(g.R, block_prefix_counts(g.D, block_words))
     assert g.cell_lists().equals(build_grid(device, mesh, "compressed").grid.cell_lists())

@@ -2,7 +2,8 @@
 
 `build_grid(device, mesh, layout)` runs one build and returns the grid (read back into the
 dataclasses of `harness.grids.layouts`) and the device time of every stage, from that stage's
-own profiling events. Stage names are the timing keys everywhere (results, reports, perf):
+own profiling events. The layout's `Layout.build` runs its stages (`build_compressed`,
+`build_uniform`, `build_rank`) on a `BuildState`. Stage names are the timing keys everywhere (results, reports, perf):
 
     compressed:  compute_domain_bits, count_nonempty_cells, fill_offsets, compute_offsets,
                  compute_prefix_sum, insert_indices
@@ -25,12 +26,12 @@ import pyopencl as cl
 
 from harness.cl import Device, Kernels, StageTimes
 from harness.errors import GridbenchError
-from harness.grids.layouts import ALL_LAYOUTS, RANK_BLOCK_WORDS, CompressedGrid, RankGrid, UniformGrid
-from harness.grids.overlap import OVERLAP_TESTS, overlap_eps
+from harness.grids.layouts import RANK_BLOCK_WORDS, CompressedGrid, Grid, RankGrid, UniformGrid, layout_of
+from harness.grids.overlap import overlap_eps
 from harness.grids.resolution import DEFAULT_RHO, GridGeometry, grid_geometry
+from harness.options import OVERLAPS, ROW_ORDERS, check_choice
 from harness.scenes.mesh import Mesh
 
-ROW_ORDERS = ("increasing", "decreasing")
 TRI_WG = 64  # work-group of the per-triangle and scan kernels on PoCL (it vectorises at >= 8); per device: Tuning.tri_wg
 # FILLOFFSETS work-group: candidate offsets tested in parallel per round. A GPU wants many; on a
 # CPU device PoCL runs the group's work-items one after another, so every item beyond the one
@@ -47,14 +48,14 @@ MASK_POOL_MIN = 1 << 20  # words of the overlap-cache pool (kernels/common.h): a
 MASK_POOL_MAX = 2**31 - 1  # word per triangle beyond (Fairy Forest needs 0.66), offsets < 2^31
 
 
-def grid_params(geom: GridGeometry) -> np.ndarray:
+def build_grid_params(geom: GridGeometry) -> np.ndarray:
     """The 12 floats `kernels/common.h` reads as GP_LO, GP_INV, GP_CELL, GP_EPS."""
     return np.concatenate([geom.lo, geom.inv_cell_size, geom.cell_size, overlap_eps(geom)]).astype(np.float32)
 
 
 @dataclass(frozen=True, eq=False)
 class BuildResult:
-    grid: CompressedGrid | UniformGrid | RankGrid
+    grid: Grid
     stage_seconds: dict[str, float]
     launches: dict[str, int]
 
@@ -70,13 +71,6 @@ class DeviceMesh:
         self.device, self.mesh = device, mesh
         self.verts = device.buffer(mesh.vertices.reshape(-1), cl.mem_flags.READ_ONLY)
         self.faces = device.buffer(mesh.faces.reshape(-1), cl.mem_flags.READ_ONLY)
-
-
-def _check_options(layout: str, overlap: str, row_order: str) -> None:
-    for what, value, allowed in (("layout", layout, ALL_LAYOUTS), ("overlap", overlap, OVERLAP_TESTS),
-                                 ("row order", row_order, ROW_ORDERS)):
-        if value not in allowed:
-            raise GridbenchError(f"unknown {what} {value!r}; choose one of {', '.join(allowed)}")
 
 
 def fill_shape(device: Device) -> tuple[int, int]:
@@ -99,13 +93,14 @@ def _program(device: Device, filename: str, overlap: str, **extra) -> Kernels:
     return device.program(filename, defines)
 
 
-class _Build:
-    """State of one build: device, uploaded mesh, geometry and the stage timer."""
+class BuildState:
+    """State of one build: device, uploaded mesh, geometry and the stage timer; a layout's build
+    (`harness.grids.layouts.Layout.build`) runs its stages on it."""
 
     def __init__(self, dmesh: DeviceMesh, geom: GridGeometry, overlap: str):
         self.dev, self.dmesh, self.geom, self.overlap = dmesh.device, dmesh, geom, overlap
         self.times = StageTimes()
-        self.gp = self.dev.buffer(grid_params(geom), cl.mem_flags.READ_ONLY)
+        self.gp = self.dev.buffer(build_grid_params(geom), cl.mem_flags.READ_ONLY)
         self.res = tuple(np.uint32(m) for m in geom.res)
         self.ntri = np.uint32(dmesh.mesh.n_triangles)
         # The exact test's per-triangle cache (kernels/common.h MASK_ARGS): 4 B per triangle and a
@@ -209,7 +204,8 @@ def row_order_permutation(D: np.ndarray, res: tuple[int, int, int], order: str) 
     return row_order(row_masks(D, res), order).astype(np.uint32)
 
 
-def _build_compressed(b: _Build, row_order: str) -> CompressedGrid:
+def build_compressed(b: BuildState, row_order: str) -> CompressedGrid:
+    """The paper's Algorithm 1: domain bits, their count, FILLOFFSETS, then the shared list stages."""
     geom, dev = b.geom, b.dev
     prog = _program(dev, "build_compressed.cl", b.overlap)
     nwords = (geom.cells + 31) // 32
@@ -229,7 +225,8 @@ def _build_compressed(b: _Build, row_order: str) -> CompressedGrid:
                           dev.read(L, nl), non_empty, capacity)
 
 
-def _build_uniform(b: _Build, layout: str) -> UniformGrid:
+def build_uniform(b: BuildState, layout: str) -> UniformGrid:
+    """Per-cell counts, their scan into M + 1 offsets and the lists; uncompressed writes them as pairs."""
     geom, dev = b.geom, b.dev
     prog = _program(dev, "build_uniform.cl", b.overlap)
     dummy_O = dev.zeros(1)
@@ -244,7 +241,7 @@ def _build_uniform(b: _Build, layout: str) -> UniformGrid:
     return UniformGrid(geom, b.overlap, layout, cells, dev.read(L, nl))
 
 
-def _build_rank(b: _Build, block_words: int = RANK_BLOCK_WORDS) -> RankGrid:
+def build_rank(b: BuildState, block_words: int = RANK_BLOCK_WORDS) -> RankGrid:
     """The rank variant: DOMAINBITS (the compressed build's kernel), a popcount per block of
     `block_words` D words and their scan into the prefix counts R, then the shared COMPUTEOFFSETS,
     scan and INSERTINDICES over nonEmpty dense indices. No FILLOFFSETS and no capacity to grow:
@@ -271,14 +268,11 @@ def build_grid(device: Device, mesh: Mesh | DeviceMesh, layout: str = "compresse
                rho: float = DEFAULT_RHO, overlap: str = "exact", row_order: str = "increasing",
                geometry: GridGeometry | None = None) -> BuildResult:
     """Build one grid on the device; the stage times are device time from profiling events."""
-    _check_options(layout, overlap, row_order)
+    kind = layout_of(layout)
+    check_choice("overlap", overlap, OVERLAPS)
+    check_choice("row order", row_order, ROW_ORDERS)
     dmesh = mesh if isinstance(mesh, DeviceMesh) else DeviceMesh(device, mesh)
     geom = geometry or grid_geometry(dmesh.mesh.vertices, dmesh.mesh.n_triangles, rho)
-    b = _Build(dmesh, geom, overlap)
-    if layout == "compressed":
-        grid = _build_compressed(b, row_order)
-    elif layout == "rank":
-        grid = _build_rank(b)
-    else:
-        grid = _build_uniform(b, layout)
-    return BuildResult(grid, b.times.seconds(), b.times.launches())
+    state = BuildState(dmesh, geom, overlap)
+    grid = kind.build(state, row_order)
+    return BuildResult(grid, state.times.seconds(), state.times.launches())

@@ -6,7 +6,7 @@ import json
 import sys
 
 from harness.errors import GridbenchError
-from harness.grids.layouts import ALL_LAYOUTS, LAYOUTS
+from harness.options import ALL_LAYOUTS, LAYOUTS, OVERLAPS, ROW_ORDERS
 
 MB = 1e6
 
@@ -16,10 +16,10 @@ def register(sub) -> None:
     p.add_argument("--scene", required=True, help="scene name (see `scenes`) or a mesh file")
     p.add_argument("--scale", type=float, default=1.0, help="triangle-count scale of a stand-in")
     p.add_argument("--rho", type=float, default=5.0, help="grid density (paper: 5)")
-    p.add_argument("--overlap", choices=("bbox", "exact"), default="exact")
+    p.add_argument("--overlap", choices=OVERLAPS, default="exact")
     p.add_argument("--layout", choices=ALL_LAYOUTS + ("all",), action="append",
                    help="layout(s) to build and time (repeatable; default compressed; all: the paper's three)")
-    p.add_argument("--row-order", choices=("increasing", "decreasing"), default="increasing")
+    p.add_argument("--row-order", choices=ROW_ORDERS, default="increasing")
     p.add_argument("--repeat", type=int, default=5, help="timed repeats after one warm-up")
     p.add_argument("--device", default=None, help="OpenCL device spec (default PoCL CPU; or PYOPENCL_CTX)")
     p.add_argument("--no-cpu-reference", action="store_true", help="skip the C++ FILLOFFSETS")

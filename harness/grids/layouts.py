@@ -1,4 +1,5 @@
-"""The grid layouts as host-side data, and their canonical per-cell triangle lists.
+"""The grid layouts: their host-side data, their canonical per-cell triangle lists, and the one
+interface (`Layout`) through which the build, the tracer, the memory table and the export use them.
 
 All arrays are exactly what the kernels wrote (uint32; invariants in docs/ARCHITECTURE.md, section 2):
 - `CompressedGrid`: D (ceil(M/32) words), O (My*Mz row offsets), H (NH+1 slot starts), L.
@@ -8,25 +9,27 @@ All arrays are exactly what the kernels wrote (uint32; invariants in docs/ARCHIT
   counts of D's set bits per block of W words), C (nonEmpty + 1 dense cell starts), L.
 
 `LAYOUTS` are the paper's three, which every table and figure shows; `VARIANT_LAYOUTS` are ours,
-opted into where supported; `ALL_LAYOUTS` is both.
+opted into where supported; `ALL_LAYOUTS` is both (names from `harness.options`).
 
 `cell_lists()` turns any of them into the same canonical form (non-empty cell ids ascending, CSR
 offsets, triangle ids sorted inside each cell), so that layouts and references compare with
-`np.array_equal`. `export_npz` writes the documented arrays for checking with numpy alone.
+`np.array_equal`. `layout_of(name or grid)` gives the layout's `Layout` object: its device build
+and numpy reference build, its arrays for the tracer, its memory by component, its list ranges and
+the arrays that define it (for the determinism check), and its export. No other module dispatches
+on a layout's name or type. `export_npz` writes the documented arrays for checking with numpy alone.
 """
 
 from __future__ import annotations
 
+from abc import ABC, abstractmethod
 from dataclasses import dataclass, field
 from pathlib import Path
 
 import numpy as np
 
+from harness.errors import GridbenchError
 from harness.grids.resolution import GridGeometry
-
-LAYOUTS = ("compressed", "uncompressed", "compact")
-VARIANT_LAYOUTS = ("rank",)
-ALL_LAYOUTS = LAYOUTS + VARIANT_LAYOUTS
+from harness.options import ALL_LAYOUTS, LAYOUTS, VARIANT_LAYOUTS  # noqa: F401 (re-exported)
 RANK_BLOCK_WORDS = 8  # W of kernels/rank.h (RANK_W): 256 cells per prefix count
 
 
@@ -183,17 +186,194 @@ class RankGrid:
         return _lists_from_ranges(cells, self.C[k], self.C[k + 1], self.L)
 
 
+U32 = 4  # bytes per stored uint32
+Grid = CompressedGrid | UniformGrid | RankGrid
+NO_ARRAY = np.zeros(1, np.uint32)  # a bound but unread grid argument of the tracer
+
+
+class Layout(ABC):
+    """One grid layout as the harness uses it; a subclass per layout, registered by name.
+
+    The methods that take a grid read only the stored arrays (as the kernels do), so a wrong array
+    shows in every check. `build` runs on the device (harness.grids.build's `BuildState`) and
+    `reference` in numpy (harness.grids.reference); both are imported when called, so that this
+    module, which the configs and the report read, needs no OpenCL."""
+
+    name: str = ""
+    paper: bool = True  # one of the paper's layouts (every table shows it), not a variant
+    sized_by_cells: bool = False  # its memory follows from M and NL alone (no build needed)
+
+    @abstractmethod
+    def build(self, state, row_order: str) -> Grid:
+        """The OpenCL build's stages on `state` (mesh on the device, geometry, stage timer)."""
+
+    @abstractmethod
+    def reference(self, geom: GridGeometry, tris: np.ndarray, overlap: str, row_order: str) -> Grid:
+        """The independent numpy build of the same grid (tests compare the two)."""
+
+    @abstractmethod
+    def device_arrays(self, grid) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+        """The tracer's grid arguments g0, g1, g2 (L is bound after them)."""
+
+    def trace_defines(self, grid) -> dict[str, object]:
+        """The tracer program's layout defines (kernels/trace.h `tr_cell_range`)."""
+        return {f"LAYOUT_{self.name.upper()}": True}
+
+    @abstractmethod
+    def memory(self, grid) -> dict[str, int]:
+        """Bytes per component (bits, offsets, cells, references) of the arrays the build allocated."""
+
+    @abstractmethod
+    def memory_from_counts(self, geom: GridGeometry, nl: int, nh: int | None = None,
+                           non_empty: int | None = None, block_words: int = RANK_BLOCK_WORDS) -> dict[str, int]:
+        """`memory` from the counts alone, without a build (tests check it equals `memory`)."""
+
+    @abstractmethod
+    def list_ranges(self, grid) -> tuple[np.ndarray, np.ndarray]:
+        """(begin, end) in L of every stored list head, empty lists included."""
+
+    @abstractmethod
+    def defining_arrays(self, grid) -> tuple[np.ndarray, ...]:
+        """The arrays a repeated build must reproduce exactly (L's order inside a list may differ)."""
+
+    @abstractmethod
+    def export_arrays(self, grid) -> dict[str, np.ndarray]:
+        """The layout's arrays in a grid export (README, "Grid files")."""
+
+
+class CompressedLayout(Layout):
+    name = "compressed"
+
+    def build(self, state, row_order: str) -> CompressedGrid:
+        from harness.grids.build import build_compressed
+        return build_compressed(state, row_order)
+
+    def reference(self, geom, tris, overlap, row_order) -> CompressedGrid:
+        from harness.grids.reference import build_compressed
+        return build_compressed(geom, tris, overlap, row_order)
+
+    def device_arrays(self, grid):
+        return grid.D, grid.O, grid.H
+
+    def memory(self, grid):
+        return {"bits": grid.D.nbytes, "offsets": grid.O.nbytes, "cells": grid.H.nbytes, "references": grid.L.nbytes}
+
+    def memory_from_counts(self, geom, nl, nh=None, non_empty=None, block_words=RANK_BLOCK_WORDS):
+        if nh is None:
+            raise GridbenchError("the compressed layout's memory needs NH")
+        return {"bits": U32 * ((geom.cells + 31) // 32), "offsets": U32 * geom.rows, "cells": U32 * (nh + 1),
+                "references": U32 * nl}
+
+    def list_ranges(self, grid):
+        return grid.H[:-1], grid.H[1:]
+
+    def defining_arrays(self, grid):
+        return grid.D, grid.O, grid.H
+
+    def export_arrays(self, grid):
+        return {"D": grid.D, "O": grid.O, "H": grid.H, "L": grid.L}
+
+
+class UniformLayout(Layout):
+    """The two uniform-grid baselines, one build (kernels/build_uniform.cl) and one dataclass."""
+
+    sized_by_cells = True
+
+    def build(self, state, row_order: str) -> UniformGrid:
+        from harness.grids.build import build_uniform
+        return build_uniform(state, self.name)
+
+    def reference(self, geom, tris, overlap, row_order) -> UniformGrid:
+        from harness.grids.reference import build_uniform
+        return build_uniform(geom, tris, self.name, overlap)
+
+    def device_arrays(self, grid):
+        return grid.cells, NO_ARRAY, NO_ARRAY
+
+    def memory(self, grid):
+        return {"cells": grid.cells.nbytes, "references": grid.L.nbytes}
+
+    def list_ranges(self, grid):
+        return grid.ranges()
+
+    def defining_arrays(self, grid):
+        return (grid.cells,)
+
+    def export_arrays(self, grid):
+        return {"cells": grid.cells, "L": grid.L}
+
+
+class UncompressedLayout(UniformLayout):
+    name = "uncompressed"  # KS09: a (begin, end) pair per cell
+
+    def memory_from_counts(self, geom, nl, nh=None, non_empty=None, block_words=RANK_BLOCK_WORDS):
+        return {"cells": 2 * U32 * geom.cells, "references": U32 * nl}
+
+
+class CompactLayout(UniformLayout):
+    name = "compact"  # Lagae and Dutré: M + 1 offsets
+
+    def memory_from_counts(self, geom, nl, nh=None, non_empty=None, block_words=RANK_BLOCK_WORDS):
+        return {"cells": U32 * (geom.cells + 1), "references": U32 * nl}
+
+
+class RankLayout(Layout):
+    name = "rank"
+    paper = False
+
+    def build(self, state, row_order: str) -> RankGrid:
+        from harness.grids.build import build_rank
+        return build_rank(state)
+
+    def reference(self, geom, tris, overlap, row_order) -> RankGrid:
+        from harness.grids.reference import build_rank
+        return build_rank(geom, tris, overlap)
+
+    def device_arrays(self, grid):
+        return grid.D, grid.R, grid.C
+
+    def trace_defines(self, grid):
+        return {**super().trace_defines(grid), "RANK_W": grid.block_words}
+
+    def memory(self, grid):
+        return {"bits": grid.D.nbytes, "offsets": grid.R.nbytes, "cells": grid.C.nbytes, "references": grid.L.nbytes}
+
+    def memory_from_counts(self, geom, nl, nh=None, non_empty=None, block_words=RANK_BLOCK_WORDS):
+        if non_empty is None:
+            raise GridbenchError("the rank layout's memory needs the non-empty cell count")
+        words = (geom.cells + 31) // 32
+        return {"bits": U32 * words, "offsets": U32 * (-(-words // block_words) + 1),
+                "cells": U32 * (non_empty + 1), "references": U32 * nl}
+
+    def list_ranges(self, grid):
+        return grid.ranges()
+
+    def defining_arrays(self, grid):
+        return grid.D, grid.R, grid.C
+
+    def export_arrays(self, grid):
+        return {"D": grid.D, "R": grid.R, "C": grid.C, "L": grid.L, "block_words": np.int64(grid.block_words)}
+
+
+LAYOUT_TYPES: dict[str, Layout] = {lay.name: lay for lay in (CompressedLayout(), UncompressedLayout(),
+                                                             CompactLayout(), RankLayout())}
+
+
+def layout_of(layout) -> Layout:
+    """The `Layout` of a layout name or of a grid; a clear error for anything else."""
+    name = getattr(layout, "layout", layout)
+    if not isinstance(name, str) or name not in LAYOUT_TYPES:
+        what = repr(name) if isinstance(name, str) else f"a {type(layout).__name__}"
+        raise GridbenchError(f"unknown layout {what}; choose one of {', '.join(LAYOUT_TYPES)}")
+    return LAYOUT_TYPES[name]
+
+
 def export_npz(grid, path: Path) -> None:
     """Write bbox, resolution and the layout's arrays with their dtypes (see README, "Grid files")."""
     g = grid.geometry
     arrays = {"lo": g.lo, "hi": g.hi, "res": np.asarray(g.res, np.int64),
-              "layout": np.array(grid.layout), "overlap": np.array(grid.overlap)}
-    if isinstance(grid, CompressedGrid):
-        arrays.update(D=grid.D, O=grid.O, H=grid.H, L=grid.L)
-    elif isinstance(grid, RankGrid):
-        arrays.update(D=grid.D, R=grid.R, C=grid.C, L=grid.L, block_words=np.int64(grid.block_words))
-    else:
-        arrays.update(cells=grid.cells, L=grid.L)
+              "layout": np.array(grid.layout), "overlap": np.array(grid.overlap),
+              **layout_of(grid).export_arrays(grid)}
     from harness.outputs import atomic_write
 
     def write(tmp: Path) -> None:

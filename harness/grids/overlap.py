@@ -17,8 +17,8 @@ from __future__ import annotations
 import numpy as np
 
 from harness.grids.resolution import GridGeometry
+from harness.options import OVERLAPS, check_choice
 
-OVERLAP_TESTS = ("bbox", "exact")
 EPS_CELL_FRACTION = np.float32(1e-4)
 EPS_ULPS = np.float32(4.0 * 2.0**-23)
 F32 = np.float32
@@ -83,8 +83,7 @@ def tri_box_overlap(geom: GridGeometry, tris: np.ndarray, coords: np.ndarray) ->
 def triangle_cell_pairs(geom: GridGeometry, tris: np.ndarray, overlap: str = "exact",
                         chunk: int = 1 << 16) -> tuple[np.ndarray, np.ndarray]:
     """All (triangle, cell) overlaps, sorted by cell then triangle: (tri_ids, cell_ids), int64."""
-    if overlap not in OVERLAP_TESTS:
-        raise ValueError(f"overlap must be one of {OVERLAP_TESTS}, got {overlap!r}")
+    check_choice("overlap", overlap, OVERLAPS)
     tri_out, cell_out = [], []
     for start in range(0, len(tris), chunk):
         t = tris[start:start + chunk]

@@ -12,8 +12,8 @@ import numpy as np
 
 from harness.cl import Device
 from harness.grids.build import DeviceMesh, row_order_permutation
-from harness.grids.layouts import LAYOUTS, VARIANT_LAYOUTS, CompressedGrid
-from harness.grids.memory import grid_bytes, layout_bytes, total
+from harness.grids.layouts import ALL_LAYOUTS, CompressedGrid, layout_of
+from harness.grids.memory import total
 from harness.grids.timing import stats, timed_build
 from harness.scenes.mesh import Mesh
 
@@ -38,11 +38,8 @@ def summarize_build(device: Device, mesh: Mesh, layouts=("compressed",), *, repe
     """(summary dict, {layout: grid}) for one mesh."""
     dmesh = DeviceMesh(device, mesh)
     grids, stages, runs = {}, {}, {}
-    for layout in layouts:
-        opts = {"rho": rho, "overlap": overlap}
-        if layout == "compressed":
-            opts["row_order"] = row_order
-        tb = timed_build(device, dmesh, layout, repeats, **opts)
+    for layout in layouts:  # the row order is the compressed build's; the other layouts ignore it
+        tb = timed_build(device, dmesh, layout, repeats, rho=rho, overlap=overlap, row_order=row_order)
         grids[layout], stages[layout] = tb.grid, tb.stage_stats()
         runs[layout] = {stage: [run[stage] for run in tb.stage_runs] for stage in tb.stage_runs[0]}
         runs[layout]["build_total"] = [sum(run.values()) for run in tb.stage_runs]
@@ -55,20 +52,17 @@ def summarize_build(device: Device, mesh: Mesh, layouts=("compressed",), *, repe
         "references": nl, "references_per_triangle": nl / mesh.n_triangles,
         "scene_bytes": mesh.memory_bytes(), "stages": stages, "stage_runs": runs, "device": device.testbed()["cl_device"],
     }
-    memory = {}
     if "compressed" in grids:
         g = grids["compressed"]
         out.update(non_empty=g.non_empty, non_empty_fraction=g.non_empty / geom.cells, nh=g.nh,
                    capacity=g.capacity)
-        memory["compressed"] = grid_bytes(g)
-    for layout in LAYOUTS:
+    memory = {}
+    for layout in ALL_LAYOUTS:  # the paper's layouts sized by M and NL alone appear even when not built
+        kind = layout_of(layout)
         if layout in grids:
-            memory[layout] = grid_bytes(grids[layout])
-        elif layout != "compressed":
-            memory[layout] = layout_bytes(layout, geom, nl)
-    for layout in VARIANT_LAYOUTS:  # variants appear only where they were built
-        if layout in grids:
-            memory[layout] = grid_bytes(grids[layout])
+            memory[layout] = kind.memory(grids[layout])
+        elif kind.paper and kind.sized_by_cells:
+            memory[layout] = kind.memory_from_counts(geom, nl)
     out["memory"] = {k: dict(v, total=total(v)) for k, v in memory.items()}
     if "compressed" in memory:
         out["uncompressed_over_compressed"] = total(memory["uncompressed"]) / total(memory["compressed"])

@@ -15,7 +15,7 @@ import numpy as np
 
 from harness.cl import Device
 from harness.grids.build import BuildResult, DeviceMesh, build_grid
-from harness.grids.layouts import CompressedGrid, RankGrid
+from harness.grids.layouts import layout_of
 from harness.scenes.mesh import Mesh
 
 
@@ -40,30 +40,20 @@ class TimedBuild:
         return {s: stats(v) for s, v in rows.items()}
 
 
-def _list_heads(grid) -> np.ndarray:
-    if isinstance(grid, CompressedGrid):
-        return grid.H
-    if isinstance(grid, RankGrid):
-        return grid.C
-    return grid.cells.reshape(-1)
-
-
 def _same_grid(a, b) -> bool:
-    """Same D, O and list heads, and the same triangle-id sum in every list (O(NL), no sort)."""
-    if isinstance(a, CompressedGrid) and not (np.array_equal(a.D, b.D) and np.array_equal(a.O, b.O)):
+    """The same defining arrays (D, O, list heads, ...) and the same triangle-id sum in every list
+    (O(NL), no sort)."""
+    layout = layout_of(a)
+    if a.layout != b.layout or a.nl != b.nl:
         return False
-    if isinstance(a, RankGrid) and not (np.array_equal(a.D, b.D) and np.array_equal(a.R, b.R)):
-        return False
-    if not np.array_equal(_list_heads(a), _list_heads(b)) or a.nl != b.nl:
+    if not all(np.array_equal(x, y) for x, y in zip(layout.defining_arrays(a), layout.defining_arrays(b))):
         return False
     return np.array_equal(_list_sums(a), _list_sums(b))
 
 
 def _list_sums(grid) -> np.ndarray:
     csum = np.concatenate([[0], np.cumsum(grid.L, dtype=np.int64)])
-    if isinstance(grid, CompressedGrid):
-        return csum[grid.H[1:]] - csum[grid.H[:-1]]
-    begin, end = grid.ranges()
+    begin, end = layout_of(grid).list_ranges(grid)
     return csum[end] - csum[begin]
 
 
