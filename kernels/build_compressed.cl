@@ -27,7 +27,12 @@ __kernel void compute_domain_bits(__global const float *verts, __global const ui
     if (t >= ntri)
         return;
     uint3 m = (uint3)(mx, my, mz);
-    FOR_EACH_OVERLAPPED_CELL(verts, faces, t, gp, m, masks, { atomic_or(&D[cid >> 5], 1u << (cid & 31)); });
+    OverlapCells it = overlap_begin(verts, faces, t, gp, m, masks, pool, pool_used, pool_cap);
+    int3 cell;
+    uint cid;
+    while (overlap_next(&it, gp, m, &cell, &cid))
+        atomic_or(&D[cid >> 5], 1u << (cid & 31));
+    overlap_end(&it, t, masks);
 }
 
 /* NONEMPTYCELLS: population count of D, one partial sum per work-item, then one atomic add. */

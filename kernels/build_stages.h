@@ -3,6 +3,9 @@
  * define SLOT_ARGS, the kernel arguments SLOT_OF reads (default: the row offsets O). */
 #ifndef GRIDBENCH_BUILD_STAGES_H
 #define GRIDBENCH_BUILD_STAGES_H
+#ifndef SLOT_OF
+#error "build_stages.h needs SLOT_OF(cid, cell), the slot of a cell, from the including file"
+#endif
 #include "common.h"
 #include "scan.h"
 
@@ -18,7 +21,12 @@ __kernel void compute_offsets(__global const float *verts, __global const uint *
     if (t >= ntri)
         return;
     uint3 m = (uint3)(mx, my, mz);
-    FOR_EACH_OVERLAPPED_CELL(verts, faces, t, gp, m, masks, { atomic_inc(&counts[SLOT_OF(cid, cell)]); });
+    OverlapCells it = overlap_begin(verts, faces, t, gp, m, masks, pool, pool_used, pool_cap);
+    int3 cell;
+    uint cid;
+    while (overlap_next(&it, gp, m, &cell, &cid))
+        atomic_inc(&counts[SLOT_OF(cid, cell)]);
+    overlap_end(&it, t, masks);
 }
 
 /* INSERTINDICES: after the inclusive scan, counts[slot] is the end of the slot's list; each
@@ -31,9 +39,13 @@ __kernel void insert_indices(__global const float *verts, __global const uint *f
     if (t >= ntri)
         return;
     uint3 m = (uint3)(mx, my, mz);
-    FOR_EACH_OVERLAPPED_CELL(verts, faces, t, gp, m, masks, {
+    OverlapCells it = overlap_begin(verts, faces, t, gp, m, masks, pool, pool_used, pool_cap);
+    int3 cell;
+    uint cid;
+    while (overlap_next(&it, gp, m, &cell, &cid)) {
         uint pos = atomic_dec(&starts[SLOT_OF(cid, cell)]) - 1;
         L[pos] = t;
-    });
+    }
+    overlap_end(&it, t, masks);
 }
 #endif

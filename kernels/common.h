@@ -6,16 +6,10 @@
 #define GRIDBENCH_COMMON_H
 #pragma OPENCL FP_CONTRACT OFF
 
-/* Grid parameters, host layout harness.grids.build.GRID_PARAMS (checked by a test):
- * lo[3], inv_cell[3], cell[3], eps[3] as 12 floats. */
-#define GP_LO 0
-#define GP_INV 3
-#define GP_CELL 6
-#define GP_EPS 9
-#define GP_FLOATS 12
+#include "grid_params.h" /* gp: the build's block, GP_BUILD_* */
 
 /* PoCL 3.0 turns fmin, fmax, fabs and floor into out-of-line calls that stop vectorisation
- * (DESIGN.md, platform notes); these inline forms are exact for the finite inputs used here. */
+ * (docs/ARCHITECTURE.md, platform notes); these inline forms are exact for the finite inputs used here. */
 inline float minf(float a, float b) { return a < b ? a : b; }
 inline float maxf(float a, float b) { return a > b ? a : b; }
 inline float absf(float a) { return as_float(as_uint(a) & 0x7fffffffu); }
@@ -49,7 +43,7 @@ inline int3 cell_coords(float3 p, float3 lo, float3 inv, uint3 m) {
 /* Inclusive cell range of the triangle's bounding box grown by eps. */
 inline void tri_cell_range(float3 a, float3 b, float3 c, __constant const float *gp, uint3 m,
                            int3 *cmin, int3 *cmax) {
-    float3 lo = gp_vec(gp, GP_LO), inv = gp_vec(gp, GP_INV), eps = gp_vec(gp, GP_EPS);
+    float3 lo = gp_vec(gp, GP_BUILD_LO), inv = gp_vec(gp, GP_BUILD_INV), eps = gp_vec(gp, GP_BUILD_EPS);
     float3 tmin = min3f(min3f(a, b), c);
     float3 tmax = max3f(max3f(a, b), c);
     *cmin = cell_coords(tmin - eps, lo, inv, m);
@@ -73,7 +67,7 @@ inline float sign_of(float x) { return x >= 0.0f ? 1.0f : -1.0f; }
 
 inline TriSetup tri_setup(float3 a, float3 b, float3 c, __constant const float *gp) {
     TriSetup s;
-    float3 lo = gp_vec(gp, GP_LO), cs = gp_vec(gp, GP_CELL), eps = gp_vec(gp, GP_EPS);
+    float3 lo = gp_vec(gp, GP_BUILD_LO), cs = gp_vec(gp, GP_BUILD_CELL), eps = gp_vec(gp, GP_BUILD_EPS);
     float3 dp = (cs + eps) + eps;
     float3 v[3] = {a - lo, b - lo, c - lo};
     s.tmin = min3f(min3f(v[0], v[1]), v[2]);
@@ -103,7 +97,7 @@ inline TriSetup tri_setup(float3 a, float3 b, float3 c, __constant const float *
 }
 
 inline bool tri_cell_overlap(const TriSetup *s, int3 cell, __constant const float *gp) {
-    float3 cs = gp_vec(gp, GP_CELL), eps = gp_vec(gp, GP_EPS);
+    float3 cs = gp_vec(gp, GP_BUILD_CELL), eps = gp_vec(gp, GP_BUILD_EPS);
     float3 dp = (cs + eps) + eps;
     float3 p = convert_float3(cell) * cs - eps; /* the grown box is [p, p + dp] */
     float3 q = p + dp;
@@ -132,22 +126,8 @@ inline bool tri_cell_overlap(const TriSetup *s, int3 cell, __constant const floa
 #define MASKED_OVERLAP 0
 #endif
 
-/* The candidate range's cells in loop order (k counts them): in_ = TEST, then RECORD, then BODY
- * for the overlapped cells. */
-#define OVERLAP_LOOP(lo, hi, k, m, TEST, RECORD, BODY)                                          \
-    for (int z_ = lo.z; z_ <= hi.z; ++z_)                                                      \
-        for (int y_ = lo.y; y_ <= hi.y; ++y_)                                                  \
-            for (int x_ = lo.x; x_ <= hi.x; ++x_, ++k) {                                       \
-                int3 cell = (int3)(x_, y_, z_);                                                \
-                bool in_ = TEST;                                                               \
-                RECORD                                                                         \
-                if (!in_)                                                                      \
-                    continue;                                                                  \
-                uint cid = (uint)x_ + m.x * ((uint)y_ + m.y * (uint)z_);                       \
-                BODY                                                                           \
-            }
-
-/* Visit every cell the triangle overlaps: BODY sees `cell` (int3) and `cid` (uint cell id).
+/* The cells a triangle overlaps, as an iterator: overlap_begin, then overlap_next until it returns
+ * false (each call gives the next overlapped cell in loop order, x fastest), then overlap_end.
  * The exact test is cached per triangle, one bit per cell of its candidate range in loop order:
  * the first stage to visit a triangle runs the test and stores the bits; later stages read them
  * instead of repeating the SAT, which dominates these stages. masks[t] = 0: not known; bit 31
@@ -156,62 +136,107 @@ inline bool tri_cell_overlap(const TriSetup *s, int3 cell, __constant const floa
  * pool_used and uses only while it fits in pool_cap words (else the triangle stays "not known"
  * and is tested again: same cells either way). Game-like scenes need the pool: 72 % of the
  * Fairy Forest stand-in's candidate cells lie in ranges over 32 cells. The bbox test needs no
- * cache. Kernels that use this macro take MASK_ARGS. */
+ * cache. Kernels that visit overlapped cells take MASK_ARGS. */
 #define MASK_ARGS __global uint *masks, __global uint *pool, __global uint *pool_used, uint pool_cap
 #define MASK_POOLED 0x80000000u
-#define FOR_EACH_OVERLAPPED_CELL(verts, faces, t, gp, m, masks, BODY)                           \
-    do {                                                                                       \
-        float3 a_, b_, c_;                                                                     \
-        int3 lo_, hi_;                                                                         \
-        load_triangle(verts, faces, t, &a_, &b_, &c_);                                         \
-        tri_cell_range(a_, b_, c_, gp, m, &lo_, &hi_);                                         \
-        int3 n_ = hi_ - lo_ + 1;                                                               \
-        uint cells_ = (uint)(n_.x * n_.y * n_.z);                                              \
-        bool small_ = cells_ < 32u;                                                            \
-        bool single_ = cells_ == 1u; /* inside its one grown cell: no test needed */           \
-        uint known_ = MASKED_OVERLAP ? masks[t] : 0u;                                          \
-        bool pooled_ = (known_ & MASK_POOLED) != 0u;                                           \
-        __global uint *words_ = pool + (pooled_ ? known_ & ~MASK_POOLED : 0u);                 \
-        bool write_ = false; /* this stage runs the test and fills pool words */               \
-        uint found_ = 0u, k_ = 0u, off_ = 0u;                                                  \
-        TriSetup setup_;                                                                       \
-        if (MASKED_OVERLAP && !known_ && !single_) {                                           \
-            setup_ = tri_setup(a_, b_, c_, gp);                                                \
-            if (!small_) {                                                                     \
-                uint need_ = (cells_ + 31u) >> 5;                                              \
-                off_ = atomic_add(pool_used, need_);                                           \
-                write_ = off_ <= pool_cap && need_ <= pool_cap - off_;                         \
-                words_ = pool + off_;                                                          \
-            }                                                                                  \
-        }                                                                                      \
-        if (pooled_ || write_) { /* a large triangle whose bits live in the pool */          \
-            OVERLAP_LOOP(lo_, hi_, k_, m,                                                      \
-                         known_ ? ((words_[k_ >> 5] >> (k_ & 31u)) & 1u) != 0u                 \
-                                : CELL_OVERLAPS(setup_, cell, gp),                             \
-                         if (write_) {                                                         \
-                             found_ |= (in_ ? 1u : 0u) << (k_ & 31u);                          \
-                             if ((k_ & 31u) == 31u) {                                          \
-                                 words_[k_ >> 5] = found_;                                     \
-                                 found_ = 0u;                                                  \
-                             }                                                                 \
-                         },                                                                    \
-                         BODY);                                                                \
-        } else {                                                                               \
-            OVERLAP_LOOP(lo_, hi_, k_, m,                                                      \
-                         known_ ? ((known_ >> k_) & 1u) != 0u                                  \
-                                : (single_ || CELL_OVERLAPS(setup_, cell, gp)),                \
-                         {                                                                     \
-                             if (in_ && small_)                                                \
-                                 found_ |= 1u << k_;                                           \
-                         },                                                                    \
-                         BODY);                                                                \
-        }                                                                                      \
-        if (write_ && (k_ & 31u))                                                              \
-            words_[k_ >> 5] = found_;                                                          \
-        if (MASKED_OVERLAP && !known_ && small_)                                               \
-            masks[t] = found_;                                                                 \
-        if (write_)                                                                            \
-            masks[t] = MASK_POOLED | off_;                                                     \
-    } while (0)
+
+typedef struct {
+    int3 lo, hi;     /* the candidate range */
+    int3 next;       /* the next candidate cell to visit */
+    uint k;          /* its index in loop order */
+    bool small;      /* at most 31 candidates: the bits fit in masks[t] */
+    bool single;     /* one candidate: inside its one grown cell, kept untested */
+    uint known;      /* masks[t] as the stage found it */
+    bool pooled;     /* known is an offset into the pool */
+    bool write;      /* this stage runs the test and fills pool words */
+    __global uint *words;
+    uint found, off; /* bits being gathered, the pool offset this stage took */
+    TriSetup setup;
+} OverlapCells;
+
+inline OverlapCells overlap_begin(__global const float *verts, __global const uint *faces, uint t,
+                                  __constant const float *gp, uint3 m, __global uint *masks, __global uint *pool,
+                                  __global uint *pool_used, uint pool_cap) {
+    OverlapCells it;
+    float3 a, b, c;
+    load_triangle(verts, faces, t, &a, &b, &c);
+    tri_cell_range(a, b, c, gp, m, &it.lo, &it.hi);
+    int3 n = it.hi - it.lo + 1;
+    uint cells = (uint)(n.x * n.y * n.z);
+    it.next = it.lo;
+    it.k = 0u;
+    it.small = cells < 32u;
+    it.single = cells == 1u;
+    it.known = MASKED_OVERLAP ? masks[t] : 0u;
+    it.pooled = (it.known & MASK_POOLED) != 0u;
+    it.words = pool + (it.pooled ? it.known & ~MASK_POOLED : 0u);
+    it.write = false;
+    it.found = 0u;
+    it.off = 0u;
+    if (MASKED_OVERLAP && !it.known && !it.single) {
+        it.setup = tri_setup(a, b, c, gp);
+        if (!it.small) {
+            uint need = (cells + 31u) >> 5;
+            it.off = atomic_add(pool_used, need);
+            it.write = it.off <= pool_cap && need <= pool_cap - it.off;
+            it.words = pool + it.off;
+        }
+    }
+    return it;
+}
+
+/* Whether candidate k (cell `cell`) is overlapped: from the cached bits, or tested and recorded. */
+inline bool overlap_visit(OverlapCells *it, int3 cell, uint k, __constant const float *gp) {
+    bool in;
+    if (it->pooled || it->write) { /* a large triangle whose bits live in the pool */
+        in = it->known ? ((it->words[k >> 5] >> (k & 31u)) & 1u) != 0u : CELL_OVERLAPS(it->setup, cell, gp);
+        if (it->write) {
+            it->found |= (in ? 1u : 0u) << (k & 31u);
+            if ((k & 31u) == 31u) {
+                it->words[k >> 5] = it->found;
+                it->found = 0u;
+            }
+        }
+    } else {
+        in = it->known ? ((it->known >> k) & 1u) != 0u : (it->single || CELL_OVERLAPS(it->setup, cell, gp));
+        if (in && it->small)
+            it->found |= 1u << k;
+    }
+    return in;
+}
+
+/* The next overlapped cell (*cell, and its id *cid); false when the range is done. */
+inline bool overlap_next(OverlapCells *it, __constant const float *gp, uint3 m, int3 *cell, uint *cid) {
+    while (it->next.z <= it->hi.z) {
+        int3 c = it->next;
+        bool in = overlap_visit(it, c, it->k, gp);
+        it->k++;
+        it->next.x++;
+        if (it->next.x > it->hi.x) {
+            it->next.x = it->lo.x;
+            it->next.y++;
+            if (it->next.y > it->hi.y) {
+                it->next.y = it->lo.y;
+                it->next.z++;
+            }
+        }
+        if (in) {
+            *cell = c;
+            *cid = (uint)c.x + m.x * ((uint)c.y + m.y * (uint)c.z);
+            return true;
+        }
+    }
+    return false;
+}
+
+/* Stores what this stage learnt about triangle t for the stages after it. */
+inline void overlap_end(OverlapCells *it, uint t, __global uint *masks) {
+    if (it->write && (it->k & 31u))
+        it->words[it->k >> 5] = it->found;
+    if (MASKED_OVERLAP && !it->known && it->small)
+        masks[t] = it->found;
+    if (it->write)
+        masks[t] = MASK_POOLED | it->off;
+}
 
 #endif
