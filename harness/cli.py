@@ -17,6 +17,7 @@ COMMAND_MODULES = (
     "harness.grids.commands",
     "harness.scenes.commands",
     "harness.trace.commands",
+    "harness.trace.benchmark",
     "harness.experiments.runner",
     "harness.report.commands",
     "harness.perf.commands",

@@ -19,6 +19,8 @@ import json
 import statistics
 from dataclasses import asdict, replace
 
+from harness.options import TraceOptions
+
 
 def register(sub) -> None:
     p = sub.add_parser("devices", help="list the OpenCL devices, the names to choose them by, and their tuning")
@@ -102,10 +104,11 @@ def tune_builds(devices, mesh, rounds: int) -> dict[str, tuple[dict[str, dict[st
     return out
 
 
-TRACE_VARIANTS = {"dda one-ray wg16": dict(packet=1, local_size=16), "dda one-ray wg64": dict(packet=1, local_size=64),
-                  "dda one-ray wg128": dict(packet=1, local_size=128), "dda packet8 wg64": dict(packet=8, local_size=64),
-                  "robust one-ray wg64": dict(traversal="robust", packet=1, local_size=64),
-                  "robust packet8 wg64": dict(traversal="robust", packet=8, local_size=64)}
+TRACE_VARIANTS = {  # name -> (trace options, work-group; None: the device's)
+    "dda one-ray wg16": (TraceOptions(packet=1), 16), "dda one-ray wg64": (TraceOptions(packet=1), 64),
+    "dda one-ray wg128": (TraceOptions(packet=1), 128), "dda packet8 wg64": (TraceOptions(packet=8), 64),
+    "robust one-ray wg64": (TraceOptions(traversal="robust", packet=1), 64),
+    "robust packet8 wg64": (TraceOptions(traversal="robust", packet=8), 64)}
 
 
 def tune_traces(devices, scene, size: int, rounds: int, skip: int) -> dict[str, tuple[dict[str, float], str]]:
@@ -117,20 +120,18 @@ def tune_traces(devices, scene, size: int, rounds: int, skip: int) -> dict[str, 
     from harness.cl import StageTimes
     from harness.grids.build import build_grid
     from harness.trace.shading import Renderer
-    from harness.trace.tracer import default_packet
     variants = dict(TRACE_VARIANTS)
-    if default_packet("mt", "robust") == 1:  # no robust packet kernel in this tree
-        variants.pop("robust packet8 wg64")
     for p in (8, 16):
-        variants[f"slices{p}+skip{skip}"] = dict(traversal="slices", packet=p, skip=skip)
+        variants[f"slices{p}+skip{skip}"] = (TraceOptions(traversal="slices", packet=p, skip=skip), None)
     plan = {}
     for d in devices:
         grid = build_grid(d, scene.mesh, "compressed").grid
         t = d.tuning
         default = f"dda one-ray wg{t.trace_local}" if t.dda_packet == 1 else f"dda packet8 wg{t.trace_local}"
         renderers, hits = {}, {}
-        for name, kw in variants.items():
-            r = Renderer(d, scene.mesh, grid, scene.camera, scene.light, ("diffuse",), size, **kw)
+        for name, (options, local_size) in variants.items():
+            r = Renderer(d, scene.mesh, grid, scene.camera, scene.light, ("diffuse",), size, local_size=local_size,
+                         options=options)
             hits[name] = r.render().hits  # compiles, and is the frame checked below
             renderers[name] = r
         for name in variants:

@@ -305,9 +305,10 @@ def test_trace_beyond_float32_hits_every_aimed_ray(tmp_path, capsys):
     # a float32 test through the library is refused, not wrong
     from harness.errors import GridbenchError
     from harness.scenes import load_scene
+    from harness.options import TraceOptions
     from harness.trace.tracer import GridTracer
     with pytest.raises(GridbenchError, match="float32 mt test overflows"):
-        GridTracer(None, load_scene(str(big)).mesh, None, intersect="mt")
+        GridTracer(None, load_scene(str(big)).mesh, None, TraceOptions("mt"))
 
 
 def test_models_float32_cannot_hold_are_refused_at_load(tmp_path, capsys):

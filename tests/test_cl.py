@@ -82,13 +82,12 @@ def test_tuning_per_family_and_its_override(monkeypatch):
 
 def test_the_tracer_and_build_take_the_device_tuning(device):
     from harness.grids.build import fill_shape, tri_wg
-    from harness.trace.tracer import default_packet, device_packet
+    from harness.options import TraceOptions
     t = device.tuning
     assert isinstance(t, Tuning)
     assert tri_wg(device) == t.tri_wg and fill_shape(device) == t.fill_shape
-    assert device_packet(device, "mt", "dda") == t.dda_packet
-    assert device_packet(device, "mt", "slices") == t.slice_packet
-    for walk in ("dda", "robust"):  # a walk with a packet kernel takes the device's width; the others 1
+    assert TraceOptions(traversal="slices").on_device(device).packet == t.slice_packet
+    for walk in ("dda", "robust"):  # every DDA walk and test has a packet kernel: the device's width
         for test in ("mt", "watertight"):
-            want = t.dda_packet if default_packet(test, walk) > 1 else 1
-            assert device_packet(device, test, walk) == want, (test, walk)
+            assert TraceOptions(test, walk).on_device(device).packet == t.dda_packet, (test, walk)
+    assert TraceOptions(packet=1).on_device(device).packet == 1  # a packet given stands

@@ -13,6 +13,7 @@ from harness.cli import main
 from harness.scenes.camera import Camera
 from harness.scenes.mesh import Mesh
 from harness.trace.rays import Rays, camera_rays
+from harness.options import TraceOptions
 from harness.trace.tracer import GridTracer
 from tests.test_trace import reference_grids
 
@@ -89,9 +90,9 @@ def test_ties_go_to_the_smallest_id_whatever_the_order_of_a_cell(device, ties):
     assert not np.array_equal(shuffled.L, grid.L)
     for name, (walk, packet, cull) in WALKS.items():
         for intersect in (("mt", "watertight", "mt64") if name == "slices8" else ("mt",)):
-            kw = dict(intersect=intersect, traversal=walk, packet=packet, cull=cull or "bounds")
-            a = GridTracer(device, mesh, grid, **kw).trace(rays)
-            b = GridTracer(device, mesh, shuffled, **kw).trace(rays)
+            options = TraceOptions(intersect, walk, packet, cull=cull or "bounds")
+            a = GridTracer(device, mesh, grid, options).trace(rays)
+            b = GridTracer(device, mesh, shuffled, options).trace(rays)
             _check_smallest(a, first)
             for f in HIT_FIELDS:
                 assert np.array_equal(getattr(a, f), getattr(b, f)), (name, intersect, f)

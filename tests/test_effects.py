@@ -15,7 +15,7 @@ from harness.experiments.runner import entry_scene
 from harness.trace.oracle import EmbreeOracle
 from harness.trace.rays import camera_rays
 from harness.trace.shading import Renderer
-from harness.trace.tracer import build_grid
+from harness.grids.build import build_grid
 
 CONFIG = """[run]
 frames = 2
@@ -53,7 +53,7 @@ def test_an_undeclared_effect_is_neither_compiled_nor_run(tmp_path, device):
     ctx = SimpleNamespace(config=cfg, device=device)
     for entry, declared in zip(cfg.scenes, (True, False)):
         scene = entry_scene(entry)
-        grid = build_grid(device, scene.mesh, "compressed")[0]
+        grid = build_grid(device, scene.mesh, "compressed").grid
         rays, _ = camera_rays(scene.camera, cfg.render.size, cfg.render.size)
         reference = EmbreeOracle(scene.mesh).trace(rays)
         calls = []
@@ -76,7 +76,7 @@ def test_an_undeclared_effect_is_neither_compiled_nor_run(tmp_path, device):
 def test_secondary_rays_are_the_frames(device):
     """Renderer.secondary_rays: the shadow rays of the last frame, from just off each hit towards the light."""
     scene = entry_scene(SimpleNamespace(name="watertight_sphere", scale=1.0, seed=0, effects=("shadows",)))
-    grid = build_grid(device, scene.mesh, "compressed")[0]
+    grid = build_grid(device, scene.mesh, "compressed").grid
     r = Renderer(device, scene.mesh, grid, scene.camera, scene.light, scene.effects, 16)
     f = r.render()
     s = r.secondary_rays("shadow")

@@ -10,7 +10,9 @@ from harness.scenes import load_scene
 from harness.scenes.mesh import Mesh
 from harness.trace.cracks import crack_rays, miss_shares
 from harness.trace.rays import Rays, camera_rays
-from harness.trace.tracer import INTERSECTIONS, GridTracer, build_grid
+from harness.grids.build import build_grid
+from harness.options import INTERSECTIONS, TraceOptions
+from harness.trace.tracer import GridTracer
 
 # (intersection, walk) for every intersection test: the DDA walk (the 8-ray packet kernel, bit for bit
 # the one-ray kernel), the robust DDA, the 8-ray slice walk with its bounds cull and the 16-ray one
@@ -30,11 +32,11 @@ def device(device):
 
 def trace_all(device, mesh, rays, grid=None, overlap="exact"):
     """Hits per variant, each checked for stray writes and NaN."""
-    grid = grid if grid is not None else build_grid(device, mesh, "compressed", overlap=overlap)[0]
+    grid = grid if grid is not None else build_grid(device, mesh, "compressed", overlap=overlap).grid
     out = {}
     for intersect, traversal in VARIANTS:
         walk, packet, cull = WALKS[traversal]
-        tr = GridTracer(device, mesh, grid, intersect=intersect, traversal=walk, guard=True, packet=packet, cull=cull)
+        tr = GridTracer(device, mesh, grid, TraceOptions(intersect=intersect, traversal=walk, packet=packet, cull=cull), guard=True)
         h = tr.trace(rays)
         assert tr.check_guards() == {}, (intersect, traversal)
         hit = h.prim >= 0
@@ -78,7 +80,7 @@ def soup(seed=0, n=600):
 
 def test_axis_parallel_rays_with_zero_and_negative_zero(device):
     mesh = soup()
-    grid = build_grid(device, mesh, "compressed")[0]
+    grid = build_grid(device, mesh, "compressed").grid
     rng = np.random.default_rng(1)
     lo, hi = mesh.bounds
     o, d = [], []
@@ -101,7 +103,7 @@ def test_axis_parallel_rays_with_zero_and_negative_zero(device):
 
 def test_origins_on_cell_planes_box_faces_inside_grid_and_cell(device):
     mesh = soup(2)
-    grid = build_grid(device, mesh, "compressed")[0]
+    grid = build_grid(device, mesh, "compressed").grid
     g = grid.geometry
     rng = np.random.default_rng(3)
     m = 3000
@@ -124,7 +126,7 @@ def test_origins_on_cell_planes_box_faces_inside_grid_and_cell(device):
 
 def test_rays_grazing_the_box(device):
     mesh = soup(4)
-    g = build_grid(device, mesh, "compressed")[0].geometry
+    g = build_grid(device, mesh, "compressed").grid.geometry
     rng = np.random.default_rng(5)
     m = 2000
     o = rng.uniform(g.lo, g.hi, (m, 3)).astype(np.float32)
@@ -145,13 +147,12 @@ def test_shared_edges_and_vertices_have_no_cracks_with_the_watertight_and_float6
     """On every walk, from near (2 box diagonals) and from 1e4 scene sizes away, where float32
     Moller-Trumbore lets some rays through (counted, not asserted: it is the paper's test)."""
     mesh = load_scene(name).mesh
-    grid = build_grid(device, mesh, "compressed")[0]
+    grid = build_grid(device, mesh, "compressed").grid
     for distance in (2.0, 1e4):
         rays, kinds = crack_rays(mesh, directions=1, seed=7, distance=distance)
         for intersect in ("watertight", "mt64"):
             for w, (walk, packet, cull) in WALKS.items():
-                tr = GridTracer(device, mesh, grid, intersect=intersect, traversal=walk, packet=packet, cull=cull,
-                                guard=True)
+                tr = GridTracer(device, mesh, grid, TraceOptions(intersect=intersect, traversal=walk, packet=packet, cull=cull), guard=True)
                 h = tr.trace(rays)
                 assert tr.check_guards() == {}
                 assert miss_shares(h.prim, kinds) == {"all": 0.0, "vertex": 0.0, "edge": 0.0, "near": 0.0}, \
@@ -210,7 +211,7 @@ def test_long_walk_across_a_large_grid(device):
     DDA's error accumulates most."""
     scene = load_scene("thai_statue", scale=0.05)
     mesh = scene.mesh
-    grid = build_grid(device, mesh, "compressed")[0]
+    grid = build_grid(device, mesh, "compressed").grid
     g = grid.geometry
     rng = np.random.default_rng(11)
     m = 4000

@@ -11,7 +11,8 @@ from harness.trace.oracle import EmbreeOracle, agreement
 from harness.scenes.mesh import Mesh
 from harness.trace.rays import Rays, load_rays, save_hits, tile_order
 from harness.trace.shading import Effects, Renderer
-from harness.trace.tracer import GridTracer, build_grid
+from harness.grids.build import build_grid
+from harness.trace.tracer import GridTracer
 
 LAYOUTS = ("compressed", "uncompressed", "compact")
 
@@ -94,7 +95,7 @@ def test_closed_sphere_from_far_has_no_cracks(device):
     mesh = Mesh.checked("sphere", tm.vertices, tm.faces)
     rays, _ = camera_rays(framing_camera(*mesh.bounds, margin=2.0), 192, 192)
     rays = Rays.checked(rays.origins, rays.directions * np.float32(1.7))  # unnormalised is legal
-    check_against_embree(device, mesh, rays, {"compressed": build_grid(device, mesh, "compressed")[0]})
+    check_against_embree(device, mesh, rays, {"compressed": build_grid(device, mesh, "compressed").grid})
 
 
 @pytest.mark.parametrize("name", ["fairy_forest", "conference", "buddha", "thai_statue", "lucy"])
@@ -106,7 +107,7 @@ def test_standins_agree_with_embree(device, name):
     extra = random_rays(scene.mesh, 5, 8000)
     both = Rays.checked(np.vstack([rays.origins, extra.origins]), np.vstack([rays.directions, extra.directions]),
                         np.concatenate([rays.tmin, extra.tmin]), np.concatenate([rays.tmax, extra.tmax]))
-    grids = {layout: build_grid(device, scene.mesh, layout)[0] for layout in LAYOUTS}
+    grids = {layout: build_grid(device, scene.mesh, layout).grid for layout in LAYOUTS}
     check_against_embree(device, scene.mesh, both, grids)
 
 
@@ -190,7 +191,7 @@ def test_effects_are_compiled_and_cast_only_when_declared(device):
     v = np.vstack([tm.vertices, tm.vertices * 0.3 + [1.6, 0, 0]])
     f = np.vstack([tm.faces, tm.faces + len(tm.vertices)])
     mesh = Mesh.checked("two", v, f)
-    grid = build_grid(device, mesh, "compressed")[0]
+    grid = build_grid(device, mesh, "compressed").grid
     cam = framing_camera(*mesh.bounds)
     plain = Renderer(device, mesh, grid, cam, (5, 0, 0), ("diffuse",), 48)
     full = Renderer(device, mesh, grid, cam, (5, 0, 0), ("diffuse", "shadows", "ao:4"), 48)

@@ -11,7 +11,9 @@ from harness.trace.oracle import EmbreeOracle, agreement
 from harness.scenes.mesh import Mesh
 from harness.trace.rays import Rays
 from harness.trace.shading import Renderer
-from harness.trace.tracer import GridTracer, build_grid, trace_defines
+from harness.grids.build import build_grid
+from harness.options import TraceOptions
+from harness.trace.tracer import GridTracer
 from tests.test_trace import random_rays, random_soup, reference_grids
 
 FIELDS = ("t", "prim", "u", "v", "cells", "tests")
@@ -59,9 +61,8 @@ def test_packet_kernel_equals_one_ray_kernel(device, intersect, skip, layouts, t
     for layout, grid in reference_grids(mesh).items():
         if layouts != "all" and layout != layouts:
             continue
-        kw = dict(intersect=intersect, traversal=traversal, skip=skip)
-        one = GridTracer(device, mesh, grid, packet=1, **kw).trace(rays)
-        eight = GridTracer(device, mesh, grid, packet=8, **kw).trace(rays)
+        one = GridTracer(device, mesh, grid, TraceOptions(intersect, traversal, 1, skip)).trace(rays)
+        eight = GridTracer(device, mesh, grid, TraceOptions(intersect, traversal, 8, skip)).trace(rays)
         assert same(one, eight), grid.layout
 
 
@@ -82,7 +83,7 @@ def test_block_bits_match_numpy(device, block):
     mesh = clustered_soup(4)
     for grid in list(reference_grids(mesh).values()) + [build_rank(grid_geometry(mesh.vertices, mesh.n_triangles),
                                                                    mesh.triangle_vertices())]:
-        tr = GridTracer(device, mesh, grid, skip=block)
+        tr = GridTracer(device, mesh, grid, TraceOptions(skip=block))
         expect = block_map(grid, block)
         words = device.read(tr.mb, tr.block_bits_bytes // 4, np.uint32)
         bits = np.unpackbits(words.view(np.uint8), bitorder="little")[:expect.size].astype(bool)
@@ -100,7 +101,7 @@ def test_skipping_agrees_with_embree_and_the_plain_walk(device, seed, block):
     diag = float(np.linalg.norm(mesh.bounds[1].astype(np.float64) - mesh.bounds[0]))
     grids = dict(reference_grids(mesh))
     grids["rank"] = build_rank(grid_geometry(mesh.vertices, mesh.n_triangles), mesh.triangle_vertices())
-    hits = {k: GridTracer(device, mesh, g, skip=block).trace(rays) for k, g in grids.items()}
+    hits = {k: GridTracer(device, mesh, g, TraceOptions(skip=block)).trace(rays) for k, g in grids.items()}
     plain = GridTracer(device, mesh, grids["compressed"]).trace(rays)
     first = hits["compressed"]
     for layout, h in hits.items():  # every layout gets the same block bits, so the same hits
@@ -124,7 +125,7 @@ def test_skipping_by_hand(device):
     rays = Rays.checked([[-1, 0.3, 0.3], [9, 0.3, 0.3], [-1, 0.95, 0.95], [0.5, 0.3, 0.3]],
                         [[1, 0, 0], [-1, 0, 0], [1, 0, 0], [1, 0, 0]])
     plain = GridTracer(device, mesh, grid).trace(rays)
-    skip = GridTracer(device, mesh, grid, skip=2).trace(rays)
+    skip = GridTracer(device, mesh, grid, TraceOptions(skip=2)).trace(rays)
     assert plain.prim.tolist() == skip.prim.tolist() == [0, 0, -1, 0]
     assert plain.cells.tolist() == [7, 2, 8, 7]
     assert skip.cells.tolist() == [1, 2, 2, 1]
@@ -136,27 +137,22 @@ def test_skipping_with_effects_and_a_standin(device):
     """Occlusion rays (shadows, AO) walk with skipping too; a stand-in frame keeps its hits."""
     from harness.scenes import load_scene, paper_triangles
     scene = load_scene("conference", scale=20000 / paper_triangles("conference"))
-    grid = build_grid(device, scene.mesh, "compressed")[0]
+    grid = build_grid(device, scene.mesh, "compressed").grid
     fx = ("diffuse", "shadows", "ao:2")
     a = Renderer(device, scene.mesh, grid, scene.camera, scene.light, fx, 96).render()
-    b = Renderer(device, scene.mesh, grid, scene.camera, scene.light, fx, 96, skip=8).render()
+    b = Renderer(device, scene.mesh, grid, scene.camera, scene.light, fx, 96, options=TraceOptions(skip=8)).render()
     assert (a.hits.prim == b.hits.prim).mean() >= 0.999 and a.rays == b.rays
     assert (a.rgba == b.rgba).all(axis=-1).mean() >= 0.99
     assert b.hits.cells.mean() < a.hits.cells.mean()
 
 
 def test_skip_choices_are_checked():
-    with pytest.raises(GridbenchError, match="skip 3"):
-        trace_defines("compressed", skip=3)
-    with pytest.raises(GridbenchError, match="needs traversal dda"):
-        trace_defines("compressed", traversal="robust", skip=4)
-    assert trace_defines("compressed", skip=8)["TR_SKIP"] == 3 and "TR_SKIP" not in trace_defines("compressed")
-    from harness.trace.commands import SKIP_CHOICES
-    from harness.trace.tracer import SKIP_BLOCKS
-    assert SKIP_CHOICES == SKIP_BLOCKS  # the CLI's light copy of the choices
-    from harness.trace.commands import PACKET_CHOICES, TRAVERSAL_CHOICES
-    from harness.trace.tracer import SLICE_PACKETS, TRAVERSALS
-    assert PACKET_CHOICES == SLICE_PACKETS and TRAVERSAL_CHOICES == TRAVERSALS
+    with pytest.raises(GridbenchError, match="unknown skip 3; choose one of 0, 2, 4, 8, 16"):
+        TraceOptions(skip=3)
+    with pytest.raises(GridbenchError, match="needs traversal dda or slices, not robust"):
+        TraceOptions(traversal="robust", skip=4)
+    assert TraceOptions(packet=8, skip=8).defines(False)["TR_SKIP"] == 3
+    assert "TR_SKIP" not in TraceOptions(packet=8).defines(False)
 
 
 @pytest.mark.parametrize("intersect", ["watertight", "mt64"])
@@ -167,8 +163,8 @@ def test_skipping_with_the_other_intersection_tests(device, intersect):
     mesh = clustered_soup(5)
     rays = aimed_rays(mesh, 25, 20000)
     grid = reference_grids(mesh)["compressed"]
-    plain = GridTracer(device, mesh, grid, intersect=intersect).trace(rays)
-    skip = GridTracer(device, mesh, grid, intersect=intersect, skip=4).trace(rays)
+    plain = GridTracer(device, mesh, grid, TraceOptions(intersect=intersect)).trace(rays)
+    skip = GridTracer(device, mesh, grid, TraceOptions(intersect=intersect, skip=4)).trace(rays)
     assert (plain.prim >= 0).mean() > 0.3
     assert (skip.prim == plain.prim).mean() >= 0.9999 and skip.cells.sum() < plain.cells.sum()
     both = (skip.prim == plain.prim) & (skip.prim >= 0)
@@ -215,7 +211,7 @@ def test_slices_agree_with_embree_and_the_dda_walk(device, seed, block, packet, 
     rays = bundled_rays(mesh, seed + 30)
     ref = EmbreeOracle(mesh).trace(rays, threads=2)
     diag = float(np.linalg.norm(mesh.bounds[1].astype(np.float64) - mesh.bounds[0]))
-    hits = {k: GridTracer(device, mesh, g, traversal="slices", skip=block, packet=packet, cull=cull).trace(rays)
+    hits = {k: GridTracer(device, mesh, g, TraceOptions(traversal="slices", packet=packet, skip=block, cull=cull)).trace(rays)
             for k, g in slices_grids(mesh).items()}
     first = hits["compressed"]
     for layout, h in hits.items():  # ties resolve by triangle id, so the order of L does not matter
@@ -223,7 +219,7 @@ def test_slices_agree_with_embree_and_the_dda_walk(device, seed, block, packet, 
     assert (ref.prim >= 0).mean() > 0.3
     a = agreement(first, ref, diag)
     assert a["agree_share"] >= 0.999 and a["hit_miss_differ"] == 0 and a["max_dt_rel_diagonal"] <= 1e-4, a
-    dda = GridTracer(device, mesh, slices_grids(mesh)["compressed"], skip=block).trace(rays)
+    dda = GridTracer(device, mesh, slices_grids(mesh)["compressed"], TraceOptions(skip=block)).trace(rays)
     assert (first.prim == dda.prim).mean() >= 0.9999
     both = (first.prim == dda.prim) & (first.prim >= 0)
     np.testing.assert_allclose(first.t[both], dda.t[both], rtol=0, atol=1e-5 * diag)
@@ -245,8 +241,8 @@ def test_slices_fallback_is_the_one_ray_walk(device, block, packet, cull):
     d = np.stack([d, -d], axis=1).reshape(-1, 3)
     rays = Rays.checked(o.astype(np.float32), d.astype(np.float32))
     grid = reference_grids(mesh)["compressed"]
-    one = GridTracer(device, mesh, grid, packet=1, skip=block).trace(rays)
-    sl = GridTracer(device, mesh, grid, traversal="slices", skip=block, packet=packet, cull=cull).trace(rays)
+    one = GridTracer(device, mesh, grid, TraceOptions(packet=1, skip=block)).trace(rays)
+    sl = GridTracer(device, mesh, grid, TraceOptions(traversal="slices", packet=packet, skip=block, cull=cull)).trace(rays)
     assert (one.prim >= 0).mean() > 0.1
     assert same(one, sl)
 
@@ -268,8 +264,8 @@ def test_slices_by_hand(device):
     rays = Rays.checked(o, d)
     hit = [0] * 4 + [-1] * 4
     for packet, cull in ((8, "bounds"), (8, "boxes"), (16, "bounds")):  # 16: rays both ways, the one-ray walk
-        plain = GridTracer(device, mesh, grid, traversal="slices", packet=packet, cull=cull).trace(rays)
-        skip = GridTracer(device, mesh, grid, traversal="slices", skip=2, packet=packet, cull=cull).trace(rays)
+        plain = GridTracer(device, mesh, grid, TraceOptions(traversal="slices", packet=packet, cull=cull)).trace(rays)
+        skip = GridTracer(device, mesh, grid, TraceOptions(traversal="slices", packet=packet, skip=2, cull=cull)).trace(rays)
         assert plain.prim.tolist() == skip.prim.tolist() == hit + hit
         np.testing.assert_allclose(plain.t, [7.5] * 4 + [np.inf] * 4 + [2.5] * 4 + [np.inf] * 4, rtol=1e-6)
         if packet == 8:
@@ -277,7 +273,7 @@ def test_slices_by_hand(device):
             assert skip.cells.tolist() == [1] * 4 + [2] * 4 + [2] * 8
             assert plain.tests.tolist() == skip.tests.tolist() == [1] * 16
         else:
-            one = GridTracer(device, mesh, grid, packet=1).trace(rays)
+            one = GridTracer(device, mesh, grid, TraceOptions(packet=1)).trace(rays)
             assert same(plain, one) and plain.cells.tolist() == [7] * 4 + [8] * 4 + [2] * 4 + [8] * 4
 
 
@@ -286,32 +282,33 @@ def test_slices_on_a_standin_with_effects(device):
     one-ray any-hit walk in the same program) shade the same image."""
     from harness.scenes import load_scene, paper_triangles
     scene = load_scene("conference", scale=20000 / paper_triangles("conference"))
-    grid = build_grid(device, scene.mesh, "compressed")[0]
+    grid = build_grid(device, scene.mesh, "compressed").grid
     fx = ("diffuse", "shadows", "ao:2")
-    a = Renderer(device, scene.mesh, grid, scene.camera, scene.light, fx, 96, skip=4).render()
-    b = Renderer(device, scene.mesh, grid, scene.camera, scene.light, fx, 96, skip=4, traversal="slices").render()
+    a = Renderer(device, scene.mesh, grid, scene.camera, scene.light, fx, 96, options=TraceOptions(skip=4)).render()
+    b = Renderer(device, scene.mesh, grid, scene.camera, scene.light, fx, 96, options=TraceOptions(traversal="slices", skip=4)).render()
     assert (a.hits.prim >= 0).mean() > 0.5
     assert (a.hits.prim == b.hits.prim).mean() >= 0.999 and a.rays == b.rays
     assert (a.rgba == b.rgba).all(axis=-1).mean() >= 0.99
 
 
 def test_slices_choices_are_checked():
-    with pytest.raises(GridbenchError, match="traversal slices walks packets of 8 or 16 rays \\(got packet 1\\)"):
-        trace_defines("compressed", intersect="watertight", traversal="slices", packet=1)
-    with pytest.raises(GridbenchError, match="packet 16: choose 1, or 8 with traversal dda or robust"):
-        trace_defines("compressed", traversal="robust", packet=16)
-    assert trace_defines("compressed", traversal="robust", packet=8)["TR_PACKET"] == 8
+    with pytest.raises(GridbenchError, match="packet 1: traversal slices takes 8 or 16 rays per work-item"):
+        TraceOptions("watertight", "slices", 1)
+    with pytest.raises(GridbenchError, match="packet 16: traversal robust takes 1 or 8 rays per work-item"):
+        TraceOptions(traversal="robust", packet=16)
+    assert TraceOptions(traversal="robust", packet=8).defines(False)["TR_PACKET"] == 8
+    assert "TR_PACKET" not in TraceOptions(packet=1).defines(False)  # the one-ray kernel
     for intersect in ("watertight", "mt64"):  # every test has its lanes in both packet walks
-        d = trace_defines("compressed", intersect=intersect, traversal="slices", fp64=True, packet=16)
+        d = TraceOptions(intersect, "slices", 16).defines(True)
         assert d[f"INTERSECT_{intersect.upper()}"] and d["TR_PACKET"] == 16
-        assert trace_defines("compressed", intersect=intersect, fp64=True, packet=8)["TR_PACKET"] == 8
-    d = trace_defines("compressed", traversal="slices", packet=16, skip=4)
+        assert TraceOptions(intersect, packet=8).defines(True)["TR_PACKET"] == 8
+    d = TraceOptions(traversal="slices", packet=16, skip=4).defines(False)
     assert d["TRAVERSAL_SLICES"] and d["TR_PACKET"] == 16 and d["TR_SKIP"] == 2 and "TR_REFBOX" not in d
-    assert trace_defines("rank", traversal="slices", packet=8, cull="boxes")["TR_REFBOX"]
+    assert TraceOptions(traversal="slices", packet=8, cull="boxes").defines(False)["TR_REFBOX"]
     with pytest.raises(GridbenchError, match="cull 'boxes' is the slice walk's: use traversal slices, not 'dda'"):
-        trace_defines("compressed", cull="boxes")
-    with pytest.raises(GridbenchError, match="unknown cull 'tight' \\(choose bounds, boxes\\)"):
-        trace_defines("compressed", traversal="slices", packet=8, cull="tight")
+        TraceOptions(cull="boxes")
+    with pytest.raises(GridbenchError, match="unknown cull 'tight'; choose one of bounds, boxes"):
+        TraceOptions(traversal="slices", packet=8, cull="tight")
 
 
 def numpy_ref_boxes(grid, mesh):
@@ -339,7 +336,7 @@ def test_ref_boxes_match_numpy(device):
     lo, hi = numpy_ref_boxes(grids["compact"], mesh)
     assert (hi - lo).min() >= 0 and ((lo == 0) & (hi == 15)).all(axis=1).mean() < 0.5  # clipped, not all whole cells
     for layout, grid in slices_grids(mesh).items():
-        tr = GridTracer(device, mesh, grid, traversal="slices", cull="boxes")
+        tr = GridTracer(device, mesh, grid, TraceOptions(traversal="slices", cull="boxes"))
         rb = device.read(tr.rb, 2 * len(grid.L), np.uint32).reshape(-1, 2)
         assert tr.ref_boxes_bytes == 8 * len(grid.L) and tr.ref_boxes_seconds > 0
         if layout != "compact":  # other layouts order L within a cell alike, so compare as cell lists

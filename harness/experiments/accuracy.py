@@ -8,7 +8,7 @@ the same run: Moller-Trumbore in float64 with the robust DDA on the exact-overla
 (`REFERENCE`). Errors: the share of rays whose hit/miss or triangle differs, and the largest and
 mean relative t error |t - t_ref| / t_ref over rays both hit.
 
-"Traversals" are the walks of `WALKS`: the one-ray DDA (the paper's, "dda") and robust DDA, the
+"Traversals" are the walks of `harness.options.WALKS`: the one-ray DDA (the paper's, "dda") and robust DDA, the
 8-ray DDA packet kernel ("packet": the one-ray hits bit for bit, in float8 lanes) and the slice
 walk with 8 or 16 rays per packet and either cull, so that the cost of accuracy shows on the walks
 a user runs for speed too. The timed traces alternate: every variant is set up and warmed first
@@ -27,14 +27,11 @@ from __future__ import annotations
 import numpy as np
 
 from harness.cl import StageTimes
+from harness.options import TraceOptions
 from harness.results import row
 
 EXPERIMENT = "accuracy"
 REFERENCE = ("mt64", "robust", "exact")
-# walk -> GridTracer (traversal, packet, cull); the choices of harness.config's accuracy.traversals
-WALKS = {"dda": ("dda", 1, "bounds"), "robust": ("robust", 1, "bounds"), "packet": ("dda", 8, "bounds"),
-         "slices": ("slices", 8, "bounds"), "slices+boxes": ("slices", 8, "boxes"),
-         "slices16": ("slices", 16, "bounds"), "slices16+boxes": ("slices", 16, "boxes")}
 FAR = 1e4  # the crack test's far origins, in box diagonals
 
 
@@ -62,16 +59,14 @@ def _grid(ctx, scene, overlap: str, cache: dict):
             cache[overlap] = shared
         else:
             cache[overlap] = build_grid(ctx.device, scene.mesh, layout, rho=cfg.grid.rho, overlap=overlap,
-                                        row_order=cfg.grid.row_order if layout == "compressed" else "increasing").grid
+                                        row_order=cfg.grid.row_order).grid
     return cache[overlap]
 
 
 def tracer(device, mesh, grid, intersect: str, walk: str, shared: dict | None = None):
-    """The GridTracer of intersection test `intersect` on walk `walk` (a WALKS name)."""
+    """The GridTracer of intersection test `intersect` on walk `walk` (a `harness.options.WALKS` name)."""
     from harness.trace.tracer import GridTracer
-    traversal, packet, cull = WALKS[walk]
-    return GridTracer(device, mesh, grid, intersect=intersect, traversal=traversal, packet=packet, cull=cull,
-                      shared=shared)
+    return GridTracer(device, mesh, grid, TraceOptions.walk(walk, intersect), shared=shared)
 
 
 class Timed:

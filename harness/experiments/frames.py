@@ -21,9 +21,12 @@ traces the rays once, for the agreement rows.
 
 from __future__ import annotations
 
+import functools
+
 import numpy as np
 
 from harness.cl import StageTimes
+from harness.options import TraceOptions
 from harness.results import row
 
 EXPERIMENT = "render"
@@ -37,7 +40,7 @@ def grids_for(ctx, scene) -> dict:
     for layout in cfg.render.layouts:
         if layout not in grids:
             grids[layout] = build_grid(ctx.device, scene.mesh, layout, rho=cfg.grid.rho, overlap=cfg.grid.overlap,
-                                       row_order=cfg.grid.row_order if layout == "compressed" else "increasing").grid
+                                       row_order=cfg.grid.row_order).grid
     ctx.grids[scene.name] = grids
     return grids
 
@@ -56,7 +59,19 @@ def slices_variant(layout: str, block: int, packet: int, cull: str = "bounds") -
     return f"{layout}+slices{packet}" + (f"+skip{block}" if block else "") + ("+boxes" if cull == "boxes" else "")
 
 
-def _frames(ctx, scene, variant: str, grid, reference, peer, occluded=None, **tracer_kw):
+def variants(render) -> list[tuple[str, str, TraceOptions]]:
+    """(variant name, layout, trace options) of every traced variant a [render] section asks for:
+    each layout with the paper's walk (the device's packet), then, beyond the paper, the same
+    grids of `SKIP_LAYOUTS` with empty-space skipping and by the slice walk."""
+    out = [(layout, layout, TraceOptions()) for layout in render.layouts]
+    for layout in (lay for lay in SKIP_LAYOUTS if lay in render.layouts):
+        out += [(skip_variant(layout, b), layout, TraceOptions(skip=b)) for b in render.skip]
+        out += [(slices_variant(layout, b, p, c), layout, TraceOptions(traversal="slices", packet=p, skip=b, cull=c))
+                for c in render.slice_culls for p in render.slice_packets for b in render.slices]
+    return out
+
+
+def _frames(ctx, scene, variant: str, grid, options: TraceOptions, reference, peer, occluded=None):
     """Rows of one traced variant: agreement with Embree, counters, frame and stage times, each
     frame paired with a trace of the fastest Embree mode (`peer`: a callable timing one trace)
     and, for each declared effect, with Embree's occlusion queries on the frame's own shadow or AO
@@ -64,7 +79,8 @@ def _frames(ctx, scene, variant: str, grid, reference, peer, occluded=None, **tr
     from harness.trace.oracle import agreement
     from harness.trace.shading import Renderer
     cfg, name = ctx.config, scene.name
-    r = Renderer(ctx.device, scene.mesh, grid, scene.camera, scene.light, scene.effects, cfg.render.size, **tracer_kw)
+    r = Renderer(ctx.device, scene.mesh, grid, scene.camera, scene.light, scene.effects, cfg.render.size,
+                 options=options)
     first = r.render()
     ours = first.hits.take(r.order)  # back to the tile order Embree traced
     agree = agreement(ours, reference, r.diagonal)
@@ -74,10 +90,10 @@ def _frames(ctx, scene, variant: str, grid, reference, peer, occluded=None, **tr
            row(EXPERIMENT, name, variant, "max_t_diff_rel", agree["max_dt_rel_diagonal"], "ratio"),
            row(EXPERIMENT, name, variant, "cells_per_ray", float(np.mean(ours.cells)), "mean"),
            row(EXPERIMENT, name, variant, "tris_per_ray", float(np.mean(ours.tests)), "mean")]
-    if r.tracer.skip:
+    if options.skip:
         out += [row(EXPERIMENT, name, variant, "block_bits_s", r.tracer.block_bits_seconds, "s"),
                 row(EXPERIMENT, name, variant, "bytes_block_bits", r.tracer.block_bits_bytes, "B")]
-    if r.tracer.cull == "boxes":
+    if options.cull == "boxes":
         out += [row(EXPERIMENT, name, variant, "ref_boxes_s", r.tracer.ref_boxes_seconds, "s"),
                 row(EXPERIMENT, name, variant, "bytes_ref_boxes", r.tracer.ref_boxes_bytes, "B")]
     for kind, count in first.rays.items():
@@ -129,16 +145,10 @@ def measure(ctx, scene) -> list[dict]:
     out, best, peers = _peer_rows(ctx, scene, rays)
     reference = EmbreeOracle(scene.mesh).trace(rays, threads=max(cfg.render.embree_threads))
     grids = grids_for(ctx, scene)
-    variants = [(layout, grid, {}) for layout, grid in grids.items() if layout in cfg.render.layouts]
-    for layout in SKIP_LAYOUTS:  # beyond the paper: the same grids, traced with empty-space skipping
-        if layout in grids and layout in cfg.render.layouts:
-            variants += [(skip_variant(layout, b), grids[layout], {"skip": b}) for b in cfg.render.skip]
-            variants += [(slices_variant(layout, b, p, c), grids[layout],
-                          {"skip": b, "traversal": "slices", "packet": p, "cull": c})
-                         for c in cfg.render.slice_culls for p in cfg.render.slice_packets for b in cfg.render.slices]
     occlusion = _FastestOcclusion(peers, best, name, cfg.run.frames)
-    for variant, grid, tracer_kw in variants:
-        out += _frames(ctx, scene, variant, grid, reference, lambda: peers.time(best, rays), occlusion, **tracer_kw)
+    for variant, layout, options in variants(cfg.render):
+        peer = functools.partial(peers.time, best, rays)  # the fastest mode on the frame's rays
+        out += _frames(ctx, scene, variant, grids[layout], options, reference, peer, occlusion)
     return out + occlusion.rows
 
 

@@ -11,33 +11,27 @@ from __future__ import annotations
 
 from pathlib import Path
 
-LAYOUT_CHOICES = ("compressed", "uncompressed", "compact", "rank")  # rank: a variant (no FILLOFFSETS)
-INTERSECT_CHOICES = ("mt", "watertight", "mt64")  # harness.trace.tracer.INTERSECTIONS
-TRAVERSAL_CHOICES = ("dda", "robust", "slices")  # harness.trace.tracer.TRAVERSALS
-OVERLAP_CHOICES = ("exact", "bbox")
-SKIP_CHOICES = (0, 2, 4, 8, 16)  # harness.trace.tracer.SKIP_BLOCKS
-PACKET_CHOICES = (8, 16)  # harness.trace.tracer.SLICE_PACKETS
-CULL_CHOICES = ("bounds", "boxes")  # harness.trace.tracer.SLICE_CULLS
+from harness.options import ALL_LAYOUTS, INTERSECTIONS, OVERLAPS, SKIP_BLOCKS, SLICE_CULLS, SLICE_PACKETS, TRAVERSALS
 
 
 def _common(p) -> None:
     p.add_argument("--scene", required=True, help="stand-in, hard case or mesh file path")
     p.add_argument("--scale", type=float, default=1.0, help="stand-in size relative to the paper (default 1)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--layout", choices=LAYOUT_CHOICES, default="compressed")
+    p.add_argument("--layout", choices=ALL_LAYOUTS, default="compressed")
     p.add_argument("--device", default=None, help="OpenCL device spec (default: PoCL CPU)")
-    p.add_argument("--intersect", choices=INTERSECT_CHOICES, default=None,
+    p.add_argument("--intersect", choices=INTERSECTIONS, default=None,
                    help="ray-triangle test: mt (float32, the paper; the default), watertight (Woop et al. 2013), "
                         "mt64 (float64; the default for scenes beyond float32, see harness.trace.precision)")
-    p.add_argument("--traversal", choices=TRAVERSAL_CHOICES, default="dda",
+    p.add_argument("--traversal", choices=TRAVERSALS, default="dda",
                    help="grid walk: dda (incremental, the paper), robust (recomputed, never steps back) or "
                         "slices (8 or 16 coherent rays slice by slice, beyond the paper); every --intersect test runs on each")
-    p.add_argument("--overlap", choices=OVERLAP_CHOICES, default="exact", help="triangle-cell test of the build")
-    p.add_argument("--skip", type=int, choices=SKIP_CHOICES, default=0,
+    p.add_argument("--overlap", choices=OVERLAPS, default="exact", help="triangle-cell test of the build")
+    p.add_argument("--skip", type=int, choices=SKIP_BLOCKS, default=0,
                    help="empty-space skipping over blocks of this many cells per edge (0: off, the paper's walk; dda or slices)")
-    p.add_argument("--packet", type=int, choices=PACKET_CHOICES, default=None,
+    p.add_argument("--packet", type=int, choices=SLICE_PACKETS, default=None,
                    help="rays per packet of the slice walk (default 8; the dda walk always uses 8)")
-    p.add_argument("--cull", choices=CULL_CHOICES, default=None,
+    p.add_argument("--cull", choices=SLICE_CULLS, default=None,
                    help="the slice walk's cull of a cell's triangles: bounds (default; loads each triangle) or "
                         "boxes (boxed references, 8 B per reference of L)")
 
@@ -67,7 +61,7 @@ def _scene_and_grid(args, origins=None):
     from harness.errors import warn
     from harness.scenes import load_scene
     from harness.trace.precision import choose_intersect
-    from harness.trace.tracer import build_grid
+    from harness.grids.build import build_grid
 
     scene = load_scene(args.scene, scale=args.scale, seed=args.seed)
     if origins is None:  # a render's rays start at the camera
@@ -76,17 +70,19 @@ def _scene_and_grid(args, origins=None):
     if note:
         warn(note)
     device = Device(args.device)
-    grid, _ = build_grid(device, scene.mesh, args.layout, overlap=args.overlap)
+    grid = build_grid(device, scene.mesh, args.layout, overlap=args.overlap).grid
     return scene, device, grid
 
 
-def _slice_options(args) -> dict:
-    """--packet and --cull apply to the slice walk only; elsewhere the tracer's defaults stand."""
+def _trace_options(args):
+    """The tracer's options from the flags; --packet and --cull apply to the slice walk only
+    (elsewhere the device's packet and the bounds cull stand)."""
     from harness.errors import GridbenchError
+    from harness.options import TraceOptions
     for flag, value in (("--packet", args.packet), ("--cull", args.cull)):
         if value is not None and args.traversal != "slices":
             raise GridbenchError(f"{flag} {value} needs --traversal slices (got {args.traversal})")
-    return {"packet": args.packet, "cull": args.cull or "bounds"}
+    return TraceOptions(args.intersect, args.traversal, args.packet, args.skip, args.cull or "bounds")
 
 
 def render_command(args) -> int:
@@ -104,8 +100,7 @@ def render_command(args) -> int:
             raise GridbenchError(f"--exr {args.exr} is the same file as --out")
     scene, device, grid = _scene_and_grid(args)
     effects = args.effects.split(",") if args.effects else scene.effects
-    r = Renderer(device, scene.mesh, grid, scene.camera, scene.light, effects, args.size,
-                 intersect=args.intersect, traversal=args.traversal, skip=args.skip, **_slice_options(args))
+    r = Renderer(device, scene.mesh, grid, scene.camera, scene.light, effects, args.size, options=_trace_options(args))
     frame = r.render()
     images = [(args.out, png_writer(frame.rgba))]
     if args.exr:
@@ -125,8 +120,7 @@ def trace_command(args) -> int:
     check_output(args.out, "--out")
     rays = load_rays(args.rays)
     scene, device, grid = _scene_and_grid(args, rays.origins)
-    hits = GridTracer(device, scene.mesh, grid, intersect=args.intersect, traversal=args.traversal,
-                      skip=args.skip, **_slice_options(args)).trace(rays)
+    hits = GridTracer(device, scene.mesh, grid, _trace_options(args)).trace(rays)
     save_hits(hits, args.out)
     print(f"{scene.name}: traced {rays.n} rays through the {args.layout} grid ({args.intersect}, {args.traversal}, {args.overlap}), "
           f"{int((hits.prim >= 0).sum())} hits; wrote {args.out}")

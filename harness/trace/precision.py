@@ -38,6 +38,7 @@ import math
 import numpy as np
 
 from harness.errors import GridbenchError
+from harness.options import INTERSECTIONS
 
 # From `python -m harness.trace.precision` (the decades of MEASURED at which 64 of 64 rays hit).
 FLOAT32_MAX_COORD = 1e14  # largest |coordinate| (vertices and ray origins) for mt and watertight
@@ -114,11 +115,13 @@ def aimed_rays(vertices: np.ndarray, faces: np.ndarray, centre, distance: float,
     return (c + distance * out).astype(np.float32), (-out).astype(np.float32)
 
 
-def measure_case(device, scale: float, offset: float, tests=("mt", "watertight", "mt64")) -> dict[str, int]:
+def measure_case(device, scale: float, offset: float, tests=INTERSECTIONS) -> dict[str, int]:
     """Hits of 64 aimed rays on the sphere of radius `scale` centred at (offset, offset, offset)."""
     from harness.scenes.mesh import Mesh
     from harness.trace.rays import Rays
-    from harness.trace.tracer import GridTracer, build_grid
+    from harness.grids.build import build_grid
+    from harness.options import TraceOptions
+    from harness.trace.tracer import GridTracer
     v, f = _sphere()
     centre = np.full(3, offset)
     verts = v * scale + centre
@@ -126,11 +129,11 @@ def measure_case(device, scale: float, offset: float, tests=("mt", "watertight",
     mesh = Mesh.checked("sphere", verts, f)
     out = {}
     try:
-        grid, _ = build_grid(device, mesh, "compressed")
+        grid = build_grid(device, mesh, "compressed").grid
     except GridbenchError:
         return {t: -1 for t in tests}
     for t in tests:
-        hits = GridTracer(device, mesh, grid, intersect=t, check_precision=False).trace(Rays.checked(o, d))
+        hits = GridTracer(device, mesh, grid, TraceOptions(t), check_precision=False).trace(Rays.checked(o, d))
         out[t] = int((hits.prim >= 0).sum())
     return out
 

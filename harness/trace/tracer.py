@@ -1,14 +1,16 @@
 """`GridTracer`: one mesh and one grid layout on the device, tracing ray buffers.
 
-The kernel (kernels/trace.cl, `trace_closest`) is the same for the three layouts; the program is
-compiled with `LAYOUT_<LAYOUT>`, `INTERSECT_<VARIANT>` and `TRAVERSAL_<VARIANT>` defines (plus the
-declared effects' defines, see `harness.trace.shading`), so variants are added as new `#elif`
-branches of kernels/trace.h without touching the host. Grid arrays are bound as (g0, g1, g2, L):
+The kernel (kernels/trace.cl, `trace_closest`) is the same for every layout; the program is
+compiled with the layout's defines (`harness.grids.layouts.Layout.trace_defines`: `LAYOUT_<LAYOUT>`,
+and the rank layout's block size `RANK_W`), those of its `harness.options.TraceOptions`
+(`INTERSECT_<TEST>`, `TRAVERSAL_<WALK>`, packet, skipping, cull) and the declared effects' (see
+`harness.trace.shading`), so variants are added as new `#elif` branches of kernels/trace.h without
+touching the host. Grid arrays are bound as (g0, g1, g2, L), the layout's `device_arrays`:
 compressed (D, O, H, L), uncompressed (cells as M x 2 pairs, -, -, L), compact (M + 1 offsets),
-rank (D, R, C, L; its block size W is the RANK_W define); the mesh as the flat triangle array
-`tris` (`flat_triangles`), which the shading kernels read too; then the tracer's own set-up, the
-block bits of empty-space skipping (`mb`) and the slice walk's boxed references (`rb`, cull
-"boxes"), each a dummy of a word or two when not compiled in.
+rank (D, R, C, L); the mesh as the flat triangle array `tris` (`flat_triangles`), which the shading
+kernels read too; then the tracer's own set-up, the block bits of empty-space skipping (`mb`) and
+the slice walk's boxed references (`rb`, cull "boxes"), each a dummy of a word or two when not
+compiled in.
 
 `trace` uploads rays, launches one 1D kernel with a fixed work-group size (PoCL vectorises only
 work-groups of 8 or more; 64 measured best) under a stable stage name, and reads the hit records.
@@ -31,22 +33,13 @@ import pyopencl as cl
 
 from harness.cl import StageTimes
 from harness.errors import GridbenchError
-from harness.grids.layouts import CompressedGrid, RankGrid, UniformGrid
+from harness.grids.layouts import layout_of
+from harness.options import TraceOptions
 from harness.trace import precision
 from harness.trace.rays import Hits, Rays
 
 GRID_PARAMS = ("lo", "hi", "inv_cell", "cell")  # 3 float32 each, in this order (trace.cl GP_*)
-INTERSECTIONS = ("mt", "watertight", "mt64")  # Moller-Trumbore f32 (the paper), Woop et al. 2013, MT f64
-# incremental Amanatides-Woo (the paper), recomputed and monotonic, and the packet's slice walk
-# (kernels/trace_slices.h: 8 or 16 coherent rays through the grid slice by slice; beyond the paper)
-TRAVERSALS = ("dda", "robust", "slices")
 DEFAULT_LOCAL_SIZE = 64
-PACKET = 8  # rays per work-item of the packet trace_closest (float8 lanes)
-SLICE_PACKETS = (8, 16)  # rays per work-item of the slice walk (float8 or float16 lanes)
-# the slice walk's cull of a cell's triangles: their bounds against the slice's box (loads each
-# triangle), or boxed references (8 B per reference: the id and its bounds in the cell, a copy of L)
-SLICE_CULLS = ("bounds", "boxes")
-SKIP_BLOCKS = (0, 2, 4, 8, 16)  # empty-space skipping: block edge in cells (0: off, the paper's walk)
 GUARD = 32  # guard words each side of an output buffer (sub-buffers start at 128-byte boundaries)
 GUARD_WORD = 0x7FC0DEAD  # a NaN pattern no kernel writes
 
@@ -65,67 +58,10 @@ def flat_triangles(mesh) -> np.ndarray:
     return out.reshape(-1)
 
 
-def grid_params(geom) -> np.ndarray:
+def tracer_grid_params(geom) -> np.ndarray:
+    """The 12 floats kernels/trace.cl reads as GP_LO, GP_HI, GP_INV, GP_CELL (`GRID_PARAMS`); the
+    build's are `harness.grids.build.build_grid_params`."""
     return np.concatenate([geom.lo, geom.hi, geom.inv_cell_size, geom.cell_size]).astype(np.float32)
-
-
-def default_packet(intersect: str, traversal: str) -> int:
-    """Rays per work-item of `trace_closest` by default: 8 (float8 lanes) on every walk (every
-    intersection test has its lanes: kernels/trace_lanes.h; the robust DDA its own step)."""
-    return PACKET if traversal in ("dda", "robust", "slices") else 1
-
-
-def device_packet(device, intersect: str, traversal: str) -> int:
-    """`default_packet` as the device's tuning has it (`harness.cl.Tuning`): the dda walk's packet
-    of 8 float8 lanes where it is the fastest (PoCL), one ray per work-item where the runtime
-    vectorises across work-items itself (Intel's CPU runtime, GPUs), and the slice walk's width."""
-    p = default_packet(intersect, traversal)
-    tuning = getattr(device, "tuning", None)
-    if tuning is None or p == 1:
-        return p
-    return tuning.slice_packet if traversal == "slices" else tuning.dda_packet
-
-
-def trace_defines(layout: str, intersect: str = "mt", traversal: str = "dda", fp64: bool = False,
-                  packet: int = 1, skip: int = 0, cull: str = "bounds") -> dict[str, object]:
-    """The program's defines; `fp64` (the device has cl_khr_fp64) is required by mt64 and gives the
-    watertight test its float64 fallback for edge functions that round to exactly 0; `packet` 8
-    compiles a packet `trace_closest` (TR_PACKET: the per-lane DDA for dda and robust, the slice
-    walk for slices, 8 or 16; any intersection test), 1 the one-ray-per-item one; `skip` > 0 compiles empty-space skipping over blocks
-    of skip^3 cells (TR_SKIP, dda or slices); `cull` "boxes" the slice walk's cull by boxed
-    references (TR_REFBOX)."""
-    if layout not in ("compressed", "uncompressed", "compact", "rank"):
-        raise GridbenchError(f"unknown layout {layout!r} (choose compressed, uncompressed, compact, rank)")
-    if intersect not in INTERSECTIONS:
-        raise GridbenchError(f"unknown intersection {intersect!r} (choose {', '.join(INTERSECTIONS)})")
-    if traversal not in TRAVERSALS:
-        raise GridbenchError(f"unknown traversal {traversal!r} (choose {', '.join(TRAVERSALS)})")
-    if intersect == "mt64" and not fp64:
-        raise GridbenchError("intersection mt64 needs a device with cl_khr_fp64")
-    if traversal == "slices" and packet not in SLICE_PACKETS:
-        raise GridbenchError(f"traversal slices walks packets of {' or '.join(map(str, SLICE_PACKETS))} rays "
-                             f"(got packet {packet})")
-    if traversal != "slices" and packet not in (1, PACKET):
-        raise GridbenchError(f"packet {packet}: choose 1, or {PACKET} with traversal dda or robust")
-    if skip not in SKIP_BLOCKS:
-        raise GridbenchError(f"skip {skip}: choose a block edge from {', '.join(map(str, SKIP_BLOCKS))} (0: off)")
-    if cull not in SLICE_CULLS:
-        raise GridbenchError(f"unknown cull {cull!r} (choose {', '.join(SLICE_CULLS)})")
-    if cull != "bounds" and traversal != "slices":
-        raise GridbenchError(f"cull {cull!r} is the slice walk's: use traversal slices, not {traversal!r}")
-    if skip and traversal == "robust":
-        raise GridbenchError(f"skip {skip}: empty-space skipping needs traversal dda or slices, not {traversal!r}")
-    d = {f"LAYOUT_{layout.upper()}": True, f"INTERSECT_{intersect.upper()}": True,
-         f"TRAVERSAL_{traversal.upper()}": True}
-    if fp64 and intersect == "watertight":
-        d["TR_FP64"] = True
-    if packet > 1:
-        d["TR_PACKET"] = packet
-    if skip:
-        d["TR_SKIP"] = skip.bit_length() - 1
-    if cull == "boxes":
-        d["TR_REFBOX"] = True
-    return d
 
 
 @dataclass
@@ -138,38 +74,32 @@ class DeviceRays:
 
 
 class GridTracer:
-    def __init__(self, device, mesh, grid, *, intersect: str = "mt", traversal: str = "dda",
+    def __init__(self, device, mesh, grid, options: TraceOptions | None = None, *,
                  local_size: int | None = None, defines: dict[str, object] | None = None,
-                 guard: bool = False, packet: int | None = None, skip: int = 0, cull: str = "bounds",
-                 shared: dict | None = None, check_precision: bool = True):
-        """`shared`: a dict that tracers of the same mesh and grid pass alike, so that they upload its
-        device buffers (triangles, grid arrays, block bits, boxed references) once between them.
-        `check_precision`: refuse a float32 test on a scene beyond its measured range (off only for
-        that measurement itself, harness.trace.precision)."""
+                 guard: bool = False, shared: dict | None = None, check_precision: bool = True):
+        """`options`: the intersection test, walk, packet, skipping and cull (`TraceOptions()`: the
+        paper's mt and DDA, the device's packet). `shared`: a dict that tracers of the same mesh and
+        grid pass alike, so that they upload its device buffers (triangles, grid arrays, block bits,
+        boxed references) once between them. `check_precision`: refuse a float32 test on a scene
+        beyond its measured range (off only for that measurement itself, harness.trace.precision)."""
         self.device = device
-        self.intersect, self.traversal = intersect, traversal
+        options = options or TraceOptions()
         self.check_precision = check_precision
         if check_precision:  # float32 tests beyond their measured range are refused
-            precision.check_scene(mesh, intersect)
+            precision.check_scene(mesh, options.intersect)
+        self.options = options.on_device(device)
         self.guard = guard  # test aid: outputs get GUARD sentinel words each side (check_guards)
         self.mesh = mesh
         self.grid = grid
+        layout = layout_of(grid)
         self.layout = grid.layout
         self.local_size = int(local_size or getattr(getattr(device, "tuning", None), "trace_local", DEFAULT_LOCAL_SIZE))
-        self.packet = device_packet(device, intersect, traversal) if packet is None else int(packet)
         fp64 = bool(getattr(device, "has_fp64", False))
-        self.skip = int(skip)
-        self.cull = cull
-        self.defines = {**trace_defines(self.layout, intersect, traversal, fp64, self.packet, self.skip, cull),
-                        **(defines or {})}
-        if isinstance(grid, RankGrid):
-            self.defines["RANK_W"] = grid.block_words
+        self.defines = {**layout.trace_defines(grid), **self.options.defines(fp64), **(defines or {})}
         self.program = device.program("trace.cl", self.defines)
         self._kernels: dict[str, object] = {}
         geom = grid.geometry
         self.res = tuple(int(m) for m in geom.res)
-        if not isinstance(grid, (CompressedGrid, RankGrid, UniformGrid)):
-            raise GridbenchError(f"cannot trace a {type(grid).__name__}")
 
         def once(key, make):
             if shared is None:
@@ -178,28 +108,21 @@ class GridTracer:
                 shared[key] = make()
             return shared[key]
         self.tris = once("tris", lambda: device.buffer(flat_triangles(mesh)))
-        self.gp = once("gp", lambda: device.buffer(grid_params(geom)))
+        self.gp = once("gp", lambda: device.buffer(tracer_grid_params(geom)))
         self.g = once("g", lambda: tuple(device.buffer(np.ascontiguousarray(a, np.uint32).ravel())
-                                         for a in self._grid_arrays(grid)))
+                                         for a in layout.device_arrays(grid)))
         self.L = once("L", lambda: device.buffer(np.ascontiguousarray(grid.L, np.uint32)))
         self.block_bits_seconds, self.block_bits_bytes = 0.0, 0
         self.ref_boxes_seconds, self.ref_boxes_bytes = 0.0, 0
-        if self.skip:
-            self.mb, self.block_bits_seconds, self.block_bits_bytes = once(f"mb{self.skip}", self._block_bits)
+        skip = self.options.skip
+        if skip:
+            self.mb, self.block_bits_seconds, self.block_bits_bytes = once(f"mb{skip}", self._block_bits)
         else:
             self.mb = once("mb0", lambda: device.buffer(np.zeros(1, np.uint32)))
-        if cull == "boxes":
+        if self.options.cull == "boxes":
             self.rb, self.ref_boxes_seconds, self.ref_boxes_bytes = once("rb", self._ref_boxes)
         else:
             self.rb = once("rb0", lambda: device.buffer(np.zeros(2, np.uint32)))
-
-    @staticmethod
-    def _grid_arrays(grid) -> tuple:
-        if isinstance(grid, CompressedGrid):
-            return grid.D, grid.O, grid.H
-        if isinstance(grid, RankGrid):
-            return grid.D, grid.R, grid.C
-        return grid.cells, np.zeros(1, np.uint32), np.zeros(1, np.uint32)
 
     def _block_bits(self):
         """The block bitmap of empty-space skipping (kernel block_bits), its device time and size
@@ -207,7 +130,7 @@ class GridTracer:
         of the paper's grid)."""
         blocks = 1
         for m in self.res:
-            blocks *= -(-m // self.skip)
+            blocks *= -(-m // self.options.skip)
         words = -(-blocks // 32)
         mb = self.device.buffer(4 * words)
         times = StageTimes()
@@ -269,7 +192,8 @@ class GridTracer:
         return bad
 
     def launch_closest(self, rays: DeviceRays, out: dict, times=None, stage: str = "trace_primary"):
-        items = (rays.n + self.packet - 1) // self.packet
+        packet = self.options.packet
+        items = (rays.n + packet - 1) // packet
         return self.device.launch(times, stage, self.kernel("trace_closest"), items, self.local_size,
                                   rays.org, rays.dir, rays.tmin, rays.tmax, np.uint32(rays.n),
                                   *self.grid_args(), out["t"], out["prim"], out["u"], out["v"], out["counters"])
@@ -283,8 +207,9 @@ class GridTracer:
 
     def trace(self, rays: Rays | DeviceRays, times=None, stage: str = "trace_primary") -> Hits:
         """Closest hits of the rays, with per-ray counters."""
-        if self.check_precision and isinstance(rays, Rays) and self.intersect in precision.FLOAT32_TESTS:
-            precision.check_scene(self.mesh, self.intersect, rays.origins)  # far ray origins overflow too
+        intersect = self.options.intersect
+        if self.check_precision and isinstance(rays, Rays) and intersect in precision.FLOAT32_TESTS:
+            precision.check_scene(self.mesh, intersect, rays.origins)  # far ray origins overflow too
         dr = self.upload(rays) if isinstance(rays, Rays) else rays
         if dr.n == 0:
             z = np.zeros(0, np.float32)
@@ -301,20 +226,3 @@ class GridTracer:
                                   rays.org, rays.dir, rays.tmin, rays.tmax, np.uint32(rays.n),
                                   *self.grid_args(), occluded, counters)
 
-
-def build_grid(device, mesh, layout: str, overlap: str = "exact", reference: bool = False, **kw):
-    """(grid, device build seconds) from the OpenCL build (harness.grids.build); with `reference`
-    the numpy build (tests use it to trace a grid made independently), whose time is None."""
-    if not reference:
-        from harness.grids.build import build_grid as cl_build
-        res = cl_build(device, mesh, layout, overlap=overlap, **kw)
-        return res.grid, res.total_seconds
-    from harness.grids.reference import build_compressed, build_rank, build_uniform
-    from harness.grids.resolution import grid_geometry
-    geom = grid_geometry(mesh.vertices, mesh.n_triangles)
-    tris = mesh.triangle_vertices()
-    if layout == "compressed":
-        return build_compressed(geom, tris, overlap), None
-    if layout == "rank":
-        return build_rank(geom, tris, overlap), None
-    return build_uniform(geom, tris, layout, overlap), None
