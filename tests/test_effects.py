@@ -16,6 +16,7 @@ from harness.trace.oracle import EmbreeOracle
 from harness.trace.rays import camera_rays
 from harness.trace.shading import Renderer
 from harness.grids.build import build_grid
+from harness.options import TraceOptions
 
 CONFIG = """[run]
 frames = 2
@@ -58,7 +59,7 @@ def test_an_undeclared_effect_is_neither_compiled_nor_run(tmp_path, device):
         reference = EmbreeOracle(scene.mesh).trace(rays)
         calls = []
         occluded = lambda kind, secondary: calls.append(secondary.n) or 1e-3  # noqa: E731
-        rows = frames._frames(ctx, scene, "compressed", grid, reference, lambda: 1e-3, occluded)
+        rows = frames._frames(ctx, scene, "compressed", grid, TraceOptions(), reference, lambda: 1e-3, occluded)
         metrics = {r["metric"] for r in rows}
         kernels = Renderer(device, scene.mesh, grid, scene.camera, scene.light, scene.effects, 8).tracer.kernel_names
         if declared:
