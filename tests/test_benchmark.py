@@ -15,3 +15,18 @@ def test_benchmark_prints_the_render_experiments_variants(capsys):
     modes = [line.split()[1] for line in out.splitlines() if line.startswith("buddha") and "rtcIntersect" in line]
     assert sorted(m.rstrip("*") for m in modes) == ["16c-fast-medium", "1i-robust-medium"]
     assert sum(m.endswith("*") for m in modes) == 1  # the fastest mode, the peer of every ratio
+
+
+def test_benchmark_rows_pair_every_variant_with_the_fastest_mode(device):
+    from harness.cli import parser
+    from harness.experiments.runner import RunContext
+    from harness.trace import benchmark
+    args = parser().parse_args(["benchmark", "--layouts", "compressed", "--size", "32", "--skip", "--slices",
+                                "--embree-modes", "1i-robust-medium", "16c-fast-medium"])
+    cfg = benchmark.render_config(args)
+    assert cfg.run.frames == 5 and cfg.render.layouts == ("compressed",)
+    ours, theirs = benchmark.bench_scene(RunContext(cfg, device, run=None), "buddha", 0.01)
+    assert [r["mode"] for r in theirs] == ["1i-robust-medium", "16c-fast-medium"] and sum(r["best"] for r in theirs) == 1
+    best = next(r["mode"] for r in theirs if r["best"])
+    assert [r["layout"] for r in ours] == ["compressed"] and ours[0]["build_s"] > 0
+    assert all(r["embree_mode"] == best and r["ratio_best"] > 0 and r["agree"] >= 0.9999 for r in ours)

@@ -121,15 +121,3 @@ def test_peer_info_names_version_and_isa():
     assert info["version"].startswith("4.") and "16" in info["native_packets"]
     assert info["isa"] and info["tasking"]
 
-
-def test_benchmark_prints_every_mode_and_the_paired_ratio(device, capsys):
-    from harness.trace import benchmark
-
-    modes = ["1i-robust-medium", "16c-fast-medium"]
-    ours, theirs = benchmark.bench_scene(device, "buddha", 0.01, 32, 5, ["compressed"], 64, embree_modes=modes)
-    assert [r["mode"] for r in theirs] == modes and sum(r["best"] for r in theirs) == 1
-    best = next(r["mode"] for r in theirs if r["best"])
-    assert all(r["embree_mode"] == best and r["ratio_best"] > 0 and r["agree"] >= 0.9999 for r in ours)
-    benchmark.print_table(ours, theirs, device)
-    out = capsys.readouterr().out
-    assert "16c-fast-medium" in out and "ours/E" in out and "peer: Embree 4." in out
