@@ -285,6 +285,16 @@ class Device:
         self.context = cl.Context([self.device])
         self.queue = cl.CommandQueue(self.context, properties=cl.command_queue_properties.PROFILING_ENABLE)
         self._programs: dict[str, Kernels] = {}
+        self._warmed: set = set()
+
+    def needs_warmup(self, key) -> bool:
+        """True the first time `key` (a measurement's kernels and options) is asked about on this
+        device, False after: PoCL compiles each (kernel, local size) at its first launch, so a
+        timed measurement warms up once per device, not once per scene."""
+        if key in self._warmed:
+            return False
+        self._warmed.add(key)
+        return True
 
     @property
     def alias(self) -> str:

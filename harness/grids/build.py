@@ -175,23 +175,24 @@ def fill_offsets(dev: Device, prog: Kernels, D: cl.Buffer, res: tuple[int, int, 
 def time_fill_offsets(dev: Device, grid: CompressedGrid, repeats: int,
                       row_order: str | None = None) -> tuple[np.ndarray, int, list[float]]:
     """FILLOFFSETS alone on a built grid's D, in the grid's row order or another one:
-    (O, NH, device seconds per repeat after one warm-up). Every repeat must give the same O and
-    NH, and in the grid's own order they must be the grid's (the figure 5 sweep and the row
-    order variant time only this stage)."""
+    (O, NH, device seconds per repeat, after one warm-up the first time on this device). Every
+    repeat must give the same O and NH, and in the grid's own order they must be the grid's (the
+    figure 5 sweep and the row order variant time only this stage)."""
     order_name = row_order or grid.row_order
     prog = _program(dev, "build_compressed.cl", grid.overlap)
     D = dev.buffer(grid.D, cl.mem_flags.READ_ONLY)
     order = row_order_permutation(grid.D, grid.geometry.res, order_name)
     expect = (grid.O, grid.nh) if order_name == grid.row_order else None
     out = []
-    for i in range(repeats + 1):
+    warmup = dev.needs_warmup(("fill_offsets", grid.overlap))
+    for i in range(repeats + int(warmup)):
         times = StageTimes()
         O_buf, nh, _ = fill_offsets(dev, prog, D, grid.geometry.res, grid.non_empty, order, times)
         O = dev.read(O_buf, grid.geometry.rows)
         if expect is not None and (nh != expect[1] or not np.array_equal(O, expect[0])):
             raise RuntimeError("FILLOFFSETS repeat differs from the build's O/NH")
         expect = (O, nh)
-        if i:
+        if i or not warmup:
             out.append(times.seconds()["fill_offsets"])
     return expect[0], expect[1], out
 

@@ -1,10 +1,11 @@
 """Timed repeated builds: warm up, repeat, check that every repeat built the same grid.
 
-PoCL compiles each (kernel, local size) pair at its first launch, so the first build is a
-warm-up and is not reported. Every repeat must reproduce the warm-up's D, O, NH and per-cell
-list heads and per-list triangle-id sums (L's order inside a cell may differ between runs:
-atomics); a difference is a bug and
-raises rather than being timed.
+PoCL compiles each (kernel, local size) pair at its first launch, so the first build of a layout
+with given options on a device is a warm-up and is not reported; later scenes launch the same
+kernels, already compiled, so they are timed from their first build (`Device.needs_warmup`;
+the median of the repeats is what the tables show). Every repeat must reproduce the first
+build's D, O, NH and per-cell list heads and per-list triangle-id sums (L's order inside a cell
+may differ between runs: atomics); a difference is a bug and raises rather than being timed.
 """
 
 from __future__ import annotations
@@ -60,10 +61,13 @@ def _list_sums(grid) -> np.ndarray:
 def timed_build(device: Device, mesh: Mesh | DeviceMesh, layout: str = "compressed", repeats: int = 5,
                 **options) -> TimedBuild:
     dmesh = mesh if isinstance(mesh, DeviceMesh) else DeviceMesh(device, mesh)
-    first = build_grid(device, dmesh, layout, **options)  # warm-up: kernel compilation per local size
+    first = None
+    if device.needs_warmup(("build", layout, tuple(sorted(options.items())))):
+        first = build_grid(device, dmesh, layout, **options)  # kernel compilation per local size
     runs, last = [], first
     for _ in range(max(1, repeats)):
         last = build_grid(device, dmesh, layout, **options)
+        first = first or last
         if not _same_grid(first.grid, last.grid):
             raise RuntimeError(f"{dmesh.mesh.name}: repeated {layout} builds differ (non-deterministic kernel)")
         runs.append(last.stage_seconds)

@@ -1,0 +1,57 @@
+"""Timed builds warm up once per device and options (PoCL compiles at the first launch), not once
+per scene, and a repeat that differs from the first build is an error, warm-up or not."""
+
+import numpy as np
+import pytest
+
+from harness.cl import Device
+from harness.grids import timing
+from harness.grids.build import time_fill_offsets
+from tests.test_trace import random_soup
+
+
+def _counting_builds(monkeypatch):
+    calls = []
+    real = timing.build_grid
+
+    def counted(*args, **kw):
+        calls.append(args[2])
+        return real(*args, **kw)
+
+    monkeypatch.setattr(timing, "build_grid", counted)
+    return calls
+
+
+def test_warm_up_once_per_device_and_options(monkeypatch):
+    device = Device("pocl")
+    calls = _counting_builds(monkeypatch)
+    a = timing.timed_build(device, random_soup(0), "compressed", 2, overlap="exact")
+    assert len(calls) == 3 and len(a.stage_runs) == 2  # warm-up + 2 timed
+    b = timing.timed_build(device, random_soup(1), "compressed", 2, overlap="exact")
+    assert len(calls) == 5 and len(b.stage_runs) == 2  # no second warm-up
+    timing.timed_build(device, random_soup(1), "compressed", 2, overlap="bbox")
+    assert len(calls) == 8  # other options: other kernels, warmed again
+    timing.timed_build(Device("pocl"), random_soup(1), "compressed", 1, overlap="exact")
+    assert len(calls) == 10  # another device (its own program cache) warms up too
+
+
+def test_fill_offsets_timing_warms_up_once(device):
+    from harness.grids.build import build_grid
+    grid = build_grid(device, random_soup(2), "compressed").grid
+    O, nh, first = time_fill_offsets(device, grid, 2)
+    O2, nh2, again = time_fill_offsets(device, grid, 2)
+    assert len(first) == len(again) == 2 and nh == nh2 == grid.nh and np.array_equal(O, grid.O)
+
+
+def test_a_repeat_that_differs_raises_even_without_warm_up(monkeypatch):
+    device = Device("pocl")
+    device.needs_warmup(("build", "compressed", (("overlap", "exact"),)))  # as if an earlier scene warmed
+    real = timing.build_grid
+    meshes = iter([random_soup(3), random_soup(4)])
+
+    def drifting(dev, dmesh, layout, **kw):  # the second "repeat" builds another mesh
+        return real(dev, next(meshes), layout, **kw)
+
+    monkeypatch.setattr(timing, "build_grid", drifting)
+    with pytest.raises(RuntimeError, match="repeated compressed builds differ"):
+        timing.timed_build(device, random_soup(3), "compressed", 2, overlap="exact")
