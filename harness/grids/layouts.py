@@ -137,6 +137,20 @@ def block_prefix_counts(D: np.ndarray, block_words: int = RANK_BLOCK_WORDS) -> n
     return np.concatenate([[0], np.cumsum(padded.reshape(nblocks, block_words).sum(axis=1))]).astype(np.uint32)
 
 
+def rank_index(D: np.ndarray, R: np.ndarray, cells: np.ndarray, block_words: int = RANK_BLOCK_WORDS) -> np.ndarray:
+    """The rank of each cell among D's set bits, as kernels/rank.h computes it: R[block] + popcounts
+    of the block's words before the cell's word + bits below it in its word."""
+    cells = np.asarray(cells, np.int64)
+    w = cells >> 5
+    per_word = np.unpackbits(D.view(np.uint8)).reshape(-1, 32).sum(axis=1).astype(np.int64)
+    before_word = np.concatenate([[0], np.cumsum(per_word)])  # set bits of words [0, w)
+    block0 = (w // block_words) * block_words
+    in_block = before_word[w] - before_word[block0]
+    below = D[w].astype(np.int64) & ((np.int64(1) << (cells & 31)) - 1)
+    below_bits = np.unpackbits(below.astype("<u4").view(np.uint8)).reshape(-1, 32).sum(axis=1).astype(np.int64)
+    return R[w // block_words].astype(np.int64) + in_block + below_bits
+
+
 @dataclass(frozen=True, eq=False)
 class RankGrid:
     """No FILLOFFSETS: the non-empty cells in cell order own the dense indices 0 .. nonEmpty - 1,
@@ -164,16 +178,7 @@ class RankGrid:
         return _occupied(self.D, self.geometry.cells)
 
     def dense_index(self, cells: np.ndarray) -> np.ndarray:
-        """R[block] + popcounts of the block's words before the cell's word + bits below it."""
-        cells = np.asarray(cells, np.int64)
-        w = cells >> 5
-        per_word = np.unpackbits(self.D.view(np.uint8)).reshape(-1, 32).sum(axis=1).astype(np.int64)
-        before_word = np.concatenate([[0], np.cumsum(per_word)])  # set bits of words [0, w)
-        block0 = (w // self.block_words) * self.block_words
-        in_block = before_word[w] - before_word[block0]
-        below = self.D[w].astype(np.int64) & ((np.int64(1) << (cells & 31)) - 1)
-        below_bits = np.unpackbits(below.astype("<u4").view(np.uint8)).reshape(-1, 32).sum(axis=1).astype(np.int64)
-        return self.R[w // self.block_words].astype(np.int64) + in_block + below_bits
+        return rank_index(self.D, self.R, cells, self.block_words)
 
     def ranges(self) -> tuple[np.ndarray, np.ndarray]:
         """(begin, end) per dense cell."""

@@ -1,0 +1,205 @@
+"""The two-level compressed grid (a variant beyond the paper): its arrays and its numpy build.
+
+A coarse top grid at density `rho_top` over the scene (the paper's geometry, `grid_geometry`);
+every non-empty top cell holds a sub-grid over exactly that cell whose resolution comes from the
+cell's own triangle count at density `rho_leaf` (Kalojanov, Stich and Slusallek 2011), so cells
+are fine where the surface is and coarse where it is not. Both levels are stored as the rank
+layout (`harness.grids.layouts.RankGrid`): a bit per cell and per-block prefix counts, so that
+only non-empty cells own a stored entry.
+
+Arrays (uint32; invariants in docs/ARCHITECTURE.md, section 2):
+- `TD`, `TR`: the top grid's domain bits and rank counts (W = `block_words`).
+- `TS`: two words per non-empty top cell, in rank order: the first leaf cell of its sub-grid in
+  the leaf index space, and its resolution packed as `mx | my << 10 | mz << 20`.
+- `LD`, `LR`: domain bits and rank counts over the leaf index space, the sub-grids' cells one
+  after another (cell `x + mx * (y + my * z)` of top cell `k` is leaf `TS[2k] + that`).
+- `LC`: `nonEmptyLeaf + 1` starts; non-empty leaf `j` (by rank) owns `L[LC[j] .. LC[j + 1])`.
+- `L`: triangle ids.
+
+A sub-grid's box is its top cell's, `lo + c * cell` and `lo + (c + 1) * cell` in float32, so
+neighbouring sub-grids share their faces exactly; its cells' triangles come from the same overlap
+test as every layout (`harness.grids.overlap`) against the sub-grid's geometry, restricted to the
+triangles of its top cell.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass, field
+
+import numpy as np
+
+from harness.errors import GridbenchError
+from harness.grids.layouts import RANK_BLOCK_WORDS, CellLists, block_prefix_counts, rank_index
+from harness.grids.overlap import triangle_cell_pairs
+from harness.grids.reference import domain_bits
+from harness.grids.resolution import MAX_CELLS, GridGeometry, grid_geometry, grid_resolution
+
+RES_BITS = 10  # bits per axis of a packed sub-grid resolution
+MAX_SUB_RES = (1 << RES_BITS) - 1
+DEFAULT_RHO_TOP = 0.5
+DEFAULT_RHO_LEAF = 4.0
+U32 = 4
+
+
+def pack_res(res: np.ndarray) -> np.ndarray:
+    res = np.asarray(res, np.int64).reshape(-1, 3)
+    return (res[:, 0] | (res[:, 1] << RES_BITS) | (res[:, 2] << (2 * RES_BITS))).astype(np.uint32)
+
+
+def unpack_res(packed: np.ndarray) -> np.ndarray:
+    p = np.asarray(packed, np.int64)
+    return np.stack([p & MAX_SUB_RES, (p >> RES_BITS) & MAX_SUB_RES, p >> (2 * RES_BITS)], axis=-1)
+
+
+def sub_geometry(top: GridGeometry, coords: np.ndarray, res) -> GridGeometry:
+    """The sub-grid of top cell `coords`: the cell's box in float32, resolution `res`."""
+    c = np.asarray(coords, np.float32)
+    cs = top.cell_size
+    lo = (top.lo + c * cs).astype(np.float32)
+    hi = (top.lo + (c + np.float32(1)) * cs).astype(np.float32)
+    return GridGeometry(lo, hi, tuple(int(m) for m in res))
+
+
+def sub_resolution(top: GridGeometry, n_triangles: int, rho_leaf: float) -> tuple[int, int, int]:
+    """The paper's resolution heuristic over one top cell's box and triangle count."""
+    res = grid_resolution(top.cell_size.astype(np.float64), n_triangles, rho_leaf)
+    if max(res) > MAX_SUB_RES:
+        raise GridbenchError(f"a sub-grid of {n_triangles} triangles at rho_leaf {rho_leaf} would be "
+                             f"{res[0]}x{res[1]}x{res[2]} cells, over {MAX_SUB_RES} per axis; lower rho_leaf")
+    return res
+
+
+@dataclass(frozen=True, eq=False)
+class TwoLevelGrid:
+    geometry: GridGeometry  # the top grid's
+    overlap: str
+    rho_leaf: float
+    TD: np.ndarray
+    TR: np.ndarray
+    TS: np.ndarray
+    LD: np.ndarray
+    LR: np.ndarray
+    LC: np.ndarray
+    L: np.ndarray
+    block_words: int = RANK_BLOCK_WORDS
+    layout: str = field(default="two_level", init=False)
+
+    @property
+    def nl(self) -> int:
+        return len(self.L)
+
+    @property
+    def top_non_empty(self) -> int:
+        return len(self.TS) // 2
+
+    @property
+    def leaf_cells(self) -> int:
+        """Cells of all sub-grids together (the leaf index space)."""
+        return int(self.TS[-2]) + int(np.prod(unpack_res(self.TS[-1]))) if len(self.TS) else 0
+
+    @property
+    def leaf_non_empty(self) -> int:
+        return len(self.LC) - 1
+
+    def top_cells(self) -> np.ndarray:
+        """Ids of the non-empty top cells, ascending (the order of their descriptors)."""
+        bits = np.unpackbits(self.TD.view(np.uint8), bitorder="little")[: self.geometry.cells]
+        return np.flatnonzero(bits).astype(np.int64)
+
+    def sub_grids(self) -> list[tuple[int, int, GridGeometry]]:
+        """(top cell id, first leaf, geometry) per non-empty top cell, read through TD, TR and TS."""
+        cells = self.top_cells()
+        k = rank_index(self.TD, self.TR, cells, self.block_words)
+        base, res = self.TS[0::2][k], unpack_res(self.TS[1::2][k])
+        mx, my, _ = self.geometry.res
+        coords = np.stack([cells % mx, (cells // mx) % my, cells // (mx * my)], axis=1)
+        return [(int(c), int(b), sub_geometry(self.geometry, xyz, r))
+                for c, b, xyz, r in zip(cells, base, coords, res)]
+
+    def leaf_index(self, points: np.ndarray) -> np.ndarray:
+        """(N,) int64 leaf index of each float32 point inside the top grid's box, -1 in an empty top
+        cell: the top cell, its descriptor by rank, then the cell of its sub-grid, all in float32."""
+        top = self.geometry
+        coords = top.cell_coords(points)
+        cells = top.cell_index(coords)
+        bits = np.unpackbits(self.TD.view(np.uint8), bitorder="little")[: top.cells]
+        full = bits[cells].astype(bool)
+        out = np.full(len(cells), -1, np.int64)
+        if not full.any():
+            return out
+        k = rank_index(self.TD, self.TR, cells[full], self.block_words)
+        base, res = self.TS[0::2][k].astype(np.int64), unpack_res(self.TS[1::2][k])
+        c = coords[full].astype(np.float32)
+        lo = (top.lo + c * top.cell_size).astype(np.float32)
+        hi = (top.lo + (c + np.float32(1)) * top.cell_size).astype(np.float32)
+        inv = (res.astype(np.float32) / (hi - lo)).astype(np.float32)
+        f = np.floor((np.asarray(points, np.float32)[full] - lo) * inv)
+        sub = np.clip(f, 0, res - 1).astype(np.int64)
+        out[full] = base + sub[:, 0] + res[:, 0] * (sub[:, 1] + res[:, 1] * sub[:, 2])
+        return out
+
+    def leaf_lists(self) -> CellLists:
+        """Every non-empty leaf's triangles keyed by leaf index, read through LD, LR and LC."""
+        bits = np.unpackbits(self.LD.view(np.uint8), bitorder="little")[: self.leaf_cells]
+        leaves = np.flatnonzero(bits).astype(np.int64)
+        j = rank_index(self.LD, self.LR, leaves, self.block_words)
+        begin, end = self.LC[j].astype(np.int64), self.LC[j + 1].astype(np.int64)
+        counts = end - begin
+        pos = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts) + np.repeat(begin, counts)
+        return CellLists.from_pairs(self.L[pos].astype(np.int64), np.repeat(leaves, counts))
+
+
+def build_two_level(mesh_vertices: np.ndarray, tris: np.ndarray, overlap: str = "exact",
+                    rho_top: float = DEFAULT_RHO_TOP, rho_leaf: float = DEFAULT_RHO_LEAF,
+                    block_words: int = RANK_BLOCK_WORDS) -> TwoLevelGrid:
+    """The numpy reference build: top overlap, one sub-grid per non-empty top cell, leaf overlap."""
+    top = grid_geometry(mesh_vertices, len(tris), rho_top)
+    return build_two_level_on(top, tris, overlap, rho_leaf, block_words)
+
+
+def build_two_level_on(top: GridGeometry, tris: np.ndarray, overlap: str, rho_leaf: float,
+                       block_words: int = RANK_BLOCK_WORDS) -> TwoLevelGrid:
+    tri_ids, cell_ids = triangle_cell_pairs(top, tris, overlap)  # sorted by cell, then triangle
+    cells, first = np.unique(cell_ids, return_index=True)
+    bounds = np.append(first, len(cell_ids))
+    mx, my, _ = top.res
+    res = np.array([sub_resolution(top, int(bounds[i + 1] - bounds[i]), rho_leaf) for i in range(len(cells))],
+                   np.int64).reshape(-1, 3)
+    sizes = res.prod(axis=1)
+    base = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
+    total = int(sizes.sum())
+    if total > MAX_CELLS:
+        raise GridbenchError(f"the two-level grid would have {total} leaf cells, over the uint32 limit "
+                             f"{MAX_CELLS}; lower rho_leaf (now {rho_leaf})")
+    leaf_tris, leaf_ids = [], []
+    for i, c in enumerate(cells):
+        coords = np.array([c % mx, (c // mx) % my, c // (mx * my)])
+        sub = sub_geometry(top, coords, res[i])
+        ids = tri_ids[bounds[i]:bounds[i + 1]]
+        t, local = triangle_cell_pairs(sub, tris[ids], overlap)
+        leaf_tris.append(ids[t])
+        leaf_ids.append(base[i] + local)
+    lt = np.concatenate(leaf_tris) if leaf_tris else np.zeros(0, np.int64)
+    lc = np.concatenate(leaf_ids) if leaf_ids else np.zeros(0, np.int64)
+    TD = domain_bits(top.cells, cells)
+    TS = np.stack([base.astype(np.uint32), pack_res(res)], axis=1).ravel() if len(cells) else np.zeros(0, np.uint32)
+    LD = domain_bits(total, lc)
+    leaves, dense = np.unique(lc, return_inverse=True)
+    LC = np.concatenate([[0], np.cumsum(np.bincount(dense, minlength=len(leaves)))]).astype(np.uint32)
+    L = lt[np.argsort(dense, kind="stable")].astype(np.uint32)
+    return TwoLevelGrid(top, overlap, float(rho_leaf), TD, block_prefix_counts(TD, block_words),
+                        TS.astype(np.uint32), LD, block_prefix_counts(LD, block_words), LC, L, block_words)
+
+
+def two_level_memory(grid: TwoLevelGrid) -> dict[str, int]:
+    """Bytes by component: bits (TD, LD), offsets (the rank counts TR, LR), cells (TS, LC), references."""
+    return {"bits": grid.TD.nbytes + grid.LD.nbytes, "offsets": grid.TR.nbytes + grid.LR.nbytes,
+            "cells": grid.TS.nbytes + grid.LC.nbytes, "references": grid.L.nbytes}
+
+
+def two_level_memory_from_counts(top: GridGeometry, top_non_empty: int, leaf_cells: int, leaf_non_empty: int,
+                                 nl: int, block_words: int = RANK_BLOCK_WORDS) -> dict[str, int]:
+    """`two_level_memory` from the counts alone."""
+    tw, lw = (top.cells + 31) // 32, (leaf_cells + 31) // 32
+    return {"bits": U32 * (tw + lw), "offsets": U32 * (-(-tw // block_words) + 1 + -(-lw // block_words) + 1),
+            "cells": U32 * (2 * top_non_empty + leaf_non_empty + 1), "references": U32 * nl}

@@ -1,0 +1,213 @@
+"""The two-level grid's numpy build and its reference walk (harness.grids.two_level,
+harness.trace.reference_walk).
+
+On tests/test_grids.py's seeded scenes: the rank counts and descriptors follow from the bits and
+the top lists; every sub-grid's resolution is the heuristic's for its top cell's count; a leaf
+lists only triangles of its top cell, and with one-cell sub-grids exactly them; every point
+sampled on a triangle lies in a leaf listing it; exact leaves are a subset of bbox leaves; memory
+from counts equals the arrays. The walk over the two-level grid finds the same closest hits as the
+one-level walk and Embree, on the scenes and the hard cases, and its counters count what it did.
+"""
+
+import numpy as np
+import pytest
+
+from harness.errors import GridbenchError
+from harness.grids.layouts import block_prefix_counts
+from harness.grids.reference import build_reference_lists
+from harness.grids.resolution import grid_geometry
+from harness.grids.two_level import (MAX_SUB_RES, build_two_level, pack_res, sub_resolution, two_level_memory,
+                                     two_level_memory_from_counts, unpack_res)
+from harness.scenes import HARD_CASES, load_scene
+from harness.trace.oracle import EmbreeOracle
+from harness.trace.rays import Rays
+from harness.trace.reference_walk import segment_cells, walk_one_level, walk_two_level
+from tests.test_grids import SCENES
+
+DENSITIES = ((0.5, 4.0), (0.125, 2.0))  # (rho_top, rho_leaf)
+# hard cases made of near-zero-area triangles: the walks' float64 test finds hits on them that
+# Embree's float32 test misses (5 % of the rays aimed at them), so only the walks are compared
+DEGENERATE = ("needles_slivers", "zero_area")
+
+
+@pytest.fixture(scope="module")
+def grids():
+    out = {}
+    for mesh in SCENES:
+        for overlap in ("exact", "bbox"):
+            for rho_top, rho_leaf in DENSITIES:
+                out[mesh.name, overlap, rho_top] = build_two_level(mesh.vertices, mesh.triangle_vertices(),
+                                                                   overlap, rho_top, rho_leaf)
+    return out
+
+
+def _sample_points(tris: np.ndarray, seed: int = 7) -> np.ndarray:
+    """(T, 10, 3): the vertices, an edge midpoint and six interior points of every triangle."""
+    w = np.random.default_rng(seed).random((len(tris), 6, 3))
+    w = np.concatenate([np.eye(3)[None].repeat(len(tris), 0), [[[0.5, 0.5, 0]]] * len(tris),
+                        w / w.sum(2, keepdims=True)], axis=1).astype(np.float32)
+    return np.einsum("tkj,tjd->tkd", w, tris).astype(np.float32)
+
+
+def test_rank_counts_and_descriptors_follow_from_the_lists(grids):
+    for (name, overlap, rho_top), g in grids.items():
+        mesh = next(m for m in SCENES if m.name == name)
+        top = build_reference_lists(g.geometry, mesh.triangle_vertices(), overlap)
+        assert np.array_equal(g.top_cells(), top.cells), name
+        assert np.array_equal(g.TR, block_prefix_counts(g.TD, g.block_words)), name
+        assert np.array_equal(g.LR, block_prefix_counts(g.LD, g.block_words)), name
+        res = unpack_res(g.TS[1::2])
+        expect = [sub_resolution(g.geometry, int(n), g.rho_leaf) for n in np.diff(top.starts)]
+        assert np.array_equal(res, np.array(expect).reshape(-1, 3)), name
+        sizes = res.prod(axis=1)
+        assert np.array_equal(g.TS[0::2], np.concatenate([[0], np.cumsum(sizes)[:-1]])), name
+        assert g.LC[0] == 0 and g.LC[-1] == g.nl and np.all(np.diff(g.LC.astype(np.int64)) > 0), name
+        assert g.LR[-1] == g.leaf_non_empty
+
+
+def test_leaves_hold_only_their_top_cells_triangles(grids):
+    for (name, overlap, _), g in grids.items():
+        mesh = next(m for m in SCENES if m.name == name)
+        top = build_reference_lists(g.geometry, mesh.triangle_vertices(), overlap)
+        leaves = g.leaf_lists()
+        subs = g.sub_grids()
+        bases = np.array([base for _, base, _ in subs])
+        owner = np.array([cell for cell, _, _ in subs])[np.searchsorted(bases, leaves.cells, side="right") - 1]
+        leaf_pairs = np.repeat(owner, np.diff(leaves.starts)) * mesh.n_triangles + leaves.tris
+        top_pairs = np.repeat(top.cells, np.diff(top.starts)) * mesh.n_triangles + top.tris
+        assert np.isin(leaf_pairs, top_pairs).all(), (name, overlap)
+
+
+def test_one_cell_sub_grids_hold_exactly_the_top_lists():
+    for mesh in SCENES[:6]:
+        g = build_two_level(mesh.vertices, mesh.triangle_vertices(), "exact", 0.5, 1e-9)
+        assert np.all(unpack_res(g.TS[1::2]) == 1)
+        top = build_reference_lists(g.geometry, mesh.triangle_vertices(), "exact")
+        leaves = g.leaf_lists()
+        assert np.array_equal(leaves.starts, top.starts) and np.array_equal(leaves.tris, top.tris), mesh.name
+
+
+def test_sampled_points_lie_in_leaves_listing_their_triangle(grids):
+    for (name, overlap, _), g in grids.items():
+        mesh = next(m for m in SCENES if m.name == name)
+        tris = mesh.triangle_vertices()
+        pts = _sample_points(tris)
+        leaf = g.leaf_index(pts.reshape(-1, 3)).reshape(len(tris), -1)
+        assert (leaf >= 0).all(), name
+        lists = g.leaf_lists()
+        for t in range(len(tris)):
+            for c in np.unique(leaf[t]):
+                assert t in lists.of_cell(int(c)), (name, overlap, t, int(c))
+
+
+def test_exact_leaves_are_a_subset_of_bbox_leaves(grids):
+    compared = 0
+    for mesh in SCENES:
+        for rho_top, _ in DENSITIES:
+            exact, bbox = grids[mesh.name, "exact", rho_top], grids[mesh.name, "bbox", rho_top]
+            if not np.array_equal(exact.TS, bbox.TS):  # other top lists: other sub-grids, nothing to compare
+                continue
+            e, b = exact.leaf_lists(), bbox.leaf_lists()
+            for i, c in enumerate(e.cells):
+                assert np.isin(e.tris[e.starts[i]:e.starts[i + 1]], b.of_cell(int(c))).all(), mesh.name
+            compared += 1
+    assert compared >= len(SCENES) // 2
+
+
+def test_memory_from_counts_equals_the_arrays(grids):
+    for g in grids.values():
+        got = two_level_memory(g)
+        assert got == two_level_memory_from_counts(g.geometry, g.top_non_empty, g.leaf_cells, g.leaf_non_empty,
+                                                   g.nl, g.block_words)
+        assert sum(got.values()) == sum(a.nbytes for a in (g.TD, g.TR, g.TS, g.LD, g.LR, g.LC, g.L))
+
+
+def test_packed_resolutions_round_trip_and_oversized_sub_grids_are_refused():
+    res = np.array([[1, 1, 1], [MAX_SUB_RES, 7, 1], [3, MAX_SUB_RES, MAX_SUB_RES]])
+    assert np.array_equal(unpack_res(pack_res(res)), res)
+    geom = grid_geometry(np.array([[0, 0, 0], [1, 1, 1]], np.float32), 1, 1.0)
+    with pytest.raises(GridbenchError, match="rho_leaf"):
+        sub_resolution(geom, 10**9, 4.0)
+
+
+def test_segment_cells_cover_the_segment_in_order():
+    geom = grid_geometry(np.array([[0, 0, 0], [1, 1, 1]], np.float32), 1000, 1.0)
+    o, d = np.array([-0.5, 0.13, 0.71]), np.array([1.0, 0.31, -0.42])
+    cells = list(segment_cells(geom, o, d, 0.5, 1.4))
+    assert cells[0][1] == 0.5 and cells[-1][2] == 1.4
+    assert all(a[2] == b[1] for a, b in zip(cells, cells[1:]))  # contiguous, never stepping back
+    assert len({c for c, _, _ in cells}) == len(cells)
+    mid = [(te + tx) / 2 for _, te, tx in cells]
+    expect = geom.cell_index(geom.cell_coords(np.array([o + t * d for t in mid], np.float32)))
+    assert [c for c, _, _ in cells] == expect.tolist()
+
+
+def _rays_through(mesh, n: int, seed: int) -> Rays:
+    """Rays from outside the box towards random points of random triangles, and a few random ones."""
+    rng = np.random.default_rng(seed)
+    tris = mesh.triangle_vertices().astype(np.float64)
+    lo, hi = tris.reshape(-1, 3).min(0), tris.reshape(-1, 3).max(0)
+    centre, radius = (lo + hi) / 2, np.linalg.norm(hi - lo) + 1e-3
+    w = rng.random((n, 3))
+    targets = np.einsum("nk,nkd->nd", w / w.sum(1, keepdims=True), tris[rng.integers(len(tris), size=n)])
+    targets[: n // 8] = lo + rng.random((n // 8, 3)) * (hi - lo)
+    u = rng.normal(size=(n, 3))
+    origins = centre + radius * u / np.linalg.norm(u, axis=1, keepdims=True)
+    return Rays.checked(origins, targets - origins)
+
+
+def _assert_same_hits_as_embree(walk, mesh, rays, what: str, hit_miss_share: float = 0.01) -> None:
+    """Same hit or miss but for `hit_miss_share` of the rays (the walk tests in float64, Embree in
+    float32: a ray aimed at a point near an edge can differ, about 1 in 200 here); where both hit
+    other ids (coplanar ties, shared edges), the same t. The exact check is the one-level walk's."""
+    embree = EmbreeOracle(mesh).trace(rays)
+    assert np.mean((walk.prim >= 0) != (embree.prim >= 0)) <= hit_miss_share, what
+    differ = (walk.prim != embree.prim) & (walk.prim >= 0) & (embree.prim >= 0)
+    diagonal = float(np.linalg.norm(np.ptp(mesh.vertices, axis=0)))
+    assert np.allclose(walk.t[differ], embree.t[differ], rtol=1e-5, atol=1e-6 * diagonal), what
+
+
+@pytest.mark.parametrize("rho_top, rho_leaf", DENSITIES)
+def test_two_level_walk_finds_the_one_level_walks_and_embrees_hits(rho_top, rho_leaf):
+    for mesh in SCENES[::4]:
+        tris = mesh.triangle_vertices()
+        rays = _rays_through(mesh, 200, seed=len(mesh.name))
+        one_geom = grid_geometry(mesh.vertices, mesh.n_triangles)
+        one = walk_one_level(rays, tris, one_geom, build_reference_lists(one_geom, tris, "exact"))
+        two = walk_two_level(rays, tris, build_two_level(mesh.vertices, tris, "exact", rho_top, rho_leaf))
+        assert np.array_equal(one.prim, two.prim), mesh.name
+        assert np.allclose(one.t[one.prim >= 0], two.t[two.prim >= 0], rtol=1e-12), mesh.name
+        _assert_same_hits_as_embree(two, mesh, rays, mesh.name)
+
+
+# the flat plane's walks take 15 s (every ray crosses the whole plane's lists): under make test-all
+@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n == "flat_plane" else n
+                                  for n in HARD_CASES])
+def test_two_level_walk_on_the_hard_cases(name):
+    mesh = load_scene(name).mesh
+    tris = mesh.triangle_vertices()
+    rays = _rays_through(mesh, 100, seed=3)
+    one_geom = grid_geometry(mesh.vertices, mesh.n_triangles)
+    one = walk_one_level(rays, tris, one_geom, build_reference_lists(one_geom, tris, "exact"))
+    two = walk_two_level(rays, tris, build_two_level(mesh.vertices, tris, "exact"))
+    assert np.array_equal(one.prim, two.prim), name
+    if name not in DEGENERATE:
+        _assert_same_hits_as_embree(two, mesh, rays, name)
+
+
+def test_counters_count_the_walk():
+    mesh = SCENES[0]
+    tris = mesh.triangle_vertices()
+    rays = _rays_through(mesh, 100, seed=1)
+    g = build_two_level(mesh.vertices, tris, "exact", 0.5, 4.0)
+    r = walk_two_level(rays, tris, g)
+    c = r.counters
+    assert (c["distinct"] <= c["entries"]).all() and (c["top_cells"] >= 1).all()
+    assert ((c["entries"] > 0) <= (c["leaf_cells"] > 0)).all()
+    # one-cell sub-grids: a leaf per non-empty top cell visited, the lists of the one-level walk
+    flat = build_two_level(mesh.vertices, tris, "exact", 0.5, 1e-9)
+    f = walk_two_level(rays, tris, flat)
+    one = walk_one_level(rays, tris, flat.geometry, build_reference_lists(flat.geometry, tris, "exact"))
+    for k in ("top_cells", "entries", "distinct"):
+        assert np.array_equal(f.counters[k], one.counters[k]), k
+    assert np.array_equal(f.prim, one.prim)
