@@ -11,10 +11,10 @@ for a build that is wrong.
 
 from __future__ import annotations
 
-from harness.grids.build import ROW_ORDERS, time_fill_offsets
-from harness.grids.layouts import ALL_LAYOUTS
+from harness.grids.build import time_fill_offsets
 from harness.grids.memory import layout_bytes, total
 from harness.grids.summary import summarize_build
+from harness.options import ALL_LAYOUTS, ROW_ORDERS
 from harness.results import row
 
 EXPERIMENT = "build"
