@@ -99,3 +99,12 @@ def test_report_section_on_every_walk(tmp_path):
     assert "no crack ray missed, near or far): <code>watertight-slices+boxes-" in html
     assert "float64 hits" in html and "<code>mt64-slices+boxes-" in html
     assert "missed from 1e4 sizes away" in html
+
+
+def test_the_reference_variant_is_traced_once():
+    """Where the config has the float64 reference among its variants, its warm-up hits are the
+    reference (no second trace: nothing else is touched, so no context or device is needed)."""
+    from harness.experiments import accuracy
+    hits = object()
+    warm = {accuracy.variant_name(*accuracy.REFERENCE): (None, hits)}
+    assert accuracy.reference_hits(None, None, None, warm, {}, {}) is hits

@@ -97,6 +97,16 @@ def alternate(timed: list, frames: int) -> dict[str, list[float]]:
     return secs
 
 
+def reference_hits(ctx, scene, rays, warm: dict, grids: dict, shared: dict):
+    """The float64 reference's hits: the warm-up trace of its own variant where the config has it
+    (the same program on the same grid and rays: tracing it again would give the same bits)."""
+    name = variant_name(*REFERENCE)
+    if name in warm:
+        return warm[name][1]
+    grid = _grid(ctx, scene, REFERENCE[2], grids)
+    return Timed(tracer(ctx.device, scene.mesh, grid, *REFERENCE[:2], shared.setdefault(REFERENCE[2], {})), rays).hits()
+
+
 def combinations(acc):
     return [(i, t, o) for o in acc.overlaps for i in acc.intersections for t in acc.traversals]
 
@@ -109,8 +119,6 @@ def measure(ctx, scene) -> list[dict]:
     rays, _ = camera_rays(scene.camera, acc.size, acc.size)
     grids: dict = {}
     shared: dict = {}  # per overlap, the device buffers its tracers share
-    ref = Timed(tracer(ctx.device, scene.mesh, _grid(ctx, scene, REFERENCE[2], grids), *REFERENCE[:2],
-                       shared.setdefault(REFERENCE[2], {})), rays).hits()
     out, timed, warm = [], [], {}
     for intersect, traversal, overlap in combinations(acc):
         grid = _grid(ctx, scene, overlap, grids)
@@ -118,6 +126,7 @@ def measure(ctx, scene) -> list[dict]:
         t = Timed(tracer(ctx.device, scene.mesh, grid, intersect, traversal, shared.setdefault(overlap, {})), rays)
         warm[v] = (grid, t.hits())  # the warm-up frame: its hits are the compared ones
         timed.append((v, t))
+    ref = reference_hits(ctx, scene, rays, warm, grids, shared)
     for v, secs in alternate(timed, acc.frames).items():
         grid, hits = warm[v]
         out += [row(EXPERIMENT, name, v, "frame_s", s, "s", i) for i, s in enumerate(secs)]
