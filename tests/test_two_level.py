@@ -9,6 +9,8 @@ from counts equals the arrays. The walk over the two-level grid finds the same c
 one-level walk and Embree, on the scenes and the hard cases, and its counters count what it did.
 """
 
+import itertools
+
 import numpy as np
 import pytest
 
@@ -16,8 +18,16 @@ from harness.errors import GridbenchError
 from harness.grids.layouts import block_prefix_counts
 from harness.grids.reference import build_reference_lists
 from harness.grids.resolution import grid_geometry
-from harness.grids.two_level import (MAX_SUB_RES, build_two_level, pack_res, sub_resolution, two_level_memory,
-                                     two_level_memory_from_counts, unpack_res)
+from harness.grids.two_level import (
+    MAX_SUB_RES,
+    build_two_level,
+    pack_res,
+    density_factors,
+    sub_resolutions,
+    two_level_memory,
+    two_level_memory_from_counts,
+    unpack_res,
+)
 from harness.scenes import HARD_CASES, load_scene
 from harness.trace.oracle import EmbreeOracle
 from harness.trace.rays import Rays
@@ -36,29 +46,38 @@ def grids():
     for mesh in SCENES:
         for overlap in ("exact", "bbox"):
             for rho_top, rho_leaf in DENSITIES:
-                out[mesh.name, overlap, rho_top] = build_two_level(mesh.vertices, mesh.triangle_vertices(),
-                                                                   overlap, rho_top, rho_leaf)
+                out[mesh.name, overlap, rho_top] = build_two_level(
+                    mesh.vertices, mesh.triangle_vertices(), overlap, rho_top, rho_leaf
+                )
     return out
 
 
 def _sample_points(tris: np.ndarray, seed: int = 7) -> np.ndarray:
     """(T, 10, 3): the vertices, an edge midpoint and six interior points of every triangle."""
     w = np.random.default_rng(seed).random((len(tris), 6, 3))
-    w = np.concatenate([np.eye(3)[None].repeat(len(tris), 0), [[[0.5, 0.5, 0]]] * len(tris),
-                        w / w.sum(2, keepdims=True)], axis=1).astype(np.float32)
+    w = np.concatenate(
+        [np.eye(3)[None].repeat(len(tris), 0), [[[0.5, 0.5, 0]]] * len(tris), w / w.sum(2, keepdims=True)], axis=1
+    ).astype(np.float32)
     return np.einsum("tkj,tjd->tkd", w, tris).astype(np.float32)
 
 
+def assert_heuristic_resolutions(top, counts, rho_leaf, res) -> None:
+    """Each axis: m = floor(S_i (rho n / V)^(1/3)) over the top cell's box, up to float32 rounding, at
+    least 1; the scenes here have no flat axis."""
+    size = top.cell_size.astype(np.float64)
+    exact = size[None, :] * (rho_leaf * np.asarray(counts, np.float64)[:, None] / np.prod(size)) ** (1 / 3)
+    assert np.all((res <= np.maximum(1, exact * (1 + 1e-5))) & ((res + 1) > exact * (1 - 1e-5)))
+
+
 def test_rank_counts_and_descriptors_follow_from_the_lists(grids):
-    for (name, overlap, rho_top), g in grids.items():
+    for (name, overlap, _rho_top), g in grids.items():
         mesh = next(m for m in SCENES if m.name == name)
         top = build_reference_lists(g.geometry, mesh.triangle_vertices(), overlap)
         assert np.array_equal(g.top_cells(), top.cells), name
         assert np.array_equal(g.TR, block_prefix_counts(g.TD, g.block_words)), name
         assert np.array_equal(g.LR, block_prefix_counts(g.LD, g.block_words)), name
         res = unpack_res(g.TS[1::2])
-        expect = [sub_resolution(g.geometry, int(n), g.rho_leaf) for n in np.diff(top.starts)]
-        assert np.array_equal(res, np.array(expect).reshape(-1, 3)), name
+        assert_heuristic_resolutions(g.geometry, np.diff(top.starts), g.rho_leaf, res)
         sizes = res.prod(axis=1)
         assert np.array_equal(g.TS[0::2], np.concatenate([[0], np.cumsum(sizes)[:-1]])), name
         assert g.LC[0] == 0 and g.LC[-1] == g.nl and np.all(np.diff(g.LC.astype(np.int64)) > 0), name
@@ -109,7 +128,7 @@ def test_exact_leaves_are_a_subset_of_bbox_leaves(grids):
                 continue
             e, b = exact.leaf_lists(), bbox.leaf_lists()
             for i, c in enumerate(e.cells):
-                assert np.isin(e.tris[e.starts[i]:e.starts[i + 1]], b.of_cell(int(c))).all(), mesh.name
+                assert np.isin(e.tris[e.starts[i] : e.starts[i + 1]], b.of_cell(int(c))).all(), mesh.name
             compared += 1
     assert compared >= len(SCENES) // 2
 
@@ -117,17 +136,31 @@ def test_exact_leaves_are_a_subset_of_bbox_leaves(grids):
 def test_memory_from_counts_equals_the_arrays(grids):
     for g in grids.values():
         got = two_level_memory(g)
-        assert got == two_level_memory_from_counts(g.geometry, g.top_non_empty, g.leaf_cells, g.leaf_non_empty,
-                                                   g.nl, g.block_words)
+        assert got == two_level_memory_from_counts(
+            g.geometry, g.top_non_empty, g.leaf_cells, g.leaf_non_empty, g.nl, g.block_words
+        )
         assert sum(got.values()) == sum(a.nbytes for a in (g.TD, g.TR, g.TS, g.LD, g.LR, g.LC, g.L))
 
 
-def test_packed_resolutions_round_trip_and_oversized_sub_grids_are_refused():
+def test_packed_resolutions_round_trip_and_sub_grids_are_capped():
     res = np.array([[1, 1, 1], [MAX_SUB_RES, 7, 1], [3, MAX_SUB_RES, MAX_SUB_RES]])
     assert np.array_equal(unpack_res(pack_res(res)), res)
     geom = grid_geometry(np.array([[0, 0, 0], [1, 1, 1]], np.float32), 1, 1.0)
+    a, k = density_factors(geom, 4.0)
+    assert k == 3 and np.array_equal(sub_resolutions([10**12, 1], a, k), [[MAX_SUB_RES] * 3, [1, 1, 1]])
     with pytest.raises(GridbenchError, match="rho_leaf"):
-        sub_resolution(geom, 10**9, 4.0)
+        density_factors(geom, 0.0)
+
+
+def test_a_flat_scenes_sub_grids_are_flat():
+    """A plane's top cells are only padding thick: one leaf cell across, the density over the plane."""
+    plane = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [1, 1, 0]], np.float32)
+    top = grid_geometry(plane, 100, 1.0)
+    a, k = density_factors(top, 4.0)
+    assert k == 2 and a[2] == 0
+    res = sub_resolutions([100], a, k)[0]
+    side = top.cell_size[0] * np.sqrt(4.0 * 100 / (top.cell_size[0] * top.cell_size[1]))
+    assert res[2] == 1 and res[0] == int(np.floor(side)), res
 
 
 def test_segment_cells_cover_the_segment_in_order():
@@ -135,7 +168,7 @@ def test_segment_cells_cover_the_segment_in_order():
     o, d = np.array([-0.5, 0.13, 0.71]), np.array([1.0, 0.31, -0.42])
     cells = list(segment_cells(geom, o, d, 0.5, 1.4))
     assert cells[0][1] == 0.5 and cells[-1][2] == 1.4
-    assert all(a[2] == b[1] for a, b in zip(cells, cells[1:]))  # contiguous, never stepping back
+    assert all(a[2] == b[1] for a, b in itertools.pairwise(cells))  # contiguous, never stepping back
     assert len({c for c, _, _ in cells}) == len(cells)
     mid = [(te + tx) / 2 for _, te, tx in cells]
     expect = geom.cell_index(geom.cell_coords(np.array([o + t * d for t in mid], np.float32)))
@@ -180,9 +213,7 @@ def test_two_level_walk_finds_the_one_level_walks_and_embrees_hits(rho_top, rho_
         _assert_same_hits_as_embree(two, mesh, rays, mesh.name)
 
 
-# the flat plane's walks take 15 s (every ray crosses the whole plane's lists): under make test-all
-@pytest.mark.parametrize("name", [pytest.param(n, marks=pytest.mark.slow) if n == "flat_plane" else n
-                                  for n in HARD_CASES])
+@pytest.mark.parametrize("name", HARD_CASES)
 def test_two_level_walk_on_the_hard_cases(name):
     mesh = load_scene(name).mesh
     tris = mesh.triangle_vertices()

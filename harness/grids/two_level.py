@@ -32,12 +32,13 @@ from harness.errors import GridbenchError
 from harness.grids.layouts import RANK_BLOCK_WORDS, CellLists, block_prefix_counts, rank_index
 from harness.grids.overlap import triangle_cell_pairs
 from harness.grids.reference import domain_bits
-from harness.grids.resolution import MAX_CELLS, GridGeometry, grid_geometry, grid_resolution
+from harness.grids.resolution import MAX_CELLS, GridGeometry, grid_geometry
 
 RES_BITS = 10  # bits per axis of a packed sub-grid resolution
 MAX_SUB_RES = (1 << RES_BITS) - 1
 DEFAULT_RHO_TOP = 0.5
 DEFAULT_RHO_LEAF = 4.0
+FLAT_FRACTION = 1e-3  # a top cell thinner than this share of its widest side is flat on that axis
 U32 = 4
 
 
@@ -60,13 +61,31 @@ def sub_geometry(top: GridGeometry, coords: np.ndarray, res) -> GridGeometry:
     return GridGeometry(lo, hi, tuple(int(m) for m in res))
 
 
-def sub_resolution(top: GridGeometry, n_triangles: int, rho_leaf: float) -> tuple[int, int, int]:
-    """The paper's resolution heuristic over one top cell's box and triangle count."""
-    res = grid_resolution(top.cell_size.astype(np.float64), n_triangles, rho_leaf)
-    if max(res) > MAX_SUB_RES:
-        raise GridbenchError(f"a sub-grid of {n_triangles} triangles at rho_leaf {rho_leaf} would be "
-                             f"{res[0]}x{res[1]}x{res[2]} cells, over {MAX_SUB_RES} per axis; lower rho_leaf")
-    return res
+def density_factors(top: GridGeometry, rho_leaf: float) -> tuple[np.ndarray, int]:
+    """(a, k): a sub-grid of n triangles gets, on each live axis i, the largest m with m^k <= a_i * n.
+
+    That is the paper's `M_i = floor(S_i * (rho n / V_k) ** (1 / k))` over a top cell's box, with
+    `a_i = rho * S_i^k / V_k` in float32, so that the device and numpy compare the same float32
+    numbers and agree exactly. An axis whose top cell is under FLAT_FRACTION of the widest is
+    flat (a flat scene's padding): it gets one cell and the density is taken over the other `k`
+    axes, as `grid_resolution` does for a zero extent, instead of thousands of cells per axis."""
+    if not rho_leaf > 0 or not np.isfinite(rho_leaf):
+        raise GridbenchError(f"rho_leaf must be a positive finite number, got {rho_leaf}")
+    size = top.cell_size.astype(np.float64)
+    live = size >= FLAT_FRACTION * size.max()
+    k = int(live.sum())
+    a = np.where(live, rho_leaf * size**k / np.prod(size[live]), 0.0)
+    return a.astype(np.float32), k
+
+
+def sub_resolutions(counts: np.ndarray, a: np.ndarray, k: int) -> np.ndarray:
+    """(K, 3) int64 resolutions of sub-grids holding `counts` triangles, at most MAX_SUB_RES per axis."""
+    p = a[None, :] * np.asarray(counts, np.float32)[:, None]  # float32 products, as the kernel forms them
+    m = np.clip(np.floor(p.astype(np.float64) ** (1.0 / k)), 1, MAX_SUB_RES).astype(np.int64)
+    for _ in range(2):  # the float64 root may be one off either way: settle on the float32 comparison
+        m = np.where((m < MAX_SUB_RES) & (((m + 1) ** k).astype(np.float32) <= p), m + 1, m)
+        m = np.where((m > 1) & ((m**k).astype(np.float32) > p), m - 1, m)
+    return np.where(a[None, :] > 0, m, 1)
 
 
 @dataclass(frozen=True, eq=False)
@@ -113,8 +132,10 @@ class TwoLevelGrid:
         base, res = self.TS[0::2][k], unpack_res(self.TS[1::2][k])
         mx, my, _ = self.geometry.res
         coords = np.stack([cells % mx, (cells // mx) % my, cells // (mx * my)], axis=1)
-        return [(int(c), int(b), sub_geometry(self.geometry, xyz, r))
-                for c, b, xyz, r in zip(cells, base, coords, res)]
+        return [
+            (int(c), int(b), sub_geometry(self.geometry, xyz, r))
+            for c, b, xyz, r in zip(cells, base, coords, res, strict=True)
+        ]
 
     def leaf_index(self, points: np.ndarray) -> np.ndarray:
         """(N,) int64 leaf index of each float32 point inside the top grid's box, -1 in an empty top
@@ -149,33 +170,40 @@ class TwoLevelGrid:
         return CellLists.from_pairs(self.L[pos].astype(np.int64), np.repeat(leaves, counts))
 
 
-def build_two_level(mesh_vertices: np.ndarray, tris: np.ndarray, overlap: str = "exact",
-                    rho_top: float = DEFAULT_RHO_TOP, rho_leaf: float = DEFAULT_RHO_LEAF,
-                    block_words: int = RANK_BLOCK_WORDS) -> TwoLevelGrid:
+def build_two_level(
+    mesh_vertices: np.ndarray,
+    tris: np.ndarray,
+    overlap: str = "exact",
+    rho_top: float = DEFAULT_RHO_TOP,
+    rho_leaf: float = DEFAULT_RHO_LEAF,
+    block_words: int = RANK_BLOCK_WORDS,
+) -> TwoLevelGrid:
     """The numpy reference build: top overlap, one sub-grid per non-empty top cell, leaf overlap."""
     top = grid_geometry(mesh_vertices, len(tris), rho_top)
     return build_two_level_on(top, tris, overlap, rho_leaf, block_words)
 
 
-def build_two_level_on(top: GridGeometry, tris: np.ndarray, overlap: str, rho_leaf: float,
-                       block_words: int = RANK_BLOCK_WORDS) -> TwoLevelGrid:
+def build_two_level_on(
+    top: GridGeometry, tris: np.ndarray, overlap: str, rho_leaf: float, block_words: int = RANK_BLOCK_WORDS
+) -> TwoLevelGrid:
     tri_ids, cell_ids = triangle_cell_pairs(top, tris, overlap)  # sorted by cell, then triangle
     cells, first = np.unique(cell_ids, return_index=True)
     bounds = np.append(first, len(cell_ids))
     mx, my, _ = top.res
-    res = np.array([sub_resolution(top, int(bounds[i + 1] - bounds[i]), rho_leaf) for i in range(len(cells))],
-                   np.int64).reshape(-1, 3)
+    res = sub_resolutions(np.diff(bounds), *density_factors(top, rho_leaf))
     sizes = res.prod(axis=1)
     base = np.concatenate([[0], np.cumsum(sizes)[:-1]]).astype(np.int64)
     total = int(sizes.sum())
     if total > MAX_CELLS:
-        raise GridbenchError(f"the two-level grid would have {total} leaf cells, over the uint32 limit "
-                             f"{MAX_CELLS}; lower rho_leaf (now {rho_leaf})")
+        raise GridbenchError(
+            f"the two-level grid would have {total} leaf cells, over the uint32 limit "
+            f"{MAX_CELLS}; lower rho_leaf (now {rho_leaf})"
+        )
     leaf_tris, leaf_ids = [], []
     for i, c in enumerate(cells):
         coords = np.array([c % mx, (c // mx) % my, c // (mx * my)])
         sub = sub_geometry(top, coords, res[i])
-        ids = tri_ids[bounds[i]:bounds[i + 1]]
+        ids = tri_ids[bounds[i] : bounds[i + 1]]
         t, local = triangle_cell_pairs(sub, tris[ids], overlap)
         leaf_tris.append(ids[t])
         leaf_ids.append(base[i] + local)
@@ -187,19 +215,44 @@ def build_two_level_on(top: GridGeometry, tris: np.ndarray, overlap: str, rho_le
     leaves, dense = np.unique(lc, return_inverse=True)
     LC = np.concatenate([[0], np.cumsum(np.bincount(dense, minlength=len(leaves)))]).astype(np.uint32)
     L = lt[np.argsort(dense, kind="stable")].astype(np.uint32)
-    return TwoLevelGrid(top, overlap, float(rho_leaf), TD, block_prefix_counts(TD, block_words),
-                        TS.astype(np.uint32), LD, block_prefix_counts(LD, block_words), LC, L, block_words)
+    return TwoLevelGrid(
+        top,
+        overlap,
+        float(rho_leaf),
+        TD,
+        block_prefix_counts(TD, block_words),
+        TS.astype(np.uint32),
+        LD,
+        block_prefix_counts(LD, block_words),
+        LC,
+        L,
+        block_words,
+    )
 
 
 def two_level_memory(grid: TwoLevelGrid) -> dict[str, int]:
     """Bytes by component: bits (TD, LD), offsets (the rank counts TR, LR), cells (TS, LC), references."""
-    return {"bits": grid.TD.nbytes + grid.LD.nbytes, "offsets": grid.TR.nbytes + grid.LR.nbytes,
-            "cells": grid.TS.nbytes + grid.LC.nbytes, "references": grid.L.nbytes}
+    return {
+        "bits": grid.TD.nbytes + grid.LD.nbytes,
+        "offsets": grid.TR.nbytes + grid.LR.nbytes,
+        "cells": grid.TS.nbytes + grid.LC.nbytes,
+        "references": grid.L.nbytes,
+    }
 
 
-def two_level_memory_from_counts(top: GridGeometry, top_non_empty: int, leaf_cells: int, leaf_non_empty: int,
-                                 nl: int, block_words: int = RANK_BLOCK_WORDS) -> dict[str, int]:
+def two_level_memory_from_counts(
+    top: GridGeometry,
+    top_non_empty: int,
+    leaf_cells: int,
+    leaf_non_empty: int,
+    nl: int,
+    block_words: int = RANK_BLOCK_WORDS,
+) -> dict[str, int]:
     """`two_level_memory` from the counts alone."""
     tw, lw = (top.cells + 31) // 32, (leaf_cells + 31) // 32
-    return {"bits": U32 * (tw + lw), "offsets": U32 * (-(-tw // block_words) + 1 + -(-lw // block_words) + 1),
-            "cells": U32 * (2 * top_non_empty + leaf_non_empty + 1), "references": U32 * nl}
+    return {
+        "bits": U32 * (tw + lw),
+        "offsets": U32 * (-(-tw // block_words) + 1 + -(-lw // block_words) + 1),
+        "cells": U32 * (2 * top_non_empty + leaf_non_empty + 1),
+        "references": U32 * nl,
+    }

@@ -117,7 +117,7 @@ class _Ray:
 
 
 def _lookup(lists: CellLists) -> dict[int, np.ndarray]:
-    return {int(c): lists.tris[lists.starts[i]:lists.starts[i + 1]] for i, c in enumerate(lists.cells)}
+    return {int(c): lists.tris[lists.starts[i] : lists.starts[i + 1]] for i, c in enumerate(lists.cells)}
 
 
 def _walk_rays(rays, tris, geom: GridGeometry, walk_cell) -> WalkResult:
@@ -152,6 +152,7 @@ def walk_one_level(rays, tris: np.ndarray, geom: GridGeometry, lists: CellLists)
         if ids is not None:
             ray.test(ids)
         return ray.done(tx)
+
     return _walk_rays(rays, tris, geom, walk_cell)
 
 
@@ -164,7 +165,7 @@ def walk_two_level(rays, tris: np.ndarray, grid: TwoLevelGrid) -> WalkResult:
         if cell not in subs:
             return False
         base, sub = subs[cell]
-        for leaf, le, lx in segment_cells(sub, ray.o, ray.d, te, tx):
+        for leaf, _le, lx in segment_cells(sub, ray.o, ray.d, te, tx):
             ray.counts["leaf_cells"] += 1
             ids = leaves.get(base + leaf)
             if ids is not None:
@@ -172,4 +173,5 @@ def walk_two_level(rays, tris: np.ndarray, grid: TwoLevelGrid) -> WalkResult:
             if ray.done(lx):
                 return True
         return ray.done(tx)
+
     return _walk_rays(rays, tris, grid.geometry, walk_cell)
