@@ -19,7 +19,7 @@ import os
 import sys
 import warnings
 from dataclasses import dataclass, field, replace
-from functools import lru_cache
+from functools import cache
 from pathlib import Path
 
 
@@ -38,7 +38,7 @@ def _register_venv_icds() -> None:
         return
     names = [n for n in os.environ.get("OCL_ICD_FILENAMES", "").split(":") if n]
     if str(lib) not in names:
-        os.environ["OCL_ICD_FILENAMES"] = ":".join(names + [str(lib)])
+        os.environ["OCL_ICD_FILENAMES"] = ":".join([*names, str(lib)])
 
 
 _register_venv_icds()
@@ -103,23 +103,27 @@ def device_list() -> list[tuple[str, object]]:
 
 
 def device_kind(d) -> str:
-    """"gpu", "cpu", "accelerator" or "other" (a device's type bits can carry DEFAULT beside them)."""
-    for name, bit in (("gpu", cl.device_type.GPU), ("cpu", cl.device_type.CPU),
-                      ("accelerator", cl.device_type.ACCELERATOR)):
+    """ "gpu", "cpu", "accelerator" or "other" (a device's type bits can carry DEFAULT beside them)."""
+    for name, bit in (
+        ("gpu", cl.device_type.GPU),
+        ("cpu", cl.device_type.CPU),
+        ("accelerator", cl.device_type.ACCELERATOR),
+    ):
         if d.type & bit:
             return name
     return "other"
 
 
 def describe_devices() -> str:
-    lines = [f"  {spec}: {d.platform.name} / {d.name} ({device_kind(d)})"
-             for spec, d in device_list()]
+    lines = [f"  {spec}: {d.platform.name} / {d.name} ({device_kind(d)})" for spec, d in device_list()]
     return "\n".join(lines) or "  (none: is pocl-binary-distribution installed?)"
 
 
 def _bad(spec: str, why: str) -> GridbenchError:
-    return GridbenchError(f"OpenCL device {spec!r}: {why}; the devices here are (use an alias, "
-                          f"a platform index, P:D, cpu or gpu):\n{describe_devices()}")
+    return GridbenchError(
+        f"OpenCL device {spec!r}: {why}; the devices here are (use an alias, "
+        f"a platform index, P:D, cpu or gpu):\n{describe_devices()}"
+    )
 
 
 def _pick(spec: str | None):
@@ -159,11 +163,16 @@ def _pick(spec: str | None):
     elif key in PLATFORM_ALIASES:
         devs = [d for p in platforms if alias_of(p) == key for d in p.get_devices()]
     else:
-        devs = [d for p in platforms for d in p.get_devices()
-                if key in f"{p.name} {p.vendor}".lower() or key in d.name.lower()]
+        devs = [
+            d
+            for p in platforms
+            for d in p.get_devices()
+            if key in f"{p.name} {p.vendor}".lower() or key in d.name.lower()
+        ]
     if not devs:
-        extra = (" (make installs Intel's CPU runtime into .venv: run make test or make bootstrap)"
-                 if key == "intel" else "")
+        extra = (
+            " (make installs Intel's CPU runtime into .venv: run make test or make bootstrap)" if key == "intel" else ""
+        )
         raise _bad(spec, origin + f"matches no OpenCL device{extra}")
     if colon:
         if int(tail) >= len(devs):
@@ -183,6 +192,7 @@ class Tuning:
     trace_local: work-group of the trace and shading kernels;
     dda_packet: rays per work-item of the mt + dda trace (8: float8 lanes, 1: one ray);
     slice_packet: rays per packet of the slice walk when none is named (8 or 16)."""
+
     family: str
     tri_wg: int = 64
     fill_shape: tuple[int, int] = (8, 4)
@@ -227,8 +237,10 @@ def tuning_for(device) -> Tuning:
             k, _, v = item.partition("=")
             k = k.strip()
             if k not in Tuning.__dataclass_fields__ or k == "family" or not v.strip():
-                raise GridbenchError(f"GRIDBENCH_TUNING={over!r}: {item!r} is not FIELD=VALUE with FIELD one of "
-                                     f"tri_wg, fill_shape, trace_local, dda_packet, slice_packet")
+                raise GridbenchError(
+                    f"GRIDBENCH_TUNING={over!r}: {item!r} is not FIELD=VALUE with FIELD one of "
+                    f"tri_wg, fill_shape, trace_local, dda_packet, slice_packet"
+                )
             try:
                 fields[k] = tuple(int(x) for x in v.split("x")) if k == "fill_shape" else int(v)
             except ValueError:
@@ -240,6 +252,7 @@ def tuning_for(device) -> Tuning:
 @dataclass
 class StageTimes:
     """Events per stage name; seconds come from the events' profiling counters."""
+
     events: dict[str, list[cl.Event]] = field(default_factory=dict)
 
     def add(self, stage: str, event: cl.Event) -> None:
@@ -321,7 +334,7 @@ class Device:
 
     def program(self, filename: str, defines: dict[str, object] | None = None) -> Kernels:
         source = (KERNELS / filename).read_text()
-        opts = list(BASE_OPTIONS) + [f"-I{KERNELS}"]
+        opts = [*list(BASE_OPTIONS), f"-I{KERNELS}"]
         for k, v in sorted((defines or {}).items()):
             opts.append(f"-D{k}" if v is True else f"-D{k}={v}")
         headers = "".join((KERNELS / h).read_text() for h in sorted(os.listdir(KERNELS)) if h.endswith(".h"))
@@ -335,14 +348,16 @@ class Device:
                 raise GridbenchError(f"OpenCL build of kernels/{filename} failed with {opts}:\n{exc}") from None
         return self._programs[key]
 
-    def launch(self, times: StageTimes | None, stage: str, kernel: cl.Kernel, global_size: int,
-               local_size: int | None, *args) -> cl.Event:
+    def launch(
+        self, times: StageTimes | None, stage: str, kernel: cl.Kernel, global_size: int, local_size: int | None, *args
+    ) -> cl.Event:
         """Enqueue one 1D launch; the global size is rounded up to a multiple of the local size."""
         if local_size:
             global_size = ((global_size + local_size - 1) // local_size) * local_size
         kernel.set_args(*args)
-        ev = cl.enqueue_nd_range_kernel(self.queue, kernel, (max(global_size, local_size or 1),),
-                                        (local_size,) if local_size else None)
+        ev = cl.enqueue_nd_range_kernel(
+            self.queue, kernel, (max(global_size, local_size or 1),), (local_size,) if local_size else None
+        )
         if times is not None:
             times.add(stage, ev)
         return ev
@@ -369,15 +384,20 @@ class Device:
     def testbed(self) -> dict[str, str]:
         d, p = self.device, self.platform
         return {
-            "cl_platform": p.name, "cl_platform_version": p.version,
-            "cl_device": d.name, "cl_device_version": d.version, "cl_driver_version": d.driver_version,
-            "cl_compute_units": str(d.max_compute_units), "cl_device_label": self.label,
+            "cl_platform": p.name,
+            "cl_platform_version": p.version,
+            "cl_device": d.name,
+            "cl_device_version": d.version,
+            "cl_driver_version": d.driver_version,
+            "cl_compute_units": str(d.max_compute_units),
+            "cl_device_label": self.label,
             "cl_tuning": self.tuning.family,
-            "pocl_settings": " ".join(f"{k}={v}" for k, v in sorted(os.environ.items())
-                                      if k.startswith(("POCL_", "PYOPENCL_"))),
+            "pocl_settings": " ".join(
+                f"{k}={v}" for k, v in sorted(os.environ.items()) if k.startswith(("POCL_", "PYOPENCL_"))
+            ),
         }
 
 
-@lru_cache(maxsize=None)
+@cache
 def default_device(spec: str | None = None) -> Device:
     return Device(spec)

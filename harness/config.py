@@ -135,14 +135,30 @@ CHOICES = {  # each option's values from harness.options, the one vocabulary
     "accuracy.overlaps": options.OVERLAPS,
     "accuracy.layout": options.LAYOUTS,
 }
-POSITIVE = {"run.repeats", "run.frames", "grid.rho", "render.size", "scenes.scale", "figure5.scales",
-            "figure5.repeats", "render.embree_threads", "accuracy.size", "accuracy.frames",
-            "accuracy.crack_directions"}
+POSITIVE = {
+    "run.repeats",
+    "run.frames",
+    "grid.rho",
+    "render.size",
+    "scenes.scale",
+    "figure5.scales",
+    "figure5.repeats",
+    "render.embree_threads",
+    "accuracy.size",
+    "accuracy.frames",
+    "accuracy.crack_directions",
+}
 # Upper bounds (harness.limits says where each comes from); every float must also be finite.
-BOUNDS = {"run.repeats": limits.check_repeats, "run.frames": limits.check_repeats,
-          "figure5.repeats": limits.check_repeats, "accuracy.frames": limits.check_repeats,
-          "accuracy.crack_directions": limits.check_repeats, "render.embree_threads": limits.check_threads,
-          "render.size": limits.check_size, "accuracy.size": limits.check_size}
+BOUNDS = {
+    "run.repeats": limits.check_repeats,
+    "run.frames": limits.check_repeats,
+    "figure5.repeats": limits.check_repeats,
+    "accuracy.frames": limits.check_repeats,
+    "accuracy.crack_directions": limits.check_repeats,
+    "render.embree_threads": limits.check_threads,
+    "render.size": limits.check_size,
+    "accuracy.size": limits.check_size,
+}
 RUN_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")  # a folder name under results/, never hidden or a path
 
 
@@ -158,10 +174,15 @@ def _check_value(where: str, key: str, value, tp):
         if not isinstance(value, list):
             raise GridbenchError(f"{where}: {key} must be a list of {_type_name(item_tp)}, got {value!r}")
         return tuple(_check_value(where, f"{key}[{i}]", v, item_tp) for i, v in enumerate(value))
-    ok = (isinstance(value, bool) if tp is bool else
-          isinstance(value, int) and not isinstance(value, bool) if tp is int else
-          isinstance(value, (int, float)) and not isinstance(value, bool) if tp is float else
-          isinstance(value, str))
+    ok = (
+        isinstance(value, bool)
+        if tp is bool
+        else isinstance(value, int) and not isinstance(value, bool)
+        if tp is int
+        else isinstance(value, (int, float)) and not isinstance(value, bool)
+        if tp is float
+        else isinstance(value, str)
+    )
     if not ok:
         raise GridbenchError(f"{where}: {key} must be {_type_name(tp)}, got {value!r} ({type(value).__name__})")
     return float(value) if tp is float else value
@@ -198,20 +219,24 @@ def _section(where: str, prefix: str, cls, table) -> object:
 
 def _check_scene(where: str, key: str, name: str, base: Path) -> str:
     from harness.scenes import SCENES
+
     if name.lower().endswith(MESH_SUFFIXES):
         path = Path(name) if Path(name).is_absolute() else (base / name)
         if not path.is_file():
             raise GridbenchError(f"{where}: {key} = {name!r}: mesh file {path} does not exist")
         return str(path)
     if name not in SCENES:
-        raise GridbenchError(f"{where}: {key} = {name!r} is not a known scene; known: {', '.join(SCENES)}"
-                             f" (or give a {'/'.join(MESH_SUFFIXES)} file)")
+        raise GridbenchError(
+            f"{where}: {key} = {name!r} is not a known scene; known: {', '.join(SCENES)}"
+            f" (or give a {'/'.join(MESH_SUFFIXES)} file)"
+        )
     return name
 
 
 def _check_sizes(where: str, sized, rho: float) -> None:
     """Stand-ins have known triangle counts: check their memory and the grid's cells before the run."""
     from harness.scenes import STANDINS, standin_count
+
     for key, name, scale in sized:
         if name in STANDINS:
             n = standin_count(name, scale)
@@ -227,18 +252,27 @@ def load_config(path: str | Path) -> Config:
     except OSError as exc:
         raise GridbenchError(f"cannot read config {where}: {exc.strerror}") from None
     except UnicodeDecodeError as exc:
-        line = path.read_bytes()[:exc.start].count(b"\n") + 1
-        raise GridbenchError(f"{where}, line {line}: not UTF-8 text (byte {exc.start}); a config is TOML in UTF-8") from None
+        line = path.read_bytes()[: exc.start].count(b"\n") + 1
+        raise GridbenchError(
+            f"{where}, line {line}: not UTF-8 text (byte {exc.start}); a config is TOML in UTF-8"
+        ) from None
     try:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise GridbenchError(f"{where}: not valid TOML: {exc}") from None
-    sections = {"run": RunSection, "grid": GridSection, "render": RenderSection,
-                "experiments": ExperimentsSection, "figure5": Figure5Section, "accuracy": AccuracySection}
+    sections = {
+        "run": RunSection,
+        "grid": GridSection,
+        "render": RenderSection,
+        "experiments": ExperimentsSection,
+        "figure5": Figure5Section,
+        "accuracy": AccuracySection,
+    }
     unknown = sorted(set(data) - set(sections) - {"scenes"})
     if unknown:
-        raise GridbenchError(f"{where}: unknown table [{unknown[0]}]; allowed: "
-                             f"{', '.join(list(sections) + ['scenes'])}")
+        raise GridbenchError(
+            f"{where}: unknown table [{unknown[0]}]; allowed: {', '.join([*list(sections), 'scenes'])}"
+        )
     parsed = {name: _section(where, name, cls, data.get(name, {})) for name, cls in sections.items()}
     raw_scenes = data.get("scenes", [])
     if not isinstance(raw_scenes, list) or not raw_scenes:
@@ -258,8 +292,10 @@ def load_config(path: str | Path) -> Config:
     f5 = parsed["figure5"]
     _check_scene(where, "figure5.scene", f5.scene, path.parent)
     if not RUN_NAME.fullmatch(parsed["run"].name):
-        raise GridbenchError(f"{where}: run.name = {parsed['run'].name!r} must be a plain folder name (letters, digits, "
-                             "'_', '.', '-', not starting with '.' or '-')")
+        raise GridbenchError(
+            f"{where}: run.name = {parsed['run'].name!r} must be a plain folder name (letters, digits, "
+            "'_', '.', '-', not starting with '.' or '-')"
+        )
     rho = parsed["grid"].rho
     sized = [(f"scenes[{i}].scale = {s.scale:g}", s.name, s.scale) for i, s in enumerate(scenes)]
     sized += [(f"figure5.scales[{i}] = {x:g}", f5.scene, x) for i, x in enumerate(f5.scales)]  # also for --only

@@ -26,8 +26,11 @@ def register(sub) -> None:
     p = sub.add_parser("devices", help="list the OpenCL devices, the names to choose them by, and their tuning")
     p.set_defaults(func=run_devices)
     t = sub.add_parser("tune", help="time build and trace variants on one device, interleaved (A/B in one process)")
-    t.add_argument("--device", default=None,
-                   help="OpenCL device, or several comma-separated (pocl,intel), interleaved (default PoCL)")
+    t.add_argument(
+        "--device",
+        default=None,
+        help="OpenCL device, or several comma-separated (pocl,intel), interleaved (default PoCL)",
+    )
     t.add_argument("--scene", default="buddha", help="scene name or mesh file")
     t.add_argument("--scale", type=float, default=0.1, help="triangle-count scale of a stand-in")
     t.add_argument("--size", type=int, default=512, help="image edge of the traced frame")
@@ -40,18 +43,23 @@ def register(sub) -> None:
 
 
 def run_devices(args) -> int:
-    from harness.cl import Device, device_list, device_kind
+    from harness.cl import Device, device_kind, device_list
+
     rows = device_list()
     if not rows:
         print("no OpenCL device found")
         return 1
     for spec, d in rows:
         t = Device(spec.split()[0]).tuning
-        print(f"{spec:14s} {d.platform.name} / {d.name} ({device_kind(d)}, {d.max_compute_units} units, "
-              f"{d.platform.version})")
-        print(f"{'':14s} tuning {t.family}: build work-group {t.tri_wg}, FILLOFFSETS {t.fill_shape[0]} items x "
-              f"{t.fill_shape[1]} windows, trace work-group {t.trace_local}, dda packet {t.dda_packet}, "
-              f"slice packet {t.slice_packet}")
+        print(
+            f"{spec:14s} {d.platform.name} / {d.name} ({device_kind(d)}, {d.max_compute_units} units, "
+            f"{d.platform.version})"
+        )
+        print(
+            f"{'':14s} tuning {t.family}: build work-group {t.tri_wg}, FILLOFFSETS {t.fill_shape[0]} items x "
+            f"{t.fill_shape[1]} windows, trace work-group {t.trace_local}, dda packet {t.dda_packet}, "
+            f"slice packet {t.slice_packet}"
+        )
     return 0
 
 
@@ -60,8 +68,10 @@ def _table(title: str, medians: dict[str, float], default: str, unit: str, highe
     out = [title]
     for name, v in medians.items():
         ratio = v / best if higher_is_better else best / v
-        out.append(f"  {name:34s} {v:10.3f} {unit:8s} {100 * ratio:6.1f} % of the fastest"
-                   + ("   <- default" if name == default else ""))
+        out.append(
+            f"  {name:34s} {v:10.3f} {unit:8s} {100 * ratio:6.1f} % of the fastest"
+            + ("   <- default" if name == default else "")
+        )
     return out
 
 
@@ -71,14 +81,17 @@ def build_variants(device) -> tuple[dict, str]:
     base = device.tuning
     pairs = [(wg, base.fill_shape) for wg in sorted({base.tri_wg, 8, 16, 64})]
     pairs += [(base.tri_wg, fs) for fs in sorted({(8, 4), (16, 4), (64, 16)} - {base.fill_shape})]
-    return ({f"wg{wg} fill{fs[0]}x{fs[1]}": replace(base, tri_wg=wg, fill_shape=fs) for wg, fs in pairs},
-            f"wg{base.tri_wg} fill{base.fill_shape[0]}x{base.fill_shape[1]}")
+    return (
+        {f"wg{wg} fill{fs[0]}x{fs[1]}": replace(base, tri_wg=wg, fill_shape=fs) for wg, fs in pairs},
+        f"wg{base.tri_wg} fill{base.fill_shape[0]}x{base.fill_shape[1]}",
+    )
 
 
 def tune_builds(devices, mesh, rounds: int) -> dict[str, tuple[dict[str, dict[str, float]], str]]:
     """Per device: median stage times (ms) of the compressed + rank builds per tuning variant
     ("total" is their sum), all devices and variants interleaved round by round."""
     from harness.grids.build import DeviceMesh, build_grid
+
     plan = {d.label: (d, DeviceMesh(d, mesh), *build_variants(d)) for d in devices}
     runs: dict = {(lab, name): [] for lab, (_, _, vs, _) in plan.items() for name in vs}
     for r in range(rounds + 1):  # round 0 compiles every program (not timed)
@@ -98,17 +111,22 @@ def tune_builds(devices, mesh, rounds: int) -> dict[str, tuple[dict[str, dict[st
                 d.tuning = base
     out = {}
     for lab, (_, _, variants, default) in plan.items():
-        med = {name: {k: statistics.median(run[k] for run in runs[(lab, name)]) for k in runs[(lab, name)][0]}
-               for name in variants}
+        med = {
+            name: {k: statistics.median(run[k] for run in runs[(lab, name)]) for k in runs[(lab, name)][0]}
+            for name in variants
+        }
         out[lab] = (med, default)
     return out
 
 
 TRACE_VARIANTS = {  # name -> (trace options, work-group; None: the device's)
-    "dda one-ray wg16": (TraceOptions(packet=1), 16), "dda one-ray wg64": (TraceOptions(packet=1), 64),
-    "dda one-ray wg128": (TraceOptions(packet=1), 128), "dda packet8 wg64": (TraceOptions(packet=8), 64),
+    "dda one-ray wg16": (TraceOptions(packet=1), 16),
+    "dda one-ray wg64": (TraceOptions(packet=1), 64),
+    "dda one-ray wg128": (TraceOptions(packet=1), 128),
+    "dda packet8 wg64": (TraceOptions(packet=8), 64),
     "robust one-ray wg64": (TraceOptions(traversal="robust", packet=1), 64),
-    "robust packet8 wg64": (TraceOptions(traversal="robust", packet=8), 64)}
+    "robust packet8 wg64": (TraceOptions(traversal="robust", packet=8), 64),
+}
 
 
 def tune_traces(devices, scene, size: int, rounds: int, skip: int) -> dict[str, tuple[dict[str, float], str]]:
@@ -120,6 +138,7 @@ def tune_traces(devices, scene, size: int, rounds: int, skip: int) -> dict[str, 
     from harness.cl import StageTimes
     from harness.grids.build import build_grid
     from harness.trace.shading import Renderer
+
     variants = dict(TRACE_VARIANTS)
     for p in (8, 16):
         variants[f"slices{p}+skip{skip}"] = (TraceOptions(traversal="slices", packet=p, skip=skip), None)
@@ -130,8 +149,17 @@ def tune_traces(devices, scene, size: int, rounds: int, skip: int) -> dict[str, 
         default = f"dda one-ray wg{t.trace_local}" if t.dda_packet == 1 else f"dda packet8 wg{t.trace_local}"
         renderers, hits = {}, {}
         for name, (options, local_size) in variants.items():
-            r = Renderer(d, scene.mesh, grid, scene.camera, scene.light, ("diffuse",), size, local_size=local_size,
-                         options=options)
+            r = Renderer(
+                d,
+                scene.mesh,
+                grid,
+                scene.camera,
+                scene.light,
+                ("diffuse",),
+                size,
+                local_size=local_size,
+                options=options,
+            )
             hits[name] = r.render().hits  # compiles, and is the frame checked below
             renderers[name] = r
         for name in variants:
@@ -148,8 +176,10 @@ def tune_traces(devices, scene, size: int, rounds: int, skip: int) -> dict[str, 
                 st = StageTimes()
                 r.launch(st)
                 times[(lab, name)].append(r.n / st.seconds()["trace_primary"] / 1e6)
-    return {lab: ({name: statistics.median(times[(lab, name)]) for name in rs}, default)
-            for lab, (rs, default) in plan.items()}
+    return {
+        lab: ({name: statistics.median(times[(lab, name)]) for name in rs}, default)
+        for lab, (rs, default) in plan.items()
+    }
 
 
 def run_tune(args) -> int:
@@ -157,6 +187,7 @@ def run_tune(args) -> int:
     from harness.errors import GridbenchError
     from harness.experiments.runner import device_specs
     from harness.scenes import load_scene
+
     if not 1 <= args.rounds <= 1000:
         raise GridbenchError(f"--rounds must be 1 to 1000, got {args.rounds}")
     devices = [Device(s or None) for s in device_specs(args.device or "")]
@@ -166,19 +197,35 @@ def run_tune(args) -> int:
     for d in devices:
         print(f"device {d.label}: {d.platform.name} / {d.device.name}; tuning {d.tuning.family}")
     print(f"{scene.name} ({scene.mesh.n_triangles} triangles), {args.rounds} interleaved rounds")
-    out = {"scene": scene.name, "triangles": scene.mesh.n_triangles, "rounds": args.rounds,
-           "devices": {d.label: {"testbed": d.testbed(), "tuning": asdict(d.tuning)} for d in devices}}
+    out = {
+        "scene": scene.name,
+        "triangles": scene.mesh.n_triangles,
+        "rounds": args.rounds,
+        "devices": {d.label: {"testbed": d.testbed(), "tuning": asdict(d.tuning)} for d in devices},
+    }
     if not args.no_build:
         for lab, (med, default) in tune_builds(devices, scene.mesh, args.rounds).items():
             totals = {name: m["total"] for name, m in med.items()}
             print("\n".join(_table(f"{lab}: build, compressed + rank (median total)", totals, default, "ms", False)))
-            print(f"  {lab} default, stages (ms): " + ", ".join(f"{k} {v:.1f}" for k, v in med[default].items()
-                                                              if k != "total" and v >= 0.05), flush=True)
+            print(
+                f"  {lab} default, stages (ms): "
+                + ", ".join(f"{k} {v:.1f}" for k, v in med[default].items() if k != "total" and v >= 0.05),
+                flush=True,
+            )
             out["devices"][lab]["build_ms"] = med
     if not args.no_trace:
         for lab, (med, default) in tune_traces(devices, scene, args.size, args.rounds, args.skip).items():
-            print("\n".join(_table(f"{lab}: trace, {args.size}x{args.size} primary rays, compressed (median)", med,
-                                   default, "Mrays/s", True)))
+            print(
+                "\n".join(
+                    _table(
+                        f"{lab}: trace, {args.size}x{args.size} primary rays, compressed (median)",
+                        med,
+                        default,
+                        "Mrays/s",
+                        True,
+                    )
+                )
+            )
             out["devices"][lab]["trace_mrays"] = med
     if args.json:
         with open(args.json, "w") as f:

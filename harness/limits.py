@@ -68,9 +68,11 @@ def check_size(what: str, size: int) -> int:
         raise GridbenchError(f"{what} must be positive, got {size}")
     limit = max_size()
     if size > limit:
-        raise GridbenchError(f"{what} = {size} is too large: a frame needs about {BYTES_PER_PIXEL} B per pixel, "
-                             f"{_gib(size * size * BYTES_PER_PIXEL)} at this size, and this machine has "
-                             f"{_gib(memory_bytes())}; the largest size here is {limit}")
+        raise GridbenchError(
+            f"{what} = {size} is too large: a frame needs about {BYTES_PER_PIXEL} B per pixel, "
+            f"{_gib(size * size * BYTES_PER_PIXEL)} at this size, and this machine has "
+            f"{_gib(memory_bytes())}; the largest size here is {limit}"
+        )
     return size
 
 
@@ -78,8 +80,10 @@ def check_repeats(what: str, n: int) -> int:
     if n < 1:
         raise GridbenchError(f"{what} must be at least 1, got {n}")
     if n > MAX_REPEATS:
-        raise GridbenchError(f"{what} = {n} is more than {MAX_REPEATS} repeats: a median over more says nothing "
-                             f"new and the run would not end in reasonable time")
+        raise GridbenchError(
+            f"{what} = {n} is more than {MAX_REPEATS} repeats: a median over more says nothing "
+            f"new and the run would not end in reasonable time"
+        )
     return n
 
 
@@ -96,17 +100,22 @@ def check_triangles(what: str, n: int) -> int:
     """A scene's triangle count (a stand-in's scale times its paper count)."""
     limit = max_triangles()
     if n > limit:
-        raise GridbenchError(f"{what} gives {n:,} triangles: at about {BYTES_PER_TRIANGLE} B per triangle "
-                             f"({_gib(n * BYTES_PER_TRIANGLE)}) that does not fit in this machine's "
-                             f"{_gib(memory_bytes())}; the most here is {limit:,} triangles")
+        raise GridbenchError(
+            f"{what} gives {n:,} triangles: at about {BYTES_PER_TRIANGLE} B per triangle "
+            f"({_gib(n * BYTES_PER_TRIANGLE)}) that does not fit in this machine's "
+            f"{_gib(memory_bytes())}; the most here is {limit:,} triangles"
+        )
     return n
 
 
 def check_cells(what: str, rho: float, n: int) -> None:
     """rho * triangles is about the cell count of the paper's heuristic; cell indices are uint32."""
     from harness.grids.resolution import MAX_CELLS
+
     check_finite(what, rho)
     if rho * n > MAX_CELLS:
-        raise GridbenchError(f"{what} = {rho:g} with {n:,} triangles gives about {rho * n:.3g} cells, beyond the "
-                             f"uint32 cell index limit {MAX_CELLS:,}; the largest rho for this scene is "
-                             f"{MAX_CELLS / n:.4g}")
+        raise GridbenchError(
+            f"{what} = {rho:g} with {n:,} triangles gives about {rho * n:.3g} cells, beyond the "
+            f"uint32 cell index limit {MAX_CELLS:,}; the largest rho for this scene is "
+            f"{MAX_CELLS / n:.4g}"
+        )

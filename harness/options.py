@@ -45,9 +45,15 @@ DEFAULT_PACKET = 8  # where no device tuning says otherwise
 SKIP_BLOCKS = (0, 2, 4, 8, 16)  # empty-space skipping: block edge in cells (0: off, the paper's walk)
 
 # The accuracy experiment's walks (config accuracy.traversals): name -> (traversal, packet, cull).
-WALKS = {"dda": ("dda", 1, "bounds"), "robust": ("robust", 1, "bounds"), "packet": ("dda", 8, "bounds"),
-         "slices": ("slices", 8, "bounds"), "slices+boxes": ("slices", 8, "boxes"),
-         "slices16": ("slices", 16, "bounds"), "slices16+boxes": ("slices", 16, "boxes")}
+WALKS = {
+    "dda": ("dda", 1, "bounds"),
+    "robust": ("robust", 1, "bounds"),
+    "packet": ("dda", 8, "bounds"),
+    "slices": ("slices", 8, "bounds"),
+    "slices+boxes": ("slices", 8, "boxes"),
+    "slices16": ("slices", 16, "bounds"),
+    "slices16+boxes": ("slices", 16, "boxes"),
+}
 
 
 def check_choice(what: str, value, allowed) -> None:
@@ -79,11 +85,14 @@ class TraceOptions:
         if self.packet is not None:
             packets = SLICE_PACKETS if self.traversal == "slices" else DDA_PACKETS
             if self.packet not in packets:
-                raise GridbenchError(f"packet {self.packet!r}: traversal {self.traversal} takes "
-                                     f"{' or '.join(map(str, packets))} rays per work-item")
+                raise GridbenchError(
+                    f"packet {self.packet!r}: traversal {self.traversal} takes "
+                    f"{' or '.join(map(str, packets))} rays per work-item"
+                )
         if self.cull != "bounds" and self.traversal != "slices":
-            raise GridbenchError(f"cull {self.cull!r} is the slice walk's: use traversal slices, "
-                                 f"not {self.traversal!r}")
+            raise GridbenchError(
+                f"cull {self.cull!r} is the slice walk's: use traversal slices, not {self.traversal!r}"
+            )
         if self.skip and self.traversal == "robust":
             raise GridbenchError(f"skip {self.skip}: empty-space skipping needs traversal dda or slices, not robust")
 
@@ -113,8 +122,10 @@ class TraceOptions:
             raise GridbenchError("intersection mt64 needs a device with cl_khr_fp64")
         if self.packet is None:
             raise GridbenchError("trace options without a packet have no program: resolve them with on_device")
-        d: dict[str, object] = {f"INTERSECT_{self.intersect.upper()}": True,
-                                f"TRAVERSAL_{self.traversal.upper()}": True}
+        d: dict[str, object] = {
+            f"INTERSECT_{self.intersect.upper()}": True,
+            f"TRAVERSAL_{self.traversal.upper()}": True,
+        }
         if fp64 and self.intersect == "watertight":
             d["TR_FP64"] = True
         if self.packet > 1:

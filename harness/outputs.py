@@ -12,8 +12,8 @@ a partial file.
 from __future__ import annotations
 
 import os
+from collections.abc import Callable
 from pathlib import Path
-from typing import Callable
 
 from harness.errors import GridbenchError
 
@@ -80,7 +80,7 @@ def write_all(items: list[tuple[object, Writer]], what: str = "output") -> list[
                 write(tmp)
             except OSError as exc:
                 raise GridbenchError(f"{what} {path}: cannot write: {exc.strerror or exc}") from None
-        for (path, _), tmp in zip(targets, temps):
+        for (path, _), tmp in zip(targets, temps, strict=False):
             os.replace(tmp, path)
     finally:
         for tmp in temps:

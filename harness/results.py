@@ -35,12 +35,20 @@ PARTIAL = ".partial"
 
 
 def row(experiment: str, scene: str, variant: str, metric: str, value, unit: str, repeat: int = 0) -> dict:
-    return {"experiment": experiment, "scene": scene, "variant": variant, "metric": metric,
-            "value": float(value), "unit": unit, "repeat": int(repeat)}
+    return {
+        "experiment": experiment,
+        "scene": scene,
+        "variant": variant,
+        "metric": metric,
+        "value": float(value),
+        "unit": unit,
+        "repeat": int(repeat),
+    }
 
 
 def _atomic_write(path: Path, write) -> None:
     from harness.outputs import atomic_write
+
     atomic_write(path, write, "results file")
 
 
@@ -55,6 +63,7 @@ def _safe(key: str) -> str:
 @dataclass
 class Run:
     """A run in progress: `results/<run-id>.partial/`."""
+
     run_id: str
     root: Path
 
@@ -144,7 +153,7 @@ def read_results(path: str | Path) -> pd.DataFrame:
     try:
         text = raw.decode("utf-8")
     except UnicodeDecodeError as exc:
-        line = raw[:exc.start].count(b"\n") + 1
+        line = raw[: exc.start].count(b"\n") + 1
         raise GridbenchError(f"{path}, line {line}: not UTF-8 text (byte {exc.start}); not a results CSV") from None
     rows = csv.reader(io.StringIO(text, newline=""))
     try:
@@ -181,18 +190,27 @@ def read_results(path: str | Path) -> pd.DataFrame:
                 out[c].append(fields[at[c]])
     except csv.Error as exc:
         raise GridbenchError(f"{path}, line {rows.line_num}: not a valid CSV ({exc})") from None
-    return pd.DataFrame({"experiment": out["experiment"], "scene": out["scene"], "variant": out["variant"],
-                         "metric": out["metric"], "value": np.asarray(out["value"], dtype=float),
-                         "unit": out["unit"], "repeat": np.asarray(out["repeat"], dtype=np.int64)},
-                        columns=COLUMNS)
+    return pd.DataFrame(
+        {
+            "experiment": out["experiment"],
+            "scene": out["scene"],
+            "variant": out["variant"],
+            "metric": out["metric"],
+            "value": np.asarray(out["value"], dtype=float),
+            "unit": out["unit"],
+            "repeat": np.asarray(out["repeat"], dtype=np.int64),
+        },
+        columns=COLUMNS,
+    )
 
 
 def load_run(run_dir: str | Path) -> tuple[pd.DataFrame, dict]:
     """A complete run's results and meta; raises if it is incomplete or malformed."""
     d = Path(run_dir)
     if d.name.endswith(PARTIAL):
-        raise GridbenchError(f"{d} is an interrupted run; resume it with "
-                             f"`python -m harness run CONFIG --resume {d.name}`")
+        raise GridbenchError(
+            f"{d} is an interrupted run; resume it with `python -m harness run CONFIG --resume {d.name}`"
+        )
     if not d.is_dir():
         raise GridbenchError(f"{d}: no such run folder")
     try:
@@ -210,8 +228,15 @@ def load_run(run_dir: str | Path) -> tuple[pd.DataFrame, dict]:
 
 
 def latest_run(root: Path = RESULTS) -> Path:
-    runs = [p for p in root.iterdir() if p.is_dir() and not p.name.endswith(PARTIAL) and (p / "meta.json").exists()
-            and p.name != "baseline"] if root.exists() else []
+    runs = (
+        [
+            p
+            for p in root.iterdir()
+            if p.is_dir() and not p.name.endswith(PARTIAL) and (p / "meta.json").exists() and p.name != "baseline"
+        ]
+        if root.exists()
+        else []
+    )
     if not runs:
         raise GridbenchError(f"no complete run under {root}; run `make reproduce` or `make smoke` first")
     return max(runs, key=lambda p: (p / "meta.json").stat().st_mtime)

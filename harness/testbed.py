@@ -15,8 +15,17 @@ from harness import ROOT
 
 # What must match for two runs' timings to be compared (the rest of the testbed is shown, not matched).
 TIMING_KEYS = ("cpu", "cpu_cores", "cl_device", "cl_driver_version", "cl_platform_version")
-LIBRARIES = ("numpy", "pyopencl", "pocl-binary-distribution", "embreex", "trimesh", "pandas",
-             "matplotlib", "OpenImageIO", "gridbench_ref")
+LIBRARIES = (
+    "numpy",
+    "pyopencl",
+    "pocl-binary-distribution",
+    "embreex",
+    "trimesh",
+    "pandas",
+    "matplotlib",
+    "OpenImageIO",
+    "gridbench_ref",
+)
 
 
 def _git() -> dict[str, str]:
@@ -25,6 +34,7 @@ def _git() -> dict[str, str]:
             return subprocess.run(["git", *args], cwd=ROOT, capture_output=True, text=True, timeout=10).stdout.strip()
         except (OSError, subprocess.SubprocessError):
             return ""
+
     dirty = bool(git("status", "--porcelain", "--untracked-files=no"))
     return {"git_commit": git("rev-parse", "HEAD"), "git_dirty": str(dirty)}
 
@@ -49,8 +59,14 @@ def _memory_gib() -> str:
 
 def testbed(device=None) -> dict[str, str]:
     """Everything that identifies where a number was measured."""
-    out = {"cpu": _cpu_model(), "cpu_cores": str(os.cpu_count()), "memory_gib": _memory_gib(),
-           "os": platform.platform(), "python": platform.python_version(), "host": platform.node()}
+    out = {
+        "cpu": _cpu_model(),
+        "cpu_cores": str(os.cpu_count()),
+        "memory_gib": _memory_gib(),
+        "os": platform.platform(),
+        "python": platform.python_version(),
+        "host": platform.node(),
+    }
     for lib in LIBRARIES:
         try:
             out[f"version_{lib}"] = metadata.version(lib)
@@ -59,6 +75,7 @@ def testbed(device=None) -> dict[str, str]:
     if device is not None:
         out.update(device.testbed())
     from harness.trace.peer import peer_info  # the speed peer: Embree's version, ISA and threading
+
     out.update({f"embree_{k}": v for k, v in peer_info().items()})
     out.update(_git())
     return out

@@ -35,9 +35,12 @@ EVERY_DEVICE = (
 
 
 def pytest_addoption(parser):
-    parser.addoption("--cl-devices", default=os.environ.get("GRIDBENCH_TEST_DEVICES", DEFAULT_DEVICES),
-                     help="comma-separated OpenCL devices for the device tests (default %(default)s): the "
-                          "first runs every test, the others one per kernel family unless -m '' is given")
+    parser.addoption(
+        "--cl-devices",
+        default=os.environ.get("GRIDBENCH_TEST_DEVICES", DEFAULT_DEVICES),
+        help="comma-separated OpenCL devices for the device tests (default %(default)s): the "
+        "first runs every test, the others one per kernel family unless -m '' is given",
+    )
 
 
 def _specs(config) -> list[str]:
@@ -78,6 +81,7 @@ def device(cl_spec):
     """The OpenCL device of this test instance; skips, with the reason, where it is not installed."""
     from harness.cl import default_device
     from harness.errors import GridbenchError
+
     if cl_spec not in _DEVICES:
         try:
             _DEVICES[cl_spec] = default_device(cl_spec)
@@ -85,8 +89,11 @@ def device(cl_spec):
             _DEVICES[cl_spec] = exc
     d = _DEVICES[cl_spec]
     if isinstance(d, GridbenchError):
-        hint = (" (make installs Intel's CPU runtime into .venv from requirements-intel.txt; pip could "
-                "not install it here)" if cl_spec == "intel" else "")
+        hint = (
+            " (make installs Intel's CPU runtime into .venv from requirements-intel.txt; pip could not install it here)"
+            if cl_spec == "intel"
+            else ""
+        )
         pytest.skip(f"OpenCL device {cl_spec!r} is not available{hint}: {str(d).splitlines()[0]}")
     return d
 
@@ -113,8 +120,9 @@ def assert_sampled_points_listed(mesh: Mesh, geom, lists, what: str, seed: int =
     rng = np.random.default_rng(seed)
     tris = mesh.triangle_vertices()
     w = rng.random((len(tris), 6, 3))
-    w = np.concatenate([np.eye(3)[None].repeat(len(tris), 0), [[[0.5, 0.5, 0]]] * len(tris),
-                        w / w.sum(2, keepdims=True)], axis=1).astype(np.float32)
+    w = np.concatenate(
+        [np.eye(3)[None].repeat(len(tris), 0), [[[0.5, 0.5, 0]]] * len(tris), w / w.sum(2, keepdims=True)], axis=1
+    ).astype(np.float32)
     pts = np.einsum("tkj,tjd->tkd", w, tris).astype(np.float32)
     cells = geom.cell_index(geom.cell_coords(pts.reshape(-1, 3))).reshape(len(tris), -1)
     for t in range(len(tris)):

@@ -4,9 +4,29 @@ from harness.cli import main
 
 
 def test_benchmark_prints_the_render_experiments_variants(capsys):
-    argv = ["benchmark", "--scenes", "buddha", "--scale", "0.001", "--size", "16", "--layouts", "compressed",
-            "rank", "--skip", "4", "--slices", "0", "--slice-packets", "8", "--slice-culls", "bounds",
-            "--embree-modes", "1i-robust-medium", "16c-fast-medium"]
+    argv = [
+        "benchmark",
+        "--scenes",
+        "buddha",
+        "--scale",
+        "0.001",
+        "--size",
+        "16",
+        "--layouts",
+        "compressed",
+        "rank",
+        "--skip",
+        "4",
+        "--slices",
+        "0",
+        "--slice-packets",
+        "8",
+        "--slice-culls",
+        "bounds",
+        "--embree-modes",
+        "1i-robust-medium",
+        "16c-fast-medium",
+    ]
     assert main(argv) == 0
     out = capsys.readouterr().out
     assert "failed" not in out
@@ -21,12 +41,27 @@ def test_benchmark_rows_pair_every_variant_with_the_fastest_mode(device):
     from harness.cli import parser
     from harness.experiments.runner import RunContext
     from harness.trace import benchmark
-    args = parser().parse_args(["benchmark", "--layouts", "compressed", "--size", "32", "--skip", "--slices",
-                                "--embree-modes", "1i-robust-medium", "16c-fast-medium"])
+
+    args = parser().parse_args(
+        [
+            "benchmark",
+            "--layouts",
+            "compressed",
+            "--size",
+            "32",
+            "--skip",
+            "--slices",
+            "--embree-modes",
+            "1i-robust-medium",
+            "16c-fast-medium",
+        ]
+    )
     cfg = benchmark.render_config(args)
     assert cfg.run.frames == 5 and cfg.render.layouts == ("compressed",)
     ours, theirs = benchmark.bench_scene(RunContext(cfg, device, run=None), "buddha", 0.01)
-    assert [r["mode"] for r in theirs] == ["1i-robust-medium", "16c-fast-medium"] and sum(r["best"] for r in theirs) == 1
+    assert [r["mode"] for r in theirs] == ["1i-robust-medium", "16c-fast-medium"] and sum(
+        r["best"] for r in theirs
+    ) == 1
     best = next(r["mode"] for r in theirs if r["best"])
     assert [r["layout"] for r in ours] == ["compressed"] and ours[0]["build_s"] > 0
     assert all(r["embree_mode"] == best and r["ratio_best"] > 0 and r["agree"] >= 0.9999 for r in ours)

@@ -12,7 +12,6 @@ from harness.grids.reference import build_compressed
 from harness.scenes import load_scene
 from harness.scenes.calibrate import grid_stats
 
-
 pytestmark = pytest.mark.usefixtures("scene_cache")
 
 
@@ -52,10 +51,13 @@ def test_pictures_writes_one_png_per_scene(tmp_path, capsys):
     assert "of pixels hit" in capsys.readouterr().out
 
 
-@pytest.mark.parametrize("argv, message", [
-    (["pictures", "--size", "0"], "--size must be positive"),
-    (["pictures", "nowhere_scene"], "unknown scene 'nowhere_scene'"),
-])
+@pytest.mark.parametrize(
+    "argv, message",
+    [
+        (["pictures", "--size", "0"], "--size must be positive"),
+        (["pictures", "nowhere_scene"], "unknown scene 'nowhere_scene'"),
+    ],
+)
 def test_pictures_errors_are_one_line(tmp_path, capsys, argv, message):
     assert main([*argv, "--out", str(tmp_path)]) == 2
     err = capsys.readouterr().err

@@ -29,11 +29,21 @@ def test_pocl_by_its_alias_index_and_default(monkeypatch):
     assert _pick("portable") == pocl  # part of the platform's name
 
 
-@pytest.mark.parametrize("spec, words", [
-    ("", "empty"), ("   ", "empty"), (":", "no platform before"), (":0", "no platform before"),
-    ("pocl:", "device index"), ("pocl:x", "device index"), ("pocl:7", "no device 7"), ("99", "no platform 99"),
-    ("no-such-gpu", "matches no OpenCL device"), ("nvidia", "matches no OpenCL device"),
-])
+@pytest.mark.parametrize(
+    "spec, words",
+    [
+        ("", "empty"),
+        ("   ", "empty"),
+        (":", "no platform before"),
+        (":0", "no platform before"),
+        ("pocl:", "device index"),
+        ("pocl:x", "device index"),
+        ("pocl:7", "no device 7"),
+        ("99", "no platform 99"),
+        ("no-such-gpu", "matches no OpenCL device"),
+        ("nvidia", "matches no OpenCL device"),
+    ],
+)
 def test_bad_names_get_an_error_listing_the_devices(spec, words):
     if spec == "nvidia" and any(alias_of(d.platform) == "nvidia" for _, d in device_list()):
         pytest.skip("this machine has an NVIDIA OpenCL driver")
@@ -61,8 +71,13 @@ def test_intel_by_its_alias():
 
 
 def test_a_bad_name_on_the_command_line_exits_2_with_the_list():
-    r = subprocess.run([sys.executable, "-m", "harness", "build", "--scene", "watertight_sphere", "--device", ":"],
-                       capture_output=True, text=True, cwd=ROOT, timeout=120)
+    r = subprocess.run(
+        [sys.executable, "-m", "harness", "build", "--scene", "watertight_sphere", "--device", ":"],
+        capture_output=True,
+        text=True,
+        cwd=ROOT,
+        timeout=120,
+    )
     assert r.returncode == 2, r.stderr
     assert "no platform before ':'" in r.stderr and "(pocl)" in r.stderr, r.stderr
 
@@ -83,6 +98,7 @@ def test_tuning_per_family_and_its_override(monkeypatch):
 def test_the_tracer_and_build_take_the_device_tuning(device):
     from harness.grids.build import fill_shape, tri_wg
     from harness.options import TraceOptions
+
     t = device.tuning
     assert isinstance(t, Tuning)
     assert tri_wg(device) == t.tri_wg and fill_shape(device) == t.fill_shape

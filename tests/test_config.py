@@ -30,25 +30,36 @@ def test_good_config(tmp_path):
     assert len(cfg.text_hash) == 12
 
 
-@pytest.mark.parametrize("edit, message", [
-    (GOOD.replace("repeats = 2", "repats = 2"), r"unknown key run\.repats; allowed keys: name, device"),
-    (GOOD.replace("repeats = 2", 'repeats = "2"'), r"run\.repeats must be int, got '2'"),
-    (GOOD.replace('overlap = "bbox"', 'overlap = "sat"'), r"grid\.overlap = 'sat' is not one of bbox, exact"),
-    (GOOD.replace('"fairy_forest"', '"fairy"'), r"scenes\[0\]\.name = 'fairy' is not a known scene"),
-    (GOOD.replace("scale = 0.01", "scale = -1"), r"scenes\[0\]\.scale must be positive, got -1"),
-    (GOOD.replace('"fairy_forest"', '"missing.ply"'), r"mesh file .*missing\.ply does not exist"),
-    (GOOD + "\n[extra]\na = 1\n", r"unknown table \[extra\]"),
-    (GOOD.replace("[grid]", "[render]\nskip = [8, 3]\n[grid]"), r"render\.skip\[1\] = 3 is not one of 2, 4, 8, 16"),
-    (GOOD.replace("[grid]", "[render]\nslices = [4, 1]\n[grid]"), r"render\.slices\[1\] = 1 is not one of 0, 2, 4, 8, 16"),
-    (GOOD.replace("[grid]", "[render]\nslice_packets = [32]\n[grid]"), r"render\.slice_packets\[0\] = 32 is not one of 8, 16"),
-    (GOOD.replace("[grid]", "[render]\nslice_culls = [\"boxes\", \"tight\"]\n[grid]"),
-     r"render\.slice_culls\[1\] = 'tight' is not one of bounds, boxes"),
-    (GOOD.replace("[[scenes]]", "[[scenes]]\nlabel = 3"), r"scenes\[0\]\.label must be str"),
-    ("[run]\nname = 't'\n", "at least one \\[\\[scenes\\]\\]"),
-    (GOOD + '\n[[scenes]]\nname = "fairy_forest"\n', "listed twice"),
-    (GOOD.replace("[run]", "[run\n"), "not valid TOML"),
-    (GOOD + "\n[render]\nsize = 0\n", r"render\.size must be positive"),
-])
+@pytest.mark.parametrize(
+    "edit, message",
+    [
+        (GOOD.replace("repeats = 2", "repats = 2"), r"unknown key run\.repats; allowed keys: name, device"),
+        (GOOD.replace("repeats = 2", 'repeats = "2"'), r"run\.repeats must be int, got '2'"),
+        (GOOD.replace('overlap = "bbox"', 'overlap = "sat"'), r"grid\.overlap = 'sat' is not one of bbox, exact"),
+        (GOOD.replace('"fairy_forest"', '"fairy"'), r"scenes\[0\]\.name = 'fairy' is not a known scene"),
+        (GOOD.replace("scale = 0.01", "scale = -1"), r"scenes\[0\]\.scale must be positive, got -1"),
+        (GOOD.replace('"fairy_forest"', '"missing.ply"'), r"mesh file .*missing\.ply does not exist"),
+        (GOOD + "\n[extra]\na = 1\n", r"unknown table \[extra\]"),
+        (GOOD.replace("[grid]", "[render]\nskip = [8, 3]\n[grid]"), r"render\.skip\[1\] = 3 is not one of 2, 4, 8, 16"),
+        (
+            GOOD.replace("[grid]", "[render]\nslices = [4, 1]\n[grid]"),
+            r"render\.slices\[1\] = 1 is not one of 0, 2, 4, 8, 16",
+        ),
+        (
+            GOOD.replace("[grid]", "[render]\nslice_packets = [32]\n[grid]"),
+            r"render\.slice_packets\[0\] = 32 is not one of 8, 16",
+        ),
+        (
+            GOOD.replace("[grid]", '[render]\nslice_culls = ["boxes", "tight"]\n[grid]'),
+            r"render\.slice_culls\[1\] = 'tight' is not one of bounds, boxes",
+        ),
+        (GOOD.replace("[[scenes]]", "[[scenes]]\nlabel = 3"), r"scenes\[0\]\.label must be str"),
+        ("[run]\nname = 't'\n", "at least one \\[\\[scenes\\]\\]"),
+        (GOOD + '\n[[scenes]]\nname = "fairy_forest"\n', "listed twice"),
+        (GOOD.replace("[run]", "[run\n"), "not valid TOML"),
+        (GOOD + "\n[render]\nsize = 0\n", r"render\.size must be positive"),
+    ],
+)
 def test_bad_configs_name_file_key_and_value(tmp_path, edit, message):
     p = write(tmp_path, edit)
     with pytest.raises(GridbenchError, match=message) as e:

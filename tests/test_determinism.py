@@ -10,17 +10,21 @@ import pytest
 
 from harness.cl import Device
 from harness.cli import main
+from harness.options import TraceOptions
 from harness.scenes.camera import Camera
 from harness.scenes.mesh import Mesh
 from harness.trace.rays import Rays, camera_rays
-from harness.options import TraceOptions
 from harness.trace.tracer import GridTracer
 from tests.test_trace import reference_grids
 
 HIT_FIELDS = ("t", "prim", "u", "v")
 # walk: (traversal, packet, cull) as `harness trace` takes them
-WALKS = {"dda": ("dda", None, None), "robust": ("robust", None, None), "slices8": ("slices", 8, "bounds"),
-         "slices16+boxes": ("slices", 16, "boxes")}
+WALKS = {
+    "dda": ("dda", None, None),
+    "robust": ("robust", None, None),
+    "slices8": ("slices", 8, "bounds"),
+    "slices16+boxes": ("slices", 16, "boxes"),
+}
 LAYOUTS = ("compressed", "uncompressed", "compact", "rank")
 
 
@@ -50,15 +54,16 @@ def tie_rays(mesh, size=48):
     m = 2000
     o = centre + rng.uniform(-1.5, 1.5, (m, 3)) * (hi - lo)
     tgt = mesh.triangle_vertices()[rng.integers(0, mesh.n_triangles, m)].mean(axis=1)
-    return Rays.checked(np.vstack([r.origins, o]).astype(np.float32),
-                        np.vstack([r.directions, tgt - o]).astype(np.float32))
+    return Rays.checked(
+        np.vstack([r.origins, o]).astype(np.float32), np.vstack([r.directions, tgt - o]).astype(np.float32)
+    )
 
 
 def shuffled_cells(grid, seed):
     """The compressed grid with each cell's references (L[H[s] : H[s + 1]]) in a random order."""
     L = np.array(grid.L, copy=True)
     rng = np.random.default_rng(seed)
-    for b, e in zip(grid.H[:-1].astype(np.int64), grid.H[1:].astype(np.int64)):
+    for b, e in zip(grid.H[:-1].astype(np.int64), grid.H[1:].astype(np.int64), strict=False):
         if e - b > 1:
             L[b:e] = L[b:e][rng.permutation(e - b)]
     return dataclasses.replace(grid, L=L)
@@ -89,7 +94,7 @@ def test_ties_go_to_the_smallest_id_whatever_the_order_of_a_cell(device, ties):
     shuffled = shuffled_cells(grid, 3)
     assert not np.array_equal(shuffled.L, grid.L)
     for name, (walk, packet, cull) in WALKS.items():
-        for intersect in (("mt", "watertight", "mt64") if name == "slices8" else ("mt",)):
+        for intersect in ("mt", "watertight", "mt64") if name == "slices8" else ("mt",):
             options = TraceOptions(intersect, walk, packet, cull=cull or "bounds")
             a = GridTracer(device, mesh, grid, options).trace(rays)
             b = GridTracer(device, mesh, shuffled, options).trace(rays)
@@ -101,8 +106,19 @@ def test_ties_go_to_the_smallest_id_whatever_the_order_of_a_cell(device, ties):
 def _cli_trace(tmp_path, mesh_path, rays_path, layout, walk, tag):
     traversal, packet, cull = WALKS[walk]
     out = tmp_path / f"{tag}-{layout}-{walk}.npz"
-    argv = ["trace", "--scene", str(mesh_path), "--rays", str(rays_path), "--out", str(out), "--layout", layout,
-            "--traversal", traversal]
+    argv = [
+        "trace",
+        "--scene",
+        str(mesh_path),
+        "--rays",
+        str(rays_path),
+        "--out",
+        str(out),
+        "--layout",
+        layout,
+        "--traversal",
+        traversal,
+    ]
     argv += ["--packet", str(packet)] if packet else []
     argv += ["--cull", cull] if cull else []
     assert main(argv) == 0
@@ -112,6 +128,7 @@ def _cli_trace(tmp_path, mesh_path, rays_path, layout, walk, tag):
 
 def _write_inputs(tmp_path, mesh, rays):
     import trimesh
+
     mesh_path = tmp_path / "ties.ply"
     trimesh.Trimesh(mesh.vertices, mesh.faces, process=False).export(mesh_path)
     rays_path = tmp_path / "rays.npz"

@@ -52,6 +52,7 @@ def test_two_devices_give_one_report_with_both(tmp_path):
     from harness.config import load_config
     from harness.experiments.runner import run_config
     from harness.report.devices import build_multi_report
+
     second = "intel" if any(alias_of(d.platform) == "intel" for _, d in device_list()) else "pocl"
     cfg_path = tmp_path / "two.toml"
     cfg_path.write_text(CONFIG.format(devices=f"pocl, {second}"))
@@ -72,4 +73,4 @@ def test_two_devices_give_one_report_with_both(tmp_path):
     assert "Figure 5" in html
     for e in entries:  # each device's own report is linked and exists
         assert (tmp_path / "reports" / e["run"] / "index.html").is_file()
-        assert f'../{e["run"]}/index.html' in html
+        assert f"../{e['run']}/index.html" in html

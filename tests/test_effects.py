@@ -12,11 +12,11 @@ from harness.config import load_config
 from harness.errors import GridbenchError
 from harness.experiments import frames
 from harness.experiments.runner import entry_scene
+from harness.grids.build import build_grid
+from harness.options import TraceOptions
 from harness.trace.oracle import EmbreeOracle
 from harness.trace.rays import camera_rays
 from harness.trace.shading import Renderer
-from harness.grids.build import build_grid
-from harness.options import TraceOptions
 
 CONFIG = """[run]
 frames = 2
@@ -38,7 +38,11 @@ def test_config_declares_effects_per_scene(tmp_path):
     assert cfg.scenes[0].effects == ("diffuse", "shadows", "ao:4") and cfg.scenes[1].effects == ("diffuse",)
     assert entry_scene(cfg.scenes[0]).effects == ("diffuse", "shadows", "ao:4")
     assert {s.effects for s in load_config("configs/paper.toml").scenes} == {("diffuse",)}
-    for bad, words in (('["glow"]', "unknown effect 'glow'"), ('["ao:0"]', "ao takes a ray count"), ('"shadows"', "list")):
+    for bad, words in (
+        ('["glow"]', "unknown effect 'glow'"),
+        ('["ao:0"]', "ao takes a ray count"),
+        ('"shadows"', "list"),
+    ):
         p.write_text(CONFIG.replace('["diffuse", "shadows", "ao:4"]', bad))
         with pytest.raises(GridbenchError, match=f"e.toml.*scenes\\[0\\].effects.*{words}"):
             load_config(p)
@@ -52,20 +56,28 @@ def test_an_undeclared_effect_is_neither_compiled_nor_run(tmp_path, device):
     p.write_text(CONFIG)
     cfg = load_config(p)
     ctx = SimpleNamespace(config=cfg, device=device)
-    for entry, declared in zip(cfg.scenes, (True, False)):
+    for entry, declared in zip(cfg.scenes, (True, False), strict=False):
         scene = entry_scene(entry)
         grid = build_grid(device, scene.mesh, "compressed").grid
         rays, _ = camera_rays(scene.camera, cfg.render.size, cfg.render.size)
         reference = EmbreeOracle(scene.mesh).trace(rays)
         calls = []
-        occluded = lambda kind, secondary: calls.append(secondary.n) or 1e-3  # noqa: E731
+        occluded = lambda kind, secondary, calls=calls: calls.append(secondary.n) or 1e-3  # noqa: E731
         rows = frames._frames(ctx, scene, "compressed", grid, TraceOptions(), reference, lambda: 1e-3, occluded)
         metrics = {r["metric"] for r in rows}
         kernels = Renderer(device, scene.mesh, grid, scene.camera, scene.light, scene.effects, 8).tracer.kernel_names
         if declared:
             assert EFFECT_KERNELS <= kernels
-            assert {"stage_make_shadow_rays_s", "stage_trace_shadow_s", "stage_make_ao_rays_s", "stage_trace_ao_s",
-                    "rays_shadow", "rays_ao", "peer_occluded_shadow_s", "peer_occluded_ao_s"} <= metrics
+            assert {
+                "stage_make_shadow_rays_s",
+                "stage_trace_shadow_s",
+                "stage_make_ao_rays_s",
+                "stage_trace_ao_s",
+                "rays_shadow",
+                "rays_ao",
+                "peer_occluded_shadow_s",
+                "peer_occluded_ao_s",
+            } <= metrics
             hits = next(r["value"] for r in rows if r["metric"] == "rays_shadow")
             assert hits > 0 and calls == [24 * 24, 24 * 24 * 4] * cfg.run.frames  # shadow then AO rays, per frame
         else:
@@ -94,16 +106,19 @@ def test_effects_section():
     from harness.report.effects import effects
     from harness.report.sections import Ctx
     from harness.results import row
+
     rows = []
     for v, k in (("compressed", 1.0), ("rank+slices16+boxes+skip4", 0.5)):
         for i in range(3):
-            rows += [row("render", "fairy_forest", v, "frame_s", 0.1 * k, "s", i),
-                     row("render", "fairy_forest", v, "stage_trace_primary_s", 0.04 * k, "s", i),
-                     row("render", "fairy_forest", v, "stage_make_shadow_rays_s", 0.001, "s", i),
-                     row("render", "fairy_forest", v, "stage_trace_shadow_s", 0.019, "s", i),
-                     row("render", "fairy_forest", v, "stage_shade_diffuse_s", 0.002, "s", i),
-                     row("render", "fairy_forest", v, "peer_occluded_shadow_s", 0.01, "s", i),
-                     row("render", "buddha", v, "stage_trace_primary_s", 0.03, "s", i)]
+            rows += [
+                row("render", "fairy_forest", v, "frame_s", 0.1 * k, "s", i),
+                row("render", "fairy_forest", v, "stage_trace_primary_s", 0.04 * k, "s", i),
+                row("render", "fairy_forest", v, "stage_make_shadow_rays_s", 0.001, "s", i),
+                row("render", "fairy_forest", v, "stage_trace_shadow_s", 0.019, "s", i),
+                row("render", "fairy_forest", v, "stage_shade_diffuse_s", 0.002, "s", i),
+                row("render", "fairy_forest", v, "peer_occluded_shadow_s", 0.01, "s", i),
+                row("render", "buddha", v, "stage_trace_primary_s", 0.03, "s", i),
+            ]
         rows.append(row("render", "fairy_forest", v, "rays_shadow", 1e6, "count"))
     for mode, t in (("1i-fast-medium", 0.02), ("16i-fast-medium", 0.01), ("16c-fast-medium", 0.015)):
         rows += [row("render", "fairy_forest", f"embree-{mode}", "occluded_shadow_s", t, "s", i) for i in range(3)]
@@ -119,6 +134,7 @@ def test_embree_occlusion_runs_in_its_fastest_mode_for_each_ray_kind():
     first rays it is given (rows embree-<mode> occluded_<kind>_s), then one query per call."""
     from harness.trace.peer import PeerMode, PeerScenes
     from harness.trace.rays import Rays
+
     mesh = entry_scene(SimpleNamespace(name="watertight_sphere", scale=1.0, seed=0, effects=("diffuse",))).mesh
     best = PeerMode.parse("16c-fast-medium")
     timer = frames._FastestOcclusion(PeerScenes(mesh, [best]), best, "sphere", 2)
@@ -126,7 +142,10 @@ def test_embree_occlusion_runs_in_its_fastest_mode_for_each_ray_kind():
     rays = Rays.checked(rng.uniform(-3, 3, (500, 3)), rng.normal(size=(500, 3)), tmin=0.0, tmax=10.0)
     assert timer("shadow", rays) > 0 and timer("shadow", rays) > 0
     assert len(timer.rows) == 3 * 2 and {r["metric"] for r in timer.rows} == {"occluded_shadow_s"}
-    assert {r["variant"] for r in timer.rows} == {"embree-1i-fast-medium", "embree-16i-fast-medium",
-                                                  "embree-16c-fast-medium"}
+    assert {r["variant"] for r in timer.rows} == {
+        "embree-1i-fast-medium",
+        "embree-16i-fast-medium",
+        "embree-16c-fast-medium",
+    }
     timer("ao", rays)
     assert len(timer.rows) == 12 and set(timer.mode) == {"shadow", "ao"}

@@ -55,8 +55,13 @@ def _on_cell_planes(seed: int) -> Mesh:
     return Mesh.checked(f"planes{seed}", verts, np.arange(len(verts)).reshape(-1, 3))
 
 
-SCENES = ([random_soup(s) for s in range(8)] + [random_soup(100 + s, n=400, size=0.02) for s in range(3)]
-          + [_sphere(s) for s in range(4)] + [_needles(s) for s in range(3)] + [_on_cell_planes(s) for s in range(3)])
+SCENES = (
+    [random_soup(s) for s in range(8)]
+    + [random_soup(100 + s, n=400, size=0.02) for s in range(3)]
+    + [_sphere(s) for s in range(4)]
+    + [_needles(s) for s in range(3)]
+    + [_on_cell_planes(s) for s in range(3)]
+)
 
 
 @pytest.fixture(scope="module")
@@ -110,7 +115,7 @@ def test_sampled_points_lie_in_cells_listing_their_triangle(builds, overlap):
 
 
 def test_compressed_invariants(builds):
-    for (name, overlap), (mesh, geom, grids) in builds.items():
+    for (name, _overlap), (_mesh, geom, grids) in builds.items():
         g = grids["compressed"]
         cells = g.occupied_cells()
         slots = g.slots(cells)
@@ -134,6 +139,7 @@ def test_first_fit_decreasing_is_valid_and_same_lists(device):
 def test_capacity_grows_when_first_fit_needs_more(device, monkeypatch):
     """Start FILLOFFSETS with one slot: it must grow and reach the same packing."""
     import harness.grids.build as b
+
     mesh = random_soup(5)
     normal = build_grid(device, mesh).grid
     monkeypatch.setattr(b, "_initial_capacity", lambda non_empty: 1)
@@ -166,14 +172,17 @@ def test_zero_area_triangles_are_listed(device):
         assert set(np.unique(lists.tris)) == {0, 1, 2}
 
 
-@pytest.mark.parametrize("vertices, faces, message", [
-    ([[0, 0, 0], [1, np.nan, 0], [0, 1, 0]], [[0, 1, 2]], "NaN or infinite"),
-    ([[0, 0, 0], [1, np.inf, 0], [0, 1, 0]], [[0, 1, 2]], "NaN or infinite"),
-    ([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 3]], "out of range"),
-    ([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, -1, 2]], "out of range"),
-    ([[0, 0, 0]], np.zeros((0, 3), int), "no triangles"),
-    ([[0, 0, 0], [1, 0, 0]], [[0, 1]], "shape"),
-])
+@pytest.mark.parametrize(
+    "vertices, faces, message",
+    [
+        ([[0, 0, 0], [1, np.nan, 0], [0, 1, 0]], [[0, 1, 2]], "NaN or infinite"),
+        ([[0, 0, 0], [1, np.inf, 0], [0, 1, 0]], [[0, 1, 2]], "NaN or infinite"),
+        ([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 3]], "out of range"),
+        ([[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, -1, 2]], "out of range"),
+        ([[0, 0, 0]], np.zeros((0, 3), int), "no triangles"),
+        ([[0, 0, 0], [1, 0, 0]], [[0, 1]], "shape"),
+    ],
+)
 def test_bad_meshes_get_clear_errors(vertices, faces, message):
     with pytest.raises(GridbenchError, match=message):
         Mesh.checked("bad", vertices, faces)
@@ -195,7 +204,8 @@ def test_unknown_options_are_rejected(device):
 
 def test_opencl_fill_offsets_equals_cpp_reference(builds):
     from harness.grids.cpu_reference import cpu_fill_offsets
-    for (name, overlap), (mesh, geom, grids) in builds.items():
+
+    for (name, overlap), (_mesh, geom, grids) in builds.items():
         g = grids["compressed"]
         cpu = cpu_fill_offsets(g.D, geom.res)
         assert np.array_equal(cpu.O, g.O) and cpu.nh == g.nh, (name, overlap)
@@ -203,7 +213,8 @@ def test_opencl_fill_offsets_equals_cpp_reference(builds):
 
 def test_memory_accounting_matches_allocations(builds):
     from harness.grids.memory import grid_bytes, layout_bytes
-    for (name, overlap), (mesh, geom, grids) in builds.items():
+
+    for (_name, _overlap), (_mesh, geom, grids) in builds.items():
         for layout, grid in grids.items():
             assert grid_bytes(grid) == layout_bytes(layout, geom, grid.nl, getattr(grid, "nh", None))
         g = grids["compressed"]
@@ -213,6 +224,7 @@ def test_memory_accounting_matches_allocations(builds):
 
 def test_export_roundtrip(tmp_path, device):
     from harness.grids.layouts import export_npz
+
     g = build_grid(device, random_soup(4)).grid
     export_npz(g, tmp_path / "grid.npz")
     z = np.load(tmp_path / "grid.npz")
@@ -223,16 +235,25 @@ def test_export_roundtrip(tmp_path, device):
 
 def test_repeated_builds_are_checked_for_determinism(device):
     from harness.grids.timing import timed_build
+
     tb = timed_build(device, random_soup(6), "compressed", repeats=2)
     stats = tb.stage_stats()
-    assert set(stats) >= {"compute_domain_bits", "count_nonempty_cells", "fill_offsets", "compute_offsets",
-                          "compute_prefix_sum", "insert_indices", "total"}
+    assert set(stats) >= {
+        "compute_domain_bits",
+        "count_nonempty_cells",
+        "fill_offsets",
+        "compute_offsets",
+        "compute_prefix_sum",
+        "insert_indices",
+        "total",
+    }
     assert all(s["min"] <= s["median"] <= s["max"] for s in stats.values())
 
 
 def test_numpy_first_fit_grows_its_occupancy_while_searching():
     """A grid whose first fit needs NH beyond the initial 2 * nonEmpty + Mx slots."""
     from harness.grids.cpu_reference import cpu_fill_offsets
+
     res = (194, 12, 1)
     bits = np.random.default_rng(0).random(194 * 12) < 0.3
     D = np.packbits(np.concatenate([bits, np.zeros(-len(bits) % 32, bool)]), bitorder="little").view(np.uint32)
@@ -246,6 +267,7 @@ def test_large_triangles_keep_their_cells_through_the_overlap_cache(device, monk
     """Triangles over 31 candidate cells keep their exact-test bits in the pool (kernels/common.h);
     with a 5-word pool most do not fit and are tested again. Either way: the reference's cells."""
     import harness.grids.build as b
+
     rng = np.random.default_rng(7)
     big = rng.uniform(-1, 1, (60, 3, 3))  # large triangles across the box, among small ones
     small = rng.uniform(-1, 1, (3000, 1, 3)) + rng.normal(scale=0.02, size=(3000, 3, 3))
@@ -268,13 +290,16 @@ def test_every_layout_answers_through_its_layout_object(device):
     memory from counts equals the allocated arrays, its list ranges cover L, and its export and
     tracer arrays are the stored ones."""
     from harness.grids.layouts import ALL_LAYOUTS, layout_of
+
     mesh = random_soup(7)
     geom = grid_geometry(mesh.vertices, mesh.n_triangles)
     for name in ALL_LAYOUTS:
         kind = layout_of(name)
         grid = build_grid(device, mesh, name).grid
         assert layout_of(grid) is kind and grid.layout == name
-        assert kind.reference(geom, mesh.triangle_vertices(), "exact", "increasing").cell_lists().equals(grid.cell_lists())
+        assert (
+            kind.reference(geom, mesh.triangle_vertices(), "exact", "increasing").cell_lists().equals(grid.cell_lists())
+        )
         counts = {"nh": getattr(grid, "nh", None), "non_empty": getattr(grid, "non_empty", None)}
         assert kind.memory_from_counts(geom, grid.nl, **counts) == kind.memory(grid), name
         begin, end = kind.list_ranges(grid)

@@ -5,20 +5,24 @@ reference (mt64 + robust DDA) and with Embree."""
 import numpy as np
 import pytest
 
-from harness.trace.oracle import EmbreeOracle
+from harness.grids.build import build_grid
+from harness.options import INTERSECTIONS, TraceOptions
 from harness.scenes import load_scene
 from harness.scenes.mesh import Mesh
 from harness.trace.cracks import crack_rays, miss_shares
+from harness.trace.oracle import EmbreeOracle
 from harness.trace.rays import Rays, camera_rays
-from harness.grids.build import build_grid
-from harness.options import INTERSECTIONS, TraceOptions
 from harness.trace.tracer import GridTracer
 
 # (intersection, walk) for every intersection test: the DDA walk (the 8-ray packet kernel, bit for bit
 # the one-ray kernel), the robust DDA, the 8-ray slice walk with its bounds cull and the 16-ray one
 # with boxed references
-WALKS = {"dda": ("dda", 8, "bounds"), "robust": ("robust", 1, "bounds"), "slices": ("slices", 8, "bounds"),
-         "slices16+boxes": ("slices", 16, "boxes")}
+WALKS = {
+    "dda": ("dda", 8, "bounds"),
+    "robust": ("robust", 1, "bounds"),
+    "slices": ("slices", 8, "bounds"),
+    "slices16+boxes": ("slices", 16, "boxes"),
+}
 VARIANTS = [(i, w) for i in INTERSECTIONS for w in WALKS]
 
 
@@ -36,7 +40,9 @@ def trace_all(device, mesh, rays, grid=None, overlap="exact"):
     out = {}
     for intersect, traversal in VARIANTS:
         walk, packet, cull = WALKS[traversal]
-        tr = GridTracer(device, mesh, grid, TraceOptions(intersect=intersect, traversal=walk, packet=packet, cull=cull), guard=True)
+        tr = GridTracer(
+            device, mesh, grid, TraceOptions(intersect=intersect, traversal=walk, packet=packet, cull=cull), guard=True
+        )
         h = tr.trace(rays)
         assert tr.check_guards() == {}, (intersect, traversal)
         hit = h.prim >= 0
@@ -65,7 +71,7 @@ def check_case(device, mesh, rays, max_differ=1e-3, embree_differ=1e-3, overlap=
     hits = trace_all(device, mesh, rays, overlap=overlap)
     ref = hits[("mt64", "robust")]
     diag = float(np.linalg.norm(mesh.bounds[1].astype(np.float64) - mesh.bounds[0]))
-    for key, h in hits.items():
+    for _key, h in hits.items():
         compare(h, ref, diag, max_differ)
     compare(EmbreeOracle(mesh).trace(rays, 2), ref, diag, embree_differ)
     return hits
@@ -119,7 +125,7 @@ def test_origins_on_cell_planes_box_faces_inside_grid_and_cell(device):
     cell_centre = (g.lo + (np.floor(rng.uniform(0, 1, (m, 3)) * g.res) + 0.5) * g.cell_size).astype(np.float32)
     origins = np.vstack([o, corners, faces, inside, cell_centre])
     d = rng.normal(size=origins.shape).astype(np.float32)
-    d[:m // 4] = np.round(d[:m // 4])  # some axis-parallel and diagonal directions
+    d[: m // 4] = np.round(d[: m // 4])  # some axis-parallel and diagonal directions
     d[np.all(d == 0, axis=1)] = [1, 0, 0]
     check_case(device, mesh, Rays.checked(origins, d))
 
@@ -152,15 +158,25 @@ def test_shared_edges_and_vertices_have_no_cracks_with_the_watertight_and_float6
         rays, kinds = crack_rays(mesh, directions=1, seed=7, distance=distance)
         for intersect in ("watertight", "mt64"):
             for w, (walk, packet, cull) in WALKS.items():
-                tr = GridTracer(device, mesh, grid, TraceOptions(intersect=intersect, traversal=walk, packet=packet, cull=cull), guard=True)
+                tr = GridTracer(
+                    device,
+                    mesh,
+                    grid,
+                    TraceOptions(intersect=intersect, traversal=walk, packet=packet, cull=cull),
+                    guard=True,
+                )
                 h = tr.trace(rays)
                 assert tr.check_guards() == {}
-                assert miss_shares(h.prim, kinds) == {"all": 0.0, "vertex": 0.0, "edge": 0.0, "near": 0.0}, \
-                    (intersect, w, distance)
+                assert miss_shares(h.prim, kinds) == {"all": 0.0, "vertex": 0.0, "edge": 0.0, "near": 0.0}, (
+                    intersect,
+                    w,
+                    distance,
+                )
 
 
-@pytest.mark.parametrize("name", ["needles_slivers", "zero_area", "flat_plane", "cell_plane_triangles",
-                                  "single_triangle"])
+@pytest.mark.parametrize(
+    "name", ["needles_slivers", "zero_area", "flat_plane", "cell_plane_triangles", "single_triangle"]
+)
 def test_degenerate_sliver_flat_and_plane_aligned_triangles(device, name):
     scene = load_scene(name)
     mesh = scene.mesh

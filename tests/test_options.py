@@ -55,8 +55,11 @@ def test_trace_options_are_frozen_and_checked():
     with pytest.raises(GridbenchError, match="resolve them with on_device"):
         TraceOptions().defines(fp64=True)
     assert TraceOptions().on_device(None).packet == options.DEFAULT_PACKET  # no tuning: 8 float8 lanes
-    assert TraceOptions("watertight", packet=1).defines(True) == {"INTERSECT_WATERTIGHT": True, "TRAVERSAL_DDA": True,
-                                                                  "TR_FP64": True}
+    assert TraceOptions("watertight", packet=1).defines(True) == {
+        "INTERSECT_WATERTIGHT": True,
+        "TRAVERSAL_DDA": True,
+        "TR_FP64": True,
+    }
 
 
 def test_each_walk_of_the_accuracy_experiment_is_a_valid_configuration():

@@ -3,8 +3,8 @@
 import numpy as np
 import pytest
 
-from harness.trace.oracle import EmbreeOracle, agreement
 from harness.scenes.mesh import Mesh
+from harness.trace.oracle import EmbreeOracle, agreement
 from harness.trace.rays import Hits, Rays
 
 
@@ -48,10 +48,18 @@ def test_threads_give_the_same_hits(quad):
 
 
 def test_agreement_summary():
-    ref = Hits(np.array([1, 2, np.inf, 4], np.float32), np.array([0, 1, -1, 3], np.int32),
-               np.zeros(4, np.float32), np.zeros(4, np.float32))
-    ours = Hits(np.array([1, 2.5, np.inf, np.inf], np.float32), np.array([0, 2, -1, -1], np.int32),
-                np.zeros(4, np.float32), np.zeros(4, np.float32))
+    ref = Hits(
+        np.array([1, 2, np.inf, 4], np.float32),
+        np.array([0, 1, -1, 3], np.int32),
+        np.zeros(4, np.float32),
+        np.zeros(4, np.float32),
+    )
+    ours = Hits(
+        np.array([1, 2.5, np.inf, np.inf], np.float32),
+        np.array([0, 2, -1, -1], np.int32),
+        np.zeros(4, np.float32),
+        np.zeros(4, np.float32),
+    )
     a = agreement(ours, ref, diagonal=10.0)
     assert a["agree_share"] == 0.5 and a["id_differ"] == 1 and a["hit_miss_differ"] == 1
     assert a["max_dt_id_differ"] == pytest.approx(0.5) and a["max_dt_rel_diagonal"] == pytest.approx(0.05)

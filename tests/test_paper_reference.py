@@ -29,13 +29,13 @@ def reference_file(tmp_path, monkeypatch):
 
 
 def test_a_missing_file_is_named(reference_file):
-    with pytest.raises(GridbenchError, match="paper's reference numbers are missing"):
+    with pytest.raises(GridbenchError, match=r"paper's reference numbers are missing"):
         paper_reference.paper_triangles("lucy")
 
 
 def test_a_file_that_is_not_toml_is_named(reference_file):
     reference_file.write_text("[table2\n")
-    with pytest.raises(GridbenchError, match="paper_reference.toml"):
+    with pytest.raises(GridbenchError, match=r"paper_reference.toml"):
         paper_reference.reference()
 
 

@@ -1,12 +1,14 @@
 """The C++ Embree peer: same hits as the embreex oracle in every mode, occlusion, and clear errors."""
 
+import re
+
 import numpy as np
 import pytest
 
 from harness.errors import GridbenchError
-from harness.trace.oracle import EmbreeOracle, agreement
 from harness.scenes import load_scene
 from harness.scenes.mesh import Mesh
+from harness.trace.oracle import EmbreeOracle, agreement
 from harness.trace.peer import ALL_MODES, EmbreePeer, PeerMode, PeerScenes, is_peer_variant, peer_info
 from harness.trace.rays import Rays, camera_rays
 
@@ -67,8 +69,12 @@ def test_memory_and_build_time_come_from_embree(standin):
 def test_hits_are_those_of_a_known_quad():
     v = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], np.float32)
     quad = Mesh.checked("quad", v, [[0, 1, 2], [0, 2, 3]])
-    rays = Rays.checked([[0.7, 0.2, 1], [0.2, 0.7, 1], [2, 2, 1], [0.7, 0.2, 1]], [[0, 0, -1]] * 4,
-                        tmin=[0, 0, 0, 1.5], tmax=[np.inf, np.inf, np.inf, 3])
+    rays = Rays.checked(
+        [[0.7, 0.2, 1], [0.2, 0.7, 1], [2, 2, 1], [0.7, 0.2, 1]],
+        [[0, 0, -1]] * 4,
+        tmin=[0, 0, 0, 1.5],
+        tmax=[np.inf, np.inf, np.inf, 3],
+    )
     for packet in (1, 4, 8, 16):  # 4 rays: one partial packet for 8 and 16
         h = EmbreePeer(quad).trace(rays, packet=packet)
         assert h.prim.tolist() == [0, 1, -1, -1]
@@ -112,7 +118,7 @@ def test_mode_names_round_trip():
     assert (m.packet, m.coherent, m.robust, m.quality) == (16, True, False, "high")
     assert is_peer_variant(m.variant) and not is_peer_variant("embree_2t") and not is_peer_variant("compressed")
     for bad in ("16x-fast-high", "2c-fast-medium", "16c-robust", ""):
-        with pytest.raises(GridbenchError, match="is not <packet><c|i>"):
+        with pytest.raises(GridbenchError, match=re.escape("is not <packet><c|i>")):
             PeerMode.parse(bad)
 
 
@@ -120,4 +126,3 @@ def test_peer_info_names_version_and_isa():
     info = peer_info()
     assert info["version"].startswith("4.") and "16" in info["native_packets"]
     assert info["isa"] and info["tasking"]
-

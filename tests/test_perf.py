@@ -14,26 +14,49 @@ from harness.perf.compare import compare_runs, smallest_p, table
 from harness.perf.rules import INFORMATIONAL, rule
 from harness.results import new_run, row
 
-TESTBED = {"cpu": "Test CPU", "cpu_cores": "2", "cl_device": "pocl-test", "cl_driver_version": "3.0",
-           "cl_platform_version": "OpenCL 3.0 PoCL", "git_commit": "abc", "git_dirty": "False"}
-VERSIONS = {e: {"benchmark": f"bench-{e}", "kernels": "k1", "programs": "p1", "config": "c1"}
-            for e in ("build", "render")}
+TESTBED = {
+    "cpu": "Test CPU",
+    "cpu_cores": "2",
+    "cl_device": "pocl-test",
+    "cl_driver_version": "3.0",
+    "cl_platform_version": "OpenCL 3.0 PoCL",
+    "git_commit": "abc",
+    "git_dirty": "False",
+}
+VERSIONS = {
+    e: {"benchmark": f"bench-{e}", "kernels": "k1", "programs": "p1", "config": "c1"} for e in ("build", "render")
+}
 
 
-def make_run(root, *, refs=1000, nbytes=50_000, agreement=1.0, times=None, frame=None, testbed=TESTBED,
-             versions=VERSIONS, embree_bytes=9e6, drop=()):
+def make_run(
+    root,
+    *,
+    refs=1000,
+    nbytes=50_000,
+    agreement=1.0,
+    times=None,
+    frame=None,
+    testbed=TESTBED,
+    versions=VERSIONS,
+    embree_bytes=9e6,
+    drop=(),
+):
     """A synthetic complete run: deterministic build and render rows plus timed repeats."""
     rng = np.random.default_rng(0)
     times = rng.normal(0.020, 0.0004, 8) if times is None else times
     frame = rng.normal(0.050, 0.001, 8) if frame is None else frame
-    build = [row("build", "lucy", "compressed", "references", refs, "count"),
-             row("build", "lucy", "compressed", "bytes_total", nbytes, "B"),
-             row("build", "lucy", "compressed", "triangles", 500, "count"),
-             row("build", "lucy", "compressed", "references_per_triangle", refs / 500, "ratio")]
+    build = [
+        row("build", "lucy", "compressed", "references", refs, "count"),
+        row("build", "lucy", "compressed", "bytes_total", nbytes, "B"),
+        row("build", "lucy", "compressed", "triangles", 500, "count"),
+        row("build", "lucy", "compressed", "references_per_triangle", refs / 500, "ratio"),
+    ]
     build += [row("build", "lucy", "compressed", "build_total_s", t, "s", i) for i, t in enumerate(times)]
-    render = [row("render", "lucy", "compressed", "agreement", agreement, "share"),
-              row("render", "lucy", "compressed", "cells_per_ray", 10.5, "mean"),
-              row("render", "lucy", "embree-16c-fast-medium", "bytes_total", embree_bytes, "B")]
+    render = [
+        row("render", "lucy", "compressed", "agreement", agreement, "share"),
+        row("render", "lucy", "compressed", "cells_per_ray", 10.5, "mean"),
+        row("render", "lucy", "embree-16c-fast-medium", "bytes_total", embree_bytes, "B"),
+    ]
     render += [row("render", "lucy", "compressed", "frame_s", t, "s", i) for i, t in enumerate(frame)]
     run = new_run("synthetic", root)
     run.write_part("build", "lucy", [r for r in build if r["metric"] not in drop])
@@ -57,9 +80,11 @@ def test_planted_deterministic_regression_fails_and_names_the_metric(tmp_path, c
     base, new = make_run(tmp_path), make_run(tmp_path, refs=1300, nbytes=61_000)
     c = compare_runs(base, new)
     failed = {v.name: v.status for v in c.failures}
-    assert failed == {"build/lucy/compressed/references": "REGRESSION",
-                      "build/lucy/compressed/bytes_total": "REGRESSION",
-                      "build/lucy/compressed/references_per_triangle": "REGRESSION"}
+    assert failed == {
+        "build/lucy/compressed/references": "REGRESSION",
+        "build/lucy/compressed/bytes_total": "REGRESSION",
+        "build/lucy/compressed/references_per_triangle": "REGRESSION",
+    }
     assert main(["compare", str(base), str(new)]) == 1
     out = capsys.readouterr().out
     assert "FAILED: 3 metric(s)" in out and "REGRESSION build/lucy/compressed/references: 1,000 -> 1,300" in out
@@ -180,6 +205,7 @@ def test_history_appends_once_per_run_and_keys_by_testbed(tmp_path):
 
 def test_report_draws_history_of_this_testbed(tmp_path):
     from harness.report import build_report
+
     runs = [make_run(tmp_path / "results", refs=1000 + i) for i in range(3)]
     for r in runs:
         perf_history.append(r)
@@ -194,6 +220,7 @@ def test_ab_merge_takes_each_rounds_median_as_one_sample(tmp_path):
     runs = [make_run(tmp_path, times=[0.02 + k, 0.021 + k, 0.05 + k]) for k in (0.0, 0.1, 0.2)]
     merged = perf_ab.merge(runs, tmp_path / "merged")
     from harness.results import load_run
+
     df, meta = load_run(merged)
     t = df[df.metric == "build_total_s"].sort_values("repeat")
     assert list(t.repeat) == [0, 1, 2] and np.allclose(t.value, [0.021, 0.121, 0.221])
@@ -206,10 +233,17 @@ def test_stage_timings_are_shown_not_gated(tmp_path):
     base, new = make_run(tmp_path / "a"), make_run(tmp_path / "b")
     for run, factor in ((base, 1.0), (new, 1.5)):
         p = run / "results.csv"
-        rows = [row("build", "lucy", "compressed", "stage_fill_offsets_s", 0.01 * factor * (1 + 0.01 * i), "s", i)
-                for i in range(8)]
-        p.write_text(p.read_text() + "".join(f"{r['experiment']},{r['scene']},{r['variant']},{r['metric']},"
-                                             f"{r['value']},{r['unit']},{r['repeat']}\n" for r in rows))
+        rows = [
+            row("build", "lucy", "compressed", "stage_fill_offsets_s", 0.01 * factor * (1 + 0.01 * i), "s", i)
+            for i in range(8)
+        ]
+        p.write_text(
+            p.read_text()
+            + "".join(
+                f"{r['experiment']},{r['scene']},{r['variant']},{r['metric']},{r['value']},{r['unit']},{r['repeat']}\n"
+                for r in rows
+            )
+        )
     c = compare_runs(base, new)
     v = status(c, "build/lucy/compressed/stage_fill_offsets_s")
     assert v.status == "SHOWN" and "regression" in v.why and not c.failures
@@ -220,18 +254,22 @@ def overlap_runs(tmp_path_factory):
     """The same tiny build measured with the exact overlap test and with `bbox`, via the runner."""
     from harness.config import load_config
     from harness.experiments.runner import run_config
+
     root = tmp_path_factory.mktemp("planted")
     out = {}
     for overlap in ("exact", "bbox"):
         path = root / f"tiny_{overlap}.toml"
-        path.write_text(f'[run]\nname = "tiny"\nrepeats = 1\n[grid]\noverlap = "{overlap}"\n'
-                        '[[scenes]]\nname = "fairy_forest"\nscale = 0.01\n')
+        path.write_text(
+            f'[run]\nname = "tiny"\nrepeats = 1\n[grid]\noverlap = "{overlap}"\n'
+            '[[scenes]]\nname = "fairy_forest"\nscale = 0.01\n'
+        )
         out[overlap] = run_config(load_config(path), only=["figure3"], root=root, progress=False)
     return out
 
 
 def test_planted_bbox_overlap_is_caught_through_the_runner(overlap_runs):
     from harness.results import load_run
+
     _, meta = load_run(overlap_runs["bbox"])
     assert set(meta["versions"]["build"]) == {"benchmark", "kernels", "programs", "config"}
     c = compare_runs(overlap_runs["exact"], overlap_runs["bbox"])

@@ -28,7 +28,9 @@ def builds(device):
     for mesh in SCENES:
         geom = grid_geometry(mesh.vertices, mesh.n_triangles)
         for overlap in ("exact", "bbox"):
-            grids = {layout: build_grid(device, mesh, layout, overlap=overlap).grid for layout in ("compressed", "rank")}
+            grids = {
+                layout: build_grid(device, mesh, layout, overlap=overlap).grid for layout in ("compressed", "rank")
+            }
             out[mesh.name, overlap] = (mesh, geom, grids)
     return out
 
@@ -54,7 +56,7 @@ def test_rank_equals_numpy_reference_and_compressed(builds, overlap):
 
 
 def test_rank_invariants(builds):
-    for (name, overlap), (mesh, geom, grids) in builds.items():
+    for (name, _overlap), (_mesh, geom, grids) in builds.items():
         g = grids["rank"]
         nwords = (geom.cells + 31) // 32
         assert len(g.D) == nwords and len(g.R) == -(-nwords // g.block_words) + 1
@@ -74,7 +76,7 @@ def test_sampled_points_lie_in_cells_listing_their_triangle(builds, overlap):
 
 
 def test_memory_accounting_equals_allocations(builds):
-    for (name, _), (mesh, geom, grids) in builds.items():
+    for (name, _), (_mesh, geom, grids) in builds.items():
         g = grids["rank"]
         got = grid_bytes(g)
         assert got == {"bits": g.D.nbytes, "offsets": g.R.nbytes, "cells": g.C.nbytes, "references": g.L.nbytes}
@@ -98,13 +100,20 @@ def test_other_block_sizes(device, block_words):
 
 def test_build_stages_have_no_fill_offsets(device):
     res = build_grid(device, SCENES[0], "rank")
-    assert set(res.stage_seconds) == {"compute_domain_bits", "count_block_bits", "scan_block_bits",
-                                      "compute_offsets", "compute_prefix_sum", "insert_indices"}
+    assert set(res.stage_seconds) == {
+        "compute_domain_bits",
+        "count_block_bits",
+        "scan_block_bits",
+        "compute_offsets",
+        "compute_prefix_sum",
+        "insert_indices",
+    }
     assert isinstance(res.grid, RankGrid) and res.grid.layout == "rank"
 
 
 def test_timed_build_repeats_agree(device):
     from harness.grids.timing import timed_build
+
     tb = timed_build(device, SCENES[3], "rank", 2)
     assert "total" in tb.stage_stats() and tb.grid.non_empty > 0
 
@@ -120,6 +129,7 @@ def test_export_npz(tmp_path, builds):
 
 def test_summary_reports_rank_memory_and_stages(device):
     from harness.grids.summary import summarize_build
+
     s, grids = summarize_build(device, SCENES[1], ("compressed", "rank"), repeats=1, cpu_reference=False)
     assert s["memory"]["rank"]["total"] == sum(grid_bytes(grids["rank"]).values())
     assert "scan_block_bits" in s["stages"]["rank"] and "fill_offsets" not in s["stages"]["rank"]
@@ -127,11 +137,14 @@ def test_summary_reports_rank_memory_and_stages(device):
 
 def test_tracer_hits_equal_compressed_bit_for_bit(device):
     from tests.test_trace import random_rays, random_soup
+
     for seed in (0, 1):
         mesh = random_soup(seed)
         rays = random_rays(mesh, seed + 10, 20000)
-        hits = {layout: GridTracer(device, mesh, build_grid(device, mesh, layout).grid).trace(rays)
-                for layout in ("compressed", "rank")}
+        hits = {
+            layout: GridTracer(device, mesh, build_grid(device, mesh, layout).grid).trace(rays)
+            for layout in ("compressed", "rank")
+        }
         assert (hits["compressed"].prim >= 0).mean() > 0.1
         for f in ("t", "prim", "u", "v", "cells", "tests"):
             assert np.array_equal(getattr(hits["rank"], f), getattr(hits["compressed"], f)), (seed, f)
@@ -140,6 +153,7 @@ def test_tracer_hits_equal_compressed_bit_for_bit(device):
 def test_tracer_hits_on_sphere_and_reference_grid(device):
     """The numpy rank grid (independent of the kernels) traces like the OpenCL compressed grid."""
     from tests.test_trace import random_rays
+
     mesh = SCENES[13]
     geom = grid_geometry(mesh.vertices, mesh.n_triangles)
     rays = random_rays(mesh, 3, 10000)
@@ -155,6 +169,7 @@ def test_report_sets_rank_beside_the_paper_layout(tmp_path, monkeypatch):
     import tests.test_report as tr
     from harness.report import build_report
     from harness.results import row
+
     plain = tr.scene_rows
 
     def with_rank(scene, k, render):

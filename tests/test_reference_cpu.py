@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from harness.errors import GridbenchError
-from harness.grids.reference import fill_offsets, row_masks, row_order
 from harness.grids.cpu_reference import STRATEGIES, FillOffsetsResult, cpu_fill_offsets, popcount_cells
+from harness.grids.reference import fill_offsets, row_masks, row_order
 
 
 def pack(bits: np.ndarray) -> np.ndarray:
@@ -27,15 +27,17 @@ def _uniform(p):
 
 def _runs(run_len, gap):
     """Rows made of runs of non-empty cells at random positions (surface-like clusters)."""
+
     def make(rng, res):
         mx, rows = res[0], res[1] * res[2]
         m = np.zeros((rows, mx), bool)
         for r in range(rows):
             x = int(rng.integers(0, max(1, gap)))
             while x < mx:
-                m[r, x: x + int(rng.integers(1, run_len + 1))] = True
+                m[r, x : x + int(rng.integers(1, run_len + 1))] = True
                 x += run_len + int(rng.integers(1, gap + 1))
         return m.ravel()
+
     return make
 
 
@@ -242,7 +244,7 @@ def test_defaults_empty_grid_and_padding_bits():
 
 
 def test_accepts_views_and_integer_orders():
-    name, res, D = make_case(14)
+    _name, res, D = make_case(14)
     big = np.zeros(2 * len(D), np.uint32)
     big[::2] = D
     perm = row_order(row_masks(D, res), "decreasing")
@@ -253,31 +255,56 @@ def test_accepts_views_and_integer_orders():
         assert got.nh == ref.nh
 
 
-@pytest.mark.parametrize("bad_D", [
-    np.zeros(4, np.int32), np.zeros(4, np.uint64), np.zeros(4, np.float32), np.zeros(3, np.uint32),
-    np.zeros(5, np.uint32), np.zeros((2, 2), np.uint32), [0, 0, 0, 0],
-], ids=["int32", "uint64", "float32", "short", "long", "2d", "list"])
+@pytest.mark.parametrize(
+    "bad_D",
+    [
+        np.zeros(4, np.int32),
+        np.zeros(4, np.uint64),
+        np.zeros(4, np.float32),
+        np.zeros(3, np.uint32),
+        np.zeros(5, np.uint32),
+        np.zeros((2, 2), np.uint32),
+        [0, 0, 0, 0],
+    ],
+    ids=["int32", "uint64", "float32", "short", "long", "2d", "list"],
+)
 def test_bad_domain_bits(bad_D):
     with pytest.raises(GridbenchError, match="domain bits D"):
         cpu_fill_offsets(bad_D, (10, 3, 4))  # 120 cells: 4 words
 
 
-@pytest.mark.parametrize("bad_order", [
-    np.array([0, 1, 2, 2]), np.array([0, 1, 2, 4]), np.array([-1, 0, 1, 2]), np.array([0, 1, 2]),
-    np.array([0, 1, 2, 3, 0]), np.array([0.0, 1.0, 2.0, 3.0]), np.array([[0, 1], [2, 3]]),
-    np.array([True, False, True, False]),
-], ids=["duplicate", "out_of_range", "negative", "short", "long", "float", "2d", "bool"])
+@pytest.mark.parametrize(
+    "bad_order",
+    [
+        np.array([0, 1, 2, 2]),
+        np.array([0, 1, 2, 4]),
+        np.array([-1, 0, 1, 2]),
+        np.array([0, 1, 2]),
+        np.array([0, 1, 2, 3, 0]),
+        np.array([0.0, 1.0, 2.0, 3.0]),
+        np.array([[0, 1], [2, 3]]),
+        np.array([True, False, True, False]),
+    ],
+    ids=["duplicate", "out_of_range", "negative", "short", "long", "float", "2d", "bool"],
+)
 def test_bad_permutation(bad_order):
     with pytest.raises(GridbenchError, match="row order"):
         cpu_fill_offsets(np.zeros(2, np.uint32), (10, 2, 2), bad_order)
 
 
-@pytest.mark.parametrize("kwargs, match", [
-    ({"res": (0, 2, 2)}, "resolution"), ({"res": (10, 2)}, "resolution"),
-    ({"res": (10.5, 2, 2)}, "resolution"), ({"capacity": 0}, "capacity"),
-    ({"capacity": -3}, "capacity"), ({"capacity": 1.5}, "capacity"), ({"capacity": True}, "capacity"),
-    ({"strategy": "fastest"}, "strategy"),
-])
+@pytest.mark.parametrize(
+    "kwargs, match",
+    [
+        ({"res": (0, 2, 2)}, "resolution"),
+        ({"res": (10, 2)}, "resolution"),
+        ({"res": (10.5, 2, 2)}, "resolution"),
+        ({"capacity": 0}, "capacity"),
+        ({"capacity": -3}, "capacity"),
+        ({"capacity": 1.5}, "capacity"),
+        ({"capacity": True}, "capacity"),
+        ({"strategy": "fastest"}, "strategy"),
+    ],
+)
 def test_bad_arguments(kwargs, match):
     args = {"D": np.zeros(2, np.uint32), "res": (10, 2, 2)} | kwargs
     with pytest.raises(GridbenchError, match=match):

@@ -16,12 +16,20 @@ from harness.report.data import crossovers
 from harness.results import new_run, row
 
 SCENES = {"fairy_forest": 1.0, "conference": 2.0, "thai_statue": 8.0}  # size factor per scene
-STAGES = {"compute_domain_bits": 2e-3, "count_nonempty_cells": 0.5e-3, "fill_offsets": 9e-3,
-          "compute_offsets": 2e-3, "compute_prefix_sum": 0.4e-3, "insert_indices": 2.5e-3}
+STAGES = {
+    "compute_domain_bits": 2e-3,
+    "count_nonempty_cells": 0.5e-3,
+    "fill_offsets": 9e-3,
+    "compute_offsets": 2e-3,
+    "compute_prefix_sum": 0.4e-3,
+    "insert_indices": 2.5e-3,
+}
 # figure5: OpenCL cost ~ constant + slow growth, C++ ~ linear in Mx, crossing between Mx 400 and 800
 SWEEP_MX = [25, 50, 100, 200, 400, 800, 1600, 3200]
-PNG = bytes.fromhex("89504e470d0a1a0a0000000d4948445200000001000000010806000000"
-                    "1f15c4890000000d49444154789c6360000002000001e221bc330000000049454e44ae426082")
+PNG = bytes.fromhex(
+    "89504e470d0a1a0a0000000d4948445200000001000000010806000000"
+    "1f15c4890000000d49444154789c6360000002000001e221bc330000000049454e44ae426082"
+)
 
 
 def opencl_s(mx):
@@ -41,29 +49,40 @@ def scene_rows(scene: str, k: float, render: bool) -> dict[str, list]:
         b.append(row("build", scene, "uncompressed", "build_total_s", 0.01 * k, "s", i))
         b.append(row("build", scene, "cpp", "fill_offsets_s", 3e-3 * k * (1 + 0.1 * i), "s", i))
     tri = int(10_000 * k)
-    b += [row("build", scene, "compressed", "triangles", tri, "count"),
-          row("build", scene, "compressed", "mx", 50 * k, "count"),
-          row("build", scene, "compressed", "bytes_total", 1_000_000 * k, "B"),
-          row("build", scene, "uncompressed", "bytes_total", 4_000_000 * k, "B"),
-          row("build", scene, "compact", "bytes_total", 2_500_000 * k, "B"),
-          row("build", scene, "scene", "bytes_total", 240_000 * k, "B")]
+    b += [
+        row("build", scene, "compressed", "triangles", tri, "count"),
+        row("build", scene, "compressed", "mx", 50 * k, "count"),
+        row("build", scene, "compressed", "bytes_total", 1_000_000 * k, "B"),
+        row("build", scene, "uncompressed", "bytes_total", 4_000_000 * k, "B"),
+        row("build", scene, "compact", "bytes_total", 2_500_000 * k, "B"),
+        row("build", scene, "scene", "bytes_total", 240_000 * k, "B"),
+    ]
     out = {"build": b}
     if render:
         r = []
-        for layout, ft in (("compressed", 0.05), ("uncompressed", 0.06), ("compact", 0.055),
-                           ("embree-1i-robust-medium", 0.2), ("embree-16c-fast-medium", 0.1)):
+        for layout, ft in (
+            ("compressed", 0.05),
+            ("uncompressed", 0.06),
+            ("compact", 0.055),
+            ("embree-1i-robust-medium", 0.2),
+            ("embree-16c-fast-medium", 0.1),
+        ):
             r += [row("render", scene, layout, m, ft * k, "s", i) for i in range(3) for m in ("frame_s", "trace_s")]
         for layout, ft in (("compressed", 0.05), ("uncompressed", 0.06), ("compact", 0.055)):
             r += [row("render", scene, layout, "peer_trace_s", 0.1 * k, "s", i) for i in range(3)]
             r += [row("render", scene, layout, "peer_ratio", 0.1 / ft, "ratio", i) for i in range(3)]
-            r += [row("render", scene, layout, "agreement", 0.99995, "ratio"),
-                  row("render", scene, layout, "max_t_diff_rel", 1e-6, "ratio"),
-                  row("render", scene, layout, "rays", 4096, "count"),
-                  row("render", scene, layout, "cells_per_ray", 12.5, "count"),
-                  row("render", scene, layout, "tris_per_ray", 3.25, "count")]
+            r += [
+                row("render", scene, layout, "agreement", 0.99995, "ratio"),
+                row("render", scene, layout, "max_t_diff_rel", 1e-6, "ratio"),
+                row("render", scene, layout, "rays", 4096, "count"),
+                row("render", scene, layout, "cells_per_ray", 12.5, "count"),
+                row("render", scene, layout, "tris_per_ray", 3.25, "count"),
+            ]
         for mode, nbytes in (("1i-robust-medium", 900_000), ("16c-fast-medium", 800_000)):
-            r += [row("render", scene, f"embree-{mode}", "bvh_build_s", 0.02, "s"),
-                  row("render", scene, f"embree-{mode}", "bytes_total", nbytes * k, "B")]
+            r += [
+                row("render", scene, f"embree-{mode}", "bvh_build_s", 0.02, "s"),
+                row("render", scene, f"embree-{mode}", "bytes_total", nbytes * k, "B"),
+            ]
         out["render"] = r
     return out
 
@@ -74,24 +93,53 @@ def make_run(root: Path, render: bool = True, figure5: bool = True) -> Path:
         for exp, rows in scene_rows(scene, k, render).items():
             run.write_part(exp, scene, rows)
     if figure5:
-        for j, mx in enumerate(SWEEP_MX):
+        for _j, mx in enumerate(SWEEP_MX):
             p = f"thai_statue@{mx / 3200:g}"
             rows = [row("figure5", p, "opencl", "fill_offsets_s", opencl_s(mx), "s", i) for i in range(3)]
             rows += [row("figure5", p, "cpp", "fill_offsets_s", cpp_s(mx), "s", i) for i in range(3)]
-            rows += [row("figure5", p, "grid", m, v, "count") for m, v in
-                     (("triangles", mx ** 2 * 10), ("mx", mx), ("rows", mx * mx), ("non_empty", mx * 7), ("nh", mx * 9))]
+            rows += [
+                row("figure5", p, "grid", m, v, "count")
+                for m, v in (
+                    ("triangles", mx**2 * 10),
+                    ("mx", mx),
+                    ("rows", mx * mx),
+                    ("non_empty", mx * 7),
+                    ("nh", mx * 9),
+                )
+            ]
             run.write_part("figure5", p, rows)
     (run.files / "figure1_fairy_forest.png").write_bytes(PNG)
     # the runner files the figure1 part under the scene "figure1"; the rows name the pictured scene
-    run.write_part("figure1", "figure1", [row("figure1", "fairy_forest", "compressed", "bytes_total", 1_000_000, "B"),
-                                               row("figure1", "fairy_forest", "uncompressed", "bytes_total", 4_000_000, "B")])
-    config = '[run]\nname = "synthetic"\n[render]\nsize = 64\n[[scenes]]\nname = "fairy_forest"\nscale = 0.01\n# <script>\n'
-    meta = {"testbed": {"cpu": "Test CPU <b>", "cpu_cores": "2", "memory_gib": "7.7", "cl_platform": "Portable Computing Language",
-                        "cl_platform_version": "OpenCL 3.0 PoCL 3.0", "cl_device": "cpu-test", "cl_driver_version": "3.0",
-                        "version_numpy": "1.26", "git_commit": "abc123", "git_dirty": "True"},
-            "config_path": "configs/synthetic.toml", "config_hash": "deadbeef", "config_text": config,
-            "artefacts": ["table1", "table2", "figure1", "figure3", "figure4", "figure5"],
-            "started": "2024-01-01T00:00:00"}  # the runner's layout; tiny_run uses a nested "config"
+    run.write_part(
+        "figure1",
+        "figure1",
+        [
+            row("figure1", "fairy_forest", "compressed", "bytes_total", 1_000_000, "B"),
+            row("figure1", "fairy_forest", "uncompressed", "bytes_total", 4_000_000, "B"),
+        ],
+    )
+    config = (
+        '[run]\nname = "synthetic"\n[render]\nsize = 64\n[[scenes]]\nname = "fairy_forest"\nscale = 0.01\n# <script>\n'
+    )
+    meta = {
+        "testbed": {
+            "cpu": "Test CPU <b>",
+            "cpu_cores": "2",
+            "memory_gib": "7.7",
+            "cl_platform": "Portable Computing Language",
+            "cl_platform_version": "OpenCL 3.0 PoCL 3.0",
+            "cl_device": "cpu-test",
+            "cl_driver_version": "3.0",
+            "version_numpy": "1.26",
+            "git_commit": "abc123",
+            "git_dirty": "True",
+        },
+        "config_path": "configs/synthetic.toml",
+        "config_hash": "deadbeef",
+        "config_text": config,
+        "artefacts": ["table1", "table2", "figure1", "figure3", "figure4", "figure5"],
+        "started": "2024-01-01T00:00:00",
+    }  # the runner's layout; tiny_run uses a nested "config"
     return run.finish(meta)
 
 
@@ -118,8 +166,19 @@ def text_of(page: str) -> str:
 def test_report_has_every_section(report):
     _, index, page = report
     assert index.name == "index.html" and index.is_file()
-    for heading in ("Run", "Testbed", "How this run differs from the paper", "Table 2", "Table 1", "Figure 3",
-                    "Figure 4", "Figure 5", "Figure 1", "Agreement with Embree", "Raw results"):
+    for heading in (
+        "Run",
+        "Testbed",
+        "How this run differs from the paper",
+        "Table 2",
+        "Table 1",
+        "Figure 3",
+        "Figure 4",
+        "Figure 5",
+        "Figure 1",
+        "Agreement with Embree",
+        "Raw results",
+    ):
         assert re.search(rf"<h2>{re.escape(html.escape(heading))}", page), heading
     assert "Not in this run" not in page
     assert "<table" in page and page.count("<img") == 5
@@ -147,7 +206,7 @@ def test_tables_hold_the_expected_numbers(report):
     assert "2.50 ×" in text and "0.800 ×" in text  # compact / compressed, fastest Embree / compressed
     # The headline opens the page, before the testbed, with ours against the fastest Embree (paired):
     # compressed 0.1 / 0.05 = 2.00, the fastest of ours (compressed) and the fastest mode named.
-    glance = text[text.index("At a glance"):]
+    glance = text[text.index("At a glance") :]
     assert text.index("At a glance") < text.index("Testbed") or "Testbed" not in text
     assert "2.00 ×" in glance[:2000] and "16c-fast-medium" in glance[:2000]
     assert "16c-fast-medium (fastest)" in text and "1i-robust-medium" in text
@@ -183,10 +242,16 @@ def test_no_crossover_says_who_wins(tmp_path):
     run = new_run("nocross", root=tmp_path / "results")
     for mx in (10, 100, 1000):
         p = f"s@{mx}"
-        run.write_part("figure5", p, [row("figure5", p, "opencl", "fill_offsets_s", 1.0, "s"),
-                                      row("figure5", p, "cpp", "fill_offsets_s", 2.0, "s"),
-                                      row("figure5", p, "grid", "mx", mx, "count"),
-                                      row("figure5", p, "grid", "triangles", mx * 5, "count")])
+        run.write_part(
+            "figure5",
+            p,
+            [
+                row("figure5", p, "opencl", "fill_offsets_s", 1.0, "s"),
+                row("figure5", p, "cpp", "fill_offsets_s", 2.0, "s"),
+                row("figure5", p, "grid", "mx", mx, "count"),
+                row("figure5", p, "grid", "triangles", mx * 5, "count"),
+            ],
+        )
     page = build_report(run.finish({}), tmp_path / "reports").read_text()
     assert "No crossover: OpenCL is faster at every measured size" in text_of(page)
     assert "Not in this run" in page and "Table 2" in text_of(page.split("Not in this run")[1])
@@ -235,6 +300,7 @@ def test_never_overwrites_another_runs_report(tmp_path):
 
 def test_cli_prints_the_report_path(tmp_path, capsys):
     from harness.cli import main
+
     run_dir = tiny_run(tmp_path / "results")
     assert main(["report", str(run_dir), "--out", str(tmp_path / "reports")]) == 0
     out = capsys.readouterr().out.strip()
@@ -242,8 +308,10 @@ def test_cli_prints_the_report_path(tmp_path, capsys):
 
 
 def test_report_imports_no_opencl():
-    code = ("import sys, harness.report.publish, harness.report.commands; "
-            "print(sorted(m for m in sys.modules if m.split('.')[0] in ('pyopencl', 'embreex')))")
+    code = (
+        "import sys, harness.report.publish, harness.report.commands; "
+        "print(sorted(m for m in sys.modules if m.split('.')[0] in ('pyopencl', 'embreex')))"
+    )
     out = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True).stdout
     assert out.strip() == "[]"
 
@@ -257,10 +325,21 @@ def test_page_renders_in_headless_chromium(report, tmp_path):
         pytest.skip("Chromium is not installed (/usr/bin/chromium); apt-get install chromium to run this check")
     _, index, _ = report
     shot = tmp_path / "page.png"
-    cmd = [str(CHROMIUM), "--headless", "--no-sandbox", "--disable-gpu", "--disable-quic", "--no-first-run",
-           "--disable-background-networking", "--disable-component-update", "--disable-sync",
-           f"--user-data-dir={tmp_path / 'chrome'}", f"--screenshot={shot}", "--window-size=1280,4000",
-           index.resolve().as_uri()]
+    cmd = [
+        str(CHROMIUM),
+        "--headless",
+        "--no-sandbox",
+        "--disable-gpu",
+        "--disable-quic",
+        "--no-first-run",
+        "--disable-background-networking",
+        "--disable-component-update",
+        "--disable-sync",
+        f"--user-data-dir={tmp_path / 'chrome'}",
+        f"--screenshot={shot}",
+        "--window-size=1280,4000",
+        index.resolve().as_uri(),
+    ]
     subprocess.run(cmd, capture_output=True, timeout=60, env=dict(os.environ, HOME=str(tmp_path)))
     assert shot.is_file() and shot.stat().st_size > 10_000
     if os.environ.get("GRIDBENCH_SCREENSHOT"):
@@ -270,6 +349,7 @@ def test_page_renders_in_headless_chromium(report, tmp_path):
 def test_latest_is_a_copy_where_symlinks_fail(tmp_path, monkeypatch):
     def refuse(self, *args, **kwargs):
         raise OSError("symlinks not supported here")
+
     monkeypatch.setattr(Path, "symlink_to", refuse)
     reports = tmp_path / "reports"
     for _ in range(2):  # the second replaces the first copy

@@ -4,7 +4,6 @@ import dataclasses
 import re
 from pathlib import Path
 
-import pandas as pd
 import pytest
 
 from harness.config import config_path, load_config
@@ -13,8 +12,17 @@ from harness.experiments.runner import run_config
 from harness.results import load_run
 
 EXPECTED = {
-    "build": {"stage_fill_offsets_s", "build_total_s", "bytes_total", "nh", "non_empty", "references",
-              "fill_offsets_s", "mx", "stage_count_block_bits_s"},
+    "build": {
+        "stage_fill_offsets_s",
+        "build_total_s",
+        "bytes_total",
+        "nh",
+        "non_empty",
+        "references",
+        "fill_offsets_s",
+        "mx",
+        "stage_count_block_bits_s",
+    },
     "render": {"frame_s", "trace_s", "agreement", "cells_per_ray", "tris_per_ray", "bvh_build_s", "peer_ratio"},
     "figure5": {"fill_offsets_s", "mx", "triangles"},
     "figure1": {"bytes_total"},
@@ -27,8 +35,11 @@ def smoke_run(tmp_path_factory):
     its Figure 5 scales: every experiment and variant, at less cost (CI's perf-check runs it whole)."""
     root = tmp_path_factory.mktemp("results")
     cfg = load_config(config_path("smoke"))
-    cfg = dataclasses.replace(cfg, scenes=(cfg.scenes[0], cfg.scenes[-1]),
-                              figure5=dataclasses.replace(cfg.figure5, scales=cfg.figure5.scales[:3]))
+    cfg = dataclasses.replace(
+        cfg,
+        scenes=(cfg.scenes[0], cfg.scenes[-1]),
+        figure5=dataclasses.replace(cfg.figure5, scales=cfg.figure5.scales[:3]),
+    )
     return cfg, run_config(cfg, root=root, progress=False)
 
 
@@ -58,8 +69,14 @@ def test_smoke_run_has_every_artefact(smoke_run):
         assert {"trace_s", "block_bits_s", "bytes_block_bits", "agreement"} <= set(skip.metric), variant
         assert set(skip.scene) == scenes, variant
     boxes = df[(df.experiment == "render") & (df.variant == "rank+slices8+skip4+boxes")]
-    assert {"trace_s", "ref_boxes_s", "bytes_ref_boxes", "agreement"} <= set(boxes.metric) and set(boxes.scene) == scenes
-    refs = df[(df.experiment == "build") & (df.variant == "compressed") & (df.metric == "references")].groupby("scene").value.max()
+    assert {"trace_s", "ref_boxes_s", "bytes_ref_boxes", "agreement"} <= set(boxes.metric) and set(
+        boxes.scene
+    ) == scenes
+    refs = (
+        df[(df.experiment == "build") & (df.variant == "compressed") & (df.metric == "references")]
+        .groupby("scene")
+        .value.max()
+    )
     rb = boxes[boxes.metric == "bytes_ref_boxes"].groupby("scene").value.max()
     assert (rb == 8 * refs.loc[rb.index]).all() and len(rb) == len(scenes)
     assert (run_dir / "files" / "figure1_lucy.png").stat().st_size > 1000
@@ -68,12 +85,25 @@ def test_smoke_run_has_every_artefact(smoke_run):
 
 def test_report_files_and_links(smoke_run, tmp_path):
     from harness.report import build_report
+
     _, run_dir = smoke_run
     index = Path(build_report(run_dir, tmp_path))
     html = index.read_text()
-    for section in ("Table 1", "Table 2", "Figure 1", "Figure 3", "Figure 4", "Figure 5", "Embree",
-                    "Beyond the paper: build and trace speed", "skipping / fastest Embree", "slice walk / fastest Embree",
-                    "At a glance", "The speed peer: Embree from C++", "boxed references build"):
+    for section in (
+        "Table 1",
+        "Table 2",
+        "Figure 1",
+        "Figure 3",
+        "Figure 4",
+        "Figure 5",
+        "Embree",
+        "Beyond the paper: build and trace speed",
+        "skipping / fastest Embree",
+        "slice walk / fastest Embree",
+        "At a glance",
+        "The speed peer: Embree from C++",
+        "boxed references build",
+    ):
         assert section in html, section
     links = re.findall(r'(?:src|href)="([^"#]+)"', html)
     assert links
@@ -83,9 +113,10 @@ def test_report_files_and_links(smoke_run, tmp_path):
 
 def test_resume_redoes_only_missing_parts(tmp_path):
     from harness.results import new_run
+
     cfg = load_config(config_path("smoke"))
     run = new_run(cfg.run.name, tmp_path)
-    (run.dir / "started.json").write_text('{"config_hash": "%s"}' % cfg.text_hash)
+    (run.dir / "started.json").write_text(f'{{"config_hash": "{cfg.text_hash}"}}')
     run.write_part("figure5", "marker", [])
     out = run_config(cfg, only=["figure3"], resume=run.run_id, root=tmp_path, progress=False)
     df, _ = load_run(out)
@@ -94,6 +125,7 @@ def test_resume_redoes_only_missing_parts(tmp_path):
 
 def test_resume_refuses_another_config(tmp_path):
     from harness.results import new_run
+
     cfg = load_config(config_path("smoke"))
     run = new_run(cfg.run.name, tmp_path)
     (run.dir / "started.json").write_text('{"config_hash": "different"}')

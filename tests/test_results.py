@@ -14,9 +14,9 @@ def test_run_lifecycle(tmp_path):
     assert run.dir.name.endswith(".partial")
     run.write_part("build", "lucy", [row("build", "lucy", "compressed", "nh", 5, "count")])
     assert run.has_part("build", "lucy") and not run.has_part("render", "lucy")
-    with pytest.raises(GridbenchError, match="no complete run"):
+    with pytest.raises(GridbenchError, match=r"no complete run"):
         latest_run(tmp_path)
-    with pytest.raises(GridbenchError, match="interrupted run"):
+    with pytest.raises(GridbenchError, match=r"interrupted run"):
         load_run(run.dir)
     resumed = resume_run(run.run_id, tmp_path)
     resumed.write_part("render", "lucy", [row("render", "lucy", "compressed", "frame_s", 0.5, "s", 1)])
@@ -24,7 +24,7 @@ def test_run_lifecycle(tmp_path):
     df, meta = load_run(final)
     assert list(df.columns) == COLUMNS and len(df) == 2 and meta["status"] == "complete"
     assert latest_run(tmp_path) == final
-    with pytest.raises(GridbenchError, match="already complete"):
+    with pytest.raises(GridbenchError, match=r"already complete"):
         resume_run(run.run_id, tmp_path)
 
 
@@ -37,8 +37,8 @@ def test_load_run_rejects_missing_files(tmp_path):
     d = tmp_path / "broken"
     d.mkdir()
     (d / "meta.json").write_text(json.dumps({}))
-    with pytest.raises(GridbenchError, match="results.csv is missing"):
+    with pytest.raises(GridbenchError, match=r"results.csv is missing"):
         load_run(d)
     pd.DataFrame({"experiment": ["a"]}).to_csv(d / "results.csv", index=False)
-    with pytest.raises(GridbenchError, match="missing columns"):
+    with pytest.raises(GridbenchError, match=r"missing columns"):
         load_run(d)

@@ -9,8 +9,7 @@ import numpy as np
 import pytest
 
 from harness.errors import GridbenchError
-from harness.scenes import (HARD_CASES, SCENES, STANDINS, load_scene, standin_count)
-
+from harness.scenes import HARD_CASES, SCENES, STANDINS, load_scene, standin_count
 
 pytestmark = pytest.mark.usefixtures("scene_cache")
 
@@ -57,6 +56,7 @@ def test_paper_counts_at_full_scale():
     assert paper_triangles("lucy") == 28_060_000
     for name in ("buddha", "thai_statue", "lucy"):  # statues: the lattice count, without generating
         from harness.scenes.statues import SHAPES
+
         n = lattice_for(paper_triangles(name), SHAPES[name].dims)
         t = 4 * (n[0] * n[1] + n[1] * n[2] + n[2] * n[0])
         assert abs(t - paper_triangles(name)) <= 0.005 * paper_triangles(name)
@@ -117,6 +117,7 @@ def test_gamelike_areas_vary_widely():
 
 # --- hard cases -------------------------------------------------------------------------------
 
+
 @pytest.mark.parametrize("name", HARD_CASES)
 def test_hard_cases_small(name):
     s = load_scene(name)
@@ -151,7 +152,10 @@ def test_cell_plane_triangles():
             assert np.isin(tri[:, b], planes[b].astype(np.float32)).all()
         on += 1
     assert on == 180 and {tuple(np.ptp(tri, axis=0) == 0) for tri in t} == {
-        (True, False, False), (False, True, False), (False, False, True)}
+        (True, False, False),
+        (False, True, False),
+        (False, False, True),
+    }
 
 
 def test_needles_slivers():
@@ -204,6 +208,7 @@ def test_teapot_stadium():
 
 # --- mesh files -------------------------------------------------------------------------------
 
+
 def _tetra():
     v = np.array([[0, 0, 0], [1, 0, 0], [0, 1, 0], [0, 0, 1], [1, 1, 1]], np.float64) * [1, 2, 3]
     f = np.array([[0, 2, 1], [0, 1, 3], [0, 3, 2], [1, 2, 3], [1, 4, 2], [3, 1, 4]])
@@ -237,8 +242,10 @@ def test_normals_kept_when_present(tmp_path):
     assert m.normals is not None
     np.testing.assert_allclose(m.normals, n, atol=1e-6)
     plain = tmp_path / "plain.ply"
-    header = f"ply\nformat ascii 1.0\nelement vertex {len(v)}\nproperty float x\nproperty float y\n" \
-             f"property float z\nelement face {len(f)}\nproperty list uchar int vertex_indices\nend_header\n"
+    header = (
+        f"ply\nformat ascii 1.0\nelement vertex {len(v)}\nproperty float x\nproperty float y\n"
+        f"property float z\nelement face {len(f)}\nproperty list uchar int vertex_indices\nend_header\n"
+    )
     body = "".join(f"{x} {y} {z}\n" for x, y, z in v) + "".join(f"3 {a} {b} {c}\n" for a, b, c in f)
     plain.write_text(header + body)
     assert load_scene(str(plain)).mesh.normals is None
@@ -247,32 +254,33 @@ def test_normals_kept_when_present(tmp_path):
 def test_bad_files(tmp_path):
     import trimesh
 
-    with pytest.raises(GridbenchError, match="missing.ply.*not found"):
+    with pytest.raises(GridbenchError, match=r"missing.ply.*not found"):
         load_scene(str(tmp_path / "missing.ply"))
     bad = tmp_path / "bad.ply"
     bad.write_bytes(b"ply\nformat binary_little_endian 1.0\nelement vertex 9\ngarbage\n\x00\x01")
-    with pytest.raises(GridbenchError, match="bad.ply"):
+    with pytest.raises(GridbenchError, match=r"bad.ply"):
         load_scene(str(bad))
     bad_glb = tmp_path / "bad.glb"
     bad_glb.write_bytes(b"glTF\x02\x00\x00\x00garbage")
-    with pytest.raises(GridbenchError, match="bad.glb"):
+    with pytest.raises(GridbenchError, match=r"bad.glb"):
         load_scene(str(bad_glb))
     cloud = tmp_path / "cloud.ply"
     trimesh.PointCloud(np.random.default_rng(0).random((10, 3))).export(str(cloud))
-    with pytest.raises(GridbenchError, match="cloud.ply.*(no triangle|not a triangle|no faces)"):
+    with pytest.raises(GridbenchError, match=r"cloud.ply.*(no triangle|not a triangle|no faces)"):
         load_scene(str(cloud))
     empty_obj = tmp_path / "lines.obj"
     empty_obj.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nl 1 2\n")
-    with pytest.raises(GridbenchError, match="lines.obj"):
+    with pytest.raises(GridbenchError, match=r"lines.obj"):
         load_scene(str(empty_obj))
 
 
 def test_unknown_scene():
-    with pytest.raises(GridbenchError, match="unknown scene 'nope'.*fairy_forest.*teapot_stadium"):
+    with pytest.raises(GridbenchError, match=r"unknown scene 'nope'.*fairy_forest.*teapot_stadium"):
         load_scene("nope")
 
 
 # --- cameras and CLI --------------------------------------------------------------------------
+
 
 def test_statue_cameras_cover_half_the_image():
     embreex = pytest.importorskip("embreex")  # noqa: F841

@@ -55,7 +55,9 @@ def test_a_point_that_is_a_scene_reuses_its_build(tmp_path, device):
     ctx.run.write_part("build", "fairy_forest", build_rows)
     shared = sweep.measure_point(ctx, "fairy_forest@0.01")
     opencl = [r["value"] for r in shared if r["variant"] == "opencl"]
-    build_fill = [r["value"] for r in build_rows if r["variant"] == "compressed" and r["metric"] == "stage_fill_offsets_s"]
+    build_fill = [
+        r["value"] for r in build_rows if r["variant"] == "compressed" and r["metric"] == "stage_fill_offsets_s"
+    ]
     assert opencl == build_fill and len(opencl) == 2  # the build's own runs, not new ones
     cpp = [r["value"] for r in shared if r["variant"] == "cpp"]
     assert cpp == [r["value"] for r in build_rows if r["variant"] == "cpp"] and len(cpp) == 2

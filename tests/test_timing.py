@@ -37,9 +37,10 @@ def test_warm_up_once_per_device_and_options(monkeypatch):
 
 def test_fill_offsets_timing_warms_up_once(device):
     from harness.grids.build import build_grid
+
     grid = build_grid(device, random_soup(2), "compressed").grid
     O, nh, first = time_fill_offsets(device, grid, 2)
-    O2, nh2, again = time_fill_offsets(device, grid, 2)
+    _O2, nh2, again = time_fill_offsets(device, grid, 2)
     assert len(first) == len(again) == 2 and nh == nh2 == grid.nh and np.array_equal(O, grid.O)
 
 

@@ -5,13 +5,13 @@ import pytest
 
 from harness.cl import StageTimes
 from harness.errors import GridbenchError
+from harness.grids.build import build_grid
 from harness.grids.reference import build_compressed, build_uniform
 from harness.grids.resolution import GridGeometry, grid_geometry
-from harness.trace.oracle import EmbreeOracle, agreement
 from harness.scenes.mesh import Mesh
-from harness.trace.rays import Rays, load_rays, save_hits, tile_order
+from harness.trace.oracle import EmbreeOracle, agreement
+from harness.trace.rays import Rays, load_rays, tile_order
 from harness.trace.shading import Effects, Renderer
-from harness.grids.build import build_grid
 from harness.trace.tracer import GridTracer
 
 LAYOUTS = ("compressed", "uncompressed", "compact")
@@ -20,8 +20,11 @@ LAYOUTS = ("compressed", "uncompressed", "compact")
 def reference_grids(mesh, geom=None):
     geom = geom or grid_geometry(mesh.vertices, mesh.n_triangles)
     tris = mesh.triangle_vertices()
-    return {"compressed": build_compressed(geom, tris), "uncompressed": build_uniform(geom, tris, "uncompressed"),
-            "compact": build_uniform(geom, tris, "compact")}
+    return {
+        "compressed": build_compressed(geom, tris),
+        "uncompressed": build_uniform(geom, tris, "uncompressed"),
+        "compact": build_uniform(geom, tris, "compact"),
+    }
 
 
 def random_soup(seed, n=2000, spread=0.08):
@@ -40,17 +43,17 @@ def random_rays(mesh, seed, n=40000):
     d = rng.normal(size=(n, 3)).astype(np.float32)
     k = n // 10
     d[:k, 1:] = 0
-    d[k:2 * k, 0] = -0.0
-    d[2 * k:3 * k, :2] = np.float32(-0.0)
-    d[3 * k:3 * k + 50] = np.nan
-    o[3 * k + 50:3 * k + 100] = np.inf
-    d[3 * k + 100:3 * k + 110] = 0  # zero direction: misses
-    o[4 * k:4 * k + 200] = mesh.vertices[rng.integers(0, mesh.n_vertices, 200)]  # origins on vertices,
+    d[k : 2 * k, 0] = -0.0
+    d[2 * k : 3 * k, :2] = np.float32(-0.0)
+    d[3 * k : 3 * k + 50] = np.nan
+    o[3 * k + 50 : 3 * k + 100] = np.inf
+    d[3 * k + 100 : 3 * k + 110] = 0  # zero direction: misses
+    o[4 * k : 4 * k + 200] = mesh.vertices[rng.integers(0, mesh.n_vertices, 200)]  # origins on vertices,
     tmin = np.zeros(n, np.float32)
-    tmin[4 * k:4 * k + 200] = 1e-3 * float(np.linalg.norm(ext))  # which skip the self-hit at t ~ 0
+    tmin[4 * k : 4 * k + 200] = 1e-3 * float(np.linalg.norm(ext))  # which skip the self-hit at t ~ 0
     tmax = np.full(n, np.inf, np.float32)
-    tmin[5 * k:6 * k] = rng.uniform(0, 0.5, k)
-    tmax[6 * k:7 * k] = rng.uniform(0.1, 1.0, k)
+    tmin[5 * k : 6 * k] = rng.uniform(0, 0.5, k)
+    tmax[6 * k : 7 * k] = rng.uniform(0.1, 1.0, k)
     return Rays.checked(o, d, tmin, tmax)
 
 
@@ -91,6 +94,7 @@ def test_closed_sphere_from_far_has_no_cracks(device):
     trimesh = pytest.importorskip("trimesh")
     from harness.scenes.camera import framing_camera
     from harness.trace.rays import camera_rays
+
     tm = trimesh.creation.icosphere(subdivisions=5)
     mesh = Mesh.checked("sphere", tm.vertices, tm.faces)
     rays, _ = camera_rays(framing_camera(*mesh.bounds, margin=2.0), 192, 192)
@@ -102,11 +106,16 @@ def test_closed_sphere_from_far_has_no_cracks(device):
 def test_standins_agree_with_embree(device, name):
     scenes = pytest.importorskip("harness.scenes")
     from harness.trace.rays import camera_rays
+
     scene = scenes.load_scene(name, scale=min(1.0, 20000 / scenes.paper_triangles(name)))
     rays, _ = camera_rays(scene.camera, 128, 128)
     extra = random_rays(scene.mesh, 5, 8000)
-    both = Rays.checked(np.vstack([rays.origins, extra.origins]), np.vstack([rays.directions, extra.directions]),
-                        np.concatenate([rays.tmin, extra.tmin]), np.concatenate([rays.tmax, extra.tmax]))
+    both = Rays.checked(
+        np.vstack([rays.origins, extra.origins]),
+        np.vstack([rays.directions, extra.directions]),
+        np.concatenate([rays.tmin, extra.tmin]),
+        np.concatenate([rays.tmax, extra.tmax]),
+    )
     grids = {layout: build_grid(device, scene.mesh, layout).grid for layout in LAYOUTS}
     check_against_embree(device, scene.mesh, both, grids)
 
@@ -114,8 +123,10 @@ def test_standins_agree_with_embree(device, name):
 def hand_scene():
     """A 4 x 1 x 1 grid over [0,4] x [0,1] x [0,1]: triangle 0 lies in cell 2 only (the plane
     x = 2.5); triangle 1 slants from cell 1 into cell 2 and is hit by the +x ray at x = 2.75."""
-    v = np.array([[2.5, -0.1, -0.1], [2.5, 1.1, 0.45], [2.5, 0.45, 1.1],
-                  [1.75, 0.0, 0.0], [2.75, 0.9, 0.1], [2.75, 0.1, 0.9]], np.float32)
+    v = np.array(
+        [[2.5, -0.1, -0.1], [2.5, 1.1, 0.45], [2.5, 0.45, 1.1], [1.75, 0.0, 0.0], [2.75, 0.9, 0.1], [2.75, 0.1, 0.9]],
+        np.float32,
+    )
     mesh = Mesh.checked("hand", v, [[0, 1, 2], [3, 4, 5]])
     geom = GridGeometry(np.zeros(3, np.float32), np.array([4, 1, 1], np.float32), (4, 1, 1))
     return mesh, geom
@@ -142,8 +153,10 @@ def test_counters_by_hand(device):
 def test_a_hit_beyond_the_cell_does_not_end_the_walk(device):
     """Triangle 1 (x = 2.8 - y - z, spanning cells 1 and 2) is found first, in cell 1, at x = 2.4;
     triangle 0 (x = 2.3, cell 2 only) is closer and must win."""
-    v = np.array([[2.3, -0.1, -0.1], [2.3, 1.1, 0.45], [2.3, 0.45, 1.1],
-                  [2.8, 0.0, 0.0], [1.8, 1.0, 0.0], [1.8, 0.0, 1.0]], np.float32)
+    v = np.array(
+        [[2.3, -0.1, -0.1], [2.3, 1.1, 0.45], [2.3, 0.45, 1.1], [2.8, 0.0, 0.0], [1.8, 1.0, 0.0], [1.8, 0.0, 1.0]],
+        np.float32,
+    )
     mesh = Mesh.checked("order", v, [[0, 1, 2], [3, 4, 5]])
     geom = GridGeometry(np.zeros(3, np.float32), np.array([4, 1, 1], np.float32), (4, 1, 1))
     grids = reference_grids(mesh, geom)
@@ -187,6 +200,7 @@ def _write_rays(path, n):
 def test_effects_are_compiled_and_cast_only_when_declared(device):
     trimesh = pytest.importorskip("trimesh")
     from harness.scenes.camera import framing_camera
+
     tm = trimesh.creation.icosphere(subdivisions=3)
     v = np.vstack([tm.vertices, tm.vertices * 0.3 + [1.6, 0, 0]])
     f = np.vstack([tm.faces, tm.faces + len(tm.vertices)])
@@ -216,6 +230,7 @@ def test_effects_are_compiled_and_cast_only_when_declared(device):
 
 def test_images_round_trip(tmp_path):
     from harness.trace.images import read_image, write_exr, write_png
+
     rgba = np.random.default_rng(0).integers(0, 255, (8, 12, 4), dtype=np.uint8)
     write_png(tmp_path / "f.png", rgba)
     px, names = read_image(tmp_path / "f.png")
@@ -235,14 +250,24 @@ def test_cli_trace_and_render(tmp_path, capsys):
     from types import SimpleNamespace
 
     from harness.cli import main
+
     rays = _write_rays(tmp_path / "rays.npz", 300)
 
     def run(*argv):
         code = main(list(argv))
         return SimpleNamespace(returncode=code, stderr=capsys.readouterr().err)
 
-    r = run("trace", "--scene", "watertight_sphere", "--rays", str(rays), "--out", str(tmp_path / "hits.npz"),
-            "--layout", "compact")
+    r = run(
+        "trace",
+        "--scene",
+        "watertight_sphere",
+        "--rays",
+        str(rays),
+        "--out",
+        str(tmp_path / "hits.npz"),
+        "--layout",
+        "compact",
+    )
     assert r.returncode == 0, r.stderr
     with np.load(tmp_path / "hits.npz") as z:
         assert z["t"].shape == (300,) and z["prim"].dtype == np.int32 and {"u", "v"} <= set(z.files)
@@ -250,19 +275,62 @@ def test_cli_trace_and_render(tmp_path, capsys):
     r = run("render", "--scene", "watertight_sphere", "--size", "32", "--skip", "4", "--out", str(tmp_path / "f.png"))
     assert r.returncode == 0, r.stderr
     assert (tmp_path / "f.png").stat().st_size > 0
-    r = run("render", "--scene", "watertight_sphere", "--size", "32", "--skip", "4", "--traversal", "robust",
-            "--out", str(tmp_path / "g.png"))
+    r = run(
+        "render",
+        "--scene",
+        "watertight_sphere",
+        "--size",
+        "32",
+        "--skip",
+        "4",
+        "--traversal",
+        "robust",
+        "--out",
+        str(tmp_path / "g.png"),
+    )
     assert r.returncode == 2 and "needs traversal dda" in r.stderr and not (tmp_path / "g.png").exists()
-    r = run("render", "--scene", "watertight_sphere", "--size", "32", "--traversal", "slices", "--packet", "16",
-            "--out", str(tmp_path / "s.png"))
+    r = run(
+        "render",
+        "--scene",
+        "watertight_sphere",
+        "--size",
+        "32",
+        "--traversal",
+        "slices",
+        "--packet",
+        "16",
+        "--out",
+        str(tmp_path / "s.png"),
+    )
     assert r.returncode == 0 and (tmp_path / "s.png").stat().st_size > 0, r.stderr
-    r = run("render", "--scene", "watertight_sphere", "--size", "32", "--packet", "16", "--out", str(tmp_path / "p.png"))
-    assert r.returncode == 2 and "--packet 16 needs --traversal slices" in r.stderr and not (tmp_path / "p.png").exists()
-    r = run("render", "--scene", "watertight_sphere", "--size", "32", "--traversal", "slices", "--cull", "boxes",
-            "--out", str(tmp_path / "b.png"))
+    r = run(
+        "render", "--scene", "watertight_sphere", "--size", "32", "--packet", "16", "--out", str(tmp_path / "p.png")
+    )
+    assert (
+        r.returncode == 2 and "--packet 16 needs --traversal slices" in r.stderr and not (tmp_path / "p.png").exists()
+    )
+    r = run(
+        "render",
+        "--scene",
+        "watertight_sphere",
+        "--size",
+        "32",
+        "--traversal",
+        "slices",
+        "--cull",
+        "boxes",
+        "--out",
+        str(tmp_path / "b.png"),
+    )
     assert r.returncode == 0 and (tmp_path / "b.png").stat().st_size > 0, r.stderr
-    r = run("render", "--scene", "watertight_sphere", "--size", "32", "--cull", "boxes", "--out", str(tmp_path / "c.png"))
-    assert r.returncode == 2 and "--cull boxes needs --traversal slices" in r.stderr and not (tmp_path / "c.png").exists()
+    r = run(
+        "render", "--scene", "watertight_sphere", "--size", "32", "--cull", "boxes", "--out", str(tmp_path / "c.png")
+    )
+    assert (
+        r.returncode == 2 and "--cull boxes needs --traversal slices" in r.stderr and not (tmp_path / "c.png").exists()
+    )
     np.savez(tmp_path / "bad.npz", origins=np.zeros((2, 3)))
-    r = run("trace", "--scene", "watertight_sphere", "--rays", str(tmp_path / "bad.npz"), "--out", str(tmp_path / "h.npz"))
+    r = run(
+        "trace", "--scene", "watertight_sphere", "--rays", str(tmp_path / "bad.npz"), "--out", str(tmp_path / "h.npz")
+    )
     assert r.returncode == 2 and "directions" in r.stderr and not (tmp_path / "h.npz").exists()

@@ -5,14 +5,14 @@ import numpy as np
 import pytest
 
 from harness.errors import GridbenchError
+from harness.grids.build import build_grid
 from harness.grids.reference import build_rank
 from harness.grids.resolution import GridGeometry, grid_geometry
-from harness.trace.oracle import EmbreeOracle, agreement
+from harness.options import TraceOptions
 from harness.scenes.mesh import Mesh
+from harness.trace.oracle import EmbreeOracle, agreement
 from harness.trace.rays import Rays
 from harness.trace.shading import Renderer
-from harness.grids.build import build_grid
-from harness.options import TraceOptions
 from harness.trace.tracer import GridTracer
 from tests.test_trace import random_rays, random_soup, reference_grids
 
@@ -35,22 +35,32 @@ def aimed_rays(mesh, seed, n=40000):
     o = (lo + hi) / 2 + rng.uniform(-1.5, 1.5, (n, 3)) * (hi - lo)
     target = mesh.triangle_vertices()[rng.integers(0, mesh.n_triangles, n)].mean(axis=1)
     r = random_rays(mesh, seed, n)
-    return Rays.checked(np.vstack([r.origins, o]), np.vstack([r.directions, target - o]),
-                        np.concatenate([r.tmin, np.zeros(n, np.float32)]),
-                        np.concatenate([r.tmax, np.full(n, np.inf, np.float32)]))
+    return Rays.checked(
+        np.vstack([r.origins, o]),
+        np.vstack([r.directions, target - o]),
+        np.concatenate([r.tmin, np.zeros(n, np.float32)]),
+        np.concatenate([r.tmax, np.full(n, np.inf, np.float32)]),
+    )
 
 
 def same(a, b, fields=FIELDS):
     return all(np.array_equal(getattr(a, f), getattr(b, f)) for f in fields)
 
 
-@pytest.mark.parametrize("intersect,skip,layouts,traversal", [
-    ("mt", 0, "all", "dda"), ("mt", 4, "all", "dda"), ("watertight", 4, "compressed", "dda"),
-    ("mt64", 0, "compressed", "dda"), ("watertight", 0, "compressed", "robust"),
-    pytest.param("watertight", 0, "all", "dda", marks=pytest.mark.slow),
-    pytest.param("mt64", 4, "all", "dda", marks=pytest.mark.slow),
-    pytest.param("mt", 0, "all", "robust", marks=pytest.mark.slow),
-    pytest.param("mt64", 0, "all", "robust", marks=pytest.mark.slow)])
+@pytest.mark.parametrize(
+    "intersect,skip,layouts,traversal",
+    [
+        ("mt", 0, "all", "dda"),
+        ("mt", 4, "all", "dda"),
+        ("watertight", 4, "compressed", "dda"),
+        ("mt64", 0, "compressed", "dda"),
+        ("watertight", 0, "compressed", "robust"),
+        pytest.param("watertight", 0, "all", "dda", marks=pytest.mark.slow),
+        pytest.param("mt64", 4, "all", "dda", marks=pytest.mark.slow),
+        pytest.param("mt", 0, "all", "robust", marks=pytest.mark.slow),
+        pytest.param("mt64", 0, "all", "robust", marks=pytest.mark.slow),
+    ],
+)
 def test_packet_kernel_equals_one_ray_kernel(device, intersect, skip, layouts, traversal):
     """Bit for bit, counters included, on rays of every kind and a count that is not a multiple of 8,
     for every intersection test (kernels/trace_lanes.h) and the DDA and robust steps."""
@@ -81,14 +91,14 @@ def block_map(grid, block):
 @pytest.mark.parametrize("block", [2, 4, 8, 16])
 def test_block_bits_match_numpy(device, block):
     mesh = clustered_soup(4)
-    for grid in list(reference_grids(mesh).values()) + [build_rank(grid_geometry(mesh.vertices, mesh.n_triangles),
-                                                                   mesh.triangle_vertices())]:
+    rank = build_rank(grid_geometry(mesh.vertices, mesh.n_triangles), mesh.triangle_vertices())
+    for grid in [*reference_grids(mesh).values(), rank]:
         tr = GridTracer(device, mesh, grid, TraceOptions(skip=block))
         expect = block_map(grid, block)
         words = device.read(tr.mb, tr.block_bits_bytes // 4, np.uint32)
-        bits = np.unpackbits(words.view(np.uint8), bitorder="little")[:expect.size].astype(bool)
+        bits = np.unpackbits(words.view(np.uint8), bitorder="little")[: expect.size].astype(bool)
         assert np.array_equal(bits, expect), grid.layout
-        assert not np.any(np.unpackbits(words.view(np.uint8), bitorder="little")[expect.size:])
+        assert not np.any(np.unpackbits(words.view(np.uint8), bitorder="little")[expect.size :])
         assert 0 < expect.sum() < expect.size  # the soup leaves blocks empty: the test can fail
 
 
@@ -122,8 +132,10 @@ def test_skipping_by_hand(device):
     mesh = Mesh.checked("one", v, [[0, 1, 2]])
     geom = GridGeometry(np.zeros(3, np.float32), np.array([8, 1, 1], np.float32), (8, 1, 1))
     grid = reference_grids(mesh, geom)["compressed"]
-    rays = Rays.checked([[-1, 0.3, 0.3], [9, 0.3, 0.3], [-1, 0.95, 0.95], [0.5, 0.3, 0.3]],
-                        [[1, 0, 0], [-1, 0, 0], [1, 0, 0], [1, 0, 0]])
+    rays = Rays.checked(
+        [[-1, 0.3, 0.3], [9, 0.3, 0.3], [-1, 0.95, 0.95], [0.5, 0.3, 0.3]],
+        [[1, 0, 0], [-1, 0, 0], [1, 0, 0], [1, 0, 0]],
+    )
     plain = GridTracer(device, mesh, grid).trace(rays)
     skip = GridTracer(device, mesh, grid, TraceOptions(skip=2)).trace(rays)
     assert plain.prim.tolist() == skip.prim.tolist() == [0, 0, -1, 0]
@@ -136,6 +148,7 @@ def test_skipping_by_hand(device):
 def test_skipping_with_effects_and_a_standin(device):
     """Occlusion rays (shadows, AO) walk with skipping too; a stand-in frame keeps its hits."""
     from harness.scenes import load_scene, paper_triangles
+
     scene = load_scene("conference", scale=20000 / paper_triangles("conference"))
     grid = build_grid(device, scene.mesh, "compressed").grid
     fx = ("diffuse", "shadows", "ao:2")
@@ -181,18 +194,24 @@ def bundled_rays(mesh, seed, packets=3000, spread=0.02):
     rng = np.random.default_rng(seed)
     lo, hi = mesh.bounds
     ext = hi - lo
-    o = (lo + hi) / 2 + rng.uniform(-1.2, 1.2, (packets, 1, 3)) * ext + rng.normal(scale=1e-3, size=(packets, 8, 3)) * ext
+    o = (
+        (lo + hi) / 2
+        + rng.uniform(-1.2, 1.2, (packets, 1, 3)) * ext
+        + rng.normal(scale=1e-3, size=(packets, 8, 3)) * ext
+    )
     target = mesh.triangle_vertices()[rng.integers(0, mesh.n_triangles, packets)].mean(axis=1)[:, None, :]
-    d = (target - o) / np.linalg.norm(target - o, axis=-1, keepdims=True) + rng.normal(scale=spread, size=(packets, 8, 3))
+    d = (target - o) / np.linalg.norm(target - o, axis=-1, keepdims=True) + rng.normal(
+        scale=spread, size=(packets, 8, 3)
+    )
     tmin = np.zeros((packets, 8), np.float32)
     tmax = np.full((packets, 8), np.inf, np.float32)
     q = packets // 10
     d[:q, :, 1:] = 0  # axis-parallel packets
-    d[q:2 * q, :, 0] = -0.0
-    d[2 * q:2 * q + 20, 3] = np.nan
-    d[2 * q + 20:2 * q + 60, 5] *= -1  # one lane the other way
-    tmax[3 * q:4 * q] = rng.uniform(0, 2, (q, 8)) * np.linalg.norm(ext)
-    tmin[4 * q:5 * q] = rng.uniform(0, 1, (q, 8)) * np.linalg.norm(ext)
+    d[q : 2 * q, :, 0] = -0.0
+    d[2 * q : 2 * q + 20, 3] = np.nan
+    d[2 * q + 20 : 2 * q + 60, 5] *= -1  # one lane the other way
+    tmax[3 * q : 4 * q] = rng.uniform(0, 2, (q, 8)) * np.linalg.norm(ext)
+    tmin[4 * q : 5 * q] = rng.uniform(0, 1, (q, 8)) * np.linalg.norm(ext)
     return Rays.checked(o.reshape(-1, 3), d.reshape(-1, 3).astype(np.float32), tmin.ravel(), tmax.ravel())
 
 
@@ -202,8 +221,17 @@ def slices_grids(mesh):
     return grids
 
 
-@pytest.mark.parametrize("seed,block,packet,cull", [(0, 0, 8, "bounds"), (1, 4, 8, "bounds"), (0, 4, 16, "bounds"),
-                                                    (1, 0, 16, "bounds"), (0, 4, 8, "boxes"), (1, 0, 16, "boxes")])
+@pytest.mark.parametrize(
+    "seed,block,packet,cull",
+    [
+        (0, 0, 8, "bounds"),
+        (1, 4, 8, "bounds"),
+        (0, 4, 16, "bounds"),
+        (1, 0, 16, "bounds"),
+        (0, 4, 8, "boxes"),
+        (1, 0, 16, "boxes"),
+    ],
+)
 def test_slices_agree_with_embree_and_the_dda_walk(device, seed, block, packet, cull):
     """The slice walk on coherent packets (and its fallback on the rest) finds Embree's hits, the
     same on every layout, and the DDA walk's triangles but for shared-edge ties; either cull."""
@@ -211,8 +239,12 @@ def test_slices_agree_with_embree_and_the_dda_walk(device, seed, block, packet, 
     rays = bundled_rays(mesh, seed + 30)
     ref = EmbreeOracle(mesh).trace(rays, threads=2)
     diag = float(np.linalg.norm(mesh.bounds[1].astype(np.float64) - mesh.bounds[0]))
-    hits = {k: GridTracer(device, mesh, g, TraceOptions(traversal="slices", packet=packet, skip=block, cull=cull)).trace(rays)
-            for k, g in slices_grids(mesh).items()}
+    hits = {
+        k: GridTracer(device, mesh, g, TraceOptions(traversal="slices", packet=packet, skip=block, cull=cull)).trace(
+            rays
+        )
+        for k, g in slices_grids(mesh).items()
+    }
     first = hits["compressed"]
     for layout, h in hits.items():  # ties resolve by triangle id, so the order of L does not matter
         assert same(h, first), layout
@@ -237,12 +269,14 @@ def test_slices_fallback_is_the_one_ray_walk(device, block, packet, cull):
     o = np.repeat(rng.uniform(lo, hi, (n, 3)), 2, axis=0)
     d = rng.normal(size=(n, 3))
     d[: n // 8, 1:] = -0.0
-    d[n // 8: n // 4, 0] = 0.0
+    d[n // 8 : n // 4, 0] = 0.0
     d = np.stack([d, -d], axis=1).reshape(-1, 3)
     rays = Rays.checked(o.astype(np.float32), d.astype(np.float32))
     grid = reference_grids(mesh)["compressed"]
     one = GridTracer(device, mesh, grid, TraceOptions(packet=1, skip=block)).trace(rays)
-    sl = GridTracer(device, mesh, grid, TraceOptions(traversal="slices", packet=packet, skip=block, cull=cull)).trace(rays)
+    sl = GridTracer(device, mesh, grid, TraceOptions(traversal="slices", packet=packet, skip=block, cull=cull)).trace(
+        rays
+    )
     assert (one.prim >= 0).mean() > 0.1
     assert same(one, sl)
 
@@ -265,7 +299,9 @@ def test_slices_by_hand(device):
     hit = [0] * 4 + [-1] * 4
     for packet, cull in ((8, "bounds"), (8, "boxes"), (16, "bounds")):  # 16: rays both ways, the one-ray walk
         plain = GridTracer(device, mesh, grid, TraceOptions(traversal="slices", packet=packet, cull=cull)).trace(rays)
-        skip = GridTracer(device, mesh, grid, TraceOptions(traversal="slices", packet=packet, skip=2, cull=cull)).trace(rays)
+        skip = GridTracer(device, mesh, grid, TraceOptions(traversal="slices", packet=packet, skip=2, cull=cull)).trace(
+            rays
+        )
         assert plain.prim.tolist() == skip.prim.tolist() == hit + hit
         np.testing.assert_allclose(plain.t, [7.5] * 4 + [np.inf] * 4 + [2.5] * 4 + [np.inf] * 4, rtol=1e-6)
         if packet == 8:
@@ -281,11 +317,14 @@ def test_slices_on_a_standin_with_effects(device):
     """A camera's frame: the slice walk's primary hits are the DDA walk's; shadows and AO (the
     one-ray any-hit walk in the same program) shade the same image."""
     from harness.scenes import load_scene, paper_triangles
+
     scene = load_scene("conference", scale=20000 / paper_triangles("conference"))
     grid = build_grid(device, scene.mesh, "compressed").grid
     fx = ("diffuse", "shadows", "ao:2")
     a = Renderer(device, scene.mesh, grid, scene.camera, scene.light, fx, 96, options=TraceOptions(skip=4)).render()
-    b = Renderer(device, scene.mesh, grid, scene.camera, scene.light, fx, 96, options=TraceOptions(traversal="slices", skip=4)).render()
+    b = Renderer(
+        device, scene.mesh, grid, scene.camera, scene.light, fx, 96, options=TraceOptions(traversal="slices", skip=4)
+    ).render()
     assert (a.hits.prim >= 0).mean() > 0.5
     assert (a.hits.prim == b.hits.prim).mean() >= 0.999 and a.rays == b.rays
     assert (a.rgba == b.rgba).all(axis=-1).mean() >= 0.99
@@ -325,6 +364,7 @@ def numpy_ref_boxes(grid, mesh):
     def bins(p):
         f = ((p.astype(np.float32) - g.lo) * inv - c) * np.float32(16)
         return np.clip(f, 0, 15).astype(np.int64)
+
     return bins(tv.min(axis=1)), bins(tv.max(axis=1))
 
 

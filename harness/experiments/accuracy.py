@@ -2,11 +2,12 @@
 
 Per scene, for every combination of [accuracy] intersections x traversals x overlaps (one layout),
 and for Embree (the C++ peer, 16-ray coherent packets on all cores) with its robust mode on and
-off: the device time of `frames` traces of the `size`² primary rays (after one warm-up trace, whose hits are the ones compared), the grid's
-references and bytes, and the error against the float64 reference of the same rays, computed in
-the same run: Moller-Trumbore in float64 with the robust DDA on the exact-overlap grid
-(`REFERENCE`). Errors: the share of rays whose hit/miss or triangle differs, and the largest and
-mean relative t error |t - t_ref| / t_ref over rays both hit.
+off: the device time of `frames` traces of the `size`² primary rays (after one warm-up trace,
+whose hits are the ones compared), the grid's references and bytes, and the error against the
+float64 reference of the same rays, computed in the same run: Moller-Trumbore in float64 with
+the robust DDA on the exact-overlap grid (`REFERENCE`). Errors: the share of rays whose hit/miss
+or triangle differs, and the largest and mean relative t error |t - t_ref| / t_ref over rays both
+hit.
 
 "Traversals" are the walks of `harness.options.WALKS`: the one-ray DDA (the paper's, "dda") and robust DDA, the
 8-ray DDA packet kernel ("packet": the one-ray hits bit for bit, in float8 lanes) and the slice
@@ -43,29 +44,34 @@ def errors(hits, ref) -> dict[str, float]:
     differ = hits.prim != ref.prim
     both = (hits.prim >= 0) & (ref.prim >= 0) & (ref.t > 0)
     rel = np.abs(hits.t[both].astype(np.float64) - ref.t[both]) / ref.t[both].astype(np.float64)
-    return {"differ_share": float(differ.mean()) if hits.n else 0.0,
-            "hit_miss_differ": int(((hits.prim >= 0) != (ref.prim >= 0)).sum()),
-            "prim_differ": int((differ & (hits.prim >= 0) & (ref.prim >= 0)).sum()),
-            "t_rel_max": float(rel.max()) if len(rel) else 0.0,
-            "t_rel_mean": float(rel.mean()) if len(rel) else 0.0}
+    return {
+        "differ_share": float(differ.mean()) if hits.n else 0.0,
+        "hit_miss_differ": int(((hits.prim >= 0) != (ref.prim >= 0)).sum()),
+        "prim_differ": int((differ & (hits.prim >= 0) & (ref.prim >= 0)).sum()),
+        "t_rel_max": float(rel.max()) if len(rel) else 0.0,
+        "t_rel_mean": float(rel.mean()) if len(rel) else 0.0,
+    }
 
 
 def _grid(ctx, scene, overlap: str, cache: dict):
     from harness.grids.build import build_grid
+
     cfg, layout = ctx.config, ctx.config.accuracy.layout
     if overlap not in cache:
         shared = ctx.grids.get(scene.name, {}).get(layout)
         if shared is not None and cfg.grid.overlap == overlap:
             cache[overlap] = shared
         else:
-            cache[overlap] = build_grid(ctx.device, scene.mesh, layout, rho=cfg.grid.rho, overlap=overlap,
-                                        row_order=cfg.grid.row_order).grid
+            cache[overlap] = build_grid(
+                ctx.device, scene.mesh, layout, rho=cfg.grid.rho, overlap=overlap, row_order=cfg.grid.row_order
+            ).grid
     return cache[overlap]
 
 
 def tracer(device, mesh, grid, intersect: str, walk: str, shared: dict | None = None):
     """The GridTracer of intersection test `intersect` on walk `walk` (a `harness.options.WALKS` name)."""
     from harness.trace.tracer import GridTracer
+
     return GridTracer(device, mesh, grid, TraceOptions.walk(walk, intersect), shared=shared)
 
 
@@ -115,6 +121,7 @@ def measure(ctx, scene) -> list[dict]:
     from harness.grids.memory import grid_bytes
     from harness.trace.peer import RECOMMENDED, PeerMode, PeerScenes
     from harness.trace.rays import camera_rays
+
     cfg, acc, name = ctx.config, ctx.config.accuracy, scene.name
     rays, _ = camera_rays(scene.camera, acc.size, acc.size)
     grids: dict = {}
@@ -130,11 +137,15 @@ def measure(ctx, scene) -> list[dict]:
     for v, secs in alternate(timed, acc.frames).items():
         grid, hits = warm[v]
         out += [row(EXPERIMENT, name, v, "frame_s", s, "s", i) for i, s in enumerate(secs)]
-        out += [row(EXPERIMENT, name, v, "rays", rays.n, "count"),
-                row(EXPERIMENT, name, v, "references", len(grid.L), "count"),
-                row(EXPERIMENT, name, v, "bytes_total", sum(grid_bytes(grid).values()), "B")]
-        out += [row(EXPERIMENT, name, v, k, x, "share" if k == "differ_share" else "count" if "differ" in k else "ratio")
-                for k, x in errors(hits, ref).items()]
+        out += [
+            row(EXPERIMENT, name, v, "rays", rays.n, "count"),
+            row(EXPERIMENT, name, v, "references", len(grid.L), "count"),
+            row(EXPERIMENT, name, v, "bytes_total", sum(grid_bytes(grid).values()), "B"),
+        ]
+        out += [
+            row(EXPERIMENT, name, v, k, x, "share" if k == "differ_share" else "count" if "differ" in k else "ratio")
+            for k, x in errors(hits, ref).items()
+        ]
     del timed, shared
     if acc.embree:  # the C++ peer in Embree's recommended primary-ray mode, robust on and off
         # The render experiment's committed scenes when it ran on this scene: no second BVH build.
@@ -148,8 +159,12 @@ def measure(ctx, scene) -> list[dict]:
                 peer.trace(rays)
                 out.append(row(EXPERIMENT, name, v, "frame_s", peer.last_seconds, "s", i))
             out.append(row(EXPERIMENT, name, v, "rays", rays.n, "count"))
-            out += [row(EXPERIMENT, name, v, k, x, "share" if k == "differ_share" else "count" if "differ" in k else "ratio")
-                    for k, x in errors(hits, ref).items()]
+            out += [
+                row(
+                    EXPERIMENT, name, v, k, x, "share" if k == "differ_share" else "count" if "differ" in k else "ratio"
+                )
+                for k, x in errors(hits, ref).items()
+            ]
     if cfg.scenes and cfg.scenes[0].name == name:
         out += crack_test(ctx)
     return out
@@ -157,9 +172,10 @@ def measure(ctx, scene) -> list[dict]:
 
 def crack_test(ctx) -> list[dict]:
     from harness.grids.build import build_grid
-    from harness.trace.oracle import EmbreeOracle
     from harness.scenes import load_scene
     from harness.trace.cracks import crack_rays, miss_shares
+    from harness.trace.oracle import EmbreeOracle
+
     cfg, acc, out = ctx.config, ctx.config.accuracy, []
     for cname in acc.crack_scenes:
         mesh = load_scene(cname).mesh
@@ -172,13 +188,15 @@ def crack_test(ctx) -> list[dict]:
             for intersect in acc.intersections:
                 for traversal in acc.traversals:
                     tr = tracer(ctx.device, mesh, grid, intersect, traversal, shared)
-                    variants.append((variant_name(intersect, traversal, overlap), tr.trace(rays).prim,
-                                     tr.trace(far).prim))
+                    variants.append(
+                        (variant_name(intersect, traversal, overlap), tr.trace(rays).prim, tr.trace(far).prim)
+                    )
         if acc.embree:
             for robust in (True, False):
                 orc = EmbreeOracle(mesh, robust=robust)
-                variants.append(("embree-robust" if robust else "embree-fast", orc.trace(rays, 2).prim,
-                                 orc.trace(far, 2).prim))
+                variants.append(
+                    ("embree-robust" if robust else "embree-fast", orc.trace(rays, 2).prim, orc.trace(far, 2).prim)
+                )
         for v, prim, prim_far in variants:
             out.append(row(EXPERIMENT, cname, v, "crack_rays", rays.n, "count"))
             for kind, share in miss_shares(prim, kinds).items():

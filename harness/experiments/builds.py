@@ -23,9 +23,16 @@ COUNTS = ("triangles", "vertices", "cells", "rows", "non_empty", "nh", "capacity
 
 def measure(ctx, scene) -> list[dict]:
     cfg = ctx.config
-    summary, grids = summarize_build(ctx.device, scene.mesh, ALL_LAYOUTS, repeats=cfg.run.repeats,
-                                     rho=cfg.grid.rho, overlap=cfg.grid.overlap, row_order=cfg.grid.row_order,
-                                     cpu_reference=cfg.run.cpu_reference)
+    summary, grids = summarize_build(
+        ctx.device,
+        scene.mesh,
+        ALL_LAYOUTS,
+        repeats=cfg.run.repeats,
+        rho=cfg.grid.rho,
+        overlap=cfg.grid.overlap,
+        row_order=cfg.grid.row_order,
+        cpu_reference=cfg.run.cpu_reference,
+    )
     ctx.grids[scene.name] = grids
     return summary_rows(scene.name, summary) + row_order_rows(ctx, scene.name, grids["compressed"])
 
@@ -42,8 +49,16 @@ def row_order_rows(ctx, scene: str, grid) -> list[dict]:
         variant = f"compressed_{order}"
         out += [row(EXPERIMENT, scene, variant, "stage_fill_offsets_s", t, "s", i) for i, t in enumerate(secs)]
         out.append(row(EXPERIMENT, scene, variant, "nh", nh, "count"))
-        out.append(row(EXPERIMENT, scene, variant, "bytes_total",
-                       total(layout_bytes("compressed", grid.geometry, grid.nl, nh)), "B"))
+        out.append(
+            row(
+                EXPERIMENT,
+                scene,
+                variant,
+                "bytes_total",
+                total(layout_bytes("compressed", grid.geometry, grid.nl, nh)),
+                "B",
+            )
+        )
     return out
 
 
@@ -64,7 +79,7 @@ def summary_rows(scene: str, s: dict) -> list[dict]:
     for key in COUNTS:
         if key in s:
             out.append(row(EXPERIMENT, scene, "compressed", key, s[key], "count"))
-    for axis, m in zip("xyz", s["resolution"]):
+    for axis, m in zip("xyz", s["resolution"], strict=False):
         out.append(row(EXPERIMENT, scene, "compressed", f"m{axis}", m, "count"))
     out.append(row(EXPERIMENT, scene, "compressed", "references_per_triangle", s["references_per_triangle"], "ratio"))
     for i, secs in enumerate(s.get("cpu_fill_offsets_runs", [])):

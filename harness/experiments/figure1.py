@@ -22,17 +22,22 @@ def measure(ctx, scene) -> list[dict]:
     from harness.experiments.frames import grids_for
     from harness.trace.images import write_png
     from harness.trace.shading import Renderer
+
     grid = grids_for(ctx, scene)["compressed"] if "compressed" in ctx.config.render.layouts else None
     if grid is None:
         from harness.grids.build import build_grid
-        grid = build_grid(ctx.device, scene.mesh, "compressed", rho=ctx.config.grid.rho,
-                          overlap=ctx.config.grid.overlap).grid
+
+        grid = build_grid(
+            ctx.device, scene.mesh, "compressed", rho=ctx.config.grid.rho, overlap=ctx.config.grid.overlap
+        ).grid
     size = ctx.config.render.size
     frame = Renderer(ctx.device, scene.mesh, grid, scene.camera, scene.light, scene.effects, size).render()
     write_png(ctx.run.files / f"figure1_{scene.name}.png", frame.rgba)
     compressed = total(grid_bytes(grid))
     uncompressed = total(layout_bytes("uncompressed", grid.geometry, grid.nl))
-    return [row(EXPERIMENT, scene.name, "compressed", "bytes_total", compressed, "B"),
-            row(EXPERIMENT, scene.name, "uncompressed", "bytes_total", uncompressed, "B"),
-            row(EXPERIMENT, scene.name, "image", "size", size, "px"),
-            row(EXPERIMENT, scene.name, "image", "triangles", scene.mesh.n_triangles, "count")]
+    return [
+        row(EXPERIMENT, scene.name, "compressed", "bytes_total", compressed, "B"),
+        row(EXPERIMENT, scene.name, "uncompressed", "bytes_total", uncompressed, "B"),
+        row(EXPERIMENT, scene.name, "image", "size", size, "px"),
+        row(EXPERIMENT, scene.name, "image", "triangles", scene.mesh.n_triangles, "count"),
+    ]

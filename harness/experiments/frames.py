@@ -35,12 +35,14 @@ EXPERIMENT = "render"
 def grids_for(ctx, scene) -> dict:
     """The grids the build experiment made for this scene, or fresh builds (e.g. on resume)."""
     from harness.grids.build import build_grid
+
     grids = ctx.grids.get(scene.name, {})
     cfg = ctx.config
     for layout in cfg.render.layouts:
         if layout not in grids:
-            grids[layout] = build_grid(ctx.device, scene.mesh, layout, rho=cfg.grid.rho, overlap=cfg.grid.overlap,
-                                       row_order=cfg.grid.row_order).grid
+            grids[layout] = build_grid(
+                ctx.device, scene.mesh, layout, rho=cfg.grid.rho, overlap=cfg.grid.overlap, row_order=cfg.grid.row_order
+            ).grid
     ctx.grids[scene.name] = grids
     return grids
 
@@ -66,8 +68,12 @@ def variants(render) -> list[tuple[str, str, TraceOptions]]:
     out = [(layout, layout, TraceOptions()) for layout in render.layouts]
     for layout in (lay for lay in SKIP_LAYOUTS if lay in render.layouts):
         out += [(skip_variant(layout, b), layout, TraceOptions(skip=b)) for b in render.skip]
-        out += [(slices_variant(layout, b, p, c), layout, TraceOptions(traversal="slices", packet=p, skip=b, cull=c))
-                for c in render.slice_culls for p in render.slice_packets for b in render.slices]
+        out += [
+            (slices_variant(layout, b, p, c), layout, TraceOptions(traversal="slices", packet=p, skip=b, cull=c))
+            for c in render.slice_culls
+            for p in render.slice_packets
+            for b in render.slices
+        ]
     return out
 
 
@@ -78,24 +84,32 @@ def _frames(ctx, scene, variant: str, grid, options: TraceOptions, reference, pe
     rays (`occluded(kind, rays)`: a callable timing them; rows peer_occluded_<shadow|ao>_s)."""
     from harness.trace.oracle import agreement
     from harness.trace.shading import Renderer
+
     cfg, name = ctx.config, scene.name
-    r = Renderer(ctx.device, scene.mesh, grid, scene.camera, scene.light, scene.effects, cfg.render.size,
-                 options=options)
+    r = Renderer(
+        ctx.device, scene.mesh, grid, scene.camera, scene.light, scene.effects, cfg.render.size, options=options
+    )
     first = r.render()
     ours = first.hits.take(r.order)  # back to the tile order Embree traced
     agree = agreement(ours, reference, r.diagonal)
-    out = [row(EXPERIMENT, name, variant, "rays", r.n, "count"),
-           row(EXPERIMENT, name, variant, "agreement", agree["agree_share"], "share"),
-           row(EXPERIMENT, name, variant, "hit_miss_differ", agree["hit_miss_differ"], "count"),
-           row(EXPERIMENT, name, variant, "max_t_diff_rel", agree["max_dt_rel_diagonal"], "ratio"),
-           row(EXPERIMENT, name, variant, "cells_per_ray", float(np.mean(ours.cells)), "mean"),
-           row(EXPERIMENT, name, variant, "tris_per_ray", float(np.mean(ours.tests)), "mean")]
+    out = [
+        row(EXPERIMENT, name, variant, "rays", r.n, "count"),
+        row(EXPERIMENT, name, variant, "agreement", agree["agree_share"], "share"),
+        row(EXPERIMENT, name, variant, "hit_miss_differ", agree["hit_miss_differ"], "count"),
+        row(EXPERIMENT, name, variant, "max_t_diff_rel", agree["max_dt_rel_diagonal"], "ratio"),
+        row(EXPERIMENT, name, variant, "cells_per_ray", float(np.mean(ours.cells)), "mean"),
+        row(EXPERIMENT, name, variant, "tris_per_ray", float(np.mean(ours.tests)), "mean"),
+    ]
     if options.skip:
-        out += [row(EXPERIMENT, name, variant, "block_bits_s", r.tracer.block_bits_seconds, "s"),
-                row(EXPERIMENT, name, variant, "bytes_block_bits", r.tracer.block_bits_bytes, "B")]
+        out += [
+            row(EXPERIMENT, name, variant, "block_bits_s", r.tracer.block_bits_seconds, "s"),
+            row(EXPERIMENT, name, variant, "bytes_block_bits", r.tracer.block_bits_bytes, "B"),
+        ]
     if options.cull == "boxes":
-        out += [row(EXPERIMENT, name, variant, "ref_boxes_s", r.tracer.ref_boxes_seconds, "s"),
-                row(EXPERIMENT, name, variant, "bytes_ref_boxes", r.tracer.ref_boxes_bytes, "B")]
+        out += [
+            row(EXPERIMENT, name, variant, "ref_boxes_s", r.tracer.ref_boxes_seconds, "s"),
+            row(EXPERIMENT, name, variant, "bytes_ref_boxes", r.tracer.ref_boxes_bytes, "B"),
+        ]
     for kind, count in first.rays.items():
         out.append(row(EXPERIMENT, name, variant, f"rays_{kind}", count, "count"))
     for i in range(cfg.run.frames):
@@ -109,8 +123,11 @@ def _frames(ctx, scene, variant: str, grid, options: TraceOptions, reference, pe
         peer_s = peer()
         out.append(row(EXPERIMENT, name, variant, "peer_trace_s", peer_s, "s", i))
         for kind in (k for k in ("shadow", "ao") if occluded is not None and k in first.rays):
-            out.append(row(EXPERIMENT, name, variant, f"peer_occluded_{kind}_s", occluded(kind, r.secondary_rays(kind)),
-                           "s", i))
+            out.append(
+                row(
+                    EXPERIMENT, name, variant, f"peer_occluded_{kind}_s", occluded(kind, r.secondary_rays(kind)), "s", i
+                )
+            )
         out.append(row(EXPERIMENT, name, variant, "peer_ratio", peer_s / secs["trace_primary"], "ratio", i))
     return out
 
@@ -118,6 +135,7 @@ def _frames(ctx, scene, variant: str, grid, options: TraceOptions, reference, pe
 def _peer_rows(ctx, scene, rays):
     """Rows of every configured Embree mode on the rays, the fastest mode and its scenes."""
     from harness.trace.peer import PeerScenes
+
     name = scene.name
     peers = PeerScenes(scene.mesh, ctx.config.render.embree_modes)
     # The scenes stay committed until the run moves to the next scene (the accuracy experiment
@@ -129,17 +147,22 @@ def _peer_rows(ctx, scene, rays):
     out = []
     for mode, ts in times.items():
         build_s, nbytes = peers.builds[mode.scene_key]
-        out += [row(EXPERIMENT, name, mode.variant, "bvh_build_s", build_s, "s"),
-                row(EXPERIMENT, name, mode.variant, "bytes_total", nbytes, "B")]
+        out += [
+            row(EXPERIMENT, name, mode.variant, "bvh_build_s", build_s, "s"),
+            row(EXPERIMENT, name, mode.variant, "bytes_total", nbytes, "B"),
+        ]
         for i, t in enumerate(ts):
-            out += [row(EXPERIMENT, name, mode.variant, "frame_s", t, "s", i),
-                    row(EXPERIMENT, name, mode.variant, "trace_s", t, "s", i)]
+            out += [
+                row(EXPERIMENT, name, mode.variant, "frame_s", t, "s", i),
+                row(EXPERIMENT, name, mode.variant, "trace_s", t, "s", i),
+            ]
     return out, best, peers
 
 
 def measure(ctx, scene) -> list[dict]:
     from harness.trace.oracle import EmbreeOracle
     from harness.trace.rays import camera_rays
+
     cfg, name = ctx.config, scene.name
     rays, _ = camera_rays(scene.camera, cfg.render.size, cfg.render.size)  # the Renderer's rays and order
     out, best, peers = _peer_rows(ctx, scene, rays)
@@ -167,6 +190,7 @@ class _FastestOcclusion:
 
     def __call__(self, kind: str, secondary) -> float:
         from harness.trace.peer import PeerMode
+
         peer = self.peers.scene(self.best)
         if kind not in self.mode:
             med = {}

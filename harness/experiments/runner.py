@@ -32,9 +32,13 @@ NEEDS = {
     "accuracy": ("accuracy",),
 }
 PER_SCENE = ("build", "render", "accuracy")  # measured for every [[scenes]] entry; figure1 for one of them
-MODULES = {"build": "harness.experiments.builds", "render": "harness.experiments.frames",
-           "figure5": "harness.experiments.sweep", "figure1": "harness.experiments.figure1",
-           "accuracy": "harness.experiments.accuracy"}
+MODULES = {
+    "build": "harness.experiments.builds",
+    "render": "harness.experiments.frames",
+    "figure5": "harness.experiments.sweep",
+    "figure1": "harness.experiments.figure1",
+    "accuracy": "harness.experiments.accuracy",
+}
 
 
 @dataclass
@@ -58,12 +62,15 @@ def measurements_for(artefacts) -> list[str]:
 
 def _check_resume(run: Run, cfg: Config) -> None:
     import json
+
     started = run.dir / "started.json"
     if started.exists():
         old = json.loads(started.read_text())
         if old.get("config_hash") != cfg.text_hash:
-            raise GridbenchError(f"run {run.run_id} was started with another config (hash {old.get('config_hash')}, "
-                                 f"now {cfg.text_hash}); start a new run instead")
+            raise GridbenchError(
+                f"run {run.run_id} was started with another config (hash {old.get('config_hash')}, "
+                f"now {cfg.text_hash}); start a new run instead"
+            )
 
 
 def device_specs(text: str) -> list[str]:
@@ -76,15 +83,16 @@ def device_specs(text: str) -> list[str]:
     return specs
 
 
-def run_devices(cfg: Config, specs: list[str], *, only=None, root: Path = RESULTS,
-                progress: bool | None = None) -> Path:
+def run_devices(
+    cfg: Config, specs: list[str], *, only=None, root: Path = RESULTS, progress: bool | None = None
+) -> Path:
     """The config once per device, each an ordinary run (`<name>-<label>-<stamp>`), and a folder
     `<name>-devices-<stamp>/devices.json` listing them: what `harness report` shows side by side."""
     import dataclasses
-    import json
 
     from harness.cl import Device
     from harness.report.devices import DEVICES_FILE
+
     labels: list[str] = []
     for spec in specs:  # every device is checked before anything runs
         label = Device(spec).label
@@ -97,7 +105,7 @@ def run_devices(cfg: Config, specs: list[str], *, only=None, root: Path = RESULT
         group = root / f"{base}-{n}"
     group.mkdir()
     entries = []
-    for spec, label in zip(specs, labels):
+    for spec, label in zip(specs, labels, strict=False):
         sub = dataclasses.replace(cfg, run=dataclasses.replace(cfg.run, name=f"{cfg.run.name}-{label}", device=spec))
         child = run_config(sub, only=only, root=root, progress=progress)
         entries.append({"spec": spec, "label": label, "run": child.name})
@@ -105,30 +113,44 @@ def run_devices(cfg: Config, specs: list[str], *, only=None, root: Path = RESULT
     return group
 
 
-def run_config(cfg: Config, *, only=None, resume: str | None = None, root: Path = RESULTS,
-               progress: bool | None = None) -> Path:
+def run_config(
+    cfg: Config, *, only=None, resume: str | None = None, root: Path = RESULTS, progress: bool | None = None
+) -> Path:
     from harness.cl import Device
+
     specs = device_specs(cfg.run.device)
     if len(specs) > 1:
         if resume:
-            raise GridbenchError(f"--resume continues one device's run: resume {resume} with --device and that "
-                                 f"device's name (this config names {', '.join(specs)})")
+            raise GridbenchError(
+                f"--resume continues one device's run: resume {resume} with --device and that "
+                f"device's name (this config names {', '.join(specs)})"
+            )
         return run_devices(cfg, specs, only=only, root=root, progress=progress)
     artefacts = tuple(only) if only else cfg.experiments.enabled()
     if not artefacts:
-        raise GridbenchError(f"{cfg.path}: [experiments] switches every artefact off, so the run would measure "
-                             f"nothing; switch one on ({', '.join(ARTEFACTS)}) or pass --only")
+        raise GridbenchError(
+            f"{cfg.path}: [experiments] switches every artefact off, so the run would measure "
+            f"nothing; switch one on ({', '.join(ARTEFACTS)}) or pass --only"
+        )
     measurements = measurements_for(artefacts)
     from harness.outputs import check_folder
+
     check_folder(root, "--results")  # before the device and the scenes: a file in the way fails now
     progress = sys.stderr.isatty() if progress is None else progress
     device = Device(specs[0] or None)
     run = resume_run(resume, root) if resume else new_run(cfg.run.name, root)
     if resume:
         _check_resume(run, cfg)
-    meta = {"run_id": run.run_id, "artefacts": list(artefacts), "measurements": measurements,
-            "config_path": cfg.path, "config_hash": cfg.text_hash, "config_text": Path(cfg.path).read_text(),
-            "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"), "testbed": testbed(device)}
+    meta = {
+        "run_id": run.run_id,
+        "artefacts": list(artefacts),
+        "measurements": measurements,
+        "config_path": cfg.path,
+        "config_hash": cfg.text_hash,
+        "config_text": Path(cfg.path).read_text(),
+        "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
+        "testbed": testbed(device),
+    }
     if not (run.dir / "started.json").exists():
         write_json(run.dir / "started.json", {"config_hash": cfg.text_hash, "started": meta["started"]})
     ctx = RunContext(cfg, device, run, progress)
@@ -160,6 +182,7 @@ def entry_scene(entry, progress: bool = False):
     import dataclasses
 
     from harness.scenes import load_scene
+
     scene = load_scene(entry.name, scale=entry.scale, seed=entry.seed, progress=progress)
     return dataclasses.replace(scene, effects=tuple(entry.effects))
 
@@ -170,9 +193,12 @@ def register(sub) -> None:
     p.add_argument("--only", action="append", choices=ARTEFACTS, help="produce only these artefacts")
     p.add_argument("--resume", metavar="RUN_ID", help="continue an interrupted run")
     p.add_argument("--results", default=str(RESULTS), help="results root folder")
-    p.add_argument("--device", default=None,
-                   help="OpenCL device(s) instead of the config's run.device: a name, or several "
-                        "comma-separated (pocl,intel) for one run per device and a side-by-side report")
+    p.add_argument(
+        "--device",
+        default=None,
+        help="OpenCL device(s) instead of the config's run.device: a name, or several "
+        "comma-separated (pocl,intel) for one run per device and a side-by-side report",
+    )
     p.set_defaults(func=_cli)
 
 
@@ -180,6 +206,7 @@ def _cli(args) -> int:
     import dataclasses
 
     from harness.config import config_path, load_config
+
     cfg = load_config(config_path(args.config))
     if args.device is not None:
         if not args.device.strip():

@@ -37,36 +37,56 @@ def shared_build_scene(cfg, name: str, scale: float) -> str | None:
 
 def point_from_build(point: str, build) -> list[dict]:
     """This point's rows taken from the build experiment's rows of the same grid (a DataFrame)."""
+
     def values(variant: str, metric: str):
         sel = build[(build.variant == variant) & (build.metric == metric)].sort_values("repeat")
-        return list(zip(sel.repeat, sel.value))
-    out = [row(EXPERIMENT, point, "opencl", "fill_offsets_s", v, "s", int(i))
-           for i, v in values("compressed", "stage_fill_offsets_s")]
+        return list(zip(sel.repeat, sel.value, strict=False))
+
+    out = [
+        row(EXPERIMENT, point, "opencl", "fill_offsets_s", v, "s", int(i))
+        for i, v in values("compressed", "stage_fill_offsets_s")
+    ]
     out += [row(EXPERIMENT, point, "cpp", "fill_offsets_s", v, "s", int(i)) for i, v in values("cpp", "fill_offsets_s")]
-    for metric, source in (("triangles", "triangles"), ("mx", "mx"), ("rows", "rows"), ("non_empty", "non_empty"),
-                           ("nh", "nh")):
-        (_, value), = values("compressed", source)
+    for metric, source in (
+        ("triangles", "triangles"),
+        ("mx", "mx"),
+        ("rows", "rows"),
+        ("non_empty", "non_empty"),
+        ("nh", "nh"),
+    ):
+        ((_, value),) = values("compressed", source)
         out.append(row(EXPERIMENT, point, "grid", metric, int(value), "count"))
     return out
 
 
 def measure_point(ctx, point: str) -> list[dict]:
     from harness.scenes import load_scene
+
     name, scale = point.rsplit("@", 1)
     cfg = ctx.config
     shared = shared_build_scene(cfg, name, float(scale))
     if shared is not None and ctx.run.has_part("build", shared):
         return point_from_build(point, ctx.run.read_part("build", shared))
     scene = load_scene(name, scale=float(scale), progress=ctx.progress)
-    grid = build_grid(ctx.device, scene.mesh, "compressed", rho=cfg.grid.rho, overlap=cfg.grid.overlap,
-                      row_order=cfg.grid.row_order).grid
+    grid = build_grid(
+        ctx.device, scene.mesh, "compressed", rho=cfg.grid.rho, overlap=cfg.grid.overlap, row_order=cfg.grid.row_order
+    ).grid
     repeats = cfg.figure5.repeats
-    out = [row(EXPERIMENT, point, "opencl", "fill_offsets_s", s, "s", i)
-           for i, s in enumerate(time_fill_offsets(ctx.device, grid, repeats)[2])]
-    out += [row(EXPERIMENT, point, "cpp", "fill_offsets_s", s, "s", i)
-            for i, s in enumerate(cpu_fill_offsets_runs(grid, repeats))]
+    out = [
+        row(EXPERIMENT, point, "opencl", "fill_offsets_s", s, "s", i)
+        for i, s in enumerate(time_fill_offsets(ctx.device, grid, repeats)[2])
+    ]
+    out += [
+        row(EXPERIMENT, point, "cpp", "fill_offsets_s", s, "s", i)
+        for i, s in enumerate(cpu_fill_offsets_runs(grid, repeats))
+    ]
     geom = grid.geometry
-    for metric, value in (("triangles", scene.mesh.n_triangles), ("mx", geom.res[0]), ("rows", geom.rows),
-                          ("non_empty", grid.non_empty), ("nh", grid.nh)):
+    for metric, value in (
+        ("triangles", scene.mesh.n_triangles),
+        ("mx", geom.res[0]),
+        ("rows", geom.rows),
+        ("non_empty", grid.non_empty),
+        ("nh", grid.nh),
+    ):
         out.append(row(EXPERIMENT, point, "grid", metric, value, "count"))
     return out

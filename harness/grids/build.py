@@ -32,7 +32,9 @@ from harness.grids.resolution import DEFAULT_RHO, GridGeometry, grid_geometry
 from harness.options import OVERLAPS, ROW_ORDERS, check_choice
 from harness.scenes.mesh import Mesh
 
-TRI_WG = 64  # work-group of the per-triangle and scan kernels on PoCL (it vectorises at >= 8); per device: Tuning.tri_wg
+TRI_WG = (
+    64  # work-group of the per-triangle and scan kernels on PoCL (it vectorises at >= 8); per device: Tuning.tri_wg
+)
 # FILLOFFSETS work-group: candidate offsets tested in parallel per round. A GPU wants many; on a
 # CPU device PoCL runs the group's work-items one after another, so every item beyond the one
 # that finds the fit is wasted work. Buddha stand-in, PoCL CPU (median of 2): 8 items, 4 windows
@@ -88,8 +90,7 @@ def tri_wg(device: Device) -> int:
 def _program(device: Device, filename: str, overlap: str, **extra) -> Kernels:
     defines = {"OVERLAP_EXACT": True} if overlap == "exact" else {}
     wg, windows = fill_shape(device)
-    defines.update(FILL_WG=wg, FILL_WINDOWS=windows, PREFIX_RUN_MAX=PREFIX_RUN_MAX,
-                   CURSOR_SLOTS=CURSOR_SLOTS, **extra)
+    defines.update(FILL_WG=wg, FILL_WINDOWS=windows, PREFIX_RUN_MAX=PREFIX_RUN_MAX, CURSOR_SLOTS=CURSOR_SLOTS, **extra)
     return device.program(filename, defines)
 
 
@@ -114,9 +115,23 @@ class BuildState:
         self.pool_used = self.dev.zeros(1)
 
     def per_triangle(self, kernel: cl.Kernel, stage: str, *extra) -> None:
-        self.dev.launch(self.times, stage, kernel, int(self.ntri), tri_wg(self.dev), self.dmesh.verts,
-                        self.dmesh.faces, self.ntri, self.gp, *self.res, *extra, self.masks, self.pool,
-                        self.pool_used, np.uint32(self.pool_words))
+        self.dev.launch(
+            self.times,
+            stage,
+            kernel,
+            int(self.ntri),
+            tri_wg(self.dev),
+            self.dmesh.verts,
+            self.dmesh.faces,
+            self.ntri,
+            self.gp,
+            *self.res,
+            *extra,
+            self.masks,
+            self.pool,
+            self.pool_used,
+            np.uint32(self.pool_words),
+        )
 
     def prefix_sum(self, prog: Kernels, data: cl.Buffer, n: int, stage: str = "compute_prefix_sum") -> int:
         """Inclusive scan of n uint32 in place; returns the total (checked against uint32)."""
@@ -128,8 +143,10 @@ class BuildState:
         self.dev.launch(self.times, stage, prog.scan_partials, 1, None, partial, np.uint32(parts))
         total = int(self.dev.read(partial, parts + 1, np.uint64)[-1])
         if total > MAX_U32:
-            raise GridbenchError(f"{self.dmesh.mesh.name}: {total} triangle references exceed the uint32 "
-                                 f"index range of L; lower rho or use a smaller scene")
+            raise GridbenchError(
+                f"{self.dmesh.mesh.name}: {total} triangle references exceed the uint32 "
+                f"index range of L; lower rho or use a smaller scene"
+            )
         self.dev.launch(self.times, stage, prog.scan_apply_chunks, parts, tri_wg(self.dev), *args, partial)
         return total
 
@@ -149,8 +166,15 @@ def _initial_capacity(non_empty: int) -> int:
     return max(1, 2 * non_empty)  # the paper's NbH
 
 
-def fill_offsets(dev: Device, prog: Kernels, D: cl.Buffer, res: tuple[int, int, int], non_empty: int,
-                 order: np.ndarray | None, times: StageTimes | None) -> tuple[cl.Buffer, int, int]:
+def fill_offsets(
+    dev: Device,
+    prog: Kernels,
+    D: cl.Buffer,
+    res: tuple[int, int, int],
+    non_empty: int,
+    order: np.ndarray | None,
+    times: StageTimes | None,
+) -> tuple[cl.Buffer, int, int]:
     """FILLOFFSETS on the device for domain bits already there: (O buffer, NH, final capacity)."""
     mx, rows = res[0], res[1] * res[2]
     O = dev.buffer(4 * rows)
@@ -163,17 +187,33 @@ def fill_offsets(dev: Device, prog: Kernels, D: cl.Buffer, res: tuple[int, int, 
         occ = dev.zeros((capacity + 63) // 64, np.uint64)
         keys, vals = dev.zeros(CURSOR_SLOTS, np.uint64), dev.zeros(CURSOR_SLOTS)
         wg = fill_shape(dev)[0]
-        dev.launch(times, "fill_offsets", prog.fill_offsets, wg, wg, D, np.uint32(mx),
-                   np.uint32(rows), order_buf, np.uint32(order is not None), occ, np.uint32(capacity),
-                   keys, vals, O, status)
+        dev.launch(
+            times,
+            "fill_offsets",
+            prog.fill_offsets,
+            wg,
+            wg,
+            D,
+            np.uint32(mx),
+            np.uint32(rows),
+            order_buf,
+            np.uint32(order is not None),
+            occ,
+            np.uint32(capacity),
+            keys,
+            vals,
+            O,
+            status,
+        )
         nh, overflow = dev.read(status, 2)
         if not overflow:
             return O, int(nh), capacity
         capacity *= 2
 
 
-def time_fill_offsets(dev: Device, grid: CompressedGrid, repeats: int,
-                      row_order: str | None = None) -> tuple[np.ndarray, int, list[float]]:
+def time_fill_offsets(
+    dev: Device, grid: CompressedGrid, repeats: int, row_order: str | None = None
+) -> tuple[np.ndarray, int, list[float]]:
     """FILLOFFSETS alone on a built grid's D, in the grid's row order or another one:
     (O, NH, device seconds per repeat, after one warm-up the first time on this device). Every
     repeat must give the same O and NH, and in the grid's own order they must be the grid's (the
@@ -202,6 +242,7 @@ def row_order_permutation(D: np.ndarray, res: tuple[int, int, int], order: str) 
     if order == "increasing":
         return None
     from harness.grids.reference import row_masks, row_order
+
     return row_order(row_masks(D, res), order).astype(np.uint32)
 
 
@@ -215,15 +256,33 @@ def build_compressed(b: BuildState, row_order: str) -> CompressedGrid:
     total = dev.zeros(1)
     parts = max(1, min(POPCOUNT_PARTS, nwords))
     chunk = (nwords + parts - 1) // parts
-    dev.launch(b.times, "count_nonempty_cells", prog.count_nonempty_cells, parts, tri_wg(dev), D,
-               np.uint32(nwords), np.uint32(chunk), total)
+    dev.launch(
+        b.times,
+        "count_nonempty_cells",
+        prog.count_nonempty_cells,
+        parts,
+        tri_wg(dev),
+        D,
+        np.uint32(nwords),
+        np.uint32(chunk),
+        total,
+    )
     non_empty = int(dev.read(total, 1)[0])
     D_host = dev.read(D, nwords)
     order = row_order_permutation(D_host, geom.res, row_order)
     O, nh, capacity = fill_offsets(dev, prog, D, geom.res, non_empty, order, b.times)
     H, L, nl = b.counts_scan_insert(prog, O, nh)
-    return CompressedGrid(geom, b.overlap, row_order, D_host, dev.read(O, geom.rows), dev.read(H, nh + 1),
-                          dev.read(L, nl), non_empty, capacity)
+    return CompressedGrid(
+        geom,
+        b.overlap,
+        row_order,
+        D_host,
+        dev.read(O, geom.rows),
+        dev.read(H, nh + 1),
+        dev.read(L, nl),
+        non_empty,
+        capacity,
+    )
 
 
 def build_uniform(b: BuildState, layout: str) -> UniformGrid:
@@ -235,8 +294,16 @@ def build_uniform(b: BuildState, layout: str) -> UniformGrid:
     if layout == "compact":
         return UniformGrid(geom, b.overlap, layout, dev.read(offsets, geom.cells + 1), dev.read(L, nl))
     ranges = dev.buffer(8 * geom.cells)
-    dev.launch(b.times, "write_cell_ranges", prog.write_cell_ranges, geom.cells, tri_wg(dev), offsets,
-               np.uint32(geom.cells), ranges)
+    dev.launch(
+        b.times,
+        "write_cell_ranges",
+        prog.write_cell_ranges,
+        geom.cells,
+        tri_wg(dev),
+        offsets,
+        np.uint32(geom.cells),
+        ranges,
+    )
     offsets.release()
     cells = dev.read(ranges, 2 * geom.cells).reshape(-1, 2)
     return UniformGrid(geom, b.overlap, layout, cells, dev.read(L, nl))
@@ -257,17 +324,40 @@ def build_rank(b: BuildState, block_words: int = RANK_BLOCK_WORDS) -> RankGrid:
     D = dev.zeros(nwords)
     b.per_triangle(bits_prog.compute_domain_bits, "compute_domain_bits", D)
     R = dev.buffer(4 * (nblocks + 1))
-    dev.launch(b.times, "count_block_bits", prog.count_block_bits, max(1, nblocks), tri_wg(dev), D,
-               np.uint32(nwords), np.uint32(nblocks), R)
+    dev.launch(
+        b.times,
+        "count_block_bits",
+        prog.count_block_bits,
+        max(1, nblocks),
+        tri_wg(dev),
+        D,
+        np.uint32(nwords),
+        np.uint32(nblocks),
+        R,
+    )
     non_empty = b.prefix_sum(prog, R, nblocks + 1, "scan_block_bits")
     C, L, nl = b.counts_scan_insert(prog, (D, R), non_empty)
-    return RankGrid(geom, b.overlap, dev.read(D, nwords), dev.read(R, nblocks + 1), dev.read(C, non_empty + 1),
-                    dev.read(L, nl), block_words)
+    return RankGrid(
+        geom,
+        b.overlap,
+        dev.read(D, nwords),
+        dev.read(R, nblocks + 1),
+        dev.read(C, non_empty + 1),
+        dev.read(L, nl),
+        block_words,
+    )
 
 
-def build_grid(device: Device, mesh: Mesh | DeviceMesh, layout: str = "compressed", *,
-               rho: float = DEFAULT_RHO, overlap: str = "exact", row_order: str = "increasing",
-               geometry: GridGeometry | None = None) -> BuildResult:
+def build_grid(
+    device: Device,
+    mesh: Mesh | DeviceMesh,
+    layout: str = "compressed",
+    *,
+    rho: float = DEFAULT_RHO,
+    overlap: str = "exact",
+    row_order: str = "increasing",
+    geometry: GridGeometry | None = None,
+) -> BuildResult:
     """Build one grid on the device; the stage times are device time from profiling events."""
     kind = layout_of(layout)
     check_choice("overlap", overlap, OVERLAPS)

@@ -17,8 +17,12 @@ def register(sub) -> None:
     p.add_argument("--scale", type=float, default=1.0, help="triangle-count scale of a stand-in")
     p.add_argument("--rho", type=float, default=5.0, help="grid density (paper: 5)")
     p.add_argument("--overlap", choices=OVERLAPS, default="exact")
-    p.add_argument("--layout", choices=ALL_LAYOUTS + ("all",), action="append",
-                   help="layout(s) to build and time (repeatable; default compressed; all: the paper's three)")
+    p.add_argument(
+        "--layout",
+        choices=(*ALL_LAYOUTS, "all"),
+        action="append",
+        help="layout(s) to build and time (repeatable; default compressed; all: the paper's three)",
+    )
     p.add_argument("--row-order", choices=ROW_ORDERS, default="increasing")
     p.add_argument("--repeat", type=int, default=5, help="timed repeats after one warm-up")
     p.add_argument("--device", default=None, help="OpenCL device spec (default PoCL CPU; or PYOPENCL_CTX)")
@@ -38,8 +42,9 @@ def run(args) -> int:
     from harness.cl import default_device
     from harness.grids.layouts import export_npz
     from harness.grids.summary import summarize_build
-    from harness.scenes import load_scene
     from harness.limits import check_finite, check_repeats
+    from harness.scenes import load_scene
+
     check_repeats("--repeat", args.repeat)
     check_finite("--rho", args.rho)
     if not args.rho > 0:
@@ -47,13 +52,21 @@ def run(args) -> int:
     layouts = _layouts(args.layout)
     if args.export:
         from harness.outputs import check_output
+
         check_output(args.export, "--export")
     if args.export and "compressed" not in layouts:
-        layouts = ("compressed",) + layouts
+        layouts = ("compressed", *layouts)
     scene = load_scene(args.scene, scale=args.scale, progress=sys.stderr.isatty())
-    summary, grids = summarize_build(default_device(args.device), scene.mesh, layouts, repeats=args.repeat,
-                                     rho=args.rho, overlap=args.overlap, row_order=args.row_order,
-                                     cpu_reference=not args.no_cpu_reference)
+    summary, grids = summarize_build(
+        default_device(args.device),
+        scene.mesh,
+        layouts,
+        repeats=args.repeat,
+        rho=args.rho,
+        overlap=args.overlap,
+        row_order=args.row_order,
+        cpu_reference=not args.no_cpu_reference,
+    )
     if args.export:
         export_npz(grids["compressed"], args.export)
     print(json.dumps(summary, indent=2) if args.json else format_summary(summary))
@@ -62,17 +75,25 @@ def run(args) -> int:
 
 def format_summary(s: dict) -> str:
     mx, my, mz = s["resolution"]
-    lines = [f"scene {s['scene']}: {s['triangles']:,} triangles, {s['vertices']:,} vertices "
-             f"(device: {s['device']})",
-             f"grid {mx} x {my} x {mz} = {s['cells']:,} cells (rho {s['rho']}, overlap {s['overlap']})"]
+    lines = [
+        f"scene {s['scene']}: {s['triangles']:,} triangles, {s['vertices']:,} vertices (device: {s['device']})",
+        f"grid {mx} x {my} x {mz} = {s['cells']:,} cells (rho {s['rho']}, overlap {s['overlap']})",
+    ]
     if "nh" in s:
-        lines.append(f"non-empty cells {s['non_empty']:,} ({100 * s['non_empty_fraction']:.1f}%), "
-                     f"NH {s['nh']:,} (capacity {s['capacity']:,}), row order {s['row_order']}")
+        lines.append(
+            f"non-empty cells {s['non_empty']:,} ({100 * s['non_empty_fraction']:.1f}%), "
+            f"NH {s['nh']:,} (capacity {s['capacity']:,}), row order {s['row_order']}"
+        )
     lines.append(f"references NL {s['references']:,} ({s['references_per_triangle']:.2f} per triangle)")
     lines.append("memory (MB)      " + "".join(f"{k:>12}" for k in ("bits", "offsets", "cells", "references", "total")))
     for layout, parts in s["memory"].items():
-        lines.append(f"  {layout:<14} " + "".join(
-            f"{parts[k] / MB:12.3f}" if k in parts else f"{'-':>12}" for k in ("bits", "offsets", "cells", "references", "total")))
+        lines.append(
+            f"  {layout:<14} "
+            + "".join(
+                f"{parts[k] / MB:12.3f}" if k in parts else f"{'-':>12}"
+                for k in ("bits", "offsets", "cells", "references", "total")
+            )
+        )
     scene_mb = sum(s["scene_bytes"].values()) / MB
     lines.append(f"  scene          {scene_mb:.3f} MB")
     if "uncompressed_over_compressed" in s:
@@ -82,10 +103,14 @@ def format_summary(s: dict) -> str:
         tot = stages["total"]["median"]
         for name, st in stages.items():
             share = f"{100 * st['median'] / tot:5.1f}%" if name != "total" and tot else ""
-            lines.append(f"  {name:<22}{1e3 * st['median']:10.2f}{1e3 * st['min']:10.2f}{1e3 * st['max']:10.2f}  {share}")
+            lines.append(
+                f"  {name:<22}{1e3 * st['median']:10.2f}{1e3 * st['min']:10.2f}{1e3 * st['max']:10.2f}  {share}"
+            )
     if "cpu_fill_offsets" in s:
         c = s["cpu_fill_offsets"]
         gpu = s["stages"]["compressed"]["fill_offsets"]["median"]
-        lines.append(f"C++ fill_offsets (1 thread)  {1e3 * c['median']:10.2f}{1e3 * c['min']:10.2f}{1e3 * c['max']:10.2f}"
-                     f"  OpenCL/C++ = {gpu / c['median']:.2f} (same O and NH)")
+        lines.append(
+            f"C++ fill_offsets (1 thread)  {1e3 * c['median']:10.2f}{1e3 * c['min']:10.2f}{1e3 * c['max']:10.2f}"
+            f"  OpenCL/C++ = {gpu / c['median']:.2f} (same O and NH)"
+        )
     return "\n".join(lines)

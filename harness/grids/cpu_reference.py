@@ -34,11 +34,12 @@ class FillOffsetsResult:
 
 def _extension():
     try:
-        import gridbench_ref  # noqa: PLC0415 - optional compiled extension
+        import gridbench_ref
     except ImportError as e:
         raise GridbenchError(
             "the C++ FILLOFFSETS reference (module gridbench_ref, sources in reference_cpu/) is not "
-            f"built or does not load ({e}); run make bootstrap") from e
+            f"built or does not load ({e}); run make bootstrap"
+        ) from e
     return gridbench_ref
 
 
@@ -61,8 +62,14 @@ def popcount_cells(D: np.ndarray, cells: int) -> int:
     return n
 
 
-def cpu_fill_offsets(D: np.ndarray, res: tuple[int, int, int], order: np.ndarray | None = None,
-                     capacity: int | None = None, *, strategy: str = "auto") -> FillOffsetsResult:
+def cpu_fill_offsets(
+    D: np.ndarray,
+    res: tuple[int, int, int],
+    order: np.ndarray | None = None,
+    capacity: int | None = None,
+    *,
+    strategy: str = "auto",
+) -> FillOffsetsResult:
     """First-fit row offsets of the domain bits D with the C++ reference.
 
     D: uint32 array of ceil(Mx*My*Mz/32) words; order: a permutation of range(My*Mz) (None =
@@ -79,21 +86,27 @@ def cpu_fill_offsets(D: np.ndarray, res: tuple[int, int, int], order: np.ndarray
         raise GridbenchError(f"domain bits D must be one-dimensional, got shape {D.shape}")
     words = (cells + 31) // 32
     if len(D) != words:
-        raise GridbenchError(f"domain bits D has {len(D)} words, expected ceil(Mx*My*Mz/32) = {words} "
-                             f"for resolution {(mx, my, mz)}")
+        raise GridbenchError(
+            f"domain bits D has {len(D)} words, expected ceil(Mx*My*Mz/32) = {words} for resolution {(mx, my, mz)}"
+        )
     D = np.ascontiguousarray(D)
 
     if order is not None:
         order = np.asarray(order)
         if order.ndim != 1 or len(order) != rows:
-            raise GridbenchError(f"row order must be a 1-D permutation of the {rows} rows (My*Mz), "
-                                 f"got shape {order.shape}")
+            raise GridbenchError(
+                f"row order must be a 1-D permutation of the {rows} rows (My*Mz), got shape {order.shape}"
+            )
         if order.dtype == np.bool_ or not np.issubdtype(order.dtype, np.integer):
             raise GridbenchError(f"row order must hold integers, got dtype {order.dtype}")
-        if rows and (int(order.min()) < 0 or int(order.max()) >= rows
-                     or not np.all(np.bincount(order.astype(np.int64), minlength=rows) == 1)):
-            raise GridbenchError(f"row order is not a permutation of range({rows}) "
-                                 f"(values must be distinct row indices 0..{rows - 1})")
+        if rows and (
+            int(order.min()) < 0
+            or int(order.max()) >= rows
+            or not np.all(np.bincount(order.astype(np.int64), minlength=rows) == 1)
+        ):
+            raise GridbenchError(
+                f"row order is not a permutation of range({rows}) (values must be distinct row indices 0..{rows - 1})"
+            )
         order = np.ascontiguousarray(order, dtype=np.uint32)
 
     if capacity is None:

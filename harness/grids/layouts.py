@@ -30,6 +30,7 @@ import numpy as np
 from harness.errors import GridbenchError
 from harness.grids.resolution import GridGeometry
 from harness.options import ALL_LAYOUTS, LAYOUTS, VARIANT_LAYOUTS  # noqa: F401 (re-exported)
+
 RANK_BLOCK_WORDS = 8  # W of kernels/rank.h (RANK_W): 256 cells per prefix count
 
 
@@ -40,27 +41,34 @@ class CellLists:
     tris: np.ndarray  # (NL,) int64, sorted within each cell
 
     @classmethod
-    def from_pairs(cls, tri_ids: np.ndarray, cell_ids: np.ndarray) -> "CellLists":
+    def from_pairs(cls, tri_ids: np.ndarray, cell_ids: np.ndarray) -> CellLists:
         order = np.lexsort((tri_ids, cell_ids))
         c, t = cell_ids[order], tri_ids[order]
         cells, first = np.unique(c, return_index=True)
         return cls(cells.astype(np.int64), np.append(first, len(c)).astype(np.int64), t.astype(np.int64))
 
-    def equals(self, other: "CellLists") -> bool:
-        return (np.array_equal(self.cells, other.cells) and np.array_equal(self.starts, other.starts)
-                and np.array_equal(self.tris, other.tris))
+    def equals(self, other: CellLists) -> bool:
+        return (
+            np.array_equal(self.cells, other.cells)
+            and np.array_equal(self.starts, other.starts)
+            and np.array_equal(self.tris, other.tris)
+        )
 
     def of_cell(self, cell: int) -> np.ndarray:
         i = np.searchsorted(self.cells, cell)
         if i == len(self.cells) or self.cells[i] != cell:
             return self.tris[:0]
-        return self.tris[self.starts[i]:self.starts[i + 1]]
+        return self.tris[self.starts[i] : self.starts[i + 1]]
 
 
 def _lists_from_ranges(cells: np.ndarray, begin: np.ndarray, end: np.ndarray, L: np.ndarray) -> CellLists:
     counts = (end - begin).astype(np.int64)
     cell_ids = np.repeat(cells.astype(np.int64), counts)
-    pos = np.arange(counts.sum()) - np.repeat(np.cumsum(counts) - counts, counts) + np.repeat(begin.astype(np.int64), counts)
+    pos = (
+        np.arange(counts.sum())
+        - np.repeat(np.cumsum(counts) - counts, counts)
+        + np.repeat(begin.astype(np.int64), counts)
+    )
     return CellLists.from_pairs(L[pos].astype(np.int64), cell_ids)
 
 
@@ -133,7 +141,7 @@ def block_prefix_counts(D: np.ndarray, block_words: int = RANK_BLOCK_WORDS) -> n
     per_word = np.unpackbits(D.view(np.uint8)).reshape(-1, 32).sum(axis=1) if len(D) else np.zeros(0, np.int64)
     nblocks = -(-len(D) // block_words)
     padded = np.zeros(nblocks * block_words, np.int64)
-    padded[:len(D)] = per_word
+    padded[: len(D)] = per_word
     return np.concatenate([[0], np.cumsum(padded.reshape(nblocks, block_words).sum(axis=1))]).astype(np.uint32)
 
 
@@ -156,6 +164,7 @@ class RankGrid:
     """No FILLOFFSETS: the non-empty cells in cell order own the dense indices 0 .. nonEmpty - 1,
     and the dense index of cell c is its rank among D's set bits (`dense_index`, as
     kernels/rank.h computes it); cell k's triangles are L[C[k] .. C[k + 1]), C[nonEmpty] = NL."""
+
     geometry: GridGeometry
     overlap: str
     D: np.ndarray
@@ -229,8 +238,14 @@ class Layout(ABC):
         """Bytes per component (bits, offsets, cells, references) of the arrays the build allocated."""
 
     @abstractmethod
-    def memory_from_counts(self, geom: GridGeometry, nl: int, nh: int | None = None,
-                           non_empty: int | None = None, block_words: int = RANK_BLOCK_WORDS) -> dict[str, int]:
+    def memory_from_counts(
+        self,
+        geom: GridGeometry,
+        nl: int,
+        nh: int | None = None,
+        non_empty: int | None = None,
+        block_words: int = RANK_BLOCK_WORDS,
+    ) -> dict[str, int]:
         """`memory` from the counts alone, without a build (tests check it equals `memory`)."""
 
     @abstractmethod
@@ -251,10 +266,12 @@ class CompressedLayout(Layout):
 
     def build(self, state, row_order: str) -> CompressedGrid:
         from harness.grids.build import build_compressed
+
         return build_compressed(state, row_order)
 
     def reference(self, geom, tris, overlap, row_order) -> CompressedGrid:
         from harness.grids.reference import build_compressed
+
         return build_compressed(geom, tris, overlap, row_order)
 
     def device_arrays(self, grid):
@@ -266,8 +283,12 @@ class CompressedLayout(Layout):
     def memory_from_counts(self, geom, nl, nh=None, non_empty=None, block_words=RANK_BLOCK_WORDS):
         if nh is None:
             raise GridbenchError("the compressed layout's memory needs NH")
-        return {"bits": U32 * ((geom.cells + 31) // 32), "offsets": U32 * geom.rows, "cells": U32 * (nh + 1),
-                "references": U32 * nl}
+        return {
+            "bits": U32 * ((geom.cells + 31) // 32),
+            "offsets": U32 * geom.rows,
+            "cells": U32 * (nh + 1),
+            "references": U32 * nl,
+        }
 
     def list_ranges(self, grid):
         return grid.H[:-1], grid.H[1:]
@@ -286,10 +307,12 @@ class UniformLayout(Layout):
 
     def build(self, state, row_order: str) -> UniformGrid:
         from harness.grids.build import build_uniform
+
         return build_uniform(state, self.name)
 
     def reference(self, geom, tris, overlap, row_order) -> UniformGrid:
         from harness.grids.reference import build_uniform
+
         return build_uniform(geom, tris, self.name, overlap)
 
     def device_arrays(self, grid):
@@ -328,10 +351,12 @@ class RankLayout(Layout):
 
     def build(self, state, row_order: str) -> RankGrid:
         from harness.grids.build import build_rank
+
         return build_rank(state)
 
     def reference(self, geom, tris, overlap, row_order) -> RankGrid:
         from harness.grids.reference import build_rank
+
         return build_rank(geom, tris, overlap)
 
     def device_arrays(self, grid):
@@ -347,8 +372,12 @@ class RankLayout(Layout):
         if non_empty is None:
             raise GridbenchError("the rank layout's memory needs the non-empty cell count")
         words = (geom.cells + 31) // 32
-        return {"bits": U32 * words, "offsets": U32 * (-(-words // block_words) + 1),
-                "cells": U32 * (non_empty + 1), "references": U32 * nl}
+        return {
+            "bits": U32 * words,
+            "offsets": U32 * (-(-words // block_words) + 1),
+            "cells": U32 * (non_empty + 1),
+            "references": U32 * nl,
+        }
 
     def list_ranges(self, grid):
         return grid.ranges()
@@ -360,8 +389,9 @@ class RankLayout(Layout):
         return {"D": grid.D, "R": grid.R, "C": grid.C, "L": grid.L, "block_words": np.int64(grid.block_words)}
 
 
-LAYOUT_TYPES: dict[str, Layout] = {lay.name: lay for lay in (CompressedLayout(), UncompressedLayout(),
-                                                             CompactLayout(), RankLayout())}
+LAYOUT_TYPES: dict[str, Layout] = {
+    lay.name: lay for lay in (CompressedLayout(), UncompressedLayout(), CompactLayout(), RankLayout())
+}
 
 
 def layout_of(layout) -> Layout:
@@ -376,12 +406,18 @@ def layout_of(layout) -> Layout:
 def export_npz(grid, path: Path) -> None:
     """Write bbox, resolution and the layout's arrays with their dtypes (see README, "Grid files")."""
     g = grid.geometry
-    arrays = {"lo": g.lo, "hi": g.hi, "res": np.asarray(g.res, np.int64),
-              "layout": np.array(grid.layout), "overlap": np.array(grid.overlap),
-              **layout_of(grid).export_arrays(grid)}
+    arrays = {
+        "lo": g.lo,
+        "hi": g.hi,
+        "res": np.asarray(g.res, np.int64),
+        "layout": np.array(grid.layout),
+        "overlap": np.array(grid.overlap),
+        **layout_of(grid).export_arrays(grid),
+    }
     from harness.outputs import atomic_write
 
     def write(tmp: Path) -> None:
         with open(tmp, "wb") as fh:  # a file object: savez would append .npz to a name without it
             np.savez(fh, **arrays)
+
     atomic_write(path, write, "grid export")

@@ -20,8 +20,15 @@ def grid_bytes(grid: Grid) -> dict[str, int]:
     return layout_of(grid).memory(grid)
 
 
-def layout_bytes(layout: str, geom: GridGeometry, nl: int, nh: int | None = None, *,
-                 non_empty: int | None = None, block_words: int = RANK_BLOCK_WORDS) -> dict[str, int]:
+def layout_bytes(
+    layout: str,
+    geom: GridGeometry,
+    nl: int,
+    nh: int | None = None,
+    *,
+    non_empty: int | None = None,
+    block_words: int = RANK_BLOCK_WORDS,
+) -> dict[str, int]:
     """Bytes per component of a layout from its counts alone, without building it.
 
     The uncompressed and compact layouts are fully determined by M and NL, so their memory can

@@ -61,8 +61,7 @@ def tri_box_overlap(geom: GridGeometry, tris: np.ndarray, coords: np.ndarray) ->
     cc = [np.where(n[k] > 0, dp[k], F32(0)) for k in range(3)]
     v0 = v[0]
     d1 = n[0] * (cc[0] - v0[:, 0]) + n[1] * (cc[1] - v0[:, 1]) + n[2] * (cc[2] - v0[:, 2])
-    d2 = (n[0] * ((dp[0] - cc[0]) - v0[:, 0]) + n[1] * ((dp[1] - cc[1]) - v0[:, 1])
-          + n[2] * ((dp[2] - cc[2]) - v0[:, 2]))
+    d2 = n[0] * ((dp[0] - cc[0]) - v0[:, 0]) + n[1] * ((dp[1] - cc[1]) - v0[:, 1]) + n[2] * ((dp[2] - cc[2]) - v0[:, 2])
     p = (coords.astype(F32) * cs - eps).astype(F32)
     q = p + dp
     sep = ((p > tmax) | (q < tmin)).any(axis=1)
@@ -70,7 +69,7 @@ def tri_box_overlap(geom: GridGeometry, tris: np.ndarray, coords: np.ndarray) ->
     sep |= (np_ + d1) * (np_ + d2) > 0
     zero = F32(0)
     # (first, second) coordinate of each projection, and the normal component giving its sign
-    for (i, j, k) in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):  # xy (sign of n.z), yz (n.x), zx (n.y)
+    for i, j, k in ((0, 1, 2), (1, 2, 0), (2, 0, 1)):  # xy (sign of n.z), yz (n.x), zx (n.y)
         sgn = _sign(n[k])
         for m in range(3):
             qa = (-e[m][:, j]) * sgn
@@ -80,13 +79,14 @@ def tri_box_overlap(geom: GridGeometry, tris: np.ndarray, coords: np.ndarray) ->
     return ~sep
 
 
-def triangle_cell_pairs(geom: GridGeometry, tris: np.ndarray, overlap: str = "exact",
-                        chunk: int = 1 << 16) -> tuple[np.ndarray, np.ndarray]:
+def triangle_cell_pairs(
+    geom: GridGeometry, tris: np.ndarray, overlap: str = "exact", chunk: int = 1 << 16
+) -> tuple[np.ndarray, np.ndarray]:
     """All (triangle, cell) overlaps, sorted by cell then triangle: (tri_ids, cell_ids), int64."""
     check_choice("overlap", overlap, OVERLAPS)
     tri_out, cell_out = [], []
     for start in range(0, len(tris), chunk):
-        t = tris[start:start + chunk]
+        t = tris[start : start + chunk]
         lo, hi = triangle_cell_ranges(geom, t)
         n = hi - lo + 1
         count = n[:, 0] * n[:, 1] * n[:, 2]

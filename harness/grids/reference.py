@@ -9,8 +9,14 @@ from __future__ import annotations
 
 import numpy as np
 
-from harness.grids.layouts import (RANK_BLOCK_WORDS, CellLists, CompressedGrid, RankGrid, UniformGrid,
-                                   block_prefix_counts)
+from harness.grids.layouts import (
+    RANK_BLOCK_WORDS,
+    CellLists,
+    CompressedGrid,
+    RankGrid,
+    UniformGrid,
+    block_prefix_counts,
+)
 from harness.grids.overlap import triangle_cell_pairs
 from harness.grids.resolution import GridGeometry
 
@@ -67,8 +73,9 @@ def build_reference_lists(geom: GridGeometry, tris: np.ndarray, overlap: str) ->
     return CellLists.from_pairs(tri_ids, cell_ids)
 
 
-def build_compressed(geom: GridGeometry, tris: np.ndarray, overlap: str = "exact",
-                     order: str = "increasing") -> CompressedGrid:
+def build_compressed(
+    geom: GridGeometry, tris: np.ndarray, overlap: str = "exact", order: str = "increasing"
+) -> CompressedGrid:
     tri_ids, cell_ids = triangle_cell_pairs(geom, tris, overlap)
     D = domain_bits(geom.cells, cell_ids)
     O, nh = fill_offsets(D, geom.res, order)
@@ -93,8 +100,9 @@ def build_uniform(geom: GridGeometry, tris: np.ndarray, layout: str, overlap: st
     return UniformGrid(geom, overlap, "uncompressed", np.ascontiguousarray(pairs), L)
 
 
-def build_rank(geom: GridGeometry, tris: np.ndarray, overlap: str = "exact",
-               block_words: int = RANK_BLOCK_WORDS) -> RankGrid:
+def build_rank(
+    geom: GridGeometry, tris: np.ndarray, overlap: str = "exact", block_words: int = RANK_BLOCK_WORDS
+) -> RankGrid:
     """The rank variant: dense index = position of the cell among the non-empty cells, found
     here by np.unique rather than by popcounts, so that it checks the kernels' rank."""
     tri_ids, cell_ids = triangle_cell_pairs(geom, tris, overlap)

@@ -69,7 +69,7 @@ def grid_resolution(extent: np.ndarray, n_triangles: int, rho: float = DEFAULT_R
         return (1, 1, 1)
     volume = float(np.prod(s[live]))
     density = (rho * n_triangles / volume) ** (1.0 / k)
-    res = [max(1, int(np.floor(si * density))) if ok else 1 for si, ok in zip(s, live)]
+    res = [max(1, int(np.floor(si * density))) if ok else 1 for si, ok in zip(s, live, strict=False)]
     cells = res[0] * res[1] * res[2]
     if cells > MAX_CELLS:
         raise GridbenchError(

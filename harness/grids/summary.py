@@ -22,6 +22,7 @@ def cpu_fill_offsets_runs(grid: CompressedGrid, repeats: int) -> list[float]:
     """Seconds of each timed run of the C++ reference on the grid's D (after one warm-up run);
     raises if its O or NH differ from the OpenCL build's."""
     from harness.grids.cpu_reference import cpu_fill_offsets
+
     geom = grid.geometry
     order = row_order_permutation(grid.D, geom.res, grid.row_order)
     runs = [cpu_fill_offsets(grid.D, geom.res, order) for _ in range(max(1, repeats) + 1)][1:]
@@ -31,10 +32,17 @@ def cpu_fill_offsets_runs(grid: CompressedGrid, repeats: int) -> list[float]:
     return [r.seconds for r in runs]
 
 
-
-def summarize_build(device: Device, mesh: Mesh, layouts=("compressed",), *, repeats: int = 5,
-                    rho: float = 5.0, overlap: str = "exact", row_order: str = "increasing",
-                    cpu_reference: bool = True) -> tuple[dict, dict]:
+def summarize_build(
+    device: Device,
+    mesh: Mesh,
+    layouts=("compressed",),
+    *,
+    repeats: int = 5,
+    rho: float = 5.0,
+    overlap: str = "exact",
+    row_order: str = "increasing",
+    cpu_reference: bool = True,
+) -> tuple[dict, dict]:
     """(summary dict, {layout: grid}) for one mesh."""
     dmesh = DeviceMesh(device, mesh)
     grids, stages, runs = {}, {}, {}
@@ -46,16 +54,25 @@ def summarize_build(device: Device, mesh: Mesh, layouts=("compressed",), *, repe
     any_grid = next(iter(grids.values()))
     geom, nl = any_grid.geometry, any_grid.nl
     out = {
-        "scene": mesh.name, "triangles": mesh.n_triangles, "vertices": mesh.n_vertices,
-        "rho": rho, "overlap": overlap, "row_order": row_order,
-        "resolution": list(geom.res), "cells": geom.cells, "rows": geom.rows,
-        "references": nl, "references_per_triangle": nl / mesh.n_triangles,
-        "scene_bytes": mesh.memory_bytes(), "stages": stages, "stage_runs": runs, "device": device.testbed()["cl_device"],
+        "scene": mesh.name,
+        "triangles": mesh.n_triangles,
+        "vertices": mesh.n_vertices,
+        "rho": rho,
+        "overlap": overlap,
+        "row_order": row_order,
+        "resolution": list(geom.res),
+        "cells": geom.cells,
+        "rows": geom.rows,
+        "references": nl,
+        "references_per_triangle": nl / mesh.n_triangles,
+        "scene_bytes": mesh.memory_bytes(),
+        "stages": stages,
+        "stage_runs": runs,
+        "device": device.testbed()["cl_device"],
     }
     if "compressed" in grids:
         g = grids["compressed"]
-        out.update(non_empty=g.non_empty, non_empty_fraction=g.non_empty / geom.cells, nh=g.nh,
-                   capacity=g.capacity)
+        out.update(non_empty=g.non_empty, non_empty_fraction=g.non_empty / geom.cells, nh=g.nh, capacity=g.capacity)
     memory = {}
     for layout in ALL_LAYOUTS:  # the paper's layouts sized by M and NL alone appear even when not built
         kind = layout_of(layout)

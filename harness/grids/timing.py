@@ -47,7 +47,8 @@ def _same_grid(a, b) -> bool:
     layout = layout_of(a)
     if a.layout != b.layout or a.nl != b.nl:
         return False
-    if not all(np.array_equal(x, y) for x, y in zip(layout.defining_arrays(a), layout.defining_arrays(b))):
+    pairs = zip(layout.defining_arrays(a), layout.defining_arrays(b), strict=True)
+    if not all(np.array_equal(x, y) for x, y in pairs):
         return False
     return np.array_equal(_list_sums(a), _list_sums(b))
 
@@ -58,8 +59,9 @@ def _list_sums(grid) -> np.ndarray:
     return csum[end] - csum[begin]
 
 
-def timed_build(device: Device, mesh: Mesh | DeviceMesh, layout: str = "compressed", repeats: int = 5,
-                **options) -> TimedBuild:
+def timed_build(
+    device: Device, mesh: Mesh | DeviceMesh, layout: str = "compressed", repeats: int = 5, **options
+) -> TimedBuild:
     dmesh = mesh if isinstance(mesh, DeviceMesh) else DeviceMesh(device, mesh)
     first = None
     if device.needs_warmup(("build", layout, tuple(sorted(options.items())))):

@@ -61,6 +61,7 @@ def snapshot(rev: str, dest: Path) -> str:
 
 def _run(copy: Path, config: str, results: Path, only: list[str]) -> Path:
     from harness.scenes.cache import cache_dir
+
     env = dict(os.environ, GRIDBENCH_CACHE=str(cache_dir()))
     env.pop("PYTHONPATH", None)  # `-m harness` from the copy imports the copy's package
     cmd = [sys.executable, "-m", "harness", "run", config, "--results", str(results)]

@@ -67,6 +67,7 @@ def _register_ab(sub) -> None:
 def _compare_cli(args) -> int:
     from harness.outputs import atomic_write, check_output
     from harness.perf.compare import compare_runs, table
+
     if not (math.isfinite(args.effect) and args.effect >= 0):
         raise GridbenchError(f"--effect must be a finite share >= 0 (0.10 = 10%), got {args.effect}")
     if not 0 < args.alpha < 1:
@@ -84,12 +85,14 @@ def _compare_cli(args) -> int:
 
 def _baseline_cli(args) -> int:
     from harness.perf.baseline import save_baseline
+
     print(save_baseline(args.run_dir, args.to))
     return 0
 
 
 def _history_append_cli(args) -> int:
     from harness.perf.history import append
+
     path, added = append(args.run_dir, args.file)
     print(f"{'appended' if added else 'already in'} {path}")
     return 0
@@ -97,12 +100,18 @@ def _history_append_cli(args) -> int:
 
 def _history_show_cli(args) -> int:
     from harness.perf.history import load
+
     entries = load(args.file)
     if not entries:
         raise GridbenchError(f"{args.file}: no history yet (make perf-check appends to it)")
-    names = args.metric or sorted({m for e in entries for m in e["metrics"]
-                                   if m.endswith(("compressed/bytes_total", "compressed/build_total_s"))
-                                   and m.startswith("build/")})
+    names = args.metric or sorted(
+        {
+            m
+            for e in entries
+            for m in e["metrics"]
+            if m.endswith(("compressed/bytes_total", "compressed/build_total_s")) and m.startswith("build/")
+        }
+    )
     for e in entries:
         dirty = "+" if e.get("git_dirty") == "True" else ""
         print(f"{e['run_id']}  {e['git_commit'][:10]}{dirty}  {e['testbed_key']}")
@@ -116,6 +125,7 @@ def _ab_cli(args) -> int:
     from harness.limits import check_repeats
     from harness.perf.ab import ab
     from harness.perf.compare import compare_runs, table
+
     check_repeats("--rounds", args.rounds)
     out = args.out or RESULTS / f"ab-{time.strftime('%Y%m%d-%H%M%S')}"
     if out.exists():

@@ -29,7 +29,7 @@ from harness.testbed import testbed_key
 EFFECT, ALPHA = 0.10, 0.05
 KEY = ["experiment", "scene", "variant", "metric"]
 FAILING = ("REGRESSION", "CHANGED", "MISSING")
-JUDGED = ("PASS", "IMPROVED") + FAILING  # the statuses of a metric that was compared and could fail
+JUDGED = ("PASS", "IMPROVED", *FAILING)  # the statuses of a metric that was compared and could fail
 IMPLEMENTATION = ("kernels", "programs", "config")
 
 
@@ -75,8 +75,10 @@ class Comparison:
             return ""
         if not any(v.base for v in self.verdicts):
             return "the baseline has no rows: nothing was compared (refresh it with make perf-baseline)"
-        return ("no metric of the baseline could be compared (every one is not compared, not judged or "
-                "informational): nothing was gated (refresh the baseline with make perf-baseline)")
+        return (
+            "no metric of the baseline could be compared (every one is not compared, not judged or "
+            "informational): nothing was gated (refresh the baseline with make perf-baseline)"
+        )
 
     @property
     def failed(self) -> bool:
@@ -90,6 +92,7 @@ def smallest_p(n: int, m: int) -> float:
 
 def judge_timing(v: Verdict, effect: float, alpha: float, same_testbed: bool) -> None:
     from scipy.stats import mannwhitneyu
+
     b, n = np.asarray(v.base), np.asarray(v.new)
     mb, mn = float(np.median(b)), float(np.median(n))
     ratio = mn / mb if mb > 0 else math.inf if mn > 0 else 1.0
@@ -98,8 +101,13 @@ def judge_timing(v: Verdict, effect: float, alpha: float, same_testbed: bool) ->
         v.status, v.why = "NOT-JUDGED", "different testbed: times shown, not judged"
         return
     if smallest_p(len(b), len(n)) >= alpha:
-        v.status, v.why = "NOT-JUDGED", (f"not enough repeats ({len(b)} vs {len(n)}: the smallest possible "
-                                         f"p is {smallest_p(len(b), len(n)):.3g} >= {alpha:g})")
+        v.status, v.why = (
+            "NOT-JUDGED",
+            (
+                f"not enough repeats ({len(b)} vs {len(n)}: the smallest possible "
+                f"p is {smallest_p(len(b), len(n)):.3g} >= {alpha:g})"
+            ),
+        )
         return
     slower, faster = ratio > 1 + effect, ratio < 1 / (1 + effect)
     if not (slower or faster):
@@ -145,16 +153,19 @@ def _benchmark_version(meta: dict, experiment: str) -> str | None:
 def _notes(base_meta: dict, new_meta: dict, experiments, same_testbed: bool) -> list[str]:
     notes = []
     if not same_testbed:
-        notes.append(f"testbeds differ (base: {testbed_key(base_meta.get('testbed', {}))!r}, new: "
-                     f"{testbed_key(new_meta.get('testbed', {}))!r}): timings are shown, not judged")
+        notes.append(
+            f"testbeds differ (base: {testbed_key(base_meta.get('testbed', {}))!r}, new: "
+            f"{testbed_key(new_meta.get('testbed', {}))!r}): timings are shown, not judged"
+        )
     for e in experiments:
         bv, nv = (base_meta.get("versions") or {}).get(e), (new_meta.get("versions") or {}).get(e)
         if not bv or not nv:
             side = "base" if not bv else "new"
             notes.append(f"{e}: no version recorded on the {side} side; compared as the same benchmark")
         elif bv.get("benchmark") != nv.get("benchmark"):
-            notes.append(f"{e}: benchmark changed ({bv.get('benchmark')} -> {nv.get('benchmark')}): "
-                         "its metrics are not compared")
+            notes.append(
+                f"{e}: benchmark changed ({bv.get('benchmark')} -> {nv.get('benchmark')}): its metrics are not compared"
+            )
         else:
             moved = [k for k in IMPLEMENTATION if bv.get(k) != nv.get(k)]
             if moved:
@@ -162,16 +173,18 @@ def _notes(base_meta: dict, new_meta: dict, experiments, same_testbed: bool) -> 
     return notes
 
 
-def compare(base_df, base_meta: dict, new_df, new_meta: dict, effect: float = EFFECT,
-            alpha: float = ALPHA) -> Comparison:
+def compare(
+    base_df, base_meta: dict, new_df, new_meta: dict, effect: float = EFFECT, alpha: float = ALPHA
+) -> Comparison:
     same_testbed = testbed_key(base_meta.get("testbed", {})) == testbed_key(new_meta.get("testbed", {}))
     base, new = _groups(base_df), _groups(new_df)
     verdicts = []
     for key in sorted(set(base) | set(new)):
         unit = (base.get(key) or new.get(key))[0]
         r = rule(key[0], key[2], key[3], unit)
-        v = Verdict(*key, unit=unit, kind=r.kind, status="", base=base.get(key, ("", []))[1],
-                    new=new.get(key, ("", []))[1])
+        v = Verdict(
+            *key, unit=unit, kind=r.kind, status="", base=base.get(key, ("", []))[1], new=new.get(key, ("", []))[1]
+        )
         bver, nver = _benchmark_version(base_meta, key[0]), _benchmark_version(new_meta, key[0])
         if bver and nver and bver != nver:
             v.status, v.why = "NOT-COMPARED", f"changed benchmark ({bver} -> {nver}), not compared"
@@ -202,6 +215,7 @@ def compare_runs(base_dir, new_dir, effect: float = EFFECT, alpha: float = ALPHA
 
 # -- the table ------------------------------------------------------------------------------------
 
+
 def _fmt(x: float, unit: str) -> str:
     if math.isnan(x):
         return "nan"
@@ -230,26 +244,38 @@ def _side(values: list[float], unit: str, kind: str) -> str:
 
 def table(c: Comparison, only_changes: bool = False) -> str:
     head = ["status", "metric (experiment/scene/variant/metric)", "base", "new", "change", "why"]
-    rows = [[v.status, v.name, _side(v.base, v.unit, v.kind), _side(v.new, v.unit, v.kind), v.change, v.why]
-            for v in c.verdicts if not (only_changes and v.status == "PASS" and v.why == "equal")]
+    rows = [
+        [v.status, v.name, _side(v.base, v.unit, v.kind), _side(v.new, v.unit, v.kind), v.change, v.why]
+        for v in c.verdicts
+        if not (only_changes and v.status == "PASS" and v.why == "equal")
+    ]
     widths = [max(len(h), *(len(r[i]) for r in rows)) if rows else len(h) for i, h in enumerate(head[:-1])]
-    line = lambda r: "  ".join(x.ljust(w) for x, w in zip(r, widths)) + "  " + r[-1]  # noqa: E731
+    line = lambda r: "  ".join(x.ljust(w) for x, w in zip(r, widths, strict=False)) + "  " + r[-1]  # noqa: E731
     counts = {}
     for v in c.verdicts:
         counts[v.status] = counts.get(v.status, 0) + 1
-    out = [f"Rules: {tolerance_text()}; worse direction or any move of a metric with no good direction fails.",
-           f"Timings (unit s): median ratio NEW/BASE beyond {c.effect:.0%} AND one-sided Mann-Whitney p < {c.alpha:g} "
-           f"over the repeats, only on the same testbed ({'same' if c.same_testbed else 'NOT the same'} here); "
-           "only the totals in harness.perf.rules.GATED_TIMINGS can fail, other timings are SHOWN.",
-           *(f"Note: {n}" for n in c.notes), "", line(head), line(["-" * w for w in widths] + ["-" * 3]),
-           *(line(r) for r in rows), "",
-           "Summary: " + ", ".join(f"{k} {n}" for k, n in sorted(counts.items()))]
+    out = [
+        f"Rules: {tolerance_text()}; worse direction or any move of a metric with no good direction fails.",
+        f"Timings (unit s): median ratio NEW/BASE beyond {c.effect:.0%} AND one-sided Mann-Whitney p < {c.alpha:g} "
+        f"over the repeats, only on the same testbed ({'same' if c.same_testbed else 'NOT the same'} here); "
+        "only the totals in harness.perf.rules.GATED_TIMINGS can fail, other timings are SHOWN.",
+        *(f"Note: {n}" for n in c.notes),
+        "",
+        line(head),
+        line(["-" * w for w in widths] + ["-" * 3]),
+        *(line(r) for r in rows),
+        "",
+        "Summary: " + ", ".join(f"{k} {n}" for k, n in sorted(counts.items())),
+    ]
     if c.problem:
         out.append(f"FAILED: {c.problem}")
     if c.failures:
         out.append(f"FAILED: {len(c.failures)} metric(s):")
-        out += [f"  {v.status} {v.name}: {_side(v.base, v.unit, v.kind)} -> {_side(v.new, v.unit, v.kind)} "
-                f"({v.change}); {v.why}" for v in c.failures]
+        out += [
+            f"  {v.status} {v.name}: {_side(v.base, v.unit, v.kind)} -> {_side(v.new, v.unit, v.kind)} "
+            f"({v.change}); {v.why}"
+            for v in c.failures
+        ]
     elif not c.problem:
         out.append("OK: no regression.")
     return "\n".join(out)

@@ -30,14 +30,27 @@ def entry(run_dir: Path) -> dict:
     metrics = {}
     for (e, s, v, m), g in df.groupby(["experiment", "scene", "variant", "metric"], sort=True):
         vals = g["value"].astype(float)
-        metrics[f"{e}/{s}/{v}/{m}"] = {"median": float(vals.median()), "min": float(vals.min()),
-                                       "max": float(vals.max()), "n": int(len(vals)), "unit": str(g["unit"].iloc[0])}
-    return {"run_id": meta.get("run_id", Path(run_dir).name), "finished": meta.get("finished", ""),
-            "testbed_key": testbed_key(tb), "cpu": tb.get("cpu", ""), "cl_device": tb.get("cl_device", ""),
-            "git_commit": tb.get("git_commit", ""), "git_dirty": tb.get("git_dirty", ""),
-            "config_path": meta.get("config_path", ""), "config_hash": meta.get("config_hash", ""),
-            "embree": {k.removeprefix("embree_"): v for k, v in tb.items() if k.startswith("embree_")},
-            "versions": meta.get("versions") or {}, "metrics": metrics}
+        metrics[f"{e}/{s}/{v}/{m}"] = {
+            "median": float(vals.median()),
+            "min": float(vals.min()),
+            "max": float(vals.max()),
+            "n": len(vals),
+            "unit": str(g["unit"].iloc[0]),
+        }
+    return {
+        "run_id": meta.get("run_id", Path(run_dir).name),
+        "finished": meta.get("finished", ""),
+        "testbed_key": testbed_key(tb),
+        "cpu": tb.get("cpu", ""),
+        "cl_device": tb.get("cl_device", ""),
+        "git_commit": tb.get("git_commit", ""),
+        "git_dirty": tb.get("git_dirty", ""),
+        "config_path": meta.get("config_path", ""),
+        "config_hash": meta.get("config_hash", ""),
+        "embree": {k.removeprefix("embree_"): v for k, v in tb.items() if k.startswith("embree_")},
+        "versions": meta.get("versions") or {},
+        "metrics": metrics,
+    }
 
 
 def load(path: Path = HISTORY) -> list[dict]:

@@ -14,7 +14,11 @@ from pathlib import Path
 from harness import KERNELS as KERNELS_DIR
 
 WORKLOAD = {  # the config parts that define what an experiment measures (its inputs), per experiment
-    "build": ("scenes",), "render": ("scenes", "render"), "figure1": ("scenes", "render"), "figure5": ("figure5",)}
+    "build": ("scenes",),
+    "render": ("scenes", "render"),
+    "figure1": ("scenes", "render"),
+    "figure5": ("figure5",),
+}
 SAMPLE_SIZE_KEYS = ("repeats", "frames", "warmup")  # change how often, not what, so not part of identity
 
 
@@ -40,6 +44,7 @@ def _compiled_programs(device) -> list[str]:
     if device is None:
         return []
     import pyopencl as cl
+
     out = []
     for prog in device.programs:
         words = prog.get_build_info(device.device, cl.program_build_info.OPTIONS).split()
@@ -69,6 +74,10 @@ def versions(cfg, modules: dict[str, str], device=None) -> dict[str, dict[str, s
         source = Path(spec.origin).read_text() if spec and spec.origin else module
         parts = WORKLOAD.get(experiment) or ("scenes", *((experiment,) if hasattr(cfg, experiment) else ()))
         workload = {part: _plain(getattr(cfg, part)) for part in parts}
-        out[experiment] = {"benchmark": _sha(module, source, json.dumps(workload, sort_keys=True)),
-                           "kernels": kernels, "programs": programs, "config": config}
+        out[experiment] = {
+            "benchmark": _sha(module, source, json.dumps(workload, sort_keys=True)),
+            "kernels": kernels,
+            "programs": programs,
+            "config": config,
+        }
     return out

@@ -15,35 +15,62 @@ from fnmatch import fnmatchcase
 TIMING_UNITS = ("s",)
 # Tolerance per unit: |new - base| <= abs + rel * |base|. Bytes and counts are exact; means and
 # ratios are float64 arithmetic over the same integers, so only the last bits may move.
-TOLERANCE = {"B": (0.0, 0.0), "count": (0.0, 0.0), "px": (0.0, 0.0),
-             "share": (1e-12, 1e-9), "ratio": (1e-12, 1e-9), "mean": (1e-12, 1e-9)}
+TOLERANCE = {
+    "B": (0.0, 0.0),
+    "count": (0.0, 0.0),
+    "px": (0.0, 0.0),
+    "share": (1e-12, 1e-9),
+    "ratio": (1e-12, 1e-9),
+    "mean": (1e-12, 1e-9),
+}
 DEFAULT_TOLERANCE = (1e-12, 1e-9)
 
 # The timings that gate, (experiment, variant, metric): the totals a user waits for. Every other
 # timing (single stages of tens of microseconds, Embree, the peers) is shown with its ratio and p
 # but does not fail: judging ~100 noisy timings at alpha = 0.05 would fail some A/A comparisons
 # by chance alone, and a slower stage that matters shows in its total.
-GATED_TIMINGS = {("build", "compressed", "build_total_s"), ("build", "uncompressed", "build_total_s"),
-                 ("build", "compact", "build_total_s"), ("build", "cpp", "fill_offsets_s"),
-                 ("render", "compressed", "frame_s"), ("render", "uncompressed", "frame_s"),
-                 ("render", "compact", "frame_s")}
+GATED_TIMINGS = {
+    ("build", "compressed", "build_total_s"),
+    ("build", "uncompressed", "build_total_s"),
+    ("build", "compact", "build_total_s"),
+    ("build", "cpp", "fill_offsets_s"),
+    ("render", "compressed", "frame_s"),
+    ("render", "uncompressed", "frame_s"),
+    ("render", "compact", "frame_s"),
+}
 
 # (experiment, variant, metric) -> why it is shown but not judged; shell patterns ("*", "embree-*").
 INFORMATIONAL = {
     ("render", "*", "peer_ratio"): "a ratio of two timings (ours against the fastest Embree, paired per frame)",
     ("render", "embree-*", "bytes_total"): "the peer's memory, Embree's own count: it depends on Embree's build "
-                                           "threads, and the gate judges our code, not the peer's",
+    "threads, and the gate judges our code, not the peer's",
     ("accuracy", "embree-*", "bytes_total"): "the peer's memory, Embree's own count: it depends on Embree's build "
-                                             "threads, and the gate judges our code, not the peer's",
+    "threads, and the gate judges our code, not the peer's",
 }
 
 # Which way is worse for a deterministic metric. A metric in neither set moved in no known good
 # direction (triangles, rays, resolution, cells): the workload or the grid's shape changed, which
 # the baseline no longer describes, so that fails too ("changed").
 LOWER_IS_BETTER_PREFIXES = ("bytes_",)
-LOWER_IS_BETTER = {"references", "references_per_triangle", "nh", "non_empty", "capacity", "cells_per_ray",
-                   "tris_per_ray", "hit_miss_differ", "max_t_diff_rel", "differ_share", "prim_differ", "t_rel_max",
-                   "t_rel_mean", "crack_miss_all", "crack_miss_vertex", "crack_miss_edge", "crack_miss_near"}
+LOWER_IS_BETTER = {
+    "references",
+    "references_per_triangle",
+    "nh",
+    "non_empty",
+    "capacity",
+    "cells_per_ray",
+    "tris_per_ray",
+    "hit_miss_differ",
+    "max_t_diff_rel",
+    "differ_share",
+    "prim_differ",
+    "t_rel_max",
+    "t_rel_mean",
+    "crack_miss_all",
+    "crack_miss_vertex",
+    "crack_miss_edge",
+    "crack_miss_near",
+}
 HIGHER_IS_BETTER = {"agreement"}
 
 
@@ -79,5 +106,7 @@ def tolerance_text() -> str:
     exact = sorted(u for u, t in TOLERANCE.items() if t == (0.0, 0.0))
     loose = sorted(u for u, t in TOLERANCE.items() if t != (0.0, 0.0))
     rel = {TOLERANCE[u][1] for u in loose}
-    return (f"deterministic: {', '.join(exact)} exact; {', '.join(loose)} within "
-            f"{'/'.join(f'{r:g}' for r in sorted(rel))} relative (1e-12 absolute)")
+    return (
+        f"deterministic: {', '.join(exact)} exact; {', '.join(loose)} within "
+        f"{'/'.join(f'{r:g}' for r in sorted(rel))} relative (1e-12 absolute)"
+    )

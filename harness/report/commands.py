@@ -15,6 +15,7 @@ def register(sub) -> None:
 def run(args) -> int:
     from harness.report.devices import build_multi_report, is_multi_device
     from harness.report.publish import REPORTS, build_report
+
     if args.run_dir is not None and is_multi_device(args.run_dir):  # a run over several devices
         index = build_multi_report(args.run_dir, args.out or REPORTS)
     else:

@@ -7,6 +7,7 @@ than as zero. Scene order is the order of first appearance, which is the run's c
 
 from __future__ import annotations
 
+import itertools
 import math
 from dataclasses import dataclass
 
@@ -15,8 +16,15 @@ import pandas as pd
 
 PAPER_SCENES = ("fairy_forest", "conference", "buddha", "thai_statue", "lucy")
 # The paper's build stages in the order of Algorithm 1; stages the run has beyond these follow.
-STAGE_ORDER = ("compute_domain_bits", "count_nonempty_cells", "non_empty_cells", "fill_offsets",
-               "compute_offsets", "compute_prefix_sum", "insert_indices")
+STAGE_ORDER = (
+    "compute_domain_bits",
+    "count_nonempty_cells",
+    "non_empty_cells",
+    "fill_offsets",
+    "compute_offsets",
+    "compute_prefix_sum",
+    "insert_indices",
+)
 
 
 @dataclass(frozen=True)
@@ -36,8 +44,10 @@ class RunData:
             df[col] = df[col].astype(str)
         df["value"] = pd.to_numeric(df["value"], errors="coerce")
         self.df = df
-        self._groups = {k: g["value"].to_numpy(dtype=float)
-                        for k, g in df.groupby(["experiment", "scene", "variant", "metric"], sort=False)}
+        self._groups = {
+            k: g["value"].to_numpy(dtype=float)
+            for k, g in df.groupby(["experiment", "scene", "variant", "metric"], sort=False)
+        }
 
     def values(self, experiment: str, scene: str, variant: str, metric: str) -> np.ndarray:
         v = self._groups.get((experiment, scene, variant, metric))
@@ -72,6 +82,7 @@ class RunData:
             except ValueError:
                 size = 0.0
             return rank, size, found.index(s)
+
         return sorted(found, key=key)
 
     def variants(self, experiment: str, scene: str | None = None, metric: str | None = None) -> list[str]:
@@ -84,9 +95,13 @@ class RunData:
 
     def stages(self, scene: str, variant: str = "compressed") -> list[str]:
         """Stage names of a build, in Algorithm 1's order."""
-        sel = ((self.df["experiment"] == "build") & (self.df["scene"] == scene) & (self.df["variant"] == variant)
-               & self.df["metric"].str.match(r"^stage_.+_s$"))
-        found = list(dict.fromkeys(m[len("stage_"):-len("_s")] for m in self.df.loc[sel, "metric"]))
+        sel = (
+            (self.df["experiment"] == "build")
+            & (self.df["scene"] == scene)
+            & (self.df["variant"] == variant)
+            & self.df["metric"].str.match(r"^stage_.+_s$")
+        )
+        found = list(dict.fromkeys(m[len("stage_") : -len("_s")] for m in self.df.loc[sel, "metric"]))
         known = [s for s in STAGE_ORDER if s in found]
         return known + [s for s in found if s not in known]
 
@@ -94,6 +109,7 @@ class RunData:
 def peer_variants(d: RunData, scene: str) -> list[str]:
     """The Embree peer's modes traced on a scene (render variants embree-<mode>)."""
     from harness.trace.peer import is_peer_variant
+
     return [v for v in d.variants("render", scene, "trace_s") if is_peer_variant(v)]
 
 
@@ -114,8 +130,8 @@ def fps(frame_s: float | None) -> float | None:
 
 @dataclass(frozen=True)
 class Crossing:
-    mx: float          # interpolated Mx where opencl/cpp = 1
-    triangles: float   # interpolated triangle count there
+    mx: float  # interpolated Mx where opencl/cpp = 1
+    triangles: float  # interpolated triangle count there
     between: tuple[float, float]  # the bracketing measured Mx values
     cpp_wins_below: bool  # C++ is faster on the smaller-Mx side of this crossing
 
@@ -123,9 +139,9 @@ class Crossing:
 def crossovers(mx, triangles, opencl_s, cpp_s) -> list[Crossing]:
     """Where the ratio opencl/cpp crosses 1, interpolated linearly in log space between the
     bracketing sweep points (points sorted by Mx; a ratio of exactly 1 counts as a crossing)."""
-    pts = sorted(zip(mx, triangles, opencl_s, cpp_s))
+    pts = sorted(zip(mx, triangles, opencl_s, cpp_s, strict=False))
     out = []
-    for (m0, t0, g0, c0), (m1, t1, g1, c1) in zip(pts, pts[1:]):
+    for (m0, t0, g0, c0), (m1, t1, g1, c1) in itertools.pairwise(pts):
         r0, r1 = math.log(g0 / c0), math.log(g1 / c1)
         if r0 * r1 < 0:
             f = r0 / (r0 - r1)

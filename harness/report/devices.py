@@ -59,18 +59,36 @@ def _scenes(datas: list[RunData], experiment: str) -> list[str]:
 def build_tables(labels: list[str], datas: list[RunData]) -> str:
     parts = []
     for scene in _scenes(datas, "build"):
-        stages = [s for s in STAGE_ORDER if any(d.med("build", scene, "compressed", f"stage_{s}_s") is not None
-                                                 for d in datas)]
+        stages = [
+            s
+            for s in STAGE_ORDER
+            if any(d.med("build", scene, "compressed", f"stage_{s}_s") is not None for d in datas)
+        ]
         rows = [[esc(s)] + [_ms(d.med("build", scene, "compressed", f"stage_{s}_s")) for d in datas] for s in stages]
         layouts: list[str] = []
         for d in datas:
-            layouts += [v for v in d.variants("build", scene) if v not in layouts and d.med("build", scene, v, "build_total_s")]
-        rows += [[f"<b>{esc(v)} total</b>"] + [_ms(d.med("build", scene, v, "build_total_s")) for d in datas]
-                 for v in layouts]
-        tris = next((d.med("build", scene, "compressed", "triangles") for d in datas
-                     if d.med("build", scene, "compressed", "triangles")), None)
-        parts.append(table(["compressed build stage, ms (median)"] + [esc(x) for x in labels], rows,
-                           f"{esc(scene)}" + (f", {count(tris)} triangles" if tris else "")))
+            layouts += [
+                v for v in d.variants("build", scene) if v not in layouts and d.med("build", scene, v, "build_total_s")
+            ]
+        rows += [
+            [f"<b>{esc(v)} total</b>"] + [_ms(d.med("build", scene, v, "build_total_s")) for d in datas]
+            for v in layouts
+        ]
+        tris = next(
+            (
+                d.med("build", scene, "compressed", "triangles")
+                for d in datas
+                if d.med("build", scene, "compressed", "triangles")
+            ),
+            None,
+        )
+        parts.append(
+            table(
+                ["compressed build stage, ms (median)"] + [esc(x) for x in labels],
+                rows,
+                f"{esc(scene)}" + (f", {count(tris)} triangles" if tris else ""),
+            )
+        )
     return "".join(parts) or note("This run has no build rows.")
 
 
@@ -79,38 +97,50 @@ def trace_tables(labels: list[str], datas: list[RunData]) -> str:
     for scene in _scenes(datas, "render"):
         variants: list[str] = []
         for d in datas:
-            variants += [v for v in d.variants("render", scene) if v not in variants and _mrays(d, scene, v)
-                         and not v.startswith("embree")]
+            variants += [
+                v
+                for v in d.variants("render", scene)
+                if v not in variants and _mrays(d, scene, v) and not v.startswith("embree")
+            ]
         best = [max((_mrays(d, scene, v) or 0) for v in variants) for d in datas]
         rows = []
         for v in variants:
             cells = []
-            for d, b in zip(datas, best):
+            for d, b in zip(datas, best, strict=False):
                 m = _mrays(d, scene, v)
                 cells.append("–" if m is None else (f"<b>{m:.2f}</b>" if m == b else f"{m:.2f}"))
-            rows.append([esc(v)] + cells)
-        parts.append(table(["variant, Mrays/s (median trace)"] + [esc(x) for x in labels], rows,
-                           f"{esc(scene)}: the fastest variant on each device in bold"))
+            rows.append([esc(v), *cells])
+        parts.append(
+            table(
+                ["variant, Mrays/s (median trace)"] + [esc(x) for x in labels],
+                rows,
+                f"{esc(scene)}: the fastest variant on each device in bold",
+            )
+        )
     return "".join(parts) or note("This run has no render rows.")
 
 
 def figure5_rows(labels: list[str], datas: list[RunData], report_dirs: list[str]) -> str:
     from harness.report.figsections import crossover_words, figure5_points
+
     rows, imgs = [], []
-    for label, d, rdir in zip(labels, datas, report_dirs):
+    for label, d, rdir in zip(labels, datas, report_dirs, strict=False):
         pts = figure5_points(d)
         if not pts:
             rows.append([esc(label), "no Figure 5 sweep in this run"])
             continue
-        mx, tris, g, c, _ = (list(x) for x in zip(*pts))
+        mx, tris, g, c, _ = (list(x) for x in zip(*pts, strict=False))
         rows.append([esc(label), esc(crossover_words(pts, crossovers(mx, tris, g, c)))])
-        imgs.append(f'<figure><img src="../{esc(rdir)}/figure5.png" alt="Figure 5 on {esc(label)}" '
-                    f'style="max-width:48%"><figcaption>{esc(label)}</figcaption></figure>')
+        imgs.append(
+            f'<figure><img src="../{esc(rdir)}/figure5.png" alt="Figure 5 on {esc(label)}" '
+            f'style="max-width:48%"><figcaption>{esc(label)}</figcaption></figure>'
+        )
     return table(["device", "FILLOFFSETS, OpenCL against single-threaded C++"], rows) + "".join(imgs)
 
 
 def render_page(run_dir: Path, entries: list[dict], out: Path, report_dirs: list[str]) -> None:
     from harness.results import load_run
+
     labels, datas, metas = [], [], []
     for e in entries:
         df, meta = load_run(Path(run_dir).parent / e["run"])
@@ -118,19 +148,33 @@ def render_page(run_dir: Path, entries: list[dict], out: Path, report_dirs: list
         datas.append(RunData(df))
         metas.append(meta)
     bed_rows = []
-    for e, m, rdir in zip(entries, metas, report_dirs):
+    for e, m, rdir in zip(entries, metas, report_dirs, strict=False):
         tb = m.get("testbed", {})
-        bed_rows.append([f'<a href="../{esc(rdir)}/index.html">{esc(e["label"])}</a>', esc(e["spec"]),
-                         esc(tb.get("cl_platform", "")), esc(tb.get("cl_device", "")),
-                         esc(tb.get("cl_driver_version", "")), esc(tb.get("cl_tuning", ""))])
-    body = [section("devices", "Devices", table(["device (its full report)", "spec", "platform", "device", "driver",
-                                                  "tuning"], bed_rows)
-                    + note("Each device ran the same config in its own run, one after another; every number "
-                           "below comes from that device's run. Ratios within a column were measured in one "
-                           "process; between columns they also carry the machine's drift between the runs.")),
-            section("build", "Build stages per device (Table 1)", build_tables(labels, datas)),
-            section("trace", "Trace speed per device (Table 2)", trace_tables(labels, datas)),
-            section("figure5", "Figure 5: the FILLOFFSETS crossover per device", figure5_rows(labels, datas, report_dirs))]
+        bed_rows.append(
+            [
+                f'<a href="../{esc(rdir)}/index.html">{esc(e["label"])}</a>',
+                esc(e["spec"]),
+                esc(tb.get("cl_platform", "")),
+                esc(tb.get("cl_device", "")),
+                esc(tb.get("cl_driver_version", "")),
+                esc(tb.get("cl_tuning", "")),
+            ]
+        )
+    body = [
+        section(
+            "devices",
+            "Devices",
+            table(["device (its full report)", "spec", "platform", "device", "driver", "tuning"], bed_rows)
+            + note(
+                "Each device ran the same config in its own run, one after another; every number "
+                "below comes from that device's run. Ratios within a column were measured in one "
+                "process; between columns they also carry the machine's drift between the runs."
+            ),
+        ),
+        section("build", "Build stages per device (Table 1)", build_tables(labels, datas)),
+        section("trace", "Trace speed per device (Table 2)", trace_tables(labels, datas)),
+        section("figure5", "Figure 5: the FILLOFFSETS crossover per device", figure5_rows(labels, datas, report_dirs)),
+    ]
     (out / "index.html").write_text(page(f"gridbench: {Path(run_dir).name}", "".join(body)))
 
 
@@ -138,6 +182,7 @@ def build_multi_report(run_dir: Path, out_root: Path) -> Path:
     """Every device's report, then the side-by-side page; `<out_root>/latest` points at it."""
     from harness.outputs import check_folder
     from harness.report.publish import build_report, point_latest, replace_folder
+
     run_dir = Path(run_dir).resolve()
     entries = read_devices(run_dir)
     root = check_folder(out_root, "--out")

@@ -11,9 +11,9 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
-import numpy as np  # noqa: E402
-from matplotlib import ticker  # noqa: E402
+import matplotlib.pyplot as plt
+import numpy as np
+from matplotlib import ticker
 
 DPI = 110
 STAGE_COLOURS = ("#4c72b0", "#55a868", "#c44e52", "#8172b2", "#ccb974", "#64b5cd", "#8c8c8c", "#e17c05")
@@ -52,8 +52,15 @@ def figure3(path: Path, scenes: list[str], stages: list[str], shares: np.ndarray
     y = np.arange(len(scenes))[::-1]
     left = np.zeros(len(scenes))
     for j, stage in enumerate(stages):
-        ax.barh(y, shares[:, j], left=left, color=STAGE_COLOURS[j % len(STAGE_COLOURS)], label=stage.replace("_", " "),
-                edgecolor="white", linewidth=0.5)
+        ax.barh(
+            y,
+            shares[:, j],
+            left=left,
+            color=STAGE_COLOURS[j % len(STAGE_COLOURS)],
+            label=stage.replace("_", " "),
+            edgecolor="white",
+            linewidth=0.5,
+        )
         for i, s in enumerate(shares[:, j]):
             if s >= 0.07:
                 ax.text(left[i] + s / 2, y[i], f"{100 * s:.0f}%", ha="center", va="center", fontsize=8, color="white")
@@ -100,8 +107,14 @@ def figure4b(path: Path, labels: list[str], series: dict[str, list], paper: list
     _grouped(ax, labels, series, True, "frames per second (log)")
     if paper and any(p is not None for p in paper):
         x = np.arange(len(labels))
-        ax.scatter(x, [np.nan if p is None else p for p in paper], marker="D", color="black", zorder=5,
-                   label="paper, compressed (GTX 660 Ti)")
+        ax.scatter(
+            x,
+            [np.nan if p is None else p for p in paper],
+            marker="D",
+            color="black",
+            zorder=5,
+            label="paper, compressed (GTX 660 Ti)",
+        )
         ax.legend(fontsize=8)
     ax.set_title(f"Frame rates on {device}", fontsize=10)
     return _save(fig, path)
@@ -110,8 +123,10 @@ def figure4b(path: Path, labels: list[str], series: dict[str, list], paper: list
 def figure5(path: Path, mx, tris, opencl_s, cpp_s, crossings, device: str) -> str:
     """FILLOFFSETS time against Mx and against triangles (log-log), OpenCL vs C++, crossovers marked."""
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2))
-    for ax, x, xlabel, key in ((axes[0], mx, "grid row size Mx (cells)", "mx"),
-                               (axes[1], tris, "triangles", "triangles")):
+    for ax, x, xlabel, key in (
+        (axes[0], mx, "grid row size Mx (cells)", "mx"),
+        (axes[1], tris, "triangles", "triangles"),
+    ):
         order = np.argsort(x)
         xs = np.asarray(x, dtype=float)[order]
         ax.plot(xs, np.asarray(opencl_s)[order] * 1e3, "o-", label=f"OpenCL ({device})")
@@ -119,8 +134,15 @@ def figure5(path: Path, mx, tris, opencl_s, cpp_s, crossings, device: str) -> st
         for c in crossings:
             at = getattr(c, key)
             ax.axvline(at, color="grey", linestyle="--", linewidth=1)
-            ax.text(at, 0.03, f" crossover\n {'Mx' if key == 'mx' else key} ≈ {_short(float(f'{at:.3g}'))}",
-                    transform=ax.get_xaxis_transform(), fontsize=8, color="dimgrey", va="bottom")
+            ax.text(
+                at,
+                0.03,
+                f" crossover\n {'Mx' if key == 'mx' else key} ≈ {_short(float(f'{at:.3g}'))}",
+                transform=ax.get_xaxis_transform(),
+                fontsize=8,
+                color="dimgrey",
+                va="bottom",
+            )
         _log(ax, "x", xs)
         _log(ax, "y", list(np.asarray(opencl_s) * 1e3) + list(np.asarray(cpp_s) * 1e3))
         ax.set_xlabel(xlabel)

@@ -14,27 +14,32 @@ from pathlib import Path
 import matplotlib
 
 matplotlib.use("Agg")
-import matplotlib.pyplot as plt  # noqa: E402
+import matplotlib.pyplot as plt
 
-from harness.perf import history as perf_history  # noqa: E402
-from harness.report import paper  # noqa: E402
-from harness.report.figures import _log as readable_log  # noqa: E402  (the report's log-axis labels)
-from harness.report.html import MISSING, esc, figure, mbytes, ms, note, num, section, table  # noqa: E402
-from harness.testbed import testbed_key  # noqa: E402
+from harness.perf import history as perf_history
+from harness.report import paper
+from harness.report.figures import _log as readable_log
+from harness.report.html import MISSING, esc, figure, mbytes, ms, note, num, section, table
+from harness.testbed import testbed_key
 
 # (experiment, variant, metric, title, formatter): what a change to a kernel moves first.
-MAIN = (("build", "compressed", "bytes_total", "compressed grid memory", mbytes),
-        ("build", "compressed", "build_total_s", "compressed build time (median)", ms),
-        ("render", "compressed", "frame_s", "frame time, compressed (median)", ms),
-        ("render", "compressed", "cells_per_ray", "cells visited per ray", lambda x: num(x, 4)))
-UNIT_SCALE = {"B": (2 ** -20, "MB"), "s": (1e3, "ms")}
+MAIN = (
+    ("build", "compressed", "bytes_total", "compressed grid memory", mbytes),
+    ("build", "compressed", "build_total_s", "compressed build time (median)", ms),
+    ("render", "compressed", "frame_s", "frame time, compressed (median)", ms),
+    ("render", "compressed", "cells_per_ray", "cells visited per ray", lambda x: num(x, 4)),
+)
+UNIT_SCALE = {"B": (2**-20, "MB"), "s": (1e3, "ms")}
 SHOWN = 30  # newest entries drawn
 
 
 def _entries(ctx, run_dir: Path) -> list[dict]:
     key, name = testbed_key(ctx.testbed), Path(ctx.config["path"] or "").name
-    entries = [e for e in perf_history.for_testbed(perf_history.load(perf_history.history_path(run_dir)), key)
-               if Path(e.get("config_path") or "").name == name]
+    entries = [
+        e
+        for e in perf_history.for_testbed(perf_history.load(perf_history.history_path(run_dir)), key)
+        if Path(e.get("config_path") or "").name == name
+    ]
     this = perf_history.entry(run_dir)
     if not any(e.get("run_id") == this["run_id"] for e in entries):
         entries.append(this)
@@ -49,15 +54,24 @@ def _label(e: dict) -> str:
 def _plot(path: Path, entries: list[dict], scenes: list[str]) -> str:
     fig, axes = plt.subplots(2, 2, figsize=(10, 6.4), sharex=True)
     x = list(range(len(entries)))
-    for ax, (exp, var, metric, title, _) in zip(axes.flat, MAIN):
+    for ax, (exp, var, metric, title, _) in zip(axes.flat, MAIN, strict=False):
         unit = ""
         for s in scenes:
-            points = [(i, e["metrics"][k]) for i, e in enumerate(entries) if (k := f"{exp}/{s}/{var}/{metric}") in e["metrics"]]
+            points = [
+                (i, e["metrics"][k])
+                for i, e in enumerate(entries)
+                if (k := f"{exp}/{s}/{var}/{metric}") in e["metrics"]
+            ]
             if points:
                 unit = points[0][1]["unit"]
                 scale = UNIT_SCALE.get(unit, (1.0, unit))[0]
-                ax.plot([i for i, _ in points], [p["median"] * scale for _, p in points], marker="o", ms=3,
-                        label=paper.label(s))
+                ax.plot(
+                    [i for i, _ in points],
+                    [p["median"] * scale for _, p in points],
+                    marker="o",
+                    ms=3,
+                    label=paper.label(s),
+                )
         ax.set_title(title, fontsize=10)
         ax.set_ylabel(UNIT_SCALE.get(unit, (1.0, unit))[1])
         values = [y for line in ax.lines for y in line.get_ydata()]
@@ -78,9 +92,14 @@ def history(ctx, run_dir: Path) -> str:
     where = esc(perf_history.history_path(run_dir))
     scenes = list(dict.fromkeys(k.split("/")[1] for k in entries[-1]["metrics"] if k.startswith("build/")))
     if len(entries) < 2:
-        return section("history", "Performance history", note(
-            f"No earlier run on this testbed with this config in {where}; <code>python -m harness history append "
-            f"RUN_DIR</code> (or <code>make perf-check</code>) records one, and the trend appears here."))
+        return section(
+            "history",
+            "Performance history",
+            note(
+                f"No earlier run on this testbed with this config in {where}; <code>python -m harness history append "
+                f"RUN_DIR</code> (or <code>make perf-check</code>) records one, and the trend appears here."
+            ),
+        )
     png = _plot(ctx.out / "history.png", entries, scenes)
     prev, last = entries[-2], entries[-1]
     rows = []
@@ -91,11 +110,23 @@ def history(ctx, run_dir: Path) -> str:
             if a is None and b is None:
                 continue
             change = esc(f"{b / a - 1:+.1%}") if a and b is not None else MISSING
-            rows.append([esc(title), esc(paper.label(s)), fmt(a) if a is not None else MISSING,
-                         fmt(b) if b is not None else MISSING, change])
-    body = [figure(png, "trend of memory, build time, frame time and cells per ray across runs",
-                   f"The last {len(entries)} runs of this config on this testbed ({esc(ctx.device)}), oldest left, "
-                   f"labelled by commit (+: dirty working tree); medians over each run's repeats, from {where}. "
-                   "Times on a shared machine are noisy: a trend is a hint, an A/B run (make perf-ab) is the test."),
-            table(["metric", "scene", f"previous ({_label(prev)})", f"this run ({_label(last)})", "change"], rows)]
+            rows.append(
+                [
+                    esc(title),
+                    esc(paper.label(s)),
+                    fmt(a) if a is not None else MISSING,
+                    fmt(b) if b is not None else MISSING,
+                    change,
+                ]
+            )
+    body = [
+        figure(
+            png,
+            "trend of memory, build time, frame time and cells per ray across runs",
+            f"The last {len(entries)} runs of this config on this testbed ({esc(ctx.device)}), oldest left, "
+            f"labelled by commit (+: dirty working tree); medians over each run's repeats, from {where}. "
+            "Times on a shared machine are noisy: a trend is a hint, an A/B run (make perf-ab) is the test.",
+        ),
+        table(["metric", "scene", f"previous ({_label(prev)})", f"this run ({_label(last)})", "change"], rows),
+    ]
     return section("history", "Performance history", "\n".join(body))

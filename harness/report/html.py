@@ -11,7 +11,7 @@ import html
 import math
 
 MISSING = '<span class="missing" title="not in this run">—</span>'
-MB = 2 ** 20  # the paper's MB (its 1258.48 MB is its 1.22 GB)
+MB = 2**20  # the paper's MB (its 1258.48 MB is its 1.22 GB)
 
 
 def esc(text) -> str:
@@ -95,8 +95,10 @@ def table(headers: list[str], rows: list[list[str]], caption: str = "", cls: str
     head = "".join(f"<th>{esc(h)}</th>" for h in headers)
     body = "\n".join("<tr>" + "".join(f"<td>{c}</td>" for c in r) + "</tr>" for r in rows)
     cap = f"<caption>{esc(caption)}</caption>" if caption else ""
-    return (f'<div class="scroll"><table class="{esc(cls)}">{cap}<thead><tr>{head}</tr></thead>\n<tbody>\n{body}\n'
-            f"</tbody></table></div>")
+    return (
+        f'<div class="scroll"><table class="{esc(cls)}">{cap}<thead><tr>{head}</tr></thead>\n<tbody>\n{body}\n'
+        f"</tbody></table></div>"
+    )
 
 
 def kv_table(pairs: list[tuple[str, str]], cls: str = "kv") -> str:
@@ -105,8 +107,7 @@ def kv_table(pairs: list[tuple[str, str]], cls: str = "kv") -> str:
 
 
 def figure(src: str, alt: str, caption_html: str) -> str:
-    return (f'<figure><img src="{esc(src)}" alt="{esc(alt)}">'
-            f"<figcaption>{caption_html}</figcaption></figure>")
+    return f'<figure><img src="{esc(src)}" alt="{esc(alt)}"><figcaption>{caption_html}</figcaption></figure>'
 
 
 def note(text_html: str, cls: str = "note") -> str:
@@ -122,7 +123,8 @@ table { border-collapse: collapse; margin: .8em 0; font-size: .92em; }
 th, td { border: 1px solid #d6dbe3; padding: .25em .6em; text-align: right; vertical-align: top; }
 thead th { background: #eef1f5; text-align: center; } td:first-child, tbody th { text-align: left; }
 td { white-space: nowrap; } td:first-child { white-space: normal; } table.text2 td:nth-child(2) { text-align: left; }
-table.kv th { background: #f5f6f8; font-weight: 600; } table.kv td { text-align: left; font-family: ui-monospace, monospace; white-space: normal; overflow-wrap: anywhere; }
+table.kv th { background: #f5f6f8; font-weight: 600; }
+table.kv td { text-align: left; font-family: ui-monospace, monospace; white-space: normal; overflow-wrap: anywhere; }
 tbody tr:nth-child(even) td { background: #f8f9fb; }
 caption { caption-side: bottom; text-align: left; color: #59616c; font-size: .9em; padding-top: .3em; }
 .paper { color: #7a4a00; } .missing { color: #a0a6ae; } .bad { color: #b00020; font-weight: 600; }
@@ -136,9 +138,11 @@ nav ol { columns: 2; } .scroll { overflow-x: auto; } code { font-family: ui-mono
 
 
 def page(title: str, body: str) -> str:
-    return (f'<!DOCTYPE html>\n<html lang="en">\n<head>\n<meta charset="utf-8">\n'
-            f'<meta name="viewport" content="width=device-width, initial-scale=1">\n'
-            f"<title>{esc(title)}</title>\n<style>{CSS}</style>\n</head>\n<body>\n{body}\n</body>\n</html>\n")
+    return (
+        f'<!DOCTYPE html>\n<html lang="en">\n<head>\n<meta charset="utf-8">\n'
+        f'<meta name="viewport" content="width=device-width, initial-scale=1">\n'
+        f"<title>{esc(title)}</title>\n<style>{CSS}</style>\n</head>\n<body>\n{body}\n</body>\n</html>\n"
+    )
 
 
 def section(sid: str, title: str, body: str) -> str:

@@ -21,17 +21,22 @@ def mode_name(variant: str | None) -> str:
 
 def best_of_ours(d: RunData, scene: str) -> str | None:
     """Our variant with the highest paired ratio against the fastest Embree."""
-    rated = [(r, v) for v in d.variants("render", scene, "peer_ratio")
-             if (r := d.med("render", scene, v, "peer_ratio")) is not None]
+    rated = [
+        (r, v)
+        for v in d.variants("render", scene, "peer_ratio")
+        if (r := d.med("render", scene, v, "peer_ratio")) is not None
+    ]
     return max(rated)[1] if rated else None
 
 
 def peer_caption(ctx: Ctx) -> str:
     tb = ctx.testbed
     isa = str(tb.get("embree_targets") or "").replace("(supported)", "").split()
-    return (f"Embree {tb.get('embree_version') or '?'} from C++ ({tb.get('embree_library') or 'libembree4'}; "
-            f"best ISA {isa[-1] if isa else '?'}; native packets {tb.get('embree_native_packets') or '?'}; "
-            f"{tb.get('embree_flags') or 'flags not recorded'})")
+    return (
+        f"Embree {tb.get('embree_version') or '?'} from C++ ({tb.get('embree_library') or 'libembree4'}; "
+        f"best ISA {isa[-1] if isa else '?'}; native packets {tb.get('embree_native_packets') or '?'}; "
+        f"{tb.get('embree_flags') or 'flags not recorded'})"
+    )
 
 
 def headline(ctx: Ctx) -> str | None:
@@ -46,26 +51,53 @@ def headline(ctx: Ctx) -> str | None:
         unc, comp = d.med("build", s, "uncompressed", "bytes_total"), d.med("build", s, "compressed", "bytes_total")
         p_ratio = p["uncompressed_grid_memory_mb"] / p["compressed_grid_memory_mb"] if p else None
         best = best_of_ours(d, s)
-        agree = [a for v in d.variants("render", s, "agreement")
-                 if (a := d.med("render", s, v, "agreement")) is not None]
-        rows.append([esc(paper.label(s)), count(d.med("build", s, "compressed", "triangles")), mbytes(comp),
-                     ratio(unc / comp if unc and comp else None), _paper(ratio(p_ratio)),
-                     ms(d.med("build", s, "compressed", "build_total_s")),
-                     num(fps(d.med("render", s, "compressed", "frame_s")), 3, "fps"),
-                     ratio(d.med("render", s, "compressed", "peer_ratio")), esc(best or MISSING),
-                     ratio(d.med("render", s, best, "peer_ratio") if best else None),
-                     esc(mode_name(fastest_peer(d, s))), pct(min(agree), 3) if agree else MISSING,
-                     pct(d.med("accuracy", s, PAPER_VARIANT, "differ_share"), 4)])
-    return section("headline", "At a glance", table(
-        ["scene", "triangles", "compressed grid", "uncompressed / compressed", "paper", "build (compressed)",
-         "frame rate (paper's walk)", "paper's walk / fastest Embree", "our fastest variant", "it / fastest Embree",
-         "fastest Embree mode", "rays agreeing with Embree (worst variant)",
-         "paper's test: rays differing from float64"], rows,
-        f"Ours on {ctx.device}; ratios are speed against the fastest Embree mode of each scene in this run "
-        f"({peer_caption(ctx)}), from paired frames: above 1 means faster than Embree at its best. Paper columns in "
-        "brown (GTX 660 Ti). The last column is the accuracy experiment's share of rays whose hit differs from the "
-        "float64 reference with the paper's Moller-Trumbore and walk (a dash when the run has no accuracy rows). "
-        "Details in the sections below."))
+        agree = [
+            a for v in d.variants("render", s, "agreement") if (a := d.med("render", s, v, "agreement")) is not None
+        ]
+        rows.append(
+            [
+                esc(paper.label(s)),
+                count(d.med("build", s, "compressed", "triangles")),
+                mbytes(comp),
+                ratio(unc / comp if unc and comp else None),
+                _paper(ratio(p_ratio)),
+                ms(d.med("build", s, "compressed", "build_total_s")),
+                num(fps(d.med("render", s, "compressed", "frame_s")), 3, "fps"),
+                ratio(d.med("render", s, "compressed", "peer_ratio")),
+                esc(best or MISSING),
+                ratio(d.med("render", s, best, "peer_ratio") if best else None),
+                esc(mode_name(fastest_peer(d, s))),
+                pct(min(agree), 3) if agree else MISSING,
+                pct(d.med("accuracy", s, PAPER_VARIANT, "differ_share"), 4),
+            ]
+        )
+    return section(
+        "headline",
+        "At a glance",
+        table(
+            [
+                "scene",
+                "triangles",
+                "compressed grid",
+                "uncompressed / compressed",
+                "paper",
+                "build (compressed)",
+                "frame rate (paper's walk)",
+                "paper's walk / fastest Embree",
+                "our fastest variant",
+                "it / fastest Embree",
+                "fastest Embree mode",
+                "rays agreeing with Embree (worst variant)",
+                "paper's test: rays differing from float64",
+            ],
+            rows,
+            f"Ours on {ctx.device}; ratios are speed against the fastest Embree mode of each scene in this run "
+            f"({peer_caption(ctx)}), from paired frames: above 1 means faster than Embree at its best. "
+            "Paper columns in brown (GTX 660 Ti). The last column is the accuracy experiment's share of rays "
+            "whose hit differs from the float64 reference with the paper's Moller-Trumbore and walk (a dash when "
+            "the run has no accuracy rows). Details in the sections below.",
+        ),
+    )
 
 
 def peer_section(ctx: Ctx) -> str | None:
@@ -75,22 +107,35 @@ def peer_section(ctx: Ctx) -> str | None:
     for s in d.scenes("render"):
         best = fastest_peer(d, s)
         rays = d.med("render", s, "compressed", "rays") or next(
-            (r for v in d.variants("render", s, "rays") if (r := d.med("render", s, v, "rays"))), None)
+            (r for v in d.variants("render", s, "rays") if (r := d.med("render", s, v, "rays"))), None
+        )
         tris = d.med("build", s, "compressed", "triangles")
         for v in peer_variants(d, s):
             t, nbytes = d.med("render", s, v, "trace_s"), d.med("render", s, v, "bytes_total")
-            rows.append([esc(paper.label(s)), esc(mode_name(v) + (" (fastest)" if v == best else "")),
-                         num(rays / t / 1e6 if rays and t else None, 3, "M/s"),
-                         ms(d.med("render", s, v, "bvh_build_s")),
-                         mbytes(nbytes), num(nbytes / tris if nbytes and tris else None, 3, "B")])
+            rows.append(
+                [
+                    esc(paper.label(s)),
+                    esc(mode_name(v) + (" (fastest)" if v == best else "")),
+                    num(rays / t / 1e6 if rays and t else None, 3, "M/s"),
+                    ms(d.med("render", s, v, "bvh_build_s")),
+                    mbytes(nbytes),
+                    num(nbytes / tris if nbytes and tris else None, 3, "B"),
+                ]
+            )
     if not rows:
         return None
-    return section("peer", "The speed peer: Embree from C++", table(
-        ["scene", "mode", "primary rays", "BVH build", "Embree memory", "per triangle"], rows,
-        f"{peer_caption(ctx)}, on the run's primary rays in tile order (16 consecutive rays are a 4 x 4 pixel "
-        "block). A mode is <packet><c|i>-<robust|fast>-<quality>: rays per "
-        "call (rtcIntersect1/4/8/16), coherent or incoherent query flag, robust mode on or off, BVH build "
-        "quality. Times are C++ steady_clock wall time on all cores (median of the frames), the build is "
-        "rtcCommitScene; memory is Embree's own count (device memory monitor): geometry plus BVH. Embree's "
-        "documentation recommends 16-ray packets with the coherent flag for primary rays; the fastest mode is the "
-        "peer of every ratio in this report."))
+    return section(
+        "peer",
+        "The speed peer: Embree from C++",
+        table(
+            ["scene", "mode", "primary rays", "BVH build", "Embree memory", "per triangle"],
+            rows,
+            f"{peer_caption(ctx)}, on the run's primary rays in tile order (16 consecutive rays are a 4 x 4 pixel "
+            "block). A mode is <packet><c|i>-<robust|fast>-<quality>: rays per "
+            "call (rtcIntersect1/4/8/16), coherent or incoherent query flag, robust mode on or off, BVH build "
+            "quality. Times are C++ steady_clock wall time on all cores (median of the frames), the build is "
+            "rtcCommitScene; memory is Embree's own count (device memory monitor): geometry plus BVH. Embree's "
+            "documentation recommends 16-ray packets with the coherent flag for primary rays; the fastest mode is the "
+            "peer of every ratio in this report.",
+        ),
+    )

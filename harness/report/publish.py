@@ -15,18 +15,29 @@ from pathlib import Path
 
 from harness import ROOT
 from harness.errors import GridbenchError
+from harness.outputs import check_folder
 from harness.report import accuracy, effects, figsections, history, peer, sections, variants
 from harness.report.data import RunData
 from harness.report.html import esc, page
-from harness.outputs import check_folder
 from harness.results import latest_run, load_run
 
 REPORTS = ROOT / "reports"
 RAW = ("results.csv", "meta.json")
-TITLES = {"headline": "At a glance", "peer": "The speed peer: Embree from C++", "table2": "Table 2", "table1": "Table 1", "figure3": "Figure 3", "figure4": "Figure 4",
-          "figure5": "Figure 5", "figure1": "Figure 1", "agreement": "Agreement with Embree",
-          "accuracy": "Accuracy", "variants": "Beyond the paper: build and trace speed", "effects": "Effects",
-          "history": "Performance history"}
+TITLES = {
+    "headline": "At a glance",
+    "peer": "The speed peer: Embree from C++",
+    "table2": "Table 2",
+    "table1": "Table 1",
+    "figure3": "Figure 3",
+    "figure4": "Figure 4",
+    "figure5": "Figure 5",
+    "figure1": "Figure 1",
+    "agreement": "Agreement with Embree",
+    "accuracy": "Accuracy",
+    "variants": "Beyond the paper: build and trace speed",
+    "effects": "Effects",
+    "history": "Performance history",
+}
 
 
 def render(run_dir: Path, out: Path, df, meta: dict) -> None:
@@ -38,10 +49,17 @@ def render(run_dir: Path, out: Path, df, meta: dict) -> None:
     if ctx.config["text"]:
         (out / "config.toml").write_text(ctx.config["text"])
         raw.append("config.toml")
-    built = {"headline": peer.headline(ctx), "table2": sections.table2(ctx), "table1": sections.table1(ctx), "figure3": figsections.figure3(ctx),
-             "figure4": figsections.figure4(ctx), "figure5": figsections.figure5(ctx),
-             "figure1": figsections.figure1(ctx, run_dir), "agreement": sections.agreement(ctx),
-             "peer": peer.peer_section(ctx)}
+    built = {
+        "headline": peer.headline(ctx),
+        "table2": sections.table2(ctx),
+        "table1": sections.table1(ctx),
+        "figure3": figsections.figure3(ctx),
+        "figure4": figsections.figure4(ctx),
+        "figure5": figsections.figure5(ctx),
+        "figure1": figsections.figure1(ctx, run_dir),
+        "agreement": sections.agreement(ctx),
+        "peer": peer.peer_section(ctx),
+    }
     beyond = variants.variants(ctx)  # our variants: shown when the run measured them, never "missing"
     if beyond is not None:
         built["variants"] = beyond
@@ -56,14 +74,19 @@ def render(run_dir: Path, out: Path, df, meta: dict) -> None:
     toc = "".join(f'<li><a href="#{k}">{esc(TITLES[k])}</a></li>' for k, v in built.items() if v)
     asked = meta.get("artefacts")
     why = f" The run asked for: {', '.join(asked)}." if isinstance(asked, list) and asked else ""
-    gap = (f'<p class="warn">Not in this run (no rows): {esc(", ".join(missing))}.{esc(why)}</p>' if missing else "")
-    body = [f"<h1>gridbench report: {esc(run_dir.name)}</h1>",
-            "<p>Reproduction of “Compressed Grids for GPU Ray Tracing of Large Models”: the paper's published "
-            "numbers (brown) beside this run's.</p>",
-            f"<nav><ol>{toc}<li><a href=\"#raw\">Raw results</a></li></ol></nav>", gap,
-            *([built["headline"]] if built["headline"] else []), sections.header(ctx), sections.differences(ctx),
-            *(v for k, v in built.items() if v and k != "headline"),
-            sections.raw(ctx, raw)]
+    gap = f'<p class="warn">Not in this run (no rows): {esc(", ".join(missing))}.{esc(why)}</p>' if missing else ""
+    body = [
+        f"<h1>gridbench report: {esc(run_dir.name)}</h1>",
+        "<p>Reproduction of “Compressed Grids for GPU Ray Tracing of Large Models”: the paper's published "
+        "numbers (brown) beside this run's.</p>",
+        f'<nav><ol>{toc}<li><a href="#raw">Raw results</a></li></ol></nav>',
+        gap,
+        *([built["headline"]] if built["headline"] else []),
+        sections.header(ctx),
+        sections.differences(ctx),
+        *(v for k, v in built.items() if v and k != "headline"),
+        sections.raw(ctx, raw),
+    ]
     (out / "index.html").write_text(page(f"gridbench report {run_dir.name}", "\n".join(body)), encoding="utf-8")
 
 
@@ -105,8 +128,10 @@ def build_report(run_dir: str | Path | None = None, out_root: str | Path = REPOR
     root = check_folder(out_root, "--out")
     final = root / run_dir.name
     if final.exists() and not _same_run(final, run_dir):
-        raise GridbenchError(f"{final} holds the report of a different run with the same id; "
-                             f"refusing to overwrite it (move it away or choose another --out)")
+        raise GridbenchError(
+            f"{final} holds the report of a different run with the same id; "
+            f"refusing to overwrite it (move it away or choose another --out)"
+        )
     replace_folder(final, lambda tmp: render(run_dir, tmp, df, meta))
     point_latest(root, final)
     return final / "index.html"

@@ -10,13 +10,30 @@ from pathlib import Path
 
 from harness.report import paper
 from harness.report.data import RunData, base_scene, fastest_peer, fps
-from harness.report.html import (MISSING, count, esc, exact, small, kv_table, mbytes, ms, note, num, paper_mb, pct, printed, ratio,
-                                 section, table)
+from harness.report.html import (
+    MISSING,
+    count,
+    esc,
+    exact,
+    kv_table,
+    mbytes,
+    ms,
+    note,
+    num,
+    paper_mb,
+    pct,
+    printed,
+    ratio,
+    section,
+    small,
+    table,
+)
 
 
 @dataclass
 class Ctx:
     """What every section reads: the rows, the run's meta and where the report is being written."""
+
     data: RunData
     meta: dict
     run_id: str
@@ -34,7 +51,11 @@ class Ctx:
         c, m = self.meta.get("config"), self.meta
         if isinstance(c, dict):
             return {"path": c.get("path", ""), "hash": c.get("hash", c.get("text_hash", "")), "text": c.get("text", "")}
-        return {"path": c or m.get("config_path", ""), "hash": m.get("config_hash", ""), "text": m.get("config_text", "")}
+        return {
+            "path": c or m.get("config_path", ""),
+            "hash": m.get("config_hash", ""),
+            "text": m.get("config_text", ""),
+        }
 
     @property
     def config_toml(self) -> dict:
@@ -54,25 +75,39 @@ def _paper(text: str) -> str:
 
 def header(ctx: Ctx) -> str:
     tb, cfg, m = ctx.testbed, ctx.config, ctx.meta
-    run = kv_table([("run id", esc(ctx.run_id)), ("config", esc(cfg["path"] or "—")),
-                    ("config hash", esc(cfg["hash"] or "—")),
-                    ("started", esc(m.get("started", "—"))), ("finished", esc(m.get("finished", "—"))),
-                    ("status", esc(m.get("status", "—"))),
-                    ("artefacts requested", esc(", ".join(m.get("artefacts", [])) or "—"))])
-    pocl = tb.get("version_pocl-binary-distribution") or (tb.get("cl_platform_version", "") if "pocl" in
-                                                          str(tb.get("cl_platform_version", "")).lower() else "")
-    libs = ", ".join(f"{k[len('version_'):]} {v}" for k, v in sorted(tb.items()) if k.startswith("version_") and v)
+    run = kv_table(
+        [
+            ("run id", esc(ctx.run_id)),
+            ("config", esc(cfg["path"] or "—")),
+            ("config hash", esc(cfg["hash"] or "—")),
+            ("started", esc(m.get("started", "—"))),
+            ("finished", esc(m.get("finished", "—"))),
+            ("status", esc(m.get("status", "—"))),
+            ("artefacts requested", esc(", ".join(m.get("artefacts", [])) or "—")),
+        ]
+    )
+    pocl = tb.get("version_pocl-binary-distribution") or (
+        tb.get("cl_platform_version", "") if "pocl" in str(tb.get("cl_platform_version", "")).lower() else ""
+    )
+    libs = ", ".join(f"{k[len('version_') :]} {v}" for k, v in sorted(tb.items()) if k.startswith("version_") and v)
     dirty = str(tb.get("git_dirty", "")).lower() == "true"
-    commit = esc(tb.get("git_commit", "") or "unknown") + (' <span class="bad">(dirty working tree)</span>' if dirty
-                                                             else " (clean)")
-    rows = [("CPU", tb.get("cpu")), ("cores", tb.get("cpu_cores")),
-            ("memory", f"{tb['memory_gib']} GiB" if tb.get("memory_gib") else None), ("OS", tb.get("os")),
-            ("Python", tb.get("python")),
-            ("OpenCL platform", " ".join(str(tb.get(k, "")) for k in ("cl_platform", "cl_platform_version")).strip()),
-            ("OpenCL device", " ".join(str(tb.get(k, "")) for k in ("cl_device", "cl_device_version")).strip()),
-            ("OpenCL driver", tb.get("cl_driver_version")), ("compute units", tb.get("cl_compute_units")),
-            ("PoCL version", pocl), ("POCL_*/PYOPENCL_* settings", tb.get("pocl_settings") or "none"),
-            ("libraries", libs)]
+    commit = esc(tb.get("git_commit", "") or "unknown") + (
+        ' <span class="bad">(dirty working tree)</span>' if dirty else " (clean)"
+    )
+    rows = [
+        ("CPU", tb.get("cpu")),
+        ("cores", tb.get("cpu_cores")),
+        ("memory", f"{tb['memory_gib']} GiB" if tb.get("memory_gib") else None),
+        ("OS", tb.get("os")),
+        ("Python", tb.get("python")),
+        ("OpenCL platform", " ".join(str(tb.get(k, "")) for k in ("cl_platform", "cl_platform_version")).strip()),
+        ("OpenCL device", " ".join(str(tb.get(k, "")) for k in ("cl_device", "cl_device_version")).strip()),
+        ("OpenCL driver", tb.get("cl_driver_version")),
+        ("compute units", tb.get("cl_compute_units")),
+        ("PoCL version", pocl),
+        ("POCL_*/PYOPENCL_* settings", tb.get("pocl_settings") or "none"),
+        ("libraries", libs),
+    ]
     testbed = kv_table([(k, esc(v) if v else MISSING) for k, v in rows] + [("git commit", commit)])
     return section("run", "Run", run) + "\n" + section("testbed", "Testbed", testbed)
 
@@ -81,14 +116,19 @@ def differences(ctx: Ctx) -> str:
     tb, ref = ctx.testbed, paper.reference()
     cfg = ctx.config_toml
     platform = str(tb.get("cl_platform", "OpenCL"))
-    kind = ("PoCL: OpenCL on the CPU" if "portable computing" in platform.lower() or "pocl" in platform.lower()
-            else platform)
-    items = [f"<li><b>Device.</b> This run: {esc(ctx.device)} ({esc(kind)}) on {esc(tb.get('cpu', 'an unknown CPU'))}. "
-             f"Paper: a {esc(ref['testbed']['gpu'])} GPU ({esc(ref['testbed']['gpu_memory'])}) in a "
-             f"{esc(ref['testbed']['cpu'])} machine. Absolute times are not comparable; ratios measured in "
-             f"the same run (OpenCL vs C++, grid vs Embree) are.</li>",
-             "<li><b>Scenes.</b> Procedural stand-ins generated to the paper's triangle counts, not the real "
-             "scans (Fairy Forest, Conference, Stanford Buddha, Thai Statue, Lucy).</li>"]
+    kind = (
+        "PoCL: OpenCL on the CPU"
+        if "portable computing" in platform.lower() or "pocl" in platform.lower()
+        else platform
+    )
+    items = [
+        f"<li><b>Device.</b> This run: {esc(ctx.device)} ({esc(kind)}) on {esc(tb.get('cpu', 'an unknown CPU'))}. "
+        f"Paper: a {esc(ref['testbed']['gpu'])} GPU ({esc(ref['testbed']['gpu_memory'])}) in a "
+        f"{esc(ref['testbed']['cpu'])} machine. Absolute times are not comparable; ratios measured in "
+        f"the same run (OpenCL vs C++, grid vs Embree) are.</li>",
+        "<li><b>Scenes.</b> Procedural stand-ins generated to the paper's triangle counts, not the real "
+        "scans (Fairy Forest, Conference, Stanford Buddha, Thai Statue, Lucy).</li>",
+    ]
     scales = {str(s.get("name")): float(s.get("scale", 1.0)) for s in cfg.get("scenes", []) if isinstance(s, dict)}
     render, grid = cfg.get("render", {}), cfg.get("grid", {})
     if render.get("size") and int(render["size"]) != 1024:
@@ -97,15 +137,28 @@ def differences(ctx: Ctx) -> str:
         items.append(f"<li><b>Grid density.</b> ρ = {esc(grid['rho'])} instead of the paper's 5.</li>")
     small = {k: v for k, v in scales.items() if v < 1}
     if small:
-        items.append("<li><b>Scale.</b> " + esc(", ".join(f"{paper.label(k)} at {v:g}" for k, v in small.items()))
-                     + " of the paper's triangle count: a smaller grid, so times and ratios move.</li>")
+        items.append(
+            "<li><b>Scale.</b> "
+            + esc(", ".join(f"{paper.label(k)} at {v:g}" for k, v in small.items()))
+            + " of the paper's triangle count: a smaller grid, so times and ratios move.</li>"
+        )
     rows = []
     for s in ctx.data.scenes("build"):
         ours, theirs = ctx.data.med("build", s, "compressed", "triangles"), paper.table2(base_scene(s)).get("triangles")
-        rows.append([esc(paper.label(s)), count(ours), _paper(count(theirs)),
-                     pct(ours / theirs, 2) if ours and theirs else MISSING,
-                     esc(f"{scales[s]:g}") if s in scales else MISSING])
-    tbl = table(["scene", "triangles (ours)", "triangles (paper)", "ours / paper", "configured scale"], rows) if rows else ""
+        rows.append(
+            [
+                esc(paper.label(s)),
+                count(ours),
+                _paper(count(theirs)),
+                pct(ours / theirs, 2) if ours and theirs else MISSING,
+                esc(f"{scales[s]:g}") if s in scales else MISSING,
+            ]
+        )
+    tbl = (
+        table(["scene", "triangles (ours)", "triangles (paper)", "ours / paper", "configured scale"], rows)
+        if rows
+        else ""
+    )
     return section("differences", "How this run differs from the paper", f"<ul>{''.join(items)}</ul>{tbl}")
 
 
@@ -126,35 +179,101 @@ def table2(ctx: Ctx) -> str | None:
         peer = fastest_peer(d, s)
         embree, compact = d.med("render", s, peer, "bytes_total") if peer else None, _mem(ctx, s, "compact")
         rank = _mem(ctx, s, "rank")
-        mem.append([esc(paper.label(s)), count(d.med("build", s, "compressed", "triangles")), _paper(count(p.get("triangles"))),
-                    mbytes(_mem(ctx, s, "scene")), _paper(paper_mb(p.get("scene_memory_mb"))),
-                    mbytes(unc), _paper(paper_mb(p.get("uncompressed_grid_memory_mb"))),
-                    mbytes(comp), _paper(paper_mb(p.get("compressed_grid_memory_mb"))),
-                    ratio(unc / comp if unc and comp else None), _paper(ratio(p_ratio))])
-        other.append([esc(paper.label(s)), mbytes(comp), mbytes(compact), ratio(compact / comp if compact and comp else None),
-                      mbytes(rank), ratio(rank / comp if rank and comp else None),
-                      mbytes(embree), ratio(embree / comp if embree and comp else None),
-                      esc(peer.removeprefix("embree-") if peer else MISSING)])
+        mem.append(
+            [
+                esc(paper.label(s)),
+                count(d.med("build", s, "compressed", "triangles")),
+                _paper(count(p.get("triangles"))),
+                mbytes(_mem(ctx, s, "scene")),
+                _paper(paper_mb(p.get("scene_memory_mb"))),
+                mbytes(unc),
+                _paper(paper_mb(p.get("uncompressed_grid_memory_mb"))),
+                mbytes(comp),
+                _paper(paper_mb(p.get("compressed_grid_memory_mb"))),
+                ratio(unc / comp if unc and comp else None),
+                _paper(ratio(p_ratio)),
+            ]
+        )
+        other.append(
+            [
+                esc(paper.label(s)),
+                mbytes(comp),
+                mbytes(compact),
+                ratio(compact / comp if compact and comp else None),
+                mbytes(rank),
+                ratio(rank / comp if rank and comp else None),
+                mbytes(embree),
+                ratio(embree / comp if embree and comp else None),
+                esc(peer.removeprefix("embree-") if peer else MISSING),
+            ]
+        )
         frame = d.med("render", s, "compressed", "frame_s")
-        speed.append([esc(paper.label(s)), ms(d.med("build", s, "compressed", "build_total_s")),
-                      _paper(printed(p.get("build_time_ms"), "ms", 2)), ms(d.med("build", s, "rank", "build_total_s")),
-                      num(fps(frame), 3, "fps"), _paper(printed(p.get("frame_rate_fps"), "fps", 2)),
-                      num(fps(d.med("render", s, "rank", "frame_s")), 3, "fps")])
-    body = [table(["scene", "triangles", "paper", "scene memory", "paper", "uncompressed grid", "paper",
-                   "compressed grid", "paper", "uncompressed / compressed", "paper"], mem,
-                  "Memory. Ours: bytes of the arrays actually allocated, 1 MB = 2^20 B. Uncompressed = KS09 "
-                  "(8 B per cell + L); compressed = D + O + H + L. Paper columns in brown (GTX 660 Ti)."),
-            table(["scene", "compressed grid", "compact grid [LD08]", "compact / compressed", "rank grid (ours)",
-                   "rank / compressed", "Embree BVH + geometry", "Embree / compressed", "Embree mode"], other,
-                  "Other structures of this run: the compact grid is 4 (M + 1) + L; the rank grid, our variant "
-                  "with no FILLOFFSETS, is D + R (a prefix count per 256 cells) + C (nonEmpty + 1) + L; "
-                  "Embree's is its own count (device memory monitor) of geometry plus BVH for the fastest mode "
-                  "(the paper gives none of them).")]
-    body.append(table(["scene", "build time, compressed", "paper (GTX 660 Ti)", "build time, rank",
-                       "frame rate, compressed", "paper (GTX 660 Ti)", "frame rate, rank"], speed,
-                      f"Ours on {ctx.device}. Build time: median of the build's total over the repeats "
-                      "(compressed: FILLOFFSETS on OpenCL; rank: no FILLOFFSETS, a popcount scan instead). "
-                      "Frame rate: 1 / median frame time, the same traversal for both."))
+        speed.append(
+            [
+                esc(paper.label(s)),
+                ms(d.med("build", s, "compressed", "build_total_s")),
+                _paper(printed(p.get("build_time_ms"), "ms", 2)),
+                ms(d.med("build", s, "rank", "build_total_s")),
+                num(fps(frame), 3, "fps"),
+                _paper(printed(p.get("frame_rate_fps"), "fps", 2)),
+                num(fps(d.med("render", s, "rank", "frame_s")), 3, "fps"),
+            ]
+        )
+    body = [
+        table(
+            [
+                "scene",
+                "triangles",
+                "paper",
+                "scene memory",
+                "paper",
+                "uncompressed grid",
+                "paper",
+                "compressed grid",
+                "paper",
+                "uncompressed / compressed",
+                "paper",
+            ],
+            mem,
+            "Memory. Ours: bytes of the arrays actually allocated, 1 MB = 2^20 B. Uncompressed = KS09 "
+            "(8 B per cell + L); compressed = D + O + H + L. Paper columns in brown (GTX 660 Ti).",
+        ),
+        table(
+            [
+                "scene",
+                "compressed grid",
+                "compact grid [LD08]",
+                "compact / compressed",
+                "rank grid (ours)",
+                "rank / compressed",
+                "Embree BVH + geometry",
+                "Embree / compressed",
+                "Embree mode",
+            ],
+            other,
+            "Other structures of this run: the compact grid is 4 (M + 1) + L; the rank grid, our variant "
+            "with no FILLOFFSETS, is D + R (a prefix count per 256 cells) + C (nonEmpty + 1) + L; "
+            "Embree's is its own count (device memory monitor) of geometry plus BVH for the fastest mode "
+            "(the paper gives none of them).",
+        ),
+    ]
+    body.append(
+        table(
+            [
+                "scene",
+                "build time, compressed",
+                "paper (GTX 660 Ti)",
+                "build time, rank",
+                "frame rate, compressed",
+                "paper (GTX 660 Ti)",
+                "frame rate, rank",
+            ],
+            speed,
+            f"Ours on {ctx.device}. Build time: median of the build's total over the repeats "
+            "(compressed: FILLOFFSETS on OpenCL; rank: no FILLOFFSETS, a popcount scan instead). "
+            "Frame rate: 1 / median frame time, the same traversal for both.",
+        )
+    )
     if not d.has("render", "frame_s"):
         body.append(note("Frame rates are missing: this run has no render rows (experiment “render”).", "warn"))
     return section("table2", "Table 2: scene statistics, memory and performance", "\n".join(body))
@@ -169,28 +288,65 @@ def table1(ctx: Ctx) -> str | None:
     for s in scenes:
         p = paper.table1(base_scene(s))
         total = d.med("build", s, "compressed", "build_total_s")
-        gpu_fill, cpp_fill = (d.med("build", s, "compressed", "stage_fill_offsets_s"),
-                              d.med("build", s, "cpp", "fill_offsets_s"))
+        gpu_fill, cpp_fill = (
+            d.med("build", s, "compressed", "stage_fill_offsets_s"),
+            d.med("build", s, "cpp", "fill_offsets_s"),
+        )
         cpp_total = total - gpu_fill + cpp_fill if gpu_fill is not None and cpp_fill is not None else None
-        rows.append([esc(paper.label(s)), ms(total), _paper(printed(p.get("compressed_build_fill_gpu_ms"), "ms")),
-                     ms(cpp_total), _paper(printed(p.get("compressed_build_fill_cpu_ms"), "ms")),
-                     ratio(total / cpp_total if cpp_total else None),
-                     _paper(ratio(p["compressed_build_fill_gpu_ms"] / p["compressed_build_fill_cpu_ms"])
-                            if "compressed_build_fill_cpu_ms" in p else MISSING),
-                     num(fps(d.med("render", s, "compressed", "frame_s")), 3, "fps"),
-                     _paper(printed(p.get("compressed_fps"), "fps"))])
+        rows.append(
+            [
+                esc(paper.label(s)),
+                ms(total),
+                _paper(printed(p.get("compressed_build_fill_gpu_ms"), "ms")),
+                ms(cpp_total),
+                _paper(printed(p.get("compressed_build_fill_cpu_ms"), "ms")),
+                ratio(total / cpp_total if cpp_total else None),
+                _paper(
+                    ratio(p["compressed_build_fill_gpu_ms"] / p["compressed_build_fill_cpu_ms"])
+                    if "compressed_build_fill_cpu_ms" in p
+                    else MISSING
+                ),
+                num(fps(d.med("render", s, "compressed", "frame_s")), 3, "fps"),
+                _paper(printed(p.get("compressed_fps"), "fps")),
+            ]
+        )
         if p:
-            peers.append([esc(paper.label(s)), _paper(printed(p.get("grid_build_ms"), "ms")),
-                          _paper(printed(p.get("grid_fps"), "fps")), _paper(printed(p.get("two_level_build_ms"), "ms")),
-                          _paper(printed(p.get("two_level_fps"), "fps"))])
-    body = [table(["scene", "build, FILLOFFSETS on OpenCL", "paper, on GPU", "build, FILLOFFSETS in C++",
-                   "paper, on CPU", "OpenCL / C++ build", "paper GPU / CPU", "frame rate", "paper"], rows,
-                  f"Ours on {ctx.device}: compressed build total (median); the C++ column replaces the OpenCL "
-                  "FILLOFFSETS median by the single-threaded C++ median. Paper: GTX 660 Ti.")]
+            peers.append(
+                [
+                    esc(paper.label(s)),
+                    _paper(printed(p.get("grid_build_ms"), "ms")),
+                    _paper(printed(p.get("grid_fps"), "fps")),
+                    _paper(printed(p.get("two_level_build_ms"), "ms")),
+                    _paper(printed(p.get("two_level_fps"), "fps")),
+                ]
+            )
+    body = [
+        table(
+            [
+                "scene",
+                "build, FILLOFFSETS on OpenCL",
+                "paper, on GPU",
+                "build, FILLOFFSETS in C++",
+                "paper, on CPU",
+                "OpenCL / C++ build",
+                "paper GPU / CPU",
+                "frame rate",
+                "paper",
+            ],
+            rows,
+            f"Ours on {ctx.device}: compressed build total (median); the C++ column replaces the OpenCL "
+            "FILLOFFSETS median by the single-threaded C++ median. Paper: GTX 660 Ti.",
+        )
+    ]
     if peers:
         body.append("<h3>The paper's peers, as it quotes them</h3>")
-        body.append(table(["scene", "Grid [KS09] build (GTX 280)", "fps", "2lvl Grid [KBS11] build (GTX 470)", "fps"],
-                          peers, "Not measured here; the Thai Statue frame rates were not specified in those articles."))
+        body.append(
+            table(
+                ["scene", "Grid [KS09] build (GTX 280)", "fps", "2lvl Grid [KBS11] build (GTX 470)", "fps"],
+                peers,
+                "Not measured here; the Thai Statue frame rates were not specified in those articles.",
+            )
+        )
     if not d.has("build", "fill_offsets_s"):
         body.append(note("The C++ FILLOFFSETS rows (variant “cpp”) are missing, so the C++ column is empty.", "warn"))
     if not d.has("render", "frame_s"):
@@ -205,17 +361,38 @@ def agreement(ctx: Ctx) -> str | None:
         for v in d.variants("render", s, "agreement"):
             a = d.med("render", s, v, "agreement")
             cell = pct(a, 3)
-            rows.append([esc(paper.label(s)), esc(v), f'<span class="bad">{cell}</span>' if a is not None and a < 0.999
-                         else cell, small(d.med("render", s, v, "max_t_diff_rel")),
-                         exact(d.med("render", s, v, "rays")), num(d.med("render", s, v, "cells_per_ray"), 3),
-                         num(d.med("render", s, v, "tris_per_ray"), 3)])
+            rows.append(
+                [
+                    esc(paper.label(s)),
+                    esc(v),
+                    f'<span class="bad">{cell}</span>' if a is not None and a < 0.999 else cell,
+                    small(d.med("render", s, v, "max_t_diff_rel")),
+                    exact(d.med("render", s, v, "rays")),
+                    num(d.med("render", s, v, "cells_per_ray"), 3),
+                    num(d.med("render", s, v, "tris_per_ray"), 3),
+                ]
+            )
     if not rows:
         return None
-    return section("agreement", "Agreement with Embree", table(
-        ["scene", "layout", "rays agreeing with Embree", "max |t − t_embree| / diagonal", "rays",
-         "cells per ray", "triangles per ray"], rows,
-        "A ray agrees when its hit/miss and triangle id equal Embree's on the same ray buffer; "
-        "below 99.9 % is flagged. The t difference is over rays whose ids differ.", "text2"))
+    return section(
+        "agreement",
+        "Agreement with Embree",
+        table(
+            [
+                "scene",
+                "layout",
+                "rays agreeing with Embree",
+                "max |t − t_embree| / diagonal",
+                "rays",
+                "cells per ray",
+                "triangles per ray",
+            ],
+            rows,
+            "A ray agrees when its hit/miss and triangle id equal Embree's on the same ray buffer; "
+            "below 99.9 % is flagged. The t difference is over rays whose ids differ.",
+            "text2",
+        ),
+    )
 
 
 def raw(ctx: Ctx, files: list[str]) -> str:

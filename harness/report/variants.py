@@ -33,8 +33,11 @@ def _div(a, b):
 def variants(ctx: Ctx) -> str | None:
     d = ctx.data
     scenes = d.scenes("build")
-    other = [v for v in ("compressed_decreasing", "compressed_increasing")
-             if any(d.med("build", s, v, "nh") is not None for s in scenes)]
+    other = [
+        v
+        for v in ("compressed_decreasing", "compressed_increasing")
+        if any(d.med("build", s, v, "nh") is not None for s in scenes)
+    ]
     if not scenes or not (other or any(d.med("build", s, "rank", "build_total_s") for s in scenes)):
         return None
     ffd = other[0] if other else "compressed_decreasing"
@@ -43,45 +46,102 @@ def variants(ctx: Ctx) -> str | None:
         fill = d.med("build", s, "compressed", "stage_fill_offsets_s")
         fill_other = d.med("build", s, ffd, "stage_fill_offsets_s")
         cpp = d.med("build", s, "cpp", "fill_offsets_s")
-        rank_fill = _sum(d.med("build", s, "rank", "stage_count_block_bits_s"),
-                         d.med("build", s, "rank", "stage_scan_block_bits_s"))
+        rank_fill = _sum(
+            d.med("build", s, "rank", "stage_count_block_bits_s"), d.med("build", s, "rank", "stage_scan_block_bits_s")
+        )
         best = min((v for v in (fill, fill_other, rank_fill) if v is not None), default=None)
-        fill_rows.append([esc(paper.label(s)), ms(fill), count(d.med("build", s, "compressed", "nh")),
-                          ms(fill_other), count(d.med("build", s, ffd, "nh")),
-                          mbytes(d.med("build", s, "compressed", "bytes_total")), mbytes(d.med("build", s, ffd, "bytes_total")),
-                          ms(cpp), ms(rank_fill), ratio(_div(best, cpp))])
+        fill_rows.append(
+            [
+                esc(paper.label(s)),
+                ms(fill),
+                count(d.med("build", s, "compressed", "nh")),
+                ms(fill_other),
+                count(d.med("build", s, ffd, "nh")),
+                mbytes(d.med("build", s, "compressed", "bytes_total")),
+                mbytes(d.med("build", s, ffd, "bytes_total")),
+                ms(cpp),
+                ms(rank_fill),
+                ratio(_div(best, cpp)),
+            ]
+        )
         tris = d.med("build", s, "compressed", "triangles")
         comp, rank = d.med("build", s, "compressed", "build_total_s"), d.med("build", s, "rank", "build_total_s")
         frame, rank_frame = d.med("render", s, "compressed", "frame_s"), d.med("render", s, "rank", "frame_s")
         peer = fastest_peer(d, s)
         embree = _sum(d.med("render", s, peer, "bvh_build_s"), d.med("render", s, peer, "trace_s")) if peer else None
-        ours = min((v for v in (_sum(rank, rank_frame), _sum(comp, frame), _sum(comp, _best_frame(d, s, "compressed")),
-                                _sum(rank, _best_frame(d, s, "rank"))) if v is not None), default=None)
-        speed_rows.append([esc(paper.label(s)), num(_div(_div(tris, comp), 1e6), 3, "M/s"),
-                           num(_div(_div(tris, rank), 1e6), 3, "M/s"), ms(_sum(comp, frame)), ms(_sum(rank, rank_frame)),
-                           ms(embree), esc(peer.removeprefix("embree-") if peer else "—"), ratio(_div(embree, ours))])
+        ours = min(
+            (
+                v
+                for v in (
+                    _sum(rank, rank_frame),
+                    _sum(comp, frame),
+                    _sum(comp, _best_frame(d, s, "compressed")),
+                    _sum(rank, _best_frame(d, s, "rank")),
+                )
+                if v is not None
+            ),
+            default=None,
+        )
+        speed_rows.append(
+            [
+                esc(paper.label(s)),
+                num(_div(_div(tris, comp), 1e6), 3, "M/s"),
+                num(_div(_div(tris, rank), 1e6), 3, "M/s"),
+                ms(_sum(comp, frame)),
+                ms(_sum(rank, rank_frame)),
+                ms(embree),
+                esc(peer.removeprefix("embree-") if peer else "—"),
+                ratio(_div(embree, ours)),
+            ]
+        )
     order_name = ffd.removeprefix("compressed_")
-    body = [table(["scene", "FILLOFFSETS, paper's order", "NH", f"FILLOFFSETS, {order_name} order", "NH",
-                   "compressed memory", f"memory, {order_name}", "C++ FILLOFFSETS", "rank: its replacement",
-                   "best / C++"], fill_rows,
-                  f"FILLOFFSETS variants on {ctx.device} (medians). Both row orders are exact first fit on the same "
-                  "domain bits; the rank layout has no FILLOFFSETS, only a popcount per 256 cells and a scan. "
-                  "best / C++ below 1 means a variant beats the single-threaded C++ reference."),
-            table(["scene", "build throughput, compressed", "rank", "build + frame, compressed",
-                   "build + frame, rank", "fastest Embree: BVH + trace", "its mode",
-                   "speed-up over Embree"], speed_rows,
-                  "Triangles per second of the whole build (sum of stage medians); build plus one frame at the run's "
-                  "size, ours (the best of compressed and rank, each with the paper's walk, with skipping and with "
-                  "the slice walk, whose block bits and boxed references count as build, where measured) against "
-                  "the fastest Embree mode's BVH build (rtcCommitScene, timed in C++) plus its trace of the same "
-                  "rays on all cores; above 1 means ours is done first. A dash where the run lacks the rows.")]
+    body = [
+        table(
+            [
+                "scene",
+                "FILLOFFSETS, paper's order",
+                "NH",
+                f"FILLOFFSETS, {order_name} order",
+                "NH",
+                "compressed memory",
+                f"memory, {order_name}",
+                "C++ FILLOFFSETS",
+                "rank: its replacement",
+                "best / C++",
+            ],
+            fill_rows,
+            f"FILLOFFSETS variants on {ctx.device} (medians). Both row orders are exact first fit on the same "
+            "domain bits; the rank layout has no FILLOFFSETS, only a popcount per 256 cells and a scan. "
+            "best / C++ below 1 means a variant beats the single-threaded C++ reference.",
+        ),
+        table(
+            [
+                "scene",
+                "build throughput, compressed",
+                "rank",
+                "build + frame, compressed",
+                "build + frame, rank",
+                "fastest Embree: BVH + trace",
+                "its mode",
+                "speed-up over Embree",
+            ],
+            speed_rows,
+            "Triangles per second of the whole build (sum of stage medians); build plus one frame at the run's "
+            "size, ours (the best of compressed and rank, each with the paper's walk, with skipping and with "
+            "the slice walk, whose block bits and boxed references count as build, where measured) against "
+            "the fastest Embree mode's BVH build (rtcCommitScene, timed in C++) plus its trace of the same "
+            "rays on all cores; above 1 means ours is done first. A dash where the run lacks the rows.",
+        ),
+    ]
     body += [t for t in (skip_table(ctx), slices_table(ctx)) if t]
     return section("variants", "Beyond the paper: build and trace speed", "\n".join(body))
 
 
 def _skip_variants(d, s, layout: str) -> list[str]:
-    return sorted((v for v in d.variants("render", s, "trace_s") if v.startswith(f"{layout}+skip")),
-                  key=lambda v: int(v.removeprefix(f"{layout}+skip")))
+    return sorted(
+        (v for v in d.variants("render", s, "trace_s") if v.startswith(f"{layout}+skip")),
+        key=lambda v: int(v.removeprefix(f"{layout}+skip")),
+    )
 
 
 def _slices_key(v: str, layout: str):
@@ -96,21 +156,31 @@ def _slices_key(v: str, layout: str):
 
 
 def _slices_variants(d, s, layout: str) -> list[str]:
-    return sorted((v for v in d.variants("render", s, "trace_s") if _slices_key(v, layout)),
-                  key=lambda v: _slices_key(v, layout))
+    return sorted(
+        (v for v in d.variants("render", s, "trace_s") if _slices_key(v, layout)), key=lambda v: _slices_key(v, layout)
+    )
 
 
 def _frame_and_bits(d, s, v):
     """A variant's frame plus the build of its block bits and boxed references (part of its
     structure; none without skipping or boxes)."""
-    return _sum(d.med("render", s, v, "frame_s"), d.med("render", s, v, "block_bits_s") or 0.0,
-                d.med("render", s, v, "ref_boxes_s") or 0.0)
+    return _sum(
+        d.med("render", s, v, "frame_s"),
+        d.med("render", s, v, "block_bits_s") or 0.0,
+        d.med("render", s, v, "ref_boxes_s") or 0.0,
+    )
 
 
 def _best_frame(d, s, layout: str):
     """The fastest frame of the layout's skipping and slice-walk variants, block bits included."""
-    return min((f for v in _skip_variants(d, s, layout) + _slices_variants(d, s, layout)
-                if (f := _frame_and_bits(d, s, v)) is not None), default=None)
+    return min(
+        (
+            f
+            for v in _skip_variants(d, s, layout) + _slices_variants(d, s, layout)
+            if (f := _frame_and_bits(d, s, v)) is not None
+        ),
+        default=None,
+    )
 
 
 def skip_table(ctx: Ctx) -> str | None:
@@ -118,28 +188,53 @@ def skip_table(ctx: Ctx) -> str | None:
     d = ctx.data
     rows = []
     for s in d.scenes("render"):
-        skipped = dict.fromkeys(v.partition("+skip")[0] for v in d.variants("render", s, "trace_s")
-                                if "+skip" in v and "+slices" not in v)
+        skipped = dict.fromkeys(
+            v.partition("+skip")[0] for v in d.variants("render", s, "trace_s") if "+skip" in v and "+slices" not in v
+        )
         for layout in skipped:
             rays, plain = d.med("render", s, layout, "rays"), d.med("render", s, layout, "trace_s")
             for v in _skip_variants(d, s, layout):
                 t = d.med("render", s, v, "trace_s")
-                rows.append([esc(paper.label(s)), esc(layout), esc(v.removeprefix(f"{layout}+skip")),
-                             num(_div(_div(rays, plain), 1e6), 3, "M/s"), num(_div(_div(rays, t), 1e6), 3, "M/s"),
-                             ratio(_div(plain, t)), num(d.med("render", s, layout, "cells_per_ray"), 3),
-                             num(d.med("render", s, v, "cells_per_ray"), 3), ms(d.med("render", s, v, "block_bits_s")),
-                             count(d.med("render", s, v, "bytes_block_bits")),
-                             ratio(d.med("render", s, layout, "peer_ratio")), ratio(d.med("render", s, v, "peer_ratio"))])
+                rows.append(
+                    [
+                        esc(paper.label(s)),
+                        esc(layout),
+                        esc(v.removeprefix(f"{layout}+skip")),
+                        num(_div(_div(rays, plain), 1e6), 3, "M/s"),
+                        num(_div(_div(rays, t), 1e6), 3, "M/s"),
+                        ratio(_div(plain, t)),
+                        num(d.med("render", s, layout, "cells_per_ray"), 3),
+                        num(d.med("render", s, v, "cells_per_ray"), 3),
+                        ms(d.med("render", s, v, "block_bits_s")),
+                        count(d.med("render", s, v, "bytes_block_bits")),
+                        ratio(d.med("render", s, layout, "peer_ratio")),
+                        ratio(d.med("render", s, v, "peer_ratio")),
+                    ]
+                )
     if not rows:
         return None
-    return table(["scene", "layout", "block edge (cells)", "primary rays, cell by cell", "with skipping", "speed-up",
-                  "cells looked up per ray", "with skipping", "block bits build", "block bits (B)",
-                  "cell by cell / fastest Embree", "skipping / fastest Embree"], rows,
-                 f"Empty-space skipping on {ctx.device}: the same grid and rays; one extra bit per block "
-                 "of cells marks blocks with a non-empty cell, and the walk jumps through an empty block to its last "
-                 "cell on the ray instead of stepping and looking up every cell. Hits agree with Embree as the plain "
-                 "walk's do (agreement table). Mrays/s from the median trace time; ratios against Embree are "
-                 "speed against the scene's fastest Embree mode from paired frames, above 1 meaning faster.")
+    return table(
+        [
+            "scene",
+            "layout",
+            "block edge (cells)",
+            "primary rays, cell by cell",
+            "with skipping",
+            "speed-up",
+            "cells looked up per ray",
+            "with skipping",
+            "block bits build",
+            "block bits (B)",
+            "cell by cell / fastest Embree",
+            "skipping / fastest Embree",
+        ],
+        rows,
+        f"Empty-space skipping on {ctx.device}: the same grid and rays; one extra bit per block "
+        "of cells marks blocks with a non-empty cell, and the walk jumps through an empty block to its last "
+        "cell on the ray instead of stepping and looking up every cell. Hits agree with Embree as the plain "
+        "walk's do (agreement table). Mrays/s from the median trace time; ratios against Embree are "
+        "speed against the scene's fastest Embree mode from paired frames, above 1 meaning faster.",
+    )
 
 
 def slices_table(ctx: Ctx) -> str | None:
@@ -155,26 +250,55 @@ def slices_table(ctx: Ctx) -> str | None:
             for v in _slices_variants(d, s, layout):
                 t = d.med("render", s, v, "trace_s")
                 packet, block, cull = _slices_key(v, layout)
-                rows.append([esc(paper.label(s)), esc(layout), count(packet), esc(str(block) if block else "none"), esc(cull),
-                             num(_div(_div(rays, plain), 1e6), 3, "M/s"), num(_div(_div(rays, best_skip), 1e6), 3, "M/s"),
-                             num(_div(_div(rays, t), 1e6), 3, "M/s"), ratio(_div(plain, t)),
-                             num(d.med("render", s, layout, "tris_per_ray"), 3), num(d.med("render", s, v, "tris_per_ray"), 3),
-                             num(d.med("render", s, v, "cells_per_ray"), 3), ms(d.med("render", s, v, "ref_boxes_s")),
-                             count(d.med("render", s, v, "bytes_ref_boxes")), ratio(d.med("render", s, v, "peer_ratio"))])
+                rows.append(
+                    [
+                        esc(paper.label(s)),
+                        esc(layout),
+                        count(packet),
+                        esc(str(block) if block else "none"),
+                        esc(cull),
+                        num(_div(_div(rays, plain), 1e6), 3, "M/s"),
+                        num(_div(_div(rays, best_skip), 1e6), 3, "M/s"),
+                        num(_div(_div(rays, t), 1e6), 3, "M/s"),
+                        ratio(_div(plain, t)),
+                        num(d.med("render", s, layout, "tris_per_ray"), 3),
+                        num(d.med("render", s, v, "tris_per_ray"), 3),
+                        num(d.med("render", s, v, "cells_per_ray"), 3),
+                        ms(d.med("render", s, v, "ref_boxes_s")),
+                        count(d.med("render", s, v, "bytes_ref_boxes")),
+                        ratio(d.med("render", s, v, "peer_ratio")),
+                    ]
+                )
     if not rows:
         return None
-    return table(["scene", "layout", "rays per packet", "skipping blocks", "cull", "primary rays, paper's walk",
-                  "best DDA with skipping",
-                  "slice walk", "speed-up over the paper's walk", "triangles tested per ray, paper's walk",
-                  "slice walk", "cells looked up per ray, slice walk", "boxed references build", "boxed references (B)",
-                  "slice walk / fastest Embree"], rows,
-                 f"The slice walk on {ctx.device}: the same grid and rays; the 8 rays of a 4 x 2 pixel block (or the "
-                 "16 of a 4 x 4 block) walk the grid together, slice by slice along their dominant axis, and test "
-                 "every triangle of the cells their segments cross against all of them at once (a triangle whose "
-                 "bounds miss the slice's box around the segments is skipped; cull bounds loads each triangle for "
-                 "this, cull boxes reads its boxed reference instead: the triangle id and its bounds in the cell, "
-                 "16 steps per cell and axis, 8 B per reference, built once like the block bits). A ray's counts are the lookups and tests done while it was "
-                 "live, each shared by the packet's live rays (cells: often more than the one-ray walk's; tests: "
-                 "fewer where the bounds cull removes more than the packet adds). Hits agree with Embree (agreement table). "
-                 "Ratios against Embree are speed against the scene's fastest Embree mode from paired frames, "
-                 "above 1 meaning faster.")
+    return table(
+        [
+            "scene",
+            "layout",
+            "rays per packet",
+            "skipping blocks",
+            "cull",
+            "primary rays, paper's walk",
+            "best DDA with skipping",
+            "slice walk",
+            "speed-up over the paper's walk",
+            "triangles tested per ray, paper's walk",
+            "slice walk",
+            "cells looked up per ray, slice walk",
+            "boxed references build",
+            "boxed references (B)",
+            "slice walk / fastest Embree",
+        ],
+        rows,
+        f"The slice walk on {ctx.device}: the same grid and rays; the 8 rays of a 4 x 2 pixel block (or the "
+        "16 of a 4 x 4 block) walk the grid together, slice by slice along their dominant axis, and test "
+        "every triangle of the cells their segments cross against all of them at once (a triangle whose "
+        "bounds miss the slice's box around the segments is skipped; cull bounds loads each triangle for "
+        "this, cull boxes reads its boxed reference instead: the triangle id and its bounds in the cell, "
+        "16 steps per cell and axis, 8 B per reference, built once like the block bits). A ray's counts are "
+        "the lookups and tests done while it was "
+        "live, each shared by the packet's live rays (cells: often more than the one-ray walk's; tests: "
+        "fewer where the bounds cull removes more than the packet adds). Hits agree with Embree (agreement table). "
+        "Ratios against Embree are speed against the scene's fastest Embree mode from paired frames, "
+        "above 1 meaning faster.",
+    )

@@ -25,18 +25,27 @@ from harness.scenes.mesh import Mesh
 GENERATOR_VERSION = 2
 
 STANDINS = ("fairy_forest", "conference", "buddha", "thai_statue", "lucy")
-HARD_CASES = ("flat_plane", "single_triangle", "cell_plane_triangles", "needles_slivers", "zero_area",
-              "watertight_sphere", "offset_1e6", "scaled_1e-6", "teapot_stadium")
+HARD_CASES = (
+    "flat_plane",
+    "single_triangle",
+    "cell_plane_triangles",
+    "needles_slivers",
+    "zero_area",
+    "watertight_sphere",
+    "offset_1e6",
+    "scaled_1e-6",
+    "teapot_stadium",
+)
 SCENES = STANDINS + HARD_CASES
 
 DESCRIPTIONS = {
     "fairy_forest": "Fairy Forest stand-in (game-like): a dense fairy, mushrooms and trees among grass "
-                    "blades and ferns on a coarse rolling ground inside low-poly rock walls",
+    "blades and ferns on a coarse rolling ground inside low-poly rock walls",
     "conference": "Conference stand-in (game-like): rows of dense chairs around a long table in a "
-                  "room of huge wall, floor and ceiling triangles, with blinds, lamps and a plant",
+    "room of huge wall, floor and ceiling triangles, with blinds, lamps and a plant",
     "buddha": "Happy Buddha stand-in (scan): one closed, carved seated figure, triangles of similar area",
     "thai_statue": "Thai Statue stand-in (scan): one closed, finely carved statue of stacked "
-                   "three-lobed tiers on a pedestal",
+    "three-lobed tiers on a pedestal",
     "lucy": "Lucy stand-in (scan): one closed, carved standing winged figure, thin in depth",
 }
 
@@ -70,8 +79,11 @@ def _camera_and_light(name: str, mesh: Mesh) -> tuple[Camera, tuple[float, float
     if name in ("buddha", "thai_statue", "lucy"):
         # a square image of a tall statue: fitting the whole height leaves 35-45% covered, so the
         # framing is a close-up (margin < 1) that cuts some of the top and base to cover >= 50%
-        view, margin = {"buddha": ((0.25, 0.1, 1.0), 0.7), "thai_statue": ((0.6, 0.1, 1.0), 0.8),
-                        "lucy": ((0.2, 0.05, 1.0), 0.75)}[name]
+        view, margin = {
+            "buddha": ((0.25, 0.1, 1.0), 0.7),
+            "thai_statue": ((0.6, 0.1, 1.0), 0.8),
+            "lucy": ((0.2, 0.05, 1.0), 0.75),
+        }[name]
         cam = fit_camera(mesh.vertices, view, fov_deg=30.0, margin=margin)
     else:
         cam = fit_camera(mesh.vertices, (0.3, 0.35, 1.0), fov_deg=40.0, margin=1.05)
@@ -83,15 +95,17 @@ def _camera_and_light(name: str, mesh: Mesh) -> tuple[Camera, tuple[float, float
 def _generate_standin(name: str, n: int, rng: np.random.Generator, progress) -> tuple[np.ndarray, np.ndarray]:
     if name in ("buddha", "thai_statue", "lucy"):
         from harness.scenes.statues import statue
+
         v, f, _ = statue(name, n, rng, progress)
         return v, f
     from harness.scenes import gamelike
+
     v, f = getattr(gamelike, name)(n, rng, progress)
     return v.astype(np.float32), f.astype(np.uint32)
 
 
 def standin_count(name: str, scale: float) -> int:
-    return int(round(paper_triangles(name) * scale))
+    return round(paper_triangles(name) * scale)
 
 
 def _load_standin(name: str, scale: float, seed: int, cache: bool, progress: bool) -> Scene:
@@ -101,9 +115,12 @@ def _load_standin(name: str, scale: float, seed: int, cache: bool, progress: boo
         raise GridbenchError(f"scene {name}: scale must be a positive number, got {scale}")
     n = standin_count(name, scale)
     if n < 1000:
-        raise GridbenchError(f"scene {name}: scale {scale} gives {n} triangles; use a scale of at least "
-                             f"{1000 / paper_triangles(name):.2g}")
+        raise GridbenchError(
+            f"scene {name}: scale {scale} gives {n} triangles; use a scale of at least "
+            f"{1000 / paper_triangles(name):.2g}"
+        )
     from harness.limits import check_triangles
+
     check_triangles(f"scene {name}: scale {scale:g}", n)
     path = sc.cache_path(name, GENERATOR_VERSION, scale, seed)
     hit = sc.load_cached(path) if cache else None
@@ -114,6 +131,7 @@ def _load_standin(name: str, scale: float, seed: int, cache: bool, progress: boo
         bar = None
         if progress:
             from tqdm import tqdm
+
             bar = tqdm(total=100, desc=f"generating {name} ({n:,} triangles)", unit="%", leave=False)
 
         def report(frac: float) -> None:
@@ -128,15 +146,25 @@ def _load_standin(name: str, scale: float, seed: int, cache: bool, progress: boo
         gen_s = time.perf_counter() - t0
         if bar is not None:
             bar.close()
-        meta = {"name": name, "version": GENERATOR_VERSION, "scale": scale, "seed": seed,
-                "generation_seconds": gen_s}
+        meta = {"name": name, "version": GENERATOR_VERSION, "scale": scale, "seed": seed, "generation_seconds": gen_s}
         if cache:
             sc.store(path, verts, faces, meta)
     mesh = Mesh.checked(name, verts, faces, source=f"stand-in {name} v{GENERATOR_VERSION} scale {scale} seed {seed}")
     cam, light = _camera_and_light(name, mesh)
-    return Scene(name, mesh, cam, DESCRIPTIONS[name], light, kind="stand-in", scale=scale, seed=seed,
-                 cache_path=path if cache else None, from_cache=hit is not None, generation_seconds=gen_s,
-                 extra={"cached_generation_seconds": meta.get("generation_seconds")})
+    return Scene(
+        name,
+        mesh,
+        cam,
+        DESCRIPTIONS[name],
+        light,
+        kind="stand-in",
+        scale=scale,
+        seed=seed,
+        cache_path=path if cache else None,
+        from_cache=hit is not None,
+        generation_seconds=gen_s,
+        extra={"cached_generation_seconds": meta.get("generation_seconds")},
+    )
 
 
 def _load_hard_case(name: str, seed: int) -> Scene:
@@ -150,8 +178,9 @@ def _load_hard_case(name: str, seed: int) -> Scene:
     return Scene(name, mesh, cam, desc, light, kind="hard case", seed=seed, generation_seconds=gen_s)
 
 
-def load_scene(name_or_path: str, *, scale: float = 1.0, seed: int = 0, cache: bool = True,
-               progress: bool = False) -> Scene:
+def load_scene(
+    name_or_path: str, *, scale: float = 1.0, seed: int = 0, cache: bool = True, progress: bool = False
+) -> Scene:
     """A stand-in, hard case or mesh file by name or path; see the module doc."""
     from harness.scenes.files import is_mesh_path, load_mesh_file
 
@@ -164,8 +193,10 @@ def load_scene(name_or_path: str, *, scale: float = 1.0, seed: int = 0, cache: b
         mesh = load_mesh_file(key)
         cam, light = _camera_and_light(mesh.name, mesh)
         return Scene(mesh.name, mesh, cam, f"mesh file {key}", light, kind="file")
-    raise GridbenchError(f"unknown scene {key!r}: known scenes are {', '.join(SCENES)}, "
-                         f"or a mesh file path ending in .ply, .obj, .stl, .glb or .gltf")
+    raise GridbenchError(
+        f"unknown scene {key!r}: known scenes are {', '.join(SCENES)}, "
+        f"or a mesh file path ending in .ply, .obj, .stl, .glb or .gltf"
+    )
 
 
 def scene_memory_bytes(mesh: Mesh) -> int:

@@ -46,10 +46,12 @@ class GridStats:
 def first_fit_nh(D: np.ndarray, res: tuple[int, int, int]) -> tuple[int, str]:
     """NH of first-fit FILLOFFSETS and which implementation gave it (the C++ one is far faster)."""
     from harness.grids.cpu_reference import cpu_fill_offsets
+
     try:
         return int(cpu_fill_offsets(D, res).nh), "c++ first fit"
     except GridbenchError:  # the extension is not built: the numpy loop gives the same NH
         from harness.grids.reference import fill_offsets
+
         return int(fill_offsets(D, res)[1]), "numpy first fit"
 
 
@@ -63,7 +65,7 @@ def grid_stats(mesh: Mesh, rho: float = CALIBRATION_RHO, chunk: int = 1 << 19, n
     occupied = np.zeros(geom.cells, bool)
     refs = 0
     for s in range(0, mesh.n_triangles, chunk):  # chunks bound the memory of the candidate pairs
-        _, cell_ids = triangle_cell_pairs(geom, mesh.vertices[mesh.faces[s:s + chunk]], "exact")
+        _, cell_ids = triangle_cell_pairs(geom, mesh.vertices[mesh.faces[s : s + chunk]], "exact")
         refs += len(cell_ids)
         occupied[cell_ids] = True
     non_empty = int(occupied.sum())
@@ -73,8 +75,10 @@ def grid_stats(mesh: Mesh, rho: float = CALIBRATION_RHO, chunk: int = 1 << 19, n
     return GridStats(geom, non_empty, refs, n_h, src)
 
 
-HEADER = (f"{'scene':<13}{'triangles':>11}{'gen s':>7}{'scene MB':>9}{'grid':>16}{'non-empty':>10}"
-          f"{'refs/tri':>9}{'NH/nonE':>8}{'unc MB':>9}{'comp MB':>9}{'ratio':>7}{'paper':>7}{'diff':>7}")
+HEADER = (
+    f"{'scene':<13}{'triangles':>11}{'gen s':>7}{'scene MB':>9}{'grid':>16}{'non-empty':>10}"
+    f"{'refs/tri':>9}{'NH/nonE':>8}{'unc MB':>9}{'comp MB':>9}{'ratio':>7}{'paper':>7}{'diff':>7}"
+)
 
 
 def calibration_line(scene, stats: GridStats, paper_ratio: float) -> str:
@@ -85,8 +89,10 @@ def calibration_line(scene, stats: GridStats, paper_ratio: float) -> str:
         gen = scene.extra.get("cached_generation_seconds") or float("nan")
     cells = stats.geometry.cells
     res = "x".join(map(str, stats.geometry.res))
-    return (f"{scene.name:<13}{mesh.n_triangles:>11}{gen:>7.1f}{sum(mesh.memory_bytes().values()) / 1e6:>9.2f}"
-            f"{res:>16}{stats.non_empty / cells:>10.2%}{stats.refs / mesh.n_triangles:>9.2f}"
-            f"{stats.nh / max(1, stats.non_empty):>8.2f}{stats.uncompressed_bytes / 1e6:>9.2f}"
-            f"{stats.compressed_bytes / 1e6:>9.2f}{stats.ratio:>7.2f}{paper_ratio:>7.2f}"
-            f"{stats.ratio / paper_ratio - 1:>+7.0%}")
+    return (
+        f"{scene.name:<13}{mesh.n_triangles:>11}{gen:>7.1f}{sum(mesh.memory_bytes().values()) / 1e6:>9.2f}"
+        f"{res:>16}{stats.non_empty / cells:>10.2%}{stats.refs / mesh.n_triangles:>9.2f}"
+        f"{stats.nh / max(1, stats.non_empty):>8.2f}{stats.uncompressed_bytes / 1e6:>9.2f}"
+        f"{stats.compressed_bytes / 1e6:>9.2f}{stats.ratio:>7.2f}{paper_ratio:>7.2f}"
+        f"{stats.ratio / paper_ratio - 1:>+7.0%}"
+    )

@@ -43,8 +43,9 @@ class Camera:
         return origins, dirs
 
 
-def framing_camera(lo, hi, view_dir=(0.3, 0.25, 1.0), up=(0.0, 1.0, 0.0), fov_deg: float = 40.0,
-                   margin: float = 1.05) -> Camera:
+def framing_camera(
+    lo, hi, view_dir=(0.3, 0.25, 1.0), up=(0.0, 1.0, 0.0), fov_deg: float = 40.0, margin: float = 1.05
+) -> Camera:
     """A camera looking at the box centre from `view_dir`, far enough that the box fills the view."""
     lo, hi = np.asarray(lo, np.float64), np.asarray(hi, np.float64)
     centre = (lo + hi) / 2
@@ -56,8 +57,15 @@ def framing_camera(lo, hi, view_dir=(0.3, 0.25, 1.0), up=(0.0, 1.0, 0.0), fov_de
     return Camera(tuple(eye), tuple(centre), tuple(up), fov_deg)
 
 
-def fit_camera(points, view_dir=(0.3, 0.25, 1.0), up=(0.0, 1.0, 0.0), fov_deg: float = 40.0,
-               margin: float = 1.02, aspect: float = 1.0, sample: int = 200_000) -> Camera:
+def fit_camera(
+    points,
+    view_dir=(0.3, 0.25, 1.0),
+    up=(0.0, 1.0, 0.0),
+    fov_deg: float = 40.0,
+    margin: float = 1.02,
+    aspect: float = 1.0,
+    sample: int = 200_000,
+) -> Camera:
     """A camera looking along -view_dir whose image just contains `points` (a pinhole fit).
 
     Unlike `framing_camera` (which fits the bounding sphere) this fits the points themselves, so a

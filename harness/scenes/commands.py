@@ -12,8 +12,11 @@ def register(sub) -> None:
     p = sub.add_parser("scenes", help="list the scenes: triangles, vertices, bounds, memory, cache state")
     p.add_argument("--scale", type=float, default=1.0, help="stand-in triangle count multiplier (default 1)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--no-generate", action="store_true",
-                   help="do not generate stand-ins that are not cached (show their target counts only)")
+    p.add_argument(
+        "--no-generate",
+        action="store_true",
+        help="do not generate stand-ins that are not cached (show their target counts only)",
+    )
     p.set_defaults(func=cmd_scenes)
     q = sub.add_parser("scene", help="generate or load one scene and export it as a mesh file")
     q.add_argument("name", help="a scene name (see `scenes`) or a mesh file path")
@@ -39,8 +42,10 @@ def cmd_scenes(args) -> int:
     from harness.scenes import GENERATOR_VERSION, SCENES, STANDINS, load_scene, scene_memory_bytes, standin_count
     from harness.scenes.cache import cache_path
 
-    print(f"{'scene':<22}{'kind':<10}{'triangles':>11}{'vertices':>11}  {'bounding box (lo .. hi)':<52}"
-          f"{'scene MB':>9}  cache")
+    print(
+        f"{'scene':<22}{'kind':<10}{'triangles':>11}{'vertices':>11}  {'bounding box (lo .. hi)':<52}"
+        f"{'scene MB':>9}  cache"
+    )
     for name in SCENES:
         kind = "stand-in" if name in STANDINS else "hard case"
         state = "-"
@@ -56,17 +61,19 @@ def cmd_scenes(args) -> int:
         m = scene.mesh
         lo, hi = m.bounds
         box = "(" + ", ".join(f"{x:.4g}" for x in lo) + ") .. (" + ", ".join(f"{x:.4g}" for x in hi) + ")"
-        print(f"{name:<22}{kind:<10}{m.n_triangles:>11}{m.n_vertices:>11}  {box:<52}"
-              f"{scene_memory_bytes(m) / 1e6:>9.2f}  {state}", flush=True)
+        print(
+            f"{name:<22}{kind:<10}{m.n_triangles:>11}{m.n_vertices:>11}  {box:<52}"
+            f"{scene_memory_bytes(m) / 1e6:>9.2f}  {state}",
+            flush=True,
+        )
     return 0
 
 
 def cmd_scene(args) -> int:
     import trimesh
 
-    from harness.scenes import load_scene
-
     from harness.outputs import atomic_write, check_output
+    from harness.scenes import load_scene
 
     out = Path(args.export)
     if out.suffix.lower() not in (".ply", ".obj", ".stl", ".glb"):
@@ -83,6 +90,7 @@ def cmd_scene(args) -> int:
             raise
         except Exception as exc:
             raise GridbenchError(f"{out}: cannot write ({type(exc).__name__}: {exc})") from None
+
     atomic_write(out, write, "--export")
     print(f"wrote {out}: {m.n_triangles} triangles, {m.n_vertices} vertices ({scene.description})")
     return 0
@@ -96,8 +104,9 @@ def cmd_calibrate(args) -> int:
     names = args.names or list(STANDINS)
     unknown = [n for n in names if n not in STANDINS]
     if unknown:
-        raise GridbenchError(f"calibrate: {', '.join(unknown)} is not a stand-in; the paper's Table 2 has "
-                             f"{', '.join(STANDINS)}")
+        raise GridbenchError(
+            f"calibrate: {', '.join(unknown)} is not a stand-in; the paper's Table 2 has {', '.join(STANDINS)}"
+        )
     print(f"scale {args.scale:g}, rho {CALIBRATION_RHO:g}, exact overlap; memory in MB = 1e6 bytes")
     print(HEADER)
     for name in names:

@@ -48,11 +48,13 @@ def check_obj(path: Path) -> list[str]:
                 tok = c.split(b"/", 1)[0].decode("ascii", "replace")
                 idx = _int_token(f"{path}, line {n}", tok, "face index")
                 if idx == 0:
-                    raise GridbenchError(f"{path}, line {n}: face index 0: OBJ indices start at 1 "
-                                         "(negative ones count back)")
+                    raise GridbenchError(
+                        f"{path}, line {n}: face index 0: OBJ indices start at 1 (negative ones count back)"
+                    )
                 if idx < -verts:
-                    raise GridbenchError(f"{path}, line {n}: face index {idx} counts back past the {verts} vertices "
-                                         "defined before it")
+                    raise GridbenchError(
+                        f"{path}, line {n}: face index {idx} counts back past the {verts} vertices defined before it"
+                    )
             if len(corners) < 3:
                 dropped += 1
                 first = first or n
@@ -105,7 +107,7 @@ def check_ply(path: Path) -> list[str]:
                 listed = len(toks) - at - 1 - (len(props) - at - 1)
                 if listed != k:
                     raise GridbenchError(f"{where}: face declares {k} indices but lists {listed}")
-                for t in toks[at + 1:at + 1 + k]:
+                for t in toks[at + 1 : at + 1 + k]:
                     _int_token(where, t.decode("ascii", "replace"), "face index")
                 if k < 3:
                     dropped += 1
@@ -121,8 +123,9 @@ def check_gltf(path: Path) -> list[str]:
     except UnicodeDecodeError as exc:
         raise GridbenchError(f"{path}: not a glTF file (not UTF-8 JSON at byte {exc.start})") from None
     except json.JSONDecodeError as exc:
-        raise GridbenchError(f"{path}, line {exc.lineno}: not valid glTF JSON "
-                             f"({exc.msg}, column {exc.colno})") from None
+        raise GridbenchError(
+            f"{path}, line {exc.lineno}: not valid glTF JSON ({exc.msg}, column {exc.colno})"
+        ) from None
     if not isinstance(doc, dict):
         raise GridbenchError(f"{path}: not a glTF file (the JSON is not an object)")
     for i, b in enumerate(doc.get("buffers") or []):
@@ -143,8 +146,10 @@ def check_stl(path: Path) -> list[str]:
     n = int.from_bytes(head[80:84], "little")
     want = 84 + 50 * n
     if data_size != want:
-        raise GridbenchError(f"{path}: binary STL header says {n} triangles ({want} bytes) but the file has "
-                             f"{data_size} bytes (truncated or corrupt)")
+        raise GridbenchError(
+            f"{path}: binary STL header says {n} triangles ({want} bytes) but the file has "
+            f"{data_size} bytes (truncated or corrupt)"
+        )
     return []
 
 

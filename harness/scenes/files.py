@@ -68,7 +68,7 @@ def load_mesh_file(path: str | Path) -> Mesh:
             normals = [_file_normals(g) for g in geoms]
             verts = np.concatenate([g.vertices for g in geoms])
             offs = np.cumsum([0] + [len(g.vertices) for g in geoms[:-1]])
-            faces = np.concatenate([g.faces + o for g, o in zip(geoms, offs)])
+            faces = np.concatenate([g.faces + o for g, o in zip(geoms, offs, strict=False)])
             nrm = np.concatenate(normals) if all(n is not None for n in normals) else None
             return Mesh.checked(p.stem, verts, faces, nrm, source=str(p))
     else:

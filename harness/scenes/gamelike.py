@@ -15,9 +15,17 @@ from __future__ import annotations
 import numpy as np
 
 from harness.errors import GridbenchError
-
-from harness.scenes.primitives import (Part, box_lattice, instance, merge, quad_grid, rotation_y, strip,
-                                       to_ellipsoid, wave_noise)
+from harness.scenes.primitives import (
+    Part,
+    box_lattice,
+    instance,
+    merge,
+    quad_grid,
+    rotation_y,
+    strip,
+    to_ellipsoid,
+    wave_noise,
+)
 
 
 def _blob(n: tuple[int, int, int], rng: np.random.Generator, bumpiness: float = 0.15, f: float = 3.0) -> Part:
@@ -42,12 +50,21 @@ def _sheet(nu: int, nv: int, height_fn=None) -> Part:
     return np.stack([x, y, z], axis=1), faces[:, ::-1].copy()
 
 
-def _cards(k: int, rng: np.random.Generator, width: float, height: float, area: tuple[float, float, float, float],
-           ground, tilt: float = 0.3, segments: int = 1, clear: float = 0.0) -> Part:
+def _cards(
+    k: int,
+    rng: np.random.Generator,
+    width: float,
+    height: float,
+    area: tuple[float, float, float, float],
+    ground,
+    tilt: float = 0.3,
+    segments: int = 1,
+    clear: float = 0.0,
+) -> Part:
     """k thin upright quads (grass blades, leaves) of `segments` quads each, scattered over area."""
     u, v, faces = quad_grid(1, segments)
     base = np.stack([(u - 0.5) * width, v * height, np.zeros_like(u)], axis=1)
-    base[:, 2] += tilt * height * v ** 2  # curved blade
+    base[:, 2] += tilt * height * v**2  # curved blade
     x = rng.uniform(area[0], area[1], k)
     z = rng.uniform(area[2], area[3], k)
     inside = np.hypot(x, z) < clear  # keep a clearing around the origin: push those outwards
@@ -63,19 +80,21 @@ def _cards(k: int, rng: np.random.Generator, width: float, height: float, area: 
 def _fill(parts: list[Part], target: int, p0, along, across) -> Part:
     have = sum(len(f) for _, f in parts)
     if have > target:
-        raise GridbenchError(f"this stand-in's fixed parts alone have {have} triangles, more than the {target} "
-                             "asked for: use a larger scale")
+        raise GridbenchError(
+            f"this stand-in's fixed parts alone have {have} triangles, more than the {target} "
+            "asked for: use a larger scale"
+        )
     return strip(target - have, np.asarray(p0, float), np.asarray(along, float), np.asarray(across, float))
 
 
 def _subdivider(s: float):
     """Subdivisions of a part at scale s: n * sqrt(s) (at least 1), so the layout is the same at every scale."""
-    root = min(1.0, s) ** 0.5 if s < 1 else s ** 0.5
-    return lambda n: max(1, int(round(n * root)))
+    root = min(1.0, s) ** 0.5 if s < 1 else s**0.5
+    return lambda n: max(1, round(n * root))
 
 
 def _scaled_count(base: int, s: float, lo: int = 1) -> int:
-    return max(lo, int(round(base * s)))
+    return max(lo, round(base * s))
 
 
 def fairy_forest(n_triangles: int, rng: np.random.Generator, progress=None) -> Part:
@@ -86,8 +105,13 @@ def fairy_forest(n_triangles: int, rng: np.random.Generator, progress=None) -> P
     mushrooms, flowers, and the fairy at the centre (triangles far below a cell).
     """
     s = n_triangles / 173_980
-    hills = lambda x, z: 0.35 * np.sin(1.3 * x + 0.5) * np.cos(1.1 * z) + 0.15 * np.sin(3.1 * x * z / 10)
-    ground_fn = lambda x, z: hills(x / 10, z / 10)
+
+    def hills(x, z):
+        return 0.35 * np.sin(1.3 * x + 0.5) * np.cos(1.1 * z) + 0.15 * np.sin(3.1 * x * z / 10)
+
+    def ground_fn(x, z):
+        return hills(x / 10, z / 10)
+
     sub = _subdivider(s)
     parts: list[Part] = []
     # ground: 10 x 10 units per unit of x/10
@@ -106,8 +130,9 @@ def fairy_forest(n_triangles: int, rng: np.random.Generator, progress=None) -> P
     brad = rng.uniform(6.5, 9.5, kb)
     bt = np.stack([brad * np.cos(bang), np.zeros(kb), brad * np.sin(bang)], axis=1)
     bt[:, 1] = ground_fn(bt[:, 0], bt[:, 2])
-    parts.append(instance(_blob((2, 2, 2), rng, 0.2), rotation_y(rng.uniform(0, 6.3, kb)),
-                          rng.uniform(0.6, 1.6, (kb, 3)), bt))
+    parts.append(
+        instance(_blob((2, 2, 2), rng, 0.2), rotation_y(rng.uniform(0, 6.3, kb)), rng.uniform(0.6, 1.6, (kb, 3)), bt)
+    )
     if progress:
         progress(0.2)
     # trees: dense trunks and canopies
@@ -123,7 +148,7 @@ def fairy_forest(n_triangles: int, rng: np.random.Generator, progress=None) -> P
     canopy = (canopy[0] * [2.2, 1.6, 2.2] + [0, 6.8, 0], canopy[1])
     parts.append(instance(canopy, rotation_y(rng.uniform(0, 6.3, kt)), rng.uniform(0.8, 1.2, (kt, 1)) * np.ones(3), tt))
     # mushrooms and flowers: small dense blobs on the ground
-    km = _scaled_count(40, s ** 0.5)
+    km = _scaled_count(40, s**0.5)
     mt = np.stack([rng.uniform(-8, 8, km), np.zeros(km), rng.uniform(-8, 8, km)], axis=1)
     mt[:, 1] = ground_fn(mt[:, 0], mt[:, 2]) + 0.1
     cap = _blob((sub(8), sub(4), sub(8)), rng, 0.05)
@@ -139,7 +164,7 @@ def fairy_forest(n_triangles: int, rng: np.random.Generator, progress=None) -> P
     fairy = _blob((nf, 3 * nf, nf), rng, 0.2, 4.0)
     fy = ground_fn(np.zeros(1), np.zeros(1))[0]
     parts.append((fairy[0] * [0.18, 0.5, 0.15] + [0, fy + 0.5, 0], fairy[1]))
-    wing = _sheet(_scaled_count(30, s ** 0.5), _scaled_count(20, s ** 0.5), lambda x, z: 0.05 * np.sin(4 * x))
+    wing = _sheet(_scaled_count(30, s**0.5), _scaled_count(20, s**0.5), lambda x, z: 0.05 * np.sin(4 * x))
     for side in (-1, 1):
         wv = wing[0] * [0.3, 1, 0.4]
         wv = np.stack([side * (wv[:, 0] + 0.3), wv[:, 2] + fy + 0.75, wv[:, 1] - 0.1], axis=1)
@@ -190,17 +215,18 @@ def conference(n_triangles: int, rng: np.random.Generator, progress=None) -> Par
     if progress:
         progress(0.2)
     # chairs around the table: seat, back (bumpy cushions) and legs
-    kc = max(6, int(round(18 * s ** 0.25)))
+    kc = max(6, round(18 * s**0.25))
     lsub = (sub(3), sub(10), sub(3))
     leg_tris = 16 * (lsub[0] * lsub[1] + lsub[1] * lsub[2] + lsub[0] * lsub[2])
-    nc = max(1, int(round(np.sqrt(max(1.0, (0.7 * n_triangles / kc - leg_tris) / 16)))))
+    nc = max(1, round(np.sqrt(max(1.0, (0.7 * n_triangles / kc - leg_tris) / 16))))
     seat = _blob((nc, nc // 2 + 1, nc), rng, 0.04)
     seat = (seat[0] * [0.55, 0.12, 0.55] + [0, 1.4, 0], seat[1])
     back = _blob((nc, nc, nc // 2 + 1), rng, 0.04)
     back = (back[0] * [0.55, 0.6, 0.1] + [0, 2.3, -0.6], back[1])
     cleg = _blob(lsub, rng, 0.0)
-    cleg = merge([(cleg[0] * [0.05, 0.7, 0.05] + [sx * 0.45, 0.7, sz * 0.45], cleg[1])
-                  for sx in (-1, 1) for sz in (-1, 1)])
+    cleg = merge(
+        [(cleg[0] * [0.05, 0.7, 0.05] + [sx * 0.45, 0.7, sz * 0.45], cleg[1]) for sx in (-1, 1) for sz in (-1, 1)]
+    )
     chair = merge([seat, back, cleg])
     xs = np.linspace(-7, 7, 8)
     ct = np.array([[x, 0, z] for x in xs for z in (-3.4, 3.4)] + [[-9.2, 0, 0], [9.2, 0, 0]], float)

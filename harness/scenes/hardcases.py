@@ -69,8 +69,11 @@ def needles_slivers(rng):
     r = p + t * (q - p) + rng.normal(0, 1, (k, 3)) * 1e-6  # apex just off the opposite edge
     slivers = np.stack([p, q, r], axis=1)
     tris = np.concatenate([needles, slivers])
-    return tris.reshape(-1, 3), np.arange(3 * len(tris)).reshape(-1, 3), \
-        "200 needles spanning x (width 1e-5) and 200 slivers (apex 1e-6 off the opposite edge)"
+    return (
+        tris.reshape(-1, 3),
+        np.arange(3 * len(tris)).reshape(-1, 3),
+        "200 needles spanning x (width 1e-5) and 200 slivers (apex 1e-6 off the opposite edge)",
+    )
 
 
 def zero_area(rng):
@@ -98,8 +101,10 @@ def teapot_stadium(rng):
     ang = u * 2 * np.pi
     rad = 400 + 100 * v
     bowl = np.stack([rad * np.cos(ang), 100 * v, rad * np.sin(ang)], axis=1)
-    return (*merge([obj, (bowl, g)]),
-            "a 1-unit dense object (16 K triangles) at the centre of a 1000-wide, 100-high stadium bowl")
+    return (
+        *merge([obj, (bowl, g)]),
+        "a 1-unit dense object (16 K triangles) at the centre of a 1000-wide, 100-high stadium bowl",
+    )
 
 
 def cell_plane_triangles(rng):
@@ -113,7 +118,10 @@ def cell_plane_triangles(rng):
     geom = grid_geometry(anchors, n)
     lo, cs = geom.lo.astype(np.float32), geom.cell_size.astype(np.float32)
     res = np.asarray(geom.res)
-    plane = lambda axis, k: np.float32(lo[axis] + np.float32(k) * cs[axis])
+
+    def plane(axis, k):
+        return np.float32(lo[axis] + np.float32(k) * cs[axis])
+
     tris = []
     for axis in range(3):
         u, w = (axis + 1) % 3, (axis + 2) % 3
@@ -130,8 +138,11 @@ def cell_plane_triangles(rng):
     verts = tris.reshape(-1, 3)
     # every plane lies inside the anchors' box
     assert (verts.min(0) >= anchors.min(0)).all() and (verts.max(0) <= anchors.max(0)).all()
-    return verts, np.arange(len(verts)).reshape(-1, 3), \
-        f"{3 * k_per_axis} axis-aligned triangles on the float32 cell planes lo + k * cell_size of their own grid"
+    return (
+        verts,
+        np.arange(len(verts)).reshape(-1, 3),
+        f"{3 * k_per_axis} axis-aligned triangles on the float32 cell planes lo + k * cell_size of their own grid",
+    )
 
 
 GENERATORS = {

@@ -54,7 +54,7 @@ class Mesh:
         return out
 
     @classmethod
-    def checked(cls, name: str, vertices, faces, normals=None, source: str = "") -> "Mesh":
+    def checked(cls, name: str, vertices, faces, normals=None, source: str = "") -> Mesh:
         """Build a mesh from untrusted arrays, or raise GridbenchError naming what is wrong."""
         where = source or name
         try:
@@ -82,9 +82,7 @@ class Mesh:
             )
         if f.min() < 0 or f.max() >= v.shape[0]:
             bad_idx = int(f.min()) if f.min() < 0 else int(f.max())
-            raise GridbenchError(
-                f"{where}: face index {bad_idx} is out of range for {v.shape[0]} vertices"
-            )
+            raise GridbenchError(f"{where}: face index {bad_idx} is out of range for {v.shape[0]} vertices")
         _check_float32_shape(where, v, v32, f)
         n32 = None
         if normals is not None:
@@ -111,18 +109,22 @@ def _check_float32_shape(where: str, v: np.ndarray, v32: np.ndarray, f: np.ndarr
         collapsed = 0
         if v.dtype != np.float32:  # what float32 rounding merged (float32 input was already seen as is)
             for s in range(0, f.shape[0], chunk):
-                fc = f[s:s + chunk]
+                fc = f[s : s + chunk]
                 collapsed += int((_repeated_corner(v32[fc]) & ~_repeated_corner(v[fc])).sum())
         if collapsed:
-            warn(f"{where}: {collapsed} of {f.shape[0]} triangles lose a corner in float32 (coordinates reach "
-                 f"{float(np.abs(used).max()):.3g}, extent {float((hi32 - lo32).max()):.3g}): the model is too far "
-                 "from the origin for its detail; move it nearer")
+            warn(
+                f"{where}: {collapsed} of {f.shape[0]} triangles lose a corner in float32 (coordinates reach "
+                f"{float(np.abs(used).max()):.3g}, extent {float((hi32 - lo32).max()):.3g}): the model is too far "
+                "from the origin for its detail; move it nearer"
+            )
         return
     point = tuple(float(x) for x in lo32)
     v64 = np.asarray(v, np.float64)
     if (v64.max(axis=0) > v64.min(axis=0)).any():
-        raise GridbenchError(f"{where}: the whole model collapses to the single float32 point {point} (coordinates "
-                             f"reach {float(np.abs(v64).max()):.3g}, "
-                             f"extent {float((v64.max(axis=0) - v64.min(axis=0)).max()):.3g}): "
-                             "float32 keeps 24 bits; move the model nearer the origin")
+        raise GridbenchError(
+            f"{where}: the whole model collapses to the single float32 point {point} (coordinates "
+            f"reach {float(np.abs(v64).max()):.3g}, "
+            f"extent {float((v64.max(axis=0) - v64.min(axis=0)).max()):.3g}): "
+            "float32 keeps 24 bits; move the model nearer the origin"
+        )
     raise GridbenchError(f"{where}: every vertex is the same point {point}: a zero-size bounding box, nothing to trace")

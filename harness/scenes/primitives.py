@@ -65,7 +65,7 @@ def lattice_for(target: int, aspect=(1.0, 1.0, 1.0)) -> tuple[int, int, int]:
         for dy in rng:
             nx, ny = max(1, base[0] + dx), max(1, base[1] + dy)
             # solve for nz given nx, ny: T = 4 (nx ny + nz (nx + ny))
-            nz = max(1, int(round((target / 4 - nx * ny) / (nx + ny))))
+            nz = max(1, round((target / 4 - nx * ny) / (nx + ny)))
             for nzz in (nz - 1, nz, nz + 1):
                 if nzz < 1:
                     continue
@@ -92,8 +92,15 @@ def quad_grid(nu: int, nv: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     return U.ravel(), V.ravel(), faces
 
 
-def wave_noise(points: np.ndarray, rng: np.random.Generator, n_waves: int, f_lo: float, f_hi: float,
-               beta: float = 1.0, chunk: int = 1 << 20) -> np.ndarray:
+def wave_noise(
+    points: np.ndarray,
+    rng: np.random.Generator,
+    n_waves: int,
+    f_lo: float,
+    f_hi: float,
+    beta: float = 1.0,
+    chunk: int = 1 << 20,
+) -> np.ndarray:
     """Sum of `n_waves` plane waves, frequencies log-uniform in [f_lo, f_hi], amplitude ~ f^-beta.
 
     Normalised so that the sum has unit RMS amplitude whatever the number of waves.
@@ -103,16 +110,16 @@ def wave_noise(points: np.ndarray, rng: np.random.Generator, n_waves: int, f_lo:
     w /= np.linalg.norm(w, axis=1, keepdims=True)
     w *= f[:, None]
     phase = rng.uniform(0, 2 * np.pi, n_waves)
-    amp = f ** -beta
-    amp /= np.sqrt((amp ** 2).sum() / 2)
+    amp = f**-beta
+    amp /= np.sqrt((amp**2).sum() / 2)
     # float32 for the waves (4-5x faster sin; displacement needs no more precision)
     w32, ph32, amp32 = w.T.astype(np.float32), phase.astype(np.float32), amp.astype(np.float32)
     out = np.empty(len(points))
     for s in range(0, len(points), chunk):
-        arg = np.asarray(points[s:s + chunk], np.float32) @ w32
+        arg = np.asarray(points[s : s + chunk], np.float32) @ w32
         arg += ph32
         np.sin(arg, out=arg)
-        out[s:s + chunk] = arg @ amp32
+        out[s : s + chunk] = arg @ amp32
     return out
 
 
@@ -120,7 +127,7 @@ def merge(parts: list[Part]) -> Part:
     """Concatenate parts into one indexed mesh (vertex and face order follow the list)."""
     offsets = np.cumsum([0] + [len(v) for v, _ in parts[:-1]])
     verts = np.concatenate([v for v, _ in parts])
-    faces = np.concatenate([f + o for (_, f), o in zip(parts, offsets)])
+    faces = np.concatenate([f + o for (_, f), o in zip(parts, offsets, strict=False)])
     return verts, faces
 
 

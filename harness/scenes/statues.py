@@ -39,22 +39,51 @@ class StatueShape:
 
 SHAPES = {
     # Seated figure: wide lap and base, round head over a thin neck, robe folds.
-    "buddha": StatueShape((0.55, 1.0, 0.45), (
-        (0.30, -0.55, 0.30, 0, 0.0), (0.30, 0.82, 0.10, 0, 0.0), (-0.30, 0.62, 0.07, 0, 0.0),
-        (0.12, 0.15, 0.25, 2, 0.0)), carve=0.10, f_lo=10.0, f_hi=120.0, beta=0.3),
+    "buddha": StatueShape(
+        (0.55, 1.0, 0.45),
+        (
+            (0.30, -0.55, 0.30, 0, 0.0),
+            (0.30, 0.82, 0.10, 0, 0.0),
+            (-0.30, 0.62, 0.07, 0, 0.0),
+            (0.12, 0.15, 0.25, 2, 0.0),
+        ),
+        carve=0.10,
+        f_lo=10.0,
+        f_hi=120.0,
+        beta=0.3,
+    ),
     # Three elephants back to back on a pedestal: three lobes in azimuth at two heights.
-    "thai_statue": StatueShape((0.55, 1.0, 0.50), (
-        (0.25, -0.75, 0.15, 0, 0.0), (0.28, -0.20, 0.25, 3, 0.0), (0.22, 0.45, 0.20, 3, 1.0),
-        (-0.18, 0.10, 0.06, 0, 0.0)), carve=0.05, f_lo=3.0, f_hi=80.0),
+    "thai_statue": StatueShape(
+        (0.55, 1.0, 0.50),
+        (
+            (0.25, -0.75, 0.15, 0, 0.0),
+            (0.28, -0.20, 0.25, 3, 0.0),
+            (0.22, 0.45, 0.20, 3, 1.0),
+            (-0.18, 0.10, 0.06, 0, 0.0),
+        ),
+        carve=0.05,
+        f_lo=3.0,
+        f_hi=80.0,
+    ),
     # Standing winged angel: thin in depth, wings wide in x over the upper half.
-    "lucy": StatueShape((0.60, 1.0, 0.33), (
-        (-0.35, -0.20, 0.45, 2, 0.0), (0.25, 0.45, 0.25, 2, 0.0), (0.20, 0.88, 0.07, 0, 0.0),
-        (-0.25, 0.72, 0.05, 0, 0.0)), carve=0.05, f_lo=3.0, f_hi=100.0),
+    "lucy": StatueShape(
+        (0.60, 1.0, 0.33),
+        (
+            (-0.35, -0.20, 0.45, 2, 0.0),
+            (0.25, 0.45, 0.25, 2, 0.0),
+            (0.20, 0.88, 0.07, 0, 0.0),
+            (-0.25, 0.72, 0.05, 0, 0.0),
+        ),
+        carve=0.05,
+        f_lo=3.0,
+        f_hi=100.0,
+    ),
 }
 
 
-def statue(name: str, n_triangles: int, rng: np.random.Generator, progress=None,
-           chunk: int = 1 << 21) -> tuple[np.ndarray, np.ndarray, int]:
+def statue(
+    name: str, n_triangles: int, rng: np.random.Generator, progress=None, chunk: int = 1 << 21
+) -> tuple[np.ndarray, np.ndarray, int]:
     """(float32 vertices, uint32 faces, exact count reached) of the named statue."""
     shape = SHAPES[name]
     dims = np.asarray(shape.dims)
@@ -66,19 +95,20 @@ def statue(name: str, n_triangles: int, rng: np.random.Generator, progress=None,
     noise_seed = rng.integers(2**63)
     verts = np.empty(lattice.shape, np.float32)
     for s in range(0, len(lattice), chunk):
-        d = to_ellipsoid(lattice[s:s + chunk])
+        d = to_ellipsoid(lattice[s : s + chunk])
         h, az = d[:, 1], np.arctan2(d[:, 2], d[:, 0])
         r = np.ones(len(d))
-        for (gain, h0, sig, lobes, ph), aph in zip(shape.bumps, azphase):
+        for (gain, h0, sig, lobes, ph), aph in zip(shape.bumps, azphase, strict=False):
             g = gain * np.exp(-(((h - h0) / sig) ** 2))
             if lobes:
                 g = g * np.cos(lobes * az + ph + (aph if lobes != 2 else 0.0)) ** 2
             r += g
         p = d * dims
         # same waves for every chunk: reseed the noise generator per chunk
-        r *= 1.0 + shape.carve * wave_noise(p, np.random.default_rng(noise_seed), shape.waves,
-                                            shape.f_lo, shape.f_hi, shape.beta)
-        verts[s:s + chunk] = (p * np.maximum(r, 0.05)[:, None]).astype(np.float32)
+        r *= 1.0 + shape.carve * wave_noise(
+            p, np.random.default_rng(noise_seed), shape.waves, shape.f_lo, shape.f_hi, shape.beta
+        )
+        verts[s : s + chunk] = (p * np.maximum(r, 0.05)[:, None]).astype(np.float32)
         if progress:
             progress(0.3 + 0.7 * min(1.0, (s + chunk) / len(lattice)))
     return verts, faces.astype(np.uint32), len(faces)

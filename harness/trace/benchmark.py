@@ -20,26 +20,55 @@ from collections import defaultdict
 
 from harness.options import ALL_LAYOUTS, LAYOUTS, SKIP_BLOCKS, SLICE_CULLS, SLICE_PACKETS
 
+
 def register(subparsers) -> None:
     from harness.scenes import STANDINS
     from harness.trace.peer import ALL_MODES
+
     p = subparsers.add_parser("benchmark", help="frame rates per stand-in beside the fastest Embree mode (printed)")
     p.add_argument("--scale", type=float, default=1.0, help="stand-in size relative to the paper")
     p.add_argument("--scenes", nargs="*", default=list(STANDINS))
     p.add_argument("--layouts", nargs="*", default=list(LAYOUTS), choices=ALL_LAYOUTS)
     p.add_argument("--size", type=int, default=1024)
     p.add_argument("--frames", type=int, default=5, help="timed frames per variant (at least 5)")
-    p.add_argument("--skip", type=int, nargs="*", default=[8], choices=[b for b in SKIP_BLOCKS if b],
-                   help="also trace the compressed and rank grids with empty-space skipping over blocks of this edge")
-    p.add_argument("--slices", type=int, nargs="*", default=[4], choices=SKIP_BLOCKS,
-                   help="also trace the compressed and rank grids by the slice walk, skipping blocks of this edge "
-                        "(0: none)")
-    p.add_argument("--slice-packets", type=int, nargs="*", default=list(SLICE_PACKETS), choices=SLICE_PACKETS,
-                   help="rays per packet of the slice walk")
-    p.add_argument("--slice-culls", nargs="*", default=list(SLICE_CULLS), choices=SLICE_CULLS,
-                   help="the slice walk's cull: triangle bounds, or boxed references (8 B per reference)")
-    p.add_argument("--embree-modes", nargs="*", default=list(ALL_MODES), metavar="MODE",
-                   help="Embree peer modes <packet><c|i>-<robust|fast>-<low|medium|high> (default: all 30)")
+    p.add_argument(
+        "--skip",
+        type=int,
+        nargs="*",
+        default=[8],
+        choices=[b for b in SKIP_BLOCKS if b],
+        help="also trace the compressed and rank grids with empty-space skipping over blocks of this edge",
+    )
+    p.add_argument(
+        "--slices",
+        type=int,
+        nargs="*",
+        default=[4],
+        choices=SKIP_BLOCKS,
+        help="also trace the compressed and rank grids by the slice walk, skipping blocks of this edge (0: none)",
+    )
+    p.add_argument(
+        "--slice-packets",
+        type=int,
+        nargs="*",
+        default=list(SLICE_PACKETS),
+        choices=SLICE_PACKETS,
+        help="rays per packet of the slice walk",
+    )
+    p.add_argument(
+        "--slice-culls",
+        nargs="*",
+        default=list(SLICE_CULLS),
+        choices=SLICE_CULLS,
+        help="the slice walk's cull: triangle bounds, or boxed references (8 B per reference)",
+    )
+    p.add_argument(
+        "--embree-modes",
+        nargs="*",
+        default=list(ALL_MODES),
+        metavar="MODE",
+        help="Embree peer modes <packet><c|i>-<robust|fast>-<low|medium|high> (default: all 30)",
+    )
     p.add_argument("--device", default=None, help="OpenCL device spec (default: PoCL CPU)")
     p.set_defaults(func=benchmark_command)
 
@@ -49,11 +78,18 @@ def render_config(args):
     from harness.config import Config, RenderSection, RunSection
     from harness.limits import check_size
     from harness.trace.peer import PeerMode
+
     check_size("--size", args.size)
     modes = tuple(PeerMode.parse(m).name for m in args.embree_modes)  # a bad mode fails before any work
-    render = RenderSection(size=args.size, layouts=tuple(dict.fromkeys(args.layouts)), embree_modes=modes,
-                           skip=tuple(args.skip), slices=tuple(args.slices), slice_packets=tuple(args.slice_packets),
-                           slice_culls=tuple(args.slice_culls))
+    render = RenderSection(
+        size=args.size,
+        layouts=tuple(dict.fromkeys(args.layouts)),
+        embree_modes=modes,
+        skip=tuple(args.skip),
+        slices=tuple(args.slices),
+        slice_packets=tuple(args.slice_packets),
+        slice_culls=tuple(args.slice_culls),
+    )
     return Config("benchmark", "", run=RunSection(name="benchmark", frames=max(args.frames, 5)), render=render)
 
 
@@ -71,36 +107,57 @@ def bench_scene(ctx, name: str, scale: float) -> tuple[list[dict], list[dict]]:
     from harness.grids.build import build_grid
     from harness.scenes import load_scene
     from harness.trace.peer import PeerMode
+
     cfg = ctx.config
     scene = load_scene(name, scale=scale)
-    builds = {layout: build_grid(ctx.device, scene.mesh, layout, rho=cfg.grid.rho, overlap=cfg.grid.overlap)
-              for layout in cfg.render.layouts}
+    builds = {
+        layout: build_grid(ctx.device, scene.mesh, layout, rho=cfg.grid.rho, overlap=cfg.grid.overlap)
+        for layout in cfg.render.layouts
+    }
     ctx.grids[scene.name] = {layout: b.grid for layout, b in builds.items()}
     try:
         med = medians(frames.measure(ctx, scene))
     finally:  # as the run does after each scene: its grids and Embree scenes go
         ctx.grids.pop(scene.name, None)
         ctx.peers.pop(scene.name, None)
-    rays = cfg.render.size ** 2
+    rays = cfg.render.size**2
     peer_rows = []
     for mode in map(PeerMode.parse, cfg.render.embree_modes):
         v = mode.variant
-        peer_rows.append({"scene": name, "mode": mode.name, "call": mode.describe(), "trace_s": med[(v, "trace_s")],
-                          "mrays": rays / med[(v, "trace_s")] / 1e6, "build_s": med[(v, "bvh_build_s")],
-                          "bytes": med[(v, "bytes_total")]})
+        peer_rows.append(
+            {
+                "scene": name,
+                "mode": mode.name,
+                "call": mode.describe(),
+                "trace_s": med[(v, "trace_s")],
+                "mrays": rays / med[(v, "trace_s")] / 1e6,
+                "build_s": med[(v, "bvh_build_s")],
+                "bytes": med[(v, "bytes_total")],
+            }
+        )
     best = min(peer_rows, key=lambda r: r["trace_s"])  # the render experiment's peer: the lowest median
     for r in peer_rows:
         r["best"] = r is best
     rows = []
     for variant, layout, _ in frames.variants(cfg.render):
         grid = builds[layout].grid
-        rows.append({"scene": name, "triangles": scene.mesh.n_triangles, "layout": variant,
-                     "res": "x".join(map(str, grid.geometry.res)),
-                     "build_s": builds[layout].total_seconds if variant == layout else None,
-                     "fps": 1 / med[(variant, "frame_s")], "mrays": rays / med[(variant, "trace_s")] / 1e6,
-                     "embree_mode": best["mode"], "embree_mrays": best["mrays"],
-                     "ratio_best": med[(variant, "peer_ratio")], "cells": med[(variant, "cells_per_ray")],
-                     "tests": med[(variant, "tris_per_ray")], "agree": med[(variant, "agreement")]})
+        rows.append(
+            {
+                "scene": name,
+                "triangles": scene.mesh.n_triangles,
+                "layout": variant,
+                "res": "x".join(map(str, grid.geometry.res)),
+                "build_s": builds[layout].total_seconds if variant == layout else None,
+                "fps": 1 / med[(variant, "frame_s")],
+                "mrays": rays / med[(variant, "trace_s")] / 1e6,
+                "embree_mode": best["mode"],
+                "embree_mrays": best["mrays"],
+                "ratio_best": med[(variant, "peer_ratio")],
+                "cells": med[(variant, "cells_per_ray")],
+                "tests": med[(variant, "tris_per_ray")],
+                "agree": med[(variant, "agreement")],
+            }
+        )
     return rows, peer_rows
 
 
@@ -108,25 +165,34 @@ def print_tables(rows: list[dict], peer_rows: list[dict], device) -> None:
     from harness.trace.peer import peer_info
 
     info = peer_info()
-    print(f"device: {device.device.name} ({device.platform.version}); peer: Embree {info.get('version', '?')} from C++ "
-          f"({info.get('isa', '?').split()[-1] if info.get('isa') else '?'}, all cores, timed in C++)")
+    print(
+        f"device: {device.device.name} ({device.platform.version}); peer: Embree {info.get('version', '?')} from C++ "
+        f"({info.get('isa', '?').split()[-1] if info.get('isa') else '?'}, all cores, timed in C++)"
+    )
     print("Embree modes (Mrays/s, median of the frames' traces; * = fastest, the peer of the table below):")
     print(f"{'scene':13s} {'mode':18s} {'Mrays/s':>8s} {'BVH s':>7s} {'MB':>8s}  call")
     for r in peer_rows:
-        print(f"{r['scene']:13s} {r['mode'] + ('*' if r['best'] else ''):18s} {r['mrays']:8.2f} {r['build_s']:7.2f} "
-              f"{r['bytes'] / 2**20:8.1f}  {r['call']}")
-    print(f"{'scene':13s} {'tris':>9s} {'layout':34s} {'grid':>11s} {'build s':>8s} {'fps':>6s} {'Mrays/s':>8s} "
-          f"{'best Embree':>18s} {'E Mrays/s':>9s} {'ours/E':>7s} {'cells':>6s} {'tests':>6s} {'agree%':>8s}")
+        print(
+            f"{r['scene']:13s} {r['mode'] + ('*' if r['best'] else ''):18s} {r['mrays']:8.2f} {r['build_s']:7.2f} "
+            f"{r['bytes'] / 2**20:8.1f}  {r['call']}"
+        )
+    print(
+        f"{'scene':13s} {'tris':>9s} {'layout':34s} {'grid':>11s} {'build s':>8s} {'fps':>6s} {'Mrays/s':>8s} "
+        f"{'best Embree':>18s} {'E Mrays/s':>9s} {'ours/E':>7s} {'cells':>6s} {'tests':>6s} {'agree%':>8s}"
+    )
     for r in rows:
         b = "-" if r["build_s"] is None else f"{r['build_s']:.3f}"
-        print(f"{r['scene']:13s} {r['triangles']:9d} {r['layout']:34s} {r['res']:>11s} {b:>8s} "
-              f"{r['fps']:6.2f} {r['mrays']:8.2f} {r['embree_mode']:>18s} {r['embree_mrays']:9.2f} "
-              f"{r['ratio_best']:7.2f} {r['cells']:6.1f} {r['tests']:6.1f} {100 * r['agree']:8.4f}")
+        print(
+            f"{r['scene']:13s} {r['triangles']:9d} {r['layout']:34s} {r['res']:>11s} {b:>8s} "
+            f"{r['fps']:6.2f} {r['mrays']:8.2f} {r['embree_mode']:>18s} {r['embree_mrays']:9.2f} "
+            f"{r['ratio_best']:7.2f} {r['cells']:6.1f} {r['tests']:6.1f} {100 * r['agree']:8.4f}"
+        )
 
 
 def benchmark_command(args) -> int:
     from harness.cl import Device
     from harness.experiments.runner import RunContext
+
     cfg = render_config(args)
     device = Device(args.device)
     ctx = RunContext(cfg, device, run=None)  # no Run: the benchmark prints and records nothing

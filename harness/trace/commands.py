@@ -20,20 +20,42 @@ def _common(p) -> None:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--layout", choices=ALL_LAYOUTS, default="compressed")
     p.add_argument("--device", default=None, help="OpenCL device spec (default: PoCL CPU)")
-    p.add_argument("--intersect", choices=INTERSECTIONS, default=None,
-                   help="ray-triangle test: mt (float32, the paper; the default), watertight (Woop et al. 2013), "
-                        "mt64 (float64; the default for scenes beyond float32, see harness.trace.precision)")
-    p.add_argument("--traversal", choices=TRAVERSALS, default="dda",
-                   help="grid walk: dda (incremental, the paper), robust (recomputed, never steps back) or "
-                        "slices (8 or 16 coherent rays slice by slice, beyond the paper); every --intersect test runs on each")
+    p.add_argument(
+        "--intersect",
+        choices=INTERSECTIONS,
+        default=None,
+        help="ray-triangle test: mt (float32, the paper; the default), watertight (Woop et al. 2013), "
+        "mt64 (float64; the default for scenes beyond float32, see harness.trace.precision)",
+    )
+    p.add_argument(
+        "--traversal",
+        choices=TRAVERSALS,
+        default="dda",
+        help="grid walk: dda (incremental, the paper), robust (recomputed, never steps back) or "
+        "slices (8 or 16 coherent rays slice by slice, beyond the paper); every --intersect test runs on each",
+    )
     p.add_argument("--overlap", choices=OVERLAPS, default="exact", help="triangle-cell test of the build")
-    p.add_argument("--skip", type=int, choices=SKIP_BLOCKS, default=0,
-                   help="empty-space skipping over blocks of this many cells per edge (0: off, the paper's walk; dda or slices)")
-    p.add_argument("--packet", type=int, choices=SLICE_PACKETS, default=None,
-                   help="rays per packet of the slice walk (default 8; the dda walk always uses 8)")
-    p.add_argument("--cull", choices=SLICE_CULLS, default=None,
-                   help="the slice walk's cull of a cell's triangles: bounds (default; loads each triangle) or "
-                        "boxes (boxed references, 8 B per reference of L)")
+    p.add_argument(
+        "--skip",
+        type=int,
+        choices=SKIP_BLOCKS,
+        default=0,
+        help="empty-space skipping over blocks of this many cells per edge (0: off, the paper's walk; dda or slices)",
+    )
+    p.add_argument(
+        "--packet",
+        type=int,
+        choices=SLICE_PACKETS,
+        default=None,
+        help="rays per packet of the slice walk (default 8; the dda walk always uses 8)",
+    )
+    p.add_argument(
+        "--cull",
+        choices=SLICE_CULLS,
+        default=None,
+        help="the slice walk's cull of a cell's triangles: bounds (default; loads each triangle) or "
+        "boxes (boxed references, 8 B per reference of L)",
+    )
 
 
 def register(subparsers) -> None:
@@ -59,9 +81,9 @@ def _scene_and_grid(args, origins=None):
 
     from harness.cl import Device
     from harness.errors import warn
+    from harness.grids.build import build_grid
     from harness.scenes import load_scene
     from harness.trace.precision import choose_intersect
-    from harness.grids.build import build_grid
 
     scene = load_scene(args.scene, scale=args.scale, seed=args.seed)
     if origins is None:  # a render's rays start at the camera
@@ -79,6 +101,7 @@ def _trace_options(args):
     (elsewhere the device's packet and the bounds cull stand)."""
     from harness.errors import GridbenchError
     from harness.options import TraceOptions
+
     for flag, value in (("--packet", args.packet), ("--cull", args.cull)):
         if value is not None and args.traversal != "slices":
             raise GridbenchError(f"{flag} {value} needs --traversal slices (got {args.traversal})")
@@ -87,11 +110,11 @@ def _trace_options(args):
 
 def render_command(args) -> int:
     from harness.errors import GridbenchError
+    from harness.limits import check_size
     from harness.outputs import write_all
     from harness.trace.images import check_image_path, exr_writer, png_writer
     from harness.trace.shading import Renderer
 
-    from harness.limits import check_size
     check_size("--size", args.size)
     check_image_path(args.out, "--out")  # before the work: a bad path fails now, not after the frame
     if args.exr:
@@ -107,8 +130,11 @@ def render_command(args) -> int:
         images.append((args.exr, exr_writer(frame.depth, frame.prim)))
     write_all(images, "image")  # both images or neither
     stages = ", ".join(f"{k} {v * 1e3:.1f} ms" for k, v in frame.stage_seconds.items())
-    print(f"{scene.name}: {args.size}x{args.size}, {args.layout}, {args.intersect}/{args.traversal}/{args.overlap}, effects {'+'.join(r.effects.names)}; "
-          f"{stages}; rays {frame.rays}; wrote {args.out}")
+    print(
+        f"{scene.name}: {args.size}x{args.size}, {args.layout}, {args.intersect}/{args.traversal}/{args.overlap}, "
+        f"effects {'+'.join(r.effects.names)}; "
+        f"{stages}; rays {frame.rays}; wrote {args.out}"
+    )
     return 0
 
 
@@ -122,6 +148,9 @@ def trace_command(args) -> int:
     scene, device, grid = _scene_and_grid(args, rays.origins)
     hits = GridTracer(device, scene.mesh, grid, _trace_options(args)).trace(rays)
     save_hits(hits, args.out)
-    print(f"{scene.name}: traced {rays.n} rays through the {args.layout} grid ({args.intersect}, {args.traversal}, {args.overlap}), "
-          f"{int((hits.prim >= 0).sum())} hits; wrote {args.out}")
+    print(
+        f"{scene.name}: traced {rays.n} rays through the {args.layout} grid "
+        f"({args.intersect}, {args.traversal}, {args.overlap}), "
+        f"{int((hits.prim >= 0).sum())} hits; wrote {args.out}"
+    )
     return 0

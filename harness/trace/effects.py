@@ -24,7 +24,7 @@ class Effects:
     ao_samples: int = 0  # 0: no ambient occlusion
 
     @classmethod
-    def parse(cls, effects) -> "Effects":
+    def parse(cls, effects) -> Effects:
         shadows, ao = False, 0
         for e in effects or ("diffuse",):
             name, _, arg = str(e).replace("=", ":").partition(":")
@@ -53,4 +53,8 @@ class Effects:
 
     @property
     def names(self) -> tuple[str, ...]:
-        return ("diffuse",) + (("shadows",) if self.shadows else ()) + ((f"ao:{self.ao_samples}",) if self.ao_samples else ())
+        return (
+            ("diffuse",)
+            + (("shadows",) if self.shadows else ())
+            + ((f"ao:{self.ao_samples}",) if self.ao_samples else ())
+        )

@@ -15,8 +15,10 @@ from harness.outputs import atomic_write, check_output
 
 def _writer(pixels: np.ndarray, fmt, channels: list[str] | None = None):
     """A function writing `pixels` to the path it is given (the format follows its suffix)."""
+
     def write(path: Path) -> None:
         import OpenImageIO as oiio
+
         h, w, c = pixels.shape
         spec = oiio.ImageSpec(w, h, c, fmt)
         if channels:
@@ -28,12 +30,14 @@ def _writer(pixels: np.ndarray, fmt, channels: list[str] | None = None):
         out.close()
         if not ok:
             raise GridbenchError(f"{path}: writing the image failed: {oiio.geterror()}")
+
     return write
 
 
 def check_image_path(path, what: str = "image") -> Path:
     """Before the work: the path is writable and OpenImageIO has a writer for its suffix."""
     import OpenImageIO as oiio
+
     p = check_output(path, what)
     if not p.suffix or oiio.ImageOutput.create(str(p)) is None:
         oiio.geterror()  # clear it
@@ -44,11 +48,13 @@ def check_image_path(path, what: str = "image") -> Path:
 def png_writer(rgba: np.ndarray):
     """RGB only: frames are opaque, and an alpha channel would make readers (un)premultiply."""
     import OpenImageIO as oiio
+
     return _writer(np.ascontiguousarray(np.asarray(rgba, np.uint8)[..., :3]), oiio.UINT8, ["R", "G", "B"])
 
 
 def exr_writer(depth: np.ndarray, prim: np.ndarray):
     import OpenImageIO as oiio
+
     px = np.stack([np.asarray(depth, np.float32), np.asarray(prim, np.float32)], axis=-1)
     return _writer(px, oiio.FLOAT, ["Z", "id"])
 
@@ -63,6 +69,7 @@ def write_exr(path, depth: np.ndarray, prim: np.ndarray) -> None:
 
 def read_image(path) -> tuple[np.ndarray, list[str]]:
     import OpenImageIO as oiio
+
     inp = oiio.ImageInput.open(str(path))
     if inp is None:
         raise GridbenchError(f"{path}: cannot read image: {oiio.geterror()}")

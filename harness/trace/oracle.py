@@ -40,8 +40,9 @@ class EmbreeOracle:
         t0 = time.perf_counter()
         self.robust = robust
         self.scene = rtcs.EmbreeScene(robust=robust)
-        self._mesh = TriangleMesh(self.scene, np.ascontiguousarray(mesh.vertices, np.float32),
-                                  np.ascontiguousarray(mesh.faces, np.uint32))
+        self._mesh = TriangleMesh(
+            self.scene, np.ascontiguousarray(mesh.vertices, np.float32), np.ascontiguousarray(mesh.faces, np.uint32)
+        )
         t1 = time.perf_counter()
         self.scene.run(np.zeros((1, 3), np.float32), np.ones((1, 3), np.float32), output=1)
         t2 = time.perf_counter()
@@ -53,8 +54,7 @@ class EmbreeOracle:
         """Closest hits of the rays on `threads` threads (wall time in `self.last_seconds`)."""
         o, d, lo_t, hi_t = rays.origins, rays.directions, rays.tmin, rays.tmax
         with np.errstate(invalid="ignore", over="ignore"):
-            valid = (np.isfinite(o).all(1) & np.isfinite(d).all(1) & np.isfinite(lo_t)
-                     & ~np.isnan(hi_t) & (lo_t <= hi_t))
+            valid = np.isfinite(o).all(1) & np.isfinite(d).all(1) & np.isfinite(lo_t) & ~np.isnan(hi_t) & (lo_t <= hi_t)
             shift = valid & (lo_t != 0)
             oo = np.where(shift[:, None], o + lo_t[:, None] * d, o).astype(np.float32)
             dists = np.where(shift, hi_t - lo_t, hi_t).astype(np.float32)
@@ -85,7 +85,7 @@ class EmbreeOracle:
         for k, res in enumerate(parts):
             if res is None:
                 continue
-            sel = idx[bounds[k]:bounds[k + 1]]
+            sel = idx[bounds[k] : bounds[k + 1]]
             p = res["primID"].astype(np.int32)
             hit = p >= 0
             prim[sel] = np.where(hit, p, -1)

@@ -38,8 +38,12 @@ QUALITIES = ("low", "medium", "high")
 RECOMMENDED = "16c-fast-medium"
 # Every mode the benchmark measures: each packet width coherent, single rays both ways, robust on
 # and off, all three build qualities.
-ALL_MODES = tuple(f"{p}{c}-{r}-{q}" for q in QUALITIES for r in ("robust", "fast")
-                  for p, c in ((1, "i"), (1, "c"), (4, "c"), (8, "c"), (16, "c")))
+ALL_MODES = tuple(
+    f"{p}{c}-{r}-{q}"
+    for q in QUALITIES
+    for r in ("robust", "fast")
+    for p, c in ((1, "i"), (1, "c"), (4, "c"), (8, "c"), (16, "c"))
+)
 
 _MODE = re.compile(r"^(1|4|8|16)([ci])-(robust|fast)-(low|medium|high)$")
 
@@ -52,11 +56,13 @@ class PeerMode:
     quality: str
 
     @classmethod
-    def parse(cls, text: str) -> "PeerMode":
+    def parse(cls, text: str) -> PeerMode:
         m = _MODE.match(str(text))
         if not m:
-            raise GridbenchError(f"Embree mode {text!r} is not <packet><c|i>-<robust|fast>-<low|medium|high> "
-                                 f"with packet 1, 4, 8 or 16 (e.g. {RECOMMENDED!r})")
+            raise GridbenchError(
+                f"Embree mode {text!r} is not <packet><c|i>-<robust|fast>-<low|medium|high> "
+                f"with packet 1, 4, 8 or 16 (e.g. {RECOMMENDED!r})"
+            )
         return cls(int(m[1]), m[2] == "c", m[3] == "robust", m[4])
 
     @property
@@ -74,20 +80,24 @@ class PeerMode:
 
     def describe(self) -> str:
         call = f"rtcIntersect{self.packet}" if self.packet > 1 else "rtcIntersect1"
-        return (f"{call}, {'coherent' if self.coherent else 'incoherent'} flag, robust "
-                f"{'on' if self.robust else 'off'}, {self.quality}-quality BVH")
+        return (
+            f"{call}, {'coherent' if self.coherent else 'incoherent'} flag, robust "
+            f"{'on' if self.robust else 'off'}, {self.quality}-quality BVH"
+        )
 
 
 def is_peer_variant(variant: str) -> bool:
-    return variant.startswith("embree-") and bool(_MODE.match(variant[len("embree-"):]))
+    return variant.startswith("embree-") and bool(_MODE.match(variant[len("embree-") :]))
 
 
 def _extension():
     try:
-        import gridbench_embree  # noqa: PLC0415 - compiled extension, built by make bootstrap
+        import gridbench_embree
     except ImportError as e:
-        raise GridbenchError("the C++ Embree peer (module gridbench_embree, sources in reference_cpu/) is not built "
-                             f"or does not load ({e}); run make bootstrap") from e
+        raise GridbenchError(
+            "the C++ Embree peer (module gridbench_embree, sources in reference_cpu/) is not built "
+            f"or does not load ({e}); run make bootstrap"
+        ) from e
     return gridbench_embree
 
 
@@ -101,8 +111,13 @@ class EmbreePeer:
             raise GridbenchError(f"{mesh.name}: the Embree peer needs at least one triangle")
         ext = _extension()
         try:
-            self._scene = ext.Scene(np.ascontiguousarray(mesh.vertices, np.float32),
-                                    np.ascontiguousarray(mesh.faces, np.uint32), bool(robust), quality, build_threads)
+            self._scene = ext.Scene(
+                np.ascontiguousarray(mesh.vertices, np.float32),
+                np.ascontiguousarray(mesh.faces, np.uint32),
+                bool(robust),
+                quality,
+                build_threads,
+            )
         except (ValueError, RuntimeError) as e:
             raise GridbenchError(f"{mesh.name}: {e}") from None
         self.robust, self.quality = bool(robust), quality
@@ -117,8 +132,9 @@ class EmbreePeer:
         t, prim = np.empty(n, np.float32), np.empty(n, np.int32)
         u, v = np.empty(n, np.float32), np.empty(n, np.float32)
         try:
-            self.last_seconds = self._scene.intersect(*_ray_arrays(rays), t, prim, u, v, packet=packet,
-                                                      coherent=coherent, threads=threads)
+            self.last_seconds = self._scene.intersect(
+                *_ray_arrays(rays), t, prim, u, v, packet=packet, coherent=coherent, threads=threads
+            )
         except (ValueError, RuntimeError) as e:
             raise GridbenchError(str(e)) from None
         return Hits(t, prim, u, v)
@@ -127,8 +143,9 @@ class EmbreePeer:
         """Bool per ray: blocked inside its t range (any hit); C++ wall time in `self.last_seconds`."""
         out = np.empty(rays.n, np.uint8)
         try:
-            self.last_seconds = self._scene.occluded(*_ray_arrays(rays), out, packet=packet, coherent=coherent,
-                                                     threads=threads)
+            self.last_seconds = self._scene.occluded(
+                *_ray_arrays(rays), out, packet=packet, coherent=coherent, threads=threads
+            )
         except (ValueError, RuntimeError) as e:
             raise GridbenchError(str(e)) from None
         return out.astype(bool)
@@ -139,8 +156,12 @@ class EmbreePeer:
 
 def _ray_arrays(rays: Rays):
     c = np.ascontiguousarray
-    return (c(rays.origins, np.float32), c(rays.directions, np.float32), c(rays.tmin, np.float32),
-            c(rays.tmax, np.float32))
+    return (
+        c(rays.origins, np.float32),
+        c(rays.directions, np.float32),
+        c(rays.tmin, np.float32),
+        c(rays.tmax, np.float32),
+    )
 
 
 class PeerScenes:
@@ -168,8 +189,9 @@ class PeerScenes:
         peer.run(mode, rays)
         return peer.last_seconds
 
-    def fastest(self, rays: Rays, repeats: int = 3,
-                release: bool = True) -> tuple[PeerMode, dict[PeerMode, list[float]]]:
+    def fastest(
+        self, rays: Rays, repeats: int = 3, release: bool = True
+    ) -> tuple[PeerMode, dict[PeerMode, list[float]]]:
         """Every mode's trace times on these rays (`repeats` after a warm-up) and the mode with
         the lowest median: the speed peer. With `release`, only the best mode's scene is kept."""
         times: dict[PeerMode, list[float]] = {}
@@ -192,8 +214,11 @@ def peer_info() -> dict[str, str]:
         return {"error": str(e)}
     report = ext.device_report()
     v = ext.version()
-    info = {"version": f"{v // 10000}.{v // 100 % 100}.{v % 100}", "library": "libembree4 of the embreex wheel",
-            "flags": "FTZ and DAZ on in every tracing thread; threads = cores; chunks of 1024 rays"}
+    info = {
+        "version": f"{v // 10000}.{v // 100 % 100}.{v % 100}",
+        "library": "libembree4 of the embreex wheel",
+        "flags": "FTZ and DAZ on in every tracing thread; threads = cores; chunks of 1024 rays",
+    }
     config = False  # the "Config" block says what this process runs, the lines above it what the CPU has
     for line in report.splitlines():
         key, _, value = (part.strip() for part in line.partition(":"))

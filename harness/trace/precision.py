@@ -33,8 +33,6 @@ triangles lose corners to float32, is caught when it is loaded (harness.scenes.m
 
 from __future__ import annotations
 
-import math
-
 import numpy as np
 
 from harness.errors import GridbenchError
@@ -65,16 +63,22 @@ def problem(mesh, intersect: str, origins: np.ndarray | None = None) -> str:
     vert, coord, extent = reach(mesh, origins)
     name = mesh.source or mesh.name
     if extent > 0 and vert / extent > MAX_OFFSET_RATIO:
-        return (f"{name}: vertices reach {vert:.3g} with an extent of only {extent:.3g} (ratio {vert / extent:.3g}): "
-                f"beyond {MAX_OFFSET_RATIO:g} float32 vertices lose the shape and every test loses hits (measured); "
-                "move the model nearer the origin")
+        return (
+            f"{name}: vertices reach {vert:.3g} with an extent of only {extent:.3g} (ratio {vert / extent:.3g}): "
+            f"beyond {MAX_OFFSET_RATIO:g} float32 vertices lose the shape and every test loses hits (measured); "
+            "move the model nearer the origin"
+        )
     if intersect in FLOAT32_TESTS:
         if coord > FLOAT32_MAX_COORD:
-            return (f"{name}: coordinates reach {coord:.3g}: beyond {FLOAT32_MAX_COORD:g} the float32 {intersect} test "
-                    "overflows and loses hits (measured); use --intersect mt64 or scale the model down")
+            return (
+                f"{name}: coordinates reach {coord:.3g}: beyond {FLOAT32_MAX_COORD:g} the float32 {intersect} test "
+                "overflows and loses hits (measured); use --intersect mt64 or scale the model down"
+            )
         if 0 < extent < FLOAT32_MIN_EXTENT:
-            return (f"{name}: extent {extent:.3g}: below {FLOAT32_MIN_EXTENT:g} the float32 {intersect} test "
-                    "underflows and loses hits (measured); use --intersect mt64 or scale the model up")
+            return (
+                f"{name}: extent {extent:.3g}: below {FLOAT32_MIN_EXTENT:g} the float32 {intersect} test "
+                "underflows and loses hits (measured); use --intersect mt64 or scale the model up"
+            )
     return ""
 
 
@@ -99,8 +103,10 @@ def choose_intersect(mesh, chosen: str | None, origins: np.ndarray | None = None
 
 # -- the measurement ---------------------------------------------------------------------------------
 
+
 def _sphere():
     from harness.scenes.hardcases import sphere_part
+
     v, f = sphere_part()
     return np.asarray(v, np.float64), np.asarray(f)
 
@@ -117,11 +123,12 @@ def aimed_rays(vertices: np.ndarray, faces: np.ndarray, centre, distance: float,
 
 def measure_case(device, scale: float, offset: float, tests=INTERSECTIONS) -> dict[str, int]:
     """Hits of 64 aimed rays on the sphere of radius `scale` centred at (offset, offset, offset)."""
-    from harness.scenes.mesh import Mesh
-    from harness.trace.rays import Rays
     from harness.grids.build import build_grid
     from harness.options import TraceOptions
+    from harness.scenes.mesh import Mesh
+    from harness.trace.rays import Rays
     from harness.trace.tracer import GridTracer
+
     v, f = _sphere()
     centre = np.full(3, offset)
     verts = v * scale + centre
@@ -138,14 +145,20 @@ def measure_case(device, scale: float, offset: float, tests=INTERSECTIONS) -> di
     return out
 
 
-SCALES = [m * 10.0 ** k for k in range(-21, -16) for m in (1, 2, 5)] + [1e-9, 1e-6, 1e-3, 1.0, 1e3, 1e6, 1e9] + \
-         [m * 10.0 ** k for k in range(11, 16) for m in (1, 2, 5)] + [1e20, 1e30]
-OFFSETS = [m * 10.0 ** k for k in range(4, 9) for m in (1, 2, 5)]
+SCALES = (
+    [m * 10.0**k for k in range(-21, -16) for m in (1, 2, 5)]
+    + [1e-9, 1e-6, 1e-3, 1.0, 1e3, 1e6, 1e9]
+    + [m * 10.0**k for k in range(11, 16) for m in (1, 2, 5)]
+    + [1e20, 1e30]
+)
+OFFSETS = [m * 10.0**k for k in range(4, 9) for m in (1, 2, 5)]
 
 
 def main(argv=None) -> int:
     import argparse
+
     from harness.cl import default_device
+
     p = argparse.ArgumentParser(prog="python -m harness.trace.precision", description=__doc__.splitlines()[0])
     p.add_argument("--device", default=None)
     args = p.parse_args(argv)
@@ -158,8 +171,11 @@ def main(argv=None) -> int:
         r = measure_case(dev, scale, offset)
         coord, extent = offset + 3 * scale, 2 * scale  # the ray origins lie 2 radii outside
         what = f"radius {scale:g}" + (f" offset {offset:g}" if offset else "")
-        print(f"{what:<26}{coord:>12.3g}{extent:>10.3g}{coord / extent:>10.3g}{r['mt']:>5}{r['watertight']:>11}"
-              f"{r['mt64']:>6}", flush=True)
+        print(
+            f"{what:<26}{coord:>12.3g}{extent:>10.3g}{coord / extent:>10.3g}{r['mt']:>5}{r['watertight']:>11}"
+            f"{r['mt64']:>6}",
+            flush=True,
+        )
     return 0
 
 

@@ -4,8 +4,8 @@
 (`Rays.checked`, `load_rays`) is validated for shape and dtype, but NaN or infinite components are
 legal values: such rays simply miss. `camera_rays` orders a frame's primary rays in 16x16 pixel
 tiles as the paper's work groups do (better cache coherence), Z order inside a tile;
-`Frame`-level code scatters results back with `pixels`. `Hits` are what the tracer writes: t (inf on a miss), prim (-1), u, v and the
-per-ray counters (cells visited, triangles tested).
+`Frame`-level code scatters results back with `pixels`. `Hits` are what the tracer writes: t (inf on
+a miss), prim (-1), u, v and the per-ray counters (cells visited, triangles tested).
 """
 
 from __future__ import annotations
@@ -32,7 +32,7 @@ class Rays:
         return int(self.origins.shape[0])
 
     @classmethod
-    def checked(cls, origins, directions, tmin=None, tmax=None, where: str = "rays") -> "Rays":
+    def checked(cls, origins, directions, tmin=None, tmax=None, where: str = "rays") -> Rays:
         o = _array(origins, "origins", where)
         d = _array(directions, "directions", where)
         for name, a in (("origins", o), ("directions", d)):
@@ -45,7 +45,7 @@ class Rays:
         hi = _range(tmax, np.inf, n, "tmax", where)
         return cls(np.ascontiguousarray(o, np.float32), np.ascontiguousarray(d, np.float32), lo, hi)
 
-    def take(self, index: np.ndarray) -> "Rays":
+    def take(self, index: np.ndarray) -> Rays:
         return Rays(self.origins[index], self.directions[index], self.tmin[index], self.tmax[index])
 
 
@@ -108,7 +108,9 @@ def load_rays(path) -> Rays:
         raise GridbenchError(f"{path}: not a readable .npz file: {exc}") from None
     missing = [k for k in ("origins", "directions") if k not in data]
     if missing:
-        raise GridbenchError(f"{path}: missing array(s) {', '.join(missing)} (has: {', '.join(sorted(data)) or 'none'})")
+        raise GridbenchError(
+            f"{path}: missing array(s) {', '.join(missing)} (has: {', '.join(sorted(data)) or 'none'})"
+        )
     return Rays.checked(data["origins"], data["directions"], data.get("tmin"), data.get("tmax"), where=str(path))
 
 
@@ -125,11 +127,13 @@ class Hits:
     def n(self) -> int:
         return int(self.t.shape[0])
 
-    def take(self, index) -> "Hits":
-        pick = lambda a: None if a is None else a[index]
+    def take(self, index) -> Hits:
+        def pick(a):
+            return None if a is None else a[index]
+
         return Hits(self.t[index], self.prim[index], self.u[index], self.v[index], pick(self.cells), pick(self.tests))
 
-    def scattered(self, order: np.ndarray) -> "Hits":
+    def scattered(self, order: np.ndarray) -> Hits:
         """Back from tile order to pixel order (order[k] = pixel of ray k)."""
         inv = np.empty_like(order)
         inv[order] = np.arange(len(order))
@@ -147,4 +151,5 @@ def save_hits(hits: Hits, path) -> None:
     def write(tmp: Path) -> None:
         with open(tmp, "wb") as fh:  # a file object: savez would append .npz to a name without it
             np.savez(fh, **arrays)
+
     atomic_write(path, write, "hits")

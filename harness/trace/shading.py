@@ -52,8 +52,20 @@ class Frame:
 class Renderer:
     """One scene, grid and camera at a fixed size: rays and buffers are made once, frames often."""
 
-    def __init__(self, device, mesh, grid, camera, light, effects=("diffuse",), width: int = 1024,
-                 height: int | None = None, local_size: int | None = None, tile: int = 16, **tracer_kw):
+    def __init__(
+        self,
+        device,
+        mesh,
+        grid,
+        camera,
+        light,
+        effects=("diffuse",),
+        width: int = 1024,
+        height: int | None = None,
+        local_size: int | None = None,
+        tile: int = 16,
+        **tracer_kw,
+    ):
         self.device = device
         self.effects = effects if isinstance(effects, Effects) else Effects.parse(effects)
         self.width, self.height = int(width), int(height or width)
@@ -70,7 +82,9 @@ class Renderer:
         self.rgba = device.buffer(4 * self.n)
         d = device
         if self.effects.shadows:
-            self.shadow = DeviceRays(self.n, d.buffer(12 * self.n), d.buffer(12 * self.n), d.buffer(4 * self.n), d.buffer(4 * self.n))
+            self.shadow = DeviceRays(
+                self.n, d.buffer(12 * self.n), d.buffer(12 * self.n), d.buffer(4 * self.n), d.buffer(4 * self.n)
+            )
             self.shadowed = d.buffer(self.n)
             self.shadow_counters = d.buffer(8 * self.n)
         if self.effects.ao_samples:
@@ -90,18 +104,57 @@ class Renderer:
         shade_extra = []
         if self.effects.shadows:
             s = self.shadow
-            self.device.launch(times, "make_shadow_rays", tr.kernel("make_shadow_rays"), self.n, ls,
-                               *hit_args, lx, ly, lz, offset, s.org, s.dir, s.tmin, s.tmax)
+            self.device.launch(
+                times,
+                "make_shadow_rays",
+                tr.kernel("make_shadow_rays"),
+                self.n,
+                ls,
+                *hit_args,
+                lx,
+                ly,
+                lz,
+                offset,
+                s.org,
+                s.dir,
+                s.tmin,
+                s.tmax,
+            )
             tr.launch_occlusion(s, self.shadowed, self.shadow_counters, times, "trace_shadow")
             shade_extra.append(self.shadowed)
         if self.effects.ao_samples:
             a = self.ao
-            self.device.launch(times, "make_ao_rays", tr.kernel("make_ao_rays"), self.n, ls, *hit_args,
-                               np.float32(AO_RADIUS * self.diagonal), offset, np.uint32(0x5eed), a.org, a.dir, a.tmin, a.tmax)
+            self.device.launch(
+                times,
+                "make_ao_rays",
+                tr.kernel("make_ao_rays"),
+                self.n,
+                ls,
+                *hit_args,
+                np.float32(AO_RADIUS * self.diagonal),
+                offset,
+                np.uint32(0x5EED),
+                a.org,
+                a.dir,
+                a.tmin,
+                a.tmax,
+            )
             tr.launch_occlusion(a, self.ao_occluded, self.ao_counters, times, "trace_ao")
             shade_extra.append(self.ao_occluded)
-        self.device.launch(times, "shade_diffuse", tr.kernel("shade_diffuse"), self.n, ls, *hit_args,
-                           lx, ly, lz, np.float32(AMBIENT), *shade_extra, self.rgba)
+        self.device.launch(
+            times,
+            "shade_diffuse",
+            tr.kernel("shade_diffuse"),
+            self.n,
+            ls,
+            *hit_args,
+            lx,
+            ly,
+            lz,
+            np.float32(AMBIENT),
+            *shade_extra,
+            self.rgba,
+        )
 
     def render(self, times: StageTimes | None = None) -> Frame:
         times = times if times is not None else StageTimes()
@@ -116,15 +169,28 @@ class Renderer:
             rays["shadow"] = n_hits
         if self.effects.ao_samples:
             rays["ao"] = n_hits * self.effects.ao_samples
-        return Frame(self.width, self.height, image.reshape(self.height, self.width, 4),
-                     hits.scattered(self.order), times.seconds(), rays)
+        return Frame(
+            self.width,
+            self.height,
+            image.reshape(self.height, self.width, 4),
+            hits.scattered(self.order),
+            times.seconds(),
+            rays,
+        )
 
     def secondary_rays(self, kind: str) -> Rays:
         """The last frame's shadow or AO rays ("shadow", "ao") as host arrays, e.g. for Embree's
         occlusion queries on the same rays; misses' rays have an empty t range (tmax < tmin)."""
-        if kind not in ("shadow", "ao") or (kind == "shadow" and not self.effects.shadows) or \
-                (kind == "ao" and not self.effects.ao_samples):
+        if (
+            kind not in ("shadow", "ao")
+            or (kind == "shadow" and not self.effects.shadows)
+            or (kind == "ao" and not self.effects.ao_samples)
+        ):
             raise GridbenchError(f"no {kind} rays: the renderer's effects are {'+'.join(self.effects.names)}")
         r, d = (self.shadow if kind == "shadow" else self.ao), self.device
-        return Rays(d.read(r.org, 3 * r.n, np.float32).reshape(-1, 3), d.read(r.dir, 3 * r.n, np.float32).reshape(-1, 3),
-                    d.read(r.tmin, r.n, np.float32), d.read(r.tmax, r.n, np.float32))
+        return Rays(
+            d.read(r.org, 3 * r.n, np.float32).reshape(-1, 3),
+            d.read(r.dir, 3 * r.n, np.float32).reshape(-1, 3),
+            d.read(r.tmin, r.n, np.float32),
+            d.read(r.tmax, r.n, np.float32),
+        )

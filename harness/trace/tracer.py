@@ -74,9 +74,19 @@ class DeviceRays:
 
 
 class GridTracer:
-    def __init__(self, device, mesh, grid, options: TraceOptions | None = None, *,
-                 local_size: int | None = None, defines: dict[str, object] | None = None,
-                 guard: bool = False, shared: dict | None = None, check_precision: bool = True):
+    def __init__(
+        self,
+        device,
+        mesh,
+        grid,
+        options: TraceOptions | None = None,
+        *,
+        local_size: int | None = None,
+        defines: dict[str, object] | None = None,
+        guard: bool = False,
+        shared: dict | None = None,
+        check_precision: bool = True,
+    ):
         """`options`: the intersection test, walk, packet, skipping and cull (`TraceOptions()`: the
         paper's mt and DDA, the device's packet). `shared`: a dict that tracers of the same mesh and
         grid pass alike, so that they upload its device buffers (triangles, grid arrays, block bits,
@@ -107,10 +117,15 @@ class GridTracer:
             if key not in shared:
                 shared[key] = make()
             return shared[key]
+
         self.tris = once("tris", lambda: device.buffer(flat_triangles(mesh)))
         self.gp = once("gp", lambda: device.buffer(tracer_grid_params(geom)))
-        self.g = once("g", lambda: tuple(device.buffer(np.ascontiguousarray(a, np.uint32).ravel())
-                                         for a in layout.device_arrays(grid)))
+        self.g = once(
+            "g",
+            lambda: tuple(
+                device.buffer(np.ascontiguousarray(a, np.uint32).ravel()) for a in layout.device_arrays(grid)
+            ),
+        )
         self.L = once("L", lambda: device.buffer(np.ascontiguousarray(grid.L, np.uint32)))
         self.block_bits_seconds, self.block_bits_bytes = 0.0, 0
         self.ref_boxes_seconds, self.ref_boxes_bytes = 0.0, 0
@@ -134,8 +149,17 @@ class GridTracer:
         words = -(-blocks // 32)
         mb = self.device.buffer(4 * words)
         times = StageTimes()
-        self.device.launch(times, "block_bits", self.kernel("block_bits"), words, self.local_size,
-                           *(np.int32(m) for m in self.res), *self.g, np.uint32(words), mb)
+        self.device.launch(
+            times,
+            "block_bits",
+            self.kernel("block_bits"),
+            words,
+            self.local_size,
+            *(np.int32(m) for m in self.res),
+            *self.g,
+            np.uint32(words),
+            mb,
+        )
         return mb, times.seconds()["block_bits"], 4 * words
 
     def _ref_boxes(self):
@@ -145,8 +169,19 @@ class GridTracer:
         n = max(len(self.grid.L), 1)
         rb = self.device.buffer(8 * n)
         times = StageTimes()
-        self.device.launch(times, "ref_boxes", self.kernel("ref_boxes"), self.res[1] * self.res[2], self.local_size, self.gp,
-                           *(np.int32(m) for m in self.res), *self.g, self.L, self.tris, rb)
+        self.device.launch(
+            times,
+            "ref_boxes",
+            self.kernel("ref_boxes"),
+            self.res[1] * self.res[2],
+            self.local_size,
+            self.gp,
+            *(np.int32(m) for m in self.res),
+            *self.g,
+            self.L,
+            self.tris,
+            rb,
+        )
         return rb, times.seconds()["ref_boxes"], 8 * len(self.grid.L)
 
     @property
@@ -166,8 +201,13 @@ class GridTracer:
 
     def upload(self, rays: Rays) -> DeviceRays:
         d = self.device
-        return DeviceRays(rays.n, d.buffer(rays.origins.ravel()), d.buffer(rays.directions.ravel()),
-                          d.buffer(rays.tmin), d.buffer(rays.tmax))
+        return DeviceRays(
+            rays.n,
+            d.buffer(rays.origins.ravel()),
+            d.buffer(rays.directions.ravel()),
+            d.buffer(rays.tmin),
+            d.buffer(rays.tmax),
+        )
 
     def alloc_hits(self, n: int) -> dict[str, object]:
         d = self.device
@@ -186,7 +226,7 @@ class GridTracer:
         bad = {}
         for k, (parent, w) in getattr(self, "_guarded", {}).items():
             a = self.device.read(parent, w + 2 * GUARD, np.uint32)
-            n = int((a[:GUARD] != GUARD_WORD).sum() + (a[GUARD + w:] != GUARD_WORD).sum())
+            n = int((a[:GUARD] != GUARD_WORD).sum() + (a[GUARD + w :] != GUARD_WORD).sum())
             if n:
                 bad[k] = n
         return bad
@@ -194,16 +234,36 @@ class GridTracer:
     def launch_closest(self, rays: DeviceRays, out: dict, times=None, stage: str = "trace_primary"):
         packet = self.options.packet
         items = (rays.n + packet - 1) // packet
-        return self.device.launch(times, stage, self.kernel("trace_closest"), items, self.local_size,
-                                  rays.org, rays.dir, rays.tmin, rays.tmax, np.uint32(rays.n),
-                                  *self.grid_args(), out["t"], out["prim"], out["u"], out["v"], out["counters"])
+        return self.device.launch(
+            times,
+            stage,
+            self.kernel("trace_closest"),
+            items,
+            self.local_size,
+            rays.org,
+            rays.dir,
+            rays.tmin,
+            rays.tmax,
+            np.uint32(rays.n),
+            *self.grid_args(),
+            out["t"],
+            out["prim"],
+            out["u"],
+            out["v"],
+            out["counters"],
+        )
 
     def read_hits(self, out: dict, n: int) -> Hits:
         d = self.device
         counters = d.read(out["counters"], 2 * n, np.uint32).reshape(-1, 2) if n else np.zeros((0, 2), np.uint32)
-        return Hits(d.read(out["t"], n, np.float32), d.read(out["prim"], n, np.int32),
-                    d.read(out["u"], n, np.float32), d.read(out["v"], n, np.float32),
-                    counters[:, 0].copy(), counters[:, 1].copy())
+        return Hits(
+            d.read(out["t"], n, np.float32),
+            d.read(out["prim"], n, np.int32),
+            d.read(out["u"], n, np.float32),
+            d.read(out["v"], n, np.float32),
+            counters[:, 0].copy(),
+            counters[:, 1].copy(),
+        )
 
     def trace(self, rays: Rays | DeviceRays, times=None, stage: str = "trace_primary") -> Hits:
         """Closest hits of the rays, with per-ray counters."""
@@ -222,7 +282,18 @@ class GridTracer:
         """Any-hit walk (compiled only with an effect); occluded[i] = 1 if anything is hit in range."""
         if "trace_occlusion" not in self.kernel_names:
             raise GridbenchError("trace_occlusion exists only in programs compiled with an effect")
-        return self.device.launch(times, stage, self.kernel("trace_occlusion"), rays.n, self.local_size,
-                                  rays.org, rays.dir, rays.tmin, rays.tmax, np.uint32(rays.n),
-                                  *self.grid_args(), occluded, counters)
-
+        return self.device.launch(
+            times,
+            stage,
+            self.kernel("trace_occlusion"),
+            rays.n,
+            self.local_size,
+            rays.org,
+            rays.dir,
+            rays.tmin,
+            rays.tmax,
+            np.uint32(rays.n),
+            *self.grid_args(),
+            occluded,
+            counters,
+        )
