@@ -1,9 +1,9 @@
-/* The rank layout (issue 8, item 3): a compressed grid with no FILLOFFSETS. Non-empty cells are
+/* The rank layout: a compressed grid with no FILLOFFSETS. Non-empty cells are
  * numbered densely in cell order, and the dense index of cell c is its rank among the set bits
  * of D: R[b] counts the set bits of D words [0, b * RANK_W) (a prefix count per block of RANK_W
  * words, R[nblocks] = nonEmpty), to which the popcounts of the words of c's block before c's word
  * and of c's own word below bit c & 31 are added. The dense cell k owns L[C[k] .. C[k + 1]).
- * Self-contained: both the build kernels and trace.h include it. */
+ * Self-contained: both the build kernels and trace_grid.h include it. */
 #ifndef GRIDBENCH_RANK_H
 #define GRIDBENCH_RANK_H
 

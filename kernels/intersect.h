@@ -1,120 +1,15 @@
-/* Ray tracing helpers: the ray-box slab test, the cell-coordinate formula, the cell lookup of
- * each layout and the ray-triangle intersection variants. Self-contained (the build kernels'
- * common.h is not needed) and prefixed tr_ so that both headers can share a program.
- *
- * Everything is written with plain scalar float arithmetic and ternaries on purpose: on the
- * PoCL 3.0 CPU device builtins such as fma, dot, cross, fabs, fmin and floor become out-of-line
- * calls (DESIGN.md, "Platform notes"), which costs far more than the arithmetic itself.
- *
- * Compile-time selection (harness/trace/tracer.py sets exactly one of each group):
- *   layout:       LAYOUT_COMPRESSED | LAYOUT_UNCOMPRESSED | LAYOUT_COMPACT | LAYOUT_RANK (rank.h)
- *   intersection: INTERSECT_MT (Moller-Trumbore, as in the paper) | INTERSECT_WATERTIGHT |
- *                 INTERSECT_MT64 (below)
- *   traversal:    TRAVERSAL_DDA (incremental, as the paper) | TRAVERSAL_ROBUST (trace.cl)
- *   optional:     TR_PACKET=8 or 16 (rays per work-item: the DDA packet, dda or robust, 8; the slice
- *                 walk, 8 or 16; any intersection test, trace_lanes.h), TR_SKIP (empty-space skipping)
- * A later variant adds its own #elif branch next to the one it replaces. */
-#ifndef GRIDBENCH_TRACE_H
-#define GRIDBENCH_TRACE_H
+/* The ray-triangle tests of the scalar walks, one per INTERSECT_* define. Each provides TR_REAL (the
+ * type of t inside the test), tr_pre and tr_setup (per-ray set-up, done once outside the cell loop)
+ * and tr_intersect. Their lane forms, operation for operation, are in intersect_lanes.h. */
+#ifndef GRIDBENCH_INTERSECT_H
+#define GRIDBENCH_INTERSECT_H
+#include "trace_grid.h"
 
-#define TR_INF INFINITY
-#define TR_TRI 12 /* floats per triangle of the flat array: v0, v1, v2 as float4 (w = 0) */
-#if defined(LAYOUT_RANK)
-#include "rank.h"
-#endif
-
-inline float tr_min(float a, float b) { return a < b ? a : b; }
-inline float tr_max(float a, float b) { return a > b ? a : b; }
-
-/* Finite and not NaN (x - x is NaN for both inf and NaN). */
-inline bool tr_finite(float x) { return (x - x) == 0.0f; }
-
-/* The entry and exit of one slab, [lo, hi] along an axis. A zero direction (0 or -0.0) never
- * divides: the slab is the whole line if the origin lies in it, else empty. */
-inline void tr_slab(float o, float d, float lo, float hi, float *tn, float *tf) {
-    if (d == 0.0f) {
-        bool inside = (o >= lo) && (o <= hi);
-        *tn = inside ? -TR_INF : TR_INF;
-        *tf = inside ? TR_INF : -TR_INF;
-    } else {
-        float inv = 1.0f / d;
-        float a = (lo - o) * inv, b = (hi - o) * inv;
-        *tn = tr_min(a, b);
-        *tf = tr_max(a, b);
-    }
-}
-
-/* clamp(floor((p - lo) * inv), 0, m - 1), the project's one cell-coordinate formula. Clamping
- * in float before the conversion keeps huge values defined; truncation equals floor for the
- * non-negative values that survive the clamp. */
-inline int tr_cell(float p, float lo, float inv, int m) {
-    float f = (p - lo) * inv;
-    f = f > 0.0f ? f : 0.0f;
-    f = f < (float)(m - 1) ? f : (float)(m - 1);
-    return (int)f;
-}
-
-/* The bounds [*lo, *hi] of the triangle whose corners are the three float4 at w. */
-inline void tr_tri_bounds(__global const float4 *w, float4 *lo, float4 *hi) {
-    float4 p0 = w[0], p1 = w[1], p2 = w[2];
-    float4 l = p0 < p1 ? p0 : p1, h = p0 < p1 ? p1 : p0;
-    *lo = l < p2 ? l : p2;
-    *hi = h < p2 ? p2 : h;
-}
-
-/* The bin, of TR_BINS (16) per cell and axis, of point p inside cell c (both per axis, x y z in
- * .xyz): from the same (p - lo) * inv as tr_cell, clamped to the cell's first and last bin.
- * Monotonic in p, so a point inside a box has its bin between the bins of the box's corners. */
-#define TR_BINS 16
-inline int4 tr_bin4(float4 p, float4 lo, float4 inv, float4 c) {
-    float4 f = ((p - lo) * inv - c) * (float)TR_BINS;
-    f = f > 0.0f ? f : 0.0f;
-    f = f < (float)(TR_BINS - 1) ? f : (float)(TR_BINS - 1);
-    return convert_int4(f);
-}
-
-/* The triangle range [*b, *e) of cell (x, y, z); the layouts differ only here.
- * g0, g1, g2: compressed D, O, H; uncompressed cells (M x 2); compact cells (M + 1); rank D, R, C. */
-inline void tr_cell_range(__global const uint *restrict g0, __global const uint *restrict g1,
-                          __global const uint *restrict g2, int x, int y, int z, int mx, int my,
-                          uint *b, uint *e) {
-    uint row = (uint)y + (uint)my * (uint)z;
-    uint c = (uint)x + (uint)mx * row;
-#if defined(LAYOUT_COMPRESSED)
-    if (g0[c >> 5] & (1u << (c & 31u))) {
-        uint s = g1[row] + (uint)x;
-        *b = g2[s];
-        *e = g2[s + 1];
-    } else {
-        *b = 0;
-        *e = 0;
-    }
-#elif defined(LAYOUT_RANK)
-    if (g0[c >> 5] & (1u << (c & 31u))) {
-        uint k = rank_index(g0, g1, c);
-        *b = g2[k];
-        *e = g2[k + 1];
-    } else {
-        *b = 0;
-        *e = 0;
-    }
-#elif defined(LAYOUT_UNCOMPRESSED)
-    *b = g0[2 * c];
-    *e = g0[2 * c + 1];
-#elif defined(LAYOUT_COMPACT)
-    *b = g0[c];
-    *e = g0[c + 1];
-#else
-#error "define one of LAYOUT_COMPRESSED, LAYOUT_UNCOMPRESSED, LAYOUT_COMPACT, LAYOUT_RANK"
-#endif
-}
-
-/* ---------------------------------------------------------------- intersection variants
- * Each variant provides TR_REAL (the type of the per-cell origin and of t inside the test), a
+/* Each variant provides TR_REAL (the type of the per-cell origin and of t inside the test), a
  * per-ray precomputation tr_pre / tr_setup (done once per ray, outside the cell loop) and
  * tr_intersect, which accepts t in [tmin, tbest) (and t == tbest when `tie`: the caller's rule
  * that equal t goes to the smaller triangle id) measured from the point o + tb * d, the ray's
- * point at the current cell's entry (see trace.cl). That point is never rounded to a float:
+ * point at the current cell's entry (walk.h). That point is never rounded to a float:
  * vertex - o is formed first (exact or nearly so when both are far from 0, as in the offset_1e6
  * hard case, where rounding o + tb * d to float moved it off the ray by 0.06 units and gave t
  * errors of 1.5 units), then tb * d is subtracted.
@@ -211,20 +106,39 @@ inline void tr_setup(float dx, float dy, float dz, tr_pre *p) {
     p->sz = 1.0f / dkz;
 }
 
+/* The shear and the 2D edge functions U, V, W of one triangle, corners relative to the ray's point
+ * o + tb * d, defined once for both forms: TR_DEFINE_WOOP(name, float, int, tr_pick) for one ray
+ * and (intersect_lanes.h) TR_DEFINE_WOOP(name, TRF, TRI, tr_pickl) for lanes; the caller then
+ * applies the float64 recomputation, the sign test and t with its own control flow. */
+#define TR_DEFINE_WOOP(NAME, F, K, PICK)                                                         \
+    typedef struct {                                                                             \
+        F ax, ay, bx, by, cx, cy, az, bz, cz, U, V, W;                                           \
+    } NAME##_t;                                                                                  \
+    inline __attribute__((always_inline)) NAME##_t NAME(F Ax, F Ay, F Az, F Bx, F By, F Bz, F Cx, F Cy, F Cz, \
+                                                        F ox, F oy, F oz, F tb, F dx, F dy, F dz, K kx, K ky, \
+                                                        K kz, F sx, F sy) {                     \
+        NAME##_t e;                                                                              \
+        F bx0 = tb * dx, by0 = tb * dy, bz0 = tb * dz;                                           \
+        F a0 = (Ax - ox) - bx0, a1 = (Ay - oy) - by0, a2 = (Az - oz) - bz0;                      \
+        F b0 = (Bx - ox) - bx0, b1 = (By - oy) - by0, b2 = (Bz - oz) - bz0;                      \
+        F c0 = (Cx - ox) - bx0, c1 = (Cy - oy) - by0, c2 = (Cz - oz) - bz0;                      \
+        e.az = PICK(a0, a1, a2, kz), e.bz = PICK(b0, b1, b2, kz), e.cz = PICK(c0, c1, c2, kz);   \
+        e.ax = PICK(a0, a1, a2, kx) - sx * e.az, e.ay = PICK(a0, a1, a2, ky) - sy * e.az;        \
+        e.bx = PICK(b0, b1, b2, kx) - sx * e.bz, e.by = PICK(b0, b1, b2, ky) - sy * e.bz;        \
+        e.cx = PICK(c0, c1, c2, kx) - sx * e.cz, e.cy = PICK(c0, c1, c2, ky) - sy * e.cz;        \
+        e.U = e.cx * e.by - e.cy * e.bx, e.V = e.ax * e.cy - e.ay * e.cx, e.W = e.bx * e.ay - e.by * e.ax; \
+        return e;                                                                                \
+    }
+TR_DEFINE_WOOP(tr_woop, float, int, tr_pick)
+
 inline bool tr_intersect(float ox, float oy, float oz, float tb, float dx, float dy, float dz,
                          const tr_pre *p, __global const float *restrict tris, uint tri,
                          float tmin, float tbest, bool tie, float *t, float *u, float *v) {
     __global const float *w = tris + TR_TRI * (size_t)tri;
-    float bx0 = tb * dx, by0 = tb * dy, bz0 = tb * dz;
-    float a0 = (w[0] - ox) - bx0, a1 = (w[1] - oy) - by0, a2 = (w[2] - oz) - bz0;
-    float b0 = (w[4] - ox) - bx0, b1 = (w[5] - oy) - by0, b2 = (w[6] - oz) - bz0;
-    float c0 = (w[8] - ox) - bx0, c1 = (w[9] - oy) - by0, c2 = (w[10] - oz) - bz0;
-    int kx = p->kx, ky = p->ky, kz = p->kz;
-    float az = tr_pick(a0, a1, a2, kz), bz = tr_pick(b0, b1, b2, kz), cz = tr_pick(c0, c1, c2, kz);
-    float ax = tr_pick(a0, a1, a2, kx) - p->sx * az, ay = tr_pick(a0, a1, a2, ky) - p->sy * az;
-    float bx = tr_pick(b0, b1, b2, kx) - p->sx * bz, by = tr_pick(b0, b1, b2, ky) - p->sy * bz;
-    float cx = tr_pick(c0, c1, c2, kx) - p->sx * cz, cy = tr_pick(c0, c1, c2, ky) - p->sy * cz;
-    float U = cx * by - cy * bx, V = ax * cy - ay * cx, W = bx * ay - by * ax;
+    tr_woop_t e = tr_woop(w[0], w[1], w[2], w[4], w[5], w[6], w[8], w[9], w[10], ox, oy, oz, tb, dx, dy, dz, p->kx,
+                          p->ky, p->kz, p->sx, p->sy);
+    float ax = e.ax, ay = e.ay, bx = e.bx, by = e.by, cx = e.cx, cy = e.cy, az = e.az, bz = e.bz, cz = e.cz;
+    float U = e.U, V = e.V, W = e.W;
 #if defined(TR_FP64)
     if (U == 0.0f || V == 0.0f || W == 0.0f) {
         /* Products of two floats are exact in double, so the sign of each difference is exact. */

@@ -1,7 +1,7 @@
 /* Slice traversal (TRAVERSAL_SLICES, a variant beyond the paper): trace_closest for TR_PACKET = 8
  * or 16 coherent rays per work-item that walk the grid together, slice by slice, in the manner of
- * Wald et al.'s coherent grid traversal (SIGGRAPH 2006), included by trace.cl in place of the
- * per-lane DDA packet.
+ * Wald et al.'s coherent grid traversal (SIGGRAPH 2006), compiled in place of the DDA packet
+ * (packet_dda.h).
  *
  * Why: the DDA packet kernel gives every lane its own cell, so each triangle test gathers 8
  * triangles (and 8 cell ranges); on this CPU the gathers, not the arithmetic, are the cost. Here
@@ -25,10 +25,10 @@
  * in a list that is then tested: a branch per candidate mispredicts as often as it culls.
  * A ray is done after slice k when its best hit lies before the slice's exit plane or its grid
  * interval ends in the slice. The tested set holds every triangle that overlaps a cell the ray
- * passes before its hit (the overlap test is conservative), so the closest hit over it is the ray's closest hit; equal t resolves to the
- * smaller triangle id, so the answer does not depend on the order of L. Against the DDA walk t
- * can differ in the last bits (another base point), and so can the triangle id where two
- * triangles share an edge.
+ * passes before its hit (the overlap test is conservative), so the closest hit over it is the ray's
+ * closest hit; equal t resolves to the smaller triangle id, so the answer does not depend on the
+ * order of L. Against the DDA walk t can differ in the last bits (another base point), and so can
+ * the triangle id where two triangles share an edge.
  *
  * With TR_REFBOX (cull "boxes") the cull reads, instead of each candidate's triangle, its boxed
  * reference rb (kernel ref_boxes, trace.cl): the triangle id and the bins (tr_bin4, 16 per cell and
@@ -45,9 +45,20 @@
  * A packet whose rays do not all move the same way along K (scattered rays, a ray parallel to
  * the slices) is traced one ray at a time by tr_walk, the one-ray DDA walk.
  * Counters per ray: the cells looked up and the triangles tested (past the bounds cull) while the
- * ray was live; each lookup and test serves all live rays of the packet at once. */
-#if TR_PACKET != 8 && TR_PACKET != 16
-#error "TRAVERSAL_SLICES needs TR_PACKET=8 or 16"
+ * ray was live; each lookup and test serves all live rays of the packet at once. The packet's state
+ * is one tr_slices struct that the steps below update. */
+#ifndef GRIDBENCH_SLICES_H
+#define GRIDBENCH_SLICES_H
+#include "dda.h"
+#include "intersect_lanes.h"
+#include "lanes.h"
+#include "skip.h"
+#include "trace_grid.h"
+#include "trace_math.h"
+#include "walk.h"
+
+#if !defined(TRAVERSAL_SLICES) || (TR_PACKET != 8 && TR_PACKET != 16)
+#error "the slice walk needs TRAVERSAL_SLICES and TR_PACKET=8 or 16"
 #endif
 
 #define TR_BATCH 32 /* candidates per cull pass (thai stand-in: 32 vs one at a time, 6.9 vs 6.2 Mrays/s) */
@@ -55,19 +66,50 @@
 #define TR_KEEP 64  /* survivors of the boxed cull per test pass (their triangles prefetched as kept) */
 
 
-/* tr_intersect (the compiled variant) for one triangle (corners a, b, c) against the lanes of m,
- * operation for operation; returns the lanes that pass all but the t range test. Möller–Trumbore
- * forms the edges once (scalar corners); the other tests take the corners broadcast to lanes. */
-inline __attribute__((always_inline)) TRI tr_test_shared(TRI m, float4 a, float4 b, float4 c, TRF Ox, TRF Oy,
-                                                          TRF Oz, TRF Dx, TRF Dy, TRF Dz, TRF Tb,
-                                                          const tr_pre_lanes *pre, TRR *tt, TRF *uu, TRF *vv) {
-#if defined(INTERSECT_MT)
-    TR_MT_LANES(TRF, TRI, a.x, a.y, a.z, b.x, b.y, b.z, c.x, c.y, c.z, m, *tt, *uu, *vv)
-    return ok;
-#else
-    return tr_test_lanes(m, (TRF)a.x, (TRF)a.y, (TRF)a.z, (TRF)b.x, (TRF)b.y, (TRF)b.z, (TRF)c.x, (TRF)c.y,
-                         (TRF)c.z, Ox, Oy, Oz, Dx, Dy, Dz, Tb, pre, tt, uu, vv);
-#endif
+/* The packet: each lane's ray (O, D, its t range [Tmin, Tbest) and grid interval [T0, T1]), the
+ * lanes still walking (Act), each lane's closest hit so far (Prim, Tbest, Hu, Hv) and counters, and
+ * the current slice's test state: the lanes' segment starts Tb, tmin and tbest from there (Rmin,
+ * Rbest), the lanes that found a hit in it (Found) and the live lanes as counter increments. */
+typedef struct {
+    TRF Ox, Oy, Oz, Dx, Dy, Dz, Tmin, Tbest, T0, T1;
+    TRI Act;
+    tr_pre_lanes Pre;
+    TRU Cells, Tests;
+    TRI Prim;
+    TRF Hu, Hv;
+    TRF Tb;
+    TRR Rmin, Rbest;
+    TRI Found;
+    TRU live;
+} tr_slices;
+
+/* Lane j starts as tr_begin leaves ray i0 + j; an inactive lane gets a zero direction. */
+inline __attribute__((always_inline)) void tr_slices_begin(tr_slices *p, uint i0, uint n,
+                                                           __global const float *restrict org,
+                                                           __global const float *restrict dir,
+                                                           __global const float *restrict tmin,
+                                                           __global const float *restrict tmax,
+                                                           __global const float *restrict gp, int mx, int my,
+                                                           int mz) {
+    TRF Px, Py, Pz; /* the unmasked directions, from which the test's set-up is made */
+#define TR_BEGIN_LANE(l, j)                                                                      \
+    {                                                                                            \
+        float o[3], d[3], tn, tx;                                                                \
+        tr_ray r;                                                                                \
+        bool ok = tr_lane_ray(i0 + j, n, org, dir, tmin, tmax, gp, mx, my, mz, o, d, &tn, &tx, &r); \
+        p->Ox.s##l = o[0], p->Oy.s##l = o[1], p->Oz.s##l = o[2];                                 \
+        p->Dx.s##l = ok ? d[0] : 0.0f, p->Dy.s##l = ok ? d[1] : 0.0f, p->Dz.s##l = ok ? d[2] : 0.0f; \
+        Px.s##l = d[0], Py.s##l = d[1], Pz.s##l = d[2];                                          \
+        p->Tmin.s##l = tn, p->Tbest.s##l = tx;                                                   \
+        p->T0.s##l = ok ? r.tbase : 0.0f, p->T1.s##l = ok ? r.t1 : 0.0f;                         \
+        p->Act.s##l = ok ? -1 : 0;                                                               \
+    }
+    TR_SLANES(TR_BEGIN_LANE)
+#undef TR_BEGIN_LANE
+    p->Pre = tr_setup_lanes(Px, Py, Pz);
+    p->Cells = 0, p->Tests = 0;
+    p->Prim = -1;
+    p->Hu = 0.0f, p->Hv = 0.0f;
 }
 
 /* The (u, v) cell rectangle [*u0, *u1] x [*v0, *v1] covering the segments [a, b] of the lanes in
@@ -88,30 +130,47 @@ inline void tr_rect(TRI seg, TRF a, TRF b, TRF oU, TRF dU, TRF oV, TRF dV, float
     *v1 = tr_cell(vmax + ev, loV, ivV, mV);
 }
 
-/* Tests the kept candidates keep[0, nk) against the live rays (the walk's state in scope). */
-#define TR_TEST_KEPT(keep, nk)                                                                   \
-    for (uint j = 0; j < (nk); j++) {                                                            \
-        uint tri = keep[j];                                                                      \
-        __global const float4 *w = tris4 + 3 * (size_t)tri;                                      \
-        TRR tt;                                                                                  \
-        TRF uu, vv;                                                                              \
-        Tests += live;                                                                           \
-        TRI ok = tr_test_shared(Act, w[0], w[1], w[2], Ox, Oy, Oz, Dx, Dy, Dz, Tb, &Pre, &tt, &uu, &vv); \
-        ok &= TR_RM(tt >= Rmin) & (TR_RM(tt < Rbest) | (TR_RM(tt == Rbest) & ((int)tri < Prim))); \
-        Rbest = TR_RS(ok) ? tt : Rbest;                                                          \
-        Prim = ok ? (TRI)(int)tri : Prim;                                                        \
-        Hu = ok ? uu : Hu;                                                                       \
-        Hv = ok ? vv : Hv;                                                                       \
-        Found |= ok;                                                                             \
+/* Tests the kept candidates keep[0, nk) against the live lanes; a passing test in [Rmin, Rbest), or
+ * at Rbest with a smaller id, becomes the lane's closest hit (tr_walk's rule). */
+inline __attribute__((always_inline)) void tr_slices_test_kept(tr_slices *p, const uint *keep, uint nk,
+                                                               __global const float4 *restrict tris4) {
+    for (uint j = 0; j < nk; j++) {
+        uint tri = keep[j];
+        __global const float4 *w = tris4 + 3 * (size_t)tri;
+        float4 a = w[0], b = w[1], c = w[2];
+        TRR tt;
+        TRF uu, vv;
+        p->Tests += p->live;
+        TRI ok = tr_test_lanes(p->Act, (TRF)a.x, (TRF)a.y, (TRF)a.z, (TRF)b.x, (TRF)b.y, (TRF)b.z, (TRF)c.x,
+                               (TRF)c.y, (TRF)c.z, p->Ox, p->Oy, p->Oz, p->Dx, p->Dy, p->Dz, p->Tb, &p->Pre, &tt,
+                               &uu, &vv);
+        ok &= TR_RM(tt >= p->Rmin) & (TR_RM(tt < p->Rbest) | (TR_RM(tt == p->Rbest) & ((int)tri < p->Prim)));
+        p->Rbest = TR_RS(ok) ? tt : p->Rbest;
+        p->Prim = ok ? (TRI)(int)tri : p->Prim;
+        p->Hu = ok ? uu : p->Hu;
+        p->Hv = ok ? vv : p->Hv;
+        p->Found |= ok;
     }
+}
 
 /* Cell (k, u, v) of the permuted axes (K, U = K + 1, V = K + 2, mod 3) as x, y, z. */
-#define TR_XYZ(K, k, u, v, x, y, z)                                                              \
-    {                                                                                            \
-        x = (K) == 0 ? (k) : ((K) == 1 ? (v) : (u));                                             \
-        y = (K) == 0 ? (u) : ((K) == 1 ? (k) : (v));                                             \
-        z = (K) == 0 ? (v) : ((K) == 1 ? (u) : (k));                                             \
+inline int3 tr_xyz(int K, int k, int u, int v) {
+    return (int3)(K == 0 ? k : (K == 1 ? v : u), K == 0 ? u : (K == 1 ? k : v), K == 0 ? v : (K == 1 ? u : k));
+}
+
+/* The first slice: the earliest entry slice of a live lane (walking up: the lowest). */
+inline __attribute__((always_inline)) int tr_slices_first(const tr_slices *p, TRF oK, TRF dK, float loK, float ivK,
+                                                          int mK, bool up) {
+    int kFirst = up ? mK - 1 : 0;
+#define TR_FIRST_LANE(l, j)                                                                      \
+    if (p->Act.s##l) {                                                                           \
+        int c_ = tr_cell(oK.s##l + p->T0.s##l * dK.s##l, loK, ivK, mK);                          \
+        kFirst = up ? (c_ < kFirst ? c_ : kFirst) : (c_ > kFirst ? c_ : kFirst);                 \
     }
+    TR_SLANES(TR_FIRST_LANE)
+#undef TR_FIRST_LANE
+    return kFirst;
+}
 
 __kernel void trace_closest(__global const float *restrict org, __global const float *restrict dir,
                             __global const float *restrict tmin, __global const float *restrict tmax,
@@ -121,27 +180,13 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
     uint i0 = get_global_id(0) * (uint)TR_PACKET;
     if (i0 >= n)
         return;
-    TRF Ox, Oy, Oz, Dx, Dy, Dz, Tmin, Tbest, T0, T1;
-    TRI Act;
-#define TR_SETUP(l, j)                                                                           \
-    {                                                                                            \
-        float o[3], d[3], tn, tx;                                                                \
-        tr_ray r;                                                                                \
-        bool ok = tr_lane_ray(i0 + j, n, org, dir, tmin, tmax, gp, mx, my, mz, o, d, &tn, &tx, &r); \
-        Ox.s##l = o[0], Oy.s##l = o[1], Oz.s##l = o[2], Dx.s##l = ok ? d[0] : 0.0f;             \
-        Dy.s##l = ok ? d[1] : 0.0f, Dz.s##l = ok ? d[2] : 0.0f;                                  \
-        Tmin.s##l = tn, Tbest.s##l = tx, T0.s##l = ok ? r.tbase : 0.0f, T1.s##l = ok ? r.t1 : 0.0f; \
-        Act.s##l = ok ? -1 : 0;                                                                  \
-        TR_PRE_LANE(Pre, l, d[0], d[1], d[2])                                                    \
-    }
-    tr_pre_lanes Pre;
-    TR_SLANES(TR_SETUP)
-#undef TR_SETUP
-    float ax = tr_hsum(Dx), ay = tr_hsum(Dy), az = tr_hsum(Dz);
+    tr_slices p;
+    tr_slices_begin(&p, i0, n, org, dir, tmin, tmax, gp, mx, my, mz);
+    float ax = tr_hsum(p.Dx), ay = tr_hsum(p.Dy), az = tr_hsum(p.Dz);
     ax = ax < 0.0f ? -ax : ax, ay = ay < 0.0f ? -ay : ay, az = az < 0.0f ? -az : az;
     const int K = (ax >= ay && ax >= az) ? 0 : (ay >= az ? 1 : 2), U = K == 2 ? 0 : K + 1, V = U == 2 ? 0 : U + 1;
-    TRF dK = tr_pickv(Dx, Dy, Dz, K);
-    bool up = !TR_ANY(Act & (dK <= 0.0f)), down = !TR_ANY(Act & (dK >= 0.0f));
+    TRF dK = tr_pickv(p.Dx, p.Dy, p.Dz, K);
+    bool up = !TR_ANY(p.Act & (dK <= 0.0f)), down = !TR_ANY(p.Act & (dK >= 0.0f));
     if (!up && !down) {
         for (uint i = i0; i < n && i < i0 + (uint)TR_PACKET; i++)
             tr_trace_one(i, org, dir, tmin, tmax, gp, mx, my, mz, g0, g1, g2, L, tris, mb, rb, hit_t, hit_prim,
@@ -151,31 +196,20 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
     const int sK = up ? 1 : -1;
     const int mK = K == 0 ? mx : (K == 1 ? my : mz), mU = U == 0 ? mx : (U == 1 ? my : mz);
     const int mV = V == 0 ? mx : (V == 1 ? my : mz);
-    const float loK = gp[GP_LO + K], csK = gp[GP_CELL + K], ivK = gp[GP_INV + K];
-    const float loU = gp[GP_LO + U], csU = gp[GP_CELL + U], ivU = gp[GP_INV + U];
-    const float loV = gp[GP_LO + V], csV = gp[GP_CELL + V], ivV = gp[GP_INV + V];
+    const float loK = gp[GP_TRACE_LO + K], csK = gp[GP_TRACE_CELL + K], ivK = gp[GP_TRACE_INV + K];
+    const float loU = gp[GP_TRACE_LO + U], csU = gp[GP_TRACE_CELL + U], ivU = gp[GP_TRACE_INV + U];
+    const float loV = gp[GP_TRACE_LO + V], csV = gp[GP_TRACE_CELL + V], ivV = gp[GP_TRACE_INV + V];
 #if defined(TR_REFBOX)
-    const float4 glo4 = (float4)(gp[GP_LO], gp[GP_LO + 1], gp[GP_LO + 2], 0.0f);
-    const float4 giv4 = (float4)(gp[GP_INV], gp[GP_INV + 1], gp[GP_INV + 2], 0.0f);
+    const float4 glo4 = (float4)(gp[GP_TRACE_LO], gp[GP_TRACE_LO + 1], gp[GP_TRACE_LO + 2], 0.0f);
+    const float4 giv4 = (float4)(gp[GP_TRACE_INV], gp[GP_TRACE_INV + 1], gp[GP_TRACE_INV + 2], 0.0f);
 #endif
-    TRF oK = tr_pickv(Ox, Oy, Oz, K), oU = tr_pickv(Ox, Oy, Oz, U), oV = tr_pickv(Ox, Oy, Oz, V);
-    TRF dU = tr_pickv(Dx, Dy, Dz, U), dV = tr_pickv(Dx, Dy, Dz, V);
-    TRF idK = Act ? 1.0f / dK : (TRF)0.0f;
+    TRF oK = tr_pickv(p.Ox, p.Oy, p.Oz, K), oU = tr_pickv(p.Ox, p.Oy, p.Oz, U), oV = tr_pickv(p.Ox, p.Oy, p.Oz, V);
+    TRF dU = tr_pickv(p.Dx, p.Dy, p.Dz, U), dV = tr_pickv(p.Dx, p.Dy, p.Dz, V);
+    TRF idK = p.Act ? 1.0f / dK : (TRF)0.0f;
 
-    /* The first slice: the earliest entry slice of a live ray. */
-    int kFirst = up ? mK - 1 : 0;
-#define TR_FIRST(l, j)                                                                            \
-    if (Act.s##l) {                                                                              \
-        int c_ = tr_cell(oK.s##l + T0.s##l * dK.s##l, loK, ivK, mK);                             \
-        kFirst = up ? (c_ < kFirst ? c_ : kFirst) : (c_ > kFirst ? c_ : kFirst);                 \
-    }
-    TR_SLANES(TR_FIRST)
-#undef TR_FIRST
-    TRU Cells = 0, Tests = 0;
-    TRI Prim = -1;
-    TRF Hu = 0.0f, Hv = 0.0f;
+    const int kFirst = tr_slices_first(&p, oK, dK, loK, ivK, mK, up);
     __global const float4 *restrict tris4 = (__global const float4 *)tris;
-    for (int k = kFirst; TR_ANY(Act) && (uint)k < (uint)mK; k += sK) {
+    for (int k = kFirst; TR_ANY(p.Act) && (uint)k < (uint)mK; k += sK) {
         /* The slab's planes in t (the entry plane is the lower one when moving up). */
         float pIn = loK + (float)(up ? k : k + 1) * csK;
 #if defined(TR_SKIP)
@@ -183,8 +217,8 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
         int kE = up ? kt : kb;                                                       /* its last in walk order */
         if (k == kFirst || k == (up ? kb : kt)) {
             TRF tIn = (pIn - oK) * idK, tOut = (loK + (float)(up ? kE + 1 : kE) * csK - oK) * idK;
-            TRF a = tIn > T0 ? tIn : T0, b = TR_MIN(TR_MIN(tOut, T1), Tbest);
-            TRI seg = Act & (a <= b);
+            TRF a = tIn > p.T0 ? tIn : p.T0, b = TR_MIN(TR_MIN(tOut, p.T1), p.Tbest);
+            TRI seg = p.Act & (a <= b);
             bool any = false;
             if (TR_ANY(seg)) {
                 int u0, u1, v0, v1;
@@ -192,25 +226,25 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
                 tr_rect(seg, a, b, oU, dU, oV, dV, loU, ivU, csU, mU, loV, ivV, csV, mV, &u0, &u1, &v0, &v1, &ext);
                 for (int bv = v0 >> TR_SKIP; bv <= (v1 >> TR_SKIP) && !any; bv++)
                     for (int bu = u0 >> TR_SKIP; bu <= (u1 >> TR_SKIP) && !any; bu++) {
-                        int x, y, z;
-                        TR_XYZ(K, kb, bu << TR_SKIP, bv << TR_SKIP, x, y, z)
-                        any = tr_block_set(mb, x, y, z, mx, my);
+                        int3 c = tr_xyz(K, kb, bu << TR_SKIP, bv << TR_SKIP);
+                        any = tr_block_set(mb, c.x, c.y, c.z, mx, my);
                     }
             }
             if (!any) { /* an empty layer: no ray can find a hit in it */
-                Act &= ~(tOut >= T1);
+                p.Act &= ~(tOut >= p.T1);
                 k = kE;
                 continue;
             }
         }
 #endif
         TRF tIn = (pIn - oK) * idK, tOut = (loK + (float)(up ? k + 1 : k) * csK - oK) * idK;
-        TRF Tb = tIn > T0 ? tIn : T0, b = TR_MIN(TR_MIN(tOut, T1), Tbest);
-        TRI seg = Act & (Tb <= b);
+        p.Tb = tIn > p.T0 ? tIn : p.T0;
+        TRF b = TR_MIN(TR_MIN(tOut, p.T1), p.Tbest);
+        TRI seg = p.Act & (p.Tb <= b);
         if (TR_ANY(seg)) {
             int u0, u1, v0, v1;
             float4 ext;
-            tr_rect(seg, Tb, b, oU, dU, oV, dV, loU, ivU, csU, mU, loV, ivV, csV, mV, &u0, &u1, &v0, &v1, &ext);
+            tr_rect(seg, p.Tb, b, oU, dU, oV, dV, loU, ivU, csU, mU, loV, ivV, csV, mV, &u0, &u1, &v0, &v1, &ext);
             /* The slice's box around the segments, in x, y, z (widened like the rectangle). */
             float kLo = up ? pIn : pIn - csK, kHi = kLo + csK;
             float4 bLo, bHi;
@@ -224,9 +258,10 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
             bLo.x -= K == 0 ? ek : 0.0f, bLo.y -= K == 1 ? ek : 0.0f, bLo.z -= K == 2 ? ek : 0.0f;
             bHi.x += K == 0 ? ek : 0.0f, bHi.y += K == 1 ? ek : 0.0f, bHi.z += K == 2 ? ek : 0.0f;
             bLo.w = -1.0f, bHi.w = 1.0f;
-            TRR Rmin = TR_R(Tmin) - TR_R(Tb), Rbest = TR_R(Tbest) - TR_R(Tb);
-            TRI Found = 0;
-            TRU live = TR_AS_U(Act) & 1u;
+            p.Rmin = TR_R(p.Tmin) - TR_R(p.Tb);
+            p.Rbest = TR_R(p.Tbest) - TR_R(p.Tb);
+            p.Found = 0;
+            p.live = TR_AS_U(p.Act) & 1u;
 #if defined(TR_REFBOX)
             uint keep[TR_KEEP], nk = 0, last = 0;
             __global const uint2 *restrict rb2 = (__global const uint2 *)rb;
@@ -237,15 +272,15 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
                 uint clb[TR_RECT], cle[TR_RECT];
                 const int ni = nc - c0 < TR_RECT ? nc - c0 : TR_RECT;
                 for (int i = 0; i < ni; i++) {
-                    int u = u0 + (c0 + i) % nu, v = v0 + (c0 + i) / nu, x, y, z;
-                    TR_XYZ(K, k, u, v, x, y, z)
-                    tr_cell_range(g0, g1, g2, x, y, z, mx, my, &clb[i], &cle[i]);
-                    cxyz[i] = (float4)((float)x, (float)y, (float)z, 0.0f);
+                    int u = u0 + (c0 + i) % nu, v = v0 + (c0 + i) / nu;
+                    int3 c = tr_xyz(K, k, u, v);
+                    tr_cell_range(g0, g1, g2, c.x, c.y, c.z, mx, my, &clb[i], &cle[i]);
+                    cxyz[i] = (float4)((float)c.x, (float)c.y, (float)c.z, 0.0f);
                     __builtin_prefetch(rb2 + clb[i]);
                 }
                 for (int i = 0; i < ni; i++) {
                     const uint lb = clb[i], le = cle[i];
-                    Cells += live;
+                    p.Cells += p.live;
                     const uchar4 qlo = convert_uchar4(tr_bin4(bLo, glo4, giv4, cxyz[i])) & (uchar4)(15, 15, 15, 0);
                     const uchar4 qhi = convert_uchar4(tr_bin4(bHi, glo4, giv4, cxyz[i])) | (uchar4)(0, 0, 0, 15);
                     for (uint kk = lb; kk < le; kk++) {
@@ -260,21 +295,20 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
                         keep[nk] = tri;
                         nk += kp ? 1u : 0u;
                         if (nk == TR_KEEP) {
-                            TR_TEST_KEPT(keep, nk)
+                            tr_slices_test_kept(&p, keep, nk, tris4);
                             nk = 0;
                         }
                     }
                 }
             }
-            TR_TEST_KEPT(keep, nk)
+            tr_slices_test_kept(&p, keep, nk, tris4);
 #else
             for (int v = v0; v <= v1; v++)
                 for (int u = u0; u <= u1; u++) {
-                    int x, y, z;
                     uint lb, le;
-                    TR_XYZ(K, k, u, v, x, y, z)
-                    tr_cell_range(g0, g1, g2, x, y, z, mx, my, &lb, &le);
-                    Cells += live;
+                    int3 c = tr_xyz(K, k, u, v);
+                    tr_cell_range(g0, g1, g2, c.x, c.y, c.z, mx, my, &lb, &le);
+                    p.Cells += p.live;
                     /* Candidates in chunks: a branch-free pass keeps those whose bounds meet the
                      * slice's box, then the survivors are tested (predictable branches only). */
                     for (uint k0 = lb; k0 < le; k0 += TR_BATCH) {
@@ -288,14 +322,15 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
                             keep[nk] = tri;
                             nk += (o2.x | o2.y) == 0 ? 1u : 0u;
                         }
-                        TR_TEST_KEPT(keep, nk)
+                        tr_slices_test_kept(&p, keep, nk, tris4);
                     }
                 }
 #endif
-            Tbest = Found ? TR_RF(TR_R(Tb) + Rbest) : Tbest;
+            p.Tbest = p.Found ? TR_RF(TR_R(p.Tb) + p.Rbest) : p.Tbest;
         }
-        Act &= ~(((Prim >= 0) & (Tbest <= tOut)) | (tOut >= T1));
+        p.Act &= ~(((p.Prim >= 0) & (p.Tbest <= tOut)) | (tOut >= p.T1));
     }
-    TR_SLANES(TR_STORE)
+    tr_store_lanes(i0, n, p.Prim, p.Tbest, p.Hu, p.Hv, p.Cells, p.Tests, hit_t, hit_prim, hit_u, hit_v, counters);
 }
-#undef TR_XYZ
+
+#endif

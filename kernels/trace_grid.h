@@ -1,0 +1,87 @@
+/* The grid as the walks see it: the kernel arguments every trace kernel takes (GRID_ARGS), the
+ * flat triangle array, the cell-coordinate formula, the per-cell bins of the boxed references and
+ * the cell lookup of each layout, the one place the layouts differ on the ray side:
+ *   LAYOUT_COMPRESSED | LAYOUT_UNCOMPRESSED | LAYOUT_COMPACT | LAYOUT_RANK (rank.h, RANK_W)
+ * gp is the tracer's parameter block (grid_params.h, GP_TRACE_*); mb the block bits of empty-space
+ * skipping (skip.h) and rb the boxed references (ref_boxes.h), each a dummy word when not compiled. */
+#ifndef GRIDBENCH_TRACE_GRID_H
+#define GRIDBENCH_TRACE_GRID_H
+#include "grid_params.h"
+#if defined(LAYOUT_RANK)
+#include "rank.h"
+#endif
+
+#define TR_TRI 12 /* floats per triangle of the flat array: v0, v1, v2 as float4 (w = 0) */
+
+#define GRID_ARGS                                                                               \
+    __global const float *restrict gp, int mx, int my, int mz, __global const uint *restrict g0, \
+        __global const uint *restrict g1, __global const uint *restrict g2,                      \
+        __global const uint *restrict L, __global const float *restrict tris,                    \
+        __global const uint *restrict mb, __global const uint *restrict rb
+
+/* clamp(floor((p - lo) * inv), 0, m - 1), the project's one cell-coordinate formula. Clamping
+ * in float before the conversion keeps huge values defined; truncation equals floor for the
+ * non-negative values that survive the clamp. */
+inline int tr_cell(float p, float lo, float inv, int m) {
+    float f = (p - lo) * inv;
+    f = f > 0.0f ? f : 0.0f;
+    f = f < (float)(m - 1) ? f : (float)(m - 1);
+    return (int)f;
+}
+
+/* The bounds [*lo, *hi] of the triangle whose corners are the three float4 at w. */
+inline void tr_tri_bounds(__global const float4 *w, float4 *lo, float4 *hi) {
+    float4 p0 = w[0], p1 = w[1], p2 = w[2];
+    float4 l = p0 < p1 ? p0 : p1, h = p0 < p1 ? p1 : p0;
+    *lo = l < p2 ? l : p2;
+    *hi = h < p2 ? p2 : h;
+}
+
+/* The bin, of TR_BINS (16) per cell and axis, of point p inside cell c (both per axis, x y z in
+ * .xyz): from the same (p - lo) * inv as tr_cell, clamped to the cell's first and last bin.
+ * Monotonic in p, so a point inside a box has its bin between the bins of the box's corners. */
+#define TR_BINS 16
+inline int4 tr_bin4(float4 p, float4 lo, float4 inv, float4 c) {
+    float4 f = ((p - lo) * inv - c) * (float)TR_BINS;
+    f = f > 0.0f ? f : 0.0f;
+    f = f < (float)(TR_BINS - 1) ? f : (float)(TR_BINS - 1);
+    return convert_int4(f);
+}
+
+/* The triangle range [*b, *e) of cell (x, y, z); the layouts differ only here.
+ * g0, g1, g2: compressed D, O, H; uncompressed cells (M x 2); compact cells (M + 1); rank D, R, C. */
+inline void tr_cell_range(__global const uint *restrict g0, __global const uint *restrict g1,
+                          __global const uint *restrict g2, int x, int y, int z, int mx, int my,
+                          uint *b, uint *e) {
+    uint row = (uint)y + (uint)my * (uint)z;
+    uint c = (uint)x + (uint)mx * row;
+#if defined(LAYOUT_COMPRESSED)
+    if (g0[c >> 5] & (1u << (c & 31u))) {
+        uint s = g1[row] + (uint)x;
+        *b = g2[s];
+        *e = g2[s + 1];
+    } else {
+        *b = 0;
+        *e = 0;
+    }
+#elif defined(LAYOUT_RANK)
+    if (g0[c >> 5] & (1u << (c & 31u))) {
+        uint k = rank_index(g0, g1, c);
+        *b = g2[k];
+        *e = g2[k + 1];
+    } else {
+        *b = 0;
+        *e = 0;
+    }
+#elif defined(LAYOUT_UNCOMPRESSED)
+    *b = g0[2 * c];
+    *e = g0[2 * c + 1];
+#elif defined(LAYOUT_COMPACT)
+    *b = g0[c];
+    *e = g0[c + 1];
+#else
+#error "define one of LAYOUT_COMPRESSED, LAYOUT_UNCOMPRESSED, LAYOUT_COMPACT, LAYOUT_RANK"
+#endif
+}
+
+#endif

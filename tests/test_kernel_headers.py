@@ -1,0 +1,44 @@
+"""Every kernel header compiles on its own: it includes what it uses, so a program (or a new
+kernel) can include any one of them without knowing the others' order. Each header is compiled
+as the only line of a program, with the defines the host would pass for the programs that use it."""
+
+import warnings
+
+import pyopencl as cl
+import pytest
+
+from harness import KERNELS
+from harness.cl import BASE_OPTIONS
+
+TRACE = {"LAYOUT_COMPRESSED": True, "INTERSECT_WATERTIGHT": True, "TR_FP64": True, "EFFECT_SHADOWS": True,
+         "EFFECT_AO": True, "AO_SAMPLES": 2, "TR_SKIP": 2}
+DDA_PACKET = {**TRACE, "TRAVERSAL_DDA": True, "TR_PACKET": 8}
+SLICES = {**TRACE, "TRAVERSAL_SLICES": True, "TR_PACKET": 16, "TR_REFBOX": True}
+BUILD = {"OVERLAP_EXACT": True}
+# header: (defines, text the including file puts before it)
+HEADERS = {
+    "grid_params.h": ({}, ""), "rank.h": ({}, ""), "scan.h": ({}, ""), "common.h": (BUILD, ""),
+    "build_stages.h": (BUILD, "#define SLOT_OF(cid, cell) (cid)\n"),
+    "trace_math.h": ({}, ""), "trace_grid.h": (TRACE, ""), "intersect.h": (TRACE, ""),
+    "dda.h": ({**TRACE, "TRAVERSAL_DDA": True}, ""), "skip.h": ({**TRACE, "TRAVERSAL_DDA": True}, ""),
+    "walk.h": ({**TRACE, "TRAVERSAL_ROBUST": True, "TR_SKIP": None}, ""),
+    "shading.h": ({**TRACE, "TRAVERSAL_DDA": True}, ""), "ref_boxes.h": (SLICES, ""),
+    "lanes.h": (SLICES, ""), "intersect_lanes.h": (SLICES, ""), "packet_dda.h": (DDA_PACKET, ""),
+    "slices.h": (SLICES, ""),
+}
+
+
+def test_every_header_is_listed():
+    assert set(HEADERS) == {p.name for p in KERNELS.glob("*.h")}
+
+
+@pytest.mark.parametrize("header", sorted(HEADERS))
+def test_header_compiles_alone(device, header):
+    defines, before = HEADERS[header]
+    if not device.has_fp64:
+        defines = {**defines, "TR_FP64": None}
+    opts = list(BASE_OPTIONS) + [f"-I{KERNELS}"]
+    opts += [f"-D{k}" if v is True else f"-D{k}={v}" for k, v in sorted(defines.items()) if v is not None]
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", cl.CompilerWarning)
+        cl.Program(device.context, f'{before}#include "{header}"\n').build(options=opts)
