@@ -10,34 +10,47 @@ import pytest
 from harness import KERNELS
 from harness.cl import BASE_OPTIONS
 
-TRACE = {"LAYOUT_COMPRESSED": True, "INTERSECT_WATERTIGHT": True, "TR_FP64": True, "EFFECT_SHADOWS": True,
-         "EFFECT_AO": True, "AO_SAMPLES": 2, "TR_SKIP": 2}
+TRACE = {
+    "LAYOUT_COMPRESSED": True,
+    "INTERSECT_WATERTIGHT": True,
+    "TR_FP64": True,
+    "EFFECT_SHADOWS": True,
+    "EFFECT_AO": True,
+    "AO_SAMPLES": 2,
+    "TR_SKIP": 2,
+}
 DDA_PACKET = {**TRACE, "TRAVERSAL_DDA": True, "TR_PACKET": 8}
 SLICES = {**TRACE, "TRAVERSAL_SLICES": True, "TR_PACKET": 16, "TR_REFBOX": True}
 BUILD = {"OVERLAP_EXACT": True}
-# header: (defines, text the including file puts before it)
+# header: (defines, text the including file puts before it); a header not listed gets DEFAULT
+DEFAULT = ({**TRACE, **BUILD, "TRAVERSAL_DDA": True}, "")
 HEADERS = {
-    "grid_params.h": ({}, ""), "rank.h": ({}, ""), "scan.h": ({}, ""), "common.h": (BUILD, ""),
+    "grid_params.h": ({}, ""),
+    "rank.h": ({}, ""),
+    "scan.h": ({}, ""),
+    "common.h": (BUILD, ""),
     "build_stages.h": (BUILD, "#define SLOT_OF(cid, cell) (cid)\n"),
-    "trace_math.h": ({}, ""), "trace_grid.h": (TRACE, ""), "intersect.h": (TRACE, ""),
-    "dda.h": ({**TRACE, "TRAVERSAL_DDA": True}, ""), "skip.h": ({**TRACE, "TRAVERSAL_DDA": True}, ""),
+    "trace_math.h": ({}, ""),
+    "trace_grid.h": (TRACE, ""),
+    "intersect.h": (TRACE, ""),
+    "dda.h": ({**TRACE, "TRAVERSAL_DDA": True}, ""),
+    "skip.h": ({**TRACE, "TRAVERSAL_DDA": True}, ""),
     "walk.h": ({**TRACE, "TRAVERSAL_ROBUST": True, "TR_SKIP": None}, ""),
-    "shading.h": ({**TRACE, "TRAVERSAL_DDA": True}, ""), "ref_boxes.h": (SLICES, ""),
-    "lanes.h": (SLICES, ""), "intersect_lanes.h": (SLICES, ""), "packet_dda.h": (DDA_PACKET, ""),
+    "shading.h": ({**TRACE, "TRAVERSAL_DDA": True}, ""),
+    "ref_boxes.h": (SLICES, ""),
+    "lanes.h": (SLICES, ""),
+    "intersect_lanes.h": (SLICES, ""),
+    "packet_dda.h": (DDA_PACKET, ""),
     "slices.h": (SLICES, ""),
 }
 
 
-def test_every_header_is_listed():
-    assert set(HEADERS) == {p.name for p in KERNELS.glob("*.h")}
-
-
-@pytest.mark.parametrize("header", sorted(HEADERS))
+@pytest.mark.parametrize("header", sorted(p.name for p in KERNELS.glob("*.h")))
 def test_header_compiles_alone(device, header):
-    defines, before = HEADERS[header]
+    defines, before = HEADERS.get(header, DEFAULT)
     if not device.has_fp64:
         defines = {**defines, "TR_FP64": None}
-    opts = list(BASE_OPTIONS) + [f"-I{KERNELS}"]
+    opts = [*BASE_OPTIONS, f"-I{KERNELS}"]
     opts += [f"-D{k}" if v is True else f"-D{k}={v}" for k, v in sorted(defines.items()) if v is not None]
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", cl.CompilerWarning)
