@@ -21,8 +21,8 @@ from harness.grids.resolution import grid_geometry
 from harness.grids.two_level import (
     MAX_SUB_RES,
     build_two_level,
-    pack_res,
     density_factors,
+    pack_res,
     sub_resolutions,
     two_level_memory,
     two_level_memory_from_counts,
@@ -242,3 +242,13 @@ def test_counters_count_the_walk():
     for k in ("top_cells", "entries", "distinct"):
         assert np.array_equal(f.counters[k], one.counters[k]), k
     assert np.array_equal(f.prim, one.prim)
+
+
+def test_the_density_study_prints_a_row_per_grid():
+    from harness.trace.walk_study import study
+
+    lines = list(study("watertight_sphere", 1.0, 8, [(0.5, 2.0), (0.125, 1.0)]))
+    assert len(lines) == 2 + 1 + 2 and lines[2].startswith("one ") and lines[3].startswith("two 0.5/2")
+    for row in lines[2:]:
+        bytes_per_tri, *_, embree = (float(x) for x in row.split()[2:])
+        assert bytes_per_tri > 4 and 0.9 <= embree <= 1.0, row

@@ -58,7 +58,8 @@ def sub_geometry(top: GridGeometry, coords: np.ndarray, res) -> GridGeometry:
     cs = top.cell_size
     lo = (top.lo + c * cs).astype(np.float32)
     hi = (top.lo + (c + np.float32(1)) * cs).astype(np.float32)
-    return GridGeometry(lo, hi, tuple(int(m) for m in res))
+    mx, my, mz = (int(m) for m in res)
+    return GridGeometry(lo, hi, (mx, my, mz))
 
 
 def density_factors(top: GridGeometry, rho_leaf: float) -> tuple[np.ndarray, int]:

@@ -11,26 +11,30 @@ from __future__ import annotations
 import argparse
 import time
 
-import numpy as np
-
-from harness.grids.reference import build_compressed
-from harness.grids.layouts import layout_of
+from harness.grids.cpu_reference import cpu_fill_offsets
+from harness.grids.layouts import CellLists, layout_of
+from harness.grids.overlap import triangle_cell_pairs
+from harness.grids.reference import domain_bits
 from harness.grids.resolution import DEFAULT_RHO, grid_geometry
 from harness.grids.two_level import build_two_level, two_level_memory
 from harness.trace.reference_walk import walk_one_level, walk_two_level
 
 # scales giving every stand-in about 50 K triangles
-SCALES = {"lucy": 0.002, "thai": 0.005, "buddha": 0.05, "conference": 0.2, "fairy": 0.3}
+SCALES = {"lucy": 0.002, "thai_statue": 0.005, "buddha": 0.05, "conference": 0.2, "fairy_forest": 0.3}
 PAIRS = ((0.125, 1.0), (0.125, 2.0), (0.5, 1.0), (0.5, 2.0), (0.5, 4.0), (2.0, 1.0), (2.0, 2.0))
 
 
-def _row(name: str, bytes_: int, n: int, built_s: float, walk, agree: float) -> str:
+def _row(name: str, bytes_: int, n: int, built_s: float, walk, embree) -> str:
     m = walk.means()
-    return (f"{name:<18} {bytes_ / n:7.1f} {built_s:6.1f} {m['top_cells']:7.1f} {m['leaf_cells']:7.1f} "
-            f"{m['entries']:8.1f} {m['distinct']:8.1f} {agree:7.4f}")
+    agree = float((walk.prim == embree.prim).mean())
+    return (
+        f"{name:<18} {bytes_ / n:7.1f} {built_s:6.1f} {m['top_cells']:7.1f} {m['leaf_cells']:7.1f} "
+        f"{m['entries']:8.1f} {m['distinct']:8.1f} {agree:7.4f}"
+    )
 
 
-def study(scene: str, scale: float, size: int, pairs) -> list[str]:
+def study(scene: str, scale: float, size: int, pairs):
+    """The table's lines, one at a time (a two-level build and walk take seconds each)."""
     from harness.scenes import load_scene
     from harness.trace.oracle import EmbreeOracle
     from harness.trace.rays import camera_rays
@@ -39,36 +43,39 @@ def study(scene: str, scale: float, size: int, pairs) -> list[str]:
     mesh, tris = sc.mesh, sc.mesh.triangle_vertices()
     rays, _ = camera_rays(sc.camera, size, size)
     embree = EmbreeOracle(mesh).trace(rays)
-    lines = [f"{scene} x{scale}: {mesh.n_triangles} triangles, {rays.n} primary rays",
-             f"{'grid':<18} {'B/tri':>7} {'build':>6} {'top':>7} {'leaf':>7} {'entries':>8} {'distinct':>8} "
-             f"{'embree':>7}"]
+    yield f"{scene} x{scale}: {mesh.n_triangles} triangles, {rays.n} primary rays"
+    yield f"{'grid':<18} {'B/tri':>7} {'build':>6} {'top':>7} {'leaf':>7} {'entries':>8} {'distinct':>8} {'embree':>7}"
     t0 = time.perf_counter()
     geom = grid_geometry(mesh.vertices, mesh.n_triangles)
-    one = build_compressed(geom, tris, "exact")
+    tri_ids, cell_ids = triangle_cell_pairs(geom, tris, "exact")
+    # the paper's compressed grid: its NH from the C++ FILLOFFSETS (numpy's first fit is too slow here)
+    nh = cpu_fill_offsets(domain_bits(geom.cells, cell_ids), geom.res).nh
     built = time.perf_counter() - t0
-    walk = walk_one_level(rays, tris, geom, one.cell_lists())
-    lines.append(_row(f"one rho={DEFAULT_RHO:g}", sum(layout_of(one).memory(one).values()), mesh.n_triangles,
-                      built, walk, float((walk.prim == embree.prim).mean())))
+    walk = walk_one_level(rays, tris, geom, CellLists.from_pairs(tri_ids, cell_ids))
+    bytes_ = sum(layout_of("compressed").memory_from_counts(geom, len(tri_ids), nh=nh).values())
+    yield _row(f"one {DEFAULT_RHO:g}", bytes_, mesh.n_triangles, built, walk, embree)
     for rho_top, rho_leaf in pairs:
         t0 = time.perf_counter()
         g = build_two_level(mesh.vertices, tris, "exact", rho_top, rho_leaf)
         built = time.perf_counter() - t0
         walk = walk_two_level(rays, tris, g)
-        lines.append(_row(f"two {rho_top:g}/{rho_leaf:g}", sum(two_level_memory(g).values()), mesh.n_triangles,
-                          built, walk, float((walk.prim == embree.prim).mean())))
-    return lines
+        bytes_ = sum(two_level_memory(g).values())
+        yield _row(f"two {rho_top:g}/{rho_leaf:g}", bytes_, mesh.n_triangles, built, walk, embree)
 
 
 def main(argv=None) -> int:
     ap = argparse.ArgumentParser(prog="python -m harness.trace.walk_study", description=__doc__.split("\n\n")[0])
     ap.add_argument("--scenes", default=",".join(SCALES), help="comma-separated stand-ins (default: all five)")
     ap.add_argument("--size", type=int, default=32, help="frame edge in pixels (default 32: 1024 rays)")
-    ap.add_argument("--pairs", default=",".join(f"{a:g}:{b:g}" for a, b in PAIRS),
-                    help="rho_top:rho_leaf pairs, comma-separated")
+    ap.add_argument(
+        "--pairs", default=",".join(f"{a:g}:{b:g}" for a, b in PAIRS), help="rho_top:rho_leaf pairs, comma-separated"
+    )
     args = ap.parse_args(argv)
     pairs = [tuple(float(x) for x in p.split(":")) for p in args.pairs.split(",")]
     for scene in args.scenes.split(","):
-        print("\n".join(study(scene, SCALES[scene], args.size, pairs)), "\n", flush=True)
+        for line in study(scene, SCALES[scene], args.size, pairs):
+            print(line, flush=True)
+        print(flush=True)
     return 0
 
 
