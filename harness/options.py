@@ -45,7 +45,7 @@ DEFAULT_PACKET = 8  # where no device tuning says otherwise
 SKIP_BLOCKS = (0, 2, 4, 8, 16)  # empty-space skipping: block edge in cells (0: off, the paper's walk)
 
 # The accuracy experiment's walks (config accuracy.traversals): name -> (traversal, packet, cull).
-WALKS = {
+WALKS: dict[str, tuple[Traversal, int, SliceCull]] = {
     "dda": ("dda", 1, "bounds"),
     "robust": ("robust", 1, "bounds"),
     "packet": ("dda", 8, "bounds"),
@@ -97,7 +97,7 @@ class TraceOptions:
             raise GridbenchError(f"skip {self.skip}: empty-space skipping needs traversal dda or slices, not robust")
 
     @classmethod
-    def walk(cls, name: str, intersect: str = "mt") -> TraceOptions:
+    def walk(cls, name: str, intersect: Intersection = "mt") -> TraceOptions:
         """The options of one of the accuracy experiment's `WALKS`."""
         check_choice("walk", name, tuple(WALKS))
         traversal, packet, cull = WALKS[name]

@@ -28,11 +28,11 @@ from __future__ import annotations
 import numpy as np
 
 from harness.cl import StageTimes
-from harness.options import TraceOptions
+from harness.options import Intersection, Overlap, TraceOptions
 from harness.results import row
 
 EXPERIMENT = "accuracy"
-REFERENCE = ("mt64", "robust", "exact")
+REFERENCE: tuple[Intersection, str, Overlap] = ("mt64", "robust", "exact")
 FAR = 1e4  # the crack test's far origins, in box diagonals
 
 
@@ -68,7 +68,7 @@ def _grid(ctx, scene, overlap: str, cache: dict):
     return cache[overlap]
 
 
-def tracer(device, mesh, grid, intersect: str, walk: str, shared: dict | None = None):
+def tracer(device, mesh, grid, intersect: Intersection, walk: str, shared: dict | None = None):
     """The GridTracer of intersection test `intersect` on walk `walk` (a `harness.options.WALKS` name)."""
     from harness.trace.tracer import GridTracer
 
