@@ -144,12 +144,12 @@ def save_hits(hits: Hits, path) -> None:
     """hits.npz with t, prim, u, v (and the counters), written to a temporary name and renamed."""
     path = Path(path)
     arrays = {"t": hits.t, "prim": hits.prim, "u": hits.u, "v": hits.v}
-    if hits.cells is not None:
-        arrays.update(cells_visited=hits.cells, triangles_tested=hits.tests)
+    counters = {"cells_visited": hits.cells, "triangles_tested": hits.tests}
+    arrays.update({name: a for name, a in counters.items() if a is not None})
     from harness.outputs import atomic_write
 
     def write(tmp: Path) -> None:
         with open(tmp, "wb") as fh:  # a file object: savez would append .npz to a name without it
-            np.savez(fh, **arrays)
+            np.savez(fh, allow_pickle=False, **arrays)  # numeric arrays only: no pickled objects
 
     atomic_write(path, write, "hits")
