@@ -164,7 +164,7 @@ def read_results(path: str | Path) -> pd.DataFrame:
         if missing:
             raise GridbenchError(f"{path}, line 1: missing columns {missing} (header: {','.join(header)})")
         at = {c: header.index(c) for c in COLUMNS}
-        out = {c: [] for c in COLUMNS}
+        out: dict[str, list] = {c: [] for c in COLUMNS}
         for fields in rows:
             line = rows.line_num
             if not fields:

@@ -76,7 +76,7 @@ def grid_resolution(extent: np.ndarray, n_triangles: int, rho: float = DEFAULT_R
             f"grid resolution {res[0]}x{res[1]}x{res[2]} = {cells} cells exceeds the uint32 "
             f"cell index limit ({MAX_CELLS}); lower rho (now {rho})"
         )
-    return tuple(res)
+    return res[0], res[1], res[2]
 
 
 def padded_bounds(lo: np.ndarray, hi: np.ndarray) -> tuple[np.ndarray, np.ndarray]:

@@ -89,7 +89,7 @@ def _camera_and_light(name: str, mesh: Mesh) -> tuple[Camera, tuple[float, float
         cam = fit_camera(mesh.vertices, (0.3, 0.35, 1.0), fov_deg=40.0, margin=1.05)
     eye = np.asarray(cam.eye)
     light = eye + np.array([-0.5, 1.0, 0.0]) * max(float(ext.max()), 1e-30)
-    return cam, tuple(float(x) for x in light)
+    return cam, (float(light[0]), float(light[1]), float(light[2]))
 
 
 def _generate_standin(name: str, n: int, rng: np.random.Generator, progress) -> tuple[np.ndarray, np.ndarray]:

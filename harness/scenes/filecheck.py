@@ -65,7 +65,8 @@ def check_obj(path: Path) -> list[str]:
 
 def _ply_header(fh) -> tuple[str, list[tuple[str, int, list[tuple]]], int]:
     """(format, [(element, count, [property ...])], lines read) of a PLY header."""
-    fmt, elements, n = "", [], 0
+    fmt, n = "", 0
+    elements: list[tuple[str, int, list[tuple]]] = []
     for raw in fh:
         n += 1
         words = raw.decode("ascii", "replace").split()

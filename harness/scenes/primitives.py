@@ -23,11 +23,11 @@ Part = tuple[np.ndarray, np.ndarray]  # (V, 3) float64 vertices, (T, 3) int64 fa
 def box_lattice(nx: int, ny: int, nz: int) -> Part:
     """Surface lattice of the box [-1, 1]^3 with n subdivisions per axis, outward CCW winding."""
     n = (int(nx), int(ny), int(nz))
-    keys, faces = [], []
+    key_parts: list[np.ndarray] = []  # per side: the lattice key of each of its vertices
+    face_parts: list[np.ndarray] = []  # per side: its faces, indexing the sides' vertices in order
     for axis in range(3):
         u, v = (axis + 1) % 3, (axis + 2) % 3  # u x v = +axis
-        I, J = np.meshgrid(np.arange(n[u] + 1), np.arange(n[v] + 1), indexing="ij")
-        I, J = I.ravel(), J.ravel()
+        I, J = (g.ravel() for g in np.meshgrid(np.arange(n[u] + 1), np.arange(n[v] + 1), indexing="ij"))
         i, j = np.meshgrid(np.arange(n[u]), np.arange(n[v]), indexing="ij")
         a = (i * (n[v] + 1) + j).ravel()
         b = a + (n[v] + 1)
@@ -37,16 +37,15 @@ def box_lattice(nx: int, ny: int, nz: int) -> Part:
             coords = np.empty((len(I), 3), np.int64)
             coords[:, axis], coords[:, u], coords[:, v] = side, I, J
             key = coords[:, 0] + (n[0] + 1) * (coords[:, 1] + (n[1] + 1) * coords[:, 2])
-            base = sum(len(k) for k in keys)
+            base = sum(len(k) for k in key_parts)
             if side:
                 f = np.stack([a, b, c, a, c, d], axis=1)
             else:
                 f = np.stack([a, c, b, a, d, c], axis=1)
-            faces.append(f.reshape(-1, 3) + base)
-            keys.append(key)
-    keys = np.concatenate(keys)
-    uniq, inverse = np.unique(keys, return_inverse=True)
-    faces = inverse[np.concatenate(faces)]
+            face_parts.append(f.reshape(-1, 3) + base)
+            key_parts.append(key)
+    uniq, inverse = np.unique(np.concatenate(key_parts), return_inverse=True)
+    faces = inverse[np.concatenate(face_parts)]
     x = uniq % (n[0] + 1)
     y = (uniq // (n[0] + 1)) % (n[1] + 1)
     z = uniq // ((n[0] + 1) * (n[1] + 1))
