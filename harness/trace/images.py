@@ -76,4 +76,6 @@ def read_image(path) -> tuple[np.ndarray, list[str]]:
     px = inp.read_image()
     names = list(inp.spec().channelnames)
     inp.close()
+    if px is None:  # the header opened but the pixels did not decode (a truncated file)
+        raise GridbenchError(f"{path}: cannot read the image's pixels: {oiio.geterror()}")
     return px, names
