@@ -17,7 +17,7 @@ from pathlib import Path
 
 from harness.errors import GridbenchError
 
-Writer = Callable[[Path], None]  # writes the whole content to the path it is given
+Writer = Callable[[Path], object]  # writes the whole content to the path it is given; what it returns is unused
 
 
 def temp_path(path: Path) -> Path:

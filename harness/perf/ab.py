@@ -97,7 +97,7 @@ def ab(a: str, b: str, config: str, rounds: int, only: list[str], out: Path, log
         copies = {"A": work / "A", "B": work / "B"}
         labels = {side: snapshot(rev, copies[side]) for side, rev in (("A", a), ("B", b))}
         log(f"A = {labels['A']}, B = {labels['B']}; config {config}, {rounds} rounds, interleaved")
-        runs = {"A": [], "B": []}
+        runs: dict[str, list[Path]] = {"A": [], "B": []}
         for i in range(rounds):
             for side in ("A", "B") if i % 2 == 0 else ("B", "A"):
                 t0 = time.perf_counter()

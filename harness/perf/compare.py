@@ -28,6 +28,7 @@ from harness.testbed import testbed_key
 
 EFFECT, ALPHA = 0.10, 0.05
 KEY = ["experiment", "scene", "variant", "metric"]
+MetricKey = tuple[str, str, str, str]  # one metric's KEY values
 FAILING = ("REGRESSION", "CHANGED", "MISSING")
 JUDGED = ("PASS", "IMPROVED", *FAILING)  # the statuses of a metric that was compared and could fail
 IMPLEMENTATION = ("kernels", "programs", "config")
@@ -139,10 +140,11 @@ def judge_deterministic(v: Verdict, r: Rule) -> None:
         v.status, v.why = "IMPROVED", "better; refresh the baseline (make perf-baseline) to keep it"
 
 
-def _groups(df) -> dict[tuple, tuple[str, list[float]]]:
+def _groups(df) -> dict[MetricKey, tuple[str, list[float]]]:
     out = {}
-    for key, g in df.sort_values("repeat").groupby(KEY, sort=True):
-        out[tuple(str(k) for k in key)] = (str(g["unit"].iloc[0]), [float(x) for x in g["value"]])
+    for (experiment, scene, variant, metric), g in df.sort_values("repeat").groupby(KEY, sort=True):
+        key = (str(experiment), str(scene), str(variant), str(metric))
+        out[key] = (str(g["unit"].iloc[0]), [float(x) for x in g["value"]])
     return out
 
 
@@ -180,7 +182,7 @@ def compare(
     base, new = _groups(base_df), _groups(new_df)
     verdicts = []
     for key in sorted(set(base) | set(new)):
-        unit = (base.get(key) or new.get(key))[0]
+        unit = (base[key] if key in base else new[key])[0]  # the key is in one side at least
         r = rule(key[0], key[2], key[3], unit)
         v = Verdict(
             *key, unit=unit, kind=r.kind, status="", base=base.get(key, ("", []))[1], new=new.get(key, ("", []))[1]
@@ -251,7 +253,7 @@ def table(c: Comparison, only_changes: bool = False) -> str:
     ]
     widths = [max(len(h), *(len(r[i]) for r in rows)) if rows else len(h) for i, h in enumerate(head[:-1])]
     line = lambda r: "  ".join(x.ljust(w) for x, w in zip(r, widths, strict=False)) + "  " + r[-1]  # noqa: E731
-    counts = {}
+    counts: dict[str, int] = {}
     for v in c.verdicts:
         counts[v.status] = counts.get(v.status, 0) + 1
     out = [
