@@ -92,7 +92,7 @@ def alias_of(platform) -> str:
     return ""
 
 
-def device_list() -> list[tuple[str, object]]:
+def device_list() -> list[tuple[str, cl.Device]]:
     """(spec, device) for every device: spec is "P:D", with the alias in front where there is one."""
     out = []
     for pi, p in enumerate(_platforms()):
@@ -231,22 +231,31 @@ def tuning_for(device) -> Tuning:
     family = "gpu" if kind == "gpu" else (f"{alias}-cpu" if f"{alias}-cpu" in TUNINGS else "cpu")
     t = TUNINGS[family]
     over = os.environ.get("GRIDBENCH_TUNING", "").strip()
-    if over:
-        fields = {}
-        for item in over.split(","):
-            k, _, v = item.partition("=")
-            k = k.strip()
-            if k not in Tuning.__dataclass_fields__ or k == "family" or not v.strip():
-                raise GridbenchError(
-                    f"GRIDBENCH_TUNING={over!r}: {item!r} is not FIELD=VALUE with FIELD one of "
-                    f"tri_wg, fill_shape, trace_local, dda_packet, slice_packet"
-                )
-            try:
-                fields[k] = tuple(int(x) for x in v.split("x")) if k == "fill_shape" else int(v)
-            except ValueError:
-                raise GridbenchError(f"GRIDBENCH_TUNING={over!r}: {v!r} is not a number") from None
-        t = replace(t, family=f"{t.family}+env", **fields)
-    return t
+    return _overridden(t, over) if over else t
+
+
+def _overridden(t: Tuning, over: str) -> Tuning:
+    """`t` with the fields GRIDBENCH_TUNING=`over` sets (fill_shape as ITEMSxWINDOWS, the others one integer)."""
+    fill_shape, sizes = t.fill_shape, {}
+    for item in over.split(","):
+        k, _, v = item.partition("=")
+        k = k.strip()
+        if k not in Tuning.__dataclass_fields__ or k == "family" or not v.strip():
+            raise GridbenchError(
+                f"GRIDBENCH_TUNING={over!r}: {item!r} is not FIELD=VALUE with FIELD one of "
+                f"tri_wg, fill_shape, trace_local, dda_packet, slice_packet"
+            )
+        try:
+            if k == "fill_shape":
+                items, windows = (int(x) for x in v.split("x"))
+                fill_shape = (items, windows)
+            else:
+                sizes[k] = int(v)
+        except ValueError:
+            raise GridbenchError(
+                f"GRIDBENCH_TUNING={over!r}: {v!r} is not " + ("two numbers AxB" if k == "fill_shape" else "a number")
+            ) from None
+    return replace(t, family=f"{t.family}+env", fill_shape=fill_shape, **sizes)
 
 
 @dataclass

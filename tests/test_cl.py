@@ -89,7 +89,7 @@ def test_tuning_per_family_and_its_override(monkeypatch):
     monkeypatch.setenv("GRIDBENCH_TUNING", "tri_wg=16, fill_shape=16x4,dda_packet=1")
     t = tuning_for(pocl)
     assert (t.tri_wg, t.fill_shape, t.dda_packet, t.family) == (16, (16, 4), 1, "pocl-cpu+env")
-    for bad in ("tri_wg", "family=x", "speed=3", "tri_wg=fast"):
+    for bad in ("tri_wg", "family=x", "speed=3", "tri_wg=fast", "fill_shape=16", "fill_shape=8x4x2"):
         monkeypatch.setenv("GRIDBENCH_TUNING", bad)
         with pytest.raises(GridbenchError, match="GRIDBENCH_TUNING"):
             tuning_for(pocl)
