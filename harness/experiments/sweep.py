@@ -15,6 +15,7 @@ scale that is the thai_statue scene of Table 1, the sweep's largest and slowest 
 from __future__ import annotations
 
 from harness.grids.build import build_grid, time_fill_offsets
+from harness.grids.layouts import CompressedGrid
 from harness.grids.summary import cpu_fill_offsets_runs
 from harness.results import row
 
@@ -71,6 +72,7 @@ def measure_point(ctx, point: str) -> list[dict]:
     grid = build_grid(
         ctx.device, scene.mesh, "compressed", rho=cfg.grid.rho, overlap=cfg.grid.overlap, row_order=cfg.grid.row_order
     ).grid
+    assert isinstance(grid, CompressedGrid)  # what the "compressed" layout builds
     repeats = cfg.figure5.repeats
     out = [
         row(EXPERIMENT, point, "opencl", "fill_offsets_s", s, "s", i)

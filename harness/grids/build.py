@@ -88,7 +88,7 @@ def tri_wg(device: Device) -> int:
 
 
 def _program(device: Device, filename: str, overlap: str, **extra) -> Kernels:
-    defines = {"OVERLAP_EXACT": True} if overlap == "exact" else {}
+    defines: dict[str, object] = {"OVERLAP_EXACT": True} if overlap == "exact" else {}
     wg, windows = fill_shape(device)
     defines.update(FILL_WG=wg, FILL_WINDOWS=windows, PREFIX_RUN_MAX=PREFIX_RUN_MAX, CURSOR_SLOTS=CURSOR_SLOTS, **extra)
     return device.program(filename, defines)
@@ -218,6 +218,8 @@ def time_fill_offsets(
     (O, NH, device seconds per repeat, after one warm-up the first time on this device). Every
     repeat must give the same O and NH, and in the grid's own order they must be the grid's (the
     figure 5 sweep and the row order variant time only this stage)."""
+    if repeats < 1:
+        raise GridbenchError(f"FILLOFFSETS timing needs at least one repeat, got {repeats}")
     order_name = row_order or grid.row_order
     prog = _program(dev, "build_compressed.cl", grid.overlap)
     D = dev.buffer(grid.D, cl.mem_flags.READ_ONLY)
@@ -234,6 +236,7 @@ def time_fill_offsets(
         expect = (O, nh)
         if i or not warmup:
             out.append(times.seconds()["fill_offsets"])
+    assert expect is not None  # set by the loop, which ran at least once
     return expect[0], expect[1], out
 
 

@@ -66,8 +66,8 @@ def timed_build(
     first = None
     if device.needs_warmup(("build", layout, tuple(sorted(options.items())))):
         first = build_grid(device, dmesh, layout, **options)  # kernel compilation per local size
-    runs, last = [], first
-    for _ in range(max(1, repeats)):
+    runs = []
+    for _ in range(max(1, repeats)):  # one timed build at least, so `last` is always a build
         last = build_grid(device, dmesh, layout, **options)
         first = first or last
         if not _same_grid(first.grid, last.grid):
