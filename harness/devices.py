@@ -119,7 +119,7 @@ def tune_builds(devices, mesh, rounds: int) -> dict[str, tuple[dict[str, dict[st
     return out
 
 
-TRACE_VARIANTS = {  # name -> (trace options, work-group; None: the device's)
+TRACE_VARIANTS: dict[str, tuple[TraceOptions, int | None]] = {  # name -> (options, work-group; None: the device's)
     "dda one-ray wg16": (TraceOptions(packet=1), 16),
     "dda one-ray wg64": (TraceOptions(packet=1), 64),
     "dda one-ray wg128": (TraceOptions(packet=1), 128),
@@ -214,19 +214,19 @@ def run_tune(args) -> int:
             )
             out["devices"][lab]["build_ms"] = med
     if not args.no_trace:
-        for lab, (med, default) in tune_traces(devices, scene, args.size, args.rounds, args.skip).items():
+        for lab, (mrays, default) in tune_traces(devices, scene, args.size, args.rounds, args.skip).items():
             print(
                 "\n".join(
                     _table(
                         f"{lab}: trace, {args.size}x{args.size} primary rays, compressed (median)",
-                        med,
+                        mrays,
                         default,
                         "Mrays/s",
                         True,
                     )
                 )
             )
-            out["devices"][lab]["trace_mrays"] = med
+            out["devices"][lab]["trace_mrays"] = mrays
     if args.json:
         with open(args.json, "w") as f:
             json.dump(out, f, indent=1)

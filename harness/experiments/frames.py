@@ -22,12 +22,16 @@ traces the rays once, for the agreement rows.
 from __future__ import annotations
 
 import functools
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from harness.cl import StageTimes
 from harness.options import TraceOptions
 from harness.results import row
+
+if TYPE_CHECKING:  # for annotations only: this module imports the peer where it uses it
+    from harness.trace.peer import PeerMode
 
 EXPERIMENT = "render"
 
@@ -92,6 +96,7 @@ def _frames(ctx, scene, variant: str, grid, options: TraceOptions, reference, pe
     first = r.render()
     ours = first.hits.take(r.order)  # back to the tile order Embree traced
     agree = agreement(ours, reference, r.diagonal)
+    assert ours.cells is not None and ours.tests is not None  # the grid tracer's hits carry its counters
     out = [
         row(EXPERIMENT, name, variant, "rays", r.n, "count"),
         row(EXPERIMENT, name, variant, "agreement", agree["agree_share"], "share"),
@@ -185,7 +190,7 @@ class _FastestOcclusion:
 
     def __init__(self, peers, best, scene: str, repeats: int):
         self.peers, self.best, self.scene, self.repeats = peers, best, scene, max(1, repeats)
-        self.mode: dict[str, object] = {}
+        self.mode: dict[str, PeerMode] = {}
         self.rows: list[dict] = []
 
     def __call__(self, kind: str, secondary) -> float:
@@ -203,7 +208,7 @@ class _FastestOcclusion:
                     times.append(peer.last_seconds)
                     self.rows.append(row(EXPERIMENT, self.scene, mode.variant, f"occluded_{kind}_s", times[-1], "s", i))
                 med[mode] = sorted(times)[len(times) // 2]
-            self.mode[kind] = min(med, key=med.get)
+            self.mode[kind] = min(med, key=med.__getitem__)
         mode = self.mode[kind]
         peer.occluded(secondary, mode.packet, mode.coherent)
         return peer.last_seconds

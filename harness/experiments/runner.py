@@ -45,7 +45,7 @@ MODULES = {
 class RunContext:
     config: Config
     device: object
-    run: Run
+    run: Run | None  # None: a measurement that records nothing (the benchmark command)
     progress: bool = False
     grids: dict = field(default_factory=dict)  # scene -> {layout: grid}, shared by build and render
     peers: dict = field(default_factory=dict)  # scene -> Embree's committed scenes, shared by render and accuracy

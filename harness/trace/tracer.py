@@ -103,7 +103,8 @@ class GridTracer:
         self.grid = grid
         layout = layout_of(grid)
         self.layout = grid.layout
-        self.local_size = int(local_size or getattr(getattr(device, "tuning", None), "trace_local", DEFAULT_LOCAL_SIZE))
+        tuning = getattr(device, "tuning", None)  # a harness.cl.Device has one, a test's stand-in may not
+        self.local_size = int(local_size or (DEFAULT_LOCAL_SIZE if tuning is None else tuning.trace_local))
         fp64 = bool(getattr(device, "has_fp64", False))
         self.defines = {**layout.trace_defines(grid), **self.options.defines(fp64), **(defines or {})}
         self.program = device.program("trace.cl", self.defines)
@@ -233,6 +234,7 @@ class GridTracer:
 
     def launch_closest(self, rays: DeviceRays, out: dict, times=None, stage: str = "trace_primary"):
         packet = self.options.packet
+        assert packet is not None  # on_device in __init__ gave the options the device's packet
         items = (rays.n + packet - 1) // packet
         return self.device.launch(
             times,
