@@ -58,6 +58,7 @@ def load_mesh_file(path: str | Path) -> Mesh:
         loaded = trimesh.load(str(p), process=False, maintain_order=True)
     except Exception as exc:  # trimesh raises anything from ValueError to struct.error on bad bytes
         raise GridbenchError(f"{p}: cannot read mesh file ({type(exc).__name__}: {exc})") from None
+    tm: object = loaded  # whatever the file holds, checked to be a triangle mesh below
     if isinstance(loaded, trimesh.Scene):
         geoms = [g for g in loaded.dump() if isinstance(g, trimesh.Trimesh)] if loaded.geometry else []
         if not geoms:
@@ -65,14 +66,12 @@ def load_mesh_file(path: str | Path) -> Mesh:
         if len(geoms) == 1:
             tm = geoms[0]
         else:
-            normals = [_file_normals(g) for g in geoms]
+            normals = [n for g in geoms if (n := _file_normals(g)) is not None]
             verts = np.concatenate([g.vertices for g in geoms])
             offs = np.cumsum([0] + [len(g.vertices) for g in geoms[:-1]])
             faces = np.concatenate([g.faces + o for g, o in zip(geoms, offs, strict=False)])
-            nrm = np.concatenate(normals) if all(n is not None for n in normals) else None
+            nrm = np.concatenate(normals) if len(normals) == len(geoms) else None  # all or none
             return Mesh.checked(p.stem, verts, faces, nrm, source=str(p))
-    else:
-        tm = loaded
     if not isinstance(tm, trimesh.Trimesh):
         kind = type(tm).__name__
         raise GridbenchError(f"{p}: the file holds a {kind}, not a triangle mesh (no faces)")
