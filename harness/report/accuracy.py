@@ -188,7 +188,7 @@ def picks(d, scenes: list[str], crack: list[str]) -> str:
     ):
         good = [v for v in speed if ok(v)]
         if good:
-            v = min(good, key=speed.get)
+            v = min(good, key=speed.__getitem__)
             out.append(f"for {purpose}: <code>{esc(v)}</code> ({num(speed[v], 3)}× the paper variant's time)")
     return "Pick, " + "; ".join(out) + "." if out else ""
 
@@ -227,8 +227,8 @@ def accuracy(ctx: Ctx) -> str | None:
         marked = zip(rows[-len(pts) :], front, strict=True)
         rows[-len(pts) :] = [[*r[:1], r[1] + (" ★" if f else ""), *r[2:]] for r, f in marked]
         plot[s] = pts
-        for label, v in SAFEGUARDS:
-            num_v, den_v = (v, PAPER_VARIANT) if v else (PAPER_VARIANT, "mt-dda-bbox")
+        for label, guarded in SAFEGUARDS:
+            num_v, den_v = (guarded, PAPER_VARIANT) if guarded else (PAPER_VARIANT, "mt-dda-bbox")
             a, b = d.med(EXP, s, num_v, "frame_s"), d.med(EXP, s, den_v, "frame_s")
             if a and b:
                 costs.setdefault(label, []).append(a / b)

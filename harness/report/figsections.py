@@ -84,15 +84,15 @@ def figure4(ctx: Ctx) -> str | None:
         }
         ours = {f"scene + {v} grid": [t / MB if t else None for t in ts] for v, ts in totals.items()}
         pscenes = [k for k in paper.SCENES if paper.table2(k)]
-        pref = {
-            "labels": [paper.label(k) for k in pscenes],
-            "series": {
+        pref = (
+            [paper.label(k) for k in pscenes],
+            {
                 f"scene + {v} grid": [
                     paper.table2(k)["scene_memory_mb"] + paper.table2(k)[f"{v}_grid_memory_mb"] for k in pscenes
                 ]
                 for v in ("uncompressed", "compressed")
             },
-        }
+        )
         png = figures.figure4a(ctx.out / "figure4a.png", labels, ours, pref)
         rows = [
             [
@@ -100,9 +100,7 @@ def figure4(ctx: Ctx) -> str | None:
                 mbytes(scene_b[i]),
                 mbytes(totals["uncompressed"][i]),
                 mbytes(totals["compressed"][i]),
-                num(totals["uncompressed"][i] / totals["compressed"][i], 3, "×")
-                if totals["uncompressed"][i] and totals["compressed"][i]
-                else MISSING,
+                _reduction(totals["uncompressed"][i], totals["compressed"][i]),
             ]
             for i in range(len(scenes))
         ]
@@ -117,7 +115,7 @@ def figure4(ctx: Ctx) -> str | None:
         ]
     else:
         body.append(note("Memory rows (experiment “build”, bytes_total) are missing.", "warn"))
-    series = {}
+    series: dict[str, dict[str, float | None]] = {}
     for s in render:  # ours per variant, and Embree in its fastest mode on the scene
         peer = fastest_peer(d, s)
         for v in d.variants("render", s, "frame_s"):
@@ -150,6 +148,11 @@ def figure4(ctx: Ctx) -> str | None:
     else:
         body.append(note("Frame rates are missing: this run has no render rows (experiment “render”).", "warn"))
     return section("figure4", "Figure 4: memory and frame rates", "\n".join(body))
+
+
+def _reduction(uncompressed: float | None, compressed: float | None) -> str:
+    """The memory reduction uncompressed / compressed, or MISSING where either total is."""
+    return num(uncompressed / compressed, 3, "×") if uncompressed and compressed else MISSING
 
 
 def figure5_points(d) -> list[tuple]:

@@ -88,14 +88,16 @@ def _grouped(ax, labels: list[str], series: dict[str, list], log: bool, ylabel: 
     ax.legend(fontsize=8)
 
 
-def figure4a(path: Path, labels: list[str], ours: dict[str, list], paper: dict[str, list] | None) -> str:
-    """Scene + grid memory (MB) per scene, with and without compression; the paper's beside ours."""
+def figure4a(
+    path: Path, labels: list[str], ours: dict[str, list], paper: tuple[list[str], dict[str, list]] | None
+) -> str:
+    """Scene + grid memory (MB) per scene, with and without compression; the paper's (labels, series) beside ours."""
     panels = 2 if paper else 1
     fig, axes = plt.subplots(1, panels, figsize=(6 * panels, 4), squeeze=False)
     _grouped(axes[0, 0], labels, ours, True, "scene + grid memory (MB, log)")
     axes[0, 0].set_title("This run", fontsize=10)
     if paper:
-        plabels, pseries = paper["labels"], paper["series"]
+        plabels, pseries = paper
         _grouped(axes[0, 1], plabels, pseries, True, "scene + grid memory (MB, log)")
         axes[0, 1].set_title("Paper, Table 2 (GTX 660 Ti)", fontsize=10)
     return _save(fig, path)

@@ -279,6 +279,13 @@ def table2(ctx: Ctx) -> str | None:
     return section("table2", "Table 2: scene statistics, memory and performance", "\n".join(body))
 
 
+def _with_cpp_fill(total: float | None, gpu_fill: float | None, cpp_fill: float | None) -> float | None:
+    """The build's total with its FILLOFFSETS stage swapped for the C++ one's, where all three are known."""
+    if total is None or gpu_fill is None or cpp_fill is None:
+        return None
+    return total - gpu_fill + cpp_fill
+
+
 def table1(ctx: Ctx) -> str | None:
     d = ctx.data
     scenes = [s for s in d.scenes("build") if d.med("build", s, "compressed", "build_total_s") is not None]
@@ -292,7 +299,7 @@ def table1(ctx: Ctx) -> str | None:
             d.med("build", s, "compressed", "stage_fill_offsets_s"),
             d.med("build", s, "cpp", "fill_offsets_s"),
         )
-        cpp_total = total - gpu_fill + cpp_fill if gpu_fill is not None and cpp_fill is not None else None
+        cpp_total = _with_cpp_fill(total, gpu_fill, cpp_fill)
         rows.append(
             [
                 esc(paper.label(s)),
@@ -300,7 +307,7 @@ def table1(ctx: Ctx) -> str | None:
                 _paper(printed(p.get("compressed_build_fill_gpu_ms"), "ms")),
                 ms(cpp_total),
                 _paper(printed(p.get("compressed_build_fill_cpu_ms"), "ms")),
-                ratio(total / cpp_total if cpp_total else None),
+                ratio(total / cpp_total if total is not None and cpp_total else None),
                 _paper(
                     ratio(p["compressed_build_fill_gpu_ms"] / p["compressed_build_fill_cpu_ms"])
                     if "compressed_build_fill_cpu_ms" in p
