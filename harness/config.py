@@ -28,6 +28,9 @@ from pathlib import Path
 from harness import ROOT, limits, options
 from harness.errors import GridbenchError
 from harness.trace.effects import Effects
+
+if typing.TYPE_CHECKING:
+    from _typeshed import DataclassInstance  # the type checker's name for "any dataclass"
 from harness.trace.peer import ALL_MODES
 
 ARTEFACTS = ("table1", "table2", "figure1", "figure3", "figure4", "figure5", "accuracy")
@@ -121,6 +124,9 @@ class Config:
     accuracy: AccuracySection = field(default_factory=AccuracySection)
 
 
+TABLES = tuple(f.name for f in dataclasses.fields(Config) if f.name not in ("path", "text_hash", "scenes"))
+_Section = typing.TypeVar("_Section", bound="DataclassInstance")  # a *Section dataclass, or SceneEntry
+
 CHOICES = {  # each option's values from harness.options, the one vocabulary
     "grid.overlap": options.OVERLAPS,
     "grid.row_order": options.ROW_ORDERS,
@@ -188,7 +194,7 @@ def _check_value(where: str, key: str, value, tp):
     return float(value) if tp is float else value
 
 
-def _section(where: str, prefix: str, cls, table) -> object:
+def _section(where: str, prefix: str, cls: type[_Section], table) -> _Section:
     if not isinstance(table, dict):
         raise GridbenchError(f"{where}: [{prefix}] must be a table, got {table!r}")
     hints = typing.get_type_hints(cls)
@@ -260,20 +266,16 @@ def load_config(path: str | Path) -> Config:
         data = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise GridbenchError(f"{where}: not valid TOML: {exc}") from None
-    sections = {
-        "run": RunSection,
-        "grid": GridSection,
-        "render": RenderSection,
-        "experiments": ExperimentsSection,
-        "figure5": Figure5Section,
-        "accuracy": AccuracySection,
-    }
-    unknown = sorted(set(data) - set(sections) - {"scenes"})
+    unknown = sorted(set(data) - set(TABLES) - {"scenes"})
     if unknown:
-        raise GridbenchError(
-            f"{where}: unknown table [{unknown[0]}]; allowed: {', '.join([*list(sections), 'scenes'])}"
-        )
-    parsed = {name: _section(where, name, cls, data.get(name, {})) for name, cls in sections.items()}
+        raise GridbenchError(f"{where}: unknown table [{unknown[0]}]; allowed: {', '.join([*TABLES, 'scenes'])}")
+
+    def table(name: str, cls: type[_Section]) -> _Section:
+        return _section(where, name, cls, data.get(name, {}))
+
+    run, grid, render = table("run", RunSection), table("grid", GridSection), table("render", RenderSection)
+    experiments = table("experiments", ExperimentsSection)
+    f5, accuracy = table("figure5", Figure5Section), table("accuracy", AccuracySection)
     raw_scenes = data.get("scenes", [])
     if not isinstance(raw_scenes, list) or not raw_scenes:
         raise GridbenchError(f"{where}: needs at least one [[scenes]] entry with a name")
@@ -289,21 +291,22 @@ def load_config(path: str | Path) -> Config:
     dupes = sorted({n for n in names if names.count(n) > 1})
     if dupes:
         raise GridbenchError(f"{where}: scene {dupes[0]!r} is listed twice in [[scenes]]")
-    f5 = parsed["figure5"]
     _check_scene(where, "figure5.scene", f5.scene, path.parent)
-    if not RUN_NAME.fullmatch(parsed["run"].name):
+    if not RUN_NAME.fullmatch(run.name):
         raise GridbenchError(
-            f"{where}: run.name = {parsed['run'].name!r} must be a plain folder name (letters, digits, "
+            f"{where}: run.name = {run.name!r} must be a plain folder name (letters, digits, "
             "'_', '.', '-', not starting with '.' or '-')"
         )
-    rho = parsed["grid"].rho
+    rho = grid.rho
     sized = [(f"scenes[{i}].scale = {s.scale:g}", s.name, s.scale) for i, s in enumerate(scenes)]
     sized += [(f"figure5.scales[{i}] = {x:g}", f5.scene, x) for i, x in enumerate(f5.scales)]  # also for --only
     _check_sizes(where, sized, rho)
-    for i, name in enumerate(parsed["accuracy"].crack_scenes):
+    for i, name in enumerate(accuracy.crack_scenes):
         _check_scene(where, f"accuracy.crack_scenes[{i}]", name, path.parent)
     digest = hashlib.sha256(text.encode()).hexdigest()[:12]
-    return Config(str(path), digest, scenes=tuple(scenes), **parsed)
+    return Config(
+        str(path), digest, run, grid, render, tuple(scenes), experiments=experiments, figure5=f5, accuracy=accuracy
+    )
 
 
 def config_path(name_or_path: str) -> Path:
