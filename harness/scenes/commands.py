@@ -3,6 +3,7 @@ stand-ins' grids beside the paper's Table 2) and `pictures` (an Embree picture o
 
 from __future__ import annotations
 
+import functools
 from pathlib import Path
 
 from harness.errors import GridbenchError
@@ -132,6 +133,6 @@ def cmd_pictures(args) -> int:
     for name in args.names or list(STANDINS):
         scene = load_scene(name, scale=args.scale, progress=True)
         img, frac = render(scene, args.size)
-        path = atomic_write(out / f"{scene.name}.png", lambda p, img=img: plt.imsave(p, img), "--out")
+        path = atomic_write(out / f"{scene.name}.png", functools.partial(plt.imsave, arr=img), "--out")
         print(f"{scene.name}: {scene.mesh.n_triangles} triangles, {frac:.1%} of pixels hit -> {path}", flush=True)
     return 0

@@ -25,6 +25,7 @@ from __future__ import annotations
 
 import re
 import statistics
+from collections.abc import Iterable
 from dataclasses import dataclass
 from functools import lru_cache
 
@@ -168,7 +169,7 @@ class PeerScenes:
     """The committed scenes that the given modes need, built on first use. `fastest` holds at most
     two at a time (the one being measured and the best so far): a scan's BVH takes gigabytes."""
 
-    def __init__(self, mesh, modes):
+    def __init__(self, mesh, modes: Iterable[PeerMode | str]) -> None:
         self.mesh = mesh
         self.modes = [m if isinstance(m, PeerMode) else PeerMode.parse(m) for m in modes]
         if not self.modes:
