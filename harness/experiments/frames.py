@@ -8,7 +8,7 @@ diffuse shading; a frame's time is the device time of all its launches, each eff
 rows of their own, and Embree's occlusion queries on the same secondary rays are timed beside them.
 Beyond the paper, the compressed and rank grids are also traced with empty-space skipping
 (`render.skip`) and by the slice walk (`render.slices`, `render.slice_packets`, `render.slice_culls`,
-kernels/trace_slices.h).
+kernels/slices.h).
 The speed peer is Embree from C++ (`harness.trace.peer`) on the same ray buffer, in each mode of
 `render.embree_modes` (variants `embree-<mode>`: C++ wall time of `run.frames` traces after a
 warm-up, its BVH build and Embree's own memory count); Embree has no shading step, so its frame is

@@ -4,8 +4,8 @@ The kernel (kernels/trace.cl, `trace_closest`) is the same for every layout; the
 compiled with the layout's defines (`harness.grids.layouts.Layout.trace_defines`: `LAYOUT_<LAYOUT>`,
 and the rank layout's block size `RANK_W`), those of its `harness.options.TraceOptions`
 (`INTERSECT_<TEST>`, `TRAVERSAL_<WALK>`, packet, skipping, cull) and the declared effects' (see
-`harness.trace.shading`), so variants are added as new `#elif` branches of kernels/trace.h without
-touching the host. Grid arrays are bound as (g0, g1, g2, L), the layout's `device_arrays`:
+`harness.trace.shading`), so variants are added as new `#elif` branches of kernels/trace.cl (one
+header per walk) without touching the host. Grid arrays are bound as (g0, g1, g2, L), the layout's `device_arrays`:
 compressed (D, O, H, L), uncompressed (cells as M x 2 pairs, -, -, L), compact (M + 1 offsets),
 rank (D, R, C, L); the mesh as the flat triangle array `tris` (`flat_triangles`), which the shading
 kernels read too; then the tracer's own set-up, the block bits of empty-space skipping (`mb`) and
@@ -16,7 +16,7 @@ compiled in.
 work-groups of 8 or more; 64 measured best) under a stable stage name, and reads the hit records.
 For dda and robust `trace_closest` is the packet kernel (`packet` = 8 rays per work-item in float8
 lanes, hits bit for bit those of the one-ray kernel, which `packet=1` selects), for every
-intersection test; traversal `slices` is the 8- or 16-ray slice walk of kernels/trace_slices.h (the same closest
+intersection test; traversal `slices` is the 8- or 16-ray slice walk of kernels/slices.h (the same closest
 hits up to rounding and shared-edge ties; packets that are not coherent fall back to the one-ray
 walk), culling a cell's triangles by their bounds or by boxed references, for every test too.
 Equal t resolves to the smaller triangle id on every walk, so hits do not depend on the order of
