@@ -44,14 +44,19 @@ __kernel void trace_occlusion(__global const float *restrict org, __global const
 }
 
 /* Secondary ray origin: the hit point moved off the surface along the facing normal by `offset`
- * (a fixed fraction of the scene diagonal, set by the host). Misses get an empty t range. */
+ * (a fixed fraction of the scene diagonal, set by the host). Misses get an empty t range and zero
+ * origin and direction. */
 inline bool tr_hit_frame(__global const float *org, __global const float *dir,
                          __global const float *hit_t, __global const int *hit_prim,
                          __global const float *tris, uint i,
                          float offset, float *p, float *nrm) {
     int prim = hit_prim[i];
-    if (prim < 0)
+    if (prim < 0) { /* defined values, so that a miss's rays are the same on every run */
+        p[0] = p[1] = p[2] = 0.0f;
+        nrm[0] = nrm[1] = 0.0f;
+        nrm[2] = 1.0f;
         return false;
+    }
     float dx = dir[3 * i], dy = dir[3 * i + 1], dz = dir[3 * i + 2], t = hit_t[i];
     tr_facing_normal(tris, prim, dx, dy, dz, &nrm[0], &nrm[1], &nrm[2]);
     p[0] = org[3 * i] + t * dx + offset * nrm[0];
@@ -126,9 +131,9 @@ __kernel void make_ao_rays(__global const float *restrict org, __global const fl
         aorg[3 * j] = hit ? p[0] : 0.0f;
         aorg[3 * j + 1] = hit ? p[1] : 0.0f;
         aorg[3 * j + 2] = hit ? p[2] : 0.0f;
-        adir[3 * j] = x * t1x + y * t2x + z * nrm[0];
-        adir[3 * j + 1] = x * t1y + y * t2y + z * nrm[1];
-        adir[3 * j + 2] = x * t1z + y * t2z + z * nrm[2];
+        adir[3 * j] = hit ? x * t1x + y * t2x + z * nrm[0] : 0.0f;
+        adir[3 * j + 1] = hit ? x * t1y + y * t2y + z * nrm[1] : 0.0f;
+        adir[3 * j + 2] = hit ? x * t1z + y * t2z + z * nrm[2] : 0.0f;
         atmin[j] = 0.0f;
         atmax[j] = hit ? radius : -1.0f;
     }
