@@ -8,6 +8,13 @@
 
 #include "grid_params.h" /* gp: the build's block, GP_BUILD_* */
 
+/* The address space of gp. A one-level build passes one block in __constant memory; the two-level
+ * build's leaf stages pass one block per sub-grid, more than a GPU's constant memory holds, so
+ * kernels/build_two_level.cl defines it as __global. */
+#ifndef GP_SPACE
+#define GP_SPACE __constant
+#endif
+
 /* PoCL 3.0 turns fmin, fmax, fabs and floor into out-of-line calls that stop vectorisation
  * (docs/ARCHITECTURE.md, platform notes); these inline forms are exact for the finite inputs used here. */
 inline float minf(float a, float b) { return a < b ? a : b; }
@@ -16,7 +23,7 @@ inline float absf(float a) { return as_float(as_uint(a) & 0x7fffffffu); }
 inline float3 min3f(float3 a, float3 b) { return (float3)(minf(a.x, b.x), minf(a.y, b.y), minf(a.z, b.z)); }
 inline float3 max3f(float3 a, float3 b) { return (float3)(maxf(a.x, b.x), maxf(a.y, b.y), maxf(a.z, b.z)); }
 
-inline float3 gp_vec(__constant const float *gp, int at) {
+inline float3 gp_vec(GP_SPACE const float *gp, int at) {
     return (float3)(gp[at], gp[at + 1], gp[at + 2]);
 }
 
@@ -41,7 +48,7 @@ inline int3 cell_coords(float3 p, float3 lo, float3 inv, uint3 m) {
 }
 
 /* Inclusive cell range of the triangle's bounding box grown by eps. */
-inline void tri_cell_range(float3 a, float3 b, float3 c, __constant const float *gp, uint3 m,
+inline void tri_cell_range(float3 a, float3 b, float3 c, GP_SPACE const float *gp, uint3 m,
                            int3 *cmin, int3 *cmax) {
     float3 lo = gp_vec(gp, GP_BUILD_LO), inv = gp_vec(gp, GP_BUILD_INV), eps = gp_vec(gp, GP_BUILD_EPS);
     float3 tmin = min3f(min3f(a, b), c);
@@ -65,7 +72,7 @@ typedef struct {
 
 inline float sign_of(float x) { return x >= 0.0f ? 1.0f : -1.0f; }
 
-inline TriSetup tri_setup(float3 a, float3 b, float3 c, __constant const float *gp) {
+inline TriSetup tri_setup(float3 a, float3 b, float3 c, GP_SPACE const float *gp) {
     TriSetup s;
     float3 lo = gp_vec(gp, GP_BUILD_LO), cs = gp_vec(gp, GP_BUILD_CELL), eps = gp_vec(gp, GP_BUILD_EPS);
     float3 dp = (cs + eps) + eps;
@@ -96,7 +103,7 @@ inline TriSetup tri_setup(float3 a, float3 b, float3 c, __constant const float *
     return s;
 }
 
-inline bool tri_cell_overlap(const TriSetup *s, int3 cell, __constant const float *gp) {
+inline bool tri_cell_overlap(const TriSetup *s, int3 cell, GP_SPACE const float *gp) {
     float3 cs = gp_vec(gp, GP_BUILD_CELL), eps = gp_vec(gp, GP_BUILD_EPS);
     float3 dp = (cs + eps) + eps;
     float3 p = convert_float3(cell) * cs - eps; /* the grown box is [p, p + dp] */
@@ -155,7 +162,7 @@ typedef struct {
 } OverlapCells;
 
 inline OverlapCells overlap_begin(__global const float *verts, __global const uint *faces, uint t,
-                                  __constant const float *gp, uint3 m, __global uint *masks, __global uint *pool,
+                                  GP_SPACE const float *gp, uint3 m, __global uint *masks, __global uint *pool,
                                   __global uint *pool_used, uint pool_cap) {
     OverlapCells it;
     float3 a, b, c;
@@ -186,7 +193,7 @@ inline OverlapCells overlap_begin(__global const float *verts, __global const ui
 }
 
 /* Whether candidate k (cell `cell`) is overlapped: from the cached bits, or tested and recorded. */
-inline bool overlap_visit(OverlapCells *it, int3 cell, uint k, __constant const float *gp) {
+inline bool overlap_visit(OverlapCells *it, int3 cell, uint k, GP_SPACE const float *gp) {
     bool in;
     if (it->pooled || it->write) { /* a large triangle whose bits live in the pool */
         in = it->known ? ((it->words[k >> 5] >> (k & 31u)) & 1u) != 0u : CELL_OVERLAPS(it->setup, cell, gp);
@@ -206,7 +213,7 @@ inline bool overlap_visit(OverlapCells *it, int3 cell, uint k, __constant const 
 }
 
 /* The next overlapped cell (*cell, and its id *cid); false when the range is done. */
-inline bool overlap_next(OverlapCells *it, __constant const float *gp, uint3 m, int3 *cell, uint *cid) {
+inline bool overlap_next(OverlapCells *it, GP_SPACE const float *gp, uint3 m, int3 *cell, uint *cid) {
     while (it->next.z <= it->hi.z) {
         int3 c = it->next;
         bool in = overlap_visit(it, c, it->k, gp);
