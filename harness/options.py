@@ -18,10 +18,14 @@ from typing import Literal, get_args
 
 from harness.errors import GridbenchError
 
-Layout = Literal["compressed", "uncompressed", "compact", "rank"]
+Layout = Literal["compressed", "uncompressed", "compact", "rank", "two_level"]
 ALL_LAYOUTS: tuple[str, ...] = get_args(Layout)
 LAYOUTS = ALL_LAYOUTS[:3]  # the paper's, which every table and figure shows
-VARIANT_LAYOUTS = ALL_LAYOUTS[3:]  # ours (rank: no FILLOFFSETS), opted into where supported
+VARIANT_LAYOUTS = ALL_LAYOUTS[3:]  # ours (rank: no FILLOFFSETS; two_level), opted into where supported
+# variants that the build experiment leaves out unless a run names them (the two-level grid is
+# beyond the paper: no table of the paper's shows it by default)
+OPT_IN_LAYOUTS: tuple[str, ...] = ("two_level",)
+BUILT_LAYOUTS = tuple(name for name in ALL_LAYOUTS if name not in OPT_IN_LAYOUTS)
 
 Overlap = Literal["bbox", "exact"]  # a triangle's cells: its grown bounding box, or the exact SAT test
 OVERLAPS: tuple[str, ...] = get_args(Overlap)
@@ -31,7 +35,7 @@ ROW_ORDERS: tuple[str, ...] = get_args(RowOrder)
 Intersection = Literal["mt", "watertight", "mt64"]  # Moller-Trumbore f32 (the paper), Woop et al. 2013, MT f64
 INTERSECTIONS: tuple[str, ...] = get_args(Intersection)
 # incremental Amanatides-Woo (the paper), recomputed and monotonic, and the packet's slice walk
-# (kernels/trace_slices.h: 8 or 16 coherent rays through the grid slice by slice; beyond the paper)
+# (kernels/slices.h: 8 or 16 coherent rays through the grid slice by slice; beyond the paper)
 Traversal = Literal["dda", "robust", "slices"]
 TRAVERSALS: tuple[str, ...] = get_args(Traversal)
 # the slice walk's cull of a cell's triangles: their bounds against the slice's box (loads each

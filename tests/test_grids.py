@@ -292,18 +292,19 @@ def test_every_layout_answers_through_its_layout_object(device):
     from harness.grids.layouts import ALL_LAYOUTS, layout_of
 
     mesh = random_soup(7)
-    geom = grid_geometry(mesh.vertices, mesh.n_triangles)
     for name in ALL_LAYOUTS:
         kind = layout_of(name)
+        geom = kind.geometry(mesh.vertices, mesh.n_triangles, 5.0)
         grid = build_grid(device, mesh, name).grid
-        assert layout_of(grid) is kind and grid.layout == name
+        assert layout_of(grid) is kind and grid.layout == name and grid.geometry.res == geom.res
         assert (
             kind.reference(geom, mesh.triangle_vertices(), "exact", "increasing").cell_lists().equals(grid.cell_lists())
         )
-        counts = {"nh": getattr(grid, "nh", None), "non_empty": getattr(grid, "non_empty", None)}
-        assert kind.memory_from_counts(geom, grid.nl, **counts) == kind.memory(grid), name
+        assert kind.memory_from_counts(geom, grid.nl, **kind.memory_counts(grid)) == kind.memory(grid), name
         begin, end = kind.list_ranges(grid)
         assert int((end.astype(np.int64) - begin).sum()) == grid.nl, name
         exported = kind.export_arrays(grid)
-        assert exported["L"] is grid.L and all(a.dtype == np.uint32 for a in kind.device_arrays(grid)), name
+        assert exported["L"] is grid.L, name
+        if name != "two_level":  # no OpenCL walk yet (tests/test_two_level.py checks that it says so)
+            assert all(a.dtype == np.uint32 for a in kind.device_arrays(grid)), name
         assert kind.trace_defines(grid)[f"LAYOUT_{name.upper()}"]

@@ -10,15 +10,21 @@ one-level walk and Embree, on the scenes and the hard cases, and its counters co
 """
 
 import itertools
+from pathlib import Path
 
 import numpy as np
 import pytest
 
+from harness.config import load_config
 from harness.errors import GridbenchError
-from harness.grids.layouts import block_prefix_counts
+from harness.grids.build import BuildState, DeviceMesh
+from harness.grids.layouts import block_prefix_counts, layout_of
 from harness.grids.reference import build_reference_lists
 from harness.grids.resolution import grid_geometry
+from harness.grids.timing import timed_build
 from harness.grids.two_level import (
+    DEFAULT_RHO_LEAF,
+    DEFAULT_RHO_TOP,
     MAX_SUB_RES,
     build_two_level,
     density_factors,
@@ -28,12 +34,25 @@ from harness.grids.two_level import (
     two_level_memory_from_counts,
     unpack_res,
 )
+from harness.grids.two_level_build import LEAF_STAGES
+from harness.grids.two_level_build import build_two_level as build_two_level_on_device
+from harness.options import BUILT_LAYOUTS, OPT_IN_LAYOUTS, VARIANT_LAYOUTS
 from harness.scenes import HARD_CASES, load_scene
 from harness.trace.oracle import EmbreeOracle
 from harness.trace.rays import Rays
 from harness.trace.reference_walk import segment_cells, walk_one_level, walk_two_level
+from tests.conftest import random_soup
 from tests.test_grids import SCENES
 
+CONFIGS = Path(__file__).resolve().parent.parent / "configs"
+RANK_STAGES = (
+    "compute_domain_bits",
+    "count_block_bits",
+    "scan_block_bits",
+    "compute_offsets",
+    "compute_prefix_sum",
+    "insert_indices",
+)
 DENSITIES = ((0.5, 4.0), (0.125, 2.0))  # (rho_top, rho_leaf)
 # hard cases made of near-zero-area triangles: the walks' float64 test finds hits on them that
 # Embree's float32 test misses (5 % of the rays aimed at them), so only the walks are compared
@@ -252,3 +271,90 @@ def test_the_density_study_prints_a_row_per_grid():
     for row in lines[2:]:
         bytes_per_tri, *_, embree = (float(x) for x in row.split()[2:])
         assert bytes_per_tri > 4 and 0.9 <= embree <= 1.0, row
+
+
+# The OpenCL build (harness.grids.two_level_build): the numpy build's arrays exactly.
+
+
+def _device_build(device, mesh, overlap="exact", rho_top=DEFAULT_RHO_TOP, rho_leaf=DEFAULT_RHO_LEAF):
+    state = BuildState(DeviceMesh(device, mesh), grid_geometry(mesh.vertices, mesh.n_triangles, rho_top), overlap)
+    return build_two_level_on_device(state, rho_leaf), state
+
+
+def _assert_device_equals_numpy(got, expect, what) -> None:
+    for name in ("TD", "TR", "TS", "LD", "LR", "LC"):
+        assert np.array_equal(getattr(got, name), getattr(expect, name)), (what, name)
+    assert got.cell_lists().equals(expect.cell_lists()), what  # same triangles per leaf, any order
+
+
+def test_device_build_equals_the_numpy_build(device, grids):
+    for (name, overlap, rho_top), expect in grids.items():
+        mesh = next(m for m in SCENES if m.name == name)
+        rho_leaf = dict(DENSITIES)[rho_top]
+        got, _ = _device_build(device, mesh, overlap, rho_top, rho_leaf)
+        _assert_device_equals_numpy(got, expect, (name, overlap, rho_top))
+
+
+@pytest.mark.parametrize("name", HARD_CASES)
+def test_device_build_on_the_hard_cases(device, name):
+    mesh = load_scene(name).mesh
+    got, _ = _device_build(device, mesh)
+    _assert_device_equals_numpy(got, build_two_level(mesh.vertices, mesh.triangle_vertices()), name)
+
+
+def test_device_build_of_flat_and_one_cell_sub_grids(device):
+    flat = load_scene("flat_plane").mesh  # a flat axis: one cell on it in every sub-grid
+    got, _ = _device_build(device, flat, rho_leaf=16.0)
+    assert (unpack_res(got.TS[1::2]) == 1).all(axis=0).sum() == 1 and got.leaf_cells > got.top_non_empty
+    _assert_device_equals_numpy(got, build_two_level(flat.vertices, flat.triangle_vertices(), rho_leaf=16.0), "flat")
+    mesh = SCENES[0]
+    got, _ = _device_build(device, mesh, rho_leaf=1e-9)
+    assert np.all(unpack_res(got.TS[1::2]) == 1)
+    _assert_device_equals_numpy(got, build_two_level(mesh.vertices, mesh.triangle_vertices(), "exact", 0.5, 1e-9), "1")
+
+
+@pytest.mark.parametrize("pool_words", [1, 64])
+def test_a_full_overlap_cache_changes_no_leaf(device, monkeypatch, pool_words):
+    """Large triangles whose cache bits do not fit the pool are tested again, at both levels."""
+    from harness.grids import build as grid_build
+
+    monkeypatch.setattr(grid_build, "MASK_POOL_MIN", pool_words)
+    monkeypatch.setattr(grid_build, "MASK_POOL_MAX", pool_words)
+    mesh = random_soup(3, n=60, size=0.6)
+    got, _ = _device_build(device, mesh, rho_leaf=16.0)
+    _assert_device_equals_numpy(got, build_two_level(mesh.vertices, mesh.triangle_vertices(), rho_leaf=16.0), "pool")
+
+
+def test_too_many_leaf_cells_is_a_clear_error(device):
+    with pytest.raises(GridbenchError, match="leaf cells exceed the uint32 leaf index; lower rho_leaf"):
+        _device_build(device, SCENES[0], rho_leaf=1e9)
+
+
+def test_build_grid_runs_the_named_stages_and_repeats_agree(device):
+    mesh = SCENES[1]
+    tb = timed_build(device, mesh, "two_level", 2)  # raises if the repeats differ
+    assert list(tb.stage_runs[0]) == [*RANK_STAGES, *LEAF_STAGES]
+    assert all(t > 0 for t in tb.stage_runs[0].values())
+    g = tb.grid
+    assert g.geometry.res == grid_geometry(mesh.vertices, mesh.n_triangles, DEFAULT_RHO_TOP).res
+    kind = layout_of("two_level")
+    assert kind.memory(g) == kind.memory_from_counts(g.geometry, g.nl, **kind.memory_counts(g)) == two_level_memory(g)
+    begin, end = kind.list_ranges(g)
+    assert int((end.astype(np.int64) - begin).sum()) == g.nl
+
+
+def test_the_layout_is_a_variant_the_paper_runs_leave_out():
+    assert "two_level" in VARIANT_LAYOUTS and "two_level" in OPT_IN_LAYOUTS and "two_level" not in BUILT_LAYOUTS
+    assert not layout_of("two_level").paper
+    for name in ("paper", "smoke"):
+        assert "two_level" not in load_config(CONFIGS / f"{name}.toml").render.layouts, name
+    with pytest.raises(GridbenchError, match="two_level layout has no OpenCL walk"):
+        layout_of("two_level").device_arrays(None)
+
+
+@pytest.mark.slow
+@pytest.mark.parametrize("name", ["fairy_forest", "conference", "buddha", "thai_statue", "lucy"])
+def test_device_build_on_small_stand_ins(device, name):
+    mesh = load_scene(name, scale=0.002).mesh
+    got, _ = _device_build(device, mesh)
+    _assert_device_equals_numpy(got, build_two_level(mesh.vertices, mesh.triangle_vertices()), name)

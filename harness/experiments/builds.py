@@ -1,8 +1,8 @@
 """Experiment "build": every layout of every scene built and timed, memory and counts recorded.
 
-The paper's three layouts and our variants (`VARIANT_LAYOUTS`: rank, with no FILLOFFSETS) are
-all built, and FILLOFFSETS is also timed in the other row order on the same domain bits, so that
-the report can set each variant beside the paper's method.
+The paper's three layouts and our variants (`BUILT_LAYOUTS`: rank, with no FILLOFFSETS; not the
+opt-in two-level grid) are all built, and FILLOFFSETS is also timed in the other row order on the
+same domain bits, so that the report can set each variant beside the paper's method.
 
 Feeds table1, table2, figure3 and figure4. The OpenCL FILLOFFSETS is checked against the C++
 reference inside the measurement (identical O and NH, or the run stops), so no timing is recorded
@@ -14,7 +14,7 @@ from __future__ import annotations
 from harness.grids.build import time_fill_offsets
 from harness.grids.memory import layout_bytes, total
 from harness.grids.summary import summarize_build
-from harness.options import ALL_LAYOUTS, ROW_ORDERS
+from harness.options import BUILT_LAYOUTS, ROW_ORDERS
 from harness.results import row
 
 EXPERIMENT = "build"
@@ -26,7 +26,7 @@ def measure(ctx, scene) -> list[dict]:
     summary, grids = summarize_build(
         ctx.device,
         scene.mesh,
-        ALL_LAYOUTS,
+        BUILT_LAYOUTS,
         repeats=cfg.run.repeats,
         rho=cfg.grid.rho,
         overlap=cfg.grid.overlap,

@@ -28,7 +28,7 @@ from harness.cl import Device, Kernels, StageTimes
 from harness.errors import GridbenchError
 from harness.grids.layouts import RANK_BLOCK_WORDS, CompressedGrid, Grid, RankGrid, UniformGrid, layout_of
 from harness.grids.overlap import overlap_eps
-from harness.grids.resolution import DEFAULT_RHO, GridGeometry, grid_geometry
+from harness.grids.resolution import DEFAULT_RHO, GridGeometry
 from harness.options import OVERLAPS, ROW_ORDERS, check_choice
 from harness.scenes.mesh import Mesh
 
@@ -133,8 +133,11 @@ class BuildState:
             np.uint32(self.pool_words),
         )
 
-    def prefix_sum(self, prog: Kernels, data: cl.Buffer, n: int, stage: str = "compute_prefix_sum") -> int:
-        """Inclusive scan of n uint32 in place; returns the total (checked against uint32)."""
+    def prefix_sum(
+        self, prog: Kernels, data: cl.Buffer, n: int, stage: str = "compute_prefix_sum", overflow: str | None = None
+    ) -> int:
+        """Inclusive scan of n uint32 in place; returns the total (checked against uint32; `overflow`
+        is the error for a larger total, by default the one for too many references)."""
         parts = max(1, min(SCAN_PARTS, n))
         chunk = (n + parts - 1) // parts
         partial = self.dev.buffer(8 * (parts + 1))
@@ -144,8 +147,11 @@ class BuildState:
         total = int(self.dev.read(partial, parts + 1, np.uint64)[-1])
         if total > MAX_U32:
             raise GridbenchError(
-                f"{self.dmesh.mesh.name}: {total} triangle references exceed the uint32 "
-                f"index range of L; lower rho or use a smaller scene"
+                f"{self.dmesh.mesh.name}: {total} "
+                + (
+                    overflow
+                    or "triangle references exceed the uint32 index range of L; lower rho or use a smaller scene"
+                )
             )
         self.dev.launch(self.times, stage, prog.scan_apply_chunks, parts, tri_wg(self.dev), *args, partial)
         return total
@@ -312,11 +318,23 @@ def build_uniform(b: BuildState, layout: str) -> UniformGrid:
     return UniformGrid(geom, b.overlap, layout, cells, dev.read(L, nl))
 
 
-def build_rank(b: BuildState, block_words: int = RANK_BLOCK_WORDS) -> RankGrid:
-    """The rank variant: DOMAINBITS (the compressed build's kernel), a popcount per block of
-    `block_words` D words and their scan into the prefix counts R, then the shared COMPUTEOFFSETS,
-    scan and INSERTINDICES over nonEmpty dense indices. No FILLOFFSETS and no capacity to grow:
-    the dense indices fill 0 .. nonEmpty - 1 exactly."""
+@dataclass(frozen=True, eq=False)
+class RankBuffers:
+    """A rank build's arrays still on the device (the two-level build goes on from its top level)."""
+
+    prog: Kernels  # build_rank.cl with this build's RANK_W
+    D: cl.Buffer
+    R: cl.Buffer
+    C: cl.Buffer
+    L: cl.Buffer
+    nwords: int
+    nblocks: int
+    non_empty: int
+    nl: int
+
+
+def rank_stages(b: BuildState, block_words: int = RANK_BLOCK_WORDS) -> RankBuffers:
+    """The rank build's stages on `b`'s geometry, its arrays left on the device."""
     geom, dev = b.geom, b.dev
     if geom.cells > MAX_U32:
         raise GridbenchError(f"{b.dmesh.mesh.name}: {geom.cells} cells exceed the uint32 cell ids of the rank layout")
@@ -340,13 +358,22 @@ def build_rank(b: BuildState, block_words: int = RANK_BLOCK_WORDS) -> RankGrid:
     )
     non_empty = b.prefix_sum(prog, R, nblocks + 1, "scan_block_bits")
     C, L, nl = b.counts_scan_insert(prog, (D, R), non_empty)
+    return RankBuffers(prog, D, R, C, L, nwords, nblocks, non_empty, nl)
+
+
+def build_rank(b: BuildState, block_words: int = RANK_BLOCK_WORDS) -> RankGrid:
+    """The rank variant: DOMAINBITS (the compressed build's kernel), a popcount per block of
+    `block_words` D words and their scan into the prefix counts R, then the shared COMPUTEOFFSETS,
+    scan and INSERTINDICES over nonEmpty dense indices. No FILLOFFSETS and no capacity to grow:
+    the dense indices fill 0 .. nonEmpty - 1 exactly."""
+    r, dev = rank_stages(b, block_words), b.dev
     return RankGrid(
-        geom,
+        b.geom,
         b.overlap,
-        dev.read(D, nwords),
-        dev.read(R, nblocks + 1),
-        dev.read(C, non_empty + 1),
-        dev.read(L, nl),
+        dev.read(r.D, r.nwords),
+        dev.read(r.R, r.nblocks + 1),
+        dev.read(r.C, r.non_empty + 1),
+        dev.read(r.L, r.nl),
         block_words,
     )
 
@@ -366,7 +393,7 @@ def build_grid(
     check_choice("overlap", overlap, OVERLAPS)
     check_choice("row order", row_order, ROW_ORDERS)
     dmesh = mesh if isinstance(mesh, DeviceMesh) else DeviceMesh(device, mesh)
-    geom = geometry or grid_geometry(dmesh.mesh.vertices, dmesh.mesh.n_triangles, rho)
+    geom = geometry or kind.geometry(dmesh.mesh.vertices, dmesh.mesh.n_triangles, rho)
     state = BuildState(dmesh, geom, overlap)
     grid = kind.build(state, row_order)
     return BuildResult(grid, state.times.seconds(), state.times.launches())

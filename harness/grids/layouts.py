@@ -7,6 +7,7 @@ All arrays are exactly what the kernels wrote (uint32; invariants in docs/ARCHIT
 - `UniformGrid` with layout "compact": Lagae–Dutré's M+1 offsets, plus L.
 - `RankGrid` (a variant, not the paper's): D, R (ceil(words / W) + 1 prefix
   counts of D's set bits per block of W words), C (nonEmpty + 1 dense cell starts), L.
+- `TwoLevelGrid` (a variant, `harness.grids.two_level`): both levels rank-stored, TD, TR, TS, LD, LR, LC, L.
 
 `LAYOUTS` are the paper's three, which every table and figure shows; `VARIANT_LAYOUTS` are ours,
 opted into where supported; `ALL_LAYOUTS` is both (names from `harness.options`).
@@ -216,6 +217,17 @@ class Layout(ABC):
     name: str = ""
     paper: bool = True  # one of the paper's layouts (every table shows it), not a variant
     sized_by_cells: bool = False  # its memory follows from M and NL alone (no build needed)
+    one_level: bool = True  # its geometry is the scene's grid at rho (not a grid of grids)
+
+    def geometry(self, vertices: np.ndarray, n_triangles: int, rho: float) -> GridGeometry:
+        """The grid's geometry (a two-level grid's: its top grid's) for a mesh at density `rho`."""
+        from harness.grids.resolution import grid_geometry
+
+        return grid_geometry(vertices, n_triangles, rho)
+
+    def memory_counts(self, grid) -> dict[str, object]:
+        """The counts of a built grid that `memory_from_counts` takes beside its geometry and NL."""
+        return {"nh": getattr(grid, "nh", None), "non_empty": getattr(grid, "non_empty", None)}
 
     @abstractmethod
     def build(self, state, row_order: str) -> Grid:
@@ -230,7 +242,7 @@ class Layout(ABC):
         """The tracer's grid arguments g0, g1, g2 (L is bound after them)."""
 
     def trace_defines(self, grid) -> dict[str, object]:
-        """The tracer program's layout defines (kernels/trace.h `tr_cell_range`)."""
+        """The tracer program's layout defines (kernels/trace_grid.h `tr_cell_range`)."""
         return {f"LAYOUT_{self.name.upper()}": True}
 
     @abstractmethod
@@ -389,8 +401,71 @@ class RankLayout(Layout):
         return {"D": grid.D, "R": grid.R, "C": grid.C, "L": grid.L, "block_words": np.int64(grid.block_words)}
 
 
+class TwoLevelLayout(Layout):
+    """The two-level grid (harness.grids.two_level): a rank-stored top grid at its own density
+    `DEFAULT_RHO_TOP`, whatever the one-level grids' rho, and a rank-stored sub-grid per non-empty
+    top cell at `DEFAULT_RHO_LEAF`. Its lists are keyed by leaf index."""
+
+    name = "two_level"
+    paper = False
+    one_level = False
+
+    def geometry(self, vertices: np.ndarray, n_triangles: int, rho: float) -> GridGeometry:
+        from harness.grids.resolution import grid_geometry
+        from harness.grids.two_level import DEFAULT_RHO_TOP
+
+        return grid_geometry(vertices, n_triangles, DEFAULT_RHO_TOP)
+
+    def build(self, state, row_order: str):
+        from harness.grids.two_level import DEFAULT_RHO_LEAF
+        from harness.grids.two_level_build import build_two_level
+
+        return build_two_level(state, DEFAULT_RHO_LEAF)
+
+    def reference(self, geom, tris, overlap, row_order):
+        from harness.grids.two_level import DEFAULT_RHO_LEAF, build_two_level_on
+
+        return build_two_level_on(geom, tris, overlap, DEFAULT_RHO_LEAF)
+
+    def device_arrays(self, grid):
+        raise GridbenchError("the two_level layout has no OpenCL walk yet; trace it with harness.trace.reference_walk")
+
+    def memory(self, grid):
+        from harness.grids.two_level import two_level_memory
+
+        return two_level_memory(grid)
+
+    def memory_counts(self, grid) -> dict[str, object]:
+        return {"leaf_counts": (grid.top_non_empty, grid.leaf_cells, grid.leaf_non_empty)}
+
+    def memory_from_counts(
+        self, geom, nl, nh=None, non_empty=None, block_words=RANK_BLOCK_WORDS, leaf_counts=None
+    ) -> dict[str, int]:
+        """`leaf_counts` is (non-empty top cells, leaf cells, non-empty leaves)."""
+        if leaf_counts is None:
+            raise GridbenchError("the two_level layout's memory needs its top and leaf cell counts")
+        from harness.grids.two_level import two_level_memory_from_counts
+
+        top_non_empty, leaf_cells, leaf_non_empty = leaf_counts
+        return two_level_memory_from_counts(geom, top_non_empty, leaf_cells, leaf_non_empty, nl, block_words)
+
+    def list_ranges(self, grid):
+        return grid.LC[:-1], grid.LC[1:]
+
+    def defining_arrays(self, grid):
+        return grid.TD, grid.TR, grid.TS, grid.LD, grid.LR, grid.LC
+
+    def export_arrays(self, grid):
+        names = ("TD", "TR", "TS", "LD", "LR", "LC", "L")
+        return {
+            **{n: getattr(grid, n) for n in names},
+            "block_words": np.int64(grid.block_words),
+            "rho_leaf": np.float64(grid.rho_leaf),
+        }
+
+
 LAYOUT_TYPES: dict[str, Layout] = {
-    lay.name: lay for lay in (CompressedLayout(), UncompressedLayout(), CompactLayout(), RankLayout())
+    lay.name: lay for lay in (CompressedLayout(), UncompressedLayout(), CompactLayout(), RankLayout(), TwoLevelLayout())
 }
 
 

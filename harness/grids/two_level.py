@@ -160,6 +160,10 @@ class TwoLevelGrid:
         out[full] = base + sub[:, 0] + res[:, 0] * (sub[:, 1] + res[:, 1] * sub[:, 2])
         return out
 
+    def cell_lists(self) -> CellLists:
+        """The layouts' canonical lists (`harness.grids.layouts.CellLists`), keyed by leaf index."""
+        return self.leaf_lists()
+
     def leaf_lists(self) -> CellLists:
         """Every non-empty leaf's triangles keyed by leaf index, read through LD, LR and LC."""
         bits = np.unpackbits(self.LD.view(np.uint8), bitorder="little")[: self.leaf_cells]
