@@ -352,9 +352,24 @@ def test_the_layout_is_a_variant_the_paper_runs_leave_out():
         layout_of("two_level").device_arrays(None)
 
 
+def test_build_command_prints_stages_memory_and_throughput(device, capsys):
+    from harness.grids.commands import format_summary
+    from harness.grids.summary import summarize_build
+
+    mesh = SCENES[2]
+    summary, _ = summarize_build(device, mesh, ("two_level", "compressed"), repeats=1, cpu_reference=False)
+    text = format_summary(summary)
+    assert "two_level build, ms" in text and "M triangles/s" in text and "leaf_insert_indices" in text
+    assert "two_level: top grid" in text and "  two_level " in text
+    assert summary["resolution"] == list(grid_geometry(mesh.vertices, mesh.n_triangles).res)  # the one-level grid's
+
+
 @pytest.mark.slow
-@pytest.mark.parametrize("name", ["fairy_forest", "conference", "buddha", "thai_statue", "lucy"])
-def test_device_build_on_small_stand_ins(device, name):
-    mesh = load_scene(name, scale=0.002).mesh
+@pytest.mark.parametrize(
+    "name, scale",
+    [("fairy_forest", 0.01), ("conference", 0.004), ("buddha", 0.002), ("thai_statue", 0.002), ("lucy", 0.002)],
+)
+def test_device_build_on_small_stand_ins(device, name, scale):
+    mesh = load_scene(name, scale=scale).mesh  # the smallest scales the game-like stand-ins allow
     got, _ = _device_build(device, mesh)
     _assert_device_equals_numpy(got, build_two_level(mesh.vertices, mesh.triangle_vertices()), name)

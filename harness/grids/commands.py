@@ -85,6 +85,13 @@ def format_summary(s: dict) -> str:
             f"NH {s['nh']:,} (capacity {s['capacity']:,}), row order {s['row_order']}"
         )
     lines.append(f"references NL {s['references']:,} ({s['references_per_triangle']:.2f} per triangle)")
+    if "two_level" in s:
+        t = s["two_level"]
+        tx, ty, tz = t["top_resolution"]
+        lines.append(
+            f"two_level: top grid {tx} x {ty} x {tz}, {t['top_non_empty']:,} sub-grids (rho_leaf {t['rho_leaf']}), "
+            f"{t['leaf_cells']:,} leaf cells, {t['leaf_non_empty']:,} non-empty, NL {t['references']:,}"
+        )
     lines.append("memory (MB)      " + "".join(f"{k:>12}" for k in ("bits", "offsets", "cells", "references", "total")))
     for layout, parts in s["memory"].items():
         lines.append(
@@ -99,8 +106,9 @@ def format_summary(s: dict) -> str:
     if "uncompressed_over_compressed" in s:
         lines.append(f"uncompressed / compressed = {s['uncompressed_over_compressed']:.2f}")
     for layout, stages in s["stages"].items():
-        lines.append(f"{layout} build, ms (median / min / max of repeats)")
         tot = stages["total"]["median"]
+        rate = f", {s['triangles'] / tot / 1e6:.2f} M triangles/s" if tot else ""
+        lines.append(f"{layout} build, ms (median / min / max of repeats){rate}")
         for name, st in stages.items():
             share = f"{100 * st['median'] / tot:5.1f}%" if name != "total" and tot else ""
             lines.append(

@@ -51,7 +51,9 @@ def summarize_build(
         grids[layout], stages[layout] = tb.grid, tb.stage_stats()
         runs[layout] = {stage: [run[stage] for run in tb.stage_runs] for stage in tb.stage_runs[0]}
         runs[layout]["build_total"] = [sum(run.values()) for run in tb.stage_runs]
-    any_grid = next(iter(grids.values()))
+    # the one-level grids share the scene's geometry and NL; a two-level grid has a top grid of its own
+    one_level = [g for name, g in grids.items() if layout_of(name).one_level]
+    any_grid = one_level[0] if one_level else next(iter(grids.values()))
     geom, nl = any_grid.geometry, any_grid.nl
     out = {
         "scene": mesh.name,
@@ -73,12 +75,22 @@ def summarize_build(
     if "compressed" in grids:
         g = grids["compressed"]
         out.update(non_empty=g.non_empty, non_empty_fraction=g.non_empty / geom.cells, nh=g.nh, capacity=g.capacity)
+    if "two_level" in grids:
+        t = grids["two_level"]
+        out["two_level"] = {
+            "top_resolution": list(t.geometry.res),
+            "top_non_empty": t.top_non_empty,
+            "leaf_cells": t.leaf_cells,
+            "leaf_non_empty": t.leaf_non_empty,
+            "references": t.nl,
+            "rho_leaf": t.rho_leaf,
+        }
     memory = {}
     for layout in ALL_LAYOUTS:  # the paper's layouts sized by M and NL alone appear even when not built
         kind = layout_of(layout)
         if layout in grids:
             memory[layout] = kind.memory(grids[layout])
-        elif kind.paper and kind.sized_by_cells:
+        elif kind.paper and kind.sized_by_cells and one_level:
             memory[layout] = kind.memory_from_counts(geom, nl)
     out["memory"] = {k: dict(v, total=total(v)) for k, v in memory.items()}
     if "compressed" in memory:
