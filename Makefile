@@ -16,7 +16,7 @@ ARTEFACTS := table1 table2 figure1 figure3 figure4 figure5 accuracy
 
 help:
 	@echo "make reproduce   run configs/paper.toml and build its HTML report (over 30 min on 2 cores today)"
-	@echo "make test        bootstrap and run the test suite"
+	@echo "make test        bootstrap, lint (ruff, mypy) and run the test suite"
 	@echo "make smoke       the same artefacts at CI scale (configs/smoke.toml, a few minutes)"
 	@echo "make report      rebuild the latest run's report from its results (no OpenCL needed)"
 	@echo "make table1 ... figure5   one artefact of configs/paper.toml, then the report"
@@ -67,13 +67,22 @@ report: bootstrap
 $(ARTEFACTS): bootstrap
 	$(call run_and_report,configs/paper.toml,--only $@)
 
-test: bootstrap
-	$(PYTHON) -m pytest -q
+# The linter, the formatter's check and the type checker (configured in pyproject.toml).
+lint: bootstrap
+	$(PYTHON) -m ruff check harness tests
+	$(PYTHON) -m ruff format --check harness tests
+	$(PYTHON) -m mypy
 
-test-all: bootstrap
-	$(PYTHON) -m pytest -q -m ""
+# pytest-xdist: one worker per core, a test file per worker at a time (its module fixtures built
+# once); a cold kernel cache makes the suite mostly PoCL compiles, which run one per core.
+TEST_JOBS ?= 2
+test: lint
+	$(PYTHON) -m pytest -q -n $(TEST_JOBS) --dist loadfile
 
-.PHONY: help bootstrap test test-all reproduce smoke report gpu $(ARTEFACTS)
+test-all: lint
+	$(PYTHON) -m pytest -q -n $(TEST_JOBS) --dist loadfile -m ""
+
+.PHONY: help bootstrap lint test test-all reproduce smoke report gpu $(ARTEFACTS)
 
 # Performance tracking (harness.perf). perf-check: the smoke config compared with the committed
 # results/baseline/ (deterministic regressions fail; timings from another testbed are shown, not
