@@ -73,7 +73,7 @@ lint: bootstrap
 	$(PYTHON) -m ruff format --check harness tests
 	$(PYTHON) -m mypy
 
-# pytest-xdist: one worker per core (TEST_JOBS=1: none), a test file per worker at a time (its module fixtures built
+# pytest-xdist: one worker per core (TEST_JOBS=0: in one process), a test file per worker at a time (its module fixtures built
 # once); a cold kernel cache makes the suite mostly PoCL compiles, which run one per core.
 TEST_JOBS ?= auto
 test: lint
