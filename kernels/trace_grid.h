@@ -79,8 +79,11 @@ inline void tr_cell_range(__global const uint *restrict g0, __global const uint 
 #elif defined(LAYOUT_COMPACT)
     *b = g0[c];
     *e = g0[c + 1];
+#elif defined(LAYOUT_TWO_LEVEL)
+    *b = 0; /* no lists at the top level: walk_two_level.h descends into the sub-grids */
+    *e = 0;
 #else
-#error "define one of LAYOUT_COMPRESSED, LAYOUT_UNCOMPRESSED, LAYOUT_COMPACT, LAYOUT_RANK"
+#error "define one of LAYOUT_COMPRESSED, LAYOUT_UNCOMPRESSED, LAYOUT_COMPACT, LAYOUT_RANK, LAYOUT_TWO_LEVEL"
 #endif
 }
 

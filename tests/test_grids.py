@@ -304,7 +304,5 @@ def test_every_layout_answers_through_its_layout_object(device):
         begin, end = kind.list_ranges(grid)
         assert int((end.astype(np.int64) - begin).sum()) == grid.nl, name
         exported = kind.export_arrays(grid)
-        assert exported["L"] is grid.L, name
-        if name != "two_level":  # no OpenCL walk yet (tests/test_two_level.py checks that it says so)
-            assert all(a.dtype == np.uint32 for a in kind.device_arrays(grid)), name
+        assert exported["L"] is grid.L and all(a.dtype == np.uint32 for a in kind.device_arrays(grid)), name
         assert kind.trace_defines(grid)[f"LAYOUT_{name.upper()}"]

@@ -17,7 +17,7 @@ import pytest
 
 from harness.config import load_config
 from harness.errors import GridbenchError
-from harness.grids.build import BuildState, DeviceMesh
+from harness.grids.build import BuildState, DeviceMesh, build_grid
 from harness.grids.layouts import block_prefix_counts, layout_of
 from harness.grids.reference import build_reference_lists
 from harness.grids.resolution import grid_geometry
@@ -36,13 +36,16 @@ from harness.grids.two_level import (
 )
 from harness.grids.two_level_build import LEAF_STAGES
 from harness.grids.two_level_build import build_two_level as build_two_level_on_device
-from harness.options import BUILT_LAYOUTS, OPT_IN_LAYOUTS, VARIANT_LAYOUTS
+from harness.options import BUILT_LAYOUTS, OPT_IN_LAYOUTS, VARIANT_LAYOUTS, TraceOptions
 from harness.scenes import HARD_CASES, load_scene
 from harness.trace.oracle import EmbreeOracle
 from harness.trace.rays import Rays
 from harness.trace.reference_walk import segment_cells, walk_one_level, walk_two_level
+from harness.trace.tracer import GridTracer
 from tests.conftest import random_soup
 from tests.test_grids import SCENES
+from tests.test_trace import random_rays
+from tests.test_trace import random_soup as independent_triangles
 
 CONFIGS = Path(__file__).resolve().parent.parent / "configs"
 RANK_STAGES = (
@@ -348,8 +351,6 @@ def test_the_layout_is_a_variant_the_paper_runs_leave_out():
     assert not layout_of("two_level").paper
     for name in ("paper", "smoke"):
         assert "two_level" not in load_config(CONFIGS / f"{name}.toml").render.layouts, name
-    with pytest.raises(GridbenchError, match="two_level layout has no OpenCL walk"):
-        layout_of("two_level").device_arrays(None)
 
 
 def test_build_command_prints_stages_memory_and_throughput(device, capsys):
@@ -362,6 +363,78 @@ def test_build_command_prints_stages_memory_and_throughput(device, capsys):
     assert "two_level build, ms" in text and "M triangles/s" in text and "leaf_insert_indices" in text
     assert "two_level: top grid" in text and "  two_level " in text
     assert summary["resolution"] == list(grid_geometry(mesh.vertices, mesh.n_triangles).res)  # the one-level grid's
+
+
+# The OpenCL walk (kernels/walk_two_level.h): the paper's grid's hits under the same test.
+
+
+def _trace_both(device, mesh, rays, intersect="mt"):
+    paper = build_grid(device, mesh, "compressed").grid
+    two = build_grid(device, mesh, "two_level").grid
+    one_hits = GridTracer(device, mesh, paper, TraceOptions(intersect, packet=1)).trace(rays)
+    return one_hits, GridTracer(device, mesh, two, TraceOptions(intersect)).trace(rays), two
+
+
+@pytest.mark.parametrize("intersect", ["mt", "watertight"])
+def test_tracer_finds_the_paper_grids_hits(device, intersect):
+    """Independent triangles: no ties, so the same triangle on every ray; t up to the rounding of
+    the leaf's entry point, from which a leaf's triangles are tested."""
+    for seed in (0, 1):
+        mesh = independent_triangles(seed)
+        rays = random_rays(mesh, seed + 10, 5000)
+        one, two, _ = _trace_both(device, mesh, rays, intersect)
+        assert (one.prim >= 0).mean() > 0.1 and np.array_equal(one.prim, two.prim), seed
+        hit = one.prim >= 0
+        np.testing.assert_allclose(two.t[hit], one.t[hit], rtol=1e-5)
+        assert np.array_equal(two.u[~hit], one.u[~hit]) and (two.tests[hit] >= 1).all()
+
+
+@pytest.mark.parametrize("name", [n for n in HARD_CASES if n not in DEGENERATE])
+def test_tracer_on_the_hard_cases(device, name):
+    """Rays aimed at points of the triangles. Where the triangle differs from the paper's grid's it
+    is a tie (coplanar or a shared edge) at the same t, as each grid tests from its own cell's
+    entry point; at a few grazing shared edges (under 0.5 % of the rays) it is the neighbour a
+    little further on, or a hit against a miss, and there Embree disagrees with the paper's grid as
+    often as with this one."""
+    mesh = load_scene(name).mesh
+    rays = _rays_through(mesh, 2000, seed=5)
+    embree = EmbreeOracle(mesh).trace(rays)
+    for intersect in ("mt", "watertight"):
+        one, two, _ = _trace_both(device, mesh, rays, intersect)
+        hit_miss = int(((one.prim >= 0) != (two.prim >= 0)).sum())
+        against_embree = [int(((h.prim >= 0) != (embree.prim >= 0)).sum()) for h in (one, two)]
+        assert hit_miss <= 0.005 * rays.n and against_embree[1] <= against_embree[0] + 2, (name, intersect)
+        hit = (one.prim >= 0) & (two.prim >= 0)
+        near = np.isclose(two.t[hit], one.t[hit], rtol=1e-5, atol=0)
+        assert near.mean() >= 0.995 and np.allclose(two.t[hit], one.t[hit], rtol=1e-3, atol=0), (name, intersect)
+        assert (one.prim == two.prim).mean() >= 0.7, (name, intersect)
+
+
+def test_tracer_counters_are_the_reference_walks(device):
+    """Cells looked up (top cells and leaves) and triangles tested, as the float64 reference walk
+    counts them, but for rays whose float32 walk crosses a cell boundary in the other order."""
+    mesh = SCENES[0]
+    rays = _rays_through(mesh, 300, seed=2)
+    _, two, grid = _trace_both(device, mesh, rays)
+    ref = walk_two_level(rays, mesh.triangle_vertices(), grid).counters
+    assert np.mean(two.cells == ref["top_cells"] + ref["leaf_cells"]) >= 0.99
+    assert np.mean(two.tests == ref["entries"]) >= 0.99 and two.tests.sum() > 0
+
+
+def test_tracer_refuses_what_its_kernel_lacks(device):
+    mesh = SCENES[0]
+    grid = build_grid(device, mesh, "two_level").grid
+    for options, what in (
+        (TraceOptions(packet=8), "packet 8"),
+        (TraceOptions(traversal="slices"), "traversal slices"),
+        (TraceOptions(skip=4), "skip 4"),
+    ):
+        with pytest.raises(GridbenchError, match=f"one-ray DDA walk without effects: not {what}"):
+            GridTracer(device, mesh, grid, options)
+    with pytest.raises(GridbenchError, match="not EFFECT_SHADOWS"):
+        GridTracer(device, mesh, grid, defines={"EFFECT_SHADOWS": True})
+    with pytest.raises(GridbenchError, match="two_level tracer's program has no kernel shade_diffuse"):
+        GridTracer(device, mesh, grid, TraceOptions("mt", "robust")).kernel("shade_diffuse")
 
 
 @pytest.mark.slow

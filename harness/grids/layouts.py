@@ -245,6 +245,11 @@ class Layout(ABC):
         """The tracer program's layout defines (kernels/trace_grid.h `tr_cell_range`)."""
         return {f"LAYOUT_{self.name.upper()}": True}
 
+    def trace_options(self, options, defines: dict[str, object]):
+        """The `harness.options.TraceOptions` this layout's tracer runs for `options` and the extra
+        program `defines` (effects), or a GridbenchError for what its kernels lack."""
+        return options
+
     @abstractmethod
     def memory(self, grid) -> dict[str, int]:
         """Bytes per component (bits, offsets, cells, references) of the arrays the build allocated."""
@@ -428,7 +433,27 @@ class TwoLevelLayout(Layout):
         return build_two_level_on(geom, tris, overlap, DEFAULT_RHO_LEAF)
 
     def device_arrays(self, grid):
-        raise GridbenchError("the two_level layout has no OpenCL walk yet; trace it with harness.trace.reference_walk")
+        """(TD, LD), (TR, LR), (TS, LC), each pair one array whose word 0 is where its leaf half
+        starts (kernels/walk_two_level.h)."""
+        return tuple(
+            np.concatenate([np.array([1 + len(top)], np.uint32), top, leaf]).astype(np.uint32)
+            for top, leaf in ((grid.TD, grid.LD), (grid.TR, grid.LR), (grid.TS, grid.LC))
+        )
+
+    def trace_options(self, options, defines):
+        """One ray per work-item on the DDA walks (kernels/walk_two_level.h), primary rays only."""
+        import dataclasses
+
+        what = [
+            f"traversal {options.traversal}" if options.traversal not in ("dda", "robust") else "",
+            f"packet {options.packet}" if options.packet not in (None, 1) else "",
+            f"skip {options.skip}" if options.skip else "",
+            ", ".join(k for k in defines if k.startswith("EFFECT_")),
+        ]
+        if any(what):
+            lacks = "; ".join(w for w in what if w)
+            raise GridbenchError(f"the two_level layout's tracer is the one-ray DDA walk without effects: not {lacks}")
+        return dataclasses.replace(options, packet=1)
 
     def memory(self, grid):
         from harness.grids.two_level import two_level_memory

@@ -5,12 +5,14 @@ compiled with the layout's defines (`harness.grids.layouts.Layout.trace_defines`
 and the rank layout's block size `RANK_W`), those of its `harness.options.TraceOptions`
 (`INTERSECT_<TEST>`, `TRAVERSAL_<WALK>`, packet, skipping, cull) and the declared effects' (see
 `harness.trace.shading`), so variants are added as new `#elif` branches of kernels/trace.cl (one
-header per walk) without touching the host. Grid arrays are bound as (g0, g1, g2, L), the layout's `device_arrays`:
-compressed (D, O, H, L), uncompressed (cells as M x 2 pairs, -, -, L), compact (M + 1 offsets),
-rank (D, R, C, L); the mesh as the flat triangle array `tris` (`flat_triangles`), which the shading
-kernels read too; then the tracer's own set-up, the block bits of empty-space skipping (`mb`) and
-the slice walk's boxed references (`rb`, cull "boxes"), each a dummy of a word or two when not
-compiled in.
+header per walk) without touching the host. Grid arrays are bound as (g0, g1, g2, L), the layout's
+`device_arrays`: compressed (D, O, H, L), uncompressed (cells as M x 2 pairs, -, -, L), compact
+(M + 1 offsets), rank (D, R, C, L), two_level (TD + LD, TR + LR, TS + LC, L: each pair one array, word
+0 the offset of its leaf half; `Layout.trace_options` makes its walk the one-ray DDA,
+kernels/walk_two_level.h, and refuses packets, slices, skipping and effects, which its program
+lacks); the mesh as the flat triangle array `tris` (`flat_triangles`), which the shading kernels
+read too; then the tracer's own set-up, the block bits of empty-space skipping (`mb`) and the slice
+walk's boxed references (`rb`, cull "boxes"), each a dummy of a word or two when not compiled in.
 
 `trace` uploads rays, launches one 1D kernel with a fixed work-group size (PoCL vectorises only
 work-groups of 8 or more; 64 measured best) under a stable stage name, and reads the hit records.
@@ -97,7 +99,7 @@ class GridTracer:
         self.check_precision = check_precision
         if check_precision:  # float32 tests beyond their measured range are refused
             precision.check_scene(mesh, options.intersect)
-        self.options = options.on_device(device)
+        self.options = layout_of(grid).trace_options(options, defines or {}).on_device(device)
         self.guard = guard  # test aid: outputs get GUARD sentinel words each side (check_guards)
         self.mesh = mesh
         self.grid = grid
@@ -193,6 +195,8 @@ class GridTracer:
 
     def kernel(self, name: str):
         if name not in self._kernels:
+            if name not in self.kernel_names:  # e.g. the shading kernels, which the two_level program lacks
+                raise GridbenchError(f"the {self.layout} tracer's program has no kernel {name} ({self.options})")
             self._kernels[name] = getattr(self.program, name)
         return self._kernels[name]
 
