@@ -32,13 +32,15 @@ EXPECTED = {
 @pytest.fixture(scope="module")
 def smoke_run(tmp_path_factory):
     """The smoke config end to end, on two of its scenes (a game-like one and a scan) and three of
-    its Figure 5 scales: every experiment and variant, at less cost (CI's perf-check runs it whole)."""
+    its Figure 5 scales: every experiment and variant but the accuracy experiment, whose 36
+    variants test_accuracy measures on a tiny scene (CI's perf-check runs the smoke config whole)."""
     root = tmp_path_factory.mktemp("results")
     cfg = load_config(config_path("smoke"))
     cfg = dataclasses.replace(
         cfg,
         scenes=(cfg.scenes[0], cfg.scenes[-1]),
         figure5=dataclasses.replace(cfg.figure5, scales=cfg.figure5.scales[:3]),
+        experiments=dataclasses.replace(cfg.experiments, accuracy=False),
     )
     return cfg, run_config(cfg, root=root, progress=False)
 

@@ -51,7 +51,7 @@ def same(a, b, fields=FIELDS):
     "intersect,skip,layouts,traversal",
     [
         ("mt", 0, "all", "dda"),
-        ("mt", 4, "all", "dda"),
+        pytest.param("mt", 4, "all", "dda", marks=pytest.mark.slow),
         ("watertight", 4, "compressed", "dda"),
         ("mt64", 0, "compressed", "dda"),
         ("watertight", 0, "compressed", "robust"),
@@ -88,7 +88,9 @@ def block_map(grid, block):
     return padded.reshape(nb[0], block, nb[1], block, nb[2], block).any(axis=(1, 3, 5)).ravel()
 
 
-@pytest.mark.parametrize("block", [2, 4, 8, 16])
+@pytest.mark.parametrize(
+    "block", [2, pytest.param(4, marks=pytest.mark.slow), pytest.param(8, marks=pytest.mark.slow), 16]
+)
 def test_block_bits_match_numpy(device, block):
     mesh = clustered_soup(4)
     rank = build_rank(grid_geometry(mesh.vertices, mesh.n_triangles), mesh.triangle_vertices())
@@ -103,14 +105,15 @@ def test_block_bits_match_numpy(device, block):
 
 
 @pytest.mark.parametrize("seed", [0, 1])
-@pytest.mark.parametrize("block", [2, 8])
-def test_skipping_agrees_with_embree_and_the_plain_walk(device, seed, block):
+@pytest.mark.parametrize("block,layouts", [(2, "all"), (8, "compressed")])  # every layout: one program each
+def test_skipping_agrees_with_embree_and_the_plain_walk(device, seed, block, layouts):
     mesh = clustered_soup(seed)
     rays = aimed_rays(mesh, seed + 20)
     ref = EmbreeOracle(mesh).trace(rays, threads=2)
     diag = float(np.linalg.norm(mesh.bounds[1].astype(np.float64) - mesh.bounds[0]))
     grids = dict(reference_grids(mesh))
     grids["rank"] = build_rank(grid_geometry(mesh.vertices, mesh.n_triangles), mesh.triangle_vertices())
+    grids = {k: g for k, g in grids.items() if layouts == "all" or k == layouts}
     hits = {k: GridTracer(device, mesh, g, TraceOptions(skip=block)).trace(rays) for k, g in grids.items()}
     plain = GridTracer(device, mesh, grids["compressed"]).trace(rays)
     first = hits["compressed"]
@@ -221,30 +224,30 @@ def slices_grids(mesh):
     return grids
 
 
+# Each layout is a program of its own (a cold compile), and the walk reads every layout through the
+# same cell-range lookup: every layout on one parametrization per cull, the compressed grid on the
+# others (pairwise over skip x packet x cull); the rest under make test-all.
 @pytest.mark.parametrize(
-    "seed,block,packet,cull",
+    "seed,block,packet,cull,layouts",
     [
-        (0, 0, 8, "bounds"),
-        (1, 4, 8, "bounds"),
-        (0, 4, 16, "bounds"),
-        (1, 0, 16, "bounds"),
-        (0, 4, 8, "boxes"),
-        (1, 0, 16, "boxes"),
+        (0, 0, 8, "bounds", "all"),
+        (0, 4, 8, "boxes", "all"),
+        (0, 4, 16, "bounds", "compressed"),
+        (1, 0, 16, "boxes", "compressed"),
+        pytest.param(1, 4, 8, "bounds", "all", marks=pytest.mark.slow),
+        pytest.param(1, 0, 16, "bounds", "all", marks=pytest.mark.slow),
     ],
 )
-def test_slices_agree_with_embree_and_the_dda_walk(device, seed, block, packet, cull):
+def test_slices_agree_with_embree_and_the_dda_walk(device, seed, block, packet, cull, layouts):
     """The slice walk on coherent packets (and its fallback on the rest) finds Embree's hits, the
     same on every layout, and the DDA walk's triangles but for shared-edge ties; either cull."""
     mesh = clustered_soup(seed + 7)
     rays = bundled_rays(mesh, seed + 30)
     ref = EmbreeOracle(mesh).trace(rays, threads=2)
     diag = float(np.linalg.norm(mesh.bounds[1].astype(np.float64) - mesh.bounds[0]))
-    hits = {
-        k: GridTracer(device, mesh, g, TraceOptions(traversal="slices", packet=packet, skip=block, cull=cull)).trace(
-            rays
-        )
-        for k, g in slices_grids(mesh).items()
-    }
+    options = TraceOptions(traversal="slices", packet=packet, skip=block, cull=cull)
+    grids = {k: g for k, g in slices_grids(mesh).items() if layouts == "all" or k == layouts}
+    hits = {k: GridTracer(device, mesh, g, options).trace(rays) for k, g in grids.items()}
     first = hits["compressed"]
     for layout, h in hits.items():  # ties resolve by triangle id, so the order of L does not matter
         assert same(h, first), layout
