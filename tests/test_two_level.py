@@ -60,6 +60,14 @@ DENSITIES = ((0.5, 4.0), (0.125, 2.0))  # (rho_top, rho_leaf)
 # hard cases made of near-zero-area triangles: the walks' float64 test finds hits on them that
 # Embree's float32 test misses (5 % of the rays aimed at them), so only the walks are compared
 DEGENERATE = ("needles_slivers", "zero_area")
+# make test keeps the hard cases whose shape is this layout's own risk (flat top cells, grazing
+# shared edges, coordinates far from the origin); the float64 Python walk and the device build on
+# the others run under make test-all (each is seconds of pure Python or a cold compile).
+KEY_CASES = ("flat_plane", "watertight_sphere", "offset_1e6")
+
+
+def key_cases(names=HARD_CASES):
+    return [n if n in KEY_CASES else pytest.param(n, marks=pytest.mark.slow) for n in names]
 
 
 @pytest.fixture(scope="module")
@@ -222,7 +230,7 @@ def _assert_same_hits_as_embree(walk, mesh, rays, what: str, hit_miss_share: flo
     assert np.allclose(walk.t[differ], embree.t[differ], rtol=1e-5, atol=1e-6 * diagonal), what
 
 
-@pytest.mark.parametrize("rho_top, rho_leaf", DENSITIES)
+@pytest.mark.parametrize("rho_top, rho_leaf", [DENSITIES[0], pytest.param(*DENSITIES[1], marks=pytest.mark.slow)])
 def test_two_level_walk_finds_the_one_level_walks_and_embrees_hits(rho_top, rho_leaf):
     for mesh in SCENES[::4]:
         tris = mesh.triangle_vertices()
@@ -235,7 +243,7 @@ def test_two_level_walk_finds_the_one_level_walks_and_embrees_hits(rho_top, rho_
         _assert_same_hits_as_embree(two, mesh, rays, mesh.name)
 
 
-@pytest.mark.parametrize("name", HARD_CASES)
+@pytest.mark.parametrize("name", key_cases())
 def test_two_level_walk_on_the_hard_cases(name):
     mesh = load_scene(name).mesh
     tris = mesh.triangle_vertices()
@@ -266,6 +274,7 @@ def test_counters_count_the_walk():
     assert np.array_equal(f.prim, one.prim)
 
 
+@pytest.mark.slow  # the study itself, a side program
 def test_the_density_study_prints_a_row_per_grid():
     from harness.trace.walk_study import study
 
@@ -298,7 +307,7 @@ def test_device_build_equals_the_numpy_build(device, grids):
         _assert_device_equals_numpy(got, expect, (name, overlap, rho_top))
 
 
-@pytest.mark.parametrize("name", HARD_CASES)
+@pytest.mark.parametrize("name", key_cases())
 def test_device_build_on_the_hard_cases(device, name):
     mesh = load_scene(name).mesh
     got, _ = _device_build(device, mesh)
