@@ -18,6 +18,8 @@ COMMAND_MODULES = (
     "harness.scenes.commands",
     "harness.trace.commands",
     "harness.trace.benchmark",
+    "harness.trace.precision",
+    "harness.trace.walk_study",
     "harness.experiments.runner",
     "harness.report.commands",
     "harness.perf.commands",

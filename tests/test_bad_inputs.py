@@ -334,7 +334,7 @@ def _sphere_file(tmp_path, name, scale=1.0, offset=0.0):
 
 def test_float32_limits_match_the_measurement(device):
     """The limits in harness.trace.precision sit inside the range where the float32 tests hit every
-    aimed ray, and the measured loss lies beyond them (rerun `python -m harness.trace.precision`)."""
+    aimed ray, and the measured loss lies beyond them (rerun `python -m harness precision`)."""
     from harness.trace import precision
 
     inside = precision.measure_case(device, precision.FLOAT32_MAX_COORD / 3, 0.0)  # rays start at 3 r

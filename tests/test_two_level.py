@@ -455,3 +455,13 @@ def test_device_build_on_small_stand_ins(device, name, scale):
     mesh = load_scene(name, scale=scale).mesh  # the smallest scales the game-like stand-ins allow
     got, _ = _device_build(device, mesh)
     _assert_device_equals_numpy(got, build_two_level(mesh.vertices, mesh.triangle_vertices()), name)
+
+
+def test_walk_study_command_refuses_bad_pairs_and_scenes(capsys):
+    from harness.cli import main
+
+    assert main(["walk-study", "--pairs", "0.5:x"]) == 2
+    assert "'0.5:x' is not rho_top:rho_leaf" in capsys.readouterr().err
+    assert main(["walk-study", "--pairs", "0.5:-1"]) == 2
+    assert main(["walk-study", "--scenes", "nope", "--pairs", "0.5:4"]) == 2
+    assert "unknown stand-in 'nope'" in capsys.readouterr().err

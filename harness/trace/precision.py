@@ -154,14 +154,17 @@ SCALES = (
 OFFSETS = [m * 10.0**k for k in range(4, 9) for m in (1, 2, 5)]
 
 
-def main(argv=None) -> int:
-    import argparse
+def register(sub) -> None:
+    p = sub.add_parser(
+        "precision", help="where the float32 intersection tests lose hits (sphere scale and offset sweep)"
+    )
+    p.add_argument("--device", default=None, help="OpenCL device (default PoCL)")
+    p.set_defaults(func=_cli)
 
+
+def _cli(args) -> int:
     from harness.cl import default_device
 
-    p = argparse.ArgumentParser(prog="python -m harness.trace.precision", description=__doc__.splitlines()[0])
-    p.add_argument("--device", default=None)
-    args = p.parse_args(argv)
     dev = default_device(args.device)
     print(f"device: {dev.name if hasattr(dev, 'name') else dev}")
     print("hits of 64 rays aimed at a closed sphere from outside (every one should hit); -1: grid refused")
@@ -177,7 +180,3 @@ def main(argv=None) -> int:
             flush=True,
         )
     return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())

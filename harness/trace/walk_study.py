@@ -3,14 +3,14 @@ paper's rho against two-level grids at several (rho_top, rho_leaf), by memory an
 of the reference walk (`harness.trace.reference_walk`) on a frame's primary rays, and the hits
 against Embree. numpy and Python only, small scales (about 50 K triangles a scene):
 
-    python -m harness.trace.walk_study [--scenes lucy,conference] [--size 32] [--pairs 0.5:4,0.125:2]
+    python -m harness walk-study [--scenes lucy,conference] [--size 32] [--pairs 0.5:4,0.125:2]
 """
 
 from __future__ import annotations
 
-import argparse
 import time
 
+from harness.errors import GridbenchError
 from harness.grids.cpu_reference import cpu_fill_offsets
 from harness.grids.layouts import CellLists, layout_of
 from harness.grids.overlap import triangle_cell_pairs
@@ -63,21 +63,37 @@ def study(scene: str, scale: float, size: int, pairs):
         yield _row(f"two {rho_top:g}/{rho_leaf:g}", bytes_, mesh.n_triangles, built, walk, embree)
 
 
-def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m harness.trace.walk_study", description=__doc__.split("\n\n")[0])
+def register(sub) -> None:
+    ap = sub.add_parser("walk-study", help="the two-level grid's densities against the paper's grid (numpy walks)")
     ap.add_argument("--scenes", default=",".join(SCALES), help="comma-separated stand-ins (default: all five)")
     ap.add_argument("--size", type=int, default=32, help="frame edge in pixels (default 32: 1024 rays)")
     ap.add_argument(
         "--pairs", default=",".join(f"{a:g}:{b:g}" for a, b in PAIRS), help="rho_top:rho_leaf pairs, comma-separated"
     )
-    args = ap.parse_args(argv)
-    pairs = [tuple(float(x) for x in p.split(":")) for p in args.pairs.split(",")]
+    ap.set_defaults(func=_cli)
+
+
+def density_pairs(text: str) -> list[tuple[float, float]]:
+    """`--pairs` as (rho_top, rho_leaf) tuples: "0.5:4,0.125:2"."""
+    pairs = []
+    for item in text.split(","):
+        top, colon, leaf = item.partition(":")
+        try:
+            pair = (float(top), float(leaf))
+        except ValueError:
+            pair = None
+        if not colon or pair is None or not all(x > 0 for x in pair):
+            raise GridbenchError(f"--pairs: {item!r} is not rho_top:rho_leaf with two positive numbers")
+        pairs.append(pair)
+    return pairs
+
+
+def _cli(args) -> int:
+    pairs = density_pairs(args.pairs)
     for scene in args.scenes.split(","):
+        if scene not in SCALES:
+            raise GridbenchError(f"--scenes: unknown stand-in {scene!r}; choose from {', '.join(SCALES)}")
         for line in study(scene, SCALES[scene], args.size, pairs):
             print(line, flush=True)
         print(flush=True)
     return 0
-
-
-if __name__ == "__main__":
-    raise SystemExit(main())
