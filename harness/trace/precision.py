@@ -7,7 +7,7 @@ grows as (distance) x (edge)^2, so a scene whose coordinates reach about 1e15 ov
 keeps 24 bits, so where offset / extent nears 1e7 neighbouring vertices merge and triangles become
 degenerate for every test (mt64 reads the same float32 vertices).
 
-`python -m harness.trace.precision` measures this on a device: a closed sphere (the
+`python -m harness precision` measures this on a device: a closed sphere (the
 watertight_sphere lattice, 4800 triangles) of radius r about the origin, and of radius 1 offset by
 o on every axis, each hit by 64 rays aimed from 2 r outside at triangle centroids (every one must
 hit), through the compressed grid with mt, watertight and mt64. Measured on PoCL 3.0 CPU (the
@@ -38,7 +38,7 @@ import numpy as np
 from harness.errors import GridbenchError
 from harness.options import INTERSECTIONS
 
-# From `python -m harness.trace.precision` (the decades of MEASURED at which 64 of 64 rays hit).
+# From `python -m harness precision` (the decades of MEASURED at which 64 of 64 rays hit).
 FLOAT32_MAX_COORD = 1e14  # largest |coordinate| (vertices and ray origins) for mt and watertight
 FLOAT32_MIN_EXTENT = 1e-17  # smallest scene extent for mt and watertight (tiny triangles underflow)
 MAX_OFFSET_RATIO = 1e6  # largest (largest |vertex coordinate|) / extent for every test (float32 vertices)
