@@ -129,22 +129,31 @@ TRACE_VARIANTS: dict[str, tuple[TraceOptions, int | None]] = {  # name -> (optio
 }
 
 
-def tune_traces(devices, scene, size: int, rounds: int, skip: int) -> dict[str, tuple[dict[str, float], str]]:
+def trace_variants(skip: int) -> dict[str, tuple[TraceOptions, int | None]]:
+    """The paper's walks (TRACE_VARIANTS) and the 8- and 16-ray slice walks skipping skip^3 blocks."""
+    variants = dict(TRACE_VARIANTS)
+    for p in (8, 16):
+        variants[f"slices{p}+skip{skip}"] = (TraceOptions(traversal="slices", packet=p, skip=skip), None)
+    return variants
+
+
+def tune_traces(
+    devices, scene, size: int, rounds: int, variants: dict[str, tuple[TraceOptions, int | None]]
+) -> dict[str, tuple[dict[str, float], str]]:
     """Per device: median Mrays/s of the primary rays (compressed grid) per trace variant, all
     devices and variants interleaved frame by frame; the one-ray and packet kernels' hits are
-    checked equal first."""
+    checked equal first. A device's variants share one upload of its triangles and grid (at Lucy's
+    28 M triangles each copy is 1.5 GB: eight per device were what ran two devices out of memory)."""
     import numpy as np
 
     from harness.cl import StageTimes
     from harness.grids.build import build_grid
     from harness.trace.shading import Renderer
 
-    variants = dict(TRACE_VARIANTS)
-    for p in (8, 16):
-        variants[f"slices{p}+skip{skip}"] = (TraceOptions(traversal="slices", packet=p, skip=skip), None)
     plan = {}
     for d in devices:
         grid = build_grid(d, scene.mesh, "compressed").grid
+        shared: dict = {}  # the device buffers of this mesh and grid, uploaded once (GridTracer's `shared`)
         t = d.tuning
         default = f"dda one-ray wg{t.trace_local}" if t.dda_packet == 1 else f"dda packet8 wg{t.trace_local}"
         renderers, hits = {}, {}
@@ -159,12 +168,13 @@ def tune_traces(devices, scene, size: int, rounds: int, skip: int) -> dict[str, 
                 size,
                 local_size=local_size,
                 options=options,
+                shared=shared,
             )
             hits[name] = r.render().hits  # compiles, and is the frame checked below
             renderers[name] = r
         for name in variants:
             walk = name.split()[0]
-            if walk in ("dda", "robust") and name != f"{walk} one-ray wg64":
+            if walk in ("dda", "robust") and name != f"{walk} one-ray wg64" and f"{walk} one-ray wg64" in hits:
                 ref = hits[f"{walk} one-ray wg64"]
                 if not (np.array_equal(hits[name].prim, ref.prim) and np.array_equal(hits[name].t, ref.t)):
                     raise RuntimeError(f"{name}: hits differ from the one-ray kernel's on {d.label}")
@@ -214,7 +224,8 @@ def run_tune(args) -> int:
             )
             out["devices"][lab]["build_ms"] = med
     if not args.no_trace:
-        for lab, (mrays, default) in tune_traces(devices, scene, args.size, args.rounds, args.skip).items():
+        traces = tune_traces(devices, scene, args.size, args.rounds, trace_variants(args.skip))
+        for lab, (mrays, default) in traces.items():
             print(
                 "\n".join(
                     _table(
