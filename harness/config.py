@@ -283,9 +283,14 @@ def load_config(path: str | Path) -> Config:
     for i, entry in enumerate(raw_scenes):
         s = _section(where, f"scenes[{i}]", SceneEntry, entry)
         try:
-            Effects.parse(s.effects)
+            declared = Effects.parse(s.effects).defines()
         except GridbenchError as exc:
             raise GridbenchError(f"{where}: scenes[{i}].effects: {exc}") from None
+        if declared and "two_level" in render.layouts:  # its tracer has no secondary rays (kernels/trace.cl)
+            raise GridbenchError(
+                f"{where}: scenes[{i}].effects = {list(s.effects)}: render.layouts names two_level, whose tracer "
+                "shades primary hits only (effects: diffuse)"
+            )
         scenes.append(dataclasses.replace(s, name=_check_scene(where, f"scenes[{i}].name", s.name, path.parent)))
     names = [s.name for s in scenes]
     dupes = sorted({n for n in names if names.count(n) > 1})

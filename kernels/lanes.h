@@ -11,6 +11,7 @@
  * that needs macros, because a lane's suffix (.s0 .. .sf) cannot be a function argument. */
 #ifndef GRIDBENCH_LANES_H
 #define GRIDBENCH_LANES_H
+#include "counters.h"
 #include "intersect.h"
 #include "trace_math.h"
 
@@ -95,7 +96,8 @@ typedef TRF TRR;
 
 /* A packet's hit records and counters, one lane per ray i0 + lane; lanes past n write nothing. */
 inline __attribute__((always_inline)) void tr_store_lanes(uint i0, uint n, TRI prim, TRF t, TRF u, TRF v, TRU cells,
-                                                          TRU tests, __global float *restrict hit_t,
+                                                          TRU tests, TRU leaves, TRU entries,
+                                                          __global float *restrict hit_t,
                                                           __global int *restrict hit_prim,
                                                           __global float *restrict hit_u,
                                                           __global float *restrict hit_v,
@@ -108,8 +110,7 @@ inline __attribute__((always_inline)) void tr_store_lanes(uint i0, uint n, TRI p
         hit_prim[i] = prim.s##l;                                                                 \
         hit_u[i] = h ? u.s##l : 0.0f;                                                            \
         hit_v[i] = h ? v.s##l : 0.0f;                                                            \
-        counters[2 * i] = cells.s##l;                                                            \
-        counters[2 * i + 1] = tests.s##l;                                                        \
+        tr_store_counters(counters, i, cells.s##l, tests.s##l, leaves.s##l, entries.s##l);       \
     }
     TR_SLANES(TR_STORE_LANE)
 #undef TR_STORE_LANE

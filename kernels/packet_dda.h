@@ -295,7 +295,8 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
             tr_dda8_step(&p, mC, gp, mx, my, mz, g0, g1, g2, mb);
         }
     }
-    tr_store_lanes(i0, n, p.Prim, p.Tbest, p.Hu, p.Hv, p.Cells, p.Tests, hit_t, hit_prim, hit_u, hit_v, counters);
+    tr_store_lanes(i0, n, p.Prim, p.Tbest, p.Hu, p.Hv, p.Cells, p.Tests, (TRU)0, p.Tests, hit_t, hit_prim, hit_u, hit_v,
+                   counters); /* one entry read per test, as tr_walk */
 }
 
 #endif

@@ -44,8 +44,8 @@
  * bits of its rectangle are all clear, the packet moves past the layer without a lookup.
  * A packet whose rays do not all move the same way along K (scattered rays, a ray parallel to
  * the slices) is traced one ray at a time by tr_walk, the one-ray DDA walk.
- * Counters per ray: the cells looked up and the triangles tested (past the bounds cull) while the
- * ray was live; each lookup and test serves all live rays of the packet at once. The packet's state
+ * Counters per ray (counters.h): the cells looked up, the entries read and the triangles tested
+ * (past the cull) while the ray was live; each lookup and test serves all live rays of the packet at once. The packet's state
  * is one tr_slices struct that the steps below update. */
 #ifndef GRIDBENCH_SLICES_H
 #define GRIDBENCH_SLICES_H
@@ -74,7 +74,7 @@ typedef struct {
     TRF Ox, Oy, Oz, Dx, Dy, Dz, Tmin, Tbest, T0, T1;
     TRI Act;
     tr_pre_lanes Pre;
-    TRU Cells, Tests;
+    TRU Cells, Tests, Entries;
     TRI Prim;
     TRF Hu, Hv;
     TRF Tb;
@@ -107,7 +107,7 @@ inline __attribute__((always_inline)) void tr_slices_begin(tr_slices *p, uint i0
     TR_SLANES(TR_BEGIN_LANE)
 #undef TR_BEGIN_LANE
     p->Pre = tr_setup_lanes(Px, Py, Pz);
-    p->Cells = 0, p->Tests = 0;
+    p->Cells = 0, p->Tests = 0, p->Entries = 0;
     p->Prim = -1;
     p->Hu = 0.0f, p->Hv = 0.0f;
 }
@@ -281,6 +281,7 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
                 for (int i = 0; i < ni; i++) {
                     const uint lb = clb[i], le = cle[i];
                     p.Cells += p.live;
+                    p.Entries += p.live * (le - lb);
                     const uchar4 qlo = convert_uchar4(tr_bin4(bLo, glo4, giv4, cxyz[i])) & (uchar4)(15, 15, 15, 0);
                     const uchar4 qhi = convert_uchar4(tr_bin4(bHi, glo4, giv4, cxyz[i])) | (uchar4)(0, 0, 0, 15);
                     for (uint kk = lb; kk < le; kk++) {
@@ -309,6 +310,7 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
                     int3 c = tr_xyz(K, k, u, v);
                     tr_cell_range(g0, g1, g2, c.x, c.y, c.z, mx, my, &lb, &le);
                     p.Cells += p.live;
+                    p.Entries += p.live * (le - lb);
                     /* Candidates in chunks: a branch-free pass keeps those whose bounds meet the
                      * slice's box, then the survivors are tested (predictable branches only). */
                     for (uint k0 = lb; k0 < le; k0 += TR_BATCH) {
@@ -330,7 +332,8 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
         }
         p.Act &= ~(((p.Prim >= 0) & (p.Tbest <= tOut)) | (tOut >= p.T1));
     }
-    tr_store_lanes(i0, n, p.Prim, p.Tbest, p.Hu, p.Hv, p.Cells, p.Tests, hit_t, hit_prim, hit_u, hit_v, counters);
+    tr_store_lanes(i0, n, p.Prim, p.Tbest, p.Hu, p.Hv, p.Cells, p.Tests, (TRU)0, p.Entries, hit_t, hit_prim, hit_u,
+                   hit_v, counters);
 }
 
 #endif

@@ -4,14 +4,16 @@
  *   trace_closest  walk.h (packet 1) | packet_dda.h (TR_PACKET=8, dda or robust) |
  *                  slices.h (TRAVERSAL_SLICES, TR_PACKET=8 or 16) | walk_two_level.h (LAYOUT_TWO_LEVEL)
  *   block_bits     skip.h (TR_SKIP)          ref_boxes     ref_boxes.h (TR_REFBOX)
- *   trace_occlusion, make_shadow_rays, make_ao_rays, shade_diffuse   shading.h (EFFECT_* as declared)
+ *   trace_occlusion, make_shadow_rays, make_ao_rays   shading.h (EFFECT_* as declared)
+ *   shade_diffuse  shade.h (every program)
  * Below them: dda.h (a ray's entry and step), intersect.h and intersect_lanes.h (the tests),
  * lanes.h (packet lanes), trace_grid.h (the layouts' cell lookup), trace_math.h, grid_params.h.
  * Every walk keeps the same rules: cells in t order, triangles tested from the ray's point at the
  * cell entry, the least (t, id) wins, the walk ends only when the best hit lies in the current
  * cell; so hits equal bit for bit wherever a walk claims it (docs/ARCHITECTURE.md, section 3). */
 #if defined(LAYOUT_TWO_LEVEL)
-#include "walk_two_level.h" /* trace_closest alone: one ray per work-item, no effects, skipping or boxes */
+#include "shade.h"
+#include "walk_two_level.h" /* one ray per work-item, no effects, skipping or boxes */
 #else
 #include "shading.h"
 #include "skip.h"

@@ -6,6 +6,7 @@
  * any-hit walk of every secondary ray and the slice walk's fallback for incoherent packets. */
 #ifndef GRIDBENCH_WALK_H
 #define GRIDBENCH_WALK_H
+#include "counters.h"
 #include "dda.h"
 #include "intersect.h"
 #include "skip.h"
@@ -120,8 +121,7 @@ inline void tr_trace_one(uint i, __global const float *restrict org, __global co
     hit_prim[i] = prim;
     hit_u[i] = prim >= 0 ? u : 0.0f;
     hit_v[i] = prim >= 0 ? v : 0.0f;
-    counters[2 * i] = cells;
-    counters[2 * i + 1] = tests;
+    tr_store_counters(counters, i, cells, tests, 0, tests); /* one entry read per test */
 }
 
 #endif

@@ -7,9 +7,11 @@
  * current leaf. Both levels are rank-stored; the host binds them as three arrays, each word 0 the
  * offset of the leaf half (tracer.py, TwoLevelLayout.device_arrays):
  *   g0 = [off, TD.., LD..]   g1 = [off, TR.., LR..]   g2 = [off, TS.., LC..]
- * Counters per ray: cells looked up (top cells and leaves) and triangles tested. */
+ * Counters per ray (counters.h): cells looked up (top cells and leaves), of them the leaves, and
+ * triangles tested (one per entry read). */
 #ifndef GRIDBENCH_WALK_TWO_LEVEL_H
 #define GRIDBENCH_WALK_TWO_LEVEL_H
+#include "counters.h"
 #include "dda.h"
 #include "intersect.h"
 #include "rank.h"
@@ -28,12 +30,13 @@ inline float tl_crossing(float lo, float cs, int c, int o1, float o, float id, f
 }
 
 inline int tl_walk(float ox, float oy, float oz, float dx, float dy, float dz, float tmin, float tmax, GRID_ARGS,
-                   float *t_out, float *u_out, float *v_out, uint *cells_out, uint *tests_out) {
-    uint cells = 0, tests = 0;
+                   float *t_out, float *u_out, float *v_out, uint *cells_out, uint *tests_out, uint *leaves_out) {
+    uint cells = 0, tests = 0, leaves = 0;
     int prim = -1;
     float tbest = tmax, hu = 0.0f, hv = 0.0f;
     *cells_out = 0;
     *tests_out = 0;
+    *leaves_out = 0;
     tr_ray r;
     if (!tr_begin(ox, oy, oz, dx, dy, dz, tmin, tmax, gp, mx, my, mz, &r))
         return -1;
@@ -74,6 +77,7 @@ inline int tl_walk(float ox, float oy, float oz, float dx, float dy, float dz, f
                 float sc = tr_min(tr_min(tr_min(snx, sny), snz), tc); /* the leaf's exit, inside the top cell */
                 uint leaf = base + (uint)ax + (uint)m0 * ((uint)ay + (uint)m1 * (uint)az);
                 cells++;
+                leaves++;
                 if (tl_bit(LD, leaf)) {
                     uint j = rank_index(LD, LR, leaf), lb = LC[j], le = LC[j + 1];
                     TR_REAL tb = sb;
@@ -144,6 +148,7 @@ inline int tl_walk(float ox, float oy, float oz, float dx, float dy, float dz, f
     }
     *cells_out = cells;
     *tests_out = tests;
+    *leaves_out = leaves;
     *t_out = tbest;
     *u_out = hu;
     *v_out = hv;
@@ -160,15 +165,15 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
     if (i >= n)
         return;
     float t, u, v;
-    uint cells, tests;
+    uint cells, tests, leaves;
     int prim = tl_walk(org[3 * i], org[3 * i + 1], org[3 * i + 2], dir[3 * i], dir[3 * i + 1], dir[3 * i + 2],
-                       tmin[i], tmax[i], gp, mx, my, mz, g0, g1, g2, L, tris, mb, rb, &t, &u, &v, &cells, &tests);
+                       tmin[i], tmax[i], gp, mx, my, mz, g0, g1, g2, L, tris, mb, rb, &t, &u, &v, &cells, &tests,
+                       &leaves);
     hit_t[i] = prim >= 0 ? t : TR_INF;
     hit_prim[i] = prim;
     hit_u[i] = prim >= 0 ? u : 0.0f;
     hit_v[i] = prim >= 0 ? v : 0.0f;
-    counters[2 * i] = cells;
-    counters[2 * i + 1] = tests;
+    tr_store_counters(counters, i, cells, tests, leaves, tests);
 }
 
 #endif

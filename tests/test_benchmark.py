@@ -15,6 +15,7 @@ def test_benchmark_prints_the_render_experiments_variants(capsys):
         "--layouts",
         "compressed",
         "rank",
+        "two_level",
         "--skip",
         "4",
         "--slices",
@@ -30,8 +31,10 @@ def test_benchmark_prints_the_render_experiments_variants(capsys):
     assert main(argv) == 0
     out = capsys.readouterr().out
     assert "failed" not in out
+    rows = {line.split()[2]: line.split() for line in out.splitlines() if line.startswith("buddha ")}
     for variant in ("compressed", "rank", "compressed+skip4", "rank+skip4", "compressed+slices8", "rank+slices8"):
-        assert any(line.split()[2:3] == [variant] for line in out.splitlines()), variant
+        assert variant in rows and float(rows[variant][11]) == 0, variant  # no leaf cells on a one-level grid
+    assert float(rows["two_level"][11]) > 0  # its sub-grids' cells, counted apart from the top grid's
     modes = [line.split()[1] for line in out.splitlines() if line.startswith("buddha") and "rtcIntersect" in line]
     assert sorted(m.rstrip("*") for m in modes) == ["16c-fast-medium", "1i-robust-medium"]
     assert sum(m.endswith("*") for m in modes) == 1  # the fastest mode, the peer of every ratio

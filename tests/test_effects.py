@@ -46,6 +46,9 @@ def test_config_declares_effects_per_scene(tmp_path):
         p.write_text(CONFIG.replace('["diffuse", "shadows", "ao:4"]', bad))
         with pytest.raises(GridbenchError, match=f"e.toml.*scenes\\[0\\].effects.*{words}"):
             load_config(p)
+    p.write_text(CONFIG.replace("size = 24", 'size = 24\nlayouts = ["compressed", "two_level"]'))
+    with pytest.raises(GridbenchError, match=r"e.toml: scenes\[0\].effects = .*two_level.*primary hits only"):
+        load_config(p)
 
 
 def test_an_undeclared_effect_is_neither_compiled_nor_run(tmp_path, device):

@@ -146,7 +146,7 @@ def test_tracer_hits_equal_compressed_bit_for_bit(device):
             for layout in ("compressed", "rank")
         }
         assert (hits["compressed"].prim >= 0).mean() > 0.1
-        for f in ("t", "prim", "u", "v", "cells", "tests"):
+        for f in ("t", "prim", "u", "v", "cells", "tests", "leaf_cells", "entries"):
             assert np.array_equal(getattr(hits["rank"], f), getattr(hits["compressed"], f)), (seed, f)
 
 
@@ -160,7 +160,7 @@ def test_tracer_hits_on_sphere_and_reference_grid(device):
     a = GridTracer(device, mesh, ref.build_rank(geom, mesh.triangle_vertices(), block_words=3)).trace(rays)
     c = GridTracer(device, mesh, build_grid(device, mesh, "compressed").grid).trace(rays)
     assert (c.prim >= 0).any()
-    for f in ("t", "prim", "u", "v", "cells", "tests"):
+    for f in ("t", "prim", "u", "v", "cells", "tests", "leaf_cells", "entries"):
         assert np.array_equal(getattr(a, f), getattr(c, f)), f
 
 

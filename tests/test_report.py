@@ -358,3 +358,55 @@ def test_latest_is_a_copy_where_symlinks_fail(tmp_path, monkeypatch):
         assert latest.is_dir() and not latest.is_symlink()
         assert (latest / "index.html").read_text() == index.read_text()
     assert not [p for p in reports.iterdir() if p.name.startswith(".")]
+
+
+def two_level_run(root: Path) -> Path:
+    """Lucy with the compressed grid and the opt-in two-level grid, built and traced, with counters."""
+    s, r = "lucy", []
+    r += [
+        row("build", s, "compressed", m, v, "count") for m, v in (("triangles", 1000), ("references_per_triangle", 2.5))
+    ]
+    r += [row("build", s, "compressed", "bytes_total", 20_000, "B")]
+    r += [row("build", s, "two_level", m, v, "count") for m, v in (("top_non_empty", 40), ("leaf_cells", 900))]
+    r += [row("build", s, "two_level", m, v, "count") for m, v in (("leaf_non_empty", 300), ("references", 4000))]
+    r += [row("build", s, "two_level", f"m{a}", m, "count") for a, m in zip("xyz", (4, 5, 6), strict=True)]
+    parts = {"bits": 1000, "offsets": 500, "cells": 2500, "references": 16000}
+    r += [row("build", s, "two_level", f"bytes_{p}", b, "B") for p, b in parts.items()]
+    r += [row("build", s, "two_level", "bytes_total", sum(parts.values()), "B")]
+    for i in range(3):
+        r += [row("build", s, "compressed", "build_total_s", 0.010, "s", i)]
+        r += [row("build", s, "two_level", "build_total_s", 0.025, "s", i)]
+        r += [row("build", s, "two_level", "stage_sub_resolutions_s", 0.002, "s", i)]
+    run = new_run("two", root=root)
+    run.write_part("build", s, r)
+    r = []
+    for v, t, cells, leaves, entries, tests in (
+        ("compressed", 0.04, 20.0, 0.0, 9.0, 9.0),
+        ("two_level", 0.02, 14.0, 8.0, 5.0, 5.0),
+        ("embree-16c-fast-medium", 0.01, None, None, None, None),
+    ):
+        r += [row("render", s, v, m, t, "s", i) for i in range(3) for m in ("frame_s", "trace_s")]
+        r += [row("render", s, v, "rays", 4096, "count")]
+        if cells is not None:
+            r += [row("render", s, v, "peer_ratio", 0.01 / t, "ratio", i) for i in range(3)]
+            for m, x in (("cells", cells), ("leaf_cells", leaves), ("entries", entries), ("loaded", entries)):
+                r.append(row("render", s, v, f"{m}_per_ray", x, "mean"))
+            r.append(row("render", s, v, "tris_per_ray", tests, "mean"))
+    run.write_part("render", s, r)
+    return run.finish({"config": {"path": "two.toml", "hash": "0", "text": ""}})
+
+
+def test_two_level_and_counters_sections(tmp_path):
+    page = build_report(two_level_run(tmp_path / "results"), tmp_path / "reports").read_text()
+    assert "<h2>Beyond the paper: the two-level grid" in page and "<h2>Where the time goes" in page
+    text = text_of(page)
+    two = text[text.index("Beyond the paper: the two-level grid") :]
+    assert "4 x 5 x 6" in two and "20.0 B" in two  # 20,000 B over 1,000 triangles
+    assert "1.00 ×" in two  # 20,000 B against the compressed grid's 20,000
+    assert "2.50 ×" in two  # build 25 ms against 10 ms
+    assert "25.0 ms 0.0400 M/s 10.0 ms" in " ".join(two.split())  # 1,000 triangles in 25 ms
+    # twice the paper's walk (the fastest one-level variant here too), half the fastest Embree
+    assert "two_level 0.205 M/s 0.102 M/s 2.00 × compressed 0.102 M/s 2.00 × 0.500 ×" in " ".join(two.split())
+    where = " ".join(text[text.rindex("Where the time goes") :].split())
+    assert "Lucy two_level 0.205 M/s 0.500 × 6.00 8.00 5.00 5.00 5.00" in where  # top = 14 - 8 leaves
+    assert "Lucy compressed 0.102 M/s 0.250 × 20.0 0 9.00 9.00 9.00" in where

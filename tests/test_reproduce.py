@@ -23,7 +23,18 @@ EXPECTED = {
         "mx",
         "stage_count_block_bits_s",
     },
-    "render": {"frame_s", "trace_s", "agreement", "cells_per_ray", "tris_per_ray", "bvh_build_s", "peer_ratio"},
+    "render": {
+        "frame_s",
+        "trace_s",
+        "agreement",
+        "cells_per_ray",
+        "leaf_cells_per_ray",
+        "entries_per_ray",
+        "loaded_per_ray",
+        "tris_per_ray",
+        "bvh_build_s",
+        "peer_ratio",
+    },
     "figure5": {"fill_offsets_s", "mx", "triangles"},
     "figure1": {"bytes_total"},
 }
@@ -81,6 +92,13 @@ def test_smoke_run_has_every_artefact(smoke_run):
     )
     rb = boxes[boxes.metric == "bytes_ref_boxes"].groupby("scene").value.max()
     assert (rb == 8 * refs.loc[rb.index]).all() and len(rb) == len(scenes)
+    # The two-level grid (opt-in, smoke.toml's render.layouts) is built, timed and traced beside the others.
+    two = df[df.variant == "two_level"]
+    assert {"build_total_s", "bytes_total", "top_non_empty", "leaf_cells"} <= set(two[two.experiment == "build"].metric)
+    traced = two[two.experiment == "render"]
+    assert {"trace_s", "peer_ratio", "agreement"} <= set(traced.metric) and set(traced.scene) == scenes
+    assert (traced[traced.metric == "leaf_cells_per_ray"].value > 0).all()
+    assert (traced[traced.metric == "agreement"].value >= 0.999).all()
     assert (run_dir / "files" / "figure1_lucy.png").stat().st_size > 1000
     assert not (run_dir / "parts").exists()
 
@@ -105,6 +123,9 @@ def test_report_files_and_links(smoke_run, tmp_path):
         "At a glance",
         "The speed peer: Embree from C++",
         "boxed references build",
+        "Beyond the paper: the two-level grid",
+        "two-level grid (ours)",
+        "Where the time goes: counters per ray",
     ):
         assert section in html, section
     links = re.findall(r'(?:src|href)="([^"#]+)"', html)

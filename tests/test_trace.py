@@ -71,7 +71,7 @@ def check_against_embree(device, mesh, rays, grids):
         assert np.all(np.isinf(h.t[h.prim < 0]))
     first = hits["compressed"]
     for layout, h in hits.items():  # the three layouts give identical hits
-        for f in ("t", "prim", "u", "v", "cells", "tests"):
+        for f in ("t", "prim", "u", "v", "cells", "tests", "leaf_cells", "entries"):
             assert np.array_equal(getattr(h, f), getattr(first, f)), (layout, f)
     return first, ref
 
@@ -147,6 +147,9 @@ def test_counters_by_hand(device):
         assert h.prim.tolist() == [1, 0, -1, 1, -1, -1], layout
         assert h.cells.tolist() == [3, 2, 4, 2, 1, 1], layout
         assert h.tests.tolist() == [3, 2, 3, 3, 0, 0], layout
+        assert h.entries.tolist() == h.tests.tolist() and not h.leaf_cells.any(), (
+            layout
+        )  # one level, every entry tested
         np.testing.assert_allclose(h.t[[0, 1, 3]], [3.35, 2.5, 1.15], rtol=1e-5)
 
 

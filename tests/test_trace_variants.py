@@ -16,7 +16,7 @@ from harness.trace.shading import Renderer
 from harness.trace.tracer import GridTracer
 from tests.test_trace import random_rays, random_soup, reference_grids
 
-FIELDS = ("t", "prim", "u", "v", "cells", "tests")
+FIELDS = ("t", "prim", "u", "v", "cells", "tests", "leaf_cells", "entries")
 
 
 def clustered_soup(seed, n=2000, clusters=6):
@@ -251,6 +251,10 @@ def test_slices_agree_with_embree_and_the_dda_walk(device, seed, block, packet, 
     first = hits["compressed"]
     for layout, h in hits.items():  # ties resolve by triangle id, so the order of L does not matter
         assert same(h, first), layout
+    # every live ray counts the entries its packet read, of which the cull passed the tested ones
+    assert (
+        (first.entries >= first.tests).all() and first.entries.sum() > first.tests.sum() and not first.leaf_cells.any()
+    )
     assert (ref.prim >= 0).mean() > 0.3
     a = agreement(first, ref, diag)
     assert a["agree_share"] >= 0.999 and a["hit_miss_differ"] == 0 and a["max_dt_rel_diagonal"] <= 1e-4, a

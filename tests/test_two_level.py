@@ -355,11 +355,18 @@ def test_build_grid_runs_the_named_stages_and_repeats_agree(device):
     assert int((end.astype(np.int64) - begin).sum()) == g.nl
 
 
-def test_the_layout_is_a_variant_the_paper_runs_leave_out():
+def test_the_layout_is_a_variant_beside_the_paper_grids():
+    """Opt-in: built and traced where render.layouts names it, as the reproduction's configs do,
+    beside the paper's layouts (whose tables keep the compressed grid)."""
+    from harness.experiments.builds import built_layouts
+
     assert "two_level" in VARIANT_LAYOUTS and "two_level" in OPT_IN_LAYOUTS and "two_level" not in BUILT_LAYOUTS
     assert not layout_of("two_level").paper
     for name in ("paper", "smoke"):
-        assert "two_level" not in load_config(CONFIGS / f"{name}.toml").render.layouts, name
+        cfg = load_config(CONFIGS / f"{name}.toml")
+        assert cfg.render.layouts[0] == "compressed" and "two_level" in cfg.render.layouts, name
+        assert built_layouts(cfg) == (*BUILT_LAYOUTS, "two_level")
+    assert "two_level" not in built_layouts(load_config(CONFIGS / "effects.toml"))
 
 
 def test_build_command_prints_stages_memory_and_throughput(device, capsys):
@@ -426,8 +433,9 @@ def test_tracer_counters_are_the_reference_walks(device):
     rays = _rays_through(mesh, 300, seed=2)
     _, two, grid = _trace_both(device, mesh, rays)
     ref = walk_two_level(rays, mesh.triangle_vertices(), grid).counters
-    assert np.mean(two.cells == ref["top_cells"] + ref["leaf_cells"]) >= 0.99
+    assert np.mean(two.top_cells == ref["top_cells"]) >= 0.99 and np.mean(two.leaf_cells == ref["leaf_cells"]) >= 0.99
     assert np.mean(two.tests == ref["entries"]) >= 0.99 and two.tests.sum() > 0
+    assert np.array_equal(two.entries, two.tests) and two.leaf_cells.sum() > 0
 
 
 def test_tracer_refuses_what_its_kernel_lacks(device):
@@ -442,8 +450,26 @@ def test_tracer_refuses_what_its_kernel_lacks(device):
             GridTracer(device, mesh, grid, options)
     with pytest.raises(GridbenchError, match="not EFFECT_SHADOWS"):
         GridTracer(device, mesh, grid, defines={"EFFECT_SHADOWS": True})
-    with pytest.raises(GridbenchError, match="two_level tracer's program has no kernel shade_diffuse"):
-        GridTracer(device, mesh, grid, TraceOptions("mt", "robust")).kernel("shade_diffuse")
+    with pytest.raises(GridbenchError, match="two_level tracer's program has no kernel trace_occlusion"):
+        GridTracer(device, mesh, grid, TraceOptions("mt", "robust")).kernel("trace_occlusion")
+
+
+def test_frames_are_shaded_as_the_paper_grids(device, scene_cache):
+    """The render experiment's frame (primary rays, diffuse shading) over the two-level grid: the
+    pixels of every ray that hits the paper's grid's triangle are the paper's grid's pixels."""
+    from harness.trace.shading import Renderer
+
+    scene = load_scene("buddha", scale=0.001)
+    frames = {
+        layout: Renderer(
+            device, scene.mesh, build_grid(device, scene.mesh, layout).grid, scene.camera, scene.light, width=48
+        ).render()
+        for layout in ("compressed", "two_level")
+    }
+    one, two = frames["compressed"], frames["two_level"]
+    same = one.prim == two.prim
+    assert same.mean() >= 0.99 and (one.prim >= 0).mean() > 0.2
+    assert np.array_equal(one.rgba[same], two.rgba[same])
 
 
 @pytest.mark.slow

@@ -1,8 +1,9 @@
 """Experiment "build": every layout of every scene built and timed, memory and counts recorded.
 
-The paper's three layouts and our variants (`BUILT_LAYOUTS`: rank, with no FILLOFFSETS; not the
-opt-in two-level grid) are all built, and FILLOFFSETS is also timed in the other row order on the
-same domain bits, so that the report can set each variant beside the paper's method.
+The paper's three layouts and our variants (`BUILT_LAYOUTS`: rank, with no FILLOFFSETS) are all
+built, and so is an opt-in layout (the two-level grid) that `render.layouts` names; FILLOFFSETS is
+also timed in the other row order on the same domain bits, so that the report can set each variant
+beside the paper's method.
 
 Feeds table1, table2, figure3 and figure4. The OpenCL FILLOFFSETS is checked against the C++
 reference inside the measurement (identical O and NH, or the run stops), so no timing is recorded
@@ -14,11 +15,17 @@ from __future__ import annotations
 from harness.grids.build import time_fill_offsets
 from harness.grids.memory import layout_bytes, total
 from harness.grids.summary import summarize_build
-from harness.options import BUILT_LAYOUTS, ROW_ORDERS
+from harness.options import BUILT_LAYOUTS, OPT_IN_LAYOUTS, ROW_ORDERS
 from harness.results import row
 
 EXPERIMENT = "build"
 COUNTS = ("triangles", "vertices", "cells", "rows", "non_empty", "nh", "capacity", "references")
+TWO_LEVEL_COUNTS = ("top_non_empty", "leaf_cells", "leaf_non_empty", "references", "rho_leaf")
+
+
+def built_layouts(cfg) -> tuple[str, ...]:
+    """`BUILT_LAYOUTS`, then the opt-in layouts that the run also traces (render.layouts)."""
+    return BUILT_LAYOUTS + tuple(lay for lay in cfg.render.layouts if lay in OPT_IN_LAYOUTS)
 
 
 def measure(ctx, scene) -> list[dict]:
@@ -26,7 +33,7 @@ def measure(ctx, scene) -> list[dict]:
     summary, grids = summarize_build(
         ctx.device,
         scene.mesh,
-        BUILT_LAYOUTS,
+        built_layouts(cfg),
         repeats=cfg.run.repeats,
         rho=cfg.grid.rho,
         overlap=cfg.grid.overlap,
@@ -79,6 +86,12 @@ def summary_rows(scene: str, s: dict) -> list[dict]:
     for key in COUNTS:
         if key in s:
             out.append(row(EXPERIMENT, scene, "compressed", key, s[key], "count"))
+    two = s.get("two_level", {})
+    for key in TWO_LEVEL_COUNTS:
+        if key in two:
+            out.append(row(EXPERIMENT, scene, "two_level", key, two[key], "count"))
+    for axis, m in zip("xyz", two.get("top_resolution", ()), strict=False):
+        out.append(row(EXPERIMENT, scene, "two_level", f"m{axis}", m, "count"))
     for axis, m in zip("xyz", s["resolution"], strict=False):
         out.append(row(EXPERIMENT, scene, "compressed", f"m{axis}", m, "count"))
     out.append(row(EXPERIMENT, scene, "compressed", "references_per_triangle", s["references_per_triangle"], "ratio"))

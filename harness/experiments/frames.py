@@ -81,6 +81,14 @@ def variants(render) -> list[tuple[str, str, TraceOptions]]:
     return out
 
 
+def loaded_triangles(hits, options: TraceOptions) -> np.ndarray:
+    """Triangles each ray's walk read from memory: the DDA walks and the slice walk's bounds cull
+    read the triangle of every entry (to test it, or to bound it), the boxed cull only those it
+    keeps, which are the tested ones (kernels/counters.h has what the counters count)."""
+    boxed = options.traversal == "slices" and options.cull == "boxes"
+    return hits.tests if boxed else hits.entries
+
+
 def _frames(ctx, scene, variant: str, grid, options: TraceOptions, reference, peer, occluded=None):
     """Rows of one traced variant: agreement with Embree, counters, frame and stage times, each
     frame paired with a trace of the fastest Embree mode (`peer`: a callable timing one trace)
@@ -97,12 +105,16 @@ def _frames(ctx, scene, variant: str, grid, options: TraceOptions, reference, pe
     ours = first.hits.take(r.order)  # back to the tile order Embree traced
     agree = agreement(ours, reference, r.diagonal)
     assert ours.cells is not None and ours.tests is not None  # the grid tracer's hits carry its counters
+    assert ours.leaf_cells is not None and ours.entries is not None
     out = [
         row(EXPERIMENT, name, variant, "rays", r.n, "count"),
         row(EXPERIMENT, name, variant, "agreement", agree["agree_share"], "share"),
         row(EXPERIMENT, name, variant, "hit_miss_differ", agree["hit_miss_differ"], "count"),
         row(EXPERIMENT, name, variant, "max_t_diff_rel", agree["max_dt_rel_diagonal"], "ratio"),
         row(EXPERIMENT, name, variant, "cells_per_ray", float(np.mean(ours.cells)), "mean"),
+        row(EXPERIMENT, name, variant, "leaf_cells_per_ray", float(np.mean(ours.leaf_cells)), "mean"),
+        row(EXPERIMENT, name, variant, "entries_per_ray", float(np.mean(ours.entries)), "mean"),
+        row(EXPERIMENT, name, variant, "loaded_per_ray", float(np.mean(loaded_triangles(ours, options))), "mean"),
         row(EXPERIMENT, name, variant, "tris_per_ray", float(np.mean(ours.tests)), "mean"),
     ]
     if options.skip:

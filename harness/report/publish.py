@@ -16,7 +16,7 @@ from pathlib import Path
 from harness import ROOT
 from harness.errors import GridbenchError
 from harness.outputs import check_folder
-from harness.report import accuracy, effects, figsections, history, peer, sections, variants
+from harness.report import accuracy, counters, effects, figsections, history, peer, sections, two_level, variants
 from harness.report.data import RunData
 from harness.report.html import esc, page
 from harness.results import latest_run, load_run
@@ -35,6 +35,8 @@ TITLES = {
     "agreement": "Agreement with Embree",
     "accuracy": "Accuracy",
     "variants": "Beyond the paper: build and trace speed",
+    "two_level": "Beyond the paper: the two-level grid",
+    "counters": "Where the time goes: counters per ray",
     "effects": "Effects",
     "history": "Performance history",
 }
@@ -63,6 +65,10 @@ def render(run_dir: Path, out: Path, df, meta: dict) -> None:
     beyond = variants.variants(ctx)  # our variants: shown when the run measured them, never "missing"
     if beyond is not None:
         built["variants"] = beyond
+    for key, make in (("two_level", two_level.two_level), ("counters", counters.counters)):
+        html = make(ctx)  # shown when the run has the rows (an opt-in layout; counters of older runs)
+        if html is not None:
+            built[key] = html
     eff = effects.effects(ctx)  # only for scenes whose config entry declares shadows or AO
     if eff is not None:
         built["effects"] = eff

@@ -172,13 +172,14 @@ def table2(ctx: Ctx) -> str | None:
     if not scenes:
         return None
     mem, other, speed = [], [], []
+    with_two = any(_mem(ctx, s, "two_level") for s in scenes)  # the opt-in layout, where the run built it
     for s in scenes:
         p = paper.table2(base_scene(s))
         unc, comp = _mem(ctx, s, "uncompressed"), _mem(ctx, s, "compressed")
         p_ratio = p["uncompressed_grid_memory_mb"] / p["compressed_grid_memory_mb"] if p else None
         peer = fastest_peer(d, s)
         embree, compact = d.med("render", s, peer, "bytes_total") if peer else None, _mem(ctx, s, "compact")
-        rank = _mem(ctx, s, "rank")
+        rank, two = _mem(ctx, s, "rank"), _mem(ctx, s, "two_level")
         mem.append(
             [
                 esc(paper.label(s)),
@@ -202,6 +203,7 @@ def table2(ctx: Ctx) -> str | None:
                 ratio(compact / comp if compact and comp else None),
                 mbytes(rank),
                 ratio(rank / comp if rank and comp else None),
+                *([mbytes(two), ratio(two / comp if two and comp else None)] if with_two else []),
                 mbytes(embree),
                 ratio(embree / comp if embree and comp else None),
                 esc(peer.removeprefix("embree-") if peer else MISSING),
@@ -246,6 +248,7 @@ def table2(ctx: Ctx) -> str | None:
                 "compact / compressed",
                 "rank grid (ours)",
                 "rank / compressed",
+                *(["two-level grid (ours)", "two-level / compressed"] if with_two else []),
                 "Embree BVH + geometry",
                 "Embree / compressed",
                 "Embree mode",
@@ -253,7 +256,12 @@ def table2(ctx: Ctx) -> str | None:
             other,
             "Other structures of this run: the compact grid is 4 (M + 1) + L; the rank grid, our variant "
             "with no FILLOFFSETS, is D + R (a prefix count per 256 cells) + C (nonEmpty + 1) + L; "
-            "Embree's is its own count (device memory monitor) of geometry plus BVH for the fastest mode "
+            + (
+                "the two-level grid (a variant beyond the paper) is both levels' D + R + C and its L; "
+                if with_two
+                else ""
+            )
+            + "Embree's is its own count (device memory monitor) of geometry plus BVH for the fastest mode "
             "(the paper gives none of them).",
         ),
     ]

@@ -9,7 +9,8 @@ timed frames, each paired with a trace of the fastest Embree mode of `--embree-m
 peer, all cores; default all 30). So the variant names, the timing loop and the ratio ours /
 fastest Embree (the median of the paired per-frame ratios) are the report's. The benchmark adds
 each layout's OpenCL build time (one cold build, device time) and prints two tables: every Embree
-mode, then every traced variant.
+mode, then every traced variant with its counters per ray (top cells, leaf cells of a two-level
+grid, entries read, triangles loaded and tested: kernels/counters.h).
 """
 
 from __future__ import annotations
@@ -153,7 +154,10 @@ def bench_scene(ctx, name: str, scale: float) -> tuple[list[dict], list[dict]]:
                 "embree_mode": best["mode"],
                 "embree_mrays": best["mrays"],
                 "ratio_best": med[(variant, "peer_ratio")],
-                "cells": med[(variant, "cells_per_ray")],
+                "top": med[(variant, "cells_per_ray")] - med[(variant, "leaf_cells_per_ray")],
+                "leaves": med[(variant, "leaf_cells_per_ray")],
+                "entries": med[(variant, "entries_per_ray")],
+                "loaded": med[(variant, "loaded_per_ray")],
                 "tests": med[(variant, "tris_per_ray")],
                 "agree": med[(variant, "agreement")],
             }
@@ -178,14 +182,16 @@ def print_tables(rows: list[dict], peer_rows: list[dict], device) -> None:
         )
     print(
         f"{'scene':13s} {'tris':>9s} {'layout':34s} {'grid':>11s} {'build s':>8s} {'fps':>6s} {'Mrays/s':>8s} "
-        f"{'best Embree':>18s} {'E Mrays/s':>9s} {'ours/E':>7s} {'cells':>6s} {'tests':>6s} {'agree%':>8s}"
+        f"{'best Embree':>18s} {'E Mrays/s':>9s} {'ours/E':>7s} {'top':>6s} {'leaves':>6s} {'entry':>6s} "
+        f"{'loaded':>6s} {'tests':>6s} {'agree%':>8s}"
     )
     for r in rows:
         b = "-" if r["build_s"] is None else f"{r['build_s']:.3f}"
         print(
             f"{r['scene']:13s} {r['triangles']:9d} {r['layout']:34s} {r['res']:>11s} {b:>8s} "
             f"{r['fps']:6.2f} {r['mrays']:8.2f} {r['embree_mode']:>18s} {r['embree_mrays']:9.2f} "
-            f"{r['ratio_best']:7.2f} {r['cells']:6.1f} {r['tests']:6.1f} {100 * r['agree']:8.4f}"
+            f"{r['ratio_best']:7.2f} {r['top']:6.1f} {r['leaves']:6.1f} {r['entries']:6.1f} {r['loaded']:6.1f} "
+            f"{r['tests']:6.1f} {100 * r['agree']:8.4f}"
         )
 
 

@@ -120,8 +120,18 @@ class Hits:
     prim: np.ndarray  # (N,) int32, -1 on a miss
     u: np.ndarray  # (N,) float32
     v: np.ndarray  # (N,) float32
-    cells: np.ndarray | None = None  # (N,) uint32 cells visited
+    # The grid tracer's counters per ray (kernels/counters.h); None for Embree's hits.
+    cells: np.ndarray | None = None  # (N,) uint32 cells looked up, at every level
     tests: np.ndarray | None = None  # (N,) uint32 triangles tested
+    leaf_cells: np.ndarray | None = None  # (N,) uint32 of the cells, those of a two-level grid's sub-grids
+    entries: np.ndarray | None = None  # (N,) uint32 reference entries read from L
+
+    @property
+    def top_cells(self) -> np.ndarray | None:
+        """Cells looked up in the top (or only) grid."""
+        if self.cells is None or self.leaf_cells is None:
+            return self.cells
+        return self.cells - self.leaf_cells
 
     @property
     def n(self) -> int:
@@ -131,7 +141,16 @@ class Hits:
         def pick(a):
             return None if a is None else a[index]
 
-        return Hits(self.t[index], self.prim[index], self.u[index], self.v[index], pick(self.cells), pick(self.tests))
+        return Hits(
+            self.t[index],
+            self.prim[index],
+            self.u[index],
+            self.v[index],
+            pick(self.cells),
+            pick(self.tests),
+            pick(self.leaf_cells),
+            pick(self.entries),
+        )
 
     def scattered(self, order: np.ndarray) -> Hits:
         """Back from tile order to pixel order (order[k] = pixel of ray k)."""
@@ -144,7 +163,12 @@ def save_hits(hits: Hits, path) -> None:
     """hits.npz with t, prim, u, v (and the counters), written to a temporary name and renamed."""
     path = Path(path)
     arrays = {"t": hits.t, "prim": hits.prim, "u": hits.u, "v": hits.v}
-    counters = {"cells_visited": hits.cells, "triangles_tested": hits.tests}
+    counters = {
+        "cells_visited": hits.cells,
+        "triangles_tested": hits.tests,
+        "leaf_cells_visited": hits.leaf_cells,
+        "entries_read": hits.entries,
+    }
     arrays.update({name: a for name, a in counters.items() if a is not None})
     from harness.outputs import atomic_write
 

@@ -42,6 +42,7 @@ from harness.trace.rays import Hits, Rays
 
 GRID_PARAMS = ("lo", "hi", "inv_cell", "cell")  # 3 float32 each, in this order (trace.cl GP_*)
 DEFAULT_LOCAL_SIZE = 64
+COUNTER_WORDS = 4  # per ray: cells, tests, leaf cells, entries read (kernels/counters.h TR_COUNTER_WORDS)
 GUARD = 32  # guard words each side of an output buffer (sub-buffers start at 128-byte boundaries)
 GUARD_WORD = 0x7FC0DEAD  # a NaN pattern no kernel writes
 
@@ -195,7 +196,7 @@ class GridTracer:
 
     def kernel(self, name: str):
         if name not in self._kernels:
-            if name not in self.kernel_names:  # e.g. the shading kernels, which the two_level program lacks
+            if name not in self.kernel_names:  # e.g. an effect's kernels, which the two_level program lacks
                 raise GridbenchError(f"the {self.layout} tracer's program has no kernel {name} ({self.options})")
             self._kernels[name] = getattr(self.program, name)
         return self._kernels[name]
@@ -216,7 +217,7 @@ class GridTracer:
 
     def alloc_hits(self, n: int) -> dict[str, object]:
         d = self.device
-        words = {"t": n, "prim": n, "u": n, "v": n, "counters": 2 * n}
+        words = {"t": n, "prim": n, "u": n, "v": n, "counters": COUNTER_WORDS * n}
         if not self.guard:
             return {k: d.buffer(4 * w) for k, w in words.items()}
         out, self._guarded = {}, {}
@@ -261,14 +262,14 @@ class GridTracer:
 
     def read_hits(self, out: dict, n: int) -> Hits:
         d = self.device
-        counters = d.read(out["counters"], 2 * n, np.uint32).reshape(-1, 2) if n else np.zeros((0, 2), np.uint32)
+        w = COUNTER_WORDS
+        counters = d.read(out["counters"], w * n, np.uint32).reshape(-1, w) if n else np.zeros((0, w), np.uint32)
         return Hits(
             d.read(out["t"], n, np.float32),
             d.read(out["prim"], n, np.int32),
             d.read(out["u"], n, np.float32),
             d.read(out["v"], n, np.float32),
-            counters[:, 0].copy(),
-            counters[:, 1].copy(),
+            *(counters[:, k].copy() for k in range(w)),  # cells, tests, leaf_cells, entries
         )
 
     def trace(self, rays: Rays | DeviceRays, times=None, stage: str = "trace_primary") -> Hits:
@@ -279,7 +280,7 @@ class GridTracer:
         dr = self.upload(rays) if isinstance(rays, Rays) else rays
         if dr.n == 0:
             z = np.zeros(0, np.float32)
-            return Hits(z, np.zeros(0, np.int32), z, z, np.zeros(0, np.uint32), np.zeros(0, np.uint32))
+            return Hits(z, np.zeros(0, np.int32), z, z, *(np.zeros(0, np.uint32) for _ in range(COUNTER_WORDS)))
         out = self.alloc_hits(dr.n)
         self.launch_closest(dr, out, times, stage)
         return self.read_hits(out, dr.n)
