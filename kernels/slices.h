@@ -46,13 +46,15 @@
  * the slices) is traced one ray at a time by tr_walk, the one-ray DDA walk.
  * Counters per ray: the cells looked up and the triangles tested (past the bounds cull) while the
  * ray was live; each lookup and test serves all live rays of the packet at once. The packet's state
- * is one tr_slices struct that the steps below update. */
+ * is one tr_slices struct that the steps of slice_packet.h update (shared with the two-level grid's
+ * slice walk, slices_two_level.h). */
 #ifndef GRIDBENCH_SLICES_H
 #define GRIDBENCH_SLICES_H
 #include "dda.h"
 #include "intersect_lanes.h"
 #include "lanes.h"
 #include "skip.h"
+#include "slice_packet.h"
 #include "trace_grid.h"
 #include "trace_math.h"
 #include "walk.h"
@@ -60,117 +62,6 @@
 #if !defined(TRAVERSAL_SLICES) || (TR_PACKET != 8 && TR_PACKET != 16)
 #error "the slice walk needs TRAVERSAL_SLICES and TR_PACKET=8 or 16"
 #endif
-
-#define TR_BATCH 32 /* candidates per cull pass (thai stand-in: 32 vs one at a time, 6.9 vs 6.2 Mrays/s) */
-#define TR_RECT 16  /* cells per lookup pass of the boxed cull (their references prefetched together) */
-#define TR_KEEP 64  /* survivors of the boxed cull per test pass (their triangles prefetched as kept) */
-
-
-/* The packet: each lane's ray (O, D, its t range [Tmin, Tbest) and grid interval [T0, T1]), the
- * lanes still walking (Act), each lane's closest hit so far (Prim, Tbest, Hu, Hv) and counters, and
- * the current slice's test state: the lanes' segment starts Tb, tmin and tbest from there (Rmin,
- * Rbest), the lanes that found a hit in it (Found) and the live lanes as counter increments. */
-typedef struct {
-    TRF Ox, Oy, Oz, Dx, Dy, Dz, Tmin, Tbest, T0, T1;
-    TRI Act;
-    tr_pre_lanes Pre;
-    TRU Cells, Tests;
-    TRI Prim;
-    TRF Hu, Hv;
-    TRF Tb;
-    TRR Rmin, Rbest;
-    TRI Found;
-    TRU live;
-} tr_slices;
-
-/* Lane j starts as tr_begin leaves ray i0 + j; an inactive lane gets a zero direction. */
-inline __attribute__((always_inline)) void tr_slices_begin(tr_slices *p, uint i0, uint n,
-                                                           __global const float *restrict org,
-                                                           __global const float *restrict dir,
-                                                           __global const float *restrict tmin,
-                                                           __global const float *restrict tmax,
-                                                           __global const float *restrict gp, int mx, int my,
-                                                           int mz) {
-    TRF Px, Py, Pz; /* the unmasked directions, from which the test's set-up is made */
-#define TR_BEGIN_LANE(l, j)                                                                      \
-    {                                                                                            \
-        float o[3], d[3], tn, tx;                                                                \
-        tr_ray r;                                                                                \
-        bool ok = tr_lane_ray(i0 + j, n, org, dir, tmin, tmax, gp, mx, my, mz, o, d, &tn, &tx, &r); \
-        p->Ox.s##l = o[0], p->Oy.s##l = o[1], p->Oz.s##l = o[2];                                 \
-        p->Dx.s##l = ok ? d[0] : 0.0f, p->Dy.s##l = ok ? d[1] : 0.0f, p->Dz.s##l = ok ? d[2] : 0.0f; \
-        Px.s##l = d[0], Py.s##l = d[1], Pz.s##l = d[2];                                          \
-        p->Tmin.s##l = tn, p->Tbest.s##l = tx;                                                   \
-        p->T0.s##l = ok ? r.tbase : 0.0f, p->T1.s##l = ok ? r.t1 : 0.0f;                         \
-        p->Act.s##l = ok ? -1 : 0;                                                               \
-    }
-    TR_SLANES(TR_BEGIN_LANE)
-#undef TR_BEGIN_LANE
-    p->Pre = tr_setup_lanes(Px, Py, Pz);
-    p->Cells = 0, p->Tests = 0;
-    p->Prim = -1;
-    p->Hu = 0.0f, p->Hv = 0.0f;
-}
-
-/* The (u, v) cell rectangle [*u0, *u1] x [*v0, *v1] covering the segments [a, b] of the lanes in
- * seg; the axis parameters are lo, 1 / cell, cell and cells per axis. */
-inline void tr_rect(TRI seg, TRF a, TRF b, TRF oU, TRF dU, TRF oV, TRF dV, float loU,
-                    float ivU, float csU, int mU, float loV, float ivV, float csV, int mV, int *u0, int *u1,
-                    int *v0, int *v1, float4 *ext) {
-    TRF ua = oU + a * dU, ub = oU + b * dU, va = oV + a * dV, vb = oV + b * dV;
-    TRF ulo = ua < ub ? ua : ub, uhi = ua < ub ? ub : ua, vlo = va < vb ? va : vb, vhi = va < vb ? vb : va;
-    float umin = tr_hmin(seg ? ulo : (TRF)TR_INF), umax = tr_hmax(seg ? uhi : (TRF)(-TR_INF));
-    float vmin = tr_hmin(seg ? vlo : (TRF)TR_INF), vmax = tr_hmax(seg ? vhi : (TRF)(-TR_INF));
-    float eu = csU * (1.0f / 64.0f), ev = csV * (1.0f / 64.0f);
-    *ext = (float4)(umin - eu, umax + eu, vmin - ev, vmax + ev);
-
-    *u0 = tr_cell(umin - eu, loU, ivU, mU);
-    *u1 = tr_cell(umax + eu, loU, ivU, mU);
-    *v0 = tr_cell(vmin - ev, loV, ivV, mV);
-    *v1 = tr_cell(vmax + ev, loV, ivV, mV);
-}
-
-/* Tests the kept candidates keep[0, nk) against the live lanes; a passing test in [Rmin, Rbest), or
- * at Rbest with a smaller id, becomes the lane's closest hit (tr_walk's rule). */
-inline __attribute__((always_inline)) void tr_slices_test_kept(tr_slices *p, const uint *keep, uint nk,
-                                                               __global const float4 *restrict tris4) {
-    for (uint j = 0; j < nk; j++) {
-        uint tri = keep[j];
-        __global const float4 *w = tris4 + 3 * (size_t)tri;
-        float4 a = w[0], b = w[1], c = w[2];
-        TRR tt;
-        TRF uu, vv;
-        p->Tests += p->live;
-        TRI ok = tr_test_lanes(p->Act, (TRF)a.x, (TRF)a.y, (TRF)a.z, (TRF)b.x, (TRF)b.y, (TRF)b.z, (TRF)c.x,
-                               (TRF)c.y, (TRF)c.z, p->Ox, p->Oy, p->Oz, p->Dx, p->Dy, p->Dz, p->Tb, &p->Pre, &tt,
-                               &uu, &vv);
-        ok &= TR_RM(tt >= p->Rmin) & (TR_RM(tt < p->Rbest) | (TR_RM(tt == p->Rbest) & ((int)tri < p->Prim)));
-        p->Rbest = TR_RS(ok) ? tt : p->Rbest;
-        p->Prim = ok ? (TRI)(int)tri : p->Prim;
-        p->Hu = ok ? uu : p->Hu;
-        p->Hv = ok ? vv : p->Hv;
-        p->Found |= ok;
-    }
-}
-
-/* Cell (k, u, v) of the permuted axes (K, U = K + 1, V = K + 2, mod 3) as x, y, z. */
-inline int3 tr_xyz(int K, int k, int u, int v) {
-    return (int3)(K == 0 ? k : (K == 1 ? v : u), K == 0 ? u : (K == 1 ? k : v), K == 0 ? v : (K == 1 ? u : k));
-}
-
-/* The first slice: the earliest entry slice of a live lane (walking up: the lowest). */
-inline __attribute__((always_inline)) int tr_slices_first(const tr_slices *p, TRF oK, TRF dK, float loK, float ivK,
-                                                          int mK, bool up) {
-    int kFirst = up ? mK - 1 : 0;
-#define TR_FIRST_LANE(l, j)                                                                      \
-    if (p->Act.s##l) {                                                                           \
-        int c_ = tr_cell(oK.s##l + p->T0.s##l * dK.s##l, loK, ivK, mK);                          \
-        kFirst = up ? (c_ < kFirst ? c_ : kFirst) : (c_ > kFirst ? c_ : kFirst);                 \
-    }
-    TR_SLANES(TR_FIRST_LANE)
-#undef TR_FIRST_LANE
-    return kFirst;
-}
 
 __kernel void trace_closest(__global const float *restrict org, __global const float *restrict dir,
                             __global const float *restrict tmin, __global const float *restrict tmax,
@@ -248,16 +139,7 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
             /* The slice's box around the segments, in x, y, z (widened like the rectangle). */
             float kLo = up ? pIn : pIn - csK, kHi = kLo + csK;
             float4 bLo, bHi;
-            bLo.x = K == 0 ? kLo : (U == 0 ? ext.s0 : ext.s2);
-            bHi.x = K == 0 ? kHi : (U == 0 ? ext.s1 : ext.s3);
-            bLo.y = K == 1 ? kLo : (U == 1 ? ext.s0 : ext.s2);
-            bHi.y = K == 1 ? kHi : (U == 1 ? ext.s1 : ext.s3);
-            bLo.z = K == 2 ? kLo : (U == 2 ? ext.s0 : ext.s2);
-            bHi.z = K == 2 ? kHi : (U == 2 ? ext.s1 : ext.s3);
-            float ek = csK * (1.0f / 64.0f);
-            bLo.x -= K == 0 ? ek : 0.0f, bLo.y -= K == 1 ? ek : 0.0f, bLo.z -= K == 2 ? ek : 0.0f;
-            bHi.x += K == 0 ? ek : 0.0f, bHi.y += K == 1 ? ek : 0.0f, bHi.z += K == 2 ? ek : 0.0f;
-            bLo.w = -1.0f, bHi.w = 1.0f;
+            tr_slice_box(K, U, kLo, kHi, csK * (1.0f / 64.0f), ext, &bLo, &bHi);
             p.Rmin = TR_R(p.Tmin) - TR_R(p.Tb);
             p.Rbest = TR_R(p.Tbest) - TR_R(p.Tb);
             p.Found = 0;
@@ -309,21 +191,7 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
                     int3 c = tr_xyz(K, k, u, v);
                     tr_cell_range(g0, g1, g2, c.x, c.y, c.z, mx, my, &lb, &le);
                     p.Cells += p.live;
-                    /* Candidates in chunks: a branch-free pass keeps those whose bounds meet the
-                     * slice's box, then the survivors are tested (predictable branches only). */
-                    for (uint k0 = lb; k0 < le; k0 += TR_BATCH) {
-                        uint keep[TR_BATCH], nk = 0, k1 = le - k0 < TR_BATCH ? le : k0 + TR_BATCH;
-                        for (uint kk = k0; kk < k1; kk++) {
-                            uint tri = L[kk];
-                            float4 lo4, hi4;
-                            tr_tri_bounds(tris4 + 3 * (size_t)tri, &lo4, &hi4);
-                            int4 out = (hi4 < bLo) | (lo4 > bHi);
-                            int2 o2 = out.lo | out.hi;
-                            keep[nk] = tri;
-                            nk += (o2.x | o2.y) == 0 ? 1u : 0u;
-                        }
-                        tr_slices_test_kept(&p, keep, nk, tris4);
-                    }
+                    tr_slices_test_range(&p, lb, le, bLo, bHi, L, tris4);
                 }
 #endif
             p.Tbest = p.Found ? TR_RF(TR_R(p.Tb) + p.Rbest) : p.Tbest;
