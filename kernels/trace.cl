@@ -2,7 +2,8 @@
  * trace_closest, and the kernels of the compiled options. Each concept is a header of its own and
  * this file only picks which of them the defines need, so a program holds no code it cannot run:
  *   trace_closest  walk.h (packet 1) | packet_dda.h (TR_PACKET=8, dda or robust) |
- *                  slices.h (TRAVERSAL_SLICES, TR_PACKET=8 or 16) | walk_two_level.h (LAYOUT_TWO_LEVEL)
+ *                  slices.h (TRAVERSAL_SLICES, TR_PACKET=8 or 16) | walk_two_level.h (LAYOUT_TWO_LEVEL) |
+ *                  slices_two_level.h (LAYOUT_TWO_LEVEL with TRAVERSAL_SLICES, TR_PACKET=8 or 16)
  *   block_bits     skip.h (TR_SKIP)          ref_boxes     ref_boxes.h (TR_REFBOX)
  *   trace_occlusion, make_shadow_rays, make_ao_rays, shade_diffuse   shading.h (EFFECT_* as declared)
  * Below them: dda.h (a ray's entry and step), intersect.h and intersect_lanes.h (the tests),
@@ -10,7 +11,9 @@
  * Every walk keeps the same rules: cells in t order, triangles tested from the ray's point at the
  * cell entry, the least (t, id) wins, the walk ends only when the best hit lies in the current
  * cell; so hits equal bit for bit wherever a walk claims it (docs/ARCHITECTURE.md, section 3). */
-#if defined(LAYOUT_TWO_LEVEL)
+#if defined(LAYOUT_TWO_LEVEL) && defined(TRAVERSAL_SLICES)
+#include "slices_two_level.h" /* trace_closest alone: the slice walk, no effects, skipping or boxes */
+#elif defined(LAYOUT_TWO_LEVEL)
 #include "walk_two_level.h" /* trace_closest alone: one ray per work-item, no effects, skipping or boxes */
 #else
 #include "shading.h"

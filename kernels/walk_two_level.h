@@ -150,15 +150,13 @@ inline int tl_walk(float ox, float oy, float oz, float dx, float dy, float dz, f
     return prim;
 }
 
-/* One ray per work-item over the two-level grid. */
-__kernel void trace_closest(__global const float *restrict org, __global const float *restrict dir,
-                            __global const float *restrict tmin, __global const float *restrict tmax, uint n,
-                            GRID_ARGS, __global float *restrict hit_t, __global int *restrict hit_prim,
-                            __global float *restrict hit_u, __global float *restrict hit_v,
-                            __global uint *restrict counters) {
-    uint i = get_global_id(0);
-    if (i >= n)
-        return;
+/* trace_closest's work for ray i alone: tl_walk, then its hit record and counters (the one-ray
+ * kernel below, and the fallback of the slice walk, slices_two_level.h, for incoherent packets). */
+inline void tl_trace_one(uint i, __global const float *restrict org, __global const float *restrict dir,
+                         __global const float *restrict tmin, __global const float *restrict tmax, GRID_ARGS,
+                         __global float *restrict hit_t, __global int *restrict hit_prim,
+                         __global float *restrict hit_u, __global float *restrict hit_v,
+                         __global uint *restrict counters) {
     float t, u, v;
     uint cells, tests;
     int prim = tl_walk(org[3 * i], org[3 * i + 1], org[3 * i + 2], dir[3 * i], dir[3 * i + 1], dir[3 * i + 2],
@@ -170,5 +168,19 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
     counters[2 * i] = cells;
     counters[2 * i + 1] = tests;
 }
+
+#if !defined(TRAVERSAL_SLICES) /* the slice walk (slices_two_level.h) is trace_closest there */
+/* One ray per work-item over the two-level grid. */
+__kernel void trace_closest(__global const float *restrict org, __global const float *restrict dir,
+                            __global const float *restrict tmin, __global const float *restrict tmax, uint n,
+                            GRID_ARGS, __global float *restrict hit_t, __global int *restrict hit_prim,
+                            __global float *restrict hit_u, __global float *restrict hit_v,
+                            __global uint *restrict counters) {
+    uint i = get_global_id(0);
+    if (i < n)
+        tl_trace_one(i, org, dir, tmin, tmax, gp, mx, my, mz, g0, g1, g2, L, tris, mb, rb, hit_t, hit_prim, hit_u,
+                     hit_v, counters);
+}
+#endif
 
 #endif

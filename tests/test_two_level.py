@@ -433,12 +433,11 @@ def test_tracer_counters_are_the_reference_walks(device):
 def test_tracer_refuses_what_its_kernel_lacks(device):
     mesh = SCENES[0]
     grid = build_grid(device, mesh, "two_level").grid
-    for options, what in (
+    for options, what in (  # the slice walk's refusals: tests/test_two_level_slices.py
         (TraceOptions(packet=8), "packet 8"),
-        (TraceOptions(traversal="slices"), "traversal slices"),
         (TraceOptions(skip=4), "skip 4"),
     ):
-        with pytest.raises(GridbenchError, match=f"one-ray DDA walk without effects: not {what}"):
+        with pytest.raises(GridbenchError, match=f"one-ray DDA walk or the slice walk without effects: not {what}"):
             GridTracer(device, mesh, grid, options)
     with pytest.raises(GridbenchError, match="not EFFECT_SHADOWS"):
         GridTracer(device, mesh, grid, defines={"EFFECT_SHADOWS": True})

@@ -441,19 +441,24 @@ class TwoLevelLayout(Layout):
         )
 
     def trace_options(self, options, defines):
-        """One ray per work-item on the DDA walks (kernels/walk_two_level.h), primary rays only."""
+        """One ray per work-item on the DDA walks (kernels/walk_two_level.h), or the slice walk over
+        both levels (kernels/slices_two_level.h, 8 or 16 rays per work-item, the bounds cull);
+        primary rays only: no skipping (the top grid is the skip), no boxed cull, no effects."""
         import dataclasses
 
+        slices = options.traversal == "slices"
         what = [
-            f"traversal {options.traversal}" if options.traversal not in ("dda", "robust") else "",
-            f"packet {options.packet}" if options.packet not in (None, 1) else "",
+            f"packet {options.packet}" if not slices and options.packet not in (None, 1) else "",
             f"skip {options.skip}" if options.skip else "",
+            f"cull {options.cull}" if options.cull != "bounds" else "",
             ", ".join(k for k in defines if k.startswith("EFFECT_")),
         ]
         if any(what):
             lacks = "; ".join(w for w in what if w)
-            raise GridbenchError(f"the two_level layout's tracer is the one-ray DDA walk without effects: not {lacks}")
-        return dataclasses.replace(options, packet=1)
+            raise GridbenchError(
+                f"the two_level layout's tracer is the one-ray DDA walk or the slice walk without effects: not {lacks}"
+            )
+        return options if slices else dataclasses.replace(options, packet=1)
 
     def memory(self, grid):
         from harness.grids.two_level import two_level_memory
