@@ -9,10 +9,11 @@ header per walk) without touching the host. Grid arrays are bound as (g0, g1, g2
 `device_arrays`: compressed (D, O, H, L), uncompressed (cells as M x 2 pairs, -, -, L), compact
 (M + 1 offsets), rank (D, R, C, L), two_level (TD + LD, TR + LR, TS + LC, L: each pair one array, word
 0 the offset of its leaf half; `Layout.trace_options` makes its walk the one-ray DDA,
-kernels/walk_two_level.h, and refuses packets, slices, skipping and effects, which its program
-lacks); the mesh as the flat triangle array `tris` (`flat_triangles`), which the shading kernels
-read too; then the tracer's own set-up, the block bits of empty-space skipping (`mb`) and the slice
-walk's boxed references (`rb`, cull "boxes"), each a dummy of a word or two when not compiled in.
+kernels/walk_two_level.h, or the slice walk over both levels, kernels/slices_two_level.h, and refuses
+DDA packets, skipping, the boxes cull and effects, which its program lacks); the mesh as the flat
+triangle array `tris` (`flat_triangles`), which the shading kernels read too; then the tracer's own
+set-up, the block bits of empty-space skipping (`mb`) and the slice walk's boxed references (`rb`,
+cull "boxes"), each a dummy of a word or two when not compiled in.
 
 `trace` uploads rays, launches one 1D kernel with a fixed work-group size (PoCL vectorises only
 work-groups of 8 or more; 64 measured best) under a stable stage name, and reads the hit records.
