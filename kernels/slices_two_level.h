@@ -43,9 +43,21 @@
  * L; against the one-ray walk (tl_walk) t can differ in the last bits (another base point) and the
  * id at shared-edge ties.
  *
+ * Measured (2-core Xeon VM shared with another benchmark, load 3.4-4.8; PoCL; 1024 x 1024 primary
+ * rays, medians of 7 interleaved frames), against the compressed grid's slices8 + skip4: lucy 0.1
+ * 0.54 x (8 lanes), 0.61 x (16); conference 0.1 0.73 x, 0.99 x; buddha 0.1 0.64 x, 0.79 x; the
+ * two-level one-ray walk 0.57, 0.39, 0.38 x. The bounds cull cuts the tests per ray by 35-60 % (8
+ * lanes: lucy 28 vs 43, conference 6.1 vs 15.3) and is 0.98-1.21 x over none. Where the lookups go
+ * (conference 0.1, 512 x 512, 8 lanes, per ray): 42.7 top cells, 4.4 of them non-empty, 10.5
+ * sub-slices, 21.1 leaves; most top lookups are empty top cells, which the one-level walk passes by
+ * its block skip (not built for the top grid: the layout refuses skip). Walking a whole top cell's
+ * leaf box instead of its sub-slices (one rectangle per cell) tested 6.6 x the triangles and was
+ * 0.69-0.77 x; the top cells of a slice in the rays' u, v order, or their bit tested before the
+ * lanes' boxes, moved the frame rate by -7 to +4 %, within this machine's noise.
+ *
  * A packet whose live rays do not all move the same way along K is traced one ray at a time by
  * tl_trace_one, bit for bit the two-level one-ray kernel (compiled with the DDA step, as the
- * one-level slice walk's fallback is). No skipping (the top grid is the skip), no boxed cull.
+ * one-level slice walk's fallback is). No skipping, no boxed cull.
  * Counters per lane as slices.h counts them: top cells and leaves looked up while the lane was live
  * (kept apart, TopCells and LeafCells, stored as their sum) and triangles tested (past the cull)
  * while it was live; each lookup and test serves all live lanes at once. */

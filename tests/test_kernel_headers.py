@@ -21,6 +21,12 @@ TRACE = {
 }
 DDA_PACKET = {**TRACE, "TRAVERSAL_DDA": True, "TR_PACKET": 8}
 SLICES = {**TRACE, "TRAVERSAL_SLICES": True, "TR_PACKET": 16, "TR_REFBOX": True}
+TWO_LEVEL_SLICES = {
+    **{k: v for k, v in TRACE.items() if k not in ("LAYOUT_COMPRESSED", "TR_SKIP")},
+    "LAYOUT_TWO_LEVEL": True,
+    "TRAVERSAL_SLICES": True,
+    "TR_PACKET": 8,
+}
 BUILD = {"OVERLAP_EXACT": True}
 # header: (defines, text the including file puts before it); a header not listed gets DEFAULT
 DEFAULT = ({**TRACE, **BUILD, "TRAVERSAL_DDA": True}, "")
@@ -42,6 +48,8 @@ HEADERS = {
     "intersect_lanes.h": (SLICES, ""),
     "packet_dda.h": (DDA_PACKET, ""),
     "slices.h": (SLICES, ""),
+    "slice_packet.h": (SLICES, ""),
+    "slices_two_level.h": (TWO_LEVEL_SLICES, ""),
 }
 
 
