@@ -22,6 +22,13 @@
  * tested against all live lanes at once, each lane from its point at a_j when its segment is in
  * the sub-slice, else at a (any base point on the ray gives a true intersection), least (t, id)
  * wins. After each sub-slice b shrinks to the best hit (nothing beyond it can win).
+ * Empty top blocks: mb holds one bit per block of 2^TL_TOP_SKIP top cells per axis, set when one of
+ * its top cells is non-empty (harness.grids.two_level.top_block_bits, uploaded by the tracer for this
+ * walk; the user's skip option stays refused). Entering a block layer (the 2^TL_TOP_SKIP top slices
+ * of a block row along K), the packet forms the rectangle of the lanes' segments over the whole
+ * layer as above; when every block it touches is clear, no cell the rays pass in the layer holds a
+ * triangle, and the packet moves past the layer without a lookup (lanes whose interval ends in it
+ * are done), as slices.h does with TR_SKIP.
  *
  * Termination: a lane is done after top slice k when its best hit lies before the slab's exit
  * plane (Tbest <= tOut) or its grid interval ends in the slab (tOut >= T1), the rule of slices.h.
@@ -29,8 +36,9 @@
  * slices split the ray's t range without gaps (consecutive slabs share a computed plane), so every
  * t < t* of the ray lies in some top slice k walked before the lane is done (the lane stops only
  * after a slice whose exit lies beyond its best hit, which is no later than t*, or at its interval's
- * end). The ray's point at t in slice k lies inside a top cell C of slice k (up to rounding, which the
- * build's conservative overlap, eps per cell, and the 1/64-cell widenings cover); its (u, v) lies
+ * end; a skipped layer holds no triangle on the way). The ray's point at t in slice k lies inside a
+ * top cell C of slice k (up to rounding, which the build's conservative overlap, eps per cell, and
+ * the 1/64-cell widenings cover); its (u, v) lies
  * within the lane's segment extent, so C is in the rectangle and the lane is one of C's lanes; its
  * K position lies in the sub-slices walked, and t in some [a_j, b_j]; its (u, v) then lies in that
  * sub-slice's leaf rectangle. So every leaf the ray passes before t* is looked up while the lane is
@@ -43,21 +51,21 @@
  * L; against the one-ray walk (tl_walk) t can differ in the last bits (another base point) and the
  * id at shared-edge ties.
  *
- * Measured (2-core Xeon VM shared with another benchmark, load 3.4-4.8; PoCL; 1024 x 1024 primary
+ * Measured (2-core Xeon VM shared with another benchmark, load 2.5-3.3; PoCL; 1024 x 1024 primary
  * rays, medians of 7 interleaved frames), against the compressed grid's slices8 + skip4: lucy 0.1
- * 0.54 x (8 lanes), 0.61 x (16); conference 0.1 0.73 x, 0.99 x; buddha 0.1 0.64 x, 0.79 x; the
- * two-level one-ray walk 0.57, 0.39, 0.38 x. The bounds cull cuts the tests per ray by 35-60 % (8
- * lanes: lucy 28 vs 43, conference 6.1 vs 15.3) and is 0.98-1.21 x over none. Where the lookups go
- * (conference 0.1, 512 x 512, 8 lanes, per ray): 42.7 top cells, 4.4 of them non-empty, 10.5
- * sub-slices, 21.1 leaves; most top lookups are empty top cells, which the one-level walk passes by
- * its block skip (not built for the top grid: the layout refuses skip). Walking a whole top cell's
- * leaf box instead of its sub-slices (one rectangle per cell) tested 6.6 x the triangles and was
- * 0.69-0.77 x; the top cells of a slice in the rays' u, v order, or their bit tested before the
- * lanes' boxes, moved the frame rate by -7 to +4 %, within this machine's noise.
+ * 0.71 x (8 lanes), 0.60 x (16); conference 0.1 0.81 x, 0.96 x; buddha 0.1 0.65 x, 0.86 x; the
+ * two-level one-ray walk 0.46, 0.31, 0.32 x. The bounds cull cuts the tests per ray by 35-60 % (8
+ * lanes: lucy 28 vs 43, conference 6.1 vs 15.3) and is 0.98-1.21 x over none. The top-block skip
+ * halves the lookups (blocks of 2, 8 lanes: lucy 0.1 69 -> 35 per ray, 1.28 x; conference 0.1 at
+ * 512 x 512 64 -> 34, 1.13 x; blocks of 4 gained less: 1.20 x, 0.90 x); without it 38 of the 42.7 top
+ * lookups per ray on conference (512 x 512) were empty top cells. Before the top skip, also tried:
+ * walking a whole top cell's leaf box instead of its sub-slices (one rectangle per cell) tested 6.6 x
+ * the triangles and was 0.69-0.77 x; the top cells of a slice in the rays' u, v order, or their bit
+ * tested before the lanes' boxes, moved the frame rate by -7 to +4 %, within this machine's noise.
  *
  * A packet whose live rays do not all move the same way along K is traced one ray at a time by
  * tl_trace_one, bit for bit the two-level one-ray kernel (compiled with the DDA step, as the
- * one-level slice walk's fallback is). No skipping, no boxed cull.
+ * one-level slice walk's fallback is). No boxed cull.
  * Counters per lane as slices.h counts them: top cells and leaves looked up while the lane was live
  * (kept apart, TopCells and LeafCells, stored as their sum) and triangles tested (past the cull)
  * while it was live; each lookup and test serves all live lanes at once. */
@@ -72,9 +80,10 @@
 #include "trace_math.h"
 #include "walk_two_level.h"
 
-#if !defined(LAYOUT_TWO_LEVEL)
-#error "slices_two_level.h is the two-level layout's slice walk: define LAYOUT_TWO_LEVEL"
+#if !defined(LAYOUT_TWO_LEVEL) || !defined(TL_TOP_SKIP)
+#error "slices_two_level.h is the two-level layout's slice walk: define LAYOUT_TWO_LEVEL and TL_TOP_SKIP"
 #endif
+#define TL_B (1 << TL_TOP_SKIP) /* top cells per block edge of mb (harness.grids.two_level.top_block_bits) */
 
 /* The packet (tr_slices, whose Cells stays 0) and each lane's top-cell and leaf lookups. */
 typedef struct {
@@ -162,9 +171,35 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
     __global const uint *restrict TS = g2 + 1, *restrict LC = g2 + g2[0];
     __global const float4 *restrict tris4 = (__global const float4 *)tris;
 
+    const uint nbx = ((uint)mx + TL_B - 1u) >> TL_TOP_SKIP, nby = ((uint)my + TL_B - 1u) >> TL_TOP_SKIP;
     const int kFirst = tr_slices_first(p, oK, dK, loK, ivK, mK, up);
     for (int k = kFirst; TR_ANY(p->Act) && (uint)k < (uint)mK; k += sK) {
         float pIn = loK + (float)(up ? k : k + 1) * csK;
+        /* A layer of top slices (the 2^TL_TOP_SKIP of a block layer) whose rectangle holds only
+         * empty blocks is passed without a lookup: no ray meets a triangle in it. */
+        const int kb = (k >> TL_TOP_SKIP) << TL_TOP_SKIP, kt = (kb + TL_B < mK ? kb + TL_B : mK) - 1;
+        const int kE = up ? kt : kb; /* the layer's last slice in walk order */
+        if (k == kFirst || k == (up ? kb : kt)) {
+            TRF tIn = (pIn - oK) * idK, tOut = (loK + (float)(up ? kE + 1 : kE) * csK - oK) * idK;
+            TRF a = tIn > p->T0 ? tIn : p->T0, b = TR_MIN(TR_MIN(tOut, p->T1), p->Tbest);
+            TRI seg = p->Act & (a <= b);
+            bool any = false;
+            if (TR_ANY(seg)) {
+                int u0, u1, v0, v1;
+                float4 ext;
+                tr_rect(seg, a, b, oU, dU, oV, dV, loU, ivU, csU, mU, loV, ivV, csV, mV, &u0, &u1, &v0, &v1, &ext);
+                for (int bv = v0 >> TL_TOP_SKIP; bv <= (v1 >> TL_TOP_SKIP) && !any; bv++)
+                    for (int bu = u0 >> TL_TOP_SKIP; bu <= (u1 >> TL_TOP_SKIP) && !any; bu++) {
+                        int3 c = tr_xyz(K, kb >> TL_TOP_SKIP, bu, bv);
+                        any = tl_bit(mb, (uint)c.x + nbx * ((uint)c.y + nby * (uint)c.z));
+                    }
+            }
+            if (!any) {
+                p->Act &= ~(tOut >= p->T1);
+                k = kE;
+                continue;
+            }
+        }
         TRF tIn = (pIn - oK) * idK, tOut = (loK + (float)(up ? k + 1 : k) * csK - oK) * idK;
         TRF a = tIn > p->T0 ? tIn : p->T0;
         TRF b = TR_MIN(TR_MIN(tOut, p->T1), p->Tbest);

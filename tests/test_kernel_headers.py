@@ -24,6 +24,7 @@ SLICES = {**TRACE, "TRAVERSAL_SLICES": True, "TR_PACKET": 16, "TR_REFBOX": True}
 TWO_LEVEL_SLICES = {
     **{k: v for k, v in TRACE.items() if k not in ("LAYOUT_COMPRESSED", "TR_SKIP")},
     "LAYOUT_TWO_LEVEL": True,
+    "TL_TOP_SKIP": 1,
     "TRAVERSAL_SLICES": True,
     "TR_PACKET": 8,
 }

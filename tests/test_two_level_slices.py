@@ -15,6 +15,8 @@ import pytest
 
 from harness.errors import GridbenchError
 from harness.grids.build import build_grid
+from harness.grids.layouts import layout_of
+from harness.grids.two_level import TOP_SKIP_LOG2, build_two_level, top_block_bits
 from harness.options import TraceOptions
 from harness.scenes import HARD_CASES, load_scene
 from harness.trace.oracle import EmbreeOracle, agreement
@@ -199,6 +201,32 @@ def test_small_stand_ins_with_their_cameras(device, packet, name, scale):
         except AssertionError as exc:
             raise AssertionError(f"{name} against {what}: {exc}") from None
         assert (got.prim == ref.prim).mean() >= 0.99, what
+
+
+def test_top_block_bits_mark_the_blocks_with_a_non_empty_top_cell():
+    """The slice walk's top-grid block bits (harness.grids.two_level.top_block_bits) against a loop
+    over the top cells; blocks of one cell are TD itself. Partial blocks at the far faces."""
+    mesh = clustered_soup(7)  # 12 x 13 x 12 top cells, 251 non-empty
+    grid = build_two_level(mesh.vertices, mesh.triangle_vertices(), "exact", rho_top=1.0)
+    mx, my, mz = (int(m) for m in grid.geometry.res)
+    assert min(mx, my, mz) > 2 and (mx % 2 or my % 2 or mz % 2)
+    for log2 in (0, 1, 2):
+        b = 1 << log2
+        nx, ny, nz = -(-mx // b), -(-my // b), -(-mz // b)
+        expect = np.zeros(-(-(nx * ny * nz) // 32) * 32, bool)
+        for c in range(mx * my * mz):
+            if grid.TD[c >> 5] >> (c & 31) & 1:
+                x, y, z = c % mx, c // mx % my, c // (mx * my)
+                expect[x // b + nx * (y // b + ny * (z // b))] = True
+        got = top_block_bits(grid, log2)
+        assert 0 < expect.sum() < nx * ny * nz
+        assert got.dtype == np.uint32 and len(got) == len(expect) // 32
+        assert np.array_equal(np.unpackbits(got.view(np.uint8), bitorder="little").astype(bool), expect), log2
+        if log2 == 0:
+            assert np.array_equal(got, grid.TD[: len(got)])
+    tracer_bits = layout_of(grid).trace_block_bits(grid, TraceOptions(traversal="slices", packet=8))
+    assert np.array_equal(tracer_bits, top_block_bits(grid, TOP_SKIP_LOG2))
+    assert layout_of(grid).trace_block_bits(grid, TraceOptions(packet=1)) is None
 
 
 def test_the_layout_refuses_what_its_slice_walk_lacks(device):

@@ -250,6 +250,11 @@ class Layout(ABC):
         program `defines` (effects), or a GridbenchError for what its kernels lack."""
         return options
 
+    def trace_block_bits(self, grid, options) -> np.ndarray | None:
+        """Block bits the layout's walk for `options` reads as `mb` without the skip option (uint32
+        words, made on the host), or None: the one-level layouts' come from the kernel block_bits."""
+        return None
+
     @abstractmethod
     def memory(self, grid) -> dict[str, int]:
         """Bytes per component (bits, offsets, cells, references) of the arrays the build allocated."""
@@ -443,7 +448,8 @@ class TwoLevelLayout(Layout):
     def trace_options(self, options, defines):
         """One ray per work-item on the DDA walks (kernels/walk_two_level.h), or the slice walk over
         both levels (kernels/slices_two_level.h, 8 or 16 rays per work-item, the bounds cull);
-        primary rays only: no skipping (the top grid is the skip), no boxed cull, no effects."""
+        primary rays only: no skip option (the slice walk passes empty blocks of top cells by its own
+        bits, `trace_block_bits`), no boxed cull, no effects."""
         import dataclasses
 
         slices = options.traversal == "slices"
@@ -459,6 +465,20 @@ class TwoLevelLayout(Layout):
                 f"the two_level layout's tracer is the one-ray DDA walk or the slice walk without effects: not {lacks}"
             )
         return options if slices else dataclasses.replace(options, packet=1)
+
+    def trace_defines(self, grid):
+        from harness.grids.two_level import TOP_SKIP_LOG2
+
+        return {**super().trace_defines(grid), "TL_TOP_SKIP": TOP_SKIP_LOG2}
+
+    def trace_block_bits(self, grid, options):
+        """The slice walk's top-grid block bits (`two_level.top_block_bits`, blocks of
+        2^TOP_SKIP_LOG2 top cells per axis); the one-ray walk reads none."""
+        if options.traversal != "slices":
+            return None
+        from harness.grids.two_level import top_block_bits
+
+        return top_block_bits(grid)
 
     def memory(self, grid):
         from harness.grids.two_level import two_level_memory

@@ -38,6 +38,10 @@ RES_BITS = 10  # bits per axis of a packed sub-grid resolution
 MAX_SUB_RES = (1 << RES_BITS) - 1
 DEFAULT_RHO_TOP = 0.5
 DEFAULT_RHO_LEAF = 4.0
+# log2 of the edge, in top cells, of the blocks whose bits the slice walk checks before a layer of
+# top slices (kernels/slices_two_level.h, TL_TOP_SKIP): 2 measured best at 8 lanes (lucy 0.1, 1024 x
+# 1024: 1.28 x over none, 1.07 x over 4; conference 0.1, 512 x 512: 1.13 x, 1.25 x)
+TOP_SKIP_LOG2 = 1
 FLAT_FRACTION = 1e-3  # a top cell thinner than this share of its widest side is flat on that axis
 U32 = 4
 
@@ -233,6 +237,21 @@ def build_two_level_on(
         L,
         block_words,
     )
+
+
+def top_block_bits(grid: TwoLevelGrid, log2_edge: int = TOP_SKIP_LOG2) -> np.ndarray:
+    """One bit per block of 2^log2_edge top cells per axis (blocks x fastest, then y, z; partial
+    blocks at the far faces), set iff a top cell of the block is non-empty (TD), in uint32 words,
+    bits past the last block 0: the order of the one-level block bits (kernels/skip.h)."""
+    mx, my, mz = (int(m) for m in grid.geometry.res)
+    cells = np.unpackbits(grid.TD.view(np.uint8), bitorder="little")[: mx * my * mz].astype(bool)
+    b = 1 << log2_edge
+    nx, ny, nz = -(-mx // b), -(-my // b), -(-mz // b)
+    padded = np.zeros((nz * b, ny * b, nx * b), bool)
+    padded[:mz, :my, :mx] = cells.reshape(mz, my, mx)
+    blocks = padded.reshape(nz, b, ny, b, nx, b).any(axis=(1, 3, 5)).ravel()
+    bits = np.concatenate([blocks, np.zeros(-len(blocks) % 32, bool)])
+    return np.packbits(bits, bitorder="little").view("<u4").astype(np.uint32)
 
 
 def two_level_memory(grid: TwoLevelGrid) -> dict[str, int]:

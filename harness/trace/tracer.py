@@ -12,8 +12,9 @@ header per walk) without touching the host. Grid arrays are bound as (g0, g1, g2
 kernels/walk_two_level.h, or the slice walk over both levels, kernels/slices_two_level.h, and refuses
 DDA packets, skipping, the boxes cull and effects, which its program lacks); the mesh as the flat
 triangle array `tris` (`flat_triangles`), which the shading kernels read too; then the tracer's own
-set-up, the block bits of empty-space skipping (`mb`) and the slice walk's boxed references (`rb`,
-cull "boxes"), each a dummy of a word or two when not compiled in.
+set-up, the block bits of empty-space skipping (`mb`; for the two-level slice walk its top grid's,
+made on the host by `Layout.trace_block_bits`) and the slice walk's boxed references (`rb`, cull
+"boxes"), each a dummy of a word or two when not compiled in.
 
 `trace` uploads rays, launches one 1D kernel with a fixed work-group size (PoCL vectorises only
 work-groups of 8 or more; 64 measured best) under a stable stage name, and reads the hit records.
@@ -134,8 +135,11 @@ class GridTracer:
         self.block_bits_seconds, self.block_bits_bytes = 0.0, 0
         self.ref_boxes_seconds, self.ref_boxes_bytes = 0.0, 0
         skip = self.options.skip
+        host_bits = layout.trace_block_bits(grid, self.options)  # the two-level slice walk's, from TD
         if skip:
             self.mb, self.block_bits_seconds, self.block_bits_bytes = once(f"mb{skip}", self._block_bits)
+        elif host_bits is not None:
+            self.mb, self.block_bits_bytes = once("mb_host", lambda: device.buffer(host_bits)), host_bits.nbytes
         else:
             self.mb = once("mb0", lambda: device.buffer(np.zeros(1, np.uint32)))
         if self.options.cull == "boxes":
