@@ -52,16 +52,19 @@
  * id at shared-edge ties.
  *
  * Measured (2-core Xeon VM shared with another benchmark, load 2.5-3.3; PoCL; 1024 x 1024 primary
- * rays, medians of 7 interleaved frames), against the compressed grid's slices8 + skip4: lucy 0.1
- * 0.71 x (8 lanes), 0.60 x (16); conference 0.1 0.81 x, 0.96 x; buddha 0.1 0.65 x, 0.86 x; the
- * two-level one-ray walk 0.46, 0.31, 0.32 x. The bounds cull cuts the tests per ray by 35-60 % (8
- * lanes: lucy 28 vs 43, conference 6.1 vs 15.3) and is 0.98-1.21 x over none. The top-block skip
- * halves the lookups (blocks of 2, 8 lanes: lucy 0.1 69 -> 35 per ray, 1.28 x; conference 0.1 at
- * 512 x 512 64 -> 34, 1.13 x; blocks of 4 gained less: 1.20 x, 0.90 x); without it 38 of the 42.7 top
- * lookups per ray on conference (512 x 512) were empty top cells. Before the top skip, also tried:
- * walking a whole top cell's leaf box instead of its sub-slices (one rectangle per cell) tested 6.6 x
- * the triangles and was 0.69-0.77 x; the top cells of a slice in the rays' u, v order, or their bit
- * tested before the lanes' boxes, moved the frame rate by -7 to +4 %, within this machine's noise.
+ * rays, two runs of medians of 7 and 11 interleaved frames), against the compressed grid's slices8
+ * + skip4: lucy 0.1 0.57-0.71 x (8 lanes), 0.60-0.61 x (16); conference 0.1 0.67-0.81 x, 0.89-0.96
+ * x; buddha 0.1 0.65-0.73 x, 0.86-0.88 x; the two-level one-ray walk 0.46-0.48, 0.30-0.31,
+ * 0.32-0.37 x. The bounds cull cuts the tests per ray by 35-60 % (8 lanes: lucy 28 vs 43,
+ * conference 6.1 vs 15.3), but the frame rate with it is 0.91-1.21 x that without (the two runs
+ * disagree in sign: within this machine's noise); it stays. The top-block skip (measured before the
+ * runs above, 7 frames each) halves the lookups (blocks of 2, 8 lanes: lucy 0.1 69 -> 35 per ray,
+ * 1.28 x; conference 0.1 at 512 x 512 64 -> 34, 1.13 x; blocks of 4 gained less: 1.20 x, 0.90 x);
+ * without it 38 of the 42.7 top lookups per ray on conference (512 x 512) were empty top cells.
+ * Before the top skip, also tried: walking a whole top cell's leaf box instead of its sub-slices (one
+ * rectangle per cell) tested 6.6 x the triangles and was 0.69-0.77 x; the top cells of a slice in the
+ * rays' u, v order, or their bit tested before the lanes' boxes, moved the frame rate by -7 to +4 %,
+ * within this machine's noise.
  *
  * A packet whose live rays do not all move the same way along K is traced one ray at a time by
  * tl_trace_one, bit for bit the two-level one-ray kernel (compiled with the DDA step, as the
