@@ -93,6 +93,7 @@ def test_smoke_run_has_every_artefact(smoke_run):
     rb = boxes[boxes.metric == "bytes_ref_boxes"].groupby("scene").value.max()
     assert (rb == 8 * refs.loc[rb.index]).all() and len(rb) == len(scenes)
     # The two-level grid (opt-in, smoke.toml's render.layouts) is built, timed and traced beside the others.
+    assert {"two_level+slices8", "two_level+slices16"} <= set(df[df.experiment == "render"].variant)
     two = df[df.variant == "two_level"]
     assert {"build_total_s", "bytes_total", "top_non_empty", "leaf_cells"} <= set(two[two.experiment == "build"].metric)
     traced = two[two.experiment == "render"]

@@ -68,7 +68,9 @@ def slices_variant(layout: str, block: int, packet: int, cull: str = "bounds") -
 def variants(render) -> list[tuple[str, str, TraceOptions]]:
     """(variant name, layout, trace options) of every traced variant a [render] section asks for:
     each layout with the paper's walk (the device's packet), then, beyond the paper, the same
-    grids of `SKIP_LAYOUTS` with empty-space skipping and by the slice walk."""
+    grids of `SKIP_LAYOUTS` with empty-space skipping and by the slice walk, and the two-level grid
+    by its slice walk in each packet size (which skips its empty top blocks itself and culls by
+    bounds: kernels/slices_two_level.h) where the section asks for slice walks."""
     out = [(layout, layout, TraceOptions()) for layout in render.layouts]
     for layout in (lay for lay in SKIP_LAYOUTS if lay in render.layouts):
         out += [(skip_variant(layout, b), layout, TraceOptions(skip=b)) for b in render.skip]
@@ -77,6 +79,11 @@ def variants(render) -> list[tuple[str, str, TraceOptions]]:
             for c in render.slice_culls
             for p in render.slice_packets
             for b in render.slices
+        ]
+    if "two_level" in render.layouts and render.slices:
+        out += [
+            (slices_variant("two_level", 0, p), "two_level", TraceOptions(traversal="slices", packet=p))
+            for p in render.slice_packets
         ]
     return out
 
