@@ -213,8 +213,11 @@ TUNINGS = {
     # (compute_offsets 27-56 ms at 8 items against 86-194 ms at 16-64). Again at 250-280 K
     # triangles (buddha, thai, lucy; `harness tune --device pocl,intel`, 3 rounds, busy machine):
     # packet 32-36 % of the one-ray speed, slice walk 66-84 %; compressed + rank builds at 8 items
-    # 1.4-2.7x faster than at 16 or 64.
-    "intel-cpu": Tuning("intel-cpu", tri_wg=8, dda_packet=1, slice_packet=8),
+    # 1.4-2.7x faster than at 16 or 64. FILLOFFSETS runs 16 items of 4 windows: alone on the full-size
+    # scans (interleaved, 5 rounds) 16x4 was the fastest shape on buddha, thai and lucy and 8x4 at
+    # 77-86 % of it; in whole builds (compressed + rank) 16x4 was at 97-100 % of the fastest variant on
+    # all three and 8x4 at 85 % on thai.
+    "intel-cpu": Tuning("intel-cpu", tri_wg=8, fill_shape=(16, 4), dda_packet=1, slice_packet=8),
     # A CPU runtime not measured here: the one-ray kernel, which any implicit vectoriser handles.
     "cpu": Tuning("cpu", dda_packet=1),
     # GPUs run one ray per work-item in wavefronts of 32-64 and want many items per group and

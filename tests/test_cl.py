@@ -86,6 +86,7 @@ def test_tuning_per_family_and_its_override(monkeypatch):
     pocl = _pick("pocl")
     assert tuning_for(pocl) == TUNINGS["pocl-cpu"] and TUNINGS["pocl-cpu"].dda_packet == 8
     assert TUNINGS["gpu"].dda_packet == 1 and TUNINGS["gpu"].fill_shape == (64, 16)
+    assert TUNINGS["intel-cpu"].fill_shape == (16, 4) and TUNINGS["pocl-cpu"].fill_shape == (8, 4)  # measured
     monkeypatch.setenv("GRIDBENCH_TUNING", "tri_wg=16, fill_shape=16x4,dda_packet=1")
     t = tuning_for(pocl)
     assert (t.tri_wg, t.fill_shape, t.dda_packet, t.family) == (16, (16, 4), 1, "pocl-cpu+env")
