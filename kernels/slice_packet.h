@@ -151,6 +151,41 @@ inline int3 tr_xyz(int K, int k, int u, int v) {
     return (int3)(K == 0 ? k : (K == 1 ? v : u), K == 0 ? u : (K == 1 ? k : v), K == 0 ? v : (K == 1 ? u : k));
 }
 
+/* The packet's frame, shared by both grids' slice walks: K, the dominant axis of its summed direction,
+ * U = K + 1 and V = K + 2 (mod 3); up when every live ray moves up along K (sK = 1), else down
+ * (sK = -1); per axis its cells (m), lower bound, cell size and 1 / cell size (lo, cs, iv); the lanes'
+ * origins and directions along the three axes and 1 / dK (0 on inactive lanes). */
+typedef struct {
+    int K, U, V, sK, mK, mU, mV;
+    bool up;
+    float loK, csK, ivK, loU, csU, ivU, loV, csV, ivV;
+    TRF oK, oU, oV, dK, dU, dV, idK;
+} tr_slice_frame;
+
+/* The frame of packet p; false when its live rays do not all move the same way along K (such a
+ * packet is traced one ray at a time, and f is then incomplete). */
+inline __attribute__((always_inline)) bool tr_slice_frame_of(const tr_slices *p, __global const float *restrict gp,
+                                                             int mx, int my, int mz, tr_slice_frame *f) {
+    float ax = tr_hsum(p->Dx), ay = tr_hsum(p->Dy), az = tr_hsum(p->Dz);
+    ax = ax < 0.0f ? -ax : ax, ay = ay < 0.0f ? -ay : ay, az = az < 0.0f ? -az : az;
+    const int K = (ax >= ay && ax >= az) ? 0 : (ay >= az ? 1 : 2), U = K == 2 ? 0 : K + 1, V = U == 2 ? 0 : U + 1;
+    TRF dK = tr_pickv(p->Dx, p->Dy, p->Dz, K);
+    bool up = !TR_ANY(p->Act & (dK <= 0.0f)), down = !TR_ANY(p->Act & (dK >= 0.0f));
+    if (!up && !down)
+        return false;
+    f->K = K, f->U = U, f->V = V, f->up = up, f->sK = up ? 1 : -1;
+    f->mK = K == 0 ? mx : (K == 1 ? my : mz), f->mU = U == 0 ? mx : (U == 1 ? my : mz);
+    f->mV = V == 0 ? mx : (V == 1 ? my : mz);
+    f->loK = gp[GP_TRACE_LO + K], f->csK = gp[GP_TRACE_CELL + K], f->ivK = gp[GP_TRACE_INV + K];
+    f->loU = gp[GP_TRACE_LO + U], f->csU = gp[GP_TRACE_CELL + U], f->ivU = gp[GP_TRACE_INV + U];
+    f->loV = gp[GP_TRACE_LO + V], f->csV = gp[GP_TRACE_CELL + V], f->ivV = gp[GP_TRACE_INV + V];
+    f->oK = tr_pickv(p->Ox, p->Oy, p->Oz, K), f->oU = tr_pickv(p->Ox, p->Oy, p->Oz, U);
+    f->oV = tr_pickv(p->Ox, p->Oy, p->Oz, V);
+    f->dK = dK, f->dU = tr_pickv(p->Dx, p->Dy, p->Dz, U), f->dV = tr_pickv(p->Dx, p->Dy, p->Dz, V);
+    f->idK = p->Act ? 1.0f / dK : (TRF)0.0f;
+    return true;
+}
+
 /* The first slice: the earliest entry slice of a live lane (walking up: the lowest). */
 inline __attribute__((always_inline)) int tr_slices_first(const tr_slices *p, TRF oK, TRF dK, float loK, float ivK,
                                                           int mK, bool up) {

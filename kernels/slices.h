@@ -73,30 +73,22 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
         return;
     tr_slices p;
     tr_slices_begin(&p, i0, n, org, dir, tmin, tmax, gp, mx, my, mz);
-    float ax = tr_hsum(p.Dx), ay = tr_hsum(p.Dy), az = tr_hsum(p.Dz);
-    ax = ax < 0.0f ? -ax : ax, ay = ay < 0.0f ? -ay : ay, az = az < 0.0f ? -az : az;
-    const int K = (ax >= ay && ax >= az) ? 0 : (ay >= az ? 1 : 2), U = K == 2 ? 0 : K + 1, V = U == 2 ? 0 : U + 1;
-    TRF dK = tr_pickv(p.Dx, p.Dy, p.Dz, K);
-    bool up = !TR_ANY(p.Act & (dK <= 0.0f)), down = !TR_ANY(p.Act & (dK >= 0.0f));
-    if (!up && !down) {
+    tr_slice_frame f;
+    if (!tr_slice_frame_of(&p, gp, mx, my, mz, &f)) {
         for (uint i = i0; i < n && i < i0 + (uint)TR_PACKET; i++)
             tr_trace_one(i, org, dir, tmin, tmax, gp, mx, my, mz, g0, g1, g2, L, tris, mb, rb, hit_t, hit_prim,
                          hit_u, hit_v, counters);
         return;
     }
-    const int sK = up ? 1 : -1;
-    const int mK = K == 0 ? mx : (K == 1 ? my : mz), mU = U == 0 ? mx : (U == 1 ? my : mz);
-    const int mV = V == 0 ? mx : (V == 1 ? my : mz);
-    const float loK = gp[GP_TRACE_LO + K], csK = gp[GP_TRACE_CELL + K], ivK = gp[GP_TRACE_INV + K];
-    const float loU = gp[GP_TRACE_LO + U], csU = gp[GP_TRACE_CELL + U], ivU = gp[GP_TRACE_INV + U];
-    const float loV = gp[GP_TRACE_LO + V], csV = gp[GP_TRACE_CELL + V], ivV = gp[GP_TRACE_INV + V];
+    const int K = f.K, U = f.U, V = f.V, sK = f.sK, mK = f.mK, mU = f.mU, mV = f.mV;
+    const bool up = f.up;
+    const float loK = f.loK, csK = f.csK, ivK = f.ivK, loU = f.loU, csU = f.csU, ivU = f.ivU;
+    const float loV = f.loV, csV = f.csV, ivV = f.ivV;
+    const TRF oK = f.oK, oU = f.oU, oV = f.oV, dK = f.dK, dU = f.dU, dV = f.dV, idK = f.idK;
 #if defined(TR_REFBOX)
     const float4 glo4 = (float4)(gp[GP_TRACE_LO], gp[GP_TRACE_LO + 1], gp[GP_TRACE_LO + 2], 0.0f);
     const float4 giv4 = (float4)(gp[GP_TRACE_INV], gp[GP_TRACE_INV + 1], gp[GP_TRACE_INV + 2], 0.0f);
 #endif
-    TRF oK = tr_pickv(p.Ox, p.Oy, p.Oz, K), oU = tr_pickv(p.Ox, p.Oy, p.Oz, U), oV = tr_pickv(p.Ox, p.Oy, p.Oz, V);
-    TRF dU = tr_pickv(p.Dx, p.Dy, p.Dz, U), dV = tr_pickv(p.Dx, p.Dy, p.Dz, V);
-    TRF idK = p.Act ? 1.0f / dK : (TRF)0.0f;
 
     const int kFirst = tr_slices_first(&p, oK, dK, loK, ivK, mK, up);
     __global const float4 *restrict tris4 = (__global const float4 *)tris;

@@ -146,30 +146,21 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
     tr_slices *p = &q.p;
     tr_slices_begin(p, i0, n, org, dir, tmin, tmax, gp, mx, my, mz);
     q.TopCells = 0, q.LeafCells = 0;
-    float ax = tr_hsum(p->Dx), ay = tr_hsum(p->Dy), az = tr_hsum(p->Dz);
-    ax = ax < 0.0f ? -ax : ax, ay = ay < 0.0f ? -ay : ay, az = az < 0.0f ? -az : az;
-    const int K = (ax >= ay && ax >= az) ? 0 : (ay >= az ? 1 : 2), U = K == 2 ? 0 : K + 1, V = U == 2 ? 0 : U + 1;
-    TRF dK = tr_pickv(p->Dx, p->Dy, p->Dz, K);
-    bool up = !TR_ANY(p->Act & (dK <= 0.0f)), down = !TR_ANY(p->Act & (dK >= 0.0f));
-    if (!up && !down) {
+    tr_slice_frame f;
+    if (!tr_slice_frame_of(p, gp, mx, my, mz, &f)) {
         for (uint i = i0; i < n && i < i0 + (uint)TR_PACKET; i++)
             tl_trace_one(i, org, dir, tmin, tmax, gp, mx, my, mz, g0, g1, g2, L, tris, mb, rb, hit_t, hit_prim,
                          hit_u, hit_v, counters);
         return;
     }
-    const int sK = up ? 1 : -1;
-    const int mK = K == 0 ? mx : (K == 1 ? my : mz), mU = U == 0 ? mx : (U == 1 ? my : mz);
-    const int mV = V == 0 ? mx : (V == 1 ? my : mz);
-    const float loK = gp[GP_TRACE_LO + K], csK = gp[GP_TRACE_CELL + K], ivK = gp[GP_TRACE_INV + K];
-    const float loU = gp[GP_TRACE_LO + U], csU = gp[GP_TRACE_CELL + U], ivU = gp[GP_TRACE_INV + U];
-    const float loV = gp[GP_TRACE_LO + V], csV = gp[GP_TRACE_CELL + V], ivV = gp[GP_TRACE_INV + V];
+    const int K = f.K, U = f.U, V = f.V, sK = f.sK, mK = f.mK, mU = f.mU, mV = f.mV;
+    const bool up = f.up;
+    const float loK = f.loK, csK = f.csK, ivK = f.ivK, loU = f.loU, csU = f.csU, ivU = f.ivU;
+    const float loV = f.loV, csV = f.csV, ivV = f.ivV;
+    const TRF oK = f.oK, oU = f.oU, oV = f.oV, dK = f.dK, dU = f.dU, dV = f.dV, idK = f.idK;
     const float lox = gp[GP_TRACE_LO], loy = gp[GP_TRACE_LO + 1], loz = gp[GP_TRACE_LO + 2];
     const float csx = gp[GP_TRACE_CELL], csy = gp[GP_TRACE_CELL + 1], csz = gp[GP_TRACE_CELL + 2];
     const float eU = csU * (1.0f / 64.0f), eV = csV * (1.0f / 64.0f);
-    TRF oK = tr_pickv(p->Ox, p->Oy, p->Oz, K), oU = tr_pickv(p->Ox, p->Oy, p->Oz, U);
-    TRF oV = tr_pickv(p->Ox, p->Oy, p->Oz, V);
-    TRF dU = tr_pickv(p->Dx, p->Dy, p->Dz, U), dV = tr_pickv(p->Dx, p->Dy, p->Dz, V);
-    TRF idK = p->Act ? 1.0f / dK : (TRF)0.0f;
     __global const uint *restrict TD = g0 + 1, *restrict LD = g0 + g0[0];
     __global const uint *restrict TR = g1 + 1, *restrict LR = g1 + g1[0];
     __global const uint *restrict TS = g2 + 1, *restrict LC = g2 + g2[0];

@@ -264,21 +264,27 @@ def test_slices_agree_with_embree_and_the_dda_walk(device, seed, block, packet, 
     np.testing.assert_allclose(first.t[both], dda.t[both], rtol=0, atol=1e-5 * diag)
 
 
+def opposite_ray_pairs(mesh, n: int, seed: int = 3) -> Rays:
+    """n pairs of rays from one point inside the mesh's box in opposite directions (so a packet of
+    them never moves one way along any axis), an eighth parallel to x and an eighth with a zero x,
+    some of those as -0.0."""
+    rng = np.random.default_rng(seed)
+    lo, hi = mesh.bounds
+    o = np.repeat(rng.uniform(lo, hi, (n, 3)), 2, axis=0)
+    d = rng.normal(size=(n, 3))
+    d[: n // 8, 1:] = -0.0
+    d[n // 8 : n // 4, 0] = 0.0
+    d = np.stack([d, -d], axis=1).reshape(-1, 3)
+    return Rays.checked(o.astype(np.float32), d.astype(np.float32))
+
+
 @pytest.mark.parametrize("block,packet,cull", [(0, 8, "bounds"), (4, 8, "bounds"), (4, 16, "bounds"), (4, 16, "boxes")])
 def test_slices_fallback_is_the_one_ray_walk(device, block, packet, cull):
     """Packets whose live rays move both ways along every axis are traced by tr_walk: bit for bit the
     one-ray kernel, counters included. The rays start inside the box (so all are live) in opposite
     pairs, some of them parallel to an axis or with -0.0 components."""
     mesh = random_soup(2)
-    rng = np.random.default_rng(3)
-    lo, hi = mesh.bounds
-    n = 4000
-    o = np.repeat(rng.uniform(lo, hi, (n, 3)), 2, axis=0)
-    d = rng.normal(size=(n, 3))
-    d[: n // 8, 1:] = -0.0
-    d[n // 8 : n // 4, 0] = 0.0
-    d = np.stack([d, -d], axis=1).reshape(-1, 3)
-    rays = Rays.checked(o.astype(np.float32), d.astype(np.float32))
+    rays = opposite_ray_pairs(mesh, 4000)
     grid = reference_grids(mesh)["compressed"]
     one = GridTracer(device, mesh, grid, TraceOptions(packet=1, skip=block)).trace(rays)
     sl = GridTracer(device, mesh, grid, TraceOptions(traversal="slices", packet=packet, skip=block, cull=cull)).trace(

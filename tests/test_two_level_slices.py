@@ -25,7 +25,7 @@ from harness.trace.tracer import GridTracer
 from tests.test_hard_cases import compare
 from tests.test_trace import random_rays
 from tests.test_trace import random_soup as independent_triangles
-from tests.test_trace_variants import FIELDS, bundled_rays, clustered_soup, same
+from tests.test_trace_variants import FIELDS, bundled_rays, clustered_soup, opposite_ray_pairs, same
 
 PACKETS = (8, 16)
 DEGENERATE = ("needles_slivers", "zero_area")  # as tests/test_two_level.py: only the walks compared there
@@ -119,15 +119,7 @@ def test_incoherent_packets_fall_back_to_the_one_ray_kernel(device, packet):
     """Packets whose live rays move both ways along every axis are traced by tl_walk: bit for bit
     the two-level one-ray kernel (DDA step), counters included."""
     mesh = independent_triangles(2)
-    rng = np.random.default_rng(3)
-    lo, hi = mesh.bounds
-    n = 3000
-    o = np.repeat(rng.uniform(lo, hi, (n, 3)), 2, axis=0)
-    d = rng.normal(size=(n, 3))
-    d[: n // 8, 1:] = -0.0
-    d[n // 8 : n // 4, 0] = 0.0
-    d = np.stack([d, -d], axis=1).reshape(-1, 3)
-    rays = Rays.checked(o.astype(np.float32), d.astype(np.float32))
+    rays = opposite_ray_pairs(mesh, 3000)
     two = build_grid(device, mesh, "two_level").grid
     got = _slices(device, mesh, two, packet, rays)
     ref = _one_ray(device, mesh, two, rays)
