@@ -12,6 +12,7 @@ thirty operations.
 from __future__ import annotations
 
 from harness.report import paper
+from harness.report.data import div_or_none
 from harness.report.html import esc, num, ratio, section, table
 from harness.report.sections import Ctx
 from harness.trace.peer import is_peer_variant
@@ -36,7 +37,7 @@ def counters(ctx: Ctx) -> str | None:
                 [
                     esc(paper.label(s)),
                     esc(v),
-                    num(rays / t / 1e6 if rays and t else None, 3, "M/s"),
+                    num(div_or_none(div_or_none(rays, t), 1e6), 3, "M/s"),
                     ratio(d.med("render", s, v, "peer_ratio")),
                     num(_top(d, s, v), 3),
                     *(num(d.med("render", s, v, m), 3) for m in COUNTERS[1:]),

@@ -124,6 +124,16 @@ def base_scene(scene: str) -> str:
     return scene.split("@", 1)[0]
 
 
+def sum_or_none(*values):
+    """The sum of medians, or None when any of them is missing from the run."""
+    return sum(values) if all(v is not None for v in values) else None
+
+
+def div_or_none(a, b):
+    """a / b of medians, or None when either is missing (or b is 0)."""
+    return a / b if a is not None and b else None
+
+
 def fps(frame_s: float | None) -> float | None:
     return 1.0 / frame_s if frame_s and frame_s > 0 else None
 

@@ -10,7 +10,7 @@ fastest Embree mode (paired frames). The counters section has its cells, entries
 from __future__ import annotations
 
 from harness.report import paper
-from harness.report.data import fastest_peer
+from harness.report.data import div_or_none, fastest_peer
 from harness.report.html import count, esc, mbytes, ms, num, ratio, section, table
 from harness.report.sections import Ctx
 from harness.trace.peer import is_peer_variant
@@ -19,12 +19,8 @@ LAYOUT = "two_level"
 PARTS = ("bits", "offsets", "cells", "references")
 
 
-def _div(a, b):
-    return a / b if a is not None and b else None
-
-
 def _mrays(d, s, v):
-    return _div(_div(d.med("render", s, v, "rays"), d.med("render", s, v, "trace_s")), 1e6)
+    return div_or_none(div_or_none(d.med("render", s, v, "rays"), d.med("render", s, v, "trace_s")), 1e6)
 
 
 def _structure_row(d, s) -> list[str]:
@@ -39,17 +35,17 @@ def _structure_row(d, s) -> list[str]:
         count(d.med("build", s, LAYOUT, "top_non_empty")),
         count(d.med("build", s, LAYOUT, "leaf_cells")),
         count(d.med("build", s, LAYOUT, "leaf_non_empty")),
-        num(_div(d.med("build", s, LAYOUT, "references"), tris), 3),
+        num(div_or_none(d.med("build", s, LAYOUT, "references"), tris), 3),
         num(d.med("build", s, "compressed", "references_per_triangle"), 3),
         *(mbytes(d.med("build", s, LAYOUT, f"bytes_{p}")) for p in PARTS),
         mbytes(mem),
-        num(_div(mem, tris), 3, "B"),
+        num(div_or_none(mem, tris), 3, "B"),
         mbytes(comp),
-        ratio(_div(mem, comp)),
+        ratio(div_or_none(mem, comp)),
         ms(t2),
-        num(_div(_div(tris, t2), 1e6), 3, "M/s"),
+        num(div_or_none(div_or_none(tris, t2), 1e6), 3, "M/s"),
         ms(t1),
-        ratio(_div(t2, t1)),
+        ratio(div_or_none(t2, t1)),
     ]
 
 
@@ -79,10 +75,10 @@ def _trace_rows(d, s) -> list[list[str]]:
                 esc(v),
                 num(m, 3, "M/s"),
                 num(paper_walk, 3, "M/s"),
-                ratio(_div(m, paper_walk)),
+                ratio(div_or_none(m, paper_walk)),
                 esc(best or "—"),
                 num(best_mrays, 3, "M/s"),
-                ratio(_div(m, best_mrays)),
+                ratio(div_or_none(m, best_mrays)),
                 ratio(d.med("render", s, v, "peer_ratio")),
                 esc(peer.removeprefix("embree-") if peer else "—"),
             ]

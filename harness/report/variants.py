@@ -17,17 +17,9 @@ buys over both.
 from __future__ import annotations
 
 from harness.report import paper
-from harness.report.data import fastest_peer
+from harness.report.data import div_or_none, fastest_peer, sum_or_none
 from harness.report.html import count, esc, mbytes, ms, num, ratio, section, table
 from harness.report.sections import Ctx
-
-
-def _sum(*values):
-    return sum(values) if all(v is not None for v in values) else None
-
-
-def _div(a, b):
-    return a / b if a is not None and b else None
 
 
 def variants(ctx: Ctx) -> str | None:
@@ -46,7 +38,7 @@ def variants(ctx: Ctx) -> str | None:
         fill = d.med("build", s, "compressed", "stage_fill_offsets_s")
         fill_other = d.med("build", s, ffd, "stage_fill_offsets_s")
         cpp = d.med("build", s, "cpp", "fill_offsets_s")
-        rank_fill = _sum(
+        rank_fill = sum_or_none(
             d.med("build", s, "rank", "stage_count_block_bits_s"), d.med("build", s, "rank", "stage_scan_block_bits_s")
         )
         best = min((v for v in (fill, fill_other, rank_fill) if v is not None), default=None)
@@ -61,22 +53,24 @@ def variants(ctx: Ctx) -> str | None:
                 mbytes(d.med("build", s, ffd, "bytes_total")),
                 ms(cpp),
                 ms(rank_fill),
-                ratio(_div(best, cpp)),
+                ratio(div_or_none(best, cpp)),
             ]
         )
         tris = d.med("build", s, "compressed", "triangles")
         comp, rank = d.med("build", s, "compressed", "build_total_s"), d.med("build", s, "rank", "build_total_s")
         frame, rank_frame = d.med("render", s, "compressed", "frame_s"), d.med("render", s, "rank", "frame_s")
         peer = fastest_peer(d, s)
-        embree = _sum(d.med("render", s, peer, "bvh_build_s"), d.med("render", s, peer, "trace_s")) if peer else None
+        embree = (
+            sum_or_none(d.med("render", s, peer, "bvh_build_s"), d.med("render", s, peer, "trace_s")) if peer else None
+        )
         ours = min(
             (
                 v
                 for v in (
-                    _sum(rank, rank_frame),
-                    _sum(comp, frame),
-                    _sum(comp, _best_frame(d, s, "compressed")),
-                    _sum(rank, _best_frame(d, s, "rank")),
+                    sum_or_none(rank, rank_frame),
+                    sum_or_none(comp, frame),
+                    sum_or_none(comp, _best_frame(d, s, "compressed")),
+                    sum_or_none(rank, _best_frame(d, s, "rank")),
                 )
                 if v is not None
             ),
@@ -85,13 +79,13 @@ def variants(ctx: Ctx) -> str | None:
         speed_rows.append(
             [
                 esc(paper.label(s)),
-                num(_div(_div(tris, comp), 1e6), 3, "M/s"),
-                num(_div(_div(tris, rank), 1e6), 3, "M/s"),
-                ms(_sum(comp, frame)),
-                ms(_sum(rank, rank_frame)),
+                num(div_or_none(div_or_none(tris, comp), 1e6), 3, "M/s"),
+                num(div_or_none(div_or_none(tris, rank), 1e6), 3, "M/s"),
+                ms(sum_or_none(comp, frame)),
+                ms(sum_or_none(rank, rank_frame)),
                 ms(embree),
                 esc(peer.removeprefix("embree-") if peer else "—"),
-                ratio(_div(embree, ours)),
+                ratio(div_or_none(embree, ours)),
             ]
         )
     order_name = ffd.removeprefix("compressed_")
@@ -164,7 +158,7 @@ def _slices_variants(d, s, layout: str) -> list[str]:
 def _frame_and_bits(d, s, v):
     """A variant's frame plus the build of its block bits and boxed references (part of its
     structure; none without skipping or boxes)."""
-    return _sum(
+    return sum_or_none(
         d.med("render", s, v, "frame_s"),
         d.med("render", s, v, "block_bits_s") or 0.0,
         d.med("render", s, v, "ref_boxes_s") or 0.0,
@@ -200,9 +194,9 @@ def skip_table(ctx: Ctx) -> str | None:
                         esc(paper.label(s)),
                         esc(layout),
                         esc(v.removeprefix(f"{layout}+skip")),
-                        num(_div(_div(rays, plain), 1e6), 3, "M/s"),
-                        num(_div(_div(rays, t), 1e6), 3, "M/s"),
-                        ratio(_div(plain, t)),
+                        num(div_or_none(div_or_none(rays, plain), 1e6), 3, "M/s"),
+                        num(div_or_none(div_or_none(rays, t), 1e6), 3, "M/s"),
+                        ratio(div_or_none(plain, t)),
                         num(d.med("render", s, layout, "cells_per_ray"), 3),
                         num(d.med("render", s, v, "cells_per_ray"), 3),
                         ms(d.med("render", s, v, "block_bits_s")),
@@ -257,10 +251,10 @@ def slices_table(ctx: Ctx) -> str | None:
                         count(packet),
                         esc(str(block) if block else "none"),
                         esc(cull),
-                        num(_div(_div(rays, plain), 1e6), 3, "M/s"),
-                        num(_div(_div(rays, best_skip), 1e6), 3, "M/s"),
-                        num(_div(_div(rays, t), 1e6), 3, "M/s"),
-                        ratio(_div(plain, t)),
+                        num(div_or_none(div_or_none(rays, plain), 1e6), 3, "M/s"),
+                        num(div_or_none(div_or_none(rays, best_skip), 1e6), 3, "M/s"),
+                        num(div_or_none(div_or_none(rays, t), 1e6), 3, "M/s"),
+                        ratio(div_or_none(plain, t)),
                         num(d.med("render", s, layout, "tris_per_ray"), 3),
                         num(d.med("render", s, v, "tris_per_ray"), 3),
                         num(d.med("render", s, v, "cells_per_ray"), 3),
