@@ -11,7 +11,7 @@
  * that needs macros, because a lane's suffix (.s0 .. .sf) cannot be a function argument. */
 #ifndef GRIDBENCH_LANES_H
 #define GRIDBENCH_LANES_H
-#include "counters.h"
+#include "hit_record.h"
 #include "intersect.h"
 #include "trace_math.h"
 
@@ -103,15 +103,9 @@ inline __attribute__((always_inline)) void tr_store_lanes(uint i0, uint n, TRI p
                                                           __global float *restrict hit_v,
                                                           __global uint *restrict counters) {
 #define TR_STORE_LANE(l, j)                                                                      \
-    if (i0 + j < n) {                                                                            \
-        uint i = i0 + j;                                                                         \
-        bool h = prim.s##l >= 0;                                                                 \
-        hit_t[i] = h ? t.s##l : TR_INF;                                                          \
-        hit_prim[i] = prim.s##l;                                                                 \
-        hit_u[i] = h ? u.s##l : 0.0f;                                                            \
-        hit_v[i] = h ? v.s##l : 0.0f;                                                            \
-        tr_store_counters(counters, i, cells.s##l, tests.s##l, leaves.s##l, entries.s##l);       \
-    }
+    if (i0 + j < n)                                                                              \
+        tr_store_record(i0 + j, prim.s##l, t.s##l, u.s##l, v.s##l, cells.s##l, tests.s##l, leaves.s##l, \
+                        entries.s##l, hit_t, hit_prim, hit_u, hit_v, counters);
     TR_SLANES(TR_STORE_LANE)
 #undef TR_STORE_LANE
 }

@@ -44,7 +44,7 @@
  * bits of its rectangle are all clear, the packet moves past the layer without a lookup.
  * A packet whose rays do not all move the same way along K (scattered rays, a ray parallel to
  * the slices) is traced one ray at a time by tr_walk, the one-ray DDA walk.
- * Counters per ray (counters.h): the cells looked up, the entries read and the triangles tested
+ * Counters per ray (hit_record.h): the cells looked up, the entries read and the triangles tested
  * (past the cull) while the ray was live; each lookup and test serves all live rays of the packet at once. The packet's state
  * is one tr_slices struct that the steps of slice_packet.h update (shared with the two-level grid's
  * slice walk, slices_two_level.h). */

@@ -69,7 +69,7 @@
  * A packet whose live rays do not all move the same way along K is traced one ray at a time by
  * tl_trace_one, bit for bit the two-level one-ray kernel (compiled with the DDA step, as the
  * one-level slice walk's fallback is). No boxed cull.
- * Counters per lane as slices.h counts them (counters.h): top cells and leaves looked up while the
+ * Counters per lane as slices.h counts them (hit_record.h): top cells and leaves looked up while the
  * lane was live (kept apart, TopCells and LeafCells: word 0 their sum, word 2 the leaves), entries
  * read and triangles tested (past the cull) while it was live; each lookup and test serves all live
  * lanes at once. */

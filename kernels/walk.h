@@ -6,7 +6,7 @@
  * any-hit walk of every secondary ray and the slice walk's fallback for incoherent packets. */
 #ifndef GRIDBENCH_WALK_H
 #define GRIDBENCH_WALK_H
-#include "counters.h"
+#include "hit_record.h"
 #include "dda.h"
 #include "intersect.h"
 #include "skip.h"
@@ -117,11 +117,8 @@ inline void tr_trace_one(uint i, __global const float *restrict org, __global co
     int prim = tr_walk(org[3 * i], org[3 * i + 1], org[3 * i + 2], dir[3 * i], dir[3 * i + 1],
                        dir[3 * i + 2], tmin[i], tmax[i], gp, mx, my, mz, g0, g1, g2, L, tris, mb, rb,
                        false, &t, &u, &v, &cells, &tests);
-    hit_t[i] = prim >= 0 ? t : TR_INF;
-    hit_prim[i] = prim;
-    hit_u[i] = prim >= 0 ? u : 0.0f;
-    hit_v[i] = prim >= 0 ? v : 0.0f;
-    tr_store_counters(counters, i, cells, tests, 0, tests); /* one entry read per test */
+    tr_store_record(i, prim, t, u, v, cells, tests, 0, tests, hit_t, hit_prim, hit_u, hit_v,
+                    counters); /* one entry read per test */
 }
 
 #endif

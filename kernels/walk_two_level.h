@@ -7,11 +7,11 @@
  * current leaf. Both levels are rank-stored; the host binds them as three arrays, each word 0 the
  * offset of the leaf half (tracer.py, TwoLevelLayout.device_arrays):
  *   g0 = [off, TD.., LD..]   g1 = [off, TR.., LR..]   g2 = [off, TS.., LC..]
- * Counters per ray (counters.h): cells looked up (top cells and leaves), of them the leaves, and
+ * Counters per ray (hit_record.h): cells looked up (top cells and leaves), of them the leaves, and
  * triangles tested (one per entry read). */
 #ifndef GRIDBENCH_WALK_TWO_LEVEL_H
 #define GRIDBENCH_WALK_TWO_LEVEL_H
-#include "counters.h"
+#include "hit_record.h"
 #include "dda.h"
 #include "intersect.h"
 #include "rank.h"
@@ -167,11 +167,7 @@ inline void tl_trace_one(uint i, __global const float *restrict org, __global co
     int prim = tl_walk(org[3 * i], org[3 * i + 1], org[3 * i + 2], dir[3 * i], dir[3 * i + 1], dir[3 * i + 2],
                        tmin[i], tmax[i], gp, mx, my, mz, g0, g1, g2, L, tris, mb, rb, &t, &u, &v, &cells, &tests,
                        &leaves);
-    hit_t[i] = prim >= 0 ? t : TR_INF;
-    hit_prim[i] = prim;
-    hit_u[i] = prim >= 0 ? u : 0.0f;
-    hit_v[i] = prim >= 0 ? v : 0.0f;
-    tr_store_counters(counters, i, cells, tests, leaves, tests);
+    tr_store_record(i, prim, t, u, v, cells, tests, leaves, tests, hit_t, hit_prim, hit_u, hit_v, counters);
 }
 
 #if !defined(TRAVERSAL_SLICES) /* the slice walk (slices_two_level.h) is trace_closest there */

@@ -20,7 +20,7 @@ experiment "render" (harness.experiments.frames), per scene:
                         frame_s (s, repeat i), rays (count), cells_per_ray (every level),
                         leaf_cells_per_ray (of them, a two-level grid's sub-grid cells),
                         entries_per_ray (read from L), loaded_per_ray (triangles read),
-                        tris_per_ray (triangles tested; all means per ray, kernels/counters.h),
+                        tris_per_ray (triangles tested; all means per ray, kernels/hit_record.h),
                         agreement (share of rays whose hit/miss and triangle equal Embree's),
                         max_t_diff_rel (largest |t - t_embree| / scene diagonal where ids differ),
                         peer_trace_s (s, repeat i: the fastest Embree mode traced right after frame i),

@@ -91,7 +91,7 @@ def variants(render) -> list[tuple[str, str, TraceOptions]]:
 def loaded_triangles(hits, options: TraceOptions) -> np.ndarray:
     """Triangles each ray's walk read from memory: the DDA walks and the slice walk's bounds cull
     read the triangle of every entry (to test it, or to bound it), the boxed cull only those it
-    keeps, which are the tested ones (kernels/counters.h has what the counters count)."""
+    keeps, which are the tested ones (kernels/hit_record.h has what the counters count)."""
     boxed = options.traversal == "slices" and options.cull == "boxes"
     return hits.tests if boxed else hits.entries
 

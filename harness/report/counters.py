@@ -3,7 +3,7 @@
 One row per scene and render variant (every layout, walk and packet of the run): its primary-ray
 speed, ours against the fastest Embree mode (paired frames), and the means per ray of the cells it
 looked up in the top (or only) grid and in a two-level grid's sub-grids, the reference entries it
-read, the triangles it loaded and those it tested (kernels/counters.h and
+read, the triangles it loaded and those it tested (kernels/hit_record.h and
 `harness.experiments.frames.loaded_triangles` say what each counts). A walk is as fast as these
 are small: a lookup is a few dependent loads, an entry one load, a triangle three and a test about
 thirty operations.

@@ -10,7 +10,7 @@ peer, all cores; default all 30). So the variant names, the timing loop and the 
 fastest Embree (the median of the paired per-frame ratios) are the report's. The benchmark adds
 each layout's OpenCL build time (one cold build, device time) and prints two tables: every Embree
 mode, then every traced variant with its counters per ray (top cells, leaf cells of a two-level
-grid, entries read, triangles loaded and tested: kernels/counters.h).
+grid, entries read, triangles loaded and tested: kernels/hit_record.h).
 """
 
 from __future__ import annotations

@@ -120,7 +120,7 @@ class Hits:
     prim: np.ndarray  # (N,) int32, -1 on a miss
     u: np.ndarray  # (N,) float32
     v: np.ndarray  # (N,) float32
-    # The grid tracer's counters per ray (kernels/counters.h); None for Embree's hits.
+    # The grid tracer's counters per ray (kernels/hit_record.h); None for Embree's hits.
     cells: np.ndarray | None = None  # (N,) uint32 cells looked up, at every level
     tests: np.ndarray | None = None  # (N,) uint32 triangles tested
     leaf_cells: np.ndarray | None = None  # (N,) uint32 of the cells, those of a two-level grid's sub-grids

@@ -44,7 +44,7 @@ from harness.trace.rays import Hits, Rays
 
 GRID_PARAMS = ("lo", "hi", "inv_cell", "cell")  # 3 float32 each, in this order (trace.cl GP_*)
 DEFAULT_LOCAL_SIZE = 64
-COUNTER_WORDS = 4  # per ray: cells, tests, leaf cells, entries read (kernels/counters.h TR_COUNTER_WORDS)
+COUNTER_WORDS = 4  # per ray: cells, tests, leaf cells, entries read (kernels/hit_record.h TR_COUNTER_WORDS)
 GUARD = 32  # guard words each side of an output buffer (sub-buffers start at 128-byte boundaries)
 GUARD_WORD = 0x7FC0DEAD  # a NaN pattern no kernel writes
 
