@@ -27,6 +27,7 @@ from pathlib import Path
 
 from harness import ROOT, limits, options
 from harness.errors import GridbenchError
+from harness.grids.layouts import layout_of
 from harness.trace.effects import Effects
 
 if typing.TYPE_CHECKING:
@@ -286,11 +287,14 @@ def load_config(path: str | Path) -> Config:
             declared = Effects.parse(s.effects).defines()
         except GridbenchError as exc:
             raise GridbenchError(f"{where}: scenes[{i}].effects: {exc}") from None
-        if declared and "two_level" in render.layouts:  # its tracer has no secondary rays (kernels/trace.cl)
-            raise GridbenchError(
-                f"{where}: scenes[{i}].effects = {list(s.effects)}: render.layouts names two_level, whose tracer "
-                "shades primary hits only (effects: diffuse)"
-            )
+        for layout in render.layouts:  # a layout's tracer refuses the effects its program lacks (two_level's)
+            try:
+                layout_of(layout).trace_options(options.TraceOptions(), declared)
+            except GridbenchError as exc:
+                raise GridbenchError(
+                    f"{where}: scenes[{i}].effects = {list(s.effects)}: render.layouts names {layout}, whose tracer "
+                    f"shades primary hits only (effects: diffuse): {exc}"
+                ) from None
         scenes.append(dataclasses.replace(s, name=_check_scene(where, f"scenes[{i}].name", s.name, path.parent)))
     names = [s.name for s in scenes]
     dupes = sorted({n for n in names if names.count(n) > 1})

@@ -20,7 +20,7 @@ from harness.results import row
 
 EXPERIMENT = "build"
 COUNTS = ("triangles", "vertices", "cells", "rows", "non_empty", "nh", "capacity", "references")
-TWO_LEVEL_COUNTS = ("top_non_empty", "leaf_cells", "leaf_non_empty", "references", "rho_leaf")
+TWO_LEVEL_COUNTS = ("top_non_empty", "leaf_cells", "leaf_non_empty", "references")
 
 
 def built_layouts(cfg) -> tuple[str, ...]:
@@ -90,6 +90,8 @@ def summary_rows(scene: str, s: dict) -> list[dict]:
     for key in TWO_LEVEL_COUNTS:
         if key in two:
             out.append(row(EXPERIMENT, scene, "two_level", key, two[key], "count"))
+    if "rho_leaf" in two:  # a density, not a count
+        out.append(row(EXPERIMENT, scene, "two_level", "rho_leaf", two["rho_leaf"], "ratio"))
     for axis, m in zip("xyz", two.get("top_resolution", ()), strict=False):
         out.append(row(EXPERIMENT, scene, "two_level", f"m{axis}", m, "count"))
     for axis, m in zip("xyz", s["resolution"], strict=False):
