@@ -32,6 +32,7 @@ from harness.errors import GridbenchError
 COLUMNS = ["experiment", "scene", "variant", "metric", "value", "unit", "repeat"]
 RESULTS = ROOT / "results"
 PARTIAL = ".partial"
+WALL_FILE = "wall.json"  # seconds per part of a run in progress (meta.json's wall_s when done)
 
 
 def row(experiment: str, scene: str, variant: str, metric: str, value, unit: str, repeat: int = 0) -> dict:
@@ -86,11 +87,24 @@ class Run:
         sweep reuses for a point that is a configured scene)."""
         return read_results(self.part_path(experiment, scene))
 
-    def write_part(self, experiment: str, scene: str, rows: list[dict]) -> None:
+    def write_part(self, experiment: str, scene: str, rows: list[dict], seconds: float | None = None) -> None:
+        """The part's rows; `seconds`, its wall time, goes to `wall.json` (meta's `wall_s` at the
+        end: where a run's minutes went, part by part, resumed parts included)."""
         df = pd.DataFrame(rows, columns=COLUMNS)
         path = self.part_path(experiment, scene)
         path.parent.mkdir(parents=True, exist_ok=True)
+        if seconds is not None:
+            self.add_wall(f"{experiment}/{scene}", seconds)
         _atomic_write(path, lambda p: df.to_csv(p, index=False))
+
+    def add_wall(self, key: str, seconds: float) -> None:
+        walls = self.walls()
+        walls[key] = round(walls.get(key, 0.0) + seconds, 2)
+        write_json(self.dir / WALL_FILE, walls)
+
+    def walls(self) -> dict[str, float]:
+        path = self.dir / WALL_FILE
+        return json.loads(path.read_text()) if path.exists() else {}
 
     def finish(self, meta: dict) -> Path:
         parts = sorted((self.dir / "parts").glob("*.csv"))
@@ -99,13 +113,15 @@ class Run:
         if df.empty:  # a run that measured nothing is not a result (and would make an empty baseline)
             raise GridbenchError(f"{self.dir}: the run measured no rows; it stays unfinished")
         _atomic_write(self.dir / "results.csv", lambda p: df.to_csv(p, index=False))
-        write_json(self.dir / "meta.json", dict(meta, status="complete", finished=time.strftime("%Y-%m-%dT%H:%M:%S%z")))
+        finished = time.strftime("%Y-%m-%dT%H:%M:%S%z")
+        write_json(self.dir / "meta.json", dict(meta, status="complete", finished=finished, wall_s=self.walls()))
         final = self.root / self.run_id
         if final.exists():
             raise GridbenchError(f"{final} already exists; refusing to overwrite another run")
         for p in parts:  # merged into results.csv; only an unfinished run needs them
             p.unlink()
         (self.dir / "parts").rmdir()
+        (self.dir / WALL_FILE).unlink(missing_ok=True)
         self.dir.rename(final)
         return final
 

@@ -410,3 +410,11 @@ def test_two_level_and_counters_sections(tmp_path):
     where = " ".join(text[text.rindex("Where the time goes") :].split())
     assert "Lucy two_level 0.205 M/s 0.500 × 6.00 8.00 5.00 5.00 5.00" in where  # top = 14 - 8 leaves
     assert "Lucy compressed 0.102 M/s 0.250 × 20.0 0 9.00 9.00 9.00" in where
+
+
+def test_wall_summary_adds_parts_up_per_measurement():
+    from harness.report.sections import wall_summary
+
+    walls = {"render/lucy": 600.0, "render/buddha": 120.0, "scene/lucy": 60.0, "build/lucy": 300.0}
+    assert wall_summary(walls) == "18.0 min: render 12.0 min, build 5.0 min, scenes 1.0 min"
+    assert wall_summary({}) == "—"

@@ -73,6 +73,21 @@ def _paper(text: str) -> str:
     return f'<span class="paper">{text}</span>'
 
 
+def wall_summary(walls: dict) -> str:
+    """'38.4 min: render 17.0 min, accuracy 9.1 min, ...' from meta's wall_s (seconds per part,
+    keyed 'measurement/scene'; 'scene/NAME' is a scene's generation or loading)."""
+    if not walls:
+        return "—"
+    per: dict[str, float] = {}
+    for key, seconds in walls.items():
+        what = key.split("/", 1)[0]
+        per[what] = per.get(what, 0.0) + float(seconds)
+    parts = ", ".join(
+        f"{'scenes' if k == 'scene' else k} {v / 60:.1f} min" for k, v in sorted(per.items(), key=lambda kv: -kv[1])
+    )
+    return f"{sum(per.values()) / 60:.1f} min: {parts}"
+
+
 def header(ctx: Ctx) -> str:
     tb, cfg, m = ctx.testbed, ctx.config, ctx.meta
     run = kv_table(
@@ -84,6 +99,7 @@ def header(ctx: Ctx) -> str:
             ("finished", esc(m.get("finished", "—"))),
             ("status", esc(m.get("status", "—"))),
             ("artefacts requested", esc(", ".join(m.get("artefacts", [])) or "—")),
+            ("wall time by measurement", esc(wall_summary(m.get("wall_s") or {}))),
         ]
     )
     pocl = tb.get("version_pocl-binary-distribution") or (
