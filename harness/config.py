@@ -5,7 +5,7 @@ Every table and key is checked: an unknown key, a wrong type or a value out of r
 GridbenchError naming the file, the dotted key and what is allowed. Unknown scenes and missing
 mesh files are caught here too, before anything runs.
 
-    [run]          name, device, repeats, frames, warmup
+    [run]          name, device, repeats, repeat_budget_s, frames, cpu_reference
     [grid]         rho, overlap, row_order
     [render]       size, layouts, embree_threads, embree_modes, skip, slices, slice_packets, slice_culls
     [[scenes]]     name (a stand-in or hard case, or a mesh file), scale, seed, label, effects
@@ -43,6 +43,7 @@ class RunSection:
     name: str = "run"
     device: str = ""  # OpenCL device spec; empty = PoCL CPU (or PYOPENCL_CTX)
     repeats: int = 5  # timed build repeats after one warm-up
+    repeat_budget_s: float = 0.0  # > 0: a build timing stops repeating once its runs took this long
     frames: int = 5  # timed frames after one warm-up frame
     cpu_reference: bool = True
 
@@ -158,6 +159,7 @@ POSITIVE = {
 # Upper bounds (harness.limits says where each comes from); every float must also be finite.
 BOUNDS = {
     "run.repeats": limits.check_repeats,
+    "run.repeat_budget_s": limits.check_budget,
     "run.frames": limits.check_repeats,
     "figure5.repeats": limits.check_repeats,
     "accuracy.frames": limits.check_repeats,

@@ -87,6 +87,12 @@ def check_repeats(what: str, n: int) -> int:
     return n
 
 
+def check_budget(what: str, seconds: float) -> float:
+    if seconds < 0:
+        raise GridbenchError(f"{what} must be 0 (every repeat) or a positive number of seconds, got {seconds}")
+    return seconds
+
+
 MAX_THREADS = 1024
 
 

@@ -56,3 +56,32 @@ def test_a_repeat_that_differs_raises_even_without_warm_up(monkeypatch):
     monkeypatch.setattr(timing, "build_grid", drifting)
     with pytest.raises(RuntimeError, match="repeated compressed builds differ"):
         timing.timed_build(device, random_soup(3), "compressed", 2, overlap="exact")
+
+
+def test_repeats_stop_at_the_budget_after_one_run_at_least():
+    more = timing.more_repeats
+    assert more(0, 0.0, 3) and more(2, 1e9, 3) and not more(3, 0.0, 3)  # no budget: every repeat
+    assert more(0, 0.0, 3, 60.0) and more(1, 43.0, 3, 60.0) and not more(2, 86.0, 3, 60.0)
+    assert not more(1, 86.0, 3, 60.0)  # one long run is the measurement
+    assert more(0, 0.0, 0, 60.0) and not more(1, 0.0, 0, 60.0)  # once, whatever the repeats
+
+
+def test_a_budgeted_build_and_fill_offsets_time_fewer_runs(device, monkeypatch):
+    from harness.grids import build as grid_build
+    from harness.grids.build import build_grid
+    from harness.grids.summary import cpu_fill_offsets_runs
+
+    mesh = random_soup(5)
+    timing.timed_build(device, mesh, "compressed", 1)  # the warm-up out of the way
+    calls = _counting_builds(monkeypatch)
+    assert len(timing.timed_build(device, mesh, "compressed", 4, budget_s=1e-9).stage_runs) == 1
+    assert len(calls) == 1
+    assert len(timing.timed_build(device, mesh, "compressed", 4, budget_s=1e9).stage_runs) == 4
+    grid = build_grid(device, mesh, "compressed").grid
+    time_fill_offsets(device, grid, 1)  # its warm-up
+    launches = []
+    real = grid_build.fill_offsets
+    monkeypatch.setattr(grid_build, "fill_offsets", lambda *a: launches.append(1) or real(*a))
+    assert len(time_fill_offsets(device, grid, 3, budget_s=1e-9)[2]) == 1 and len(launches) == 1
+    assert len(time_fill_offsets(device, grid, 3, "decreasing", budget_s=1e9)[2]) == 3
+    assert len(cpu_fill_offsets_runs(grid, 3, 1e-9)) == 1 and len(cpu_fill_offsets_runs(grid, 3)) == 3

@@ -39,6 +39,7 @@ def measure(ctx, scene) -> list[dict]:
         overlap=cfg.grid.overlap,
         row_order=cfg.grid.row_order,
         cpu_reference=cfg.run.cpu_reference,
+        budget_s=cfg.run.repeat_budget_s,
     )
     ctx.grids[scene.name] = grids
     return summary_rows(scene.name, summary) + row_order_rows(ctx, scene.name, grids["compressed"])
@@ -52,7 +53,8 @@ def row_order_rows(ctx, scene: str, grid) -> list[dict]:
     for order in ROW_ORDERS:
         if order == grid.row_order:
             continue
-        _, nh, secs = time_fill_offsets(ctx.device, grid, ctx.config.run.repeats, order)
+        run = ctx.config.run
+        _, nh, secs = time_fill_offsets(ctx.device, grid, run.repeats, order, run.repeat_budget_s)
         variant = f"compressed_{order}"
         out += [row(EXPERIMENT, scene, variant, "stage_fill_offsets_s", t, "s", i) for i, t in enumerate(secs)]
         out.append(row(EXPERIMENT, scene, variant, "nh", nh, "count"))

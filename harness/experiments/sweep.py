@@ -73,14 +73,14 @@ def measure_point(ctx, point: str) -> list[dict]:
         ctx.device, scene.mesh, "compressed", rho=cfg.grid.rho, overlap=cfg.grid.overlap, row_order=cfg.grid.row_order
     ).grid
     assert isinstance(grid, CompressedGrid)  # what the "compressed" layout builds
-    repeats = cfg.figure5.repeats
+    repeats, budget = cfg.figure5.repeats, cfg.run.repeat_budget_s
     out = [
         row(EXPERIMENT, point, "opencl", "fill_offsets_s", s, "s", i)
-        for i, s in enumerate(time_fill_offsets(ctx.device, grid, repeats)[2])
+        for i, s in enumerate(time_fill_offsets(ctx.device, grid, repeats, budget_s=budget)[2])
     ]
     out += [
         row(EXPERIMENT, point, "cpp", "fill_offsets_s", s, "s", i)
-        for i, s in enumerate(cpu_fill_offsets_runs(grid, repeats))
+        for i, s in enumerate(cpu_fill_offsets_runs(grid, repeats, budget))
     ]
     geom = grid.geometry
     for metric, value in (

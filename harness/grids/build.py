@@ -19,6 +19,7 @@ buffer. Reference totals above 2^32 - 1 are rejected before L is allocated.
 
 from __future__ import annotations
 
+import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -218,10 +219,11 @@ def fill_offsets(
 
 
 def time_fill_offsets(
-    dev: Device, grid: CompressedGrid, repeats: int, row_order: str | None = None
+    dev: Device, grid: CompressedGrid, repeats: int, row_order: str | None = None, budget_s: float = 0.0
 ) -> tuple[np.ndarray, int, list[float]]:
     """FILLOFFSETS alone on a built grid's D, in the grid's row order or another one:
-    (O, NH, device seconds per repeat, after one warm-up the first time on this device). Every
+    (O, NH, device seconds per repeat, after one warm-up the first time on this device; fewer
+    repeats once they took `budget_s`, `timing.more_repeats`). Every
     repeat must give the same O and NH, and in the grid's own order they must be the grid's (the
     figure 5 sweep and the row order variant time only this stage)."""
     if repeats < 1:
@@ -231,9 +233,13 @@ def time_fill_offsets(
     D = dev.buffer(grid.D, cl.mem_flags.READ_ONLY)
     order = row_order_permutation(grid.D, grid.geometry.res, order_name)
     expect = (grid.O, grid.nh) if order_name == grid.row_order else None
-    out = []
+    from harness.grids.timing import more_repeats
+
+    out: list[float] = []
     warmup = dev.needs_warmup(("fill_offsets", grid.overlap))
-    for i in range(repeats + int(warmup)):
+    for i in itertools.count():
+        if (i or not warmup) and not more_repeats(len(out), sum(out), repeats, budget_s):
+            break
         times = StageTimes()
         O_buf, nh, _ = fill_offsets(dev, prog, D, grid.geometry.res, grid.non_empty, order, times)
         O = dev.read(O_buf, grid.geometry.rows)

@@ -14,18 +14,22 @@ from harness.cl import Device
 from harness.grids.build import DeviceMesh, row_order_permutation
 from harness.grids.layouts import ALL_LAYOUTS, CompressedGrid, layout_of
 from harness.grids.memory import total
-from harness.grids.timing import stats, timed_build
+from harness.grids.timing import more_repeats, stats, timed_build
 from harness.scenes.mesh import Mesh
 
 
-def cpu_fill_offsets_runs(grid: CompressedGrid, repeats: int) -> list[float]:
-    """Seconds of each timed run of the C++ reference on the grid's D (after one warm-up run);
-    raises if its O or NH differ from the OpenCL build's."""
+def cpu_fill_offsets_runs(grid: CompressedGrid, repeats: int, budget_s: float = 0.0) -> list[float]:
+    """Seconds of each timed run of the C++ reference on the grid's D (after one warm-up run;
+    fewer runs once they took `budget_s`, `timing.more_repeats`); raises if its O or NH differ
+    from the OpenCL build's."""
     from harness.grids.cpu_reference import cpu_fill_offsets
 
     geom = grid.geometry
     order = row_order_permutation(grid.D, geom.res, grid.row_order)
-    runs = [cpu_fill_offsets(grid.D, geom.res, order) for _ in range(max(1, repeats) + 1)][1:]
+    cpu_fill_offsets(grid.D, geom.res, order)  # warm-up
+    runs = []
+    while more_repeats(len(runs), sum(r.seconds for r in runs), repeats, budget_s):
+        runs.append(cpu_fill_offsets(grid.D, geom.res, order))
     got = runs[-1]
     if not (np.array_equal(got.O, grid.O) and got.nh == grid.nh):
         raise RuntimeError(f"C++ and OpenCL FILLOFFSETS disagree (NH {got.nh} vs {grid.nh})")
@@ -42,12 +46,14 @@ def summarize_build(
     overlap: str = "exact",
     row_order: str = "increasing",
     cpu_reference: bool = True,
+    budget_s: float = 0.0,
 ) -> tuple[dict, dict]:
-    """(summary dict, {layout: grid}) for one mesh."""
+    """(summary dict, {layout: grid}) for one mesh; `budget_s`: each timing's repeat budget
+    (`timing.more_repeats`)."""
     dmesh = DeviceMesh(device, mesh)
     grids, stages, runs = {}, {}, {}
     for layout in layouts:  # the row order is the compressed build's; the other layouts ignore it
-        tb = timed_build(device, dmesh, layout, repeats, rho=rho, overlap=overlap, row_order=row_order)
+        tb = timed_build(device, dmesh, layout, repeats, budget_s, rho=rho, overlap=overlap, row_order=row_order)
         grids[layout], stages[layout] = tb.grid, tb.stage_stats()
         runs[layout] = {stage: [run[stage] for run in tb.stage_runs] for stage in tb.stage_runs[0]}
         runs[layout]["build_total"] = [sum(run.values()) for run in tb.stage_runs]
@@ -96,6 +102,6 @@ def summarize_build(
     if "compressed" in memory:
         out["uncompressed_over_compressed"] = total(memory["uncompressed"]) / total(memory["compressed"])
         if cpu_reference:
-            out["cpu_fill_offsets_runs"] = cpu_fill_offsets_runs(grids["compressed"], repeats)
+            out["cpu_fill_offsets_runs"] = cpu_fill_offsets_runs(grids["compressed"], repeats, budget_s)
             out["cpu_fill_offsets"] = stats(out["cpu_fill_offsets_runs"])
     return out, grids

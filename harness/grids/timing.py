@@ -1,5 +1,10 @@
 """Timed repeated builds: warm up, repeat, check that every repeat built the same grid.
 
+A measurement repeats `repeats` times, or fewer where a repeat budget is set (`run.repeat_budget_s`,
+`more_repeats`): once its runs have taken that long it stops, after one run at least, since a run
+of a minute or more already averages the machine's short-term noise and the further repeats of
+Lucy's slowest stages were minutes of `make reproduce` that bought no precision.
+
 PoCL compiles each (kernel, local size) pair at its first launch, so the first build of a layout
 with given options on a device is a warm-up and is not reported; later scenes launch the same
 kernels, already compiled, so they are timed from their first build (`Device.needs_warmup`;
@@ -18,6 +23,12 @@ from harness.cl import Device
 from harness.grids.build import BuildResult, DeviceMesh, build_grid
 from harness.grids.layouts import layout_of
 from harness.scenes.mesh import Mesh
+
+
+def more_repeats(done: int, spent_s: float, repeats: int, budget_s: float = 0.0) -> bool:
+    """Whether a timed measurement runs again after `done` runs that took `spent_s` seconds: up to
+    `repeats`, at least once, and (with `budget_s` > 0) only while the runs so far took less."""
+    return done < max(1, repeats) and (done == 0 or budget_s <= 0 or spent_s < budget_s)
 
 
 def stats(values) -> dict[str, float]:
@@ -60,15 +71,20 @@ def _list_sums(grid) -> np.ndarray:
 
 
 def timed_build(
-    device: Device, mesh: Mesh | DeviceMesh, layout: str = "compressed", repeats: int = 5, **options
+    device: Device,
+    mesh: Mesh | DeviceMesh,
+    layout: str = "compressed",
+    repeats: int = 5,
+    budget_s: float = 0.0,
+    **options,
 ) -> TimedBuild:
     dmesh = mesh if isinstance(mesh, DeviceMesh) else DeviceMesh(device, mesh)
     first = None
     if device.needs_warmup(("build", layout, tuple(sorted(options.items())))):
         first = build_grid(device, dmesh, layout, **options)  # kernel compilation per local size
     runs = []
-    for _ in range(max(1, repeats)):  # one timed build at least, so `last` is always a build
-        last = build_grid(device, dmesh, layout, **options)
+    while more_repeats(len(runs), sum(sum(r.values()) for r in runs), repeats, budget_s):
+        last = build_grid(device, dmesh, layout, **options)  # one at least, so `last` is a build
         first = first or last
         if not _same_grid(first.grid, last.grid):
             raise RuntimeError(f"{dmesh.mesh.name}: repeated {layout} builds differ (non-deterministic kernel)")
