@@ -22,12 +22,12 @@ def cpu_fill_offsets_runs(grid: CompressedGrid, repeats: int, budget_s: float = 
     """Seconds of each timed run of the C++ reference on the grid's D (after one warm-up run;
     fewer runs once they took `budget_s`, `timing.more_repeats`); raises if its O or NH differ
     from the OpenCL build's."""
-    from harness.grids.cpu_reference import cpu_fill_offsets
+    from harness.grids.cpu_reference import FillOffsetsResult, cpu_fill_offsets
 
     geom = grid.geometry
     order = row_order_permutation(grid.D, geom.res, grid.row_order)
     cpu_fill_offsets(grid.D, geom.res, order)  # warm-up
-    runs = []
+    runs: list[FillOffsetsResult] = []
     while more_repeats(len(runs), sum(r.seconds for r in runs), repeats, budget_s):
         runs.append(cpu_fill_offsets(grid.D, geom.res, order))
     got = runs[-1]

@@ -82,8 +82,8 @@ def timed_build(
     first = None
     if device.needs_warmup(("build", layout, tuple(sorted(options.items())))):
         first = build_grid(device, dmesh, layout, **options)  # kernel compilation per local size
-    runs = []
-    while more_repeats(len(runs), sum(sum(r.values()) for r in runs), repeats, budget_s):
+    runs: list[dict[str, float]] = []
+    while more_repeats(len(runs), sum(float(sum(r.values())) for r in runs), repeats, budget_s):
         last = build_grid(device, dmesh, layout, **options)  # one at least, so `last` is a build
         first = first or last
         if not _same_grid(first.grid, last.grid):
