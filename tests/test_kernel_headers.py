@@ -47,6 +47,7 @@ HEADERS = {
     "ref_boxes.h": (SLICES, ""),
     "lanes.h": (SLICES, ""),
     "intersect_lanes.h": (SLICES, ""),
+    "dda_lanes.h": (DDA_PACKET, ""),
     "packet_dda.h": (DDA_PACKET, ""),
     "slices.h": (SLICES, ""),
     "slice_packet.h": (SLICES, ""),
