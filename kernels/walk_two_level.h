@@ -170,7 +170,7 @@ inline void tl_trace_one(uint i, __global const float *restrict org, __global co
     tr_store_record(i, prim, t, u, v, cells, tests, leaves, tests, hit_t, hit_prim, hit_u, hit_v, counters);
 }
 
-#if !defined(TRAVERSAL_SLICES) /* the slice walk (slices_two_level.h) is trace_closest there */
+#if !defined(TR_PACKET) /* the packets (slices_two_level.h, packet_two_level.h) are trace_closest there */
 /* One ray per work-item over the two-level grid. */
 __kernel void trace_closest(__global const float *restrict org, __global const float *restrict dir,
                             __global const float *restrict tmin, __global const float *restrict tmax, uint n,

@@ -28,6 +28,12 @@ TWO_LEVEL_SLICES = {
     "TRAVERSAL_SLICES": True,
     "TR_PACKET": 8,
 }
+TWO_LEVEL_PACKET = {
+    **{k: v for k, v in TRACE.items() if k not in ("LAYOUT_COMPRESSED", "TR_SKIP")},
+    "LAYOUT_TWO_LEVEL": True,
+    "TRAVERSAL_ROBUST": True,
+    "TR_PACKET": 8,
+}
 BUILD = {"OVERLAP_EXACT": True}
 # header: (defines, text the including file puts before it); a header not listed gets DEFAULT
 DEFAULT = ({**TRACE, **BUILD, "TRAVERSAL_DDA": True}, "")
@@ -49,6 +55,7 @@ HEADERS = {
     "intersect_lanes.h": (SLICES, ""),
     "dda_lanes.h": (DDA_PACKET, ""),
     "packet_dda.h": (DDA_PACKET, ""),
+    "packet_two_level.h": (TWO_LEVEL_PACKET, ""),
     "slices.h": (SLICES, ""),
     "slice_packet.h": (SLICES, ""),
     "slices_two_level.h": (TWO_LEVEL_SLICES, ""),

@@ -441,11 +441,10 @@ def test_tracer_counters_are_the_reference_walks(device):
 def test_tracer_refuses_what_its_kernel_lacks(device):
     mesh = SCENES[0]
     grid = build_grid(device, mesh, "two_level").grid
-    for options, what in (  # the slice walk's refusals: tests/test_two_level_slices.py
-        (TraceOptions(packet=8), "packet 8"),
+    for options, what in (  # the slice walk's, the packet's: tests/test_two_level_slices.py, test_two_level_packet.py
         (TraceOptions(skip=4), "skip 4"),
     ):
-        with pytest.raises(GridbenchError, match=f"one-ray DDA walk or the slice walk without effects: not {what}"):
+        with pytest.raises(GridbenchError, match=f"or the slice walk, without skipping or effects: not {what}"):
             GridTracer(device, mesh, grid, options)
     with pytest.raises(GridbenchError, match="not EFFECT_SHADOWS"):
         GridTracer(device, mesh, grid, defines={"EFFECT_SHADOWS": True})

@@ -230,9 +230,8 @@ def test_the_layout_refuses_what_its_slice_walk_lacks(device):
     for options, what in (
         (TraceOptions(traversal="slices", packet=8, skip=4), "skip 4"),
         (TraceOptions(traversal="slices", packet=16, cull="boxes"), "cull boxes"),
-        (TraceOptions(packet=8), "packet 8"),
     ):
-        with pytest.raises(GridbenchError, match=f"the slice walk without effects: not {what}"):
+        with pytest.raises(GridbenchError, match=f"the slice walk, without skipping or effects: not {what}"):
             GridTracer(device, mesh, grid, options)
     with pytest.raises(GridbenchError, match="not EFFECT_SHADOWS"):
         GridTracer(device, mesh, grid, TraceOptions(traversal="slices", packet=8), defines={"EFFECT_SHADOWS": True})

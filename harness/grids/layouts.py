@@ -446,15 +446,16 @@ class TwoLevelLayout(Layout):
         )
 
     def trace_options(self, options, defines):
-        """One ray per work-item on the DDA walks (kernels/walk_two_level.h), or the slice walk over
-        both levels (kernels/slices_two_level.h, 8 or 16 rays per work-item, the bounds cull);
-        primary rays only: no skip option (the slice walk passes empty blocks of top cells by its own
-        bits, `trace_block_bits`), no boxed cull, no effects."""
+        """The DDA walks (dda, robust) one ray per work-item (kernels/walk_two_level.h) or 8 in float8
+        lanes (packet 8, kernels/packet_two_level.h, hits and counters bit for bit the one-ray
+        walk's), or the slice walk over both levels (kernels/slices_two_level.h, 8 or 16 rays per
+        work-item, the bounds cull); primary rays only: no skip option (the slice walk passes empty
+        blocks of top cells by its own bits, `trace_block_bits`), no boxed cull, no effects. A DDA
+        walk without a packet named gets one ray per work-item."""
         import dataclasses
 
         slices = options.traversal == "slices"
         what = [
-            f"packet {options.packet}" if not slices and options.packet not in (None, 1) else "",
             f"skip {options.skip}" if options.skip else "",
             f"cull {options.cull}" if options.cull != "bounds" else "",
             ", ".join(k for k in defines if k.startswith("EFFECT_")),
@@ -462,9 +463,10 @@ class TwoLevelLayout(Layout):
         if any(what):
             lacks = "; ".join(w for w in what if w)
             raise GridbenchError(
-                f"the two_level layout's tracer is the one-ray DDA walk or the slice walk without effects: not {lacks}"
+                "the two_level layout's tracer is the DDA walk (one ray or 8 lanes) or the slice walk, "
+                f"without skipping or effects: not {lacks}"
             )
-        return options if slices else dataclasses.replace(options, packet=1)
+        return options if slices or options.packet is not None else dataclasses.replace(options, packet=1)
 
     def trace_defines(self, grid):
         from harness.grids.two_level import TOP_SKIP_LOG2
