@@ -190,7 +190,9 @@ class Tuning:
     tri_wg: work-group of the build's data-parallel kernels (per triangle, scan chunks);
     fill_shape: FILLOFFSETS (work-items, 64-offset windows per item and round);
     trace_local: work-group of the trace and shading kernels;
-    dda_packet: rays per work-item of the mt + dda trace (8: float8 lanes, 1: one ray);
+    dda_packet: rays per work-item of the DDA walks (dda, robust) on every layout, the two-level
+        grid's included (8: float8 lanes, 1: one ray; the two-level packet was measured on PoCL
+        only, elsewhere it follows the one-level grids' choice);
     slice_packet: rays per packet of the slice walk when none is named (8 or 16)."""
 
     family: str
@@ -204,7 +206,10 @@ class Tuning:
 TUNINGS = {
     # PoCL vectorises across work-items only for groups of 8 or more and cannot vectorise the
     # walk, so the trace runs 8 rays per item in float8 lanes (buddha stand-in: 1.6-1.8x the one-ray
-    # kernel); it runs a group's items one after another, so FILLOFFSETS uses 8 items.
+    # kernel); it runs a group's items one after another, so FILLOFFSETS uses 8 items. The two-level
+    # grid's packet (kernels/packet_two_level.h) likewise: 1.17-1.84x its one-ray walk on lucy 0.1,
+    # 1.35-1.75x on conference 1.0 (512^2 primary rays, medians of 7-11 interleaved frames, five runs
+    # of one process each, 2 cores shared with another benchmark).
     "pocl-cpu": Tuning("pocl-cpu"),
     # Intel's CPU runtime vectorises implicitly, 16 work-items wide, and does it well for the
     # one-ray walk but badly for the explicit float8 packet (buddha 0.1, 512^2, one process:

@@ -450,11 +450,10 @@ class TwoLevelLayout(Layout):
         lanes (packet 8, kernels/packet_two_level.h, hits and counters bit for bit the one-ray
         walk's), or the slice walk over both levels (kernels/slices_two_level.h, 8 or 16 rays per
         work-item, the bounds cull); primary rays only: no skip option (the slice walk passes empty
-        blocks of top cells by its own bits, `trace_block_bits`), no boxed cull, no effects. A DDA
-        walk without a packet named gets one ray per work-item."""
-        import dataclasses
-
-        slices = options.traversal == "slices"
+        blocks of top cells by its own bits, `trace_block_bits`), no boxed cull, no effects. Without
+        a packet named a walk gets the device's, as on the one-level grids (`TraceOptions.on_device`,
+        `harness.cl.Tuning.dda_packet`: 8 lanes on PoCL, where the packet measured 1.2-1.8 x the
+        one-ray walk, `harness.cl.TUNINGS`)."""
         what = [
             f"skip {options.skip}" if options.skip else "",
             f"cull {options.cull}" if options.cull != "bounds" else "",
@@ -466,7 +465,7 @@ class TwoLevelLayout(Layout):
                 "the two_level layout's tracer is the DDA walk (one ray or 8 lanes) or the slice walk, "
                 f"without skipping or effects: not {lacks}"
             )
-        return options if slices or options.packet is not None else dataclasses.replace(options, packet=1)
+        return options
 
     def trace_defines(self, grid):
         from harness.grids.two_level import TOP_SKIP_LOG2
