@@ -8,10 +8,11 @@ and the rank layout's block size `RANK_W`), those of its `harness.options.TraceO
 header per walk) without touching the host. Grid arrays are bound as (g0, g1, g2, L), the layout's
 `device_arrays`: compressed (D, O, H, L), uncompressed (cells as M x 2 pairs, -, -, L), compact
 (M + 1 offsets), rank (D, R, C, L), two_level (TD + LD, TR + LR, TS + LC, L: each pair one array, word
-0 the offset of its leaf half; `Layout.trace_options` makes its walk the one-ray DDA,
-kernels/walk_two_level.h, or the slice walk over both levels, kernels/slices_two_level.h, and refuses
-DDA packets, skipping, the boxes cull and effects, which its program lacks); the mesh as the flat
-triangle array `tris` (`flat_triangles`), which the shading kernels read too; then the tracer's own
+0 the offset of its leaf half; `Layout.trace_options` makes its walk the DDA walk, one ray per
+work-item, kernels/walk_two_level.h, or 8 in float8 lanes, kernels/packet_two_level.h, or the slice
+walk over both levels, kernels/slices_two_level.h, and refuses skipping, the boxes cull and effects,
+which its programs lack); the mesh as the flat triangle array `tris` (`flat_triangles`), which the
+shading kernels read too; then the tracer's own
 set-up, the block bits of empty-space skipping (`mb`; for the two-level slice walk its top grid's,
 made on the host by `Layout.trace_block_bits`) and the slice walk's boxed references (`rb`, cull
 "boxes"), each a dummy of a word or two when not compiled in.
@@ -19,8 +20,9 @@ made on the host by `Layout.trace_block_bits`) and the slice walk's boxed refere
 `trace` uploads rays, launches one 1D kernel with a fixed work-group size (PoCL vectorises only
 work-groups of 8 or more; 64 measured best) under a stable stage name, and reads the hit records.
 For dda and robust `trace_closest` is the packet kernel (`packet` = 8 rays per work-item in float8
-lanes, hits bit for bit those of the one-ray kernel, which `packet=1` selects), for every
-intersection test; traversal `slices` is the 8- or 16-ray slice walk of kernels/slices.h (the same closest
+lanes, hits and counters bit for bit those of the one-ray kernel, which `packet=1` selects;
+kernels/packet_dda.h, on the two-level grid kernels/packet_two_level.h), for every intersection
+test; traversal `slices` is the 8- or 16-ray slice walk of kernels/slices.h (the same closest
 hits up to rounding and shared-edge ties; packets that are not coherent fall back to the one-ray
 walk), culling a cell's triangles by their bounds or by boxed references, for every test too.
 Equal t resolves to the smaller triangle id on every walk, so hits do not depend on the order of
