@@ -3,7 +3,13 @@
 from harness.cli import main
 
 
-def test_benchmark_prints_the_render_experiments_variants(capsys):
+def test_benchmark_prints_the_render_experiments_variants(capsys, monkeypatch):
+    import harness.trace.tracer as tracer
+
+    meshes, grids = [], []
+    real_tris, real_params = tracer.flat_triangles, tracer.tracer_grid_params
+    monkeypatch.setattr(tracer, "flat_triangles", lambda mesh: meshes.append(mesh) or real_tris(mesh))
+    monkeypatch.setattr(tracer, "tracer_grid_params", lambda geom: grids.append(geom) or real_params(geom))
     argv = [
         "benchmark",
         "--scenes",
@@ -29,6 +35,9 @@ def test_benchmark_prints_the_render_experiments_variants(capsys):
         "16c-fast-medium",
     ]
     assert main(argv) == 0
+    # the render experiment's variants share their uploads: the triangles once, each grid once
+    # (two_level's top grid has a geometry of its own), not once per variant
+    assert len(meshes) == 1 and len(grids) == 3
     out = capsys.readouterr().out
     assert "failed" not in out
     rows = {line.split()[2]: line.split() for line in out.splitlines() if line.startswith("buddha ")}

@@ -96,17 +96,26 @@ def loaded_triangles(hits, options: TraceOptions) -> np.ndarray:
     return hits.tests if boxed else hits.entries
 
 
-def _frames(ctx, scene, variant: str, grid, options: TraceOptions, reference, peer, occluded=None):
+def _frames(ctx, scene, variant: str, grid, options: TraceOptions, reference, peer, occluded=None, shared=None):
     """Rows of one traced variant: agreement with Embree, counters, frame and stage times, each
     frame paired with a trace of the fastest Embree mode (`peer`: a callable timing one trace)
     and, for each declared effect, with Embree's occlusion queries on the frame's own shadow or AO
-    rays (`occluded(kind, rays)`: a callable timing them; rows peer_occluded_<shadow|ao>_s)."""
+    rays (`occluded(kind, rays)`: a callable timing them; rows peer_occluded_<shadow|ao>_s).
+    `shared`: the device buffers of the variants of the same grid (GridTracer's `shared`)."""
     from harness.trace.oracle import agreement
     from harness.trace.shading import Renderer
 
     cfg, name = ctx.config, scene.name
     r = Renderer(
-        ctx.device, scene.mesh, grid, scene.camera, scene.light, scene.effects, cfg.render.size, options=options
+        ctx.device,
+        scene.mesh,
+        grid,
+        scene.camera,
+        scene.light,
+        scene.effects,
+        cfg.render.size,
+        options=options,
+        shared=shared,
     )
     first = r.render()
     ours = first.hits.take(r.order)  # back to the tile order Embree traced
@@ -193,9 +202,20 @@ def measure(ctx, scene) -> list[dict]:
     reference = EmbreeOracle(scene.mesh).trace(rays, threads=max(cfg.render.embree_threads))
     grids = grids_for(ctx, scene)
     occlusion = _FastestOcclusion(peers, best, name, cfg.run.frames)
-    for variant, layout, options in variants(cfg.render):
+    # One upload of the triangles for every variant and of each grid for the variants that trace
+    # it (Lucy: 1 GB of triangles and up to 1.1 GB of cells, which each of 18 variants uploaded),
+    # a grid's buffers released after its last variant.
+    todo = variants(cfg.render)
+    last = {layout: i for i, (_, layout, _) in enumerate(todo)}
+    tris: dict = {}
+    uploads: dict[str, dict] = {}
+    for i, (variant, layout, options) in enumerate(todo):
         peer = functools.partial(peers.time, best, rays)  # the fastest mode on the frame's rays
-        out += _frames(ctx, scene, variant, grids[layout], options, reference, peer, occlusion)
+        shared = uploads.setdefault(layout, dict(tris))
+        out += _frames(ctx, scene, variant, grids[layout], options, reference, peer, occlusion, shared)
+        tris.setdefault("tris", shared["tris"])
+        if last[layout] == i:
+            del uploads[layout]
     return out + occlusion.rows
 
 
