@@ -85,3 +85,24 @@ def test_a_budgeted_build_and_fill_offsets_time_fewer_runs(device, monkeypatch):
     assert len(time_fill_offsets(device, grid, 3, budget_s=1e-9)[2]) == 1 and len(launches) == 1
     assert len(time_fill_offsets(device, grid, 3, "decreasing", budget_s=1e9)[2]) == 3
     assert len(cpu_fill_offsets_runs(grid, 3, 1e-9)) == 1 and len(cpu_fill_offsets_runs(grid, 3)) == 3
+
+
+@pytest.mark.parametrize("layout", ["compressed", "uncompressed", "compact", "rank", "two_level"])
+def test_same_grid_allows_any_order_inside_a_list_and_nothing_else(device, layout):
+    import dataclasses
+
+    from harness.grids.build import build_grid
+    from harness.grids.layouts import layout_of
+
+    grid = build_grid(device, random_soup(7), layout).grid
+    begin, end = layout_of(grid).list_ranges(grid)
+    full = np.flatnonzero(end - begin >= 2)
+    a = full[0]
+    b = next(j for j in full[1:] if grid.L[begin[j]] not in grid.L[begin[a] : end[a]])  # not in list a
+    shuffled = grid.L.copy()
+    shuffled[begin[a] : end[a]] = shuffled[begin[a] : end[a]][::-1]
+    assert timing._same_grid(grid, dataclasses.replace(grid, L=shuffled))
+    moved = grid.L.copy()  # one triangle of list a swapped with one of list b: two lists changed
+    moved[begin[a]], moved[begin[b]] = grid.L[begin[b]], grid.L[begin[a]]
+    assert not timing._same_grid(grid, dataclasses.replace(grid, L=moved))
+    assert not timing._same_grid(grid, dataclasses.replace(grid, L=grid.L[::-1].copy()))

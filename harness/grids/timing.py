@@ -53,21 +53,24 @@ class TimedBuild:
 
 
 def _same_grid(a, b) -> bool:
-    """The same defining arrays (D, O, list heads, ...) and the same triangle-id sum in every list
-    (O(NL), no sort)."""
+    """The same defining arrays (D, O, list heads, ...) and the same triangle-id sum in every list:
+    with equal list heads, lists i and j of the two builds cover the same range of L, so one
+    cumulative sum of the difference of the two L arrays, read at the ends of the non-empty lists
+    only, decides it (O(NL + lists); Lucy's uncompressed grid has 140 M list heads, 1.4 M of them
+    non-empty, and two prefix sums gathered at every head were a minute of each build's repeats)."""
     layout = layout_of(a)
     if a.layout != b.layout or a.nl != b.nl:
         return False
     pairs = zip(layout.defining_arrays(a), layout.defining_arrays(b), strict=True)
     if not all(np.array_equal(x, y) for x, y in pairs):
         return False
-    return np.array_equal(_list_sums(a), _list_sums(b))
-
-
-def _list_sums(grid) -> np.ndarray:
-    csum = np.concatenate([[0], np.cumsum(grid.L, dtype=np.int64)])
-    begin, end = layout_of(grid).list_ranges(grid)
-    return csum[end] - csum[begin]
+    if np.array_equal(a.L, b.L):
+        return True
+    begin, end = layout.list_ranges(a)
+    full = np.flatnonzero(end > begin)
+    diff = np.zeros(a.nl + 1, np.int64)
+    np.cumsum(a.L.astype(np.int64) - b.L.astype(np.int64), out=diff[1:])
+    return bool(np.array_equal(diff[end[full]], diff[begin[full]]))
 
 
 def timed_build(
