@@ -96,12 +96,15 @@ def loaded_triangles(hits, options: TraceOptions) -> np.ndarray:
     return hits.tests if boxed else hits.entries
 
 
-def _frames(ctx, scene, variant: str, grid, options: TraceOptions, reference, peer, occluded=None, shared=None):
+def _frames(
+    ctx, scene, variant: str, grid, options: TraceOptions, reference, peer, occluded=None, shared=None, rays=None
+):
     """Rows of one traced variant: agreement with Embree, counters, frame and stage times, each
     frame paired with a trace of the fastest Embree mode (`peer`: a callable timing one trace)
     and, for each declared effect, with Embree's occlusion queries on the frame's own shadow or AO
     rays (`occluded(kind, rays)`: a callable timing them; rows peer_occluded_<shadow|ao>_s).
-    `shared`: the device buffers of the variants of the same grid (GridTracer's `shared`)."""
+    `shared`: the device buffers of the variants of the same grid (GridTracer's `shared`); `rays`:
+    the frame's (rays, tile order) from camera_rays, the same for every variant."""
     from harness.trace.oracle import agreement
     from harness.trace.shading import Renderer
 
@@ -116,6 +119,7 @@ def _frames(ctx, scene, variant: str, grid, options: TraceOptions, reference, pe
         cfg.render.size,
         options=options,
         shared=shared,
+        rays=rays,
     )
     first = r.render()
     ours = first.hits.take(r.order)  # back to the tile order Embree traced
@@ -197,7 +201,7 @@ def measure(ctx, scene) -> list[dict]:
     from harness.trace.rays import camera_rays
 
     cfg, name = ctx.config, scene.name
-    rays, _ = camera_rays(scene.camera, cfg.render.size, cfg.render.size)  # the Renderer's rays and order
+    rays, order = camera_rays(scene.camera, cfg.render.size, cfg.render.size)  # the Renderer's rays and order
     out, best, peers = _peer_rows(ctx, scene, rays)
     reference = EmbreeOracle(scene.mesh).trace(rays, threads=max(cfg.render.embree_threads))
     grids = grids_for(ctx, scene)
@@ -212,7 +216,7 @@ def measure(ctx, scene) -> list[dict]:
     for i, (variant, layout, options) in enumerate(todo):
         peer = functools.partial(peers.time, best, rays)  # the fastest mode on the frame's rays
         shared = uploads.setdefault(layout, dict(tris))
-        out += _frames(ctx, scene, variant, grids[layout], options, reference, peer, occlusion, shared)
+        out += _frames(ctx, scene, variant, grids[layout], options, reference, peer, occlusion, shared, (rays, order))
         tris.setdefault("tris", shared["tris"])
         if last[layout] == i:
             del uploads[layout]

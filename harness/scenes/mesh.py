@@ -8,6 +8,7 @@ the right dtype and shape, finite, and every index is in range.
 
 from __future__ import annotations
 
+import functools
 from dataclasses import dataclass, field
 
 import numpy as np
@@ -35,8 +36,10 @@ class Mesh:
     def n_vertices(self) -> int:
         return int(self.vertices.shape[0])
 
-    @property
+    @functools.cached_property
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
+        """(lo, hi) of the vertices, computed once: every tracer's precision check asks (Lucy: two
+        passes over 14 M vertices, 1.9 s, for each of a run's 18 render variants)."""
         return self.vertices.min(axis=0), self.vertices.max(axis=0)
 
     def triangle_vertices(self) -> np.ndarray:

@@ -64,6 +64,7 @@ class Renderer:
         height: int | None = None,
         local_size: int | None = None,
         tile: int = 16,
+        rays: tuple[Rays, np.ndarray] | None = None,
         **tracer_kw,
     ):
         self.device = device
@@ -72,7 +73,8 @@ class Renderer:
         if self.width < 1 or self.height < 1:
             raise GridbenchError(f"image size must be positive, got {self.width}x{self.height}")
         self.tracer = GridTracer(device, mesh, grid, local_size=local_size, defines=self.effects.defines(), **tracer_kw)
-        self.rays, self.order = camera_rays(camera, self.width, self.height, tile)
+        # `rays`: camera_rays(camera, width, height, tile) made once for the variants of a frame
+        self.rays, self.order = rays if rays is not None else camera_rays(camera, self.width, self.height, tile)
         self.n = self.rays.n
         self.drays = self.tracer.upload(self.rays)
         self.out = self.tracer.alloc_hits(self.n)
