@@ -97,6 +97,19 @@ class Run:
             self.add_wall(f"{experiment}/{scene}", seconds)
         _atomic_write(path, lambda p: df.to_csv(p, index=False))
 
+    def measure_part(self, experiment: str, scene: str, measure, *args) -> None:
+        """The part's rows from `measure(*args)`, written with its wall time."""
+        start = time.perf_counter()
+        rows = measure(*args)
+        self.write_part(experiment, scene, rows, seconds=time.perf_counter() - start)
+
+    def timed(self, key: str, make, *args):
+        """`make(*args)`, its wall time added under `key` (e.g. "scene/lucy": making or loading it)."""
+        start = time.perf_counter()
+        out = make(*args)
+        self.add_wall(key, time.perf_counter() - start)
+        return out
+
     def add_wall(self, key: str, seconds: float) -> None:
         walls = self.walls()
         walls[key] = round(walls.get(key, 0.0) + seconds, 2)

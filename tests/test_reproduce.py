@@ -66,6 +66,10 @@ def test_smoke_run_has_every_artefact(smoke_run):
     scenes = {s.name for s in cfg.scenes}
     for experiment in ("build", "render"):
         assert set(df[df.experiment == experiment].scene) == scenes
+    # where the run's minutes went: every scene's loading and measurements, every Figure 5 point
+    parts = {f"{m}/{s}" for m in ("scene", "build", "render") for s in scenes}
+    parts |= {f"figure5/{p}" for p in df[df.experiment == "figure5"].scene}
+    assert parts <= set(meta["wall_s"]) and all(v >= 0 for v in meta["wall_s"].values())
     assert df[df.experiment == "figure5"].scene.nunique() == len(cfg.figure5.scales) == 3
     ffd = df[(df.experiment == "build") & (df.variant == "compressed_decreasing")]
     assert {"nh", "bytes_total", "stage_fill_offsets_s"} <= set(ffd.metric)

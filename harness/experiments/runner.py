@@ -163,21 +163,15 @@ def run_config(
             todo.append("figure1")  # right after the scene's builds, reusing its grids
         if not todo:
             continue
-        start = time.perf_counter()
-        scene = entry_scene(entry, progress)
-        run.add_wall(f"scene/{entry.name}", time.perf_counter() - start)
+        scene = run.timed(f"scene/{entry.name}", entry_scene, entry, progress)
         for m in todo:
-            start = time.perf_counter()
-            rows = modules[m].measure(ctx, scene)
-            run.write_part(m, entry.name, rows, seconds=time.perf_counter() - start)
+            run.measure_part(m, entry.name, modules[m].measure, ctx, scene)
         ctx.grids.pop(scene.name, None)
         ctx.peers.pop(scene.name, None)
     if "figure5" in modules:
         for point in tqdm(modules["figure5"].sweep_points(cfg), desc="figure5 sweep", disable=not progress):
             if not run.has_part("figure5", point):
-                start = time.perf_counter()
-                rows = modules["figure5"].measure_point(ctx, point)
-                run.write_part("figure5", point, rows, seconds=time.perf_counter() - start)
+                run.measure_part("figure5", point, modules["figure5"].measure_point, ctx, point)
     # Metric identity for harness.perf: hashes of what produced each experiment's rows.
     meta["versions"] = versions(cfg, {m: MODULES[m] for m in measurements}, device)
     return run.finish(meta)
