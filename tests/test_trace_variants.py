@@ -225,16 +225,15 @@ def slices_grids(mesh):
 
 
 # Each layout is a program of its own (a cold compile), and the walk reads every layout through the
-# same cell-range lookup: every layout on one parametrization, the compressed grid on the others
-# (pairwise over skip x packet x cull); the rest under make test-all.
+# same cell-range lookup: every layout on one parametrization per cull, the compressed grid on the
+# others (pairwise over skip x packet x cull); the rest under make test-all.
 @pytest.mark.parametrize(
     "seed,block,packet,cull,layouts",
     [
         (0, 0, 8, "bounds", "all"),
-        (0, 4, 8, "boxes", "compressed"),
+        (0, 4, 8, "boxes", "all"),
         (0, 4, 16, "bounds", "compressed"),
         (1, 0, 16, "boxes", "compressed"),
-        pytest.param(0, 4, 8, "boxes", "all", marks=pytest.mark.slow),
         pytest.param(1, 4, 8, "bounds", "all", marks=pytest.mark.slow),
         pytest.param(1, 0, 16, "bounds", "all", marks=pytest.mark.slow),
     ],
@@ -279,15 +278,7 @@ def opposite_ray_pairs(mesh, n: int, seed: int = 3) -> Rays:
     return Rays.checked(o.astype(np.float32), d.astype(np.float32))
 
 
-@pytest.mark.parametrize(
-    "block,packet,cull",
-    [
-        (0, 8, "bounds"),
-        (4, 16, "boxes"),
-        pytest.param(4, 8, "bounds", marks=pytest.mark.slow),  # each program a cold compile: make test-all
-        pytest.param(4, 16, "bounds", marks=pytest.mark.slow),
-    ],
-)
+@pytest.mark.parametrize("block,packet,cull", [(0, 8, "bounds"), (4, 8, "bounds"), (4, 16, "bounds"), (4, 16, "boxes")])
 def test_slices_fallback_is_the_one_ray_walk(device, block, packet, cull):
     """Packets whose live rays move both ways along every axis are traced by tr_walk: bit for bit the
     one-ray kernel, counters included. The rays start inside the box (so all are live) in opposite
