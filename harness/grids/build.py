@@ -19,7 +19,6 @@ buffer. Reference totals above 2^32 - 1 are rejected before L is allocated.
 
 from __future__ import annotations
 
-import itertools
 from dataclasses import dataclass
 
 import numpy as np
@@ -233,22 +232,24 @@ def time_fill_offsets(
     D = dev.buffer(grid.D, cl.mem_flags.READ_ONLY)
     order = row_order_permutation(grid.D, grid.geometry.res, order_name)
     expect = (grid.O, grid.nh) if order_name == grid.row_order else None
-    from harness.grids.timing import more_repeats
+    from harness.grids.timing import more_repeats  # timing imports this module
 
-    out: list[float] = []
-    warmup = dev.needs_warmup(("fill_offsets", grid.overlap))
-    for i in itertools.count():
-        if (i or not warmup) and not more_repeats(len(out), sum(out), repeats, budget_s):
-            break
+    def run_once() -> float:
+        nonlocal expect
         times = StageTimes()
         O_buf, nh, _ = fill_offsets(dev, prog, D, grid.geometry.res, grid.non_empty, order, times)
         O = dev.read(O_buf, grid.geometry.rows)
         if expect is not None and (nh != expect[1] or not np.array_equal(O, expect[0])):
             raise RuntimeError("FILLOFFSETS repeat differs from the build's O/NH")
         expect = (O, nh)
-        if i or not warmup:
-            out.append(times.seconds()["fill_offsets"])
-    assert expect is not None  # set by the loop, which ran at least once
+        return times.seconds()["fill_offsets"]
+
+    if dev.needs_warmup(("fill_offsets", grid.overlap)):
+        run_once()
+    out: list[float] = []
+    while more_repeats(len(out), sum(out), repeats, budget_s):
+        out.append(run_once())
+    assert expect is not None  # set by run_once, which ran at least once
     return expect[0], expect[1], out
 
 

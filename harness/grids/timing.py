@@ -1,8 +1,8 @@
 """Timed repeated builds: warm up, repeat, check that every repeat built the same grid.
 
 A measurement repeats `repeats` times, or fewer where a repeat budget is set (`run.repeat_budget_s`,
-`more_repeats`): once its runs have taken that long it stops, after one run at least, since a run
-of a minute or more already averages the machine's short-term noise and the further repeats of
+`more_repeats`): once its runs have taken that long it stops, after one run at least, since runs
+of tens of seconds already average the machine's short-term noise and the further repeats of
 Lucy's slowest stages were minutes of `make reproduce` that bought no precision.
 
 PoCL compiles each (kernel, local size) pair at its first launch, so the first build of a layout
@@ -57,7 +57,8 @@ def _same_grid(a, b) -> bool:
     with equal list heads, lists i and j of the two builds cover the same range of L, so one
     cumulative sum of the difference of the two L arrays, read at the ends of the non-empty lists
     only, decides it (O(NL + lists); Lucy's uncompressed grid has 140 M list heads, 1.4 M of them
-    non-empty, and two prefix sums gathered at every head were a minute of each build's repeats)."""
+    non-empty: two prefix sums gathered at every head were 8 of the 56 s of a four-layout build of
+    Thai at scale 0.3, profiled)."""
     layout = layout_of(a)
     if a.layout != b.layout or a.nl != b.nl:
         return False
