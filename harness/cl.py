@@ -14,6 +14,7 @@ defines and cached per (source, defines); a compile error raises GridbenchError 
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import os
 import sys
@@ -409,6 +410,12 @@ class Device:
             "cl_compute_units": str(d.max_compute_units),
             "cl_device_label": self.label,
             "cl_tuning": self.tuning.family,
+            "cl_tuning_fields": " ".join(
+                f"{k}={v}" for k, v in dataclasses.asdict(self.tuning).items() if k != "family"
+            ),
+            # The device's own SIMD width for float (16 under AVX-512, 8 under AVX2 on CPU devices):
+            # the ISA our kernels were compiled for, beside Embree's in the testbed.
+            "cl_native_float_lanes": str(d.native_vector_width_float),
             "pocl_settings": " ".join(
                 f"{k}={v}" for k, v in sorted(os.environ.items()) if k.startswith(("POCL_", "PYOPENCL_"))
             ),

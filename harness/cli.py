@@ -18,6 +18,7 @@ COMMAND_MODULES = (
     "harness.scenes.commands",
     "harness.trace.commands",
     "harness.trace.benchmark",
+    "harness.trace.peer_sweep",
     "harness.trace.precision",
     "harness.trace.walk_study",
     "harness.experiments.runner",

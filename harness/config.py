@@ -32,7 +32,7 @@ from harness.trace.effects import Effects
 
 if typing.TYPE_CHECKING:
     from _typeshed import DataclassInstance  # the type checker's name for "any dataclass"
-from harness.trace.peer import ALL_MODES
+from harness.trace.peer import VALID_MODES
 
 ARTEFACTS = ("table1", "table2", "figure1", "figure3", "figure4", "figure5", "accuracy")
 MESH_SUFFIXES = (".ply", ".obj", ".stl", ".glb", ".gltf")
@@ -137,7 +137,7 @@ CHOICES = {  # each option's values from harness.options, the one vocabulary
     "render.slices": options.SKIP_BLOCKS,
     "render.slice_packets": options.SLICE_PACKETS,
     "render.slice_culls": options.SLICE_CULLS,
-    "render.embree_modes": ALL_MODES,
+    "render.embree_modes": VALID_MODES,
     "accuracy.intersections": options.INTERSECTIONS,
     "accuracy.traversals": tuple(options.WALKS),
     "accuracy.overlaps": options.OVERLAPS,

@@ -14,7 +14,11 @@ from pathlib import Path
 from harness import ROOT
 
 # What must match for two runs' timings to be compared (the rest of the testbed is shown, not matched).
-TIMING_KEYS = ("cpu", "cpu_cores", "cl_device", "cl_driver_version", "cl_platform_version")
+# The ISA Embree ran at is part of it: a run under GRIDBENCH_EMBREE_ISA=avx2 is another testbed.
+TIMING_KEYS = ("cpu", "cpu_cores", "cl_device", "cl_driver_version", "cl_platform_version", "embree_isa_target")
+# What must match for figures that Embree computes (the peer's and the oracle's hits, errors and
+# crack counts) to be judged: its arithmetic follows the ISA it runs at, on any CPU.
+EMBREE_KEYS = ("embree_version", "embree_isa_target", "embree_oracle_isa_target")
 LIBRARIES = (
     "numpy",
     "pyopencl",
@@ -77,10 +81,16 @@ def testbed(device=None) -> dict[str, str]:
     from harness.trace.peer import peer_info  # the speed peer: Embree's version, ISA and threading
 
     out.update({f"embree_{k}": v for k, v in peer_info().items()})
+    out["embree_oracle_isa_target"] = peer_info(isa="").get("isa_target", "")  # embreex: always native
     out.update(_git())
     return out
 
 
 def testbed_key(tb: dict) -> str:
-    """Runs whose timings may be compared: same CPU, cores, OpenCL device and driver."""
+    """Runs whose timings may be compared: same CPU, cores, OpenCL device and driver, Embree's ISA."""
     return "|".join(tb.get(k, "") for k in TIMING_KEYS)
+
+
+def embree_key(tb: dict) -> str:
+    """Runs whose Embree-computed figures may be compared: same Embree, same ISA for peer and oracle."""
+    return "|".join(tb.get(k, "") for k in EMBREE_KEYS)

@@ -55,22 +55,23 @@ void check_out(std::size_t have, std::size_t n, const char* what) {
 NB_MODULE(gridbench_embree, m) {
     m.doc() = "Intel Embree 4 from C++ (the speed peer): packet and single-ray queries timed in C++.";
     m.def("version", &gridbench::embree_version, "Embree's version as an integer (40400 is 4.4.0).");
-    m.def("device_report", &gridbench::embree_device_report,
+    m.def("device_report", &gridbench::embree_device_report, "device_config"_a = "",
           "Embree's verbose start-up report (CPU, ISA, tasking) and its native packet sizes, as text.");
 
     nb::class_<gridbench::EmbreePeer>(m, "Scene")
         .def(
             "__init__",
             [](gridbench::EmbreePeer* self, Vec3Array vertices, Face3Array faces, bool robust,
-               const std::string& quality, int build_threads) {
+               const std::string& quality, int build_threads, bool compact, const std::string& device_config) {
                 const RTCBuildQuality q = parse_quality(quality);
                 const float* v = vertices.data();
                 const uint32_t* f = faces.data();
                 const std::size_t nv = vertices.shape(0), nf = faces.shape(0);
                 nb::gil_scoped_release release;
-                new (self) gridbench::EmbreePeer(v, nv, f, nf, robust, q, build_threads);
+                new (self) gridbench::EmbreePeer(v, nv, f, nf, robust, compact, q, build_threads, device_config);
             },
             "vertices"_a.noconvert(), "faces"_a.noconvert(), "robust"_a, "quality"_a, "build_threads"_a = 0,
+            "compact"_a = false, "device_config"_a = "",
             "Uploads a triangle mesh (float32 n x 3 vertices, uint32 m x 3 faces) and commits its BVH.")
         .def_prop_ro("build_seconds", &gridbench::EmbreePeer::build_seconds, "rtcCommitScene time (steady_clock).")
         .def_prop_ro("memory_bytes", &gridbench::EmbreePeer::memory_bytes,

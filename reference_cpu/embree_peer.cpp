@@ -173,7 +173,8 @@ void EmbreePeer::check(const char* what) const {
 }
 
 EmbreePeer::EmbreePeer(const float* vertices, std::size_t n_vertices, const uint32_t* faces, std::size_t n_faces,
-                       bool robust, RTCBuildQuality quality, int build_threads)
+                       bool robust, bool compact, RTCBuildQuality quality, int build_threads,
+                       const std::string& device_config)
     : n_faces_(n_faces) {
     if (n_faces == 0) throw std::invalid_argument("Embree peer: the mesh has no triangles");
     if (n_vertices == 0) throw std::invalid_argument("Embree peer: the mesh has no vertices");
@@ -183,7 +184,8 @@ EmbreePeer::EmbreePeer(const float* vertices, std::size_t n_vertices, const uint
         if (faces[k] >= n_vertices)
             throw std::invalid_argument("Embree peer: face " + std::to_string(k / 3) + " names vertex " +
                                         std::to_string(faces[k]) + " of " + std::to_string(n_vertices));
-    const std::string config = build_threads > 0 ? "threads=" + std::to_string(build_threads) : "";
+    std::string config = device_config;
+    if (build_threads > 0) config += (config.empty() ? "" : ",") + std::string("threads=") + std::to_string(build_threads);
     device_ = rtcNewDevice(config.c_str());
     if (!device_) throw std::runtime_error("Embree peer: rtcNewDevice failed (unsupported CPU?)");
     rtcSetDeviceErrorFunction(device_, &EmbreePeer::on_error, this);
@@ -204,7 +206,8 @@ EmbreePeer::EmbreePeer(const float* vertices, std::size_t n_vertices, const uint
     rtcSetGeometryBuildQuality(geom, quality);
     rtcCommitGeometry(geom);
     scene_ = rtcNewScene(device_);
-    rtcSetSceneFlags(scene_, robust ? RTC_SCENE_FLAG_ROBUST : RTC_SCENE_FLAG_NONE);
+    rtcSetSceneFlags(scene_, static_cast<RTCSceneFlags>((robust ? RTC_SCENE_FLAG_ROBUST : RTC_SCENE_FLAG_NONE) |
+                                                        (compact ? RTC_SCENE_FLAG_COMPACT : RTC_SCENE_FLAG_NONE)));
     rtcSetSceneBuildQuality(scene_, quality);
     rtcAttachGeometry(scene_, geom);
     rtcReleaseGeometry(geom);
@@ -284,13 +287,14 @@ int embree_version() {
 
 // Embree prints its verbose report on stdout; it is captured through a temporary file that
 // stands in for file descriptor 1 while the device is created.
-std::string embree_device_report() {
+std::string embree_device_report(const std::string& device_config) {
     std::fflush(stdout);
     FILE* tmp = std::tmpfile();
     if (!tmp) return "";
     const int saved = dup(1);
     dup2(fileno(tmp), 1);
-    RTCDevice d = rtcNewDevice("verbose=1");
+    const std::string config = device_config.empty() ? "verbose=1" : device_config + ",verbose=1";
+    RTCDevice d = rtcNewDevice(config.c_str());
     std::fflush(stdout);
     dup2(saved, 1);
     close(saved);

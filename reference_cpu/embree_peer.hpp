@@ -41,9 +41,12 @@ struct TraceOptions {
 class EmbreePeer {
 public:
     // Builds the scene; throws std::invalid_argument for an empty or malformed mesh and
-    // std::runtime_error with Embree's own message when Embree reports an error.
+    // std::runtime_error with Embree's own message when Embree reports an error. `compact` is
+    // RTC_SCENE_FLAG_COMPACT (Embree's smaller BVH layout); `device_config` is added to Embree's
+    // device configuration string, e.g. "max_isa=avx2" to run as on an AVX2 CPU.
     EmbreePeer(const float* vertices, std::size_t n_vertices, const uint32_t* faces, std::size_t n_faces,
-               bool robust, RTCBuildQuality quality, int build_threads);
+               bool robust, bool compact, RTCBuildQuality quality, int build_threads,
+               const std::string& device_config);
     ~EmbreePeer();
     EmbreePeer(const EmbreePeer&) = delete;
     EmbreePeer& operator=(const EmbreePeer&) = delete;
@@ -79,8 +82,9 @@ private:
     mutable std::string last_error_;
 };
 
-// Embree's version and its verbose start-up report (CPU, ISA selected, tasking system), as text.
-std::string embree_device_report();
+// Embree's version and its verbose start-up report (CPU, ISA selected, tasking system), as text,
+// for a device made with the given configuration string.
+std::string embree_device_report(const std::string& device_config);
 int embree_version();
 
 }  // namespace gridbench

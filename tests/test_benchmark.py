@@ -46,7 +46,10 @@ def test_benchmark_prints_the_render_experiments_variants(capsys, monkeypatch):
     for variant in ("two_level", "two_level+slices8"):  # its sub-grids' cells, counted apart from the top grid's
         assert float(rows[variant][11]) > 0, variant
     modes = [line.split()[1] for line in out.splitlines() if line.startswith("buddha") and "rtcIntersect" in line]
-    assert sorted(m.rstrip("*") for m in modes) == ["16c-fast-medium", "1i-robust-medium"]
+    # the configured modes and the searched coherent widths of the BVH they build
+    assert sorted(m.rstrip("*") for m in modes) == sorted(
+        ["16c-fast-medium", "1i-robust-medium", "4c-fast-medium", "8c-fast-medium"]
+    )
     assert sum(m.endswith("*") for m in modes) == 1  # the fastest mode, the peer of every ratio
 
 
@@ -72,9 +75,12 @@ def test_benchmark_rows_pair_every_variant_with_the_fastest_mode(device):
     cfg = benchmark.render_config(args)
     assert cfg.run.frames == 5 and cfg.render.layouts == ("compressed",)
     ours, theirs = benchmark.bench_scene(RunContext(cfg, device, run=None), "buddha", 0.01)
-    assert [r["mode"] for r in theirs] == ["1i-robust-medium", "16c-fast-medium"] and sum(
-        r["best"] for r in theirs
-    ) == 1
+    assert [r["mode"] for r in theirs] == [
+        "1i-robust-medium",
+        "16c-fast-medium",
+        "4c-fast-medium",
+        "8c-fast-medium",
+    ] and sum(r["best"] for r in theirs) == 1
     best = next(r["mode"] for r in theirs if r["best"])
     assert [r["layout"] for r in ours] == ["compressed"] and ours[0]["build_s"] > 0
     assert all(r["embree_mode"] == best and r["ratio_best"] > 0 and r["agree"] >= 0.9999 for r in ours)

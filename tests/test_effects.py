@@ -144,11 +144,9 @@ def test_embree_occlusion_runs_in_its_fastest_mode_for_each_ray_kind():
     rng = np.random.default_rng(1)
     rays = Rays.checked(rng.uniform(-3, 3, (500, 3)), rng.normal(size=(500, 3)), tmin=0.0, tmax=10.0)
     assert timer("shadow", rays) > 0 and timer("shadow", rays) > 0
-    assert len(timer.rows) == 3 * 2 and {r["metric"] for r in timer.rows} == {"occluded_shadow_s"}
-    assert {r["variant"] for r in timer.rows} == {
-        "embree-1i-fast-medium",
-        "embree-16i-fast-medium",
-        "embree-16c-fast-medium",
+    assert len(timer.rows) == 7 * 2 and {r["metric"] for r in timer.rows} == {"occluded_shadow_s"}
+    assert {r["variant"] for r in timer.rows} == {"embree-1i-fast-medium"} | {
+        f"embree-{p}{c}-fast-medium" for p in (4, 8, 16) for c in "ic"
     }
     timer("ao", rays)
-    assert len(timer.rows) == 12 and set(timer.mode) == {"shadow", "ao"}
+    assert len(timer.rows) == 28 and set(timer.mode) == {"shadow", "ao"}

@@ -1,4 +1,5 @@
-"""The C++ Embree peer: same hits as the embreex oracle in every mode, occlusion, and clear errors."""
+"""The C++ Embree peer: same hits as the embreex oracle in every mode, occlusion, and clear errors,
+each under Embree's native ISA and capped at AVX2 (GRIDBENCH_EMBREE_ISA), as an AVX2 CPU runs it."""
 
 import re
 
@@ -9,8 +10,28 @@ from harness.errors import GridbenchError
 from harness.scenes import load_scene
 from harness.scenes.mesh import Mesh
 from harness.trace.oracle import EmbreeOracle, agreement
-from harness.trace.peer import ALL_MODES, EmbreePeer, PeerMode, PeerScenes, is_peer_variant, peer_info
+from harness.trace.peer import (
+    ALL_MODES,
+    ISA_ENV,
+    EmbreePeer,
+    PeerMode,
+    PeerScenes,
+    is_peer_variant,
+    measured_modes,
+    native_packets,
+    peer_info,
+)
 from harness.trace.rays import Rays, camera_rays
+
+
+@pytest.fixture(autouse=True, params=["native", "avx2"])
+def embree_isa(request, monkeypatch):
+    """Every test of this module twice: at Embree's native ISA and capped at AVX2."""
+    if request.param == "native":
+        monkeypatch.delenv(ISA_ENV, raising=False)
+    else:
+        monkeypatch.setenv(ISA_ENV, request.param)
+    return request.param
 
 
 @pytest.fixture(scope="module")
@@ -25,7 +46,7 @@ def standin():
 def test_every_mode_matches_the_oracle(standin):
     mesh, rays, ref, diag = standin
     scenes = PeerScenes(mesh, ALL_MODES)
-    assert len(scenes.modes) == 30
+    assert len(scenes.modes) == 39
     for mode in scenes.modes:
         hits = scenes.scene(mode).run(mode, rays)
         a = agreement(hits, ref, diag)
@@ -33,16 +54,23 @@ def test_every_mode_matches_the_oracle(standin):
         both = (hits.prim >= 0) & (ref.prim >= 0)
         assert np.all(np.abs(hits.t[both].astype(np.float64) - ref.t[both]) <= 1e-5 * diag), mode.name
         assert scenes.scene(mode).last_seconds > 0
-    assert len(scenes.scenes) == 6  # one committed scene per (robust, quality)
+    assert len(scenes.scenes) == 9  # one committed scene per (robust, quality, compact)
 
 
 def test_threads_and_packets_give_identical_hits(standin):
+    """Threads never change a hit. The packet widths Embree runs natively at one ISA agree bit for
+    bit; an emulated width (16 below AVX-512) runs other arithmetic, so only its triangles must agree."""
     mesh, rays, _, _ = standin
     peer = EmbreePeer(mesh, robust=True)
-    first = peer.trace(rays, packet=16, threads=1)
-    for packet, threads in ((16, 2), (8, 2), (1, 3)):
+    native = max(native_packets())
+    first = peer.trace(rays, packet=native, threads=1)
+    for packet, threads in ((native, 2), (8, 2), (4, 3), (1, 3), (16, 2)):
         other = peer.trace(rays, packet=packet, threads=threads)
-        assert np.array_equal(first.prim, other.prim) and np.array_equal(first.t, other.t), (packet, threads)
+        assert np.array_equal(first.prim, other.prim), (packet, threads)
+        if packet in native_packets():
+            assert np.array_equal(first.t, other.t), (packet, threads)
+        else:
+            np.testing.assert_allclose(other.t, first.t, rtol=1e-5)
 
 
 def test_occlusion_equals_a_closest_hit_inside_the_range(standin):
@@ -115,14 +143,43 @@ def test_bad_calls_give_clear_errors():
 def test_mode_names_round_trip():
     assert {PeerMode.parse(m).name for m in ALL_MODES} == set(ALL_MODES)
     m = PeerMode.parse("16c-fast-high")
-    assert (m.packet, m.coherent, m.robust, m.quality) == (16, True, False, "high")
+    assert (m.packet, m.coherent, m.robust, m.quality, m.compact) == (16, True, False, "high", False)
+    c = PeerMode.parse("8c-fast-medium-compact")
+    assert c.compact and c.name == "8c-fast-medium-compact"
+    assert c.scene_key != PeerMode.parse("8c-fast-medium").scene_key
     assert is_peer_variant(m.variant) and not is_peer_variant("embree_2t") and not is_peer_variant("compressed")
-    for bad in ("16x-fast-high", "2c-fast-medium", "16c-robust", ""):
+    for bad in ("16x-fast-high", "2c-fast-medium", "16c-robust", "", "8c-fast-medium-small"):
         with pytest.raises(GridbenchError, match=re.escape("is not <packet><c|i>")):
             PeerMode.parse(bad)
 
 
-def test_peer_info_names_version_and_isa():
+def test_peer_info_names_version_and_isa(embree_isa):
     info = peer_info()
-    assert info["version"].startswith("4.") and "16" in info["native_packets"]
-    assert info["isa"] and info["tasking"]
+    assert info["version"].startswith("4.") and info["isa"] and info["tasking"] and info["isa_target"]
+    assert native_packets() and set(native_packets()) <= {4, 8, 16}
+    if embree_isa == "avx2":  # below AVX-512, Embree has no native 16-wide packets
+        assert info["device_config"] == "max_isa=avx2" and 16 not in native_packets()
+        assert "AVX512" not in info["targets"]
+
+
+def test_the_native_widths_are_always_measured():
+    modes = measured_modes(["1i-robust-medium", "16c-fast-high"])
+    for quality in ("medium", "high"):  # every build the configured modes make
+        widths = {m.packet for m in modes if m.coherent and not m.robust and m.quality == quality}
+        assert set(native_packets()) <= widths and {4, 8, 16} <= widths
+    assert modes[:2] == [PeerMode.parse("1i-robust-medium"), PeerMode.parse("16c-fast-high")]
+    assert len(modes) == len(set(modes))
+    compact = measured_modes(["8c-fast-medium-compact"])
+    assert {m.name for m in compact} == {f"{p}c-fast-medium-compact" for p in (4, 8, 16)}
+
+
+def test_an_unknown_isa_is_a_clear_error(monkeypatch):
+    monkeypatch.setenv(ISA_ENV, "avx9")
+    with pytest.raises(GridbenchError, match="GRIDBENCH_EMBREE_ISA='avx9' is not one of"):
+        EmbreePeer(Mesh.checked("tri", [[0, 0, 0], [1, 0, 0], [0, 1, 0]], [[0, 1, 2]]))
+
+
+def test_compact_mode_holds_less_than_the_default(standin):
+    mesh = standin[0]
+    default, compact = EmbreePeer(mesh), EmbreePeer(mesh, compact=True)
+    assert compact.compact and compact.memory_bytes < default.memory_bytes

@@ -10,6 +10,7 @@ from harness.config import config_path, load_config
 from harness.errors import GridbenchError
 from harness.experiments.runner import run_config
 from harness.results import load_run
+from harness.trace.peer import measured_modes
 
 EXPECTED = {
     "build": {
@@ -76,9 +77,11 @@ def test_smoke_run_has_every_artefact(smoke_run):
     assert set(ffd.scene) == scenes
     render = df[(df.experiment == "render") & (df.metric == "agreement")]
     assert (render.value >= 0.999).all(), render
-    # Every configured Embree mode ran on every scene, with its build and Embree's own memory count.
+    # Every configured Embree mode and the searched packet widths ran on every scene, with its
+    # build and Embree's own memory count.
     peer = df[(df.experiment == "render") & df.variant.str.startswith("embree-")]
-    assert set(peer.variant) == {f"embree-{m}" for m in cfg.render.embree_modes}
+    assert set(peer.variant) == {m.variant for m in measured_modes(cfg.render.embree_modes)}
+    assert {f"embree-{m}" for m in cfg.render.embree_modes} < set(peer.variant)
     assert {"trace_s", "bvh_build_s", "bytes_total"} <= set(peer.metric) and set(peer.scene) == scenes
     assert (peer[peer.metric == "bytes_total"].value > 0).all()
     for variant in ("compressed+skip8", "rank+skip8", "compressed+slices8+skip4", "rank+slices16+skip4"):  # smoke.toml

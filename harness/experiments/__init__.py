@@ -25,7 +25,8 @@ experiment "render" (harness.experiments.frames), per scene:
                         max_t_diff_rel (largest |t - t_embree| / scene diagonal where ids differ),
                         peer_trace_s (s, repeat i: the fastest Embree mode traced right after frame i),
                         peer_ratio (ratio, repeat i: peer_trace_s / trace_s, above 1 = ours faster)
-    variant embree-<mode> (each of render.embree_modes: the C++ Embree peer, harness.trace.peer)
+    variant embree-<mode> (each of render.embree_modes and the coherent fast 4, 8 and 16-ray packets of
+                        each BVH they build: the C++ Embree peer, harness.trace.peer.measured_modes)
                         frame_s = trace_s (s, repeat i: C++ wall time), bvh_build_s (s),
                         bytes_total (B: Embree's own count of geometry + BVH)
 experiment "figure5" (harness.experiments.sweep), scene "<name>@<scale>":
@@ -38,7 +39,8 @@ experiment "accuracy" (harness.experiments.accuracy), per scene; variant <inters
                         its own count), differ_share (share of rays whose hit/miss or triangle
                         differs from the float64 reference mt64-robust-exact), hit_miss_differ,
                         prim_differ (count), t_rel_max, t_rel_mean (ratio |t - t_ref| / t_ref over rays
-                        both hit); crack test rows (scene = a closed mesh of accuracy.crack_scenes,
+                        both hit); Embree's rows also packet (count: the native width it traced at);
+                        crack test rows (scene = a closed mesh of accuracy.crack_scenes,
                         written with the first scene's part): crack_rays (count),
                         crack_miss_all|vertex|edge|near (share of crack rays that miss)
 experiment "figure1": the frame file files/figure1_<scene>.png; rows variant compressed|uncompressed

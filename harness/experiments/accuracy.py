@@ -1,7 +1,7 @@
 """Experiment "accuracy": what each numerical shortcut costs in wrong rays, and each safeguard in time.
 
 Per scene, for every combination of [accuracy] intersections x traversals x overlaps (one layout),
-and for Embree (the C++ peer, 16-ray coherent packets on all cores) with its robust mode on and
+and for Embree (the C++ peer, coherent packets of its native width on all cores) with its robust mode on and
 off: the device time of `frames` traces of the `size`² primary rays (after one warm-up trace,
 whose hits are the ones compared), the grid's references and bytes, and the error against the
 float64 reference of the same rays, computed in the same run: Moller-Trumbore in float64 with
@@ -119,7 +119,7 @@ def combinations(acc):
 
 def measure(ctx, scene) -> list[dict]:
     from harness.grids.memory import grid_bytes
-    from harness.trace.peer import RECOMMENDED, PeerMode, PeerScenes
+    from harness.trace.peer import RECOMMENDED, PeerMode, PeerScenes, native_packets
     from harness.trace.rays import camera_rays
 
     cfg, acc, name = ctx.config, ctx.config.accuracy, scene.name
@@ -147,16 +147,21 @@ def measure(ctx, scene) -> list[dict]:
             for k, x in errors(hits, ref).items()
         ]
     del timed, shared
-    if acc.embree:  # the C++ peer in Embree's recommended primary-ray mode, robust on and off
+    if acc.embree:  # the C++ peer in coherent packets of the native width, robust on and off
         # The render experiment's committed scenes when it ran on this scene: no second BVH build.
         peers = getattr(ctx, "peers", {}).get(name) or PeerScenes(scene.mesh, [RECOMMENDED])
+        # The native width, not the fastest: Embree's hits differ in the last bits between packet
+        # widths at one ISA, and these rows must be the same on every run of a testbed.
+        packet = max(native_packets() or (16,))
         for robust in (True, False):
-            peer = peers.scene(PeerMode(16, True, robust, "medium"))
+            mode = PeerMode(packet, True, robust, "medium")
+            peer = peers.scene(mode)
             v = "embree-robust" if robust else "embree-fast"
             out.append(row(EXPERIMENT, name, v, "bytes_total", peer.memory_bytes, "B"))
-            hits = peer.trace(rays)
+            out.append(row(EXPERIMENT, name, v, "packet", packet, "count"))
+            hits = peer.run(mode, rays)
             for i in range(acc.frames):
-                peer.trace(rays)
+                peer.run(mode, rays)
                 out.append(row(EXPERIMENT, name, v, "frame_s", peer.last_seconds, "s", i))
             out.append(row(EXPERIMENT, name, v, "rays", rays.n, "count"))
             out += [

@@ -29,6 +29,7 @@ import numpy as np
 from harness.cl import StageTimes
 from harness.options import TraceOptions
 from harness.results import row
+from harness.trace.peer import SEARCHED_PACKETS
 
 if TYPE_CHECKING:  # for annotations only: this module imports the peer where it uses it
     from harness.trace.peer import PeerMode
@@ -171,10 +172,10 @@ def _frames(
 
 def _peer_rows(ctx, scene, rays):
     """Rows of every configured Embree mode on the rays, the fastest mode and its scenes."""
-    from harness.trace.peer import PeerScenes
+    from harness.trace.peer import PeerScenes, measured_modes
 
     name = scene.name
-    peers = PeerScenes(scene.mesh, ctx.config.render.embree_modes)
+    peers = PeerScenes(scene.mesh, measured_modes(ctx.config.render.embree_modes))
     # The scenes stay committed until the run moves to the next scene (the accuracy experiment
     # traces the robust and fast ones too); where there is no run context, only the best is kept.
     shared = getattr(ctx, "peers", None)
@@ -225,11 +226,11 @@ def measure(ctx, scene) -> list[dict]:
 
 class _FastestOcclusion:
     """Embree's occlusion queries on a frame's shadow or AO rays, in the peer's fastest scene and the
-    fastest of rtcOccluded1 / rtcOccluded16 incoherent / rtcOccluded16 coherent for that ray kind:
+    fastest of rtcOccluded1 and rtcOccluded4/8/16 incoherent or coherent for that ray kind:
     measured once per kind on the first frame's rays (rows embree-<mode> occluded_<kind>_s), then
     called once per frame (`peer_occluded_<kind>_s` of each variant)."""
 
-    CANDIDATES = ((1, False), (16, False), (16, True))
+    CANDIDATES = ((1, False), *((p, c) for p in SEARCHED_PACKETS for c in (False, True)))
 
     def __init__(self, peers, best, scene: str, repeats: int):
         self.peers, self.best, self.scene, self.repeats = peers, best, scene, max(1, repeats)
@@ -243,7 +244,7 @@ class _FastestOcclusion:
         if kind not in self.mode:
             med = {}
             for packet, coherent in self.CANDIDATES:
-                mode = PeerMode(packet, coherent, self.best.robust, self.best.quality)
+                mode = PeerMode(packet, coherent, self.best.robust, self.best.quality, self.best.compact)
                 peer.occluded(secondary, packet, coherent)  # warm-up
                 times = []
                 for i in range(self.repeats):

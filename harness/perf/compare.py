@@ -22,9 +22,9 @@ from dataclasses import dataclass, field
 
 import numpy as np
 
-from harness.perf.rules import Rule, rule, tolerance_text
+from harness.perf.rules import Rule, computed_by_embree, rule, tolerance_text
 from harness.results import load_run
-from harness.testbed import testbed_key
+from harness.testbed import embree_key, testbed_key
 
 EFFECT, ALPHA = 0.10, 0.05
 KEY = ["experiment", "scene", "variant", "metric"]
@@ -154,10 +154,16 @@ def _benchmark_version(meta: dict, experiment: str) -> str | None:
 
 def _notes(base_meta: dict, new_meta: dict, experiments, same_testbed: bool) -> list[str]:
     notes = []
+    base_tb, new_tb = base_meta.get("testbed", {}), new_meta.get("testbed", {})
     if not same_testbed:
         notes.append(
-            f"testbeds differ (base: {testbed_key(base_meta.get('testbed', {}))!r}, new: "
-            f"{testbed_key(new_meta.get('testbed', {}))!r}): timings are shown, not judged"
+            f"testbeds differ (base: {testbed_key(base_tb)!r}, new: {testbed_key(new_tb)!r}): "
+            "timings are shown, not judged"
+        )
+    if embree_key(base_tb) != embree_key(new_tb):
+        notes.append(
+            f"Embree ran at another version or ISA (base: {embree_key(base_tb)!r}, new: {embree_key(new_tb)!r}): "
+            "the figures Embree computes (variants embree-*) are shown, not judged"
         )
     for e in experiments:
         bv, nv = (base_meta.get("versions") or {}).get(e), (new_meta.get("versions") or {}).get(e)
@@ -178,7 +184,9 @@ def _notes(base_meta: dict, new_meta: dict, experiments, same_testbed: bool) -> 
 def compare(
     base_df, base_meta: dict, new_df, new_meta: dict, effect: float = EFFECT, alpha: float = ALPHA
 ) -> Comparison:
-    same_testbed = testbed_key(base_meta.get("testbed", {})) == testbed_key(new_meta.get("testbed", {}))
+    base_tb, new_tb = base_meta.get("testbed", {}), new_meta.get("testbed", {})
+    same_testbed = testbed_key(base_tb) == testbed_key(new_tb)
+    same_embree = embree_key(base_tb) == embree_key(new_tb)
     base, new = _groups(base_df), _groups(new_df)
     verdicts = []
     for key in sorted(set(base) | set(new)):
@@ -196,6 +204,9 @@ def compare(
             v.status, v.why = "NEW", "not in BASE"
         elif r.kind == "info":
             v.status, v.why = "INFO", f"shown, not judged: {r.why}"
+            v.change = _delta(float(np.median(v.new)) - float(np.median(v.base)), float(np.median(v.base)), unit)
+        elif r.kind == "deterministic" and not same_embree and computed_by_embree(key[2]):
+            v.status, v.why = "INFO", "computed by Embree at another version or ISA: shown, not judged"
             v.change = _delta(float(np.median(v.new)) - float(np.median(v.base)), float(np.median(v.base)), unit)
         elif r.kind.startswith("timing"):
             judge_timing(v, effect, alpha, same_testbed)

@@ -102,6 +102,16 @@ def rule(experiment: str, variant: str, metric: str, unit: str) -> Rule:
     return Rule("deterministic", abs_tol=abs_tol, rel_tol=rel_tol, direction=direction(metric))
 
 
+# Figures that Embree computes (the peer's rows and the oracle's, all variants embree-*): exact for
+# one Embree at one ISA, but its arithmetic follows the ISA, so they are judged only against a
+# baseline of the same Embree key (harness.testbed.embree_key) and shown against any other.
+EMBREE_VARIANTS = "embree-*"
+
+
+def computed_by_embree(variant: str) -> bool:
+    return fnmatchcase(variant, EMBREE_VARIANTS)
+
+
 def tolerance_text() -> str:
     exact = sorted(u for u, t in TOLERANCE.items() if t == (0.0, 0.0))
     loose = sorted(u for u, t in TOLERANCE.items() if t != (0.0, 0.0))

@@ -5,7 +5,7 @@ For every scene of the render experiment whose frames simulate more than diffuse
 median device time per frame of the primary trace, of each effect's stages (shadows: generating
 the shadow rays and their any-hit walk; AO: the same for its rays) and of the shading, with the
 effect's share of the frame and its secondary rays per second; beside them, Embree's occlusion
-queries (C++, the fastest of rtcOccluded1 and rtcOccluded16 incoherent or coherent for that ray
+queries (C++, the fastest of rtcOccluded1 and rtcOccluded4/8/16 incoherent or coherent for that ray
 kind, in the run's fastest Embree scene) on the same frame's same rays, paired per frame. A scene
 that declares no effect has no rows here, and no effect code ran for it.
 """
@@ -81,9 +81,9 @@ def effects(ctx: Ctx) -> str | None:
             "(ray generation and the any-hit walk of the grid, one ray per work-item on every variant: secondary rays "
             "are not coherent enough for the packet walks), its share of the frame and its secondary rays per second; "
             "Embree: C++ wall time on all cores of its fastest occlusion mode for that ray kind (rtcOccluded1, or "
-            "rtcOccluded16 with the incoherent or the coherent flag, measured on the first frame's rays) in the run's "
-            "fastest Embree scene, on the same frame's same rays, timed right after each frame. Scenes declare "
-            "their effects in the config's [[scenes]] entries; the paper's "
+            "rtcOccluded4, 8 or 16 with the incoherent or the coherent flag, measured on the first frame's rays) in "
+            "the run's fastest Embree scene, on the same frame's same rays, timed right after each frame. Scenes "
+            "declare their effects in the config's [[scenes]] entries; the paper's "
             "scenes are diffuse only.",
             "text2",
         ),

@@ -1,7 +1,8 @@
 """Report sections about the speed peer: the headline that opens the report, and the Embree modes.
 
 Every speed ratio in the report is against the fastest Embree mode of the scene (`fastest_peer`:
-the C++ peer's lowest median trace time among the run's `render.embree_modes`), and ours / Embree
+the C++ peer's lowest median trace time among the modes the run measured, `render.embree_modes` and the
+coherent packets of every width for each BVH it built), and ours / Embree
 comes from paired frames (each of our frames followed by a trace of that mode, `peer_ratio`), so
 above 1 means faster than Embree at its best in this run.
 """
@@ -31,11 +32,15 @@ def best_of_ours(d: RunData, scene: str) -> str | None:
 
 def peer_caption(ctx: Ctx) -> str:
     tb = ctx.testbed
-    isa = str(tb.get("embree_targets") or "").replace("(supported)", "").split()
+    targets = str(tb.get("embree_targets") or "").replace("(supported)", "").split()
+    isa = tb.get("embree_isa_target") or (targets[-1] if targets else "?")
+    config = tb.get("embree_device_config") or ""
+    capped = f", capped by {config}" if config and config != "(native)" else ""
     return (
         f"Embree {tb.get('embree_version') or '?'} from C++ ({tb.get('embree_library') or 'libembree4'}; "
-        f"best ISA {isa[-1] if isa else '?'}; native packets {tb.get('embree_native_packets') or '?'}; "
-        f"{tb.get('embree_flags') or 'flags not recorded'})"
+        f"ISA {isa}{capped}; native packets {tb.get('embree_native_packets') or '?'}; "
+        f"{tb.get('embree_flags') or 'flags not recorded'}); ours: {tb.get('cl_native_float_lanes') or '?'} "
+        f"float lanes native to the OpenCL device, tuning {tb.get('cl_tuning_fields') or tb.get('cl_tuning') or '?'}"
     )
 
 
@@ -131,11 +136,12 @@ def peer_section(ctx: Ctx) -> str | None:
             ["scene", "mode", "primary rays", "BVH build", "Embree memory", "per triangle"],
             rows,
             f"{peer_caption(ctx)}, on the run's primary rays in tile order (16 consecutive rays are a 4 x 4 pixel "
-            "block). A mode is <packet><c|i>-<robust|fast>-<quality>: rays per "
+            "block). A mode is <packet><c|i>-<robust|fast>-<quality>[-compact]: rays per "
             "call (rtcIntersect1/4/8/16), coherent or incoherent query flag, robust mode on or off, BVH build "
-            "quality. Times are C++ steady_clock wall time on all cores (median of the frames), the build is "
-            "rtcCommitScene; memory is Embree's own count (device memory monitor): geometry plus BVH. Embree's "
-            "documentation recommends 16-ray packets with the coherent flag for primary rays; the fastest mode is the "
-            "peer of every ratio in this report.",
+            "quality, Embree's compact BVH layout. Times are C++ steady_clock wall time on all cores (median of the "
+            "frames), the build is rtcCommitScene; memory is Embree's own count (device memory monitor): geometry "
+            "plus BVH. Embree's documentation recommends coherent packets of the CPU's native width for primary "
+            "rays; every run measures the coherent fast 4, 8 and 16-ray packets of each BVH it builds beside the "
+            "configured modes, and the fastest mode is the peer of every ratio in this report.",
         ),
     )

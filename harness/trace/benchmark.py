@@ -68,7 +68,8 @@ def register(subparsers) -> None:
         nargs="*",
         default=list(ALL_MODES),
         metavar="MODE",
-        help="Embree peer modes <packet><c|i>-<robust|fast>-<low|medium|high> (default: all 30)",
+        help=f"Embree peer modes <packet><c|i>-<robust|fast>-<low|medium|high>[-compact] (default: all "
+        f"{len(ALL_MODES)}); the coherent fast 4, 8 and 16-ray packets of each build are always measured",
     )
     p.add_argument("--device", default=None, help="OpenCL device spec (default: PoCL CPU)")
     p.set_defaults(func=benchmark_command)
@@ -107,7 +108,7 @@ def bench_scene(ctx, name: str, scale: float) -> tuple[list[dict], list[dict]]:
     from harness.experiments import frames
     from harness.grids.build import build_grid
     from harness.scenes import load_scene
-    from harness.trace.peer import PeerMode
+    from harness.trace.peer import measured_modes
 
     cfg = ctx.config
     scene = load_scene(name, scale=scale)
@@ -123,7 +124,7 @@ def bench_scene(ctx, name: str, scale: float) -> tuple[list[dict], list[dict]]:
         ctx.peers.pop(scene.name, None)
     rays = cfg.render.size**2
     peer_rows = []
-    for mode in map(PeerMode.parse, cfg.render.embree_modes):
+    for mode in measured_modes(cfg.render.embree_modes):
         v = mode.variant
         peer_rows.append(
             {

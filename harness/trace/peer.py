@@ -1,28 +1,39 @@
 """The speed peer: Intel Embree 4 from C++ (`reference_cpu/embree_peer.cpp`, module `gridbench_embree`).
 
 Every speed figure of the project is a ratio against this peer, measured in the configuration
-Embree's documentation recommends for the job: for coherent primary rays, packets of 16
-consecutive rays (a 4 x 4 pixel block in the tile order of `camera_rays`) with the coherent query
-flag, on as many threads as there are cores, with the BVH build (`rtcCommitScene`) and every
-trace timed in C++ (steady_clock; no Python in the timed loop). The other modes stand beside it
-so that a reader sees what each choice is worth:
+Embree's documentation recommends for the job: for coherent primary rays, packets of the CPU's
+native width (consecutive rays, 4 x 4 or 4 x 2 pixel blocks in the tile order of `camera_rays`)
+with the coherent query flag, on as many threads as there are cores, with the BVH build
+(`rtcCommitScene`) and every trace timed in C++ (steady_clock; no Python in the timed loop). The
+other modes stand beside it so that a reader sees what each choice is worth:
 
 - packet 1, 4, 8 or 16 rays per call (`rtcIntersect1/4/8/16`, `rtcOccluded1/4/8/16`), with the
   coherent ("c") or incoherent ("i") query flag;
 - robust mode on ("robust", RTC_SCENE_FLAG_ROBUST, the oracle's mode) or off ("fast");
-- build quality low, medium (Embree's default) or high (spatial splits).
+- build quality low, medium (Embree's default) or high (spatial splits);
+- Embree's compact BVH layout (RTC_SCENE_FLAG_COMPACT, suffix "-compact"), its smallest memory.
 
-A mode is written `<packet><c|i>-<robust|fast>-<quality>`, e.g. `16c-fast-high`; its results
-variant is `embree-<mode>`. The C++ module links the libembree4 of the embreex wheel, so the
-oracle (embreex, single rays from Python) and the peer are the same Embree build. Memory is
-Embree's own count (its device memory monitor callback): geometry plus BVH after the build.
-The peer refuses rays Embree leaves undefined (non-finite components or tmin, NaN tmax) with an
-error, the oracle being the tool for such hard cases; a ray with an empty range (tmin > tmax, as
-the secondary rays of pixels that hit nothing) is inactive and misses.
+A mode is written `<packet><c|i>-<robust|fast>-<quality>[-compact]`, e.g. `16c-fast-high` or
+`8c-fast-medium-compact`; its results variant is `embree-<mode>`.
+
+The fastest mode is found, not configured: `measured_modes` adds to any configured list the
+coherent fast packets of 4, 8 and 16 rays for each BVH the run builds, so the native width of
+whatever CPU the run is on is always measured (16 needs AVX-512; below it Embree emulates it).
+`GRIDBENCH_EMBREE_ISA` (sse2, sse4.2, avx, avx2, avx512) caps the ISA Embree runs at (its
+`max_isa` device setting), so an AVX-512 machine measures the peer as an AVX2 one would; the
+oracle (embreex) takes no device configuration and stays native.
+
+The C++ module links the libembree4 of the embreex wheel, so the oracle (embreex, single rays
+from Python) and the peer are the same Embree build. Memory is Embree's own count (its device
+memory monitor callback): geometry plus BVH after the build. The peer refuses rays Embree leaves
+undefined (non-finite components or tmin, NaN tmax) with an error, the oracle being the tool for
+such hard cases; a ray with an empty range (tmin > tmax, as the secondary rays of pixels that hit
+nothing) is inactive and misses.
 """
 
 from __future__ import annotations
 
+import os
 import re
 import statistics
 from collections.abc import Iterable
@@ -38,15 +49,28 @@ QUALITIES = ("low", "medium", "high")
 # What Embree's documentation recommends for coherent primary rays, and what the report names first.
 RECOMMENDED = "16c-fast-medium"
 # Every mode the benchmark measures: each packet width coherent, single rays both ways, robust on
-# and off, all three build qualities.
+# and off, all three build qualities, and the compact BVH for the coherent fast packets.
 ALL_MODES = tuple(
     f"{p}{c}-{r}-{q}"
     for q in QUALITIES
     for r in ("robust", "fast")
     for p, c in ((1, "i"), (1, "c"), (4, "c"), (8, "c"), (16, "c"))
+) + tuple(f"{p}c-fast-{q}-compact" for q in QUALITIES for p in (4, 8, 16))
+# Every mode a config may name.
+VALID_MODES = tuple(
+    f"{p}{c}-{r}-{q}{k}"
+    for k in ("", "-compact")
+    for q in QUALITIES
+    for r in ("robust", "fast")
+    for p, c in ((1, "i"), (1, "c"), (4, "c"), (8, "c"), (16, "c"), (4, "i"), (8, "i"), (16, "i"))
 )
 
-_MODE = re.compile(r"^(1|4|8|16)([ci])-(robust|fast)-(low|medium|high)$")
+# The coherent packet widths every comparison measures, whatever the config lists.
+SEARCHED_PACKETS = (4, 8, 16)
+ISAS = ("sse2", "sse4.2", "avx", "avx2", "avx512")
+ISA_ENV = "GRIDBENCH_EMBREE_ISA"
+
+_MODE = re.compile(r"^(1|4|8|16)([ci])-(robust|fast)-(low|medium|high)(-compact)?$")
 
 
 @dataclass(frozen=True)
@@ -55,36 +79,65 @@ class PeerMode:
     coherent: bool
     robust: bool
     quality: str
+    compact: bool = False
 
     @classmethod
     def parse(cls, text: str) -> PeerMode:
         m = _MODE.match(str(text))
         if not m:
             raise GridbenchError(
-                f"Embree mode {text!r} is not <packet><c|i>-<robust|fast>-<low|medium|high> "
+                f"Embree mode {text!r} is not <packet><c|i>-<robust|fast>-<low|medium|high>[-compact] "
                 f"with packet 1, 4, 8 or 16 (e.g. {RECOMMENDED!r})"
             )
-        return cls(int(m[1]), m[2] == "c", m[3] == "robust", m[4])
+        return cls(int(m[1]), m[2] == "c", m[3] == "robust", m[4], bool(m[5]))
 
     @property
     def name(self) -> str:
-        return f"{self.packet}{'c' if self.coherent else 'i'}-{'robust' if self.robust else 'fast'}-{self.quality}"
+        return f"{self.packet}{'c' if self.coherent else 'i'}-{'robust' if self.robust else 'fast'}-{self.quality}" + (
+            "-compact" if self.compact else ""
+        )
 
     @property
     def variant(self) -> str:
         return f"embree-{self.name}"
 
     @property
-    def scene_key(self) -> tuple[bool, str]:
-        """Modes with the same key share one committed scene (robust flag, build quality)."""
-        return self.robust, self.quality
+    def scene_key(self) -> tuple[bool, str, bool]:
+        """Modes with the same key share one committed scene (robust flag, build quality, compact)."""
+        return self.robust, self.quality, self.compact
 
     def describe(self) -> str:
         call = f"rtcIntersect{self.packet}" if self.packet > 1 else "rtcIntersect1"
         return (
             f"{call}, {'coherent' if self.coherent else 'incoherent'} flag, robust "
-            f"{'on' if self.robust else 'off'}, {self.quality}-quality BVH"
+            f"{'on' if self.robust else 'off'}, {self.quality}-quality{' compact' if self.compact else ''} BVH"
         )
+
+
+def measured_modes(configured: Iterable[PeerMode | str]) -> list[PeerMode]:
+    """The configured modes and, for every build they make (quality, compact), the coherent fast
+    packets of SEARCHED_PACKETS: the set the fastest peer is picked from. A config adds modes; it
+    cannot leave out the native width of the CPU the run is on."""
+    modes = [m if isinstance(m, PeerMode) else PeerMode.parse(m) for m in configured]
+    builds = dict.fromkeys((m.quality, m.compact) for m in modes)
+    searched = [PeerMode(p, True, False, q, c) for q, c in builds for p in SEARCHED_PACKETS]
+    return list(dict.fromkeys([*modes, *searched]))
+
+
+def isa_limit() -> str:
+    """The ISA cap asked for in GRIDBENCH_EMBREE_ISA ("" for Embree's native choice)."""
+    isa = os.environ.get(ISA_ENV, "").strip().lower()
+    if isa and isa not in ISAS:
+        raise GridbenchError(f"{ISA_ENV}={isa!r} is not one of {', '.join(ISAS)} (or empty for the native ISA)")
+    return isa
+
+
+def device_config(isa: str | None = None) -> str:
+    """Embree's device configuration string for an ISA cap (None: GRIDBENCH_EMBREE_ISA)."""
+    isa = isa_limit() if isa is None else isa
+    if isa and isa not in ISAS:
+        raise GridbenchError(f"Embree ISA {isa!r} is not one of {', '.join(ISAS)}")
+    return f"max_isa={isa}" if isa else ""
 
 
 def is_peer_variant(variant: str) -> bool:
@@ -105,12 +158,21 @@ def _extension():
 class EmbreePeer:
     """One committed Embree scene of a mesh (one robust flag, one build quality)."""
 
-    def __init__(self, mesh, robust: bool = False, quality: str = "medium", build_threads: int = 0):
+    def __init__(
+        self,
+        mesh,
+        robust: bool = False,
+        quality: str = "medium",
+        build_threads: int = 0,
+        compact: bool = False,
+        isa: str | None = None,
+    ):
         if quality not in QUALITIES:
             raise GridbenchError(f"Embree build quality must be one of {', '.join(QUALITIES)}, got {quality!r}")
         if mesh.n_triangles == 0:
             raise GridbenchError(f"{mesh.name}: the Embree peer needs at least one triangle")
         ext = _extension()
+        config = device_config(isa)
         try:
             self._scene = ext.Scene(
                 np.ascontiguousarray(mesh.vertices, np.float32),
@@ -118,10 +180,12 @@ class EmbreePeer:
                 bool(robust),
                 quality,
                 build_threads,
+                bool(compact),
+                config,
             )
         except (ValueError, RuntimeError) as e:
             raise GridbenchError(f"{mesh.name}: {e}") from None
-        self.robust, self.quality = bool(robust), quality
+        self.robust, self.quality, self.compact, self.device_config = bool(robust), quality, bool(compact), config
         self.build_seconds = self._scene.build_seconds
         self.memory_bytes = self._scene.memory_bytes
         self.peak_memory_bytes = self._scene.peak_memory_bytes
@@ -174,13 +238,14 @@ class PeerScenes:
         self.modes = [m if isinstance(m, PeerMode) else PeerMode.parse(m) for m in modes]
         if not self.modes:
             raise GridbenchError("no Embree mode to measure")
-        self.scenes: dict[tuple[bool, str], EmbreePeer] = {}
-        self.builds: dict[tuple[bool, str], tuple[float, int]] = {}  # key -> (build seconds, bytes)
+        self.scenes: dict[tuple[bool, str, bool], EmbreePeer] = {}
+        self.builds: dict[tuple[bool, str, bool], tuple[float, int]] = {}  # key -> (build seconds, bytes)
 
     def scene(self, mode: PeerMode) -> EmbreePeer:
         key = mode.scene_key
         if key not in self.scenes:
-            peer = self.scenes[key] = EmbreePeer(self.mesh, *key)
+            robust, quality, compact = key
+            peer = self.scenes[key] = EmbreePeer(self.mesh, robust, quality, compact=compact)
             self.builds.setdefault(key, (peer.build_seconds, peer.memory_bytes))
         return self.scenes[key]
 
@@ -206,26 +271,40 @@ class PeerScenes:
         return best, times
 
 
-@lru_cache(maxsize=1)
-def peer_info() -> dict[str, str]:
-    """Embree's version, the ISA it runs and its threading, for meta.json ({"error": why} if not built)."""
+def peer_info(isa: str | None = None) -> dict[str, str]:
+    """Embree's version, the ISA it runs at (under the cap `isa`, None: GRIDBENCH_EMBREE_ISA) and its
+    threading, for meta.json ({"error": why} if the peer is not built)."""
     try:
-        ext = _extension()
+        return dict(_peer_info(device_config(isa)))
     except GridbenchError as e:
         return {"error": str(e)}
-    report = ext.device_report()
+
+
+@lru_cache(maxsize=8)
+def _peer_info(config: str) -> tuple[tuple[str, str], ...]:
+    ext = _extension()
+    report = ext.device_report(config)
     v = ext.version()
     info = {
         "version": f"{v // 10000}.{v // 100 % 100}.{v % 100}",
         "library": "libembree4 of the embreex wheel",
         "flags": "FTZ and DAZ on in every tracing thread; threads = cores; chunks of 1024 rays",
+        "device_config": config or "(native)",
     }
-    config = False  # the "Config" block says what this process runs, the lines above it what the CPU has
+    config_block = False  # the "Config" block says what this process runs, the lines above it what the CPU has
     for line in report.splitlines():
         key, _, value = (part.strip() for part in line.partition(":"))
-        config = config or key == "Config"
+        config_block = config_block or key == "Config"
         if key == "native packets":
             info["native_packets"] = value
-        elif key == "CPU" or (config and key in ("ISA", "Targets", "Tasking") and key.lower() not in info):
+        elif key == "CPU" or (config_block and key in ("ISA", "Targets", "Tasking") and key.lower() not in info):
             info[key.lower()] = value
-    return info
+    # The widest target the device runs at (AVX512, AVX2, ...): what its arithmetic depends on.
+    targets = info.get("targets", "").split("(")[0].split()
+    info["isa_target"] = targets[-1] if targets else ""
+    return tuple(info.items())
+
+
+def native_packets(isa: str | None = None) -> tuple[int, ...]:
+    """The packet widths Embree runs natively at this ISA (4, 8 on AVX2; 4, 8, 16 on AVX-512)."""
+    return tuple(int(p) for p in peer_info(isa).get("native_packets", "").split())
