@@ -183,3 +183,15 @@ def test_compact_mode_holds_less_than_the_default(standin):
     mesh = standin[0]
     default, compact = EmbreePeer(mesh), EmbreePeer(mesh, compact=True)
     assert compact.compact and compact.memory_bytes < default.memory_bytes
+
+
+def test_peer_sweep_prints_every_mode_and_each_configs_pick(capsys):
+    from harness.cli import main
+
+    argv = ["peer-sweep", "--scene", "buddha", "--scale", "0.001", "--size", "16", "--rounds", "1"]
+    assert main([*argv, "--quality", "medium"]) == 0
+    out = capsys.readouterr().out
+    swept = [line.split()[0] for line in out.splitlines() if "Mrays/s" in line]
+    assert {m for m in ALL_MODES if "medium" in m} <= set(swept)
+    for config in ("smoke", "paper"):
+        assert re.search(rf"^{config}: picks \S+ at [\d.]+% of the sweep's best", out, re.M), out

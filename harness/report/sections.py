@@ -120,6 +120,20 @@ def header(ctx: Ctx) -> str:
         ("OpenCL device", " ".join(str(tb.get(k, "")) for k in ("cl_device", "cl_device_version")).strip()),
         ("OpenCL driver", tb.get("cl_driver_version")),
         ("compute units", tb.get("cl_compute_units")),
+        (
+            "our kernels' ISA",
+            f"{tb['cl_native_float_lanes']} float lanes native to the device; tuning "
+            f"{tb.get('cl_tuning', '?')}: {tb.get('cl_tuning_fields', '?')}"
+            if tb.get("cl_native_float_lanes")
+            else None,
+        ),
+        (
+            "Embree's ISA",
+            f"peer {tb.get('embree_isa_target') or '?'} ({tb.get('embree_device_config') or 'native'}; native "
+            f"packets {tb.get('embree_native_packets') or '?'}), oracle {tb.get('embree_oracle_isa_target') or '?'}"
+            if tb.get("embree_isa_target")
+            else None,
+        ),
         ("PoCL version", pocl),
         ("POCL_*/PYOPENCL_* settings", tb.get("pocl_settings") or "none"),
         ("libraries", libs),

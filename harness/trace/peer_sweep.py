@@ -24,8 +24,8 @@ def register(subparsers) -> None:
     p.set_defaults(func=sweep_command)
 
 
-def sweep(scene, modes, size: int, rounds: int) -> dict:
-    """Median C++ trace seconds of every mode on the scene's camera rays, interleaved by round."""
+def sweep(scene, modes, size: int, rounds: int) -> tuple[dict, int]:
+    """Median C++ trace seconds of every mode on the scene's camera rays (interleaved by round), and the ray count."""
     from harness.trace.peer import PeerScenes
     from harness.trace.rays import camera_rays
 
