@@ -59,7 +59,22 @@ PLATFORM_ALIASES = {
     "nvidia": ("nvidia",),
     "amd": ("amd accelerated parallel processing", "advanced micro devices", "amd"),
     "rusticl": ("rusticl",),
+    "oclgrind": ("oclgrind",),
 }
+# Device simulators: chosen only by name, never for "gpu", "cpu" or the default, so that a
+# simulator installed for the tests (Oclgrind, which reports itself as a GPU) does not stand in
+# for a real device.
+SIMULATORS = ("oclgrind",)
+# Build options a platform needs beyond BASE_OPTIONS. Oclgrind 21.10 mis-executes optimised code:
+# when clang vectorises scalar comparisons (the int3 fields of kernels/common.h's OverlapCells
+# iterator), the simulator stores each lane of the <N x i1> result as all ones, so a later
+# `xor i1 %c, true` stays true and overlap_next never ends (compute_domain_bits loops until the
+# address space is gone). Unoptimised code has no such vector compares; it also keeps every source
+# access, which is what its memory, race and uninitialised-value checks are for. Its interpreter
+# also lacks the llvm.experimental.noalias.scope.decl intrinsic that inlining a function with
+# `restrict` parameters leaves (clCreateKernel of trace_closest fails), so restrict, a hint that
+# never changes what a correct kernel computes, is defined away.
+PLATFORM_OPTIONS = {"oclgrind": ("-cl-opt-disable", "-Drestrict=")}
 TYPE_ALIASES = {"cpu": cl.device_type.CPU, "gpu": cl.device_type.GPU, "accelerator": cl.device_type.ACCELERATOR}
 
 
@@ -130,8 +145,8 @@ def _pick(spec: str | None):
     """The device a spec names. None: PYOPENCL_CTX if set, else PoCL (else the first device).
 
     A spec is `PLATFORM[:DEVICE]`: PLATFORM is an index, an alias (pocl, intel, nvidia, amd,
-    rusticl), a device type (cpu, gpu) or any part of a platform or device name (case ignored);
-    DEVICE is an index among that platform's devices (default 0)."""
+    rusticl, oclgrind), a device type (cpu, gpu: never a simulator) or any part of a platform or
+    device name (case ignored); DEVICE is an index among that platform's devices (default 0)."""
     platforms = _platforms()
     if not platforms:
         raise GridbenchError("no OpenCL platform found (is pocl-binary-distribution installed in .venv?)")
@@ -141,7 +156,8 @@ def _pick(spec: str | None):
             for p in platforms:
                 if alias_of(p) == "pocl":
                     return p.get_devices()[0]
-            return platforms[0].get_devices()[0]
+            real = [p for p in platforms if alias_of(p) not in SIMULATORS] or platforms
+            return real[0].get_devices()[0]
         origin = f"PYOPENCL_CTX={spec!r}: "
     else:
         origin = ""
@@ -159,7 +175,9 @@ def _pick(spec: str | None):
             raise _bad(spec, origin + f"there is no platform {head} ({len(platforms)} platforms)")
         devs = platforms[int(head)].get_devices()
     elif key in TYPE_ALIASES:
-        devs = [d for p in platforms for d in p.get_devices() if d.type & TYPE_ALIASES[key]]
+        devs = [
+            d for p in platforms if alias_of(p) not in SIMULATORS for d in p.get_devices() if d.type & TYPE_ALIASES[key]
+        ]
     elif key in PLATFORM_ALIASES:
         devs = [d for p in platforms if alias_of(p) == key for d in p.get_devices()]
     else:
@@ -351,7 +369,7 @@ class Device:
 
     def program(self, filename: str, defines: dict[str, object] | None = None) -> Kernels:
         source = (KERNELS / filename).read_text()
-        opts = [*list(BASE_OPTIONS), f"-I{KERNELS}"]
+        opts = [*BASE_OPTIONS, *PLATFORM_OPTIONS.get(self.alias, ()), f"-I{KERNELS}"]
         for k, v in sorted((defines or {}).items()):
             opts.append(f"-D{k}" if v is True else f"-D{k}={v}")
         headers = "".join((KERNELS / h).read_text() for h in sorted(os.listdir(KERNELS)) if h.endswith(".h"))

@@ -219,7 +219,8 @@ void fill_offsets(__global const uint *D, uint mx, uint rows, __global const uin
                     break;
                 }
             }
-            barrier(CLK_LOCAL_MEM_FENCE);
+            /* Global too: work-item 0 marks the occupancy after the search, which the windows read. */
+            barrier(CLK_LOCAL_MEM_FENCE | CLK_GLOBAL_MEM_FENCE);
             found = best[cur];
             ++round;
             if (found != UINT_MAX || base + ROUND_SPAN + xlast >= capacity)
@@ -256,7 +257,9 @@ void fill_offsets(__global const uint *D, uint mx, uint rows, __global const uin
                 word = occ[++w];
             lowest_free = word == ~0ul ? capacity : min(capacity, (uint)(64 * w + ctz64(~word)));
         }
-        barrier(CLK_LOCAL_MEM_FENCE);
+        /* Global too: the next row's windows read the occupancy work-item 0 just marked (a local
+         * fence orders only __local memory). */
+        barrier(CLK_LOCAL_MEM_FENCE | CLK_GLOBAL_MEM_FENCE);
     }
     if (lid == 0) {
         status[0] = nh;
