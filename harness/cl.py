@@ -71,10 +71,11 @@ SIMULATORS = ("oclgrind",)
 # `xor i1 %c, true` stays true and overlap_next never ends (compute_domain_bits loops until the
 # address space is gone). Unoptimised code has no such vector compares; it also keeps every source
 # access, which is what its memory, race and uninitialised-value checks are for. Its interpreter
-# also lacks the llvm.experimental.noalias.scope.decl intrinsic that inlining a function with
-# `restrict` parameters leaves (clCreateKernel of trace_closest fails), so restrict, a hint that
-# never changes what a correct kernel computes, is defined away.
-PLATFORM_OPTIONS = {"oclgrind": ("-cl-opt-disable", "-Drestrict=")}
+# also lacks llvm.experimental.noalias.scope.decl, which clang leaves where it inlines a function
+# with `restrict` parameters or a struct result (always_inline does even unoptimised), so
+# clCreateKernel of trace_closest fails: both are hints that never change what a correct kernel
+# computes, and are defined away.
+PLATFORM_OPTIONS = {"oclgrind": ("-cl-opt-disable", "-Drestrict=", "-Dalways_inline=")}
 TYPE_ALIASES = {"cpu": cl.device_type.CPU, "gpu": cl.device_type.GPU, "accelerator": cl.device_type.ACCELERATOR}
 
 
