@@ -18,7 +18,7 @@ COMMAND_MODULES = (
     "harness.scenes.commands",
     "harness.trace.commands",
     "harness.trace.benchmark",
-    "harness.trace.precision",
+    "harness.trace.precision_study",
     "harness.trace.walk_study",
     "harness.experiments.runner",
     "harness.report.commands",

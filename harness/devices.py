@@ -90,7 +90,8 @@ def build_variants(device) -> tuple[dict, str]:
 def tune_builds(devices, mesh, rounds: int) -> dict[str, tuple[dict[str, dict[str, float]], str]]:
     """Per device: median stage times (ms) of the compressed + rank builds per tuning variant
     ("total" is their sum), all devices and variants interleaved round by round."""
-    from harness.grids.build import DeviceMesh, build_grid
+    from harness.grids.build import build_grid
+    from harness.grids.stages import DeviceMesh
 
     plan = {d.label: (d, DeviceMesh(d, mesh), *build_variants(d)) for d in devices}
     runs: dict = {(lab, name): [] for lab, (_, _, vs, _) in plan.items() for name in vs}

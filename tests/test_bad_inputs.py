@@ -335,15 +335,15 @@ def _sphere_file(tmp_path, name, scale=1.0, offset=0.0):
 def test_float32_limits_match_the_measurement(device):
     """The limits in harness.trace.precision sit inside the range where the float32 tests hit every
     aimed ray, and the measured loss lies beyond them (rerun `python -m harness precision`)."""
-    from harness.trace import precision
+    from harness.trace import precision, precision_study
 
-    inside = precision.measure_case(device, precision.FLOAT32_MAX_COORD / 3, 0.0)  # rays start at 3 r
+    inside = precision_study.measure_case(device, precision.FLOAT32_MAX_COORD / 3, 0.0)  # rays start at 3 r
     assert inside == {"mt": 64, "watertight": 64, "mt64": 64}
-    beyond = precision.measure_case(device, 2e14, 0.0)  # coordinates 6e14: the first measured loss
+    beyond = precision_study.measure_case(device, 2e14, 0.0)  # coordinates 6e14: the first measured loss
     assert beyond["mt"] < 64 and beyond["watertight"] < 64 and beyond["mt64"] == 64
-    tiny = precision.measure_case(device, precision.FLOAT32_MIN_EXTENT / 2, 0.0)
+    tiny = precision_study.measure_case(device, precision.FLOAT32_MIN_EXTENT / 2, 0.0)
     assert tiny == {"mt": 64, "watertight": 64, "mt64": 64}
-    assert precision.measure_case(device, 5e-19, 0.0)["mt"] == 0
+    assert precision_study.measure_case(device, 5e-19, 0.0)["mt"] == 0
 
 
 def test_render_beyond_float32_switches_to_mt64_and_says_so(tmp_path, capsys):
@@ -365,11 +365,11 @@ def test_trace_beyond_float32_hits_every_aimed_ray(tmp_path, capsys):
     import numpy as np
 
     from harness.scenes.hardcases import sphere_part
-    from harness.trace import precision
+    from harness.trace.precision_study import aimed_rays
 
     v, f = sphere_part()
     big = _sphere_file(tmp_path, "big", scale=1e15)
-    o, d = precision.aimed_rays(np.asarray(v, np.float64) * 1e15, np.asarray(f), np.zeros(3), 2e15)
+    o, d = aimed_rays(np.asarray(v, np.float64) * 1e15, np.asarray(f), np.zeros(3), 2e15)
     np.savez(tmp_path / "rays.npz", origins=o, directions=d)
     assert (
         main(["trace", "--scene", str(big), "--rays", str(tmp_path / "rays.npz"), "--out", str(tmp_path / "h.npz")])

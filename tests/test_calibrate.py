@@ -8,7 +8,7 @@ import pytest
 
 from harness.cli import main
 from harness.grids import memory
-from harness.grids.reference import build_compressed
+from harness.grids.compressed import build_compressed
 from harness.scenes import load_scene
 from harness.scenes.calibrate import grid_stats
 

@@ -97,7 +97,7 @@ def test_tuning_per_family_and_its_override(monkeypatch):
 
 
 def test_the_tracer_and_build_take_the_device_tuning(device):
-    from harness.grids.build import fill_shape, tri_wg
+    from harness.grids.stages import fill_shape, tri_wg
     from harness.options import TraceOptions
 
     t = device.tuning

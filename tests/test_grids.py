@@ -10,10 +10,11 @@ import pytest
 import trimesh
 
 from harness.errors import GridbenchError
-from harness.grids import reference as ref
 from harness.grids.build import build_grid
-from harness.grids.layouts import LAYOUTS
+from harness.grids.cell_lists import build_reference_lists
+from harness.grids.compressed import build_compressed, fill_offsets, row_masks
 from harness.grids.resolution import grid_geometry
+from harness.options import LAYOUTS
 from harness.scenes.mesh import Mesh
 from tests.conftest import assert_sampled_points_listed, random_soup
 
@@ -83,7 +84,7 @@ def test_at_least_twenty_scenes():
 def test_domain_bits_and_offsets_equal_numpy_reference(builds, overlap):
     for mesh in SCENES:
         _, geom, grids = builds[mesh.name, overlap]
-        expect = ref.build_compressed(geom, mesh.triangle_vertices(), overlap)
+        expect = build_compressed(geom, mesh.triangle_vertices(), overlap)
         got = grids["compressed"]
         assert np.array_equal(got.D, expect.D), mesh.name
         assert np.array_equal(got.O, expect.O) and got.nh == expect.nh, mesh.name
@@ -94,7 +95,7 @@ def test_domain_bits_and_offsets_equal_numpy_reference(builds, overlap):
 def test_cell_lists_equal_across_layouts_and_reference(builds, overlap):
     for mesh in SCENES:
         _, geom, grids = builds[mesh.name, overlap]
-        expect = ref.build_reference_lists(geom, mesh.triangle_vertices(), overlap)
+        expect = build_reference_lists(geom, mesh.triangle_vertices(), overlap)
         for layout, grid in grids.items():
             assert grid.cell_lists().equals(expect), (mesh.name, layout)
 
@@ -123,7 +124,7 @@ def test_compressed_invariants(builds):
         assert slots.max() + 1 == g.nh and g.nh <= g.capacity
         assert g.H[g.nh] == g.nl == g.cell_lists().tris.size
         assert np.all(np.diff(g.H.astype(np.int64)) >= 0)
-        assert np.all(g.O[np.flatnonzero(ref.row_masks(g.D, geom.res).sum(1) == 0)] == 0)
+        assert np.all(g.O[np.flatnonzero(row_masks(g.D, geom.res).sum(1) == 0)] == 0)
 
 
 def test_first_fit_decreasing_is_valid_and_same_lists(device):
@@ -131,14 +132,14 @@ def test_first_fit_decreasing_is_valid_and_same_lists(device):
     g_inc = build_grid(device, mesh, "compressed").grid
     g_dec = build_grid(device, mesh, "compressed", row_order="decreasing").grid
     geom = g_dec.geometry
-    O, nh = ref.fill_offsets(g_dec.D, geom.res, "decreasing")
+    O, nh = fill_offsets(g_dec.D, geom.res, "decreasing")
     assert np.array_equal(g_dec.O, O) and g_dec.nh == nh
     assert g_dec.cell_lists().equals(g_inc.cell_lists())
 
 
 def test_capacity_grows_when_first_fit_needs_more(device, monkeypatch):
     """Start FILLOFFSETS with one slot: it must grow and reach the same packing."""
-    import harness.grids.build as b
+    import harness.grids.compressed as b
 
     mesh = random_soup(5)
     normal = build_grid(device, mesh).grid
@@ -159,7 +160,7 @@ def test_single_triangle_and_flat_scene(device):
     geom = grid_geometry(flat.vertices, flat.n_triangles)
     assert geom.res[1] == 1 and geom.res[0] > 1 and geom.res[2] > 1
     got = build_grid(device, flat).grid
-    assert got.cell_lists().equals(ref.build_reference_lists(geom, flat.triangle_vertices(), "exact"))
+    assert got.cell_lists().equals(build_reference_lists(geom, flat.triangle_vertices(), "exact"))
 
 
 def test_zero_area_triangles_are_listed(device):
@@ -257,7 +258,7 @@ def test_numpy_first_fit_grows_its_occupancy_while_searching():
     res = (194, 12, 1)
     bits = np.random.default_rng(0).random(194 * 12) < 0.3
     D = np.packbits(np.concatenate([bits, np.zeros(-len(bits) % 32, bool)]), bitorder="little").view(np.uint32)
-    O, nh = ref.fill_offsets(D, res)
+    O, nh = fill_offsets(D, res)
     cpu = cpu_fill_offsets(D, res)
     assert nh == cpu.nh > 2 * int(bits.sum()) + res[0] + 1 and np.array_equal(O, cpu.O)
 
@@ -266,7 +267,7 @@ def test_numpy_first_fit_grows_its_occupancy_while_searching():
 def test_large_triangles_keep_their_cells_through_the_overlap_cache(device, monkeypatch, pool_words):
     """Triangles over 31 candidate cells keep their exact-test bits in the pool (kernels/common.h);
     with a 5-word pool most do not fit and are tested again. Either way: the reference's cells."""
-    import harness.grids.build as b
+    import harness.grids.stages as b
 
     rng = np.random.default_rng(7)
     big = rng.uniform(-1, 1, (60, 3, 3))  # large triangles across the box, among small ones
@@ -280,7 +281,7 @@ def test_large_triangles_keep_their_cells_through_the_overlap_cache(device, monk
     if pool_words:
         monkeypatch.setattr(b, "MASK_POOL_MIN", pool_words)
         monkeypatch.setattr(b, "MASK_POOL_MAX", pool_words)
-    expect = ref.build_reference_lists(geom, mesh.triangle_vertices(), "exact")
+    expect = build_reference_lists(geom, mesh.triangle_vertices(), "exact")
     for layout in ("compressed", "rank", "compact"):
         assert build_grid(device, mesh, layout).grid.cell_lists().equals(expect), layout
 
@@ -289,7 +290,8 @@ def test_every_layout_answers_through_its_layout_object(device):
     """The registry's `Layout` of each layout: its numpy reference equals its OpenCL build, its
     memory from counts equals the allocated arrays, its list ranges cover L, and its export and
     tracer arrays are the stored ones."""
-    from harness.grids.layouts import ALL_LAYOUTS, layout_of
+    from harness.grids.layouts import layout_of
+    from harness.options import ALL_LAYOUTS
 
     mesh = random_soup(7)
     for name in ALL_LAYOUTS:

@@ -11,12 +11,14 @@ layout's bit for bit.
 import numpy as np
 import pytest
 
-from harness.grids import build as b
-from harness.grids import reference as ref
-from harness.grids.build import DeviceMesh, build_grid
-from harness.grids.layouts import ALL_LAYOUTS, LAYOUTS, VARIANT_LAYOUTS, RankGrid, block_prefix_counts, export_npz
+from harness.grids.build import build_grid
+from harness.grids.cell_lists import build_reference_lists
+from harness.grids.layouts import export_npz
 from harness.grids.memory import grid_bytes, layout_bytes
+from harness.grids.rank import RankGrid, block_prefix_counts, build_rank, build_rank_on_device
 from harness.grids.resolution import grid_geometry
+from harness.grids.stages import BuildState, DeviceMesh
+from harness.options import ALL_LAYOUTS, LAYOUTS, VARIANT_LAYOUTS
 from harness.trace.tracer import GridTracer
 from tests.conftest import assert_sampled_points_listed
 from tests.test_grids import SCENES
@@ -45,14 +47,14 @@ def test_rank_equals_numpy_reference_and_compressed(builds, overlap):
     for mesh in SCENES:
         _, geom, grids = builds[mesh.name, overlap]
         got, comp = grids["rank"], grids["compressed"]
-        expect = ref.build_rank(geom, mesh.triangle_vertices(), overlap)
+        expect = build_rank(geom, mesh.triangle_vertices(), overlap)
         assert np.array_equal(got.D, expect.D) and np.array_equal(got.D, comp.D), mesh.name
         assert np.array_equal(got.R, expect.R), mesh.name
         assert np.array_equal(got.C, expect.C), mesh.name
         assert got.non_empty == comp.non_empty == expect.non_empty
         lists = got.cell_lists()
         assert lists.equals(expect.cell_lists()) and lists.equals(comp.cell_lists()), mesh.name
-        assert lists.equals(ref.build_reference_lists(geom, mesh.triangle_vertices(), overlap)), mesh.name
+        assert lists.equals(build_reference_lists(geom, mesh.triangle_vertices(), overlap)), mesh.name
 
 
 def test_rank_invariants(builds):
@@ -89,12 +91,12 @@ def test_memory_accounting_equals_allocations(builds):
 @pytest.mark.parametrize("block_words", [1, 3, 16])
 def test_other_block_sizes(device, block_words):
     mesh = SCENES[12]  # a sphere: long runs of non-empty cells
-    build = b.BuildState(DeviceMesh(device, mesh), grid_geometry(mesh.vertices, mesh.n_triangles), "exact")
-    g = b.build_rank(build, block_words)
+    build = BuildState(DeviceMesh(device, mesh), grid_geometry(mesh.vertices, mesh.n_triangles), "exact")
+    g = build_rank_on_device(build, block_words)
     assert g.block_words == block_words
     assert np.array_equal(g.R, block_prefix_counts(g.D, block_words))
     assert g.cell_lists().equals(build_grid(device, mesh, "compressed").grid.cell_lists())
-    expect = ref.build_rank(g.geometry, mesh.triangle_vertices(), block_words=block_words)
+    expect = build_rank(g.geometry, mesh.triangle_vertices(), block_words=block_words)
     assert np.array_equal(g.R, expect.R) and np.array_equal(g.C, expect.C)
 
 
@@ -157,7 +159,7 @@ def test_tracer_hits_on_sphere_and_reference_grid(device):
     mesh = SCENES[13]
     geom = grid_geometry(mesh.vertices, mesh.n_triangles)
     rays = random_rays(mesh, 3, 10000)
-    a = GridTracer(device, mesh, ref.build_rank(geom, mesh.triangle_vertices(), block_words=3)).trace(rays)
+    a = GridTracer(device, mesh, build_rank(geom, mesh.triangle_vertices(), block_words=3)).trace(rays)
     c = GridTracer(device, mesh, build_grid(device, mesh, "compressed").grid).trace(rays)
     assert (c.prim >= 0).any()
     for f in ("t", "prim", "u", "v", "cells", "tests", "leaf_cells", "entries"):

@@ -10,8 +10,8 @@ import numpy as np
 import pytest
 
 from harness.errors import GridbenchError
+from harness.grids.compressed import fill_offsets, row_masks, row_order
 from harness.grids.cpu_reference import STRATEGIES, FillOffsetsResult, cpu_fill_offsets, popcount_cells
-from harness.grids.reference import fill_offsets, row_masks, row_order
 
 
 def pack(bits: np.ndarray) -> np.ndarray:

@@ -6,7 +6,7 @@ import pytest
 
 from harness.cl import Device
 from harness.grids import timing
-from harness.grids.build import time_fill_offsets
+from harness.grids.timing import time_fill_offsets
 from tests.test_trace import random_soup
 
 
@@ -67,7 +67,7 @@ def test_repeats_stop_at_the_budget_after_one_run_at_least():
 
 
 def test_a_budgeted_build_and_fill_offsets_time_fewer_runs(device, monkeypatch):
-    from harness.grids import build as grid_build
+    from harness.grids import compressed
     from harness.grids.build import build_grid
     from harness.grids.summary import cpu_fill_offsets_runs
 
@@ -80,8 +80,8 @@ def test_a_budgeted_build_and_fill_offsets_time_fewer_runs(device, monkeypatch):
     grid = build_grid(device, mesh, "compressed").grid
     time_fill_offsets(device, grid, 1)  # its warm-up
     launches = []
-    real = grid_build.fill_offsets
-    monkeypatch.setattr(grid_build, "fill_offsets", lambda *a: launches.append(1) or real(*a))
+    real = compressed.fill_offsets_on_device
+    monkeypatch.setattr(compressed, "fill_offsets_on_device", lambda *a: launches.append(1) or real(*a))
     assert len(time_fill_offsets(device, grid, 3, budget_s=1e-9)[2]) == 1 and len(launches) == 1
     assert len(time_fill_offsets(device, grid, 3, "decreasing", budget_s=1e9)[2]) == 3
     assert len(cpu_fill_offsets_runs(grid, 3, 1e-9)) == 1 and len(cpu_fill_offsets_runs(grid, 3)) == 3

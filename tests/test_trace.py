@@ -6,8 +6,9 @@ import pytest
 from harness.cl import StageTimes
 from harness.errors import GridbenchError
 from harness.grids.build import build_grid
-from harness.grids.reference import build_compressed, build_uniform
+from harness.grids.compressed import build_compressed
 from harness.grids.resolution import GridGeometry, grid_geometry
+from harness.grids.uniform import build_uniform
 from harness.scenes.mesh import Mesh
 from harness.trace.oracle import EmbreeOracle, agreement
 from harness.trace.rays import Rays, load_rays, tile_order

@@ -6,7 +6,7 @@ import pytest
 
 from harness.errors import GridbenchError
 from harness.grids.build import build_grid
-from harness.grids.reference import build_rank
+from harness.grids.rank import build_rank
 from harness.grids.resolution import GridGeometry, grid_geometry
 from harness.options import TraceOptions
 from harness.scenes.mesh import Mesh

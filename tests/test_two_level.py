@@ -17,16 +17,20 @@ import pytest
 
 from harness.config import load_config
 from harness.errors import GridbenchError
-from harness.grids.build import BuildState, DeviceMesh, build_grid
-from harness.grids.layouts import block_prefix_counts, layout_of
-from harness.grids.reference import build_reference_lists
+from harness.grids.build import build_grid
+from harness.grids.cell_lists import build_reference_lists
+from harness.grids.layouts import layout_of
+from harness.grids.rank import block_prefix_counts
 from harness.grids.resolution import grid_geometry
+from harness.grids.stages import BuildState, DeviceMesh
 from harness.grids.timing import timed_build
 from harness.grids.two_level import (
     DEFAULT_RHO_LEAF,
     DEFAULT_RHO_TOP,
+    LEAF_STAGES,
     MAX_SUB_RES,
     build_two_level,
+    build_two_level_on_device,
     density_factors,
     pack_res,
     sub_resolutions,
@@ -34,8 +38,6 @@ from harness.grids.two_level import (
     two_level_memory_from_counts,
     unpack_res,
 )
-from harness.grids.two_level_build import LEAF_STAGES
-from harness.grids.two_level_build import build_two_level as build_two_level_on_device
 from harness.options import BUILT_LAYOUTS, OPT_IN_LAYOUTS, VARIANT_LAYOUTS, TraceOptions
 from harness.scenes import HARD_CASES, load_scene
 from harness.trace.oracle import EmbreeOracle
@@ -285,7 +287,7 @@ def test_the_density_study_prints_a_row_per_grid():
         assert bytes_per_tri > 4 and 0.9 <= embree <= 1.0, row
 
 
-# The OpenCL build (harness.grids.two_level_build): the numpy build's arrays exactly.
+# The OpenCL build (harness.grids.two_level.build_two_level_on_device): the numpy build's arrays exactly.
 
 
 def _device_build(device, mesh, overlap="exact", rho_top=DEFAULT_RHO_TOP, rho_leaf=DEFAULT_RHO_LEAF):
@@ -328,7 +330,7 @@ def test_device_build_of_flat_and_one_cell_sub_grids(device):
 @pytest.mark.parametrize("pool_words", [1, 64])
 def test_a_full_overlap_cache_changes_no_leaf(device, monkeypatch, pool_words):
     """Large triangles whose cache bits do not fit the pool are tested again, at both levels."""
-    from harness.grids import build as grid_build
+    from harness.grids import stages as grid_build
 
     monkeypatch.setattr(grid_build, "MASK_POOL_MIN", pool_words)
     monkeypatch.setattr(grid_build, "MASK_POOL_MAX", pool_words)

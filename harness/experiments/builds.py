@@ -12,9 +12,9 @@ for a build that is wrong.
 
 from __future__ import annotations
 
-from harness.grids.build import time_fill_offsets
 from harness.grids.memory import layout_bytes, total
 from harness.grids.summary import summarize_build
+from harness.grids.timing import time_fill_offsets
 from harness.options import BUILT_LAYOUTS, OPT_IN_LAYOUTS, ROW_ORDERS
 from harness.results import row
 

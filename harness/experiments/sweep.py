@@ -14,9 +14,10 @@ scale that is the thai_statue scene of Table 1, the sweep's largest and slowest 
 
 from __future__ import annotations
 
-from harness.grids.build import build_grid, time_fill_offsets
-from harness.grids.layouts import CompressedGrid
+from harness.grids.build import build_grid
+from harness.grids.compressed import CompressedGrid
 from harness.grids.summary import cpu_fill_offsets_runs
+from harness.grids.timing import time_fill_offsets
 from harness.results import row
 
 EXPERIMENT = "figure5"

@@ -1,7 +1,7 @@
 """The single-threaded C++ FILLOFFSETS reference (`reference_cpu/`, module `gridbench_ref`).
 
 This is the CPU baseline of the paper's GPU-vs-CPU FILLOFFSETS comparison: deterministic first-fit
-with exactly the semantics of `harness.grids.reference.fill_offsets` (the numpy oracle) and of the
+with exactly the semantics of `harness.grids.compressed.fill_offsets` (the numpy oracle) and of the
 OpenCL kernel (docs/ARCHITECTURE.md, section 2): rows in the given order (default
 increasing r = y + My*z), each non-empty row gets the smallest offset o >= 0 such that no non-empty
 cell x of the row lands on an occupied slot o + x; empty rows get O = 0; NH = 1 + max(o + x), 0 for

@@ -11,10 +11,12 @@ from __future__ import annotations
 import numpy as np
 
 from harness.cl import Device
-from harness.grids.build import DeviceMesh, row_order_permutation
-from harness.grids.layouts import ALL_LAYOUTS, CompressedGrid, layout_of
+from harness.grids.compressed import CompressedGrid, row_order_permutation
+from harness.grids.layouts import layout_of
 from harness.grids.memory import total
+from harness.grids.stages import DeviceMesh
 from harness.grids.timing import more_repeats, stats, timed_build
+from harness.options import ALL_LAYOUTS
 from harness.scenes.mesh import Mesh
 
 

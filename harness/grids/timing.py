@@ -1,4 +1,5 @@
-"""Timed repeated builds: warm up, repeat, check that every repeat built the same grid.
+"""Timed repeated builds and the FILLOFFSETS stage alone: warm up, repeat, check that every
+repeat built the same grid.
 
 A measurement repeats `repeats` times, or fewer where a repeat budget is set (`run.repeat_budget_s`,
 `more_repeats`): once its runs have taken that long it stops, after one run at least, since runs
@@ -18,10 +19,15 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 import numpy as np
+import pyopencl as cl
 
-from harness.cl import Device
-from harness.grids.build import BuildResult, DeviceMesh, build_grid
+from harness.cl import Device, StageTimes
+from harness.errors import GridbenchError
+from harness.grids import compressed
+from harness.grids.build import BuildResult, build_grid
+from harness.grids.compressed import CompressedGrid, row_order_permutation
 from harness.grids.layouts import layout_of
+from harness.grids.stages import DeviceMesh, program
 from harness.scenes.mesh import Mesh
 
 
@@ -94,3 +100,38 @@ def timed_build(
             raise RuntimeError(f"{dmesh.mesh.name}: repeated {layout} builds differ (non-deterministic kernel)")
         runs.append(last.stage_seconds)
     return TimedBuild(last, runs)
+
+
+def time_fill_offsets(
+    dev: Device, grid: CompressedGrid, repeats: int, row_order: str | None = None, budget_s: float = 0.0
+) -> tuple[np.ndarray, int, list[float]]:
+    """FILLOFFSETS alone on a built grid's D, in the grid's row order or another one:
+    (O, NH, device seconds per repeat, after one warm-up the first time on this device; fewer
+    repeats once they took `budget_s`, `more_repeats`). Every
+    repeat must give the same O and NH, and in the grid's own order they must be the grid's (the
+    figure 5 sweep and the row order variant time only this stage)."""
+    if repeats < 1:
+        raise GridbenchError(f"FILLOFFSETS timing needs at least one repeat, got {repeats}")
+    order_name = row_order or grid.row_order
+    prog = program(dev, "build_compressed.cl", grid.overlap)
+    D = dev.buffer(grid.D, cl.mem_flags.READ_ONLY)
+    order = row_order_permutation(grid.D, grid.geometry.res, order_name)
+    expect = (grid.O, grid.nh) if order_name == grid.row_order else None
+
+    def run_once() -> float:
+        nonlocal expect
+        times = StageTimes()
+        O_buf, nh, _ = compressed.fill_offsets_on_device(dev, prog, D, grid.geometry.res, grid.non_empty, order, times)
+        O = dev.read(O_buf, grid.geometry.rows)
+        if expect is not None and (nh != expect[1] or not np.array_equal(O, expect[0])):
+            raise RuntimeError("FILLOFFSETS repeat differs from the build's O/NH")
+        expect = (O, nh)
+        return times.seconds()["fill_offsets"]
+
+    if dev.needs_warmup(("fill_offsets", grid.overlap)):
+        run_once()
+    out: list[float] = []
+    while more_repeats(len(out), sum(out), repeats, budget_s):
+        out.append(run_once())
+    assert expect is not None  # set by run_once, which ran at least once
+    return expect[0], expect[1], out

@@ -1,10 +1,11 @@
-"""The two-level compressed grid (a variant beyond the paper): its arrays and its numpy build.
+"""The two-level compressed grid (a variant beyond the paper): its arrays, its numpy build, its
+OpenCL build (kernels/build_two_level.cl) and its memory.
 
 A coarse top grid at density `rho_top` over the scene (the paper's geometry, `grid_geometry`);
 every non-empty top cell holds a sub-grid over exactly that cell whose resolution comes from the
 cell's own triangle count at density `rho_leaf` (Kalojanov, Stich and Slusallek 2011), so cells
 are fine where the surface is and coarse where it is not. Both levels are stored as the rank
-layout (`harness.grids.layouts.RankGrid`): a bit per cell and per-block prefix counts, so that
+layout (`harness.grids.rank`): a bit per cell and per-block prefix counts, so that
 only non-empty cells own a stored entry.
 
 Arrays (uint32; invariants in docs/ARCHITECTURE.md, section 2):
@@ -20,19 +21,35 @@ A sub-grid's box is its top cell's, `lo + c * cell` and `lo + (c + 1) * cell` in
 neighbouring sub-grids share their faces exactly; its cells' triangles come from the same overlap
 test as every layout (`harness.grids.overlap`) against the sub-grid's geometry, restricted to the
 triangles of its top cell.
+
+The OpenCL build's top level is the rank build on the top geometry (`harness.grids.rank.rank_stages`:
+its stage names). The leaf level follows in its own timed stages (`LEAF_STAGES`), each launch
+recorded under its stage's name; `scan_sub_cells` is the scan of the sub-grids' cell counts and
+`write_sub_bases`. The sub-grid resolutions follow `sub_resolutions` in float32 and every
+sub-grid's overlap test is the one of `kernels/common.h` on that sub-grid's geometry, so the arrays
+equal `build_two_level_on` exactly (L's order inside a list aside: atomics). The device stages
+import `harness.grids.stages` when they run (see `harness.grids.layout`).
 """
 
 from __future__ import annotations
 
 from dataclasses import dataclass, field
+from typing import TYPE_CHECKING
 
 import numpy as np
 
 from harness.errors import GridbenchError
-from harness.grids.layouts import RANK_BLOCK_WORDS, CellLists, block_prefix_counts, rank_index
+from harness.grids.bits import domain_bits
+from harness.grids.cell_lists import CellLists
+from harness.grids.layout import U32, Layout
 from harness.grids.overlap import triangle_cell_pairs
-from harness.grids.reference import domain_bits
+from harness.grids.rank import RANK_BLOCK_WORDS, block_prefix_counts, rank_index, rank_stages
 from harness.grids.resolution import MAX_CELLS, GridGeometry, grid_geometry
+
+if TYPE_CHECKING:
+    import pyopencl as cl
+
+    from harness.grids.stages import BuildState
 
 RES_BITS = 10  # bits per axis of a packed sub-grid resolution
 MAX_SUB_RES = (1 << RES_BITS) - 1
@@ -43,7 +60,6 @@ DEFAULT_RHO_LEAF = 4.0
 # 1024: 1.28 x over none, 1.07 x over 4; conference 0.1, 512 x 512: 1.13 x, 1.25 x)
 TOP_SKIP_LOG2 = 1
 FLAT_FRACTION = 1e-3  # a top cell thinner than this share of its widest side is flat on that axis
-U32 = 4
 
 
 def pack_res(res: np.ndarray) -> np.ndarray:
@@ -165,7 +181,7 @@ class TwoLevelGrid:
         return out
 
     def cell_lists(self) -> CellLists:
-        """The layouts' canonical lists (`harness.grids.layouts.CellLists`), keyed by leaf index."""
+        """The layouts' canonical lists (`harness.grids.cell_lists.CellLists`), keyed by leaf index."""
         return self.leaf_lists()
 
     def leaf_lists(self) -> CellLists:
@@ -280,3 +296,204 @@ def two_level_memory_from_counts(
         "cells": U32 * (2 * top_non_empty + leaf_non_empty + 1),
         "references": U32 * nl,
     }
+
+
+class TwoLevelLayout(Layout):
+    """A rank-stored top grid at its own density `DEFAULT_RHO_TOP`, whatever the one-level grids'
+    rho, and a rank-stored sub-grid per non-empty top cell at `DEFAULT_RHO_LEAF`. Its lists are
+    keyed by leaf index."""
+
+    name = "two_level"
+    paper = False
+    one_level = False
+
+    def geometry(self, vertices: np.ndarray, n_triangles: int, rho: float) -> GridGeometry:
+        return grid_geometry(vertices, n_triangles, DEFAULT_RHO_TOP)
+
+    def build(self, state, row_order: str):
+        return build_two_level_on_device(state, DEFAULT_RHO_LEAF)
+
+    def reference(self, geom, tris, overlap, row_order):
+        return build_two_level_on(geom, tris, overlap, DEFAULT_RHO_LEAF)
+
+    def device_arrays(self, grid):
+        """(TD, LD), (TR, LR), (TS, LC), each pair one array whose word 0 is where its leaf half
+        starts (kernels/walk_two_level.h)."""
+        return tuple(
+            np.concatenate([np.array([1 + len(top)], np.uint32), top, leaf]).astype(np.uint32)
+            for top, leaf in ((grid.TD, grid.LD), (grid.TR, grid.LR), (grid.TS, grid.LC))
+        )
+
+    def trace_options(self, options, defines):
+        """The DDA walks (dda, robust) one ray per work-item (kernels/walk_two_level.h) or 8 in float8
+        lanes (packet 8, kernels/packet_two_level.h, hits and counters bit for bit the one-ray
+        walk's), or the slice walk over both levels (kernels/slices_two_level.h, 8 or 16 rays per
+        work-item, the bounds cull); primary rays only: no skip option (the slice walk passes empty
+        blocks of top cells by its own bits, `trace_block_bits`), no boxed cull, no effects. Without
+        a packet named a walk gets the device's, as on the one-level grids (`TraceOptions.on_device`,
+        `harness.cl.Tuning.dda_packet`: 8 lanes on PoCL, where the packet measured 1.2-1.8 x the
+        one-ray walk, `harness.cl.TUNINGS`)."""
+        what = [
+            f"skip {options.skip}" if options.skip else "",
+            f"cull {options.cull}" if options.cull != "bounds" else "",
+            ", ".join(k for k in defines if k.startswith("EFFECT_")),
+        ]
+        if any(what):
+            lacks = "; ".join(w for w in what if w)
+            raise GridbenchError(
+                "the two_level layout's tracer is the DDA walk (one ray or 8 lanes) or the slice walk, "
+                f"without skipping or effects: not {lacks}"
+            )
+        return options
+
+    def trace_defines(self, grid):
+        return {**super().trace_defines(grid), "TL_TOP_SKIP": TOP_SKIP_LOG2}
+
+    def trace_block_bits(self, grid, options):
+        """The slice walk's top-grid block bits (`top_block_bits`, blocks of
+        2^TOP_SKIP_LOG2 top cells per axis); the one-ray walk reads none."""
+        if options.traversal != "slices":
+            return None
+        return top_block_bits(grid)
+
+    def memory(self, grid):
+        return two_level_memory(grid)
+
+    def memory_counts(self, grid) -> dict[str, object]:
+        return {"leaf_counts": (grid.top_non_empty, grid.leaf_cells, grid.leaf_non_empty)}
+
+    def memory_from_counts(
+        self, geom, nl, nh=None, non_empty=None, block_words=RANK_BLOCK_WORDS, leaf_counts=None
+    ) -> dict[str, int]:
+        """`leaf_counts` is (non-empty top cells, leaf cells, non-empty leaves)."""
+        if leaf_counts is None:
+            raise GridbenchError("the two_level layout's memory needs its top and leaf cell counts")
+        top_non_empty, leaf_cells, leaf_non_empty = leaf_counts
+        block_words = RANK_BLOCK_WORDS if block_words is None else block_words
+        return two_level_memory_from_counts(geom, top_non_empty, leaf_cells, leaf_non_empty, nl, block_words)
+
+    def list_ranges(self, grid):
+        return grid.LC[:-1], grid.LC[1:]
+
+    def defining_arrays(self, grid):
+        return grid.TD, grid.TR, grid.TS, grid.LD, grid.LR, grid.LC
+
+    def export_arrays(self, grid):
+        names = ("TD", "TR", "TS", "LD", "LR", "LC", "L")
+        return {
+            **{n: getattr(grid, n) for n in names},
+            "block_words": np.int64(grid.block_words),
+            "rho_leaf": np.float64(grid.rho_leaf),
+        }
+
+
+LAYOUT = TwoLevelLayout()
+
+
+# -- the OpenCL build ------------------------------------------------------------------------------
+
+GP_FLOATS = 12  # kernels/grid_params.h: one build parameter block per sub-grid
+LEAF_STAGES = (
+    "sub_resolutions",
+    "scan_sub_cells",
+    "gather_top_references",
+    "leaf_domain_bits",
+    "leaf_count_block_bits",
+    "leaf_scan_block_bits",
+    "leaf_compute_offsets",
+    "leaf_prefix_sum",
+    "leaf_insert_indices",
+)
+
+
+class LeafStages:
+    """The leaf level's launches over the top references: each work-item is one (triangle, top
+    cell) pair, with its own entry in the exact test's cache (`masks`, `pool`)."""
+
+    def __init__(self, b: BuildState, prog, nref: int, refs: tuple, TS: cl.Buffer, sp: cl.Buffer):
+        from harness.grids.stages import OverlapCache
+
+        self.b, self.prog, self.nref = b, prog, nref
+        self.head = (b.dmesh.verts, refs[1], refs[0], np.uint32(nref), TS, sp)
+        self.cache = OverlapCache(b.dev, nref, b.overlap)
+
+    def launch(self, stage: str, kernel: cl.Kernel, *extra) -> None:
+        from harness.grids.stages import tri_wg
+
+        b = self.b
+        b.dev.launch(b.times, stage, kernel, max(1, self.nref), tri_wg(b.dev), *self.head, *extra, *self.cache.args())
+
+
+def build_two_level_on_device(b: BuildState, rho_leaf: float, block_words: int = RANK_BLOCK_WORDS) -> TwoLevelGrid:
+    """The two-level grid on the device: the rank build on the top geometry, then the leaf stages."""
+    from harness.grids.stages import program, tri_wg
+
+    dev, geom = b.dev, b.geom
+    top = rank_stages(b, block_words)
+    prog = program(dev, "build_two_level.cl", b.overlap, RANK_W=block_words)
+    ntop = top.non_empty
+    TS, sizes = dev.zeros(2 * ntop), dev.zeros(ntop + 1)
+    sp = dev.buffer(4 * GP_FLOATS * ntop)
+    a, k = density_factors(geom, rho_leaf)
+    dev.launch(
+        b.times,
+        "sub_resolutions",
+        prog.sub_resolutions,
+        geom.cells,
+        tri_wg(dev),
+        b.gp,
+        *b.res,
+        top.D,
+        top.R,
+        top.C,
+        *(np.float32(x) for x in a),
+        np.uint32(k),
+        TS,
+        sizes,
+        sp,
+    )
+    too_many = f"leaf cells exceed the uint32 leaf index; lower rho_leaf (now {rho_leaf})"
+    leaf_cells = b.prefix_sum(prog, sizes, ntop + 1, "scan_sub_cells", overflow=too_many)
+    dev.launch(b.times, "scan_sub_cells", prog.write_sub_bases, max(1, ntop), tri_wg(dev), sizes, np.uint32(ntop), TS)
+    ref_cell, ref_faces = dev.buffer(4 * top.nl), dev.buffer(12 * top.nl)
+    dev.launch(
+        b.times,
+        "gather_top_references",
+        prog.gather_top_references,
+        max(1, top.nl),
+        tri_wg(dev),
+        top.C,
+        np.uint32(ntop),
+        top.L,
+        np.uint32(top.nl),
+        b.dmesh.faces,
+        ref_cell,
+        ref_faces,
+    )
+    leaves = LeafStages(b, prog, top.nl, (ref_cell, ref_faces), TS, sp)
+    lwords = (leaf_cells + 31) // 32
+    lblocks = (lwords + block_words - 1) // block_words
+    LD = dev.zeros(lwords)
+    leaves.launch("leaf_domain_bits", prog.leaf_domain_bits, LD)
+    LR = dev.buffer(4 * (lblocks + 1))
+    args = (LD, np.uint32(lwords), np.uint32(lblocks), LR)
+    dev.launch(b.times, "leaf_count_block_bits", top.prog.count_block_bits, max(1, lblocks), tri_wg(dev), *args)
+    leaf_non_empty = b.prefix_sum(prog, LR, lblocks + 1, "leaf_scan_block_bits")
+    LC = dev.zeros(leaf_non_empty + 1)
+    leaves.launch("leaf_compute_offsets", prog.leaf_compute_offsets, LD, LR, LC)
+    nl = b.prefix_sum(prog, LC, leaf_non_empty + 1, "leaf_prefix_sum")
+    L = dev.buffer(4 * nl)
+    leaves.launch("leaf_insert_indices", prog.leaf_insert_indices, LD, LR, top.L, LC, L)
+    return TwoLevelGrid(
+        geom,
+        b.overlap,
+        float(rho_leaf),
+        dev.read(top.D, top.nwords),
+        dev.read(top.R, top.nblocks + 1),
+        dev.read(TS, 2 * ntop),
+        dev.read(LD, lwords),
+        dev.read(LR, lblocks + 1),
+        dev.read(LC, leaf_non_empty + 1),
+        dev.read(L, nl),
+        block_words,
+    )

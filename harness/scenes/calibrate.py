@@ -50,15 +50,15 @@ def first_fit_nh(D: np.ndarray, res: tuple[int, int, int]) -> tuple[int, str]:
     try:
         return int(cpu_fill_offsets(D, res).nh), "c++ first fit"
     except GridbenchError:  # the extension is not built: the numpy loop gives the same NH
-        from harness.grids.reference import fill_offsets
+        from harness.grids.compressed import fill_offsets
 
         return int(fill_offsets(D, res)[1]), "numpy first fit"
 
 
 def grid_stats(mesh: Mesh, rho: float = CALIBRATION_RHO, chunk: int = 1 << 19, nh: bool = True) -> GridStats:
     """Non-empty cells, references and NH of the rho grid with the exact overlap test."""
+    from harness.grids.bits import domain_bits
     from harness.grids.overlap import triangle_cell_pairs
-    from harness.grids.reference import domain_bits
     from harness.grids.resolution import grid_geometry
 
     geom = grid_geometry(mesh.vertices, mesh.n_triangles, rho)

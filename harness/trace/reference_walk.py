@@ -18,7 +18,7 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from harness.grids.layouts import CellLists
+from harness.grids.cell_lists import CellLists
 from harness.grids.resolution import GridGeometry
 from harness.grids.two_level import TwoLevelGrid
 

@@ -1,7 +1,7 @@
 """`GridTracer`: one mesh and one grid layout on the device, tracing ray buffers.
 
 The kernel (kernels/trace.cl, `trace_closest`) is the same for every layout; the program is
-compiled with the layout's defines (`harness.grids.layouts.Layout.trace_defines`: `LAYOUT_<LAYOUT>`,
+compiled with the layout's defines (`harness.grids.layout.Layout.trace_defines`: `LAYOUT_<LAYOUT>`,
 and the rank layout's block size `RANK_W`), those of its `harness.options.TraceOptions`
 (`INTERSECT_<TEST>`, `TRAVERSAL_<WALK>`, packet, skipping, cull) and the declared effects' (see
 `harness.trace.shading`), so variants are added as new `#elif` branches of kernels/trace.cl (one
@@ -67,7 +67,7 @@ def flat_triangles(mesh) -> np.ndarray:
 
 def tracer_grid_params(geom) -> np.ndarray:
     """The 12 floats kernels/trace.cl reads as GP_LO, GP_HI, GP_INV, GP_CELL (`GRID_PARAMS`); the
-    build's are `harness.grids.build.build_grid_params`."""
+    build's are `harness.grids.stages.build_grid_params`."""
     return np.concatenate([geom.lo, geom.hi, geom.inv_cell_size, geom.cell_size]).astype(np.float32)
 
 

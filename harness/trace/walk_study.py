@@ -11,10 +11,11 @@ from __future__ import annotations
 import time
 
 from harness.errors import GridbenchError
+from harness.grids.bits import domain_bits
+from harness.grids.cell_lists import CellLists
 from harness.grids.cpu_reference import cpu_fill_offsets
-from harness.grids.layouts import CellLists, layout_of
+from harness.grids.layouts import layout_of
 from harness.grids.overlap import triangle_cell_pairs
-from harness.grids.reference import domain_bits
 from harness.grids.resolution import DEFAULT_RHO, grid_geometry
 from harness.grids.two_level import build_two_level, two_level_memory
 from harness.trace.reference_walk import walk_one_level, walk_two_level
