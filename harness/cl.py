@@ -205,23 +205,14 @@ class Tuning:
 
 TUNINGS = {
     # PoCL vectorises across work-items only for groups of 8 or more and cannot vectorise the
-    # walk, so the trace runs 8 rays per item in float8 lanes (buddha stand-in: 1.6-1.8x the one-ray
-    # kernel); it runs a group's items one after another, so FILLOFFSETS uses 8 items. The two-level
-    # grid's packet (kernels/packet_two_level.h) likewise: 1.17-1.84x its one-ray walk on lucy 0.1,
-    # 1.35-1.75x on conference 1.0 (512^2 primary rays, medians of 7-11 interleaved frames, five runs
-    # of one process each, 2 cores shared with another benchmark).
+    # walk, so the trace runs 8 rays per item in float8 lanes (the two-level grid's packet,
+    # kernels/packet_two_level.h, likewise); it runs a group's items one after another, so
+    # FILLOFFSETS uses 8 items. Measured: docs/RESULTS.md, "Tunings".
     "pocl-cpu": Tuning("pocl-cpu"),
     # Intel's CPU runtime vectorises implicitly, 16 work-items wide, and does it well for the
-    # one-ray walk but badly for the explicit float8 packet (buddha 0.1, 512^2, one process:
-    # one ray 0.65 Mrays/s, packet 0.19, slice walk 8 rays 0.65, 16 rays 0.57) and for the
-    # build's per-triangle loops with atomics, which run faster unvectorised in groups of 8
-    # (compute_offsets 27-56 ms at 8 items against 86-194 ms at 16-64). Again at 250-280 K
-    # triangles (buddha, thai, lucy; `harness tune --device pocl,intel`, 3 rounds, busy machine):
-    # packet 32-36 % of the one-ray speed, slice walk 66-84 %; compressed + rank builds at 8 items
-    # 1.4-2.7x faster than at 16 or 64. FILLOFFSETS runs 16 items of 4 windows: alone on the full-size
-    # scans (interleaved, 5 rounds) 16x4 was the fastest shape on buddha, thai and lucy and 8x4 at
-    # 77-86 % of it; in whole builds (compressed + rank) 16x4 was at 97-100 % of the fastest variant on
-    # all three and 8x4 at 85 % on thai.
+    # one-ray walk but badly for the explicit float8 packet and for the build's per-triangle loops
+    # with atomics, which run faster unvectorised in groups of 8; FILLOFFSETS runs 16 items of 4
+    # windows, the fastest shape `harness tune` found. Measured: docs/RESULTS.md, "Tunings".
     "intel-cpu": Tuning("intel-cpu", tri_wg=8, fill_shape=(16, 4), dda_packet=1, slice_packet=8),
     # A CPU runtime not measured here: the one-ray kernel, which any implicit vectoriser handles.
     "cpu": Tuning("cpu", dda_packet=1),

@@ -4,12 +4,12 @@
 PYOPENCL_CTX) and the tuning (`harness.cl.Tuning`) the harness uses on it.
 
 `tune` times the project's variants on one device or several, interleaved round by round in one process
-(this machine's speed drifts by 10-20 % within minutes, so only ratios measured together mean
+(a shared machine's speed drifts within minutes, so only ratios measured together mean
 anything): the builds (compressed and rank) with each work-group of the data-parallel build
 kernels and each FILLOFFSETS shape, then the trace of one scene's primary rays by the one-ray
 kernel at several work-group sizes, the 8-ray packet kernel and the 8- and 16-ray slice walks. It
 prints medians, each variant's ratio to the fastest, and marks the variant the device's tuning
-picks, so a tuning choice can be checked (the goal: the default within 10 % of the fastest).
+picks, so a tuning choice can be checked (the goal: the default close to the fastest).
 Hits of the one-ray and packet kernels are checked equal before anything is timed.
 """
 

@@ -141,7 +141,7 @@ inline bool tri_cell_overlap(const TriSetup *s, int3 cell, GP_SPACE const float 
  * clear: the bits themselves (ranges of at most 31 cells); bit 31 set: the low bits are the
  * offset of the range's words in `pool`, which the first stage takes with an atomic bump of
  * pool_used and uses only while it fits in pool_cap words (else the triangle stays "not known"
- * and is tested again: same cells either way). Game-like scenes need the pool: 72 % of the
+ * and is tested again: same cells either way). Game-like scenes need the pool: most of the
  * Fairy Forest stand-in's candidate cells lie in ranges over 32 cells. The bbox test needs no
  * cache. Kernels that visit overlapped cells take MASK_ARGS. */
 #define MASK_ARGS __global uint *masks, __global uint *pool, __global uint *pool_used, uint pool_cap

@@ -20,14 +20,12 @@
  * and each lane's sub-grid walk; after inlining it lives in registers. Lookups: the bit words
  * (TD, LD) are 8-lane gathers; the rank of a set bit (rank.h) and the words it indexes (TS, LC) are
  * read lane by lane (the rank on lanes, up to RANK_W - 1 masked 8-lane gathers of the block's
- * words, measured no faster: 0.90-1.04 x, in the runs below). Counters (hit_record.h): cells looked
+ * words, measured no faster, docs/RESULTS.md). Counters (hit_record.h): cells looked
  * up (top cells and leaves), triangles tested, leaves, entries read (= tests). */
 #ifndef GRIDBENCH_PACKET_TWO_LEVEL_H
 #define GRIDBENCH_PACKET_TWO_LEVEL_H
 /* One test per lane and pass (the one-level packet's 2 is dda_lanes.h's default): a leaf holds few
- * triangles (lucy 0.1: 5.5 tests in 4.3 leaves per ray), so a second test is mostly masked work;
- * measured 1.07-1.29 x the frame rate of 2 (lucy 0.1, conference 1.0, 512 x 512 primary rays, three
- * runs in one process each, on 2 cores shared with another benchmark). */
+ * triangles, so a second test is mostly masked work (measured faster than 2: docs/RESULTS.md). */
 #ifndef TR_TESTS
 #define TR_TESTS 1
 #endif

@@ -16,7 +16,7 @@
 #error "the slice walk needs TRAVERSAL_SLICES and TR_PACKET=8 or 16"
 #endif
 
-#define TR_BATCH 32 /* candidates per cull pass (thai stand-in: 32 vs one at a time, 6.9 vs 6.2 Mrays/s) */
+#define TR_BATCH 32 /* candidates per cull pass (faster than one at a time: docs/RESULTS.md) */
 #define TR_RECT 16  /* cells per lookup pass of the boxed cull (their references prefetched together) */
 #define TR_KEEP 64  /* survivors of the boxed cull per test pass (their triangles prefetched as kept) */
 

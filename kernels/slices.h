@@ -4,12 +4,11 @@
  * (packet_dda.h).
  *
  * Why: the DDA packet kernel gives every lane its own cell, so each triangle test gathers 8
- * triangles (and 8 cell ranges); on this CPU the gathers, not the arithmetic, are the cost. Here
- * the rays (a 4 x 2 or 4 x 4 pixel block, harness/trace/rays.py tile order) share one cell at a
- * time, and each triangle is loaded once and tested against all of them at once. 16 lanes halve
- * the walk's cost per ray where a 4 x 4 block covers about one cell (game-like scenes, buddha:
- * 1.1-1.3 x over 8 lanes) and lose where cells are smaller than two pixels (lucy: 0.8 x), because
- * the cells, and so the triangles, that a packet touches grow with its footprint.
+ * triangles (and 8 cell ranges); on a CPU the gathers, not the arithmetic, are the cost. Here the
+ * rays (a 4 x 2 or 4 x 4 pixel block, harness/trace/rays.py tile order) share one cell at a time,
+ * and each triangle is loaded once and tested against all of them at once. 16 lanes pay where a
+ * 4 x 4 block covers about one cell and lose where cells are smaller than two pixels, because the
+ * cells, and so the triangles, that a packet touches grow with its footprint (docs/RESULTS.md).
  *
  * The walk: K is the dominant axis of the packet's summed direction; when every live ray moves
  * the same way along K, the packet steps through the grid's K-slices (cell layers) from the
@@ -19,8 +18,8 @@
  * rounding, is a rectangle of cells, and every triangle of every non-empty cell in it is tested
  * against all live rays, from each ray's point at its segment start (as the DDA walk tests a
  * cell from the ray's point at its entry). A triangle whose bounds miss the slice's box around
- * the segments is skipped (about 60 % of the candidates on the thai stand-in): a ray that hits it
- * does so in another slice, whose rectangle holds a cell of the hit point and so the triangle.
+ * the segments is skipped: a ray that hits it does so in another slice, whose rectangle holds a
+ * cell of the hit point and so the triangle.
  * The cull runs without branches over up to TR_BATCH candidates at a time and keeps the survivors
  * in a list that is then tested: a branch per candidate mispredicts as often as it culls.
  * A ray is done after slice k when its best hit lies before the slice's exit plane or its grid
@@ -38,8 +37,7 @@
  * and the box's 1/64-cell widening covers the rounding between the two kernels. The cull then
  * streams through contiguous entries and loads only the triangles it keeps, prefetched as they
  * are kept (each cell's entries are prefetched when its range is looked up): on the big scans
- * the triangle loads of the cull were the walk's cost (a quarter to half of its samples), and
- * the frame is 1.1-1.2 x faster (thai, lucy; A/B in one process), 0.92-1.01 x on the smaller scenes.
+ * the triangle loads of the cull are the walk's cost.
  * With TR_SKIP each block layer (2^TR_SKIP slices) is first checked as a whole: when the block
  * bits of its rectangle are all clear, the packet moves past the layer without a lookup.
  * A packet whose rays do not all move the same way along K (scattered rays, a ray parallel to

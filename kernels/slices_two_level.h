@@ -3,76 +3,39 @@
  * top grid with a second slice walk inside every non-empty top cell it meets.
  *
  * The walk: K is the dominant axis of the packet's summed direction (as slices.h); when every live
- * ray moves the same way along K, the packet steps through the TOP grid's K-slices from the first
- * one any ray enters. In top slice k each live ray's segment is [a, b] = its t range inside the
- * slab, clipped to its grid interval and to its best hit so far, and the union of the segments'
- * (u, v) extents, widened by 1/64 of a top cell, is a rectangle of top cells (tr_rect). A top cell
- * of the rectangle is looked up (TD) only when some lane's segment extent meets the cell's box
- * widened by 1/64 of a cell (those lanes are the cell's lanes, C). In a non-empty top cell the
- * packet walks the cell's sub-grid (its box and cells formed in float32 as walk_two_level.h and
- * the build form them) slice by slice along the same K: the sub-slices from the one holding the
- * lowest K position of C's segments to the one holding the highest (each widened by 1/64 of a leaf),
- * in walk order. In sub-slice j a lane of C has the segment [a_j, b_j] = [a, b] clipped to the
- * sub-slab's planes, except that the cell's first and last sub-slices keep the top slice's own
- * planes (a, b), so the sub-slices of a cell split [a, b] with no gap however the sub-grid's
- * planes round; consecutive sub-slices share the computed t of their plane. The rectangle of leaves
- * covering those segments (tr_rect on the sub-grid, widened by 1/64 of a leaf, clamped to the
- * sub-grid) is looked up (LD), and every triangle of every non-empty leaf whose bounds meet the
- * sub-slice's box (tr_slices_test_range, the bounds cull of slices.h; TL_NO_CULL tests them all) is
- * tested against all live lanes at once, each lane from its point at a_j when its segment is in
- * the sub-slice, else at a (any base point on the ray gives a true intersection), least (t, id)
- * wins. After each sub-slice b shrinks to the best hit (nothing beyond it can win).
- * Empty top blocks: mb holds one bit per block of 2^TL_TOP_SKIP top cells per axis, set when one of
- * its top cells is non-empty (harness.grids.two_level.top_block_bits, uploaded by the tracer for this
- * walk; the user's skip option stays refused). Entering a block layer (the 2^TL_TOP_SKIP top slices
- * of a block row along K), the packet forms the rectangle of the lanes' segments over the whole
- * layer as above; when every block it touches is clear, no cell the rays pass in the layer holds a
- * triangle, and the packet moves past the layer without a lookup (lanes whose interval ends in it
- * are done), as slices.h does with TR_SKIP.
+ * ray moves the same way along K, the packet steps through the top grid's K-slices. In top slice k
+ * each live lane's segment [a, b] (its t range in the slab, clipped to its grid interval and best
+ * hit) spans a rectangle of top cells (tr_rect, widened by 1/64 of a cell); a top cell is looked up
+ * (TD) only when some lane's segment extent meets its widened box (those lanes are the cell's
+ * lanes, C). In a non-empty top cell the packet walks the cell's sub-grid (box and cells in float32
+ * as walk_two_level.h and the build form them) sub-slice by sub-slice along K, over the sub-slices
+ * C's segments reach. In sub-slice j a lane's segment [a_j, b_j] is [a, b] clipped to its planes,
+ * except that the first and last sub-slices keep the top slice's planes, so the sub-slices split
+ * [a, b] with no gap however the sub-grid's planes round. The rectangle of leaves covering the
+ * segments is looked up (LD); every triangle of a non-empty leaf whose bounds meet the sub-slice's
+ * box (the bounds cull of slices.h; TL_NO_CULL tests them all) is tested against all live lanes at
+ * once, each from its point at a_j (at a when its segment is not in the sub-slice: any base point
+ * on the ray gives a true intersection), least (t, id) wins, and b shrinks to the best hit.
+ * Empty top blocks: mb holds a bit per block of 2^TL_TOP_SKIP top cells per axis
+ * (harness.grids.two_level.top_block_bits); a layer of blocks whose touched bits are all clear is
+ * passed without a lookup, as slices.h does with TR_SKIP.
  *
- * Termination: a lane is done after top slice k when its best hit lies before the slab's exit
- * plane (Tbest <= tOut) or its grid interval ends in the slab (tOut >= T1), the rule of slices.h.
- * Why the answer is the closest hit: let the ray's closest hit be on triangle T at t*. The top
- * slices split the ray's t range without gaps (consecutive slabs share a computed plane), so every
- * t < t* of the ray lies in some top slice k walked before the lane is done (the lane stops only
- * after a slice whose exit lies beyond its best hit, which is no later than t*, or at its interval's
- * end; a skipped layer holds no triangle on the way). The ray's point at t in slice k lies inside a
- * top cell C of slice k (up to rounding, which the build's conservative overlap, eps per cell, and
- * the 1/64-cell widenings cover); its (u, v) lies
- * within the lane's segment extent, so C is in the rectangle and the lane is one of C's lanes; its
- * K position lies in the sub-slices walked, and t in some [a_j, b_j]; its (u, v) then lies in that
- * sub-slice's leaf rectangle. So every leaf the ray passes before t* is looked up while the lane is
- * live, and at the point where the ray meets T (every point of a triangle lies in a leaf listing
- * it) T is listed, inside the sub-slice's box, hence kept by the cull and tested against the
- * lane: the tested set holds every triangle overlapping a cell the ray passes before its hit, and
- * every tested triangle that passes is a true intersection in [tmin, Tbest). A hit found in a later
- * cell but lying beyond the slab never ends the walk early: the lane goes on until a slab's exit is
- * past its best hit. Equal t goes to the smaller id, so the answer does not depend on the order of
- * L; against the one-ray walk (tl_walk) t can differ in the last bits (another base point) and the
- * id at shared-edge ties.
- *
- * Measured (2-core Xeon VM shared with another benchmark, load 2.5-3.3; PoCL; 1024 x 1024 primary
- * rays, two runs of medians of 7 and 11 interleaved frames), against the compressed grid's slices8
- * + skip4: lucy 0.1 0.57-0.71 x (8 lanes), 0.60-0.61 x (16); conference 0.1 0.67-0.81 x, 0.89-0.96
- * x; buddha 0.1 0.65-0.73 x, 0.86-0.88 x; the two-level one-ray walk 0.46-0.48, 0.30-0.31,
- * 0.32-0.37 x. The bounds cull cuts the tests per ray by 35-60 % (8 lanes: lucy 28 vs 43,
- * conference 6.1 vs 15.3), but the frame rate with it is 0.91-1.21 x that without (the two runs
- * disagree in sign: within this machine's noise); it stays. The top-block skip (measured before the
- * runs above, 7 frames each) halves the lookups (blocks of 2, 8 lanes: lucy 0.1 69 -> 35 per ray,
- * 1.28 x; conference 0.1 at 512 x 512 64 -> 34, 1.13 x; blocks of 4 gained less: 1.20 x, 0.90 x);
- * without it 38 of the 42.7 top lookups per ray on conference (512 x 512) were empty top cells.
- * Before the top skip, also tried: walking a whole top cell's leaf box instead of its sub-slices (one
- * rectangle per cell) tested 6.6 x the triangles and was 0.69-0.77 x; the top cells of a slice in the
- * rays' u, v order, or their bit tested before the lanes' boxes, moved the frame rate by -7 to +4 %,
- * within this machine's noise.
+ * Why the answer is the closest hit t* on T: a lane is done after top slice k only when its best
+ * hit lies before the slab's exit plane or its interval ends in the slab, and consecutive slabs and
+ * sub-slabs share their computed planes, so every t < t* lies in a (sub-)slice walked while the
+ * lane is live (a skipped layer holds no triangle). The ray's point there lies in a top cell of the
+ * rectangle and a leaf of the sub-rectangle (up to rounding, which the build's conservative overlap
+ * and the 1/64-cell widenings cover), and the leaf where the ray meets T lists T (every point of a
+ * triangle lies in a leaf listing it), inside the sub-slice's box, so the cull keeps it. Equal t
+ * goes to the smaller id, so the answer does not depend on the order of L; against the one-ray walk
+ * (tl_walk) t can differ in the last bits (another base point) and the id at shared-edge ties. The
+ * bounds cull and the top-block skip are measured in docs/RESULTS.md.
  *
  * A packet whose live rays do not all move the same way along K is traced one ray at a time by
- * tl_trace_one, bit for bit the two-level one-ray kernel (compiled with the DDA step, as the
- * one-level slice walk's fallback is). No boxed cull.
- * Counters per lane as slices.h counts them (hit_record.h): top cells and leaves looked up while the
- * lane was live (kept apart, TopCells and LeafCells: word 0 their sum, word 2 the leaves), entries
- * read and triangles tested (past the cull) while it was live; each lookup and test serves all live
- * lanes at once. */
+ * tl_trace_one, bit for bit the two-level one-ray kernel (compiled with the DDA step). No boxed
+ * cull. Counters per lane as slices.h counts them (hit_record.h): top cells and leaves looked up
+ * while the lane was live (TopCells and LeafCells: word 0 their sum, word 2 the leaves), entries
+ * read and triangles tested (past the cull); each lookup and test serves all live lanes at once. */
 #ifndef GRIDBENCH_SLICES_TWO_LEVEL_H
 #define GRIDBENCH_SLICES_TWO_LEVEL_H
 #include "dda.h"

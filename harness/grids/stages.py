@@ -23,8 +23,7 @@ TRI_WG = (
 )
 # FILLOFFSETS work-group: candidate offsets tested in parallel per round. A GPU wants many; on a
 # CPU device PoCL runs the group's work-items one after another, so every item beyond the one
-# that finds the fit is wasted work. Buddha stand-in, PoCL CPU (median of 2): 8 items, 4 windows
-# 375 ms; 64 items, 16 windows 647 ms.
+# that finds the fit is wasted work (docs/RESULTS.md, "Tunings").
 FILL_SHAPE_CPU = (8, 4)  # (work-items, 64-offset windows per item and round)
 FILL_SHAPE_GPU = (64, 16)
 PREFIX_RUN_MAX = 8  # kernels/build_compressed.cl: longest first span told apart in a prefix key

@@ -62,9 +62,8 @@ def _same_grid(a, b) -> bool:
     """The same defining arrays (D, O, list heads, ...) and the same triangle-id sum in every list:
     with equal list heads, lists i and j of the two builds cover the same range of L, so one
     cumulative sum of the difference of the two L arrays, read at the ends of the non-empty lists
-    only, decides it (O(NL + lists); Lucy's uncompressed grid has 140 M list heads, 1.4 M of them
-    non-empty: two prefix sums gathered at every head were 8 of the 56 s of a four-layout build of
-    Thai at scale 0.3, profiled)."""
+    only, decides it in O(NL + non-empty lists), not O(list heads): an uncompressed grid's heads
+    are mostly empty."""
     layout = layout_of(a)
     if a.layout != b.layout or a.nl != b.nl:
         return False

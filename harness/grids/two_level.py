@@ -56,8 +56,7 @@ MAX_SUB_RES = (1 << RES_BITS) - 1
 DEFAULT_RHO_TOP = 0.5
 DEFAULT_RHO_LEAF = 4.0
 # log2 of the edge, in top cells, of the blocks whose bits the slice walk checks before a layer of
-# top slices (kernels/slices_two_level.h, TL_TOP_SKIP): 2 measured best at 8 lanes (lucy 0.1, 1024 x
-# 1024: 1.28 x over none, 1.07 x over 4; conference 0.1, 512 x 512: 1.13 x, 1.25 x)
+# top slices (kernels/slices_two_level.h, TL_TOP_SKIP): blocks of 2 measured best (docs/RESULTS.md)
 TOP_SKIP_LOG2 = 1
 FLAT_FRACTION = 1e-3  # a top cell thinner than this share of its widest side is flat on that axis
 
@@ -331,8 +330,7 @@ class TwoLevelLayout(Layout):
         work-item, the bounds cull); primary rays only: no skip option (the slice walk passes empty
         blocks of top cells by its own bits, `trace_block_bits`), no boxed cull, no effects. Without
         a packet named a walk gets the device's, as on the one-level grids (`TraceOptions.on_device`,
-        `harness.cl.Tuning.dda_packet`: 8 lanes on PoCL, where the packet measured 1.2-1.8 x the
-        one-ray walk, `harness.cl.TUNINGS`)."""
+        `harness.cl.Tuning.dda_packet`: 8 lanes on PoCL, `harness.cl.TUNINGS`)."""
         what = [
             f"skip {options.skip}" if options.skip else "",
             f"cull {options.cull}" if options.cull != "bounds" else "",

@@ -74,7 +74,7 @@ def _paper(text: str) -> str:
 
 
 def wall_summary(walls: dict) -> str:
-    """'38.4 min: render 17.0 min, accuracy 9.1 min, ...' from meta's wall_s (seconds per part,
+    """'<total> min: render <m> min, accuracy <m> min, ...' from meta's wall_s (seconds per part,
     keyed 'measurement/scene'; 'scene/NAME' is a scene's generation or loading)."""
     if not walls:
         return "—"

@@ -77,8 +77,8 @@ def _camera_and_light(name: str, mesh: Mesh) -> tuple[Camera, tuple[float, float
         cam = Camera((-13.5, 6.0, -8.5), (0.0, 1.8, 0.0), (0.0, 1.0, 0.0), 60.0)
         return cam, (0.0, 8.0, 0.0)
     if name in ("buddha", "thai_statue", "lucy"):
-        # a square image of a tall statue: fitting the whole height leaves 35-45% covered, so the
-        # framing is a close-up (margin < 1) that cuts some of the top and base to cover >= 50%
+        # a square image of a tall statue: fitting the whole height leaves most of it empty, so the
+        # framing is a close-up (margin < 1) that cuts some of the top and base to cover half or more
         view, margin = {
             "buddha": ((0.25, 0.1, 1.0), 0.7),
             "thai_statue": ((0.6, 0.1, 1.0), 0.8),

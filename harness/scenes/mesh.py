@@ -38,8 +38,8 @@ class Mesh:
 
     @functools.cached_property
     def bounds(self) -> tuple[np.ndarray, np.ndarray]:
-        """(lo, hi) of the vertices, computed once: every tracer's precision check asks (Lucy: two
-        passes over 14 M vertices, 1.9 s, for each of a run's 18 render variants)."""
+        """(lo, hi) of the vertices, computed once: every tracer's precision check asks (two
+        passes over every vertex, for each of a run's render variants)."""
         return self.vertices.min(axis=0), self.vertices.max(axis=0)
 
     def triangle_vertices(self) -> np.ndarray:

@@ -111,7 +111,7 @@ def wave_noise(
     phase = rng.uniform(0, 2 * np.pi, n_waves)
     amp = f**-beta
     amp /= np.sqrt((amp**2).sum() / 2)
-    # float32 for the waves (4-5x faster sin; displacement needs no more precision)
+    # float32 for the waves (a faster sin; displacement needs no more precision)
     w32, ph32, amp32 = w.T.astype(np.float32), phase.astype(np.float32), amp.astype(np.float32)
     out = np.empty(len(points))
     for s in range(0, len(points), chunk):

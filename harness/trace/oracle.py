@@ -4,7 +4,7 @@ The speed peer is the C++ one (`harness.trace.peer`): embreex calls `rtcIntersec
 time from Python, Embree's slowest way for coherent rays, so its times are no fair peer. Here
 Embree answers what the closest hit of each ray is. `EmbreeOracle(mesh)` uploads the mesh and
 commits Embree's BVH (`build_seconds`: the commit, measured as the first 1-ray query, because
-embreex's upload copies triangle by triangle, about 1 us each). `trace(rays, threads)` runs the
+embreex's upload copies triangle by triangle). `trace(rays, threads)` runs the
 same float32 rays with `rtcIntersect1` on `threads` Python threads over contiguous chunks
 (embreex releases the GIL).
 

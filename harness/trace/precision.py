@@ -7,22 +7,10 @@ grows as (distance) x (edge)^2, so a scene whose coordinates reach about 1e15 ov
 keeps 24 bits, so where offset / extent nears 1e7 neighbouring vertices merge and triangles become
 degenerate for every test (mt64 reads the same float32 vertices).
 
-`python -m harness precision` (harness.trace.precision_study) measures this on a device: a closed sphere (the
-watertight_sphere lattice, 4800 triangles) of radius r about the origin, and of radius 1 offset by
-o on every axis, each hit by 64 rays aimed from 2 r outside at triangle centroids (every one must
-hit), through the compressed grid with mt, watertight and mt64. Measured on PoCL 3.0 CPU (the
-tree of 2026-12-16; HEAD's kernels and the kernels then in progress gave the same table):
-
-    largest |coordinate| (vertices, ray origins)   mt    watertight   mt64
-    3e14 (r = 1e14)                                64    64           64
-    6e14 (r = 2e14)                                14     7           64
-    1.5e15 and beyond, up to 3e30                   0     0           64
-    extent 2e-18 (r = 1e-18)                       64    64           64
-    extent 1e-18 and below, down to 2e-21           0     0           64
-    offset / extent 5e6 (o = 1e7)                  64    64           64
-    offset / extent 1e7 (o = 2e7)                   0    64 (*)        0
-    offset / extent 5e7 (o = 1e8) and beyond        0     0            0
-    (*) the whole sphere is one float32 point there: the watertight test "hits" its degenerate triangles
+`python -m harness precision` (harness.trace.precision_study) measures this on a device with 64
+rays aimed at a closed sphere, scaled and offset; its table is in docs/RESULTS.md ("float32
+limits"): every ray hits up to coordinates of 3e14, an extent of 2e-18 and an offset of 5e6
+extents, and the float32 tests lose hits beyond.
 
 The limits below keep a margin of 3-6 below the first loss. `check_scene(mesh, intersect)` is
 the gate the tracer applies: beyond them a float32 test is refused with the limit in the message,

@@ -56,8 +56,8 @@ def flat_triangles(mesh) -> np.ndarray:
 
     The kernels read a triangle's corners with three aligned float4 loads instead of an index
     gather followed by three vertex gathers (one dependent cache miss fewer per test on large
-    meshes) or nine scalar loads (the packet kernel's 8-lane gathers: 6.84 -> 7.36 Mrays/s on the
-    buddha stand-in, A/B in one session); the values are the mesh's float32 vertices, so hits are
+    meshes) or nine scalar loads (the packet kernel's 8-lane gathers; docs/RESULTS.md); the values
+    are the mesh's float32 vertices, so hits are
     bit for bit those of the indexed form. 48 B per triangle, tracer memory, not the paper's grid's."""
     v = np.ascontiguousarray(mesh.vertices, np.float32)
     out = np.zeros((len(mesh.faces), 3, 4), np.float32)
