@@ -67,15 +67,12 @@ PLATFORM_ALIASES = {
 # for a real device.
 SIMULATORS = ("oclgrind",)
 # Build options a platform needs beyond BASE_OPTIONS. Oclgrind 21.10 mis-executes optimised code:
-# when clang vectorises scalar comparisons (the int3 fields of kernels/common.h's OverlapCells
-# iterator), the simulator stores each lane of the <N x i1> result as all ones, so a later
-# `xor i1 %c, true` stays true and overlap_next never ends (compute_domain_bits loops until the
-# address space is gone). Unoptimised code has no such vector compares; it also keeps every source
-# access, which is what its memory, race and uninitialised-value checks are for. Its interpreter
-# also lacks llvm.experimental.noalias.scope.decl, which clang leaves where it inlines a function
-# with `restrict` parameters or a struct result (always_inline does even unoptimised), so
-# clCreateKernel of trace_closest fails: both are hints that never change what a correct kernel
-# computes, and are defined away.
+# where clang vectorises scalar comparisons (the int3 fields of kernels/common.h's OverlapCells
+# iterator) it stores each true lane as all ones, so the negation stays true and overlap_next never
+# ends. Unoptimised code has no such compares and keeps every source access, which is what the
+# simulator's checks are for. It also lacks llvm.experimental.noalias.scope.decl, which clang
+# leaves where it inlines a function with `restrict` parameters or a struct result: both are hints
+# that never change what a correct kernel computes, and are defined away.
 PLATFORM_OPTIONS = {"oclgrind": ("-cl-opt-disable", "-Drestrict=", "-Dalways_inline=")}
 TYPE_ALIASES = {"cpu": cl.device_type.CPU, "gpu": cl.device_type.GPU, "accelerator": cl.device_type.ACCELERATOR}
 
@@ -225,23 +222,14 @@ class Tuning:
 
 TUNINGS = {
     # PoCL vectorises across work-items only for groups of 8 or more and cannot vectorise the
-    # walk, so the trace runs 8 rays per item in float8 lanes (buddha stand-in: 1.6-1.8x the one-ray
-    # kernel); it runs a group's items one after another, so FILLOFFSETS uses 8 items. The two-level
-    # grid's packet (kernels/packet_two_level.h) likewise: 1.17-1.84x its one-ray walk on lucy 0.1,
-    # 1.35-1.75x on conference 1.0 (512^2 primary rays, medians of 7-11 interleaved frames, five runs
-    # of one process each, 2 cores shared with another benchmark).
+    # walk, so the trace runs 8 rays per item in float8 lanes (the two-level grid's packet,
+    # kernels/packet_two_level.h, likewise); it runs a group's items one after another, so
+    # FILLOFFSETS uses 8 items. Measured: docs/RESULTS.md, "Tunings".
     "pocl-cpu": Tuning("pocl-cpu"),
     # Intel's CPU runtime vectorises implicitly, 16 work-items wide, and does it well for the
-    # one-ray walk but badly for the explicit float8 packet (buddha 0.1, 512^2, one process:
-    # one ray 0.65 Mrays/s, packet 0.19, slice walk 8 rays 0.65, 16 rays 0.57) and for the
-    # build's per-triangle loops with atomics, which run faster unvectorised in groups of 8
-    # (compute_offsets 27-56 ms at 8 items against 86-194 ms at 16-64). Again at 250-280 K
-    # triangles (buddha, thai, lucy; `harness tune --device pocl,intel`, 3 rounds, busy machine):
-    # packet 32-36 % of the one-ray speed, slice walk 66-84 %; compressed + rank builds at 8 items
-    # 1.4-2.7x faster than at 16 or 64. FILLOFFSETS runs 16 items of 4 windows: alone on the full-size
-    # scans (interleaved, 5 rounds) 16x4 was the fastest shape on buddha, thai and lucy and 8x4 at
-    # 77-86 % of it; in whole builds (compressed + rank) 16x4 was at 97-100 % of the fastest variant on
-    # all three and 8x4 at 85 % on thai.
+    # one-ray walk but badly for the explicit float8 packet and for the build's per-triangle loops
+    # with atomics, which run faster unvectorised in groups of 8; FILLOFFSETS runs 16 items of 4
+    # windows, the fastest shape `harness tune` found. Measured: docs/RESULTS.md, "Tunings".
     "intel-cpu": Tuning("intel-cpu", tri_wg=8, fill_shape=(16, 4), dda_packet=1, slice_packet=8),
     # A CPU runtime not measured here: the one-ray kernel, which any implicit vectoriser handles.
     "cpu": Tuning("cpu", dda_packet=1),

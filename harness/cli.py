@@ -19,7 +19,7 @@ COMMAND_MODULES = (
     "harness.trace.commands",
     "harness.trace.benchmark",
     "harness.trace.peer_sweep",
-    "harness.trace.precision",
+    "harness.trace.precision_study",
     "harness.trace.walk_study",
     "harness.experiments.runner",
     "harness.report.commands",
