@@ -21,6 +21,7 @@ The crack test runs once per run, with the first [[scenes]] entry's part, on the
 [accuracy] crack_scenes: rays aimed at every shared edge and vertex and a few ulps away
 (harness.trace.cracks), from 2 box diagonals away (crack_miss_*) and from `FAR` = 1e4 diagonals
 away (crack_far_miss_*); a miss is a crack. Rows carry the crack mesh's name as their scene.
+A run without the peer or the oracle (harness.optional) leaves out Embree's rows that need it.
 """
 
 from __future__ import annotations
@@ -28,6 +29,7 @@ from __future__ import annotations
 import numpy as np
 
 from harness.cl import StageTimes
+from harness.optional import uses
 from harness.options import Intersection, Overlap, TraceOptions
 from harness.results import row
 
@@ -147,7 +149,7 @@ def measure(ctx, scene) -> list[dict]:
             for k, x in errors(hits, ref).items()
         ]
     del timed, shared
-    if acc.embree:  # the C++ peer in Embree's recommended primary-ray mode, robust on and off
+    if acc.embree and uses(ctx, "peer"):  # the C++ peer in Embree's recommended primary-ray mode, robust on and off
         # The render experiment's committed scenes when it ran on this scene: no second BVH build.
         peers = getattr(ctx, "peers", {}).get(name) or PeerScenes(scene.mesh, [RECOMMENDED])
         for robust in (True, False):
@@ -191,7 +193,7 @@ def crack_test(ctx) -> list[dict]:
                     variants.append(
                         (variant_name(intersect, traversal, overlap), tr.trace(rays).prim, tr.trace(far).prim)
                     )
-        if acc.embree:
+        if acc.embree and uses(ctx, "oracle"):
             for robust in (True, False):
                 orc = EmbreeOracle(mesh, robust=robust)
                 variants.append(

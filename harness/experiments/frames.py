@@ -16,7 +16,8 @@ the trace alone and `trace_s` is the like-for-like comparison. The fastest mode 
 then traced right after each of our timed frames: `peer_trace_s` and `peer_ratio` (its time over
 ours, so above 1 means faster than the fastest Embree) are paired per frame, because this
 machine's speed drifts within minutes and paired runs see the same drift. The embreex oracle
-traces the rays once, for the agreement rows.
+traces the rays once, for the agreement rows. A run without the peer or the oracle
+(harness.optional, GRIDBENCH_OPTIONAL=skip) leaves out the rows that need it.
 """
 
 from __future__ import annotations
@@ -27,6 +28,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from harness.cl import StageTimes
+from harness.optional import uses
 from harness.options import TraceOptions
 from harness.results import row
 
@@ -104,7 +106,8 @@ def _frames(
     and, for each declared effect, with Embree's occlusion queries on the frame's own shadow or AO
     rays (`occluded(kind, rays)`: a callable timing them; rows peer_occluded_<shadow|ao>_s).
     `shared`: the device buffers of the variants of the same grid (GridTracer's `shared`); `rays`:
-    the frame's (rays, tile order) from camera_rays, the same for every variant."""
+    the frame's (rays, tile order) from camera_rays, the same for every variant. `reference`
+    None: no agreement rows (no oracle); `peer` None: no peer rows (no speed peer)."""
     from harness.trace.oracle import agreement
     from harness.trace.shading import Renderer
 
@@ -123,14 +126,17 @@ def _frames(
     )
     first = r.render()
     ours = first.hits.take(r.order)  # back to the tile order Embree traced
-    agree = agreement(ours, reference, r.diagonal)
     assert ours.cells is not None and ours.tests is not None  # the grid tracer's hits carry its counters
     assert ours.leaf_cells is not None and ours.entries is not None
-    out = [
-        row(EXPERIMENT, name, variant, "rays", r.n, "count"),
-        row(EXPERIMENT, name, variant, "agreement", agree["agree_share"], "share"),
-        row(EXPERIMENT, name, variant, "hit_miss_differ", agree["hit_miss_differ"], "count"),
-        row(EXPERIMENT, name, variant, "max_t_diff_rel", agree["max_dt_rel_diagonal"], "ratio"),
+    out = [row(EXPERIMENT, name, variant, "rays", r.n, "count")]
+    if reference is not None:
+        agree = agreement(ours, reference, r.diagonal)
+        out += [
+            row(EXPERIMENT, name, variant, "agreement", agree["agree_share"], "share"),
+            row(EXPERIMENT, name, variant, "hit_miss_differ", agree["hit_miss_differ"], "count"),
+            row(EXPERIMENT, name, variant, "max_t_diff_rel", agree["max_dt_rel_diagonal"], "ratio"),
+        ]
+    out += [
         row(EXPERIMENT, name, variant, "cells_per_ray", float(np.mean(ours.cells)), "mean"),
         row(EXPERIMENT, name, variant, "leaf_cells_per_ray", float(np.mean(ours.leaf_cells)), "mean"),
         row(EXPERIMENT, name, variant, "entries_per_ray", float(np.mean(ours.entries)), "mean"),
@@ -157,6 +163,8 @@ def _frames(
         out.append(row(EXPERIMENT, name, variant, "trace_s", secs["trace_primary"], "s", i))
         for stage, s in secs.items():
             out.append(row(EXPERIMENT, name, variant, f"stage_{stage}_s", s, "s", i))
+        if peer is None:
+            continue
         peer_s = peer()
         out.append(row(EXPERIMENT, name, variant, "peer_trace_s", peer_s, "s", i))
         for kind in (k for k in ("shadow", "ao") if occluded is not None and k in first.rays):
@@ -202,10 +210,12 @@ def measure(ctx, scene) -> list[dict]:
 
     cfg, name = ctx.config, scene.name
     rays, order = camera_rays(scene.camera, cfg.render.size, cfg.render.size)  # the Renderer's rays and order
-    out, best, peers = _peer_rows(ctx, scene, rays)
-    reference = EmbreeOracle(scene.mesh).trace(rays, threads=max(cfg.render.embree_threads))
+    out, best, peers = _peer_rows(ctx, scene, rays) if uses(ctx, "peer") else ([], None, None)
+    reference = None
+    if uses(ctx, "oracle"):
+        reference = EmbreeOracle(scene.mesh).trace(rays, threads=max(cfg.render.embree_threads))
     grids = grids_for(ctx, scene)
-    occlusion = _FastestOcclusion(peers, best, name, cfg.run.frames)
+    occlusion = _FastestOcclusion(peers, best, name, cfg.run.frames) if peers is not None else None
     # One upload of the triangles for every variant and of each grid for the variants that trace
     # it (Lucy: 1 GB of triangles and up to 1.1 GB of cells, which each of 18 variants uploaded),
     # a grid's buffers released after its last variant.
@@ -214,13 +224,13 @@ def measure(ctx, scene) -> list[dict]:
     tris: dict = {}
     uploads: dict[str, dict] = {}
     for i, (variant, layout, options) in enumerate(todo):
-        peer = functools.partial(peers.time, best, rays)  # the fastest mode on the frame's rays
+        peer = functools.partial(peers.time, best, rays) if peers is not None else None  # the fastest mode
         shared = uploads.setdefault(layout, dict(tris))
         out += _frames(ctx, scene, variant, grids[layout], options, reference, peer, occlusion, shared, (rays, order))
         tris.setdefault("tris", shared["tris"])
         if last[layout] == i:
             del uploads[layout]
-    return out + occlusion.rows
+    return out + (occlusion.rows if occlusion is not None else [])
 
 
 class _FastestOcclusion:

@@ -18,6 +18,7 @@ from tqdm import tqdm
 
 from harness.config import ARTEFACTS, Config
 from harness.errors import GridbenchError
+from harness.optional import absent_parts
 from harness.perf.identity import versions
 from harness.results import RESULTS, Run, new_run, resume_run, write_json
 from harness.testbed import testbed
@@ -49,6 +50,7 @@ class RunContext:
     progress: bool = False
     grids: dict = field(default_factory=dict)  # scene -> {layout: grid}, shared by build and render
     peers: dict = field(default_factory=dict)  # scene -> Embree's committed scenes, shared by render and accuracy
+    absent: frozenset[str] = frozenset()  # optional parts (harness.optional) the run goes without
 
 
 def measurements_for(artefacts) -> list[str]:
@@ -133,6 +135,7 @@ def run_config(
             f"nothing; switch one on ({', '.join(ARTEFACTS)}) or pass --only"
         )
     measurements = measurements_for(artefacts)
+    absent = absent_parts(measurements)  # before the work: in require mode an absent part fails now
     from harness.outputs import check_folder
 
     check_folder(root, "--results")  # before the device and the scenes: a file in the way fails now
@@ -150,10 +153,11 @@ def run_config(
         "config_text": Path(cfg.path).read_text(),
         "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         "testbed": testbed(device),
+        "absent": absent,
     }
     if not (run.dir / "started.json").exists():
         write_json(run.dir / "started.json", {"config_hash": cfg.text_hash, "started": meta["started"]})
-    ctx = RunContext(cfg, device, run, progress)
+    ctx = RunContext(cfg, device, run, progress, absent=frozenset(a["part"] for a in absent))
     modules = {m: importlib.import_module(MODULES[m]) for m in measurements}
     per_scene = [m for m in measurements if m in PER_SCENE]
     figure1_scene = modules["figure1"].figure1_scene(cfg) if "figure1" in modules else None

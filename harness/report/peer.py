@@ -16,7 +16,8 @@ from harness.report.sections import Ctx, _paper
 
 
 def mode_name(variant: str | None) -> str:
-    return variant.removeprefix("embree-") if variant else MISSING
+    """An Embree variant's mode as HTML (the missing mark where a run has no peer rows)."""
+    return esc(variant.removeprefix("embree-")) if variant else MISSING
 
 
 def best_of_ours(d: RunData, scene: str) -> str | None:
@@ -64,9 +65,9 @@ def headline(ctx: Ctx) -> str | None:
                 ms(d.med("build", s, "compressed", "build_total_s")),
                 num(fps(d.med("render", s, "compressed", "frame_s")), 3, "fps"),
                 ratio(d.med("render", s, "compressed", "peer_ratio")),
-                esc(best or MISSING),
+                esc(best) if best else MISSING,
                 ratio(d.med("render", s, best, "peer_ratio") if best else None),
-                esc(mode_name(fastest_peer(d, s))),
+                mode_name(fastest_peer(d, s)),
                 pct(min(agree), 3) if agree else MISSING,
                 pct(d.med("accuracy", s, PAPER_VARIANT, "differ_share"), 4),
             ]
@@ -115,7 +116,7 @@ def peer_section(ctx: Ctx) -> str | None:
             rows.append(
                 [
                     esc(paper.label(s)),
-                    esc(mode_name(v) + (" (fastest)" if v == best else "")),
+                    mode_name(v) + (" (fastest)" if v == best else ""),
                     num(rays / t / 1e6 if rays and t else None, 3, "M/s"),
                     ms(d.med("render", s, v, "bvh_build_s")),
                     mbytes(nbytes),

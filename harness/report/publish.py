@@ -87,6 +87,7 @@ def render(run_dir: Path, out: Path, df, meta: dict) -> None:
         "numbers (brown) beside this run's.</p>",
         f'<nav><ol>{toc}<li><a href="#raw">Raw results</a></li></ol></nav>',
         gap,
+        sections.absent_note(ctx),
         *([built["headline"]] if built["headline"] else []),
         sections.header(ctx),
         sections.differences(ctx),

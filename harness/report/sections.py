@@ -88,6 +88,22 @@ def wall_summary(walls: dict) -> str:
     return f"{sum(per.values()) / 60:.1f} min: {parts}"
 
 
+def absent_parts(meta: dict) -> list[dict]:
+    """meta.json's `absent`: the optional parts (harness.optional) the run went without."""
+    absent = meta.get("absent")
+    return [a for a in absent if isinstance(a, dict)] if isinstance(absent, list) else []
+
+
+def absent_note(ctx: Ctx) -> str:
+    """A warning naming each optional part the run went without, why, and what it left out."""
+    items = "".join(
+        f"<li><b>{esc(a.get('part', '?'))}</b> ({esc(a.get('module', '?'))}: {esc(a.get('reason', ''))}): "
+        f"left out {esc(a.get('left_out', ''))}.</li>"
+        for a in absent_parts(ctx.meta)
+    )
+    return f'<div class="warn">This run went without optional parts:<ul>{items}</ul></div>' if items else ""
+
+
 def header(ctx: Ctx) -> str:
     tb, cfg, m = ctx.testbed, ctx.config, ctx.meta
     run = kv_table(
@@ -100,6 +116,7 @@ def header(ctx: Ctx) -> str:
             ("status", esc(m.get("status", "—"))),
             ("artefacts requested", esc(", ".join(m.get("artefacts", [])) or "—")),
             ("wall time by measurement", esc(wall_summary(m.get("wall_s") or {}))),
+            ("optional parts absent", esc(", ".join(a.get("part", "?") for a in absent_parts(m)) or "none")),
         ]
     )
     pocl = tb.get("version_pocl-binary-distribution") or (
@@ -222,7 +239,7 @@ def table2(ctx: Ctx) -> str | None:
                 *([mbytes(two), ratio(two / comp if two and comp else None)] if with_two else []),
                 mbytes(embree),
                 ratio(embree / comp if embree and comp else None),
-                esc(peer.removeprefix("embree-") if peer else MISSING),
+                esc(peer.removeprefix("embree-")) if peer else MISSING,
             ]
         )
         frame = d.med("render", s, "compressed", "frame_s")

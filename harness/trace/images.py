@@ -1,7 +1,9 @@
 """Frame images through OpenImageIO: an 8-bit PNG of the shaded frame and a float EXR with depth
 (t, inf on a miss) and triangle id (-1 on a miss, stored as float: exact below 2^24) channels.
 Both are written to a temporary name in the target folder and renamed (harness.outputs), so a
-reader never sees a partial file; a frame's PNG and EXR are renamed together or not at all."""
+reader never sees a partial file; a frame's PNG and EXR are renamed together or not at all.
+Where OpenImageIO is absent (an optional part, harness.optional), PNGs are written with Pillow
+(matplotlib's own image library), so a run's Figure 1 does not need it; EXR files do."""
 
 from __future__ import annotations
 
@@ -47,9 +49,25 @@ def check_image_path(path, what: str = "image") -> Path:
 
 def png_writer(rgba: np.ndarray):
     """RGB only: frames are opaque, and an alpha channel would make readers (un)premultiply."""
-    import OpenImageIO as oiio
+    rgb = np.ascontiguousarray(np.asarray(rgba, np.uint8)[..., :3])
+    try:
+        import OpenImageIO as oiio
+    except ImportError:
+        return _pillow_png_writer(rgb)
+    return _writer(rgb, oiio.UINT8, ["R", "G", "B"])
 
-    return _writer(np.ascontiguousarray(np.asarray(rgba, np.uint8)[..., :3]), oiio.UINT8, ["R", "G", "B"])
+
+def _pillow_png_writer(rgb: np.ndarray):
+    """The same 8-bit RGB PNG through Pillow, for an environment without OpenImageIO."""
+    from PIL import Image
+
+    def write(path: Path) -> None:
+        try:
+            Image.fromarray(rgb).save(path, format="PNG")
+        except OSError as e:
+            raise GridbenchError(f"{path}: cannot write image: {e}") from None
+
+    return write
 
 
 def exr_writer(depth: np.ndarray, prim: np.ndarray):
