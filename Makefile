@@ -23,6 +23,7 @@ help:
 	@echo "make accuracy    error of each intersection/traversal/overlap variant against float64, and its cost"
 	@echo "make reproduce DEVICES=pocl,intel   the same on both CPU implementations, one report with both"
 	@echo "make gpu         configs/paper.toml on a GPU's OpenCL driver (GPU_DEVICE, GPU_CONFIG), into gpu-out/"
+	@echo "make gpu-bundle  the wheels a bare GPU image lacks (GPU_PYTHON=3.12), into gpu-bundle/; there: bash .ci/gpu-run"
 
 $(STAMP): requirements.txt
 	$(PY) -m venv $(VENV)
@@ -56,7 +57,14 @@ reproduce: bootstrap
 
 # The paper's config on a GPU's OpenCL driver, results and report in gpu-out/ (.ci/gpu-run says more).
 gpu: bootstrap
-	bash .ci/gpu-run
+	BUNDLE= PYTHON=$(PYTHON) bash .ci/gpu-run
+
+# For a GPU machine without a package registry: the wheels its image lacks, for its interpreter
+# (harness.bundle), within what may travel there with the working tree; fails if they do not fit.
+GPU_PYTHON ?= 3.12
+GPU_GLIBC ?= 2.28
+gpu-bundle: $(STAMP)
+	$(PYTHON) -m harness bundle --python $(GPU_PYTHON) --glibc $(GPU_GLIBC) --out gpu-bundle
 
 smoke: bootstrap
 	$(call run_and_report,configs/smoke.toml,)
@@ -82,7 +90,7 @@ test: lint
 test-all: lint
 	$(PYTHON) -m pytest -q -n $(TEST_JOBS) --dist loadfile -m ""
 
-.PHONY: help bootstrap lint test test-all reproduce smoke report gpu $(ARTEFACTS)
+.PHONY: help bootstrap lint test test-all reproduce smoke report gpu gpu-bundle $(ARTEFACTS)
 
 # Performance tracking (harness.perf). perf-check: the smoke config compared with the committed
 # results/baseline/ (deterministic regressions fail; timings from another testbed are shown, not

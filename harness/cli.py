@@ -24,6 +24,7 @@ COMMAND_MODULES = (
     "harness.report.commands",
     "harness.perf.commands",
     "harness.devices",
+    "harness.bundle",
 )
 
 

@@ -29,13 +29,17 @@ install(TARGETS gridbench_ref LIBRARY DESTINATION .)
 # The Embree speed peer links against the libembree4 inside the embreex wheel (the correctness
 # oracle's own library, so oracle and peer are the same Embree build); embree_abi.hpp declares
 # the documented API it calls, since the wheel ships no headers. The wheel's library directory
-# goes into the module's RPATH, where libembree4 also finds its bundled TBB.
+# goes into the module's RPATH, where libembree4 also finds its bundled TBB. Without embreex (a
+# bare GPU image whose bundle left it out) the peer is not built: a run then says it went without
+# it (harness.optional), and make bootstrap always installs embreex first.
 execute_process(
   COMMAND "${Python_EXECUTABLE}" -c
-    "import glob, importlib.util, os; s = importlib.util.find_spec('embreex'); d = os.path.join(os.path.dirname(os.path.dirname(s.origin)), 'embreex.libs'); print((sorted(glob.glob(os.path.join(d, 'libembree4*.so*'))) or [''])[0])"
+    "import glob, importlib.util, os; s = importlib.util.find_spec('embreex'); libs = sorted(glob.glob(os.path.join(os.path.dirname(os.path.dirname(s.origin)), 'embreex.libs', 'libembree4*.so*'))) if s else []; print(libs[0] if libs else '')"
   OUTPUT_STRIP_TRAILING_WHITESPACE OUTPUT_VARIABLE EMBREE_LIBRARY)
 if(NOT EMBREE_LIBRARY)
-  message(FATAL_ERROR "libembree4 not found in the embreex wheel (pip install embreex first: make bootstrap does)")
+  message(WARNING "libembree4 not found (embreex is not installed for ${Python_EXECUTABLE}): "
+                  "building gridbench_ref without the Embree peer gridbench_embree")
+  return()
 endif()
 get_filename_component(EMBREE_LIBRARY_DIR "${EMBREE_LIBRARY}" DIRECTORY)
 message(STATUS "Embree peer links ${EMBREE_LIBRARY}")
