@@ -279,14 +279,15 @@ def make_bundle(
 
 def summary(manifest: dict) -> str:
     """One paragraph: size against budget, the optional parts in and out."""
-    parts = manifest["parts"]
+    parts, target = manifest["parts"], manifest["target"]
     inside = [p for p, v in parts.items() if v["included"]]
     outside = [f"{p} ({v.get('why_not', '')})" for p, v in parts.items() if not v["included"]]
+    budget, tree = manifest["budget_bytes"] / MIB, manifest["tree_bytes"] / MIB
     return (
-        f"gpu-bundle: {len(manifest['wheels'])} wheels, {manifest['bytes'] / MIB:.1f} MiB of a "
-        f"{manifest['budget_bytes'] / MIB:.1f} MiB budget (64 MiB less the {manifest['tree_bytes'] / MIB:.1f} MiB "
-        f"working tree) for CPython {manifest['target']['python']}, glibc {manifest['target']['glibc']}+; "
-        f"optional parts in: {', '.join(inside) or 'none'}; left out: {', '.join(outside) or 'none'}"
+        f"gpu-bundle: {len(manifest['wheels'])} wheels, {manifest['bytes'] / MIB:.1f} MiB of a {budget:.1f} MiB "
+        f"budget ({budget + tree:g} MiB less the {tree:.1f} MiB working tree) for CPython {target['python']}, "
+        f"glibc {target['glibc']}+; optional parts in: {', '.join(inside) or 'none'}; "
+        f"left out: {', '.join(outside) or 'none'}"
     )
 
 

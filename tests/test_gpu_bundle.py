@@ -184,3 +184,18 @@ def test_a_bundle_installs_offline_and_runs_a_small_config(tmp_path):
     for experiment in ("build", "render", "figure5", "accuracy"):
         assert f"{experiment}," in results
     assert "went without" in done.stdout and (out / "bundle-manifest.json").is_file()
+
+
+def test_the_summary_names_size_budget_and_parts():
+    manifest = {
+        "target": {"python": "3.12", "glibc": "2.28"},
+        "parts": {"embree": {"included": True}, "images": {"included": False, "why_not": "not asked for: --without"}},
+        "wheels": {"a.whl": 3 * MIB, "b.whl": MIB},
+        "bytes": 4 * MIB,
+        "budget_bytes": 62 * MIB,
+        "tree_bytes": 2 * MIB,
+    }
+    assert summary(manifest) == (
+        "gpu-bundle: 2 wheels, 4.0 MiB of a 62.0 MiB budget (64 MiB less the 2.0 MiB working tree) for "
+        "CPython 3.12, glibc 2.28+; optional parts in: embree; left out: images (not asked for: --without)"
+    )
