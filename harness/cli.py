@@ -25,6 +25,7 @@ COMMAND_MODULES = (
     "harness.report.commands",
     "harness.perf.commands",
     "harness.devices",
+    "harness.bundle",
 )
 
 
