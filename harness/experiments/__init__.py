@@ -24,7 +24,10 @@ experiment "render" (harness.experiments.frames), per scene:
                         agreement (share of rays whose hit/miss and triangle equal Embree's),
                         max_t_diff_rel (largest |t - t_embree| / scene diagonal where ids differ),
                         peer_trace_s (s, repeat i: the fastest Embree mode traced right after frame i),
-                        peer_ratio (ratio, repeat i: peer_trace_s / trace_s, above 1 = ours faster)
+                        peer_ratio (ratio, repeat i: peer_trace_s / trace_s, above 1 = ours faster),
+                        bytes_device_<component> (B: each buffer the tracer holds on the device,
+                        GridTracer.footprint: triangles, grid_params, the layout's arrays, L,
+                        block_bits, ref_boxes), bytes_device_total (B), bytes_device_per_triangle
     variant embree-<mode> (each of render.embree_modes: the C++ Embree peer, harness.trace.peer)
                         frame_s = trace_s (s, repeat i: C++ wall time), bvh_build_s (s),
                         bytes_total (B: Embree's own count of geometry + BVH)

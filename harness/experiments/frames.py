@@ -96,6 +96,18 @@ def loaded_triangles(hits, options: TraceOptions) -> np.ndarray:
     return hits.tests if boxed else hits.entries
 
 
+def footprint_rows(scene: str, variant: str, footprint: dict[str, int], triangles: int) -> list[dict]:
+    """A traced variant's device memory: bytes_device_<component> of every buffer its tracer holds
+    (`GridTracer.footprint`, shared with other variants or not), their total and the total per
+    triangle."""
+    total = sum(footprint.values())
+    return [
+        *(row(EXPERIMENT, scene, variant, f"bytes_device_{k}", b, "B") for k, b in footprint.items()),
+        row(EXPERIMENT, scene, variant, "bytes_device_total", total, "B"),
+        row(EXPERIMENT, scene, variant, "bytes_device_per_triangle", total / max(triangles, 1), "ratio"),
+    ]
+
+
 def _frames(
     ctx, scene, variant: str, grid, options: TraceOptions, reference, peer, occluded=None, shared=None, rays=None
 ):
@@ -137,6 +149,7 @@ def _frames(
         row(EXPERIMENT, name, variant, "loaded_per_ray", float(np.mean(loaded_triangles(ours, options))), "mean"),
         row(EXPERIMENT, name, variant, "tris_per_ray", float(np.mean(ours.tests)), "mean"),
     ]
+    out += footprint_rows(name, variant, r.tracer.footprint(), scene.mesh.n_triangles)
     if options.skip:
         out += [
             row(EXPERIMENT, name, variant, "block_bits_s", r.tracer.block_bits_seconds, "s"),

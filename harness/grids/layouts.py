@@ -218,6 +218,8 @@ class Layout(ABC):
     paper: bool = True  # one of the paper's layouts (every table shows it), not a variant
     sized_by_cells: bool = False  # its memory follows from M and NL alone (no build needed)
     one_level: bool = True  # its geometry is the scene's grid at rho (not a grid of grids)
+    # names of the tracer's grid arguments g0, g1, g2 (`device_arrays`) in its device footprint
+    array_names: tuple[str, str, str] = ("g0", "g1", "g2")
 
     def geometry(self, vertices: np.ndarray, n_triangles: int, rho: float) -> GridGeometry:
         """The grid's geometry (a two-level grid's: its top grid's) for a mesh at density `rho`."""
@@ -285,6 +287,7 @@ class Layout(ABC):
 
 class CompressedLayout(Layout):
     name = "compressed"
+    array_names = ("D", "O", "H")
 
     def build(self, state, row_order: str) -> CompressedGrid:
         from harness.grids.build import build_compressed
@@ -326,6 +329,7 @@ class UniformLayout(Layout):
     """The two uniform-grid baselines, one build (kernels/build_uniform.cl) and one dataclass."""
 
     sized_by_cells = True
+    array_names = ("cells", "g1_unused", "g2_unused")  # g1, g2: one-word dummies (NO_ARRAY)
 
     def build(self, state, row_order: str) -> UniformGrid:
         from harness.grids.build import build_uniform
@@ -370,6 +374,7 @@ class CompactLayout(UniformLayout):
 class RankLayout(Layout):
     name = "rank"
     paper = False
+    array_names = ("D", "R", "C")
 
     def build(self, state, row_order: str) -> RankGrid:
         from harness.grids.build import build_rank
@@ -419,6 +424,7 @@ class TwoLevelLayout(Layout):
     name = "two_level"
     paper = False
     one_level = False
+    array_names = ("TD_LD", "TR_LR", "TS_LC")  # each pair one array (`device_arrays`)
 
     def geometry(self, vertices: np.ndarray, n_triangles: int, rho: float) -> GridGeometry:
         from harness.grids.resolution import grid_geometry

@@ -195,6 +195,25 @@ class GridTracer:
         )
         return rb, times.seconds()["ref_boxes"], 8 * len(self.grid.L)
 
+    def device_buffers(self) -> dict[str, object]:
+        """Every buffer this tracer holds on the device to trace, by component (whether or not
+        other tracers share it): the triangles, the grid parameters, the grid arrays under the
+        layout's names, L, the block bits and the boxed references (dummies of a word or two where
+        not compiled in, bound all the same). Rays and hit records are per call, not the scene's."""
+        names = layout_of(self.grid).array_names
+        return {
+            "triangles": self.tris,
+            "grid_params": self.gp,
+            **dict(zip(names, self.g, strict=True)),
+            "L": self.L,
+            "block_bits": self.mb,
+            "ref_boxes": self.rb,
+        }
+
+    def footprint(self) -> dict[str, int]:
+        """Bytes of each of `device_buffers`, as allocated (the buffers' own sizes)."""
+        return {k: int(b.size) for k, b in self.device_buffers().items()}
+
     @property
     def kernel_names(self) -> set[str]:
         """Kernels compiled into this tracer's program (effects add theirs only when declared)."""
