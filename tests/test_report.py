@@ -78,6 +78,8 @@ def scene_rows(scene: str, k: float, render: bool) -> dict[str, list]:
                 row("render", scene, layout, "cells_per_ray", 12.5, "count"),
                 row("render", scene, layout, "tris_per_ray", 3.25, "count"),
             ]
+        for layout, per_tri in (("compressed", 60.0), ("uncompressed", 50.0), ("compact", 40.0)):
+            r.append(row("render", scene, layout, "bytes_device_per_triangle", per_tri, "ratio"))
         for mode, nbytes in (("1i-robust-medium", 900_000), ("16c-fast-medium", 800_000)):
             r += [
                 row("render", scene, f"embree-{mode}", "bvh_build_s", 0.02, "s"),
@@ -177,11 +179,12 @@ def test_report_has_every_section(report):
         "Figure 5",
         "Figure 1",
         "Agreement with Embree",
+        "Memory against speed",
         "Raw results",
     ):
         assert re.search(rf"<h2>{re.escape(html.escape(heading))}", page), heading
     assert "Not in this run" not in page
-    assert "<table" in page and page.count("<img") == 5
+    assert "<table" in page and page.count("<img") == 5 + len(SCENES)  # a memory-speed picture per scene
 
 
 def test_links_and_images_resolve_inside_the_report(report):
@@ -418,3 +421,21 @@ def test_wall_summary_adds_parts_up_per_measurement():
     walls = {"render/lucy": 600.0, "render/buddha": 120.0, "scene/lucy": 60.0, "build/lucy": 300.0}
     assert wall_summary(walls) == "18.0 min: render 12.0 min, build 5.0 min, scenes 1.0 min"
     assert wall_summary({}) == "—"
+
+
+def test_memory_speed_front_and_device_columns(report):
+    """The Pareto front keeps exactly the undominated points; Table 2 and the headline give the
+    device bytes per triangle of ours beside the fastest and the smallest Embree's."""
+    from harness.report.memory_speed import Point, pareto
+
+    pts = [Point("a", 40, 5.0), Point("b", 50, 4.0), Point("c", 60, 9.0), Point("d", 60, 8.0), Point("e", 90, 9.0)]
+    assert [p.variant for p in pareto(pts)] == ["a", "c"]
+    _, _, page = report
+    text = text_of(page)
+    other = text[text.index("Other structures") :][:1500]
+    # Fairy Forest (k = 1): the paper's walk 60 B, our smallest (compact) 40 B, fastest Embree
+    # 16c 800 KB / 10 K = 80 B, smallest Embree the same mode
+    assert "60.0 B" in other and "compact" in other and "40.0 B" in other and "80.0 B" in other
+    glance = text[text.index("At a glance") :][:3000]
+    assert "60.0 B" in glance and "80.0 B" in glance
+    assert "Pareto front" in text[text.index("Memory against speed") :]

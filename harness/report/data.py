@@ -119,6 +119,47 @@ def fastest_peer(d: RunData, scene: str) -> str | None:
     return min(timed)[1] if timed else None
 
 
+def triangles(d: RunData, scene: str) -> float | None:
+    return d.med("build", scene, "compressed", "triangles")
+
+
+def device_per_triangle(d: RunData, scene: str, variant: str | None) -> float | None:
+    """A render variant's device bytes per triangle: ours from its footprint rows, Embree's from its
+    own memory count over the scene's triangles."""
+    if variant is None:
+        return None
+    if _is_peer(variant):
+        nbytes, tris = d.med("render", scene, variant, "bytes_total"), triangles(d, scene)
+        return nbytes / tris if nbytes and tris else None
+    return d.med("render", scene, variant, "bytes_device_per_triangle")
+
+
+def smallest_peer(d: RunData, scene: str) -> str | None:
+    """The Embree mode with the least memory on a scene (ties: the faster)."""
+    sized = [
+        (b, d.med("render", scene, v, "trace_s") or 0.0, v)
+        for v in peer_variants(d, scene)
+        if (b := d.med("render", scene, v, "bytes_total"))
+    ]
+    return min(sized)[2] if sized else None
+
+
+def smallest_of_ours(d: RunData, scene: str) -> str | None:
+    """Our traced variant with the least device memory (ties: the faster)."""
+    sized = [
+        (b, d.med("render", scene, v, "trace_s") or 0.0, v)
+        for v in d.variants("render", scene, "bytes_device_per_triangle")
+        if (b := d.med("render", scene, v, "bytes_device_per_triangle"))
+    ]
+    return min(sized)[2] if sized else None
+
+
+def _is_peer(variant: str) -> bool:
+    from harness.trace.peer import is_peer_variant
+
+    return is_peer_variant(variant)
+
+
 def base_scene(scene: str) -> str:
     """`thai_statue@0.01` -> `thai_statue`; the key into the paper's tables."""
     return scene.split("@", 1)[0]

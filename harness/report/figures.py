@@ -153,3 +153,51 @@ def figure5(path: Path, mx, tris, opencl_s, cpp_s, crossings, device: str) -> st
         ax.legend(fontsize=8, loc="upper left")
     fig.suptitle("Time to fill the offset table: OpenCL vs C++ (the paper's Figure 5)", fontsize=10)
     return _save(fig, path)
+
+
+def memory_speed(path: Path, scene: str, points, front, paper_walk: str, device: str) -> str:
+    """Device bytes per triangle (x) against Mrays/s (y): ours as circles, Embree's modes as
+    squares, the Pareto front as a step line, the paper's walk as a star."""
+    fig, ax = plt.subplots(figsize=(7.5, 4.6))
+    for embree, marker, colour, label in ((False, "o", "#4c72b0", "ours"), (True, "s", "#c44e52", "Embree")):
+        sel = [p for p in points if p.embree == embree]
+        if sel:
+            ax.scatter(
+                [p.bytes_per_triangle for p in sel],
+                [p.mrays_per_s for p in sel],
+                marker=marker,
+                color=colour,
+                label=label,
+                zorder=3,
+            )
+    if front:
+        ax.step(
+            [p.bytes_per_triangle for p in front],
+            [p.mrays_per_s for p in front],
+            where="post",
+            color="grey",
+            linewidth=1,
+            label="Pareto front",
+            zorder=2,
+        )
+        for p in front:
+            ax.annotate(p.variant.removeprefix("embree-"), (p.bytes_per_triangle, p.mrays_per_s), fontsize=7)
+    walk = [p for p in points if p.variant == paper_walk]
+    if walk:
+        ax.scatter(
+            [walk[0].bytes_per_triangle],
+            [walk[0].mrays_per_s],
+            marker="*",
+            s=180,
+            color="#ccb974",
+            edgecolor="black",
+            label="the paper's walk",
+            zorder=4,
+        )
+    ax.set_xlabel("device memory per triangle (B)")
+    ax.set_ylabel("primary rays (M/s)")
+    ax.set_xlim(left=0)
+    ax.set_ylim(bottom=0)
+    ax.legend(fontsize=8)
+    ax.set_title(f"{scene}: memory against speed ({device})", fontsize=10)
+    return _save(fig, path)

@@ -10,7 +10,15 @@ from __future__ import annotations
 
 from harness.report import paper
 from harness.report.accuracy import PAPER_VARIANT
-from harness.report.data import RunData, base_scene, fastest_peer, fps, peer_variants
+from harness.report.data import (
+    RunData,
+    base_scene,
+    device_per_triangle,
+    fastest_peer,
+    fps,
+    peer_variants,
+    smallest_peer,
+)
 from harness.report.html import MISSING, count, esc, mbytes, ms, num, pct, ratio, section, table
 from harness.report.sections import Ctx, _paper
 
@@ -66,7 +74,11 @@ def headline(ctx: Ctx) -> str | None:
                 ratio(d.med("render", s, "compressed", "peer_ratio")),
                 esc(best or MISSING),
                 ratio(d.med("render", s, best, "peer_ratio") if best else None),
+                num(device_per_triangle(d, s, best), 3, "B"),
                 esc(mode_name(fastest_peer(d, s))),
+                num(device_per_triangle(d, s, fastest_peer(d, s)), 3, "B"),
+                esc(mode_name(smallest_peer(d, s))),
+                num(device_per_triangle(d, s, smallest_peer(d, s)), 3, "B"),
                 pct(min(agree), 3) if agree else MISSING,
                 pct(d.med("accuracy", s, PAPER_VARIANT, "differ_share"), 4),
             ]
@@ -86,13 +98,19 @@ def headline(ctx: Ctx) -> str | None:
                 "paper's walk / fastest Embree",
                 "our fastest variant",
                 "it / fastest Embree",
+                "its device memory per triangle",
                 "fastest Embree mode",
+                "its memory per triangle",
+                "smallest Embree mode",
+                "its memory per triangle",
                 "rays agreeing with Embree (worst variant)",
                 "paper's test: rays differing from float64",
             ],
             rows,
             f"Ours on {ctx.device}; ratios are speed against the fastest Embree mode of each scene in this run "
             f"({peer_caption(ctx)}), from paired frames: above 1 means faster than Embree at its best. "
+            "Device memory per triangle: everything the variant holds on the device to trace (triangles, grid, "
+            "block bits, boxed references), against Embree's own count of geometry plus BVH. "
             "Paper columns in brown (GTX 660 Ti). The last column is the accuracy experiment's share of rays "
             "whose hit differs from the float64 reference with the paper's Moller-Trumbore and walk (a dash when "
             "the run has no accuracy rows). Details in the sections below.",

@@ -16,7 +16,18 @@ from pathlib import Path
 from harness import ROOT
 from harness.errors import GridbenchError
 from harness.outputs import check_folder
-from harness.report import accuracy, counters, effects, figsections, history, peer, sections, two_level, variants
+from harness.report import (
+    accuracy,
+    counters,
+    effects,
+    figsections,
+    history,
+    memory_speed,
+    peer,
+    sections,
+    two_level,
+    variants,
+)
 from harness.report.data import RunData
 from harness.report.html import esc, page
 from harness.results import latest_run, load_run
@@ -36,6 +47,7 @@ TITLES = {
     "accuracy": "Accuracy",
     "variants": "Beyond the paper: build and trace speed",
     "two_level": "Beyond the paper: the two-level grid",
+    "memory_speed": "Memory against speed",
     "counters": "Where the time goes: counters per ray",
     "effects": "Effects",
     "history": "Performance history",
@@ -65,7 +77,11 @@ def render(run_dir: Path, out: Path, df, meta: dict) -> None:
     beyond = variants.variants(ctx)  # our variants: shown when the run measured them, never "missing"
     if beyond is not None:
         built["variants"] = beyond
-    for key, make in (("two_level", two_level.two_level), ("counters", counters.counters)):
+    for key, make in (
+        ("two_level", two_level.two_level),
+        ("memory_speed", memory_speed.memory_speed),
+        ("counters", counters.counters),
+    ):
         html = make(ctx)  # shown when the run has the rows (an opt-in layout; counters of older runs)
         if html is not None:
             built[key] = html

@@ -9,7 +9,15 @@ from dataclasses import dataclass, field
 from pathlib import Path
 
 from harness.report import paper
-from harness.report.data import RunData, base_scene, fastest_peer, fps
+from harness.report.data import (
+    RunData,
+    base_scene,
+    device_per_triangle,
+    fastest_peer,
+    fps,
+    smallest_of_ours,
+    smallest_peer,
+)
 from harness.report.html import (
     MISSING,
     count,
@@ -182,6 +190,35 @@ def _mem(ctx, s, variant):
     return ctx.data.med("build", s, variant, "bytes_total")
 
 
+DEVICE_HEADERS = (
+    "device memory per triangle, paper's walk",
+    "our smallest variant",
+    "per triangle",
+    "fastest Embree, per triangle",
+    "smallest Embree",
+    "per triangle",
+)
+DEVICE_CAPTION = (
+    "Device memory per triangle is everything a traced variant holds on the device to trace (the "
+    "triangles, every grid array, block bits, boxed references: the render rows bytes_device_*), "
+    "beside Embree's own count for its fastest and its smallest mode."
+)
+
+
+def device_columns(d: RunData, s: str, fastest: str | None) -> list[str]:
+    """The `DEVICE_HEADERS` cells of a scene: device bytes per triangle of the paper's walk, of our
+    smallest variant, of the fastest and of the smallest Embree mode."""
+    ours, small = smallest_of_ours(d, s), smallest_peer(d, s)
+    return [
+        num(device_per_triangle(d, s, "compressed"), 3, "B"),
+        esc(ours or MISSING),
+        num(device_per_triangle(d, s, ours), 3, "B"),
+        num(device_per_triangle(d, s, fastest), 3, "B"),
+        esc(small.removeprefix("embree-") if small else MISSING),
+        num(device_per_triangle(d, s, small), 3, "B"),
+    ]
+
+
 def table2(ctx: Ctx) -> str | None:
     d = ctx.data
     scenes = d.scenes("build")
@@ -223,6 +260,7 @@ def table2(ctx: Ctx) -> str | None:
                 mbytes(embree),
                 ratio(embree / comp if embree and comp else None),
                 esc(peer.removeprefix("embree-") if peer else MISSING),
+                *device_columns(d, s, peer),
             ]
         )
         frame = d.med("render", s, "compressed", "frame_s")
@@ -268,6 +306,7 @@ def table2(ctx: Ctx) -> str | None:
                 "Embree BVH + geometry",
                 "Embree / compressed",
                 "Embree mode",
+                *DEVICE_HEADERS,
             ],
             other,
             "Other structures of this run: the compact grid is 4 (M + 1) + L; the rank grid, our variant "
@@ -278,7 +317,7 @@ def table2(ctx: Ctx) -> str | None:
                 else ""
             )
             + "Embree's is its own count (device memory monitor) of geometry plus BVH for the fastest mode "
-            "(the paper gives none of them).",
+            "(the paper gives none of them). " + DEVICE_CAPTION,
         ),
     ]
     body.append(

@@ -195,7 +195,7 @@ class GridTracer:
         )
         return rb, times.seconds()["ref_boxes"], 8 * len(self.grid.L)
 
-    def device_buffers(self) -> dict[str, object]:
+    def device_buffers(self) -> dict[str, cl.Buffer]:
         """Every buffer this tracer holds on the device to trace, by component (whether or not
         other tracers share it): the triangles, the grid parameters, the grid arrays under the
         layout's names, L, the block bits and the boxed references (dummies of a word or two where

@@ -1,0 +1,111 @@
+"""Memory against speed per scene: every traced variant of ours and every Embree mode as a point.
+
+A point is a render variant's device memory per triangle (ours: `bytes_device_total`, every buffer
+its tracer holds, harness.experiments.frames; Embree: its own count, `bytes_total`) against its
+primary-ray rate (rays / median trace time). The Pareto front is the points no other point beats
+on both axes (no more memory and no less speed, one of them strictly); the paper's walk is the
+render variant of the compressed grid with the paper's DDA walk, `PAPER_WALK`.
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+from harness.report import figures, paper
+from harness.report.data import RunData, device_per_triangle, fastest_peer, smallest_peer
+from harness.report.html import esc, figure, num, section, table
+from harness.report.sections import Ctx
+from harness.trace.peer import is_peer_variant
+
+PAPER_WALK = "compressed"  # the render variant of the paper's grid and walk
+
+
+@dataclass(frozen=True)
+class Point:
+    variant: str
+    bytes_per_triangle: float
+    mrays_per_s: float
+
+    @property
+    def embree(self) -> bool:
+        return is_peer_variant(self.variant)
+
+
+def points(d: RunData, scene: str) -> list[Point]:
+    rays = d.med("render", scene, PAPER_WALK, "rays") or next(
+        (r for v in d.variants("render", scene, "rays") if (r := d.med("render", scene, v, "rays"))), None
+    )
+    out = []
+    for v in d.variants("render", scene, "trace_s"):
+        b, t = device_per_triangle(d, scene, v), d.med("render", scene, v, "trace_s")
+        if b and t and rays:
+            out.append(Point(v, b, rays / t / 1e6))
+    return out
+
+
+def pareto(pts: list[Point]) -> list[Point]:
+    """The points no other point dominates, by memory ascending."""
+
+    def beaten(p: Point) -> bool:
+        return any(
+            q.bytes_per_triangle <= p.bytes_per_triangle
+            and q.mrays_per_s >= p.mrays_per_s
+            and (q.bytes_per_triangle < p.bytes_per_triangle or q.mrays_per_s > p.mrays_per_s)
+            for q in pts
+        )
+
+    return sorted((p for p in pts if not beaten(p)), key=lambda p: p.bytes_per_triangle)
+
+
+def memory_speed(ctx: Ctx) -> str | None:
+    d = ctx.data
+    body = []
+    for s in d.scenes("render"):
+        pts = points(d, s)
+        if not any(not p.embree for p in pts):
+            continue  # runs before the footprint rows: nothing of ours to place
+        front = pareto(pts)
+        slug = "".join(c if c.isalnum() else "_" for c in s)
+        png = figures.memory_speed(
+            ctx.out / f"memory_speed_{slug}.png", paper.label(s), pts, front, PAPER_WALK, ctx.device
+        )
+        best, small = fastest_peer(d, s), smallest_peer(d, s)
+        on_front = {p.variant for p in front}
+        rows = [
+            [
+                esc(p.variant.removeprefix("embree-") + (" (Embree)" if p.embree else "")),
+                num(p.bytes_per_triangle, 3, "B"),
+                num(p.mrays_per_s, 3, "M/s"),
+                esc(
+                    ", ".join(
+                        w
+                        for w, yes in (
+                            ("Pareto front", p.variant in on_front),
+                            ("the paper's walk", p.variant == PAPER_WALK),
+                            ("fastest Embree", p.variant == best),
+                            ("smallest Embree", p.variant == small),
+                        )
+                        if yes
+                    )
+                ),
+            ]
+            for p in sorted(pts, key=lambda p: p.bytes_per_triangle)
+        ]
+        body += [
+            f"<h3>{esc(paper.label(s))}</h3>",
+            figure(
+                png, f"device memory against speed, {s}", "Device bytes per triangle against primary rays per second."
+            ),
+            table(["variant", "device memory per triangle", "primary rays", ""], rows),
+        ]
+    if not body:
+        return None
+    return section(
+        "memory_speed",
+        "Memory against speed",
+        "<p>Every traced variant of ours (device bytes per triangle: every buffer its tracer holds to trace, "
+        "the triangles included, counted from the allocated buffers whether or not the run shares them between "
+        "variants) and every Embree mode (its own count of geometry plus BVH), against primary rays per second "
+        f"(rays / median trace time) on {esc(ctx.device)} and Embree from C++ on all cores. The line is the "
+        "Pareto front: the points that no other point beats on both memory and speed.</p>" + "\n".join(body),
+    )
