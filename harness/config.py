@@ -7,7 +7,8 @@ mesh files are caught here too, before anything runs.
 
     [run]          name, device, repeats, repeat_budget_s, frames, cpu_reference
     [grid]         rho, overlap, row_order
-    [render]       size, layouts, embree_threads, embree_modes, skip, slices, slice_packets, slice_culls
+    [render]       size, layouts, embree_threads, embree_modes, skip, slices, slice_packets, slice_culls,
+                   triangles
     [[scenes]]     name (a stand-in or hard case, or a mesh file), scale, seed, label, effects
     [experiments]  which artefacts to produce: table1, table2, figure1, figure3, figure4, figure5
     [figure5]      scene, scales (the FILLOFFSETS sweep), repeats
@@ -66,6 +67,9 @@ class RenderSection:
     slices: tuple[int, ...] = ()  # block edges (0: none) of extra compressed and rank frames with the slice walk
     slice_packets: tuple[int, ...] = (8,)  # rays per packet of the slice walk (8: float8 lanes, 16: float16)
     slice_culls: tuple[str, ...] = ("bounds",)  # the slice walk's cull: triangle bounds, or boxed references
+    # the triangles' forms on the device: every variant is traced in each ("flat": the default;
+    # "indexed": the mesh's own arrays, variants named <variant>+indexed)
+    triangles: tuple[str, ...] = ("flat",)
 
 
 @dataclass(frozen=True)
@@ -137,6 +141,7 @@ CHOICES = {  # each option's values from harness.options, the one vocabulary
     "render.slices": options.SKIP_BLOCKS,
     "render.slice_packets": options.SLICE_PACKETS,
     "render.slice_culls": options.SLICE_CULLS,
+    "render.triangles": options.TRIANGLE_FORMS,
     "render.embree_modes": ALL_MODES,
     "accuracy.intersections": options.INTERSECTIONS,
     "accuracy.traversals": tuple(options.WALKS),

@@ -43,6 +43,11 @@ TRAVERSALS: tuple[str, ...] = get_args(Traversal)
 SliceCull = Literal["bounds", "boxes"]
 SLICE_CULLS: tuple[str, ...] = get_args(SliceCull)
 
+# how the tracer stores the triangles (kernels/trace_grid.h tr_corners): 3 float4 per triangle in id
+# order (the default), or the mesh's own index and vertex arrays (TR_INDEXED, the paper's scene memory)
+TriangleForm = Literal["flat", "indexed"]
+TRIANGLE_FORMS: tuple[str, ...] = get_args(TriangleForm)
+
 DDA_PACKETS = (1, 8)  # rays per work-item of the DDA walks: one ray, or 8 in float8 lanes
 SLICE_PACKETS = (8, 16)  # rays per work-item of the slice walk (float8 or float16 lanes)
 DEFAULT_PACKET = 8  # where no device tuning says otherwise
@@ -73,19 +78,22 @@ class TraceOptions:
     `packet` is the rays per work-item: 1 or 8 on the DDA walks (8: float8 lanes, hits bit for bit
     the one-ray kernel's), 8 or 16 on the slice walk; None leaves it to the device (`on_device`).
     `skip` > 0 is empty-space skipping over blocks of skip^3 cells (dda or slices); `cull` "boxes"
-    is the slice walk's cull by boxed references."""
+    is the slice walk's cull by boxed references; `triangles` the triangles' form on the device
+    (`TRIANGLE_FORMS`: every walk and test reads the same corner values from either)."""
 
     intersect: Intersection = "mt"
     traversal: Traversal = "dda"
     packet: int | None = None
     skip: int = 0
     cull: SliceCull = "bounds"
+    triangles: TriangleForm = "flat"
 
     def __post_init__(self):
         check_choice("intersection", self.intersect, INTERSECTIONS)
         check_choice("traversal", self.traversal, TRAVERSALS)
         check_choice("skip", self.skip, SKIP_BLOCKS)  # block edge in cells, 0: off
         check_choice("cull", self.cull, SLICE_CULLS)
+        check_choice("triangle form", self.triangles, TRIANGLE_FORMS)
         if self.packet is not None:
             packets = SLICE_PACKETS if self.traversal == "slices" else DDA_PACKETS
             if self.packet not in packets:
@@ -138,4 +146,6 @@ class TraceOptions:
             d["TR_SKIP"] = self.skip.bit_length() - 1
         if self.cull == "boxes":
             d["TR_REFBOX"] = True
+        if self.triangles == "indexed":
+            d["TR_INDEXED"] = True
         return d

@@ -124,8 +124,8 @@ inline __attribute__((always_inline)) int8 tr_dda8_test(const tr_dda8 *p, int8 m
 #define TR_GATHER_LANE(l, j)                                                                     \
     {                                                                                            \
         uint t_ = L[kk.s##l];                                                                    \
-        __global const float4 *w = (__global const float4 *)tris + 3 * (size_t)t_;               \
-        float4 a_ = w[0], b_ = w[1], c_ = w[2];                                                  \
+        float4 a_, b_, c_;                                                                       \
+        tr_corners(tris, t_, &a_, &b_, &c_);                                                     \
         tri->s##l = t_;                                                                          \
         Ax.s##l = a_.x, Ay.s##l = a_.y, Az.s##l = a_.z, Bx.s##l = b_.x, By.s##l = b_.y;          \
         Bz.s##l = b_.z, Qx.s##l = c_.x, Qy.s##l = c_.y, Qz.s##l = c_.z;                          \

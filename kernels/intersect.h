@@ -49,11 +49,12 @@ inline void tr_setup(float dx, float dy, float dz, tr_pre *p) { p->unused = 0; }
 inline bool tr_intersect(float ox, float oy, float oz, TR_REAL tb, float fdx, float fdy, float fdz,
                          const tr_pre *pre, __global const float *restrict tris, uint tri,
                          TR_REAL tmin, TR_REAL tbest, bool tie, TR_REAL *t, float *u, float *v) {
-    __global const float *w = tris + TR_TRI * (size_t)tri;
+    float4 a, b, c;
+    tr_corners(tris, tri, &a, &b, &c);
     TR_REAL dx = fdx, dy = fdy, dz = fdz;
-    TR_REAL ax = w[0], ay = w[1], az = w[2];
-    TR_REAL e1x = (TR_REAL)w[4] - ax, e1y = (TR_REAL)w[5] - ay, e1z = (TR_REAL)w[6] - az;
-    TR_REAL e2x = (TR_REAL)w[8] - ax, e2y = (TR_REAL)w[9] - ay, e2z = (TR_REAL)w[10] - az;
+    TR_REAL ax = a.x, ay = a.y, az = a.z;
+    TR_REAL e1x = (TR_REAL)b.x - ax, e1y = (TR_REAL)b.y - ay, e1z = (TR_REAL)b.z - az;
+    TR_REAL e2x = (TR_REAL)c.x - ax, e2y = (TR_REAL)c.y - ay, e2z = (TR_REAL)c.z - az;
     TR_REAL px = dy * e2z - dz * e2y, py = dz * e2x - dx * e2z, pz = dx * e2y - dy * e2x;
     TR_REAL det = e1x * px + e1y * py + e1z * pz;
     if (!(det > (TR_REAL)MT_DET_EPS || det < -(TR_REAL)MT_DET_EPS))
@@ -134,9 +135,10 @@ TR_DEFINE_WOOP(tr_woop, float, int, tr_pick)
 inline bool tr_intersect(float ox, float oy, float oz, float tb, float dx, float dy, float dz,
                          const tr_pre *p, __global const float *restrict tris, uint tri,
                          float tmin, float tbest, bool tie, float *t, float *u, float *v) {
-    __global const float *w = tris + TR_TRI * (size_t)tri;
-    tr_woop_t e = tr_woop(w[0], w[1], w[2], w[4], w[5], w[6], w[8], w[9], w[10], ox, oy, oz, tb, dx, dy, dz, p->kx,
-                          p->ky, p->kz, p->sx, p->sy);
+    float4 A, B, C;
+    tr_corners(tris, tri, &A, &B, &C);
+    tr_woop_t e = tr_woop(A.x, A.y, A.z, B.x, B.y, B.z, C.x, C.y, C.z, ox, oy, oz, tb, dx, dy, dz, p->kx, p->ky, p->kz,
+                          p->sx, p->sy);
     float ax = e.ax, ay = e.ay, bx = e.bx, by = e.by, cx = e.cx, cy = e.cy, az = e.az, bz = e.bz, cz = e.cz;
     float U = e.U, V = e.V, W = e.W;
 #if defined(TR_FP64)

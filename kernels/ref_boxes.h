@@ -16,7 +16,6 @@ __kernel void ref_boxes(__global const float *restrict gp, int mx, int my, int m
     if (row >= (uint)my * (uint)mz)
         return;
     int y = (int)(row % (uint)my), z = (int)(row / (uint)my);
-    __global const float4 *restrict tris4 = (__global const float4 *)tris;
     const float4 lo = (float4)(gp[GP_TRACE_LO], gp[GP_TRACE_LO + 1], gp[GP_TRACE_LO + 2], 0.0f);
     const float4 iv = (float4)(gp[GP_TRACE_INV], gp[GP_TRACE_INV + 1], gp[GP_TRACE_INV + 2], 0.0f);
     for (int x = 0; x < mx; x++) {
@@ -26,7 +25,7 @@ __kernel void ref_boxes(__global const float *restrict gp, int mx, int my, int m
         for (uint j = lb; j < le; j++) {
             uint tri = L[j];
             float4 bl, bh;
-            tr_tri_bounds(tris4 + 3 * (size_t)tri, &bl, &bh);
+            tr_tri_bounds(tris, tri, &bl, &bh);
             int4 l = tr_bin4(bl, lo, iv, c), h = tr_bin4(bh, lo, iv, c);
             rb[2 * (size_t)j] = tri;
             rb[2 * (size_t)j + 1] = (uint)(l.x | (h.x << 4)) | ((uint)(l.y | (h.y << 4)) << 8) |

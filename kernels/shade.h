@@ -10,10 +10,11 @@
 /* Unit geometric normal of triangle prim, turned to face against the ray direction. */
 inline void tr_facing_normal(__global const float *tris, int prim, float dx, float dy, float dz,
                              float *nx, float *ny, float *nz) {
-    __global const float *w = tris + TR_TRI * (size_t)prim;
-    float ax = w[0], ay = w[1], az = w[2];
-    float e1x = w[4] - ax, e1y = w[5] - ay, e1z = w[6] - az;
-    float e2x = w[8] - ax, e2y = w[9] - ay, e2z = w[10] - az;
+    float4 a, b, c;
+    tr_corners(tris, (uint)prim, &a, &b, &c);
+    float ax = a.x, ay = a.y, az = a.z;
+    float e1x = b.x - ax, e1y = b.y - ay, e1z = b.z - az;
+    float e2x = c.x - ax, e2y = c.y - ay, e2z = c.z - az;
     float x = e1y * e2z - e1z * e2y, y = e1z * e2x - e1x * e2z, z = e1x * e2y - e1y * e2x;
     float len2 = x * x + y * y + z * z;
     float s = len2 > 0.0f ? rsqrt(len2) : 0.0f;

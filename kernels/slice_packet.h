@@ -88,11 +88,11 @@ inline void tr_rect(TRI seg, TRF a, TRF b, TRF oU, TRF dU, TRF oV, TRF dV, float
 /* Tests the kept candidates keep[0, nk) against the live lanes; a passing test in [Rmin, Rbest), or
  * at Rbest with a smaller id, becomes the lane's closest hit (tr_walk's rule). */
 inline __attribute__((always_inline)) void tr_slices_test_kept(tr_slices *p, const uint *keep, uint nk,
-                                                               __global const float4 *restrict tris4) {
+                                                               __global const float *restrict tris) {
     for (uint j = 0; j < nk; j++) {
         uint tri = keep[j];
-        __global const float4 *w = tris4 + 3 * (size_t)tri;
-        float4 a = w[0], b = w[1], c = w[2];
+        float4 a, b, c;
+        tr_corners(tris, tri, &a, &b, &c);
         TRR tt;
         TRF uu, vv;
         p->Tests += p->live;
@@ -129,20 +129,20 @@ inline void tr_slice_box(int K, int U, float kLo, float kHi, float ek, float4 ex
  * then the survivors are tested (predictable branches only). */
 inline __attribute__((always_inline)) void tr_slices_test_range(tr_slices *p, uint lb, uint le, float4 bLo,
                                                                 float4 bHi, __global const uint *restrict L,
-                                                                __global const float4 *restrict tris4) {
+                                                                __global const float *restrict tris) {
     p->Entries += p->live * (le - lb);
     for (uint k0 = lb; k0 < le; k0 += TR_BATCH) {
         uint keep[TR_BATCH], nk = 0, k1 = le - k0 < TR_BATCH ? le : k0 + TR_BATCH;
         for (uint kk = k0; kk < k1; kk++) {
             uint tri = L[kk];
             float4 lo4, hi4;
-            tr_tri_bounds(tris4 + 3 * (size_t)tri, &lo4, &hi4);
+            tr_tri_bounds(tris, tri, &lo4, &hi4);
             int4 out = (hi4 < bLo) | (lo4 > bHi);
             int2 o2 = out.lo | out.hi;
             keep[nk] = tri;
             nk += (o2.x | o2.y) == 0 ? 1u : 0u;
         }
-        tr_slices_test_kept(p, keep, nk, tris4);
+        tr_slices_test_kept(p, keep, nk, tris);
     }
 }
 

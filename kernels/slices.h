@@ -91,7 +91,6 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
 #endif
 
     const int kFirst = tr_slices_first(&p, oK, dK, loK, ivK, mK, up);
-    __global const float4 *restrict tris4 = (__global const float4 *)tris;
     for (int k = kFirst; TR_ANY(p.Act) && (uint)k < (uint)mK; k += sK) {
         /* The slab's planes in t (the entry plane is the lower one when moving up). */
         float pIn = loK + (float)(up ? k : k + 1) * csK;
@@ -164,19 +163,17 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
                         char4 in = (as_uchar4(r.y & 0x0F0F0F0Fu) <= qhi) & (as_uchar4((r.y >> 4) & 0x0F0F0F0Fu) >= qlo);
                         bool kp = as_int(in) == -1;
                         last = kp ? tri : last;
-                        __global const char *pf = (__global const char *)(tris4 + 3 * (size_t)last);
-                        __builtin_prefetch(pf);
-                        __builtin_prefetch(pf + 47);
+                        tr_prefetch_triangle(tris, last);
                         keep[nk] = tri;
                         nk += kp ? 1u : 0u;
                         if (nk == TR_KEEP) {
-                            tr_slices_test_kept(&p, keep, nk, tris4);
+                            tr_slices_test_kept(&p, keep, nk, tris);
                             nk = 0;
                         }
                     }
                 }
             }
-            tr_slices_test_kept(&p, keep, nk, tris4);
+            tr_slices_test_kept(&p, keep, nk, tris);
 #else
             for (int v = v0; v <= v1; v++)
                 for (int u = u0; u <= u1; u++) {
@@ -184,7 +181,7 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
                     int3 c = tr_xyz(K, k, u, v);
                     tr_cell_range(g0, g1, g2, c.x, c.y, c.z, mx, my, &lb, &le);
                     p.Cells += p.live;
-                    tr_slices_test_range(&p, lb, le, bLo, bHi, L, tris4);
+                    tr_slices_test_range(&p, lb, le, bLo, bHi, L, tris);
                 }
 #endif
             p.Tbest = p.Found ? TR_RF(TR_R(p.Tb) + p.Rbest) : p.Tbest;

@@ -107,7 +107,7 @@ inline __attribute__((always_inline)) void tl_sub_slice(
     tl_slices *q, int K, int U, int j, TRI seg, TRF sa, TRF sb, TRF Tb, TRF oU, TRF dU, TRF oV, TRF dV, float kLo,
     float kHi, float csK, float loU, float ivU, float csU, int mU, float loV, float ivV, float csV, int mV, uint base,
     int m0, int m1, __global const uint *restrict LD, __global const uint *restrict LR,
-    __global const uint *restrict LC, __global const uint *restrict L, __global const float4 *restrict tris4) {
+    __global const uint *restrict LC, __global const uint *restrict L, __global const float *restrict tris) {
     tr_slices *p = &q->p;
     int u0, u1, v0, v1;
     float4 ext, bLo, bHi;
@@ -128,7 +128,7 @@ inline __attribute__((always_inline)) void tl_sub_slice(
             q->LeafCells += p->live;
             if (tl_bit(LD, leaf)) {
                 uint r = rank_index(LD, LR, leaf);
-                tr_slices_test_range(p, LC[r], LC[r + 1], bLo, bHi, L, tris4);
+                tr_slices_test_range(p, LC[r], LC[r + 1], bLo, bHi, L, tris);
             }
         }
     p->Tbest = p->Found ? TR_RF(TR_R(p->Tb) + p->Rbest) : p->Tbest;
@@ -164,7 +164,6 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
     __global const uint *restrict TD = g0 + 1, *restrict LD = g0 + g0[0];
     __global const uint *restrict TR = g1 + 1, *restrict LR = g1 + g1[0];
     __global const uint *restrict TS = g2 + 1, *restrict LC = g2 + g2[0];
-    __global const float4 *restrict tris4 = (__global const float4 *)tris;
 
     const uint nbx = ((uint)mx + TL_B - 1u) >> TL_TOP_SKIP, nby = ((uint)my + TL_B - 1u) >> TL_TOP_SKIP;
     const int kFirst = tr_slices_first(p, oK, dK, loK, ivK, mK, up);
@@ -254,7 +253,7 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
                         if (TR_ANY(sseg)) {
                             tl_sub_slice(&q, K, U, j, sseg, sa, sb, sseg ? sa : a, oU, dU, oV, dV, up ? sIn : sOut,
                                          up ? sOut : sIn, ckK, slU, ikU, ckU, mkU, slV, ikV, ckV, mkV, base, m0, m1,
-                                         LD, LR, LC, L, tris4);
+                                         LD, LR, LC, L, tris);
                             b = TR_MIN(b, p->Tbest);
                         }
                         if (j == jE)

@@ -11,7 +11,41 @@
 #include "rank.h"
 #endif
 
-#define TR_TRI 12 /* floats per triangle of the flat array: v0, v1, v2 as float4 (w = 0) */
+/* The triangles `tris`, in one of two forms (harness.trace.meshes), the same corner values in both:
+ *   flat (default): TR_TRI floats per triangle, v0, v1, v2 as float4 (w = 0);
+ *   TR_INDEXED: the mesh's own arrays in one buffer: word 0 the float offset of the vertex array,
+ *   the three vertex ids of triangle t at words 1 + 3t, 2 + 3t, 3 + 3t, then x y z per vertex.
+ * Every walk, test, cull and shading kernel reads corners through tr_corners only. */
+#define TR_TRI 12
+
+/* The corners of triangle tri as float4 (w = 0). */
+inline __attribute__((always_inline)) void tr_corners(__global const float *restrict tris, uint tri, float4 *a,
+                                                      float4 *b, float4 *c) {
+#if defined(TR_INDEXED)
+    __global const uint *restrict ix = (__global const uint *)tris + 1 + 3 * (size_t)tri;
+    __global const float *restrict v = tris + ((__global const uint *)tris)[0];
+    uint i0 = ix[0], i1 = ix[1], i2 = ix[2];
+    *a = (float4)(vload3(i0, v), 0.0f);
+    *b = (float4)(vload3(i1, v), 0.0f);
+    *c = (float4)(vload3(i2, v), 0.0f);
+#else
+    __global const float4 *restrict w = (__global const float4 *)tris + 3 * (size_t)tri;
+    *a = w[0];
+    *b = w[1];
+    *c = w[2];
+#endif
+}
+
+/* Prefetch what tr_corners reads first for triangle tri (flat: its 48 B; indexed: its ids). */
+inline void tr_prefetch_triangle(__global const float *restrict tris, uint tri) {
+#if defined(TR_INDEXED)
+    __builtin_prefetch((__global const char *)((__global const uint *)tris + 1 + 3 * (size_t)tri));
+#else
+    __global const char *pf = (__global const char *)(tris + TR_TRI * (size_t)tri);
+    __builtin_prefetch(pf);
+    __builtin_prefetch(pf + 47);
+#endif
+}
 
 #define GRID_ARGS                                                                               \
     __global const float *restrict gp, int mx, int my, int mz, __global const uint *restrict g0, \
@@ -29,9 +63,10 @@ inline int tr_cell(float p, float lo, float inv, int m) {
     return (int)f;
 }
 
-/* The bounds [*lo, *hi] of the triangle whose corners are the three float4 at w. */
-inline void tr_tri_bounds(__global const float4 *w, float4 *lo, float4 *hi) {
-    float4 p0 = w[0], p1 = w[1], p2 = w[2];
+/* The bounds [*lo, *hi] of triangle tri (w: 0). */
+inline void tr_tri_bounds(__global const float *restrict tris, uint tri, float4 *lo, float4 *hi) {
+    float4 p0, p1, p2;
+    tr_corners(tris, tri, &p0, &p1, &p2);
     float4 l = p0 < p1 ? p0 : p1, h = p0 < p1 ? p1 : p0;
     *lo = l < p2 ? l : p2;
     *hi = h < p2 ? p2 : h;

@@ -72,7 +72,19 @@ def test_missing_config_file(tmp_path):
         load_config(tmp_path / "nope.toml")
 
 
-@pytest.mark.parametrize("name", ["paper", "smoke"])
+@pytest.mark.parametrize("name", ["paper", "smoke", "large"])
 def test_shipped_configs_load(name):
     cfg = load_config(config_path(name))
     assert cfg.scenes
+
+
+def test_triangle_forms_name_their_variants():
+    """render.triangles traces every variant in each form; the flat form keeps the plain names."""
+    from harness.experiments.frames import variants
+
+    cfg = load_config(config_path("large"))
+    todo = variants(cfg.render)
+    flat = [(v, o) for v, _, o in todo if o.triangles == "flat"]
+    indexed = [(v, o) for v, _, o in todo if o.triangles == "indexed"]
+    assert [f"{v}+indexed" for v, _ in flat] == [v for v, _ in indexed]
+    assert all(o.triangles == "flat" for _, _, o in variants(load_config(config_path("paper")).render))

@@ -53,4 +53,4 @@ def test_footprint_is_the_bound_buffers(device, layout, options):
     assert rows["bytes_device_L"] == grid.L.nbytes
     if options.cull == "boxes":  # the boxed copy of L: 8 B a reference
         assert rows["bytes_device_ref_boxes"] == 8 * len(grid.L)
-    assert np.isclose(rows["bytes_device_triangles"], 48 * mesh.n_triangles)
+    assert np.isclose(rows["bytes_device_triangles_flat"], 48 * mesh.n_triangles)

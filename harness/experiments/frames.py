@@ -21,6 +21,7 @@ traces the rays once, for the agreement rows.
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from typing import TYPE_CHECKING
 
@@ -65,12 +66,18 @@ def slices_variant(layout: str, block: int, packet: int, cull: str = "bounds") -
     return f"{layout}+slices{packet}" + (f"+skip{block}" if block else "") + ("+boxes" if cull == "boxes" else "")
 
 
+def triangles_variant(variant: str, form: str) -> str:
+    """The render variant of `variant` with its triangles in `form` (flat: the variant itself)."""
+    return variant if form == "flat" else f"{variant}+{form}"
+
+
 def variants(render) -> list[tuple[str, str, TraceOptions]]:
     """(variant name, layout, trace options) of every traced variant a [render] section asks for:
     each layout with the paper's walk (the device's packet), then, beyond the paper, the same
     grids of `SKIP_LAYOUTS` with empty-space skipping and by the slice walk, and the two-level grid
     by its slice walk in each packet size (which skips its empty top blocks itself and culls by
-    bounds: kernels/slices_two_level.h) where the section asks for slice walks."""
+    bounds: kernels/slices_two_level.h) where the section asks for slice walks; each in every form
+    of `render.triangles` (`triangles_variant`)."""
     out = [(layout, layout, TraceOptions()) for layout in render.layouts]
     for layout in (lay for lay in SKIP_LAYOUTS if lay in render.layouts):
         out += [(skip_variant(layout, b), layout, TraceOptions(skip=b)) for b in render.skip]
@@ -85,7 +92,11 @@ def variants(render) -> list[tuple[str, str, TraceOptions]]:
             (slices_variant("two_level", 0, p), "two_level", TraceOptions(traversal="slices", packet=p))
             for p in render.slice_packets
         ]
-    return out
+    return [
+        (triangles_variant(v, form), layout, dataclasses.replace(o, triangles=form))
+        for form in render.triangles
+        for v, layout, o in out
+    ]
 
 
 def loaded_triangles(hits, options: TraceOptions) -> np.ndarray:
@@ -230,7 +241,7 @@ def measure(ctx, scene) -> list[dict]:
         peer = functools.partial(peers.time, best, rays)  # the fastest mode on the frame's rays
         shared = uploads.setdefault(layout, dict(tris))
         out += _frames(ctx, scene, variant, grids[layout], options, reference, peer, occlusion, shared, (rays, order))
-        tris.setdefault("tris", shared["tris"])
+        tris.update({k: b for k, b in shared.items() if k.startswith("tris_")})
         if last[layout] == i:
             del uploads[layout]
     return out + occlusion.rows

@@ -9,7 +9,9 @@ timed frames, each paired with a trace of the fastest Embree mode of `--embree-m
 peer, all cores; default all 30). So the variant names, the timing loop and the ratio ours /
 fastest Embree (the median of the paired per-frame ratios) are the report's. The benchmark adds
 each layout's OpenCL build time (one cold build, device time) and prints two tables: every Embree
-mode, then every traced variant with its counters per ray (top cells, leaf cells of a two-level
+mode (with its memory per triangle), then every traced variant (with its device bytes per
+triangle, `GridTracer.footprint`; `--triangles` adds the indexed form of every variant) with its
+counters per ray (top cells, leaf cells of a two-level
 grid, entries read, triangles loaded and tested: kernels/hit_record.h).
 """
 
@@ -19,7 +21,7 @@ import statistics
 import time
 from collections import defaultdict
 
-from harness.options import ALL_LAYOUTS, LAYOUTS, SKIP_BLOCKS, SLICE_CULLS, SLICE_PACKETS
+from harness.options import ALL_LAYOUTS, LAYOUTS, SKIP_BLOCKS, SLICE_CULLS, SLICE_PACKETS, TRIANGLE_FORMS
 
 
 def register(subparsers) -> None:
@@ -64,6 +66,13 @@ def register(subparsers) -> None:
         help="the slice walk's cull: triangle bounds, or boxed references (8 B per reference)",
     )
     p.add_argument(
+        "--triangles",
+        nargs="*",
+        default=["flat"],
+        choices=TRIANGLE_FORMS,
+        help="the triangles' forms on the device: every variant in each (indexed: <variant>+indexed)",
+    )
+    p.add_argument(
         "--embree-modes",
         nargs="*",
         default=list(ALL_MODES),
@@ -90,6 +99,7 @@ def render_config(args):
         slices=tuple(args.slices),
         slice_packets=tuple(args.slice_packets),
         slice_culls=tuple(args.slice_culls),
+        triangles=tuple(dict.fromkeys(args.triangles)),
     )
     return Config("benchmark", "", run=RunSection(name="benchmark", frames=max(args.frames, 5)), render=render)
 
@@ -134,6 +144,7 @@ def bench_scene(ctx, name: str, scale: float) -> tuple[list[dict], list[dict]]:
                 "mrays": rays / med[(v, "trace_s")] / 1e6,
                 "build_s": med[(v, "bvh_build_s")],
                 "bytes": med[(v, "bytes_total")],
+                "b_tri": med[(v, "bytes_total")] / scene.mesh.n_triangles,
             }
         )
     best = min(peer_rows, key=lambda r: r["trace_s"])  # the render experiment's peer: the lowest median
@@ -151,6 +162,7 @@ def bench_scene(ctx, name: str, scale: float) -> tuple[list[dict], list[dict]]:
                 "build_s": builds[layout].total_seconds if variant == layout else None,
                 "fps": 1 / med[(variant, "frame_s")],
                 "mrays": rays / med[(variant, "trace_s")] / 1e6,
+                "b_tri": med[(variant, "bytes_device_per_triangle")],
                 "embree_mode": best["mode"],
                 "embree_mrays": best["mrays"],
                 "ratio_best": med[(variant, "peer_ratio")],
@@ -174,22 +186,22 @@ def print_tables(rows: list[dict], peer_rows: list[dict], device) -> None:
         f"({info.get('isa', '?').split()[-1] if info.get('isa') else '?'}, all cores, timed in C++)"
     )
     print("Embree modes (Mrays/s, median of the frames' traces; * = fastest, the peer of the table below):")
-    print(f"{'scene':13s} {'mode':18s} {'Mrays/s':>8s} {'BVH s':>7s} {'MB':>8s}  call")
+    print(f"{'scene':13s} {'mode':18s} {'Mrays/s':>8s} {'BVH s':>7s} {'MB':>8s} {'B/tri':>6s}  call")
     for r in peer_rows:
         print(
             f"{r['scene']:13s} {r['mode'] + ('*' if r['best'] else ''):18s} {r['mrays']:8.2f} {r['build_s']:7.2f} "
-            f"{r['bytes'] / 2**20:8.1f}  {r['call']}"
+            f"{r['bytes'] / 2**20:8.1f} {r['b_tri']:6.1f}  {r['call']}"
         )
     print(
         f"{'scene':13s} {'tris':>9s} {'layout':34s} {'grid':>11s} {'build s':>8s} {'fps':>6s} {'Mrays/s':>8s} "
-        f"{'best Embree':>18s} {'E Mrays/s':>9s} {'ours/E':>7s} {'top':>6s} {'leaves':>6s} {'entry':>6s} "
+        f"{'B/tri':>6s} {'best Embree':>18s} {'E Mrays/s':>9s} {'ours/E':>7s} {'top':>6s} {'leaves':>6s} {'entry':>6s} "
         f"{'loaded':>6s} {'tests':>6s} {'agree%':>8s}"
     )
     for r in rows:
         b = "-" if r["build_s"] is None else f"{r['build_s']:.3f}"
         print(
             f"{r['scene']:13s} {r['triangles']:9d} {r['layout']:34s} {r['res']:>11s} {b:>8s} "
-            f"{r['fps']:6.2f} {r['mrays']:8.2f} {r['embree_mode']:>18s} {r['embree_mrays']:9.2f} "
+            f"{r['fps']:6.2f} {r['mrays']:8.2f} {r['b_tri']:6.1f} {r['embree_mode']:>18s} {r['embree_mrays']:9.2f} "
             f"{r['ratio_best']:7.2f} {r['top']:6.1f} {r['leaves']:6.1f} {r['entries']:6.1f} {r['loaded']:6.1f} "
             f"{r['tests']:6.1f} {100 * r['agree']:8.4f}"
         )

@@ -65,6 +65,20 @@ def flat_triangles(mesh) -> np.ndarray:
     return out.reshape(-1)
 
 
+def indexed_triangles(mesh) -> np.ndarray:
+    """The mesh's own arrays as one float32 buffer (kernels/trace_grid.h, TR_INDEXED): word 0 the
+    offset of the vertex array, the 3 vertex ids of each triangle from word 1 (uint32 bits), then
+    x y z per vertex. 12 B per triangle and 12 B per vertex, the paper's scene memory, and the same
+    corner values as `flat_triangles`, so hits are bit for bit the same."""
+    faces = np.ascontiguousarray(mesh.faces, np.uint32).reshape(-1)
+    v = np.ascontiguousarray(mesh.vertices, np.float32).reshape(-1)
+    out = np.empty(1 + len(faces) + len(v), np.uint32)
+    out[0] = 1 + len(faces)
+    out[1 : 1 + len(faces)] = faces
+    out[1 + len(faces) :] = v.view(np.uint32)
+    return out.view(np.float32)
+
+
 def tracer_grid_params(geom) -> np.ndarray:
     """The 12 floats kernels/trace.cl reads as GP_LO, GP_HI, GP_INV, GP_CELL (`GRID_PARAMS`); the
     build's are `harness.grids.build.build_grid_params`."""
@@ -126,7 +140,9 @@ class GridTracer:
                 shared[key] = make()
             return shared[key]
 
-        self.tris = once("tris", lambda: device.buffer(flat_triangles(mesh)))
+        form = self.options.triangles
+        make_tris = indexed_triangles if form == "indexed" else flat_triangles  # module-level names: tests patch them
+        self.tris = once(f"tris_{form}", lambda: device.buffer(make_tris(mesh)))
         self.gp = once("gp", lambda: device.buffer(tracer_grid_params(geom)))
         self.g = once(
             "g",
@@ -202,7 +218,7 @@ class GridTracer:
         not compiled in, bound all the same). Rays and hit records are per call, not the scene's."""
         names = layout_of(self.grid).array_names
         return {
-            "triangles": self.tris,
+            f"triangles_{self.options.triangles}": self.tris,
             "grid_params": self.gp,
             **dict(zip(names, self.g, strict=True)),
             "L": self.L,
