@@ -42,9 +42,10 @@ def test_benchmark_prints_the_render_experiments_variants(capsys, monkeypatch):
     assert "failed" not in out
     rows = {line.split()[2]: line.split() for line in out.splitlines() if line.startswith("buddha ")}
     for variant in ("compressed", "rank", "compressed+skip4", "rank+skip4", "compressed+slices8", "rank+slices8"):
-        assert variant in rows and float(rows[variant][11]) == 0, variant  # no leaf cells on a one-level grid
+        assert variant in rows and float(rows[variant][12]) == 0, variant  # no leaf cells on a one-level grid
+        assert float(rows[variant][7]) > 48, variant  # device B/tri: 48 B of flat triangles and a grid
     for variant in ("two_level", "two_level+slices8"):  # its sub-grids' cells, counted apart from the top grid's
-        assert float(rows[variant][11]) > 0, variant
+        assert float(rows[variant][12]) > 0, variant
     modes = [line.split()[1] for line in out.splitlines() if line.startswith("buddha") and "rtcIntersect" in line]
     assert sorted(m.rstrip("*") for m in modes) == ["16c-fast-medium", "1i-robust-medium"]
     assert sum(m.endswith("*") for m in modes) == 1  # the fastest mode, the peer of every ratio
