@@ -14,6 +14,7 @@ defines and cached per (source, defines); a compile error raises GridbenchError 
 
 from __future__ import annotations
 
+import dataclasses
 import hashlib
 import os
 import sys
@@ -59,7 +60,20 @@ PLATFORM_ALIASES = {
     "nvidia": ("nvidia",),
     "amd": ("amd accelerated parallel processing", "advanced micro devices", "amd"),
     "rusticl": ("rusticl",),
+    "oclgrind": ("oclgrind",),
 }
+# Device simulators: chosen only by name, never for "gpu", "cpu" or the default, so that a
+# simulator installed for the tests (Oclgrind, which reports itself as a GPU) does not stand in
+# for a real device.
+SIMULATORS = ("oclgrind",)
+# Build options a platform needs beyond BASE_OPTIONS. Oclgrind 21.10 mis-executes optimised code:
+# where clang vectorises scalar comparisons (the int3 fields of kernels/common.h's OverlapCells
+# iterator) it stores each true lane as all ones, so the negation stays true and overlap_next never
+# ends. Unoptimised code has no such compares and keeps every source access, which is what the
+# simulator's checks are for. It also lacks llvm.experimental.noalias.scope.decl, which clang
+# leaves where it inlines a function with `restrict` parameters or a struct result: both are hints
+# that never change what a correct kernel computes, and are defined away.
+PLATFORM_OPTIONS = {"oclgrind": ("-cl-opt-disable", "-Drestrict=", "-Dalways_inline=")}
 TYPE_ALIASES = {"cpu": cl.device_type.CPU, "gpu": cl.device_type.GPU, "accelerator": cl.device_type.ACCELERATOR}
 
 
@@ -130,8 +144,8 @@ def _pick(spec: str | None):
     """The device a spec names. None: PYOPENCL_CTX if set, else PoCL (else the first device).
 
     A spec is `PLATFORM[:DEVICE]`: PLATFORM is an index, an alias (pocl, intel, nvidia, amd,
-    rusticl), a device type (cpu, gpu) or any part of a platform or device name (case ignored);
-    DEVICE is an index among that platform's devices (default 0)."""
+    rusticl, oclgrind), a device type (cpu, gpu: never a simulator) or any part of a platform or
+    device name (case ignored); DEVICE is an index among that platform's devices (default 0)."""
     platforms = _platforms()
     if not platforms:
         raise GridbenchError("no OpenCL platform found (is pocl-binary-distribution installed in .venv?)")
@@ -141,7 +155,8 @@ def _pick(spec: str | None):
             for p in platforms:
                 if alias_of(p) == "pocl":
                     return p.get_devices()[0]
-            return platforms[0].get_devices()[0]
+            real = [p for p in platforms if alias_of(p) not in SIMULATORS] or platforms
+            return real[0].get_devices()[0]
         origin = f"PYOPENCL_CTX={spec!r}: "
     else:
         origin = ""
@@ -159,7 +174,9 @@ def _pick(spec: str | None):
             raise _bad(spec, origin + f"there is no platform {head} ({len(platforms)} platforms)")
         devs = platforms[int(head)].get_devices()
     elif key in TYPE_ALIASES:
-        devs = [d for p in platforms for d in p.get_devices() if d.type & TYPE_ALIASES[key]]
+        devs = [
+            d for p in platforms if alias_of(p) not in SIMULATORS for d in p.get_devices() if d.type & TYPE_ALIASES[key]
+        ]
     elif key in PLATFORM_ALIASES:
         devs = [d for p in platforms if alias_of(p) == key for d in p.get_devices()]
     else:
@@ -205,23 +222,14 @@ class Tuning:
 
 TUNINGS = {
     # PoCL vectorises across work-items only for groups of 8 or more and cannot vectorise the
-    # walk, so the trace runs 8 rays per item in float8 lanes (buddha stand-in: 1.6-1.8x the one-ray
-    # kernel); it runs a group's items one after another, so FILLOFFSETS uses 8 items. The two-level
-    # grid's packet (kernels/packet_two_level.h) likewise: 1.17-1.84x its one-ray walk on lucy 0.1,
-    # 1.35-1.75x on conference 1.0 (512^2 primary rays, medians of 7-11 interleaved frames, five runs
-    # of one process each, 2 cores shared with another benchmark).
+    # walk, so the trace runs 8 rays per item in float8 lanes (the two-level grid's packet,
+    # kernels/packet_two_level.h, likewise); it runs a group's items one after another, so
+    # FILLOFFSETS uses 8 items. Measured: docs/RESULTS.md, "Tunings".
     "pocl-cpu": Tuning("pocl-cpu"),
     # Intel's CPU runtime vectorises implicitly, 16 work-items wide, and does it well for the
-    # one-ray walk but badly for the explicit float8 packet (buddha 0.1, 512^2, one process:
-    # one ray 0.65 Mrays/s, packet 0.19, slice walk 8 rays 0.65, 16 rays 0.57) and for the
-    # build's per-triangle loops with atomics, which run faster unvectorised in groups of 8
-    # (compute_offsets 27-56 ms at 8 items against 86-194 ms at 16-64). Again at 250-280 K
-    # triangles (buddha, thai, lucy; `harness tune --device pocl,intel`, 3 rounds, busy machine):
-    # packet 32-36 % of the one-ray speed, slice walk 66-84 %; compressed + rank builds at 8 items
-    # 1.4-2.7x faster than at 16 or 64. FILLOFFSETS runs 16 items of 4 windows: alone on the full-size
-    # scans (interleaved, 5 rounds) 16x4 was the fastest shape on buddha, thai and lucy and 8x4 at
-    # 77-86 % of it; in whole builds (compressed + rank) 16x4 was at 97-100 % of the fastest variant on
-    # all three and 8x4 at 85 % on thai.
+    # one-ray walk but badly for the explicit float8 packet and for the build's per-triangle loops
+    # with atomics, which run faster unvectorised in groups of 8; FILLOFFSETS runs 16 items of 4
+    # windows, the fastest shape `harness tune` found. Measured: docs/RESULTS.md, "Tunings".
     "intel-cpu": Tuning("intel-cpu", tri_wg=8, fill_shape=(16, 4), dda_packet=1, slice_packet=8),
     # A CPU runtime not measured here: the one-ray kernel, which any implicit vectoriser handles.
     "cpu": Tuning("cpu", dda_packet=1),
@@ -351,7 +359,7 @@ class Device:
 
     def program(self, filename: str, defines: dict[str, object] | None = None) -> Kernels:
         source = (KERNELS / filename).read_text()
-        opts = [*list(BASE_OPTIONS), f"-I{KERNELS}"]
+        opts = [*BASE_OPTIONS, *PLATFORM_OPTIONS.get(self.alias, ()), f"-I{KERNELS}"]
         for k, v in sorted((defines or {}).items()):
             opts.append(f"-D{k}" if v is True else f"-D{k}={v}")
         headers = "".join((KERNELS / h).read_text() for h in sorted(os.listdir(KERNELS)) if h.endswith(".h"))
@@ -409,6 +417,12 @@ class Device:
             "cl_compute_units": str(d.max_compute_units),
             "cl_device_label": self.label,
             "cl_tuning": self.tuning.family,
+            "cl_tuning_fields": " ".join(
+                f"{k}={v}" for k, v in dataclasses.asdict(self.tuning).items() if k != "family"
+            ),
+            # The device's own SIMD width for float (16 under AVX-512, 8 under AVX2 on CPU devices):
+            # the ISA our kernels were compiled for, beside Embree's in the testbed.
+            "cl_native_float_lanes": str(d.native_vector_width_float),
             "pocl_settings": " ".join(
                 f"{k}={v}" for k, v in sorted(os.environ.items()) if k.startswith(("POCL_", "PYOPENCL_"))
             ),

@@ -5,7 +5,7 @@ import pyopencl as cl
 import pytest
 
 from harness.experiments.frames import footprint_rows
-from harness.grids.reference import build_rank
+from harness.grids.rank import build_rank
 from harness.grids.resolution import grid_geometry
 from harness.options import TraceOptions
 from harness.trace.tracer import GridTracer

@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from harness.grids.layouts import layout_of
-from harness.grids.reference import build_rank
+from harness.grids.rank import build_rank
 from harness.grids.resolution import grid_geometry
 from harness.options import INTERSECTIONS, WALKS, TraceOptions
 from harness.scenes import load_scene

@@ -1,7 +1,7 @@
 """`GridTracer`: one mesh and one grid layout on the device, tracing ray buffers.
 
 The kernel (kernels/trace.cl, `trace_closest`) is the same for every layout; the program is
-compiled with the layout's defines (`harness.grids.layouts.Layout.trace_defines`: `LAYOUT_<LAYOUT>`,
+compiled with the layout's defines (`harness.grids.layout.Layout.trace_defines`: `LAYOUT_<LAYOUT>`,
 and the rank layout's block size `RANK_W`), those of its `harness.options.TraceOptions`
 (`INTERSECT_<TEST>`, `TRAVERSAL_<WALK>`, packet, skipping, cull) and the declared effects' (see
 `harness.trace.shading`), so variants are added as new `#elif` branches of kernels/trace.cl (one
@@ -56,8 +56,8 @@ def flat_triangles(mesh) -> np.ndarray:
 
     The kernels read a triangle's corners with three aligned float4 loads instead of an index
     gather followed by three vertex gathers (one dependent cache miss fewer per test on large
-    meshes) or nine scalar loads (the packet kernel's 8-lane gathers: 6.84 -> 7.36 Mrays/s on the
-    buddha stand-in, A/B in one session); the values are the mesh's float32 vertices, so hits are
+    meshes) or nine scalar loads (the packet kernel's 8-lane gathers; docs/RESULTS.md); the values
+    are the mesh's float32 vertices, so hits are
     bit for bit those of the indexed form. 48 B per triangle, tracer memory, not the paper's grid's."""
     v = np.ascontiguousarray(mesh.vertices, np.float32)
     out = np.zeros((len(mesh.faces), 3, 4), np.float32)
@@ -81,7 +81,7 @@ def indexed_triangles(mesh) -> np.ndarray:
 
 def tracer_grid_params(geom) -> np.ndarray:
     """The 12 floats kernels/trace.cl reads as GP_LO, GP_HI, GP_INV, GP_CELL (`GRID_PARAMS`); the
-    build's are `harness.grids.build.build_grid_params`."""
+    build's are `harness.grids.stages.build_grid_params`."""
     return np.concatenate([geom.lo, geom.hi, geom.inv_cell_size, geom.cell_size]).astype(np.float32)
 
 
