@@ -22,6 +22,7 @@ traces the rays once, for the agreement rows. A run without the peer or the orac
 
 from __future__ import annotations
 
+import dataclasses
 import functools
 from typing import TYPE_CHECKING
 
@@ -68,12 +69,18 @@ def slices_variant(layout: str, block: int, packet: int, cull: str = "bounds") -
     return f"{layout}+slices{packet}" + (f"+skip{block}" if block else "") + ("+boxes" if cull == "boxes" else "")
 
 
+def triangles_variant(variant: str, form: str) -> str:
+    """The render variant of `variant` with its triangles in `form` (flat: the variant itself)."""
+    return variant if form == "flat" else f"{variant}+{form}"
+
+
 def variants(render) -> list[tuple[str, str, TraceOptions]]:
     """(variant name, layout, trace options) of every traced variant a [render] section asks for:
     each layout with the paper's walk (the device's packet), then, beyond the paper, the same
     grids of `SKIP_LAYOUTS` with empty-space skipping and by the slice walk, and the two-level grid
     by its slice walk in each packet size (which skips its empty top blocks itself and culls by
-    bounds: kernels/slices_two_level.h) where the section asks for slice walks."""
+    bounds: kernels/slices_two_level.h) where the section asks for slice walks; each in every form
+    of `render.triangles` (`triangles_variant`)."""
     out = [(layout, layout, TraceOptions()) for layout in render.layouts]
     for layout in (lay for lay in SKIP_LAYOUTS if lay in render.layouts):
         out += [(skip_variant(layout, b), layout, TraceOptions(skip=b)) for b in render.skip]
@@ -88,7 +95,11 @@ def variants(render) -> list[tuple[str, str, TraceOptions]]:
             (slices_variant("two_level", 0, p), "two_level", TraceOptions(traversal="slices", packet=p))
             for p in render.slice_packets
         ]
-    return out
+    return [
+        (triangles_variant(v, form), layout, dataclasses.replace(o, triangles=form))
+        for form in render.triangles
+        for v, layout, o in out
+    ]
 
 
 def loaded_triangles(hits, options: TraceOptions) -> np.ndarray:
@@ -97,6 +108,18 @@ def loaded_triangles(hits, options: TraceOptions) -> np.ndarray:
     keeps, which are the tested ones (kernels/hit_record.h has what the counters count)."""
     boxed = options.traversal == "slices" and options.cull == "boxes"
     return hits.tests if boxed else hits.entries
+
+
+def footprint_rows(scene: str, variant: str, footprint: dict[str, int], triangles: int) -> list[dict]:
+    """A traced variant's device memory: bytes_device_<component> of every buffer its tracer holds
+    (`GridTracer.footprint`, shared with other variants or not), their total and the total per
+    triangle."""
+    total = sum(footprint.values())
+    return [
+        *(row(EXPERIMENT, scene, variant, f"bytes_device_{k}", b, "B") for k, b in footprint.items()),
+        row(EXPERIMENT, scene, variant, "bytes_device_total", total, "B"),
+        row(EXPERIMENT, scene, variant, "bytes_device_per_triangle", total / max(triangles, 1), "ratio"),
+    ]
 
 
 def _frames(
@@ -144,6 +167,7 @@ def _frames(
         row(EXPERIMENT, name, variant, "loaded_per_ray", float(np.mean(loaded_triangles(ours, options))), "mean"),
         row(EXPERIMENT, name, variant, "tris_per_ray", float(np.mean(ours.tests)), "mean"),
     ]
+    out += footprint_rows(name, variant, r.tracer.footprint(), scene.mesh.n_triangles)
     if options.skip:
         out += [
             row(EXPERIMENT, name, variant, "block_bits_s", r.tracer.block_bits_seconds, "s"),
@@ -228,7 +252,7 @@ def measure(ctx, scene) -> list[dict]:
         peer = functools.partial(peers.time, best, rays) if peers is not None else None  # the fastest mode
         shared = uploads.setdefault(layout, dict(tris))
         out += _frames(ctx, scene, variant, grids[layout], options, reference, peer, occlusion, shared, (rays, order))
-        tris.setdefault("tris", shared["tris"])
+        tris.update({k: b for k, b in shared.items() if k.startswith("tris_")})
         if last[layout] == i:
             del uploads[layout]
     return out + (occlusion.rows if occlusion is not None else [])

@@ -71,6 +71,7 @@ class CompressedGrid:
 
 class CompressedLayout(Layout):
     name = "compressed"
+    array_names = ("D", "O", "H")
 
     def build(self, state, row_order: str) -> CompressedGrid:
         return build_compressed_on_device(state, row_order)

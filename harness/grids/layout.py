@@ -32,6 +32,8 @@ class Layout(ABC):
     paper: bool = True  # one of the paper's layouts (every table shows it), not a variant
     sized_by_cells: bool = False  # its memory follows from M and NL alone (no build needed)
     one_level: bool = True  # its geometry is the scene's grid at rho (not a grid of grids)
+    # names of the tracer's grid arguments g0, g1, g2 (`device_arrays`) in its device footprint
+    array_names: tuple[str, str, str] = ("g0", "g1", "g2")
 
     def geometry(self, vertices: np.ndarray, n_triangles: int, rho: float) -> GridGeometry:
         """The grid's geometry (a two-level grid's: its top grid's) for a mesh at density `rho`."""

@@ -102,6 +102,7 @@ class RankGrid:
 class RankLayout(Layout):
     name = "rank"
     paper = False
+    array_names = ("D", "R", "C")
 
     def build(self, state, row_order: str) -> RankGrid:
         return build_rank_on_device(state)

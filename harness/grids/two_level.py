@@ -304,6 +304,7 @@ class TwoLevelLayout(Layout):
 
     name = "two_level"
     paper = False
+    array_names = ("TD_LD", "TR_LR", "TS_LC")  # each pair one array (`device_arrays`)
     one_level = False
 
     def geometry(self, vertices: np.ndarray, n_triangles: int, rho: float) -> GridGeometry:

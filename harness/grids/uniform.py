@@ -50,6 +50,7 @@ class UniformLayout(Layout):
     """The two uniform-grid baselines, one build (kernels/build_uniform.cl) and one dataclass."""
 
     sized_by_cells = True
+    array_names = ("cells", "g1_unused", "g2_unused")  # g1, g2: one-word dummies (NO_ARRAY)
 
     def build(self, state, row_order: str) -> UniformGrid:
         return build_uniform_on_device(state, self.name)
