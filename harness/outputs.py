@@ -7,12 +7,18 @@ minutes of work. The writes themselves go through `atomic_write` (or `write_all`
 of one result): a hidden temporary file in the target's folder, renamed over the target once
 complete, and removed on any failure, so no temporary file outlives an error and no reader sees
 a partial file.
+
+An output never destroys an input or something that is not a file: `check_output` is also told the
+command's inputs (`inputs=`), and refuses an output that is one of them by resolved path or by
+inode (a hard link, a symlink), and an existing target that is not a regular file (a device node,
+a FIFO, a socket): the rename would replace a device such as /dev/full by a regular file.
 """
 
 from __future__ import annotations
 
 import os
-from collections.abc import Callable
+import stat
+from collections.abc import Callable, Iterable
 from pathlib import Path
 
 from harness.errors import GridbenchError
@@ -25,17 +31,44 @@ def temp_path(path: Path) -> Path:
     return path.with_name(f".{path.stem}.{os.getpid()}.partial{path.suffix}")
 
 
-def check_output(path, what: str = "output") -> Path:
+def _same_file(out: Path, inp: Path) -> bool:
+    """Whether writing `out` would replace `inp`: the same resolved path, or the same inode."""
+    if out.resolve() == inp.resolve():
+        return True
+    try:
+        a, b = os.stat(out), os.stat(inp)
+    except OSError:
+        return False
+    return (a.st_dev, a.st_ino) == (b.st_dev, b.st_ino)
+
+
+def check_not_an_input(path, what: str, inputs: Iterable[tuple[str, object]]) -> None:
+    """GridbenchError if the output `path` is one of the command's inputs, given as (flag, path)
+    pairs; an input that is not an existing file (a scene name) is skipped."""
+    out = Path(path)
+    for flag, inp in inputs:
+        if inp is None or str(inp) == "" or not Path(inp).exists():
+            continue
+        if _same_file(out, Path(inp)):
+            raise GridbenchError(f"{what} {out}: is the same file as {flag} {inp}; writing it would destroy the input")
+
+
+def check_output(path, what: str = "output", inputs: Iterable[tuple[str, object]] = ()) -> Path:
     """`path` as a Path if a file can be written there now; otherwise GridbenchError naming it.
 
-    The folder must exist (nothing is created behind the user's back), the path must not be a
-    folder, and a probe file must be creatable in the folder (permissions, read-only mounts and
-    full quotas all show here, also for root, for whom permission bits say nothing)."""
+    The folder must exist (nothing is created behind the user's back), the path must be new or a
+    regular file (not a folder, a device, a FIFO), it must not be one of `inputs` ((flag, path)
+    pairs, see `check_not_an_input`), and a probe file must be creatable in the folder
+    (permissions, read-only mounts and full quotas all show here, also for root, for whom
+    permission bits say nothing)."""
     if path is None or str(path) == "":
         raise GridbenchError(f"{what}: empty path")
     p = Path(path)
     if p.is_dir():
         raise GridbenchError(f"{what} {p}: is a folder; give a file name")
+    if p.exists() and not stat.S_ISREG(os.stat(p).st_mode):
+        raise GridbenchError(f"{what} {p}: is not a regular file (a device, FIFO or socket); give a file name")
+    check_not_an_input(p, what, inputs)
     folder = p.parent
     if not folder.exists():
         raise GridbenchError(f"{what} {p}: folder {folder} does not exist")

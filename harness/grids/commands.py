@@ -53,7 +53,7 @@ def run(args) -> int:
     if args.export:
         from harness.outputs import check_output
 
-        check_output(args.export, "--export")
+        check_output(args.export, "--export", [("--scene", args.scene)])
     if args.export and "compressed" not in layouts:
         layouts = ("compressed", *layouts)
     scene = load_scene(args.scene, scale=args.scale, progress=sys.stderr.isatty())

@@ -73,7 +73,8 @@ def _compare_cli(args) -> int:
     if not 0 < args.alpha < 1:
         raise GridbenchError(f"--alpha must lie in (0, 1), got {args.alpha}")
     if args.json:
-        check_output(args.json, "--json")
+        run_files = [(str(d), Path(d) / f) for d in (args.base, args.new) for f in ("results.csv", "meta.json")]
+        check_output(args.json, "--json", run_files)
     c = compare_runs(args.base, args.new, args.effect, args.alpha)
     print(f"compare BASE {args.base} NEW {args.new}")
     print(table(c, args.changes))

@@ -79,7 +79,7 @@ def cmd_scene(args) -> int:
     out = Path(args.export)
     if out.suffix.lower() not in (".ply", ".obj", ".stl", ".glb"):
         raise GridbenchError(f"{out}: export format {out.suffix!r} not supported; use .ply, .obj, .stl or .glb")
-    check_output(out, "--export")
+    check_output(out, "--export", [("scene", args.name)])
     scene = load_scene(args.name, scale=args.scale, seed=args.seed, progress=True)
     m = scene.mesh
     tm = trimesh.Trimesh(m.vertices, m.faces, vertex_normals=m.normals, process=False)

@@ -116,9 +116,10 @@ def render_command(args) -> int:
     from harness.trace.shading import Renderer
 
     check_size("--size", args.size)
-    check_image_path(args.out, "--out")  # before the work: a bad path fails now, not after the frame
+    inputs = [("--scene", args.scene)]
+    check_image_path(args.out, "--out", inputs)  # before the work: a bad path fails now, not after the frame
     if args.exr:
-        check_image_path(args.exr, "--exr")
+        check_image_path(args.exr, "--exr", inputs)
         if Path(args.exr).resolve() == Path(args.out).resolve():
             raise GridbenchError(f"--exr {args.exr} is the same file as --out")
     scene, device, grid = _scene_and_grid(args)
@@ -143,7 +144,7 @@ def trace_command(args) -> int:
     from harness.trace.rays import load_rays, save_hits
     from harness.trace.tracer import GridTracer
 
-    check_output(args.out, "--out")
+    check_output(args.out, "--out", [("--rays", args.rays), ("--scene", args.scene)])
     rays = load_rays(args.rays)
     scene, device, grid = _scene_and_grid(args, rays.origins)
     hits = GridTracer(device, scene.mesh, grid, _trace_options(args)).trace(rays)

@@ -34,11 +34,12 @@ def _writer(pixels: np.ndarray, fmt, channels: list[str] | None = None):
     return write
 
 
-def check_image_path(path, what: str = "image") -> Path:
-    """Before the work: the path is writable and OpenImageIO has a writer for its suffix."""
+def check_image_path(path, what: str = "image", inputs=()) -> Path:
+    """Before the work: the path is writable, none of `inputs` (harness.outputs.check_output),
+    and OpenImageIO has a writer for its suffix."""
     import OpenImageIO as oiio
 
-    p = check_output(path, what)
+    p = check_output(path, what, inputs)
     if not p.suffix or oiio.ImageOutput.create(str(p)) is None:
         oiio.geterror()  # clear it
         raise GridbenchError(f"{what} {p}: no image format for suffix {p.suffix or '(none)'!r}; use .png or .exr")

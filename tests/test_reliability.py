@@ -1,0 +1,110 @@
+"""Reliability: an output never destroys an input or a non-file, a run's results have sound keys,
+history and configs that do not parse are named, and environments that refuse writes are clear
+errors (issue 26). Each case is one line naming the file or field, exit 2, the input untouched."""
+
+import os
+
+import pytest
+
+from harness.cli import main
+from tests.test_bad_inputs import GOOD_ROWS, HEADER, one_line_error, run_folder
+
+# -- outputs never destroy inputs -------------------------------------------------------------
+
+
+def _rays(tmp_path):
+    rays = tmp_path / "S.npz"
+    rays.write_bytes(b"the caller's rays")
+    return rays
+
+
+def _trace(rays, out):
+    return main(["trace", "--scene", "single_triangle", "--rays", str(rays), "--out", str(out)])
+
+
+def test_trace_refuses_to_write_its_rays(tmp_path, capsys):
+    rays = _rays(tmp_path)
+    assert _trace(rays, rays) == 2
+    one_line_error(capsys, "--out", "same file as --rays")
+    os.link(rays, tmp_path / "hard.npz")
+    assert _trace(rays, tmp_path / "hard.npz") == 2  # another name, the same inode
+    one_line_error(capsys, "same file as --rays")
+    (tmp_path / "link.npz").symlink_to(rays)
+    assert _trace(tmp_path / "link.npz", rays) == 2
+    one_line_error(capsys, "same file as --rays")
+    assert rays.read_bytes() == b"the caller's rays"
+
+
+def test_build_scene_and_render_refuse_to_write_their_mesh(tmp_path, capsys):
+    mesh = tmp_path / "m.obj"
+    mesh.write_text("v 0 0 0\nv 1 0 0\nv 0 1 0\nf 1 2 3\n")
+    text = mesh.read_text()
+    assert main(["build", "--scene", str(mesh), "--export", str(mesh), "--repeat", "1"]) == 2
+    one_line_error(capsys, "--export", "same file as --scene")
+    assert main(["scene", str(mesh), "--export", str(mesh)]) == 2
+    one_line_error(capsys, "--export", "same file as scene")
+    png = tmp_path / "m.png"
+    os.link(mesh, png)
+    assert main(["render", "--scene", str(mesh), "--size", "8", "--out", str(png)]) == 2
+    one_line_error(capsys, "--out", "same file as --scene")
+    assert mesh.read_text() == text
+
+
+@pytest.mark.parametrize("kind", ["character device", "fifo"])
+def test_an_output_that_is_not_a_regular_file_is_refused(tmp_path, capsys, kind):
+    if kind == "fifo":
+        target = tmp_path / "pipe.npz"
+        os.mkfifo(target)
+    else:
+        target = tmp_path / "null.npz"
+        os.symlink("/dev/null", target)  # a name with the right suffix for a device node
+    assert _trace(_rays(tmp_path), target) == 2
+    one_line_error(capsys, "--out", "not a regular file")
+    assert main(["build", "--scene", "single_triangle", "--export", str(target)]) == 2
+    one_line_error(capsys, "--export", "not a regular file")
+    from harness.errors import GridbenchError
+    from harness.outputs import atomic_write
+
+    with pytest.raises(GridbenchError, match="not a regular file"):  # the writes check it again
+        atomic_write(target, lambda p: p.write_text("x"), "hits")
+    assert not target.is_file()
+
+
+def test_compare_json_may_not_be_a_runs_file(tmp_path, capsys):
+    good = run_folder(tmp_path, "good", HEADER + GOOD_ROWS)
+    before = (good / "results.csv").read_bytes()
+    assert main(["compare", str(good), str(good), "--json", str(good / "results.csv")]) == 2
+    one_line_error(capsys, "--json", "same file as")
+    assert (good / "results.csv").read_bytes() == before
+
+
+def test_baseline_to_may_not_hold_the_run_or_other_files(tmp_path, capsys):
+    good = run_folder(tmp_path / "results", "good", HEADER + GOOD_ROWS)
+    assert main(["baseline", str(good), "--to", str(good)]) == 2
+    one_line_error(capsys, "--to", "holds the run")
+    assert main(["baseline", str(good), "--to", str(tmp_path / "results")]) == 2
+    one_line_error(capsys, "--to", "holds the run")
+    other = tmp_path / "mine"
+    other.mkdir()
+    (other / "notes.txt").write_text("keep")
+    assert main(["baseline", str(good), "--to", str(other)]) == 2
+    one_line_error(capsys, "--to", "not a baseline folder", "notes.txt")
+    assert (good / "results.csv").exists() and (other / "notes.txt").read_text() == "keep"
+    assert main(["baseline", str(good), "--to", str(tmp_path / "base")]) == 0
+    assert main(["baseline", str(good), "--to", str(tmp_path / "base")]) == 0  # a baseline replaces itself
+
+
+def test_baseline_write_failure_is_named_and_keeps_the_old_baseline(tmp_path, capsys, monkeypatch):
+    good = run_folder(tmp_path, "good", HEADER + GOOD_ROWS)
+    base = tmp_path / "base"
+    assert main(["baseline", str(good), "--to", str(base)]) == 0
+    import shutil
+
+    def full(*args, **kwargs):
+        raise OSError(30, "Read-only file system")
+
+    monkeypatch.setattr(shutil, "copyfile", full)
+    assert main(["baseline", str(good), "--to", str(base)]) == 2
+    one_line_error(capsys, "--to", "Read-only file system")
+    assert sorted(p.name for p in base.iterdir()) == ["meta.json", "results.csv"]
+    assert sorted(p.name for p in tmp_path.iterdir()) == ["base", "good"]
