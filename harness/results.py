@@ -10,11 +10,18 @@ While it runs the folder is `results/<run-id>.partial/`, and each finished (expe
 part is its own CSV under `parts/`, written to a temporary name and renamed. Only `finish()`
 merges the parts, writes meta.json and renames the folder, so an interrupted run never looks
 complete, a resumed run redoes only the parts it lacks, and no run overwrites another.
+
+Every reader of a run (compare, report, baseline, history, A/B merge) goes through `load_run`,
+which holds the run to what the runner wrote: one row per key (KEY plus `repeat`), at least one
+row, a meta.json object with the testbed, and the results.csv that `finish` sealed
+(`results_sha256` in meta.json): rows appended from another run, removed or edited after the run
+finished are an error naming the file, not extra repeats of this run.
 """
 
 from __future__ import annotations
 
 import csv
+import hashlib
 import io
 import json
 import math
@@ -30,6 +37,8 @@ from harness import ROOT
 from harness.errors import GridbenchError
 
 COLUMNS = ["experiment", "scene", "variant", "metric", "value", "unit", "repeat"]
+KEY = ["experiment", "scene", "variant", "metric", "repeat"]  # one row per key in a run
+DIGEST = "results_sha256"  # meta.json: the sealed results.csv's hash
 RESULTS = ROOT / "results"
 PARTIAL = ".partial"
 WALL_FILE = "wall.json"  # seconds per part of a run in progress (meta.json's wall_s when done)
@@ -125,9 +134,11 @@ class Run:
         df = pd.concat(frames, ignore_index=True) if frames else pd.DataFrame(columns=COLUMNS)
         if df.empty:  # a run that measured nothing is not a result (and would make an empty baseline)
             raise GridbenchError(f"{self.dir}: the run measured no rows; it stays unfinished")
+        check_keys(df, self.dir / "parts")
         _atomic_write(self.dir / "results.csv", lambda p: df.to_csv(p, index=False))
         finished = time.strftime("%Y-%m-%dT%H:%M:%S%z")
-        write_json(self.dir / "meta.json", dict(meta, status="complete", finished=finished, wall_s=self.walls()))
+        sealed = {DIGEST: results_digest(self.dir / "results.csv"), "status": "complete", "finished": finished}
+        write_json(self.dir / "meta.json", dict(meta, **sealed, wall_s=self.walls()))
         final = self.root / self.run_id
         if final.exists():
             raise GridbenchError(f"{final} already exists; refusing to overwrite another run")
@@ -233,6 +244,31 @@ def read_results(path: str | Path) -> pd.DataFrame:
     )
 
 
+def results_digest(path: Path) -> str:
+    """The hash `finish` seals a run's results.csv with (meta.json `results_sha256`)."""
+    return hashlib.sha256(Path(path).read_bytes()).hexdigest()
+
+
+def check_keys(df: pd.DataFrame, where: Path) -> None:
+    """One row per (experiment, scene, variant, metric, repeat): a second row of a key is a copy
+    or another run's row, never an extra repeat."""
+    dup = df.duplicated(KEY, keep="first")
+    if dup.any():
+        first = df[dup].iloc[0]
+        key = "/".join(str(first[k]) for k in KEY[:-1]) + f" repeat {first['repeat']}"
+        raise GridbenchError(
+            f"{where}: {int(dup.sum())} duplicated row(s), first the key {key}; a run has one row per "
+            "(experiment, scene, variant, metric, repeat)"
+        )
+
+
+def check_meta(meta: dict, path: Path) -> None:
+    """The testbed the run was measured on, as the runner records it."""
+    tb = meta.get("testbed")
+    if not isinstance(tb, dict) or not tb:
+        raise GridbenchError(f"{path}: no testbed (the machine the run was measured on); not a run the harness wrote")
+
+
 def load_run(run_dir: str | Path) -> tuple[pd.DataFrame, dict]:
     """A complete run's results and meta; raises if it is incomplete or malformed."""
     d = Path(run_dir)
@@ -253,6 +289,17 @@ def load_run(run_dir: str | Path) -> tuple[pd.DataFrame, dict]:
         raise GridbenchError(f"{d / 'meta.json'}: not valid JSON ({exc})") from None
     if not isinstance(meta, dict):
         raise GridbenchError(f"{d / 'meta.json'}: must hold a JSON object, got {type(meta).__name__}")
+    check_meta(meta, d / "meta.json")
+    csv_path = d / "results.csv"
+    if df.empty:
+        raise GridbenchError(f"{csv_path}: no rows, only the header; an empty run is not a result")
+    sealed = meta.get(DIGEST)
+    if sealed is not None and sealed != results_digest(csv_path):
+        raise GridbenchError(
+            f"{csv_path}: changed after the run finished (its sha256 is not meta.json's {DIGEST}): "
+            "rows were added, removed or edited; restore it or rerun"
+        )
+    check_keys(df, csv_path)
     return df, meta
 
 

@@ -9,6 +9,7 @@ from harness.cli import main
 from harness.results import COLUMNS
 
 HEADER = ",".join(COLUMNS) + "\n"
+TESTBED = {"cpu": "Test CPU", "cl_device": "test"}  # a run the harness wrote names its testbed
 GOOD_ROWS = (
     "build,lucy,compressed,references,1000.0,count,0\n"
     "build,lucy,compressed,build_total_s,0.02,s,0\n"
@@ -20,7 +21,7 @@ def run_folder(root, name, csv_text, meta=None):
     """A complete run folder written by hand (the runner no longer finishes a run with no rows)."""
     d = root / name
     d.mkdir(parents=True)
-    (d / "meta.json").write_text(json.dumps(meta or {"run_id": name, "testbed": {}, "versions": {}}))
+    (d / "meta.json").write_text(json.dumps({"run_id": name, "testbed": TESTBED, "versions": {}, **(meta or {})}))
     data = csv_text.encode() if isinstance(csv_text, str) else csv_text
     (d / "results.csv").write_bytes(data)
     return d
@@ -40,7 +41,7 @@ def one_line_error(capsys, *words):
 def test_baseline_refuses_a_run_with_no_rows(tmp_path, capsys):
     empty = run_folder(tmp_path, "empty", HEADER)
     assert main(["baseline", str(empty), "--to", str(tmp_path / "baseline")]) == 2
-    one_line_error(capsys, "empty", "no rows")
+    one_line_error(capsys, "results.csv: no rows, only the header")
     assert not (tmp_path / "baseline").exists()
 
 
@@ -62,9 +63,8 @@ def test_baseline_refuses_a_run_without_its_gated_totals(tmp_path, capsys):
 def test_compare_against_a_baseline_with_nothing_to_compare_fails(tmp_path, capsys):
     empty = run_folder(tmp_path, "empty", HEADER)
     new = run_folder(tmp_path, "new", HEADER + GOOD_ROWS)
-    assert main(["compare", str(empty), str(new)]) == 1
-    out = capsys.readouterr().out
-    assert "FAILED: the baseline has no rows" in out and "OK: no regression" not in out
+    assert main(["compare", str(empty), str(new)]) == 2  # the run reader refuses a run with no rows
+    one_line_error(capsys, "results.csv: no rows")
     # every metric of another benchmark version: not compared, so nothing was gated either
     v1 = run_folder(tmp_path, "v1", HEADER + GOOD_ROWS, {"versions": {"build": {"benchmark": "a"}}})
     v2 = run_folder(tmp_path, "v2", HEADER + GOOD_ROWS, {"versions": {"build": {"benchmark": "b"}}})
@@ -143,7 +143,7 @@ def test_report_shows_a_variant_with_no_timing_number_as_missing(tmp_path):
         "accuracy,buddha,mt64-dda-exact,frame_s,0.01,s,0\n"
         "accuracy,buddha,mt64-dda-exact,differ_share,0.0,share,0\n"
     )
-    run = run_folder(tmp_path, "acc", HEADER + rows, {"run_id": "acc", "artefacts": ["accuracy"], "testbed": {}})
+    run = run_folder(tmp_path, "acc", HEADER + rows, {"run_id": "acc", "artefacts": ["accuracy"]})
     assert main(["report", str(run), "--out", str(tmp_path / "rep")]) == 0
     assert "mt64-dda-exact" in (tmp_path / "rep" / "acc" / "index.html").read_text()
 

@@ -64,6 +64,16 @@ def make_run(
     return run.finish({"run_id": run.run_id, "testbed": testbed, "versions": versions, "config_path": "configs/t.toml"})
 
 
+def rewrite_results(run, text: str) -> None:
+    """A finished run's results.csv replaced, and resealed as if the runner had written it (a
+    changed file is otherwise refused: harness.results.load_run)."""
+    from harness.results import DIGEST, results_digest
+
+    (run / "results.csv").write_text(text)
+    meta = json.loads((run / "meta.json").read_text())
+    (run / "meta.json").write_text(json.dumps(dict(meta, **{DIGEST: results_digest(run / "results.csv")})))
+
+
 def status(c, name):
     return next(v for v in c.verdicts if v.name == name)
 
@@ -101,7 +111,7 @@ def test_lower_agreement_fails_and_unknown_direction_change_fails(tmp_path):
     assert status(c, "render/lucy/compressed/agreement").status == "REGRESSION"
     new = make_run(tmp_path)
     df_path = new / "results.csv"
-    df_path.write_text(df_path.read_text().replace("triangles,500.0", "triangles,501.0"))
+    rewrite_results(new, df_path.read_text().replace("triangles,500.0", "triangles,501.0"))
     assert status(compare_runs(base, new), "build/lucy/compressed/triangles").status == "CHANGED"
 
 
@@ -237,12 +247,13 @@ def test_stage_timings_are_shown_not_gated(tmp_path):
             row("build", "lucy", "compressed", "stage_fill_offsets_s", 0.01 * factor * (1 + 0.01 * i), "s", i)
             for i in range(8)
         ]
-        p.write_text(
+        rewrite_results(
+            run,
             p.read_text()
             + "".join(
                 f"{r['experiment']},{r['scene']},{r['variant']},{r['metric']},{r['value']},{r['unit']},{r['repeat']}\n"
                 for r in rows
-            )
+            ),
         )
     c = compare_runs(base, new)
     v = status(c, "build/lucy/compressed/stage_fill_offsets_s")

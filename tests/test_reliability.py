@@ -108,3 +108,71 @@ def test_baseline_write_failure_is_named_and_keeps_the_old_baseline(tmp_path, ca
     one_line_error(capsys, "--to", "Read-only file system")
     assert sorted(p.name for p in base.iterdir()) == ["meta.json", "results.csv"]
     assert sorted(p.name for p in tmp_path.iterdir()) == ["base", "good"]
+
+
+# -- one reader of a run: sound keys, one run's rows, a testbed -------------------------------
+
+READERS = {
+    "compare": lambda run, tmp: ["compare", str(run), str(run)],
+    "report": lambda run, tmp: ["report", str(run), "--out", str(tmp / "rep")],
+    "baseline": lambda run, tmp: ["baseline", str(run), "--to", str(tmp / "base")],
+    "history": lambda run, tmp: ["history", "append", str(run), "--file", str(tmp / "h.jsonl")],
+}
+
+
+def _finished(root, name, rows):
+    from harness.results import new_run, row
+
+    run = new_run(name, root)
+    run.write_part("build", "lucy", [row("build", "lucy", "compressed", *r) for r in rows])
+    return run.finish({"run_id": run.run_id, "testbed": {"cpu": "test"}, "config_hash": name})
+
+
+@pytest.mark.parametrize("command", sorted(READERS))
+def test_every_reader_refuses_duplicated_rows(tmp_path, capsys, command):
+    doubled = run_folder(tmp_path, "doubled", HEADER + GOOD_ROWS + GOOD_ROWS)
+    assert main(READERS[command](doubled, tmp_path)) == 2
+    one_line_error(capsys, "doubled/results.csv", "duplicated row", "build/lucy/compressed/references repeat 0")
+
+
+@pytest.mark.parametrize("command", sorted(READERS))
+def test_every_reader_refuses_rows_appended_after_the_run(tmp_path, capsys, command):
+    a = _finished(tmp_path / "a", "one", [("references", 1000, "count"), ("build_total_s", 0.02, "s")])
+    b = _finished(tmp_path / "b", "two", [("references", 9, "count"), ("build_total_s", 0.02, "s", 1)])
+    extra = (b / "results.csv").read_text().split("\n", 1)[1]  # b's rows, without the header
+    with open(a / "results.csv", "a") as f:
+        f.write(extra)
+    assert main(READERS[command](a, tmp_path)) == 2
+    one_line_error(capsys, "results.csv: changed after the run finished")
+
+
+@pytest.mark.parametrize("command", sorted(READERS))
+@pytest.mark.parametrize(
+    "case, message",
+    [
+        ("header only", "results.csv: no rows, only the header"),
+        ("empty meta", "meta.json: not valid JSON"),
+        ("meta {}", "meta.json: no testbed"),
+        ("meta without testbed", "meta.json: no testbed"),
+    ],
+)
+def test_every_reader_refuses_an_empty_run_or_meta(tmp_path, capsys, command, case, message):
+    run = run_folder(tmp_path, "r", HEADER if case == "header only" else HEADER + GOOD_ROWS)
+    meta = {"empty meta": "", "meta {}": "{}", "meta without testbed": '{"run_id": "r", "versions": {}}'}
+    if case in meta:
+        (run / "meta.json").write_text(meta[case])
+    assert main(READERS[command](run, tmp_path)) == 2
+    one_line_error(capsys, message)
+
+
+def test_finish_refuses_parts_with_the_same_keys(tmp_path):
+    from harness.errors import GridbenchError
+    from harness.results import new_run, row
+
+    run = new_run("x", tmp_path)
+    rows = [row("build", "lucy", "compressed", "references", 1, "count")]
+    run.write_part("build", "lucy", rows)
+    run.write_part("build", "lucy2", rows)  # a part whose rows name another scene's keys
+    with pytest.raises(GridbenchError, match="duplicated row"):
+        run.finish({"testbed": {"cpu": "test"}})
+    assert run.dir.is_dir()

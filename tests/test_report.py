@@ -147,7 +147,7 @@ def tiny_run(root: Path) -> Path:
     """A complete run with no figure to draw (agreement rows only): for the publishing tests."""
     run = new_run("tiny", root=root)
     run.write_part("render", "conference", [row("render", "conference", "compressed", "agreement", 1.0, "ratio")])
-    return run.finish({"config": {"path": "tiny.toml", "hash": "0", "text": ""}})
+    return run.finish({"config": {"path": "tiny.toml", "hash": "0", "text": ""}, "testbed": {"cpu": "test"}})
 
 
 @pytest.fixture(scope="module")
@@ -252,7 +252,7 @@ def test_no_crossover_says_who_wins(tmp_path):
                 row("figure5", p, "grid", "triangles", mx * 5, "count"),
             ],
         )
-    page = build_report(run.finish({}), tmp_path / "reports").read_text()
+    page = build_report(run.finish({"testbed": {"cpu": "test"}}), tmp_path / "reports").read_text()
     assert "No crossover: OpenCL is faster at every measured size" in text_of(page)
     assert "Not in this run" in page and "Table 2" in text_of(page.split("Not in this run")[1])
 
@@ -292,7 +292,7 @@ def test_never_overwrites_another_runs_report(tmp_path):
     a = tiny_run(tmp_path / "r1")
     other = tmp_path / "r2" / a.name
     shutil.copytree(a, other)
-    (other / "meta.json").write_text('{"status": "complete", "other": true}\n')
+    (other / "meta.json").write_text('{"status": "complete", "other": true, "testbed": {"cpu": "test"}}\n')
     build_report(a, tmp_path / "reports")
     with pytest.raises(GridbenchError, match="different run"):
         build_report(other, tmp_path / "reports")
@@ -393,7 +393,7 @@ def two_level_run(root: Path) -> Path:
                 r.append(row("render", s, v, f"{m}_per_ray", x, "mean"))
             r.append(row("render", s, v, "tris_per_ray", tests, "mean"))
     run.write_part("render", s, r)
-    return run.finish({"config": {"path": "two.toml", "hash": "0", "text": ""}})
+    return run.finish({"config": {"path": "two.toml", "hash": "0", "text": ""}, "testbed": {"cpu": "test"}})
 
 
 def test_two_level_and_counters_sections(tmp_path):

@@ -22,7 +22,7 @@ def test_run_lifecycle(tmp_path):
     resumed.write_part("render", "lucy", [row("render", "lucy", "compressed", "frame_s", 0.5, "s", 1)], seconds=1.25)
     resumed.add_wall("scene/lucy", 0.5)
     resumed.add_wall("scene/lucy", 0.25)  # a scene loaded again by the resumed run: its times add up
-    final = resumed.finish({"testbed": {}})
+    final = resumed.finish({"testbed": {"cpu": "test"}})
     df, meta = load_run(final)
     assert list(df.columns) == COLUMNS and len(df) == 2 and meta["status"] == "complete"
     # the wall time of every part, the interrupted run's included, and nothing left beside results.csv

@@ -30,7 +30,7 @@ import pandas as pd
 
 from harness import ROOT
 from harness.errors import GridbenchError
-from harness.results import COLUMNS, load_run, write_json
+from harness.results import COLUMNS, DIGEST, load_run, results_digest, write_json
 
 WORKTREE = "WORKTREE"
 
@@ -87,7 +87,8 @@ def merge(runs: list[Path], out: Path) -> Path:
     _, meta = load_run(runs[0])
     out.mkdir(parents=True)
     pd.concat(frames, ignore_index=True)[COLUMNS].to_csv(out / "results.csv", index=False)
-    write_json(out / "meta.json", dict(meta, run_id=out.name, rounds=[r.name for r in runs]))
+    sealed = {DIGEST: results_digest(out / "results.csv")}  # the merged rows are this run's own
+    write_json(out / "meta.json", dict(meta, run_id=out.name, rounds=[r.name for r in runs], **sealed))
     return out
 
 
