@@ -176,3 +176,39 @@ def test_finish_refuses_parts_with_the_same_keys(tmp_path):
     with pytest.raises(GridbenchError, match="duplicated row"):
         run.finish({"testbed": {"cpu": "test"}})
     assert run.dir.is_dir()
+
+
+# -- history lines that do not parse are named ----------------------------------------------
+
+
+def _history(tmp_path):
+    """A run under results/ with one good history entry beside it."""
+    run = _finished(tmp_path / "results", "one", [("references", 1000, "count")])
+    assert main(["history", "append", str(run)]) == 0
+    return run, tmp_path / "results" / "history.jsonl"
+
+
+@pytest.mark.parametrize(
+    "damage, message",
+    [
+        ("garbage\n", "line 2: not a history entry: not valid JSON"),
+        ('{"run_id": "x", "metr', "line 2: not a history entry: a torn last line (an interrupted append)"),
+        ("[1, 2]\n", "line 2: not a history entry: a JSON list"),
+        ('{"run_id": "x"}\n', "line 2: not a history entry: no finished"),
+    ],
+)
+@pytest.mark.parametrize("command", ["show", "append", "report"])
+def test_history_lines_that_do_not_parse_are_named(tmp_path, capsys, damage, message, command):
+    run, history = _history(tmp_path)
+    with open(history, "a") as f:
+        f.write(damage)
+    before = history.read_bytes()
+    args = {
+        "show": ["history", "show", "--file", str(history)],
+        "append": ["history", "append", str(run)],
+        "report": ["report", str(run), "--out", str(tmp_path / "rep")],
+    }[command]
+    capsys.readouterr()
+    assert main(args) == 2
+    one_line_error(capsys, str(history), message)
+    assert history.read_bytes() == before  # nothing glued onto a torn line

@@ -13,6 +13,7 @@ from __future__ import annotations
 import json
 from pathlib import Path
 
+from harness.errors import GridbenchError
 from harness.results import RESULTS, load_run
 from harness.testbed import testbed_key
 
@@ -53,18 +54,50 @@ def entry(run_dir: Path) -> dict:
     }
 
 
+REQUIRED = {"run_id": str, "finished": str, "testbed_key": str, "git_commit": str, "metrics": dict}
+
+
+def _entry_problem(e) -> str:
+    """Why a parsed line is not a history entry ("" if it is one)."""
+    if not isinstance(e, dict):
+        return f"a JSON {type(e).__name__}, not an entry object"
+    for key, kind in REQUIRED.items():
+        if not isinstance(e.get(key), kind):
+            return f"no {key} ({kind.__name__})"
+    for name, m in e["metrics"].items():
+        if not (isinstance(m, dict) and isinstance(m.get("median"), (int, float)) and isinstance(m.get("unit"), str)):
+            return f"metric {name} has no median and unit"
+    return ""
+
+
 def load(path: Path = HISTORY) -> list[dict]:
-    """Every entry, in file order; a torn last line (an interrupted append) is skipped."""
-    if not Path(path).exists():
+    """Every entry, in file order. A line that is not an entry is an error naming the file and
+    line, never dropped: a torn last line (an append interrupted mid-write, no newline after it)
+    is named as such, and the next append would glue its entry onto it."""
+    path = Path(path)
+    if not path.exists():
         return []
+    try:
+        text = path.read_bytes().decode("utf-8")
+    except UnicodeDecodeError as exc:
+        raise GridbenchError(f"{path}: not UTF-8 text (byte {exc.start}); not a history file") from None
+    except OSError as exc:
+        raise GridbenchError(f"{path}: cannot read: {exc.strerror}") from None
+    lines = text.split("\n")
     out = []
-    for line in Path(path).read_text().splitlines():
+    for n, line in enumerate(lines, 1):
         if not line.strip():
             continue
         try:
-            out.append(json.loads(line))
-        except json.JSONDecodeError:
-            continue
+            e = json.loads(line)
+            problem = _entry_problem(e)
+        except json.JSONDecodeError as exc:
+            problem = f"not valid JSON ({exc.msg} at column {exc.colno})"
+        if problem:
+            torn = n == len(lines) and not text.endswith("\n")
+            why = "a torn last line (an interrupted append); delete that line to go on" if torn else problem
+            raise GridbenchError(f"{path}, line {n}: not a history entry: {why}")
+        out.append(e)
     return out
 
 
