@@ -164,6 +164,7 @@ BOUNDS = {
     "figure5.repeats": limits.check_repeats,
     "accuracy.frames": limits.check_repeats,
     "accuracy.crack_directions": limits.check_repeats,
+    "scenes.seed": limits.check_seed,
     "render.embree_threads": limits.check_threads,
     "render.size": limits.check_size,
     "accuracy.size": limits.check_size,
@@ -219,11 +220,20 @@ def _section(where: str, prefix: str, cls: type[_Section], table) -> _Section:
             limits.check_finite(f"{where}: {at}", item)
             if rule in BOUNDS:
                 BOUNDS[rule](f"{where}: {at}", item)
+        if isinstance(v, tuple):
+            _check_unique(where, key, v)
         values[name] = v
     try:
         return cls(**values)
     except TypeError as exc:  # a required key is missing
         raise GridbenchError(f"{where}: [{prefix}] {exc}") from None
+
+
+def _check_unique(where: str, key: str, items: tuple) -> None:
+    """A list names each value once: a second one is a typo or a value kept in silence."""
+    for i, x in enumerate(items):
+        if x in items[:i]:
+            raise GridbenchError(f"{where}: {key}[{i}] = {x!r} is listed twice; give each value once")
 
 
 def _check_scene(where: str, key: str, name: str, base: Path) -> str:
@@ -244,13 +254,22 @@ def _check_scene(where: str, key: str, name: str, base: Path) -> str:
 
 def _check_sizes(where: str, sized, rho: float) -> None:
     """Stand-ins have known triangle counts: check their memory and the grid's cells before the run."""
-    from harness.scenes import STANDINS, standin_count
+    from harness.scenes import STANDINS, check_standin_scale
 
     for key, name, scale in sized:
         if name in STANDINS:
-            n = standin_count(name, scale)
+            n = check_standin_scale(f"{where}: {key} ({name})", name, scale)
             limits.check_triangles(f"{where}: {key} ({name})", n)
             limits.check_cells(f"{where}: grid.rho", rho, n)
+
+
+def check_figure5(where: str, f5: Figure5Section, asked: bool) -> None:
+    """Figure 5 asked for (the [experiments] switch, or `--only figure5`) needs sweep points."""
+    if asked and not f5.scales:
+        raise GridbenchError(
+            f"{where}: figure5.scales = [] gives Figure 5 no sweep points; "
+            "list scales, or set experiments.figure5 = false"
+        )
 
 
 def load_config(path: str | Path) -> Config:
@@ -303,6 +322,7 @@ def load_config(path: str | Path) -> Config:
     if dupes:
         raise GridbenchError(f"{where}: scene {dupes[0]!r} is listed twice in [[scenes]]")
     _check_scene(where, "figure5.scene", f5.scene, path.parent)
+    check_figure5(where, f5, experiments.figure5)
     if not RUN_NAME.fullmatch(run.name):
         raise GridbenchError(
             f"{where}: run.name = {run.name!r} must be a plain folder name (letters, digits, "

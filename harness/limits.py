@@ -96,6 +96,15 @@ def check_budget(what: str, seconds: float) -> float:
 MAX_THREADS = 1024
 
 
+MAX_SEED = 2**32 - 1  # the generators' seeds (numpy's SeedSequence takes non-negative ints; 32 bits is every seed used)
+
+
+def check_seed(what: str, seed: int) -> int:
+    if not 0 <= seed <= MAX_SEED:
+        raise GridbenchError(f"{what} must be an integer from 0 to {MAX_SEED}, got {seed}")
+    return seed
+
+
 def check_threads(what: str, n: int) -> int:
     if n > MAX_THREADS:
         raise GridbenchError(f"{what} = {n} threads is more than {MAX_THREADS}")

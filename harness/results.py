@@ -165,7 +165,10 @@ def new_run(config_name: str, root: Path = RESULTS) -> Run:
 
 
 def resume_run(run_id: str, root: Path = RESULTS) -> Run:
-    run = Run(run_id.removesuffix(PARTIAL), root)
+    name = run_id.removesuffix(PARTIAL)
+    if not name or name != _safe(name) or name.startswith("."):
+        raise GridbenchError(f"--resume {run_id!r}: not a run id (the folder name of an interrupted run under {root})")
+    run = Run(name, root)
     if (root / run.run_id).exists():
         raise GridbenchError(f"run {run.run_id} is already complete ({root / run.run_id})")
     if not run.dir.is_dir():

@@ -212,3 +212,66 @@ def test_history_lines_that_do_not_parse_are_named(tmp_path, capsys, damage, mes
     assert main(args) == 2
     one_line_error(capsys, str(history), message)
     assert history.read_bytes() == before  # nothing glued onto a torn line
+
+
+# -- config values kept in silence or refused late --------------------------------------------
+
+SCENE = '[[scenes]]\nname = "single_triangle"\n'
+F5_OFF = "[experiments]\nfigure5 = false\n"
+
+
+@pytest.mark.parametrize(
+    "text, message",
+    [
+        (SCENE + 'effects = ["ao:4", "ao:8"]\n' + F5_OFF, "scenes[0].effects: effect 'ao:8': ao is already given"),
+        (SCENE + 'effects = ["shadows", "shadows"]\n' + F5_OFF, "scenes[0].effects[1] = 'shadows' is listed twice"),
+        (SCENE + "[figure5]\nscales = []\n", "figure5.scales = [] gives Figure 5 no sweep points"),
+        (SCENE + "seed = -1\n" + F5_OFF, "scenes[0].seed must be an integer from 0 to 4294967295, got -1"),
+        (SCENE + "seed = 9223372036854775807\n" + F5_OFF, "scenes[0].seed must be an integer from 0"),
+        (SCENE + '[render]\nlayouts = ["compressed", "compressed"]\n' + F5_OFF, "render.layouts[1] = 'compressed' is "),
+        (SCENE + "[render]\nembree_threads = [2, 2]\n" + F5_OFF, "render.embree_threads[1] = 2 is listed twice"),
+        (SCENE + "[figure5]\nscales = [0.5, 0.5]\n", "figure5.scales[1] = 0.5 is listed twice"),
+        (SCENE + "[accuracy]\novers = 1\n" + F5_OFF, "unknown key accuracy.overs"),
+        (SCENE + "[accuracy]\novm = 1\n" + F5_OFF, "unknown key accuracy.ovm"),
+        (SCENE + '[accuracy]\noverlaps = ["exact", "exact"]\n' + F5_OFF, "accuracy.overlaps[1] = 'exact' is listed"),
+        (SCENE + "[figure5]\nrepeats = 9223372036854775807\n", "figure5.repeats = 9223372036854775807 is more"),
+        (SCENE + "[render]\nsize = -5\n" + F5_OFF, "render.size must be positive, got -5"),
+        ('[[scenes]]\nname = "buddha"\nscale = 0.0001\n' + F5_OFF, "scenes[0].scale = 0.0001 (buddha): scale"),
+        (SCENE + '[figure5]\nscene = "thai_statue"\nscales = [0.00001]\n', "figure5.scales[0] = 1e-05 (thai_statue)"),
+    ],
+)
+def test_config_values_are_checked_before_the_run(tmp_path, capsys, text, message):
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('[run]\nname = "c"\n' + text)
+    assert main(["run", str(cfg), "--results", str(tmp_path / "r")]) == 2
+    one_line_error(capsys, "c.toml", message)
+    assert not (tmp_path / "r").exists() or not any((tmp_path / "r").iterdir())  # nothing started
+
+
+def test_the_command_line_checks_effects_and_seeds_too(tmp_path, capsys):
+    out = str(tmp_path / "f.png")
+    assert main(["render", "--scene", "single_triangle", "--size", "8", "--effects", "ao:4,ao:8", "--out", out]) == 2
+    one_line_error(capsys, "effect 'ao:8': ao is already given")
+    assert main(["scene", "watertight_sphere", "--seed", "-1", "--export", str(tmp_path / "s.ply")]) == 2
+    one_line_error(capsys, "seed must be an integer from 0")
+
+
+def test_resume_needs_a_run_id_and_its_started_record(tmp_path, capsys):
+    from harness.results import new_run
+
+    cfg = tmp_path / "c.toml"
+    cfg.write_text('[run]\nname = "c"\n' + SCENE + F5_OFF)
+    results = tmp_path / "r"
+    for bad in ("", " ", "../x", "."):
+        assert main(["run", str(cfg), "--results", str(results), "--resume", bad]) == 2
+        one_line_error(capsys, "--resume", "not a run id")
+    run = new_run("c", results)
+    assert main(["run", str(cfg), "--results", str(results), "--resume", run.run_id]) == 2
+    one_line_error(capsys, "started.json is missing")
+    (run.dir / "started.json").write_text('{"config_ha')
+    assert main(["run", str(cfg), "--results", str(results), "--resume", run.run_id]) == 2
+    one_line_error(capsys, "started.json: not readable JSON")
+    (run.dir / "started.json").write_text("[1]")
+    assert main(["run", str(cfg), "--results", str(results), "--resume", run.run_id]) == 2
+    one_line_error(capsys, "was started with another config")
+    assert sorted(p.name for p in results.iterdir()) == [run.dir.name]  # no new run started

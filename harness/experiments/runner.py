@@ -61,16 +61,26 @@ def measurements_for(artefacts) -> list[str]:
 
 
 def _check_resume(run: Run, cfg: Config) -> None:
+    """The interrupted run was started with this very config (started.json): parts of another
+    config would be finished as this one's."""
     import json
 
     started = run.dir / "started.json"
-    if started.exists():
-        old = json.loads(started.read_text())
-        if old.get("config_hash") != cfg.text_hash:
-            raise GridbenchError(
-                f"run {run.run_id} was started with another config (hash {old.get('config_hash')}, "
-                f"now {cfg.text_hash}); start a new run instead"
-            )
+    try:
+        old = json.loads(started.read_bytes())
+    except FileNotFoundError:
+        raise GridbenchError(
+            f"run {run.run_id}: {started.name} is missing, so the config it was started with is "
+            "unknown; start a new run"
+        ) from None
+    except (OSError, UnicodeDecodeError, json.JSONDecodeError) as exc:
+        raise GridbenchError(f"{started}: not readable JSON ({exc}); start a new run") from None
+    was = old.get("config_hash") if isinstance(old, dict) else None
+    if was != cfg.text_hash:
+        raise GridbenchError(
+            f"run {run.run_id} was started with another config (hash {was}, now {cfg.text_hash}); "
+            "start a new run instead"
+        )
 
 
 def device_specs(text: str) -> list[str]:
@@ -120,7 +130,7 @@ def run_config(
 
     specs = device_specs(cfg.run.device)
     if len(specs) > 1:
-        if resume:
+        if resume is not None:
             raise GridbenchError(
                 f"--resume continues one device's run: resume {resume} with --device and that "
                 f"device's name (this config names {', '.join(specs)})"
@@ -133,13 +143,16 @@ def run_config(
             f"nothing; switch one on ({', '.join(ARTEFACTS)}) or pass --only"
         )
     measurements = measurements_for(artefacts)
+    from harness.config import check_figure5
     from harness.outputs import check_folder
+
+    check_figure5(cfg.path, cfg.figure5, "figure5" in measurements)  # --only figure5 too
 
     check_folder(root, "--results")  # before the device and the scenes: a file in the way fails now
     progress = sys.stderr.isatty() if progress is None else progress
     device = Device(specs[0] or None)
-    run = resume_run(resume, root) if resume else new_run(cfg.run.name, root)
-    if resume:
+    run = resume_run(resume, root) if resume is not None else new_run(cfg.run.name, root)
+    if resume is not None:
         _check_resume(run, cfg)
     meta = {
         "run_id": run.run_id,

@@ -104,8 +104,23 @@ def _generate_standin(name: str, n: int, rng: np.random.Generator, progress) -> 
     return v.astype(np.float32), f.astype(np.uint32)
 
 
+MIN_STANDIN_TRIANGLES = 1000  # below this a stand-in's shape no longer resembles its model
+
+
 def standin_count(name: str, scale: float) -> int:
     return round(paper_triangles(name) * scale)
+
+
+def check_standin_scale(what: str, name: str, scale: float) -> int:
+    """A stand-in's triangle count at `scale`, refused below MIN_STANDIN_TRIANGLES (checked by
+    the config before a run starts, and again when the scene is made)."""
+    n = standin_count(name, scale)
+    if n < MIN_STANDIN_TRIANGLES:
+        raise GridbenchError(
+            f"{what}: scale {scale:g} gives {n} triangles; use a scale of at least "
+            f"{MIN_STANDIN_TRIANGLES / paper_triangles(name):.2g}"
+        )
+    return n
 
 
 def _load_standin(name: str, scale: float, seed: int, cache: bool, progress: bool) -> Scene:
@@ -113,12 +128,7 @@ def _load_standin(name: str, scale: float, seed: int, cache: bool, progress: boo
 
     if not (scale > 0 and np.isfinite(scale)):
         raise GridbenchError(f"scene {name}: scale must be a positive number, got {scale}")
-    n = standin_count(name, scale)
-    if n < 1000:
-        raise GridbenchError(
-            f"scene {name}: scale {scale} gives {n} triangles; use a scale of at least "
-            f"{1000 / paper_triangles(name):.2g}"
-        )
+    n = check_standin_scale(f"scene {name}", name, scale)
     from harness.limits import check_triangles
 
     check_triangles(f"scene {name}: scale {scale:g}", n)
@@ -182,9 +192,11 @@ def load_scene(
     name_or_path: str, *, scale: float = 1.0, seed: int = 0, cache: bool = True, progress: bool = False
 ) -> Scene:
     """A stand-in, hard case or mesh file by name or path; see the module doc."""
+    from harness.limits import check_seed
     from harness.scenes.files import is_mesh_path, load_mesh_file
 
     key = str(name_or_path)
+    check_seed("seed", int(seed))
     if key in STANDINS:
         return _load_standin(key, float(scale), int(seed), cache, progress)
     if key in HARD_CASES:

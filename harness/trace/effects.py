@@ -26,8 +26,12 @@ class Effects:
     @classmethod
     def parse(cls, effects) -> Effects:
         shadows, ao = False, 0
+        seen: dict[str, str] = {}
         for e in effects or ("diffuse",):
             name, _, arg = str(e).replace("=", ":").partition(":")
+            if name in seen:
+                raise GridbenchError(f"effect {e!r}: {name} is already given as {seen[name]!r}; give each effect once")
+            seen[name] = str(e)
             if name == "diffuse" and not arg:
                 continue
             if name == "shadows" and not arg:
