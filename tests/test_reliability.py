@@ -275,3 +275,82 @@ def test_resume_needs_a_run_id_and_its_started_record(tmp_path, capsys):
     assert main(["run", str(cfg), "--results", str(results), "--resume", run.run_id]) == 2
     one_line_error(capsys, "was started with another config")
     assert sorted(p.name for p in results.iterdir()) == [run.dir.name]  # no new run started
+
+
+# -- an environment that refuses writes ----------------------------------------------------------
+
+
+def test_a_scene_cache_that_is_a_file_or_refuses_writes_is_named(tmp_path, capsys, monkeypatch):
+    a_file = tmp_path / "cache"
+    a_file.write_text("x")
+    monkeypatch.setenv("GRIDBENCH_CACHE", str(a_file))
+    assert main(["scene", "buddha", "--scale", "0.002", "--export", str(tmp_path / "b.ply")]) == 2
+    one_line_error(capsys, f"GRIDBENCH_CACHE={a_file}: is a file")
+    monkeypatch.setenv("GRIDBENCH_CACHE", str(a_file / "sub"))  # under a file: no folder can be made
+    assert main(["scene", "buddha", "--scale", "0.002", "--export", str(tmp_path / "b.ply")]) == 2
+    one_line_error(capsys, "cannot write the scene cache: Not a directory")
+    import tempfile
+
+    def read_only(*args, **kwargs):
+        raise OSError(30, "Read-only file system")
+
+    monkeypatch.setenv("GRIDBENCH_CACHE", str(tmp_path / "ro"))
+    monkeypatch.setattr(tempfile, "mkstemp", read_only)  # root ignores permission bits; a read-only mount
+    assert main(["scene", "buddha", "--scale", "0.002", "--export", str(tmp_path / "b.ply")]) == 2
+    one_line_error(capsys, "GRIDBENCH_CACHE=", "cannot write the scene cache: Read-only file system")
+    assert not (tmp_path / "b.ply").exists()
+
+
+def test_a_full_disk_at_the_cache_write_is_named(tmp_path, monkeypatch):
+    import numpy as np
+
+    from harness.errors import GridbenchError
+    from harness.scenes import cache as sc
+
+    monkeypatch.setenv("GRIDBENCH_CACHE", str(tmp_path))
+
+    def full(*args, **kwargs):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(np, "savez", full)
+    with pytest.raises(GridbenchError, match=r"cannot write x\.npz: No space left on device"):
+        sc.store(tmp_path / "x.npz", np.zeros((3, 3)), np.zeros((1, 3)), {})
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_an_image_write_on_a_full_disk_says_why(tmp_path, capsys, monkeypatch):
+    """OpenImageIO fails a write to a full disk with no message; the error gives the errno text."""
+    import numpy as np
+    import OpenImageIO as oiio
+
+    from harness.trace import images
+
+    class FullDisk:  # what OpenImageIO does on a full disk: open succeeds, the write fails, no error text
+        def open(self, *args):
+            return True
+
+        def write_image(self, *args):
+            return False
+
+        def close(self):
+            return True
+
+    def no_space(fd, data):
+        raise OSError(28, "No space left on device")
+
+    monkeypatch.setattr(oiio.ImageOutput, "create", lambda *a: FullDisk())
+    monkeypatch.setattr(images.os, "write", no_space)
+    from harness.errors import GridbenchError
+
+    with pytest.raises(GridbenchError, match=r"image .*f\.exr: cannot write: No space left on device"):
+        images.write_exr(tmp_path / "f.exr", np.zeros((4, 4)), np.zeros((4, 4)))
+    assert list(tmp_path.iterdir()) == []
+
+
+def test_random_bytes_named_obj_are_not_a_valid_obj(tmp_path, capsys):
+    import numpy as np
+
+    path = tmp_path / "noise.obj"
+    path.write_bytes(np.random.default_rng(0).integers(0, 256, 3000, dtype=np.uint8).tobytes())
+    assert main(["build", "--scene", str(path)]) == 2
+    one_line_error(capsys, str(path), "binary data, not text: not a valid OBJ file")

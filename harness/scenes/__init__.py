@@ -138,6 +138,8 @@ def _load_standin(name: str, scale: float, seed: int, cache: bool, progress: boo
     if hit is not None:
         verts, faces, meta = hit
     else:
+        if cache:
+            sc.check_writable(path.parent)
         bar = None
         if progress:
             from tqdm import tqdm

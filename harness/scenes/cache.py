@@ -4,7 +4,9 @@ One uncompressed `.npz` per (generator version, name, scale, seed), so a second 
 nothing clever but reads ~24 bytes per triangle at disk speed (Lucy: 0.5 GB in a few seconds).
 Writes go to a temporary file in the same folder and are renamed into place, so a reader never
 sees half a file and two writers never corrupt each other (the last rename wins, both identical).
-A file that does not load is treated as a miss and rewritten.
+A file that does not load is treated as a miss and rewritten. A cache folder that cannot be
+written (a file in its place, a read-only mount, a full disk) is an error naming
+GRIDBENCH_CACHE and the reason, not a traceback.
 """
 
 from __future__ import annotations
@@ -17,11 +19,19 @@ from pathlib import Path
 import numpy as np
 
 from harness import ROOT
+from harness.errors import GridbenchError
 
 
 def cache_dir() -> Path:
     env = os.environ.get("GRIDBENCH_CACHE")
-    return Path(env) if env else ROOT / ".cache" / "scenes"
+    d = Path(env) if env else ROOT / ".cache" / "scenes"
+    if d.exists() and not d.is_dir():
+        raise GridbenchError(f"{_name(d)}: is a file, not a folder; point GRIDBENCH_CACHE at a folder")
+    return d
+
+
+def _name(d: Path) -> str:
+    return f"GRIDBENCH_CACHE={d}" if os.environ.get("GRIDBENCH_CACHE") else f"scene cache {d}"
 
 
 def cache_key(name: str, version: int, scale: float, seed: int) -> str:
@@ -42,14 +52,29 @@ def load_cached(path: Path) -> tuple[np.ndarray, np.ndarray, dict] | None:
         return None
 
 
+def check_writable(folder: Path) -> None:
+    """Before a scene is generated (minutes for the largest): the cache can take it."""
+    try:
+        folder.mkdir(parents=True, exist_ok=True)
+        fd, probe = tempfile.mkstemp(prefix=".probe.", dir=folder)
+        os.close(fd)
+        os.unlink(probe)
+    except OSError as exc:
+        raise GridbenchError(f"{_name(folder)}: cannot write the scene cache: {exc.strerror or exc}") from None
+
+
 def store(path: Path, vertices: np.ndarray, faces: np.ndarray, meta: dict) -> None:
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=path.stem + ".", suffix=".tmp", dir=path.parent)
+    try:
+        path.parent.mkdir(parents=True, exist_ok=True)
+        fd, tmp = tempfile.mkstemp(prefix=path.stem + ".", suffix=".tmp", dir=path.parent)
+    except OSError as exc:
+        raise GridbenchError(f"{_name(path.parent)}: cannot write the scene cache: {exc.strerror or exc}") from None
     try:
         with os.fdopen(fd, "wb") as fh:
             np.savez(fh, vertices=vertices, faces=faces, meta=np.array(json.dumps(meta)))
         os.replace(tmp, path)
-    except BaseException:
+    except OSError as exc:
+        raise GridbenchError(f"{_name(path.parent)}: cannot write {path.name}: {exc.strerror or exc}") from None
+    finally:
         if os.path.exists(tmp):
             os.unlink(tmp)
-        raise

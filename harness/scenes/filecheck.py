@@ -34,10 +34,22 @@ def _int_token(where: str, tok: str, what: str) -> int:
     return int(x)
 
 
+def _check_text_line(path: Path, n: int, raw: bytes, kind: str) -> None:
+    """A text format's line is UTF-8 without NUL bytes: binary data is not the format (trimesh
+    would guess an encoding with a module that is not installed, and say only that)."""
+    try:
+        if b"\0" in raw:
+            raise ValueError
+        raw.decode("utf-8")
+    except ValueError:
+        raise GridbenchError(f"{path}, line {n}: binary data, not text: not a valid {kind} file") from None
+
+
 def check_obj(path: Path) -> list[str]:
     dropped, first, verts = 0, None, 0
     with open(path, "rb") as fh:
         for n, raw in enumerate(fh, 1):
+            _check_text_line(path, n, raw, "OBJ")
             if raw.startswith(b"v ") or raw.startswith(b"v\t"):
                 verts += 1
                 continue

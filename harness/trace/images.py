@@ -5,6 +5,7 @@ reader never sees a partial file; a frame's PNG and EXR are renamed together or 
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -27,11 +28,32 @@ def _writer(pixels: np.ndarray, fmt, channels: list[str] | None = None):
         if out is None or not out.open(str(path), spec):
             raise GridbenchError(f"{path}: cannot write image: {oiio.geterror()}")
         ok = out.write_image(np.ascontiguousarray(pixels))
-        out.close()
+        ok = out.close() and ok
         if not ok:
-            raise GridbenchError(f"{path}: writing the image failed: {oiio.geterror()}")
+            reason = oiio.geterror()
+            if not reason:
+                _raise_disk_error(path, pixels.nbytes)
+            raise GridbenchError(f"{path}: writing the image failed: {reason or 'OpenImageIO gave no reason'}")
 
     return write
+
+
+def _raise_disk_error(path: Path, nbytes: int) -> None:
+    """OpenImageIO fails a write to a full or read-only disk without the errno: write as many
+    bytes beside the image ourselves and raise the OSError that gives (harness.outputs names the
+    target with its errno text); return if that write succeeds."""
+    probe = path.with_name(path.name + ".probe")
+    try:
+        fd = os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        try:
+            left = memoryview(bytes(min(nbytes, 1 << 26)))
+            while left:  # a short write on a nearly full disk: the next one says why
+                left = left[os.write(fd, left) :]
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+    finally:
+        probe.unlink(missing_ok=True)
 
 
 def check_image_path(path, what: str = "image", inputs=()) -> Path:
