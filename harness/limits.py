@@ -10,6 +10,13 @@ Each bound follows from something measurable and its message says which:
   --layout all` at scales 0.05 and 0.2, plus Embree's 82-112 B per triangle).
 - grid cells: rho * triangles is about the cell count, whose indices are uint32
   (harness.grids.resolution.MAX_CELLS).
+- grid references (a build's L, counted before it is allocated): about BYTES_PER_REFERENCE bytes
+  of host memory per reference at the build's peak (28 B measured as the slope of peak RSS over
+  references of `build --overlap bbox --repeat 1 --no-cpu-reference` on meshes of 600 and 1,200
+  triangles that each span the box, 1.6e6 and 7.0e6 references, compressed, uncompressed and
+  compact alike, PoCL on the 2-core Xeon VM), so references * BYTES_PER_REFERENCE must fit in this
+  machine's memory; and L (4 B per reference) must fit in one allocation of the device
+  (CL_DEVICE_MAX_MEM_ALLOC_SIZE).
 - repeats: the median of more than MAX_REPEATS timed repeats says nothing the first thousand did
   not, and a run that asks for 10^20 would never end.
 - every float is finite (`inf` is a TOML float).
@@ -24,6 +31,8 @@ from harness.errors import GridbenchError
 
 BYTES_PER_PIXEL = 200
 BYTES_PER_TRIANGLE = 600
+BYTES_PER_REFERENCE = 28
+L_BYTES_PER_REFERENCE = 4  # a uint32 triangle index
 MAX_RAYS = 2**31 - 1  # the ray index is an int in the kernels
 MAX_REPEATS = 1000
 
@@ -133,4 +142,32 @@ def check_cells(what: str, rho: float, n: int) -> None:
             f"{what} = {rho:g} with {n:,} triangles gives about {rho * n:.3g} cells, beyond the "
             f"uint32 cell index limit {MAX_CELLS:,}; the largest rho for this scene is "
             f"{MAX_CELLS / n:.4g}"
+        )
+
+
+def _size(n: float) -> str:
+    return _gib(n) if n >= 2**30 else f"{n / 2**20:.1f} MiB"
+
+
+def device_max_alloc(device) -> int:
+    """CL_DEVICE_MAX_MEM_ALLOC_SIZE of a harness.cl.Device: the largest buffer it takes."""
+    return int(device.device.max_mem_alloc_size)
+
+
+def check_references(what: str, references: int, device) -> None:
+    """A build's counted references (the total of its count pass, before L is allocated): the
+    build's peak must fit in this machine's memory and L in one device allocation."""
+    need = references * BYTES_PER_REFERENCE
+    if need > memory_bytes():
+        raise GridbenchError(
+            f"{what}: the grid counts {references:,} triangle references: at about {BYTES_PER_REFERENCE} B per "
+            f"reference the build needs {_size(need)}, beyond this machine's {_size(memory_bytes())} (at most "
+            f"{memory_bytes() // BYTES_PER_REFERENCE:,} references); lower rho, use --overlap exact or a smaller scene"
+        )
+    largest = device_max_alloc(device)
+    if references * L_BYTES_PER_REFERENCE > largest:
+        raise GridbenchError(
+            f"{what}: the grid counts {references:,} triangle references, {_size(references * L_BYTES_PER_REFERENCE)} "
+            f"of L, beyond the device's largest allocation (CL_DEVICE_MAX_MEM_ALLOC_SIZE {_size(largest)}, at most "
+            f"{largest // L_BYTES_PER_REFERENCE:,} references); lower rho, use --overlap exact or a smaller scene"
         )

@@ -354,3 +354,42 @@ def test_random_bytes_named_obj_are_not_a_valid_obj(tmp_path, capsys):
     path.write_bytes(np.random.default_rng(0).integers(0, 256, 3000, dtype=np.uint8).tobytes())
     assert main(["build", "--scene", str(path)]) == 2
     one_line_error(capsys, str(path), "binary data, not text: not a valid OBJ file")
+
+
+# -- blow-ups: a build refuses references it cannot hold, before L -------------------------------
+
+
+def _spanning(path, n):
+    """n triangles that each span the box: with --overlap bbox every one is in every cell."""
+    import numpy as np
+
+    base = np.array([[0, 0, 0], [1, 1, 0], [0, 1, 1]], float)
+    v = (base[None] + 0.01 * np.random.default_rng(0).random((n, 3, 3))).reshape(-1, 3)
+    path.write_text(
+        "".join(f"v {a:.6f} {b:.6f} {c:.6f}\n" for a, b, c in v)
+        + "".join(f"f {3 * i + 1} {3 * i + 2} {3 * i + 3}\n" for i in range(n))
+    )
+    return path
+
+
+@pytest.mark.parametrize("layout", ["compressed", "uncompressed", "two_level"])
+def test_a_build_past_memory_is_refused_before_l_naming_count_and_bound(tmp_path, capsys, monkeypatch, layout):
+    from harness import limits
+
+    mesh = _spanning(tmp_path / "span.obj", 100)  # 100 triangles in each of 343 cells: 34,300 references
+    monkeypatch.setattr(limits, "memory_bytes", lambda: 500_000)  # room for 17,857 references
+    args = ["build", "--scene", str(mesh), "--overlap", "bbox", "--layout", layout, "--repeat", "1"]
+    assert main([*args, "--no-cpu-reference"]) == 2
+    err = one_line_error(capsys, "span: the grid counts", "triangle references", "at most 17,857 references")
+    if layout != "two_level":  # its leaves count their own references
+        assert "counts 34,300 triangle references" in err
+
+
+def test_a_build_past_the_devices_largest_allocation_is_refused(tmp_path, capsys, monkeypatch):
+    from harness import limits
+
+    mesh = _spanning(tmp_path / "span.obj", 100)
+    monkeypatch.setattr(limits, "device_max_alloc", lambda device: 100_000)  # 25,000 references of L
+    assert main(["build", "--scene", str(mesh), "--overlap", "bbox", "--repeat", "1", "--no-cpu-reference"]) == 2
+    one_line_error(capsys, "counts 34,300 triangle references", "CL_DEVICE_MAX_MEM_ALLOC_SIZE", "at most 25,000")
+    assert main(["build", "--scene", str(mesh), "--repeat", "1", "--no-cpu-reference"]) == 0  # exact: fewer

@@ -14,7 +14,8 @@ own profiling events. The layout's `Layout.build` runs its stages (`build_compre
 
 FILLOFFSETS starts with the paper's capacity of 2 * nonEmpty slots and doubles it (re-running
 the stage, counted as extra launches) when first-fit needs more, so it never writes past its
-buffer. Reference totals above 2^32 - 1 are rejected before L is allocated.
+buffer. Reference totals above 2^32 - 1, or beyond this machine's memory or the device's largest
+allocation (harness.limits.check_references), are rejected before L is allocated.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ from harness.errors import GridbenchError
 from harness.grids.layouts import RANK_BLOCK_WORDS, CompressedGrid, Grid, RankGrid, UniformGrid, layout_of
 from harness.grids.overlap import overlap_eps
 from harness.grids.resolution import DEFAULT_RHO, GridGeometry
+from harness.limits import check_references
 from harness.options import OVERLAPS, ROW_ORDERS, check_choice
 from harness.scenes.mesh import Mesh
 
@@ -163,6 +165,7 @@ class BuildState:
         starts = self.dev.zeros(slots + 1)
         self.per_triangle(prog.compute_offsets, "compute_offsets", *slot_args, starts)
         nl = self.prefix_sum(prog, starts, slots + 1)
+        check_references(self.dmesh.mesh.name, nl, self.dev)  # before L: a blow-up is refused, not swapped
         L = self.dev.buffer(4 * nl)
         self.per_triangle(prog.insert_indices, "insert_indices", *slot_args, starts, L)
         return starts, L, nl

@@ -18,6 +18,7 @@ from harness.grids import build as grid_build
 from harness.grids.build import BuildState, _program, rank_stages, tri_wg
 from harness.grids.layouts import RANK_BLOCK_WORDS
 from harness.grids.two_level import TwoLevelGrid, density_factors
+from harness.limits import check_references
 
 GP_FLOATS = 12  # kernels/grid_params.h: one build parameter block per sub-grid
 LEAF_STAGES = (
@@ -108,6 +109,7 @@ def build_two_level(b: BuildState, rho_leaf: float, block_words: int = RANK_BLOC
     LC = dev.zeros(leaf_non_empty + 1)
     leaves.launch("leaf_compute_offsets", prog.leaf_compute_offsets, LD, LR, LC)
     nl = b.prefix_sum(prog, LC, leaf_non_empty + 1, "leaf_prefix_sum")
+    check_references(b.dmesh.mesh.name, nl, dev)
     L = dev.buffer(4 * nl)
     leaves.launch("leaf_insert_indices", prog.leaf_insert_indices, LD, LR, top.L, LC, L)
     return TwoLevelGrid(
