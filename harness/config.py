@@ -156,6 +156,17 @@ POSITIVE = {
     "accuracy.frames",
     "accuracy.crack_directions",
 }
+# Lists that must name at least one value: an empty one measures nothing in silence (no frames
+# of any layout, no accuracy variant, no Embree thread count to take the largest of).
+NON_EMPTY = {
+    "render.layouts",
+    "render.embree_threads",
+    "render.slice_packets",
+    "render.slice_culls",
+    "accuracy.intersections",
+    "accuracy.traversals",
+    "accuracy.overlaps",
+}
 # Upper bounds (harness.limits says where each comes from); every float must also be finite.
 BOUNDS = {
     "run.repeats": limits.check_repeats,
@@ -222,6 +233,8 @@ def _section(where: str, prefix: str, cls: type[_Section], table) -> _Section:
                 BOUNDS[rule](f"{where}: {at}", item)
         if isinstance(v, tuple):
             _check_unique(where, key, v)
+            if rule in NON_EMPTY and not v:
+                raise GridbenchError(f"{where}: {key} = [] names nothing to measure; list at least one value")
         values[name] = v
     try:
         return cls(**values)

@@ -236,6 +236,8 @@ F5_OFF = "[experiments]\nfigure5 = false\n"
         (SCENE + '[accuracy]\noverlaps = ["exact", "exact"]\n' + F5_OFF, "accuracy.overlaps[1] = 'exact' is listed"),
         (SCENE + "[figure5]\nrepeats = 9223372036854775807\n", "figure5.repeats = 9223372036854775807 is more"),
         (SCENE + "[render]\nsize = -5\n" + F5_OFF, "render.size must be positive, got -5"),
+        (SCENE + "[render]\nlayouts = []\n" + F5_OFF, "render.layouts = [] names nothing to measure"),
+        (SCENE + "[accuracy]\ntraversals = []\n" + F5_OFF, "accuracy.traversals = [] names nothing"),
         ('[[scenes]]\nname = "buddha"\nscale = 0.0001\n' + F5_OFF, "scenes[0].scale = 0.0001 (buddha): scale"),
         (SCENE + '[figure5]\nscene = "thai_statue"\nscales = [0.00001]\n', "figure5.scales[0] = 1e-05 (thai_statue)"),
     ],
