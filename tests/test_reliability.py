@@ -395,3 +395,12 @@ def test_a_build_past_the_devices_largest_allocation_is_refused(tmp_path, capsys
     assert main(["build", "--scene", str(mesh), "--overlap", "bbox", "--repeat", "1", "--no-cpu-reference"]) == 2
     one_line_error(capsys, "counts 34,300 triangle references", "CL_DEVICE_MAX_MEM_ALLOC_SIZE", "at most 25,000")
     assert main(["build", "--scene", str(mesh), "--repeat", "1", "--no-cpu-reference"]) == 0  # exact: fewer
+
+
+@pytest.mark.parametrize("data", [b"hello", b"", b"\x93NUMPY"])
+def test_a_rays_file_that_is_not_npz_says_so(tmp_path, capsys, data):
+    rays = tmp_path / "r.npz"
+    rays.write_bytes(data)
+    assert _trace(rays, tmp_path / "h.npz") == 2
+    err = one_line_error(capsys, str(rays), "not an .npz file")
+    assert "pickle" not in err

@@ -100,6 +100,15 @@ def load_rays(path) -> Rays:
     """rays.npz: origins, directions (N x 3), optional tmin, tmax (N or scalar)."""
     path = Path(path)
     try:
+        with open(path, "rb") as fh:
+            magic = fh.read(4)
+    except FileNotFoundError:
+        raise GridbenchError(f"{path}: no such file") from None
+    except OSError as exc:
+        raise GridbenchError(f"{path}: cannot read: {exc.strerror}") from None
+    if magic != b"PK\x03\x04":  # np.load would take other bytes for a pickle and say so
+        raise GridbenchError(f"{path}: not an .npz file (a zip archive of arrays, as numpy.savez writes)")
+    try:
         with np.load(path, allow_pickle=False) as z:
             data = {k: z[k] for k in z.files}
     except FileNotFoundError:
