@@ -171,3 +171,38 @@ def check_references(what: str, references: int, device) -> None:
             f"of L, beyond the device's largest allocation (CL_DEVICE_MAX_MEM_ALLOC_SIZE {_size(largest)}, at most "
             f"{largest // L_BYTES_PER_REFERENCE:,} references); lower rho, use --overlap exact or a smaller scene"
         )
+
+
+# The overlap iterator (kernels/common.h) visits every cell of a triangle's bounding box in each of
+# the build's three per-triangle stages, so a build's time goes with these candidate cells, not
+# with its references. The paper's stand-ins have 5 to 9 per triangle; triangles whose boxes span
+# the grid (stacked copies of one large triangle) have as many as the grid has cells.
+CANDIDATES_PER_TRIANGLE_WARN = 100
+CANDIDATES_WARN = 10**6
+_warned: set[tuple[int, tuple[int, int, int]]] = set()
+
+
+def candidate_cells(vertices, faces, geom) -> int:
+    """Cells in the triangles' bounding boxes, summed: what the build's overlap loops visit."""
+    import numpy as np
+
+    tri = np.asarray(vertices, np.float32)[np.asarray(faces)]
+    lo, hi = geom.cell_coords(tri.min(axis=1)), geom.cell_coords(tri.max(axis=1))
+    return int(np.prod(hi - lo + 1, axis=1, dtype=np.int64).sum())
+
+
+def warn_candidate_cost(mesh, geom, key: int) -> None:
+    """Before a build (once per uploaded mesh `key` and grid): say when its triangles' bounding
+    boxes hold far more cells than a scene's usually do, since the build's time goes with them."""
+    from harness.errors import warn
+
+    if (key, tuple(geom.res)) in _warned:
+        return
+    _warned.add((key, tuple(geom.res)))
+    n = candidate_cells(mesh.vertices, mesh.faces, geom)
+    if n > CANDIDATES_WARN and n > CANDIDATES_PER_TRIANGLE_WARN * mesh.n_triangles:
+        warn(
+            f"{mesh.name}: the build visits {n:,} candidate cells ({n / mesh.n_triangles:,.0f} per triangle: "
+            f"bounding boxes that span much of the {geom.cells:,}-cell grid) in each of its three per-triangle "
+            "stages; its time goes with that count, not with the references"
+        )

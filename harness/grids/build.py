@@ -30,7 +30,7 @@ from harness.errors import GridbenchError
 from harness.grids.layouts import RANK_BLOCK_WORDS, CompressedGrid, Grid, RankGrid, UniformGrid, layout_of
 from harness.grids.overlap import overlap_eps
 from harness.grids.resolution import DEFAULT_RHO, GridGeometry
-from harness.limits import check_references
+from harness.limits import check_references, warn_candidate_cost
 from harness.options import OVERLAPS, ROW_ORDERS, check_choice
 from harness.scenes.mesh import Mesh
 
@@ -404,6 +404,7 @@ def build_grid(
     check_choice("row order", row_order, ROW_ORDERS)
     dmesh = mesh if isinstance(mesh, DeviceMesh) else DeviceMesh(device, mesh)
     geom = geometry or kind.geometry(dmesh.mesh.vertices, dmesh.mesh.n_triangles, rho)
+    warn_candidate_cost(dmesh.mesh, geom, id(dmesh))
     state = BuildState(dmesh, geom, overlap)
     grid = kind.build(state, row_order)
     return BuildResult(grid, state.times.seconds(), state.times.launches())
