@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from harness.cli import main
+from harness.errors import GridbenchError
 from harness.perf import ab as perf_ab
 from harness.perf import history as perf_history
 from harness.perf.baseline import save_baseline
@@ -209,8 +210,9 @@ def test_history_appends_once_per_run_and_keys_by_testbed(tmp_path):
     assert [e["run_id"] for e in mine] == [a.name]
     assert mine[0]["metrics"]["build/lucy/compressed/build_total_s"]["n"] == 8
     with open(path, "a") as f:
-        f.write('{"torn')  # an interrupted append
-    assert len(perf_history.load(path)) == 2
+        f.write('{"torn')  # an interrupted append: named, not skipped (the next append would glue onto it)
+    with pytest.raises(GridbenchError, match=r"history.jsonl, line 3: .*a torn last line"):
+        perf_history.load(path)
 
 
 def test_report_draws_history_of_this_testbed(tmp_path):
