@@ -186,9 +186,16 @@ def candidate_cells(vertices, faces, geom) -> int:
     """Cells in the triangles' bounding boxes, summed: what the build's overlap loops visit."""
     import numpy as np
 
-    tri = np.asarray(vertices, np.float32)[np.asarray(faces)]
-    lo, hi = geom.cell_coords(tri.min(axis=1)), geom.cell_coords(tri.max(axis=1))
-    return int(np.prod(hi - lo + 1, axis=1, dtype=np.int64).sum())
+    v, f = np.asarray(vertices, np.float32), np.asarray(faces)
+    count = np.ones(len(f), np.int64)
+    for axis in range(3):  # one axis at a time: a few bytes per triangle at peak, not the corners' 36
+        corners = [v[f[:, k], axis] for k in range(3)]
+        lo, hi = np.minimum(np.minimum(*corners[:2]), corners[2]), np.maximum(np.maximum(*corners[:2]), corners[2])
+        cells = [
+            np.clip(np.floor((x - geom.lo[axis]) * geom.inv_cell_size[axis]), 0, geom.res[axis] - 1) for x in (lo, hi)
+        ]
+        count *= (cells[1] - cells[0] + 1).astype(np.int64)
+    return int(count.sum())
 
 
 def warn_candidate_cost(mesh, geom, key: int) -> None:
