@@ -417,3 +417,14 @@ def test_a_build_whose_boxes_span_the_grid_says_what_it_will_visit(tmp_path, cap
     assert err.count("warning: stacked: the build visits 1,098,500 candidate cells (2,197 per triangle") == 1, err
     assert main(["build", "--scene", "watertight_sphere", "--repeat", "1", "--no-cpu-reference"]) == 0
     assert "candidate cells" not in capsys.readouterr().err
+
+
+def test_history_file_may_not_be_the_runs_file_or_a_fifo(tmp_path, capsys):
+    run = _finished(tmp_path / "results", "one", [("references", 1000, "count")])
+    before = (run / "results.csv").read_bytes()
+    assert main(["history", "append", str(run), "--file", str(run / "results.csv")]) == 2
+    one_line_error(capsys, "history file", "same file as the run's")
+    assert (run / "results.csv").read_bytes() == before
+    os.mkfifo(tmp_path / "h.jsonl")
+    assert main(["history", "append", str(run), "--file", str(tmp_path / "h.jsonl")]) == 2  # not a blocked read
+    one_line_error(capsys, "history file", "not a regular file")

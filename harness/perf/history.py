@@ -103,7 +103,11 @@ def load(path: Path = HISTORY) -> list[dict]:
 
 def append(run_dir: Path, path: Path | None = None) -> tuple[Path, bool]:
     """Append the run to the history file; returns (file, whether it was added)."""
+    from harness.outputs import check_output
+
     path = Path(path) if path else history_path(run_dir)
+    run_files = [("the run's", Path(run_dir) / f) for f in ("results.csv", "meta.json")]
+    check_output(path, "history file", run_files)  # a regular file (a FIFO would block the read), not the run's
     e = entry(run_dir)
     if any(old.get("run_id") == e["run_id"] and old.get("finished") == e["finished"] for old in load(path)):
         return path, False
