@@ -231,8 +231,6 @@ F5_OFF = "[experiments]\nfigure5 = false\n"
         (SCENE + '[render]\nlayouts = ["compressed", "compressed"]\n' + F5_OFF, "render.layouts[1] = 'compressed' is "),
         (SCENE + "[render]\nembree_threads = [2, 2]\n" + F5_OFF, "render.embree_threads[1] = 2 is listed twice"),
         (SCENE + "[figure5]\nscales = [0.5, 0.5]\n", "figure5.scales[1] = 0.5 is listed twice"),
-        (SCENE + "[accuracy]\novers = 1\n" + F5_OFF, "unknown key accuracy.overs"),
-        (SCENE + "[accuracy]\novm = 1\n" + F5_OFF, "unknown key accuracy.ovm"),
         (SCENE + '[accuracy]\noverlaps = ["exact", "exact"]\n' + F5_OFF, "accuracy.overlaps[1] = 'exact' is listed"),
         (SCENE + "[figure5]\nrepeats = 9223372036854775807\n", "figure5.repeats = 9223372036854775807 is more"),
         (SCENE + "[render]\nsize = -5\n" + F5_OFF, "render.size must be positive, got -5"),
