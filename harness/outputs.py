@@ -42,7 +42,7 @@ def _same_file(out: Path, inp: Path) -> bool:
     return (a.st_dev, a.st_ino) == (b.st_dev, b.st_ino)
 
 
-def check_not_an_input(path, what: str, inputs: Iterable[tuple[str, object]]) -> None:
+def check_not_an_input(path, what: str, inputs: Iterable[tuple[str, str | os.PathLike | None]]) -> None:
     """GridbenchError if the output `path` is one of the command's inputs, given as (flag, path)
     pairs; an input that is not an existing file (a scene name) is skipped."""
     out = Path(path)
@@ -53,7 +53,7 @@ def check_not_an_input(path, what: str, inputs: Iterable[tuple[str, object]]) ->
             raise GridbenchError(f"{what} {out}: is the same file as {flag} {inp}; writing it would destroy the input")
 
 
-def check_output(path, what: str = "output", inputs: Iterable[tuple[str, object]] = ()) -> Path:
+def check_output(path, what: str = "output", inputs: Iterable[tuple[str, str | os.PathLike | None]] = ()) -> Path:
     """`path` as a Path if a file can be written there now; otherwise GridbenchError naming it.
 
     The folder must exist (nothing is created behind the user's back), the path must be new or a
