@@ -10,6 +10,13 @@ Each bound follows from something measurable and its message says which:
   --layout all` at scales 0.05 and 0.2, plus Embree's 82-112 B per triangle).
 - grid cells: rho * triangles is about the cell count, whose indices are uint32
   (harness.grids.resolution.MAX_CELLS).
+- grid references (a build's L, counted before it is allocated): about BYTES_PER_REFERENCE bytes
+  of host memory per reference at the build's peak (28 B measured as the slope of peak RSS over
+  references of `build --overlap bbox --repeat 1 --no-cpu-reference` on meshes of 600 and 1,200
+  triangles that each span the box, 1.6e6 and 7.0e6 references, compressed, uncompressed and
+  compact alike, PoCL on the 2-core Xeon VM), so references * BYTES_PER_REFERENCE must fit in this
+  machine's memory; and L (4 B per reference) must fit in one allocation of the device
+  (CL_DEVICE_MAX_MEM_ALLOC_SIZE).
 - repeats: the median of more than MAX_REPEATS timed repeats says nothing the first thousand did
   not, and a run that asks for 10^20 would never end.
 - every float is finite (`inf` is a TOML float).
@@ -24,6 +31,8 @@ from harness.errors import GridbenchError
 
 BYTES_PER_PIXEL = 200
 BYTES_PER_TRIANGLE = 600
+BYTES_PER_REFERENCE = 28
+L_BYTES_PER_REFERENCE = 4  # a uint32 triangle index
 MAX_RAYS = 2**31 - 1  # the ray index is an int in the kernels
 MAX_REPEATS = 1000
 
@@ -96,6 +105,15 @@ def check_budget(what: str, seconds: float) -> float:
 MAX_THREADS = 1024
 
 
+MAX_SEED = 2**32 - 1  # the generators' seeds (numpy's SeedSequence takes non-negative ints; 32 bits is every seed used)
+
+
+def check_seed(what: str, seed: int) -> int:
+    if not 0 <= seed <= MAX_SEED:
+        raise GridbenchError(f"{what} must be an integer from 0 to {MAX_SEED}, got {seed}")
+    return seed
+
+
 def check_threads(what: str, n: int) -> int:
     if n > MAX_THREADS:
         raise GridbenchError(f"{what} = {n} threads is more than {MAX_THREADS}")
@@ -124,4 +142,74 @@ def check_cells(what: str, rho: float, n: int) -> None:
             f"{what} = {rho:g} with {n:,} triangles gives about {rho * n:.3g} cells, beyond the "
             f"uint32 cell index limit {MAX_CELLS:,}; the largest rho for this scene is "
             f"{MAX_CELLS / n:.4g}"
+        )
+
+
+def _size(n: float) -> str:
+    return _gib(n) if n >= 2**30 else f"{n / 2**20:.1f} MiB"
+
+
+def device_max_alloc(device) -> int:
+    """CL_DEVICE_MAX_MEM_ALLOC_SIZE of a harness.cl.Device: the largest buffer it takes."""
+    return int(device.device.max_mem_alloc_size)
+
+
+def check_references(what: str, references: int, device) -> None:
+    """A build's counted references (the total of its count pass, before L is allocated): the
+    build's peak must fit in this machine's memory and L in one device allocation."""
+    need = references * BYTES_PER_REFERENCE
+    if need > memory_bytes():
+        raise GridbenchError(
+            f"{what}: the grid counts {references:,} triangle references: at about {BYTES_PER_REFERENCE} B per "
+            f"reference the build needs {_size(need)}, beyond this machine's {_size(memory_bytes())} (at most "
+            f"{memory_bytes() // BYTES_PER_REFERENCE:,} references); lower rho, use --overlap exact or a smaller scene"
+        )
+    largest = device_max_alloc(device)
+    if references * L_BYTES_PER_REFERENCE > largest:
+        raise GridbenchError(
+            f"{what}: the grid counts {references:,} triangle references, {_size(references * L_BYTES_PER_REFERENCE)} "
+            f"of L, beyond the device's largest allocation (CL_DEVICE_MAX_MEM_ALLOC_SIZE {_size(largest)}, at most "
+            f"{largest // L_BYTES_PER_REFERENCE:,} references); lower rho, use --overlap exact or a smaller scene"
+        )
+
+
+# The overlap iterator (kernels/common.h) visits every cell of a triangle's bounding box in each of
+# the build's three per-triangle stages, so a build's time goes with these candidate cells, not
+# with its references. The paper's stand-ins have 5 to 9 per triangle; triangles whose boxes span
+# the grid (stacked copies of one large triangle) have as many as the grid has cells.
+CANDIDATES_PER_TRIANGLE_WARN = 100
+CANDIDATES_WARN = 10**6
+_warned: set[tuple[int, tuple[int, int, int]]] = set()
+
+
+def candidate_cells(vertices, faces, geom) -> int:
+    """Cells in the triangles' bounding boxes, summed: what the build's overlap loops visit."""
+    import numpy as np
+
+    v, f = np.asarray(vertices, np.float32), np.asarray(faces)
+    count = np.ones(len(f), np.int64)
+    for axis in range(3):  # one axis at a time: a few bytes per triangle at peak, not the corners' 36
+        corners = [v[f[:, k], axis] for k in range(3)]
+        lo, hi = np.minimum(np.minimum(*corners[:2]), corners[2]), np.maximum(np.maximum(*corners[:2]), corners[2])
+        cells = [
+            np.clip(np.floor((x - geom.lo[axis]) * geom.inv_cell_size[axis]), 0, geom.res[axis] - 1) for x in (lo, hi)
+        ]
+        count *= (cells[1] - cells[0] + 1).astype(np.int64)
+    return int(count.sum())
+
+
+def warn_candidate_cost(mesh, geom, key: int) -> None:
+    """Before a build (once per uploaded mesh `key` and grid): say when its triangles' bounding
+    boxes hold far more cells than a scene's usually do, since the build's time goes with them."""
+    from harness.errors import warn
+
+    if (key, tuple(geom.res)) in _warned:
+        return
+    _warned.add((key, tuple(geom.res)))
+    n = candidate_cells(mesh.vertices, mesh.faces, geom)
+    if n > CANDIDATES_WARN and n > CANDIDATES_PER_TRIANGLE_WARN * mesh.n_triangles:
+        warn(
+            f"{mesh.name}: the build visits {n:,} candidate cells ({n / mesh.n_triangles:,.0f} per triangle: "
+            f"bounding boxes that span much of the {geom.cells:,}-cell grid) in each of its three per-triangle "
+            "stages; its time goes with that count, not with the references"
         )

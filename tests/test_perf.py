@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from harness.cli import main
+from harness.errors import GridbenchError
 from harness.perf import ab as perf_ab
 from harness.perf import history as perf_history
 from harness.perf.baseline import save_baseline
@@ -64,6 +65,16 @@ def make_run(
     return run.finish({"run_id": run.run_id, "testbed": testbed, "versions": versions, "config_path": "configs/t.toml"})
 
 
+def rewrite_results(run, text: str) -> None:
+    """A finished run's results.csv replaced, and resealed as if the runner had written it (a
+    changed file is otherwise refused: harness.results.load_run)."""
+    from harness.results import DIGEST, results_digest
+
+    (run / "results.csv").write_text(text)
+    meta = json.loads((run / "meta.json").read_text())
+    (run / "meta.json").write_text(json.dumps(dict(meta, **{DIGEST: results_digest(run / "results.csv")})))
+
+
 def status(c, name):
     return next(v for v in c.verdicts if v.name == name)
 
@@ -101,7 +112,7 @@ def test_lower_agreement_fails_and_unknown_direction_change_fails(tmp_path):
     assert status(c, "render/lucy/compressed/agreement").status == "REGRESSION"
     new = make_run(tmp_path)
     df_path = new / "results.csv"
-    df_path.write_text(df_path.read_text().replace("triangles,500.0", "triangles,501.0"))
+    rewrite_results(new, df_path.read_text().replace("triangles,500.0", "triangles,501.0"))
     assert status(compare_runs(base, new), "build/lucy/compressed/triangles").status == "CHANGED"
 
 
@@ -199,8 +210,9 @@ def test_history_appends_once_per_run_and_keys_by_testbed(tmp_path):
     assert [e["run_id"] for e in mine] == [a.name]
     assert mine[0]["metrics"]["build/lucy/compressed/build_total_s"]["n"] == 8
     with open(path, "a") as f:
-        f.write('{"torn')  # an interrupted append
-    assert len(perf_history.load(path)) == 2
+        f.write('{"torn')  # an interrupted append: named, not skipped (the next append would glue onto it)
+    with pytest.raises(GridbenchError, match=r"history.jsonl, line 3: .*a torn last line"):
+        perf_history.load(path)
 
 
 def test_report_draws_history_of_this_testbed(tmp_path):
@@ -237,12 +249,13 @@ def test_stage_timings_are_shown_not_gated(tmp_path):
             row("build", "lucy", "compressed", "stage_fill_offsets_s", 0.01 * factor * (1 + 0.01 * i), "s", i)
             for i in range(8)
         ]
-        p.write_text(
+        rewrite_results(
+            run,
             p.read_text()
             + "".join(
                 f"{r['experiment']},{r['scene']},{r['variant']},{r['metric']},{r['value']},{r['unit']},{r['repeat']}\n"
                 for r in rows
-            )
+            ),
         )
     c = compare_runs(base, new)
     v = status(c, "build/lucy/compressed/stage_fill_offsets_s")

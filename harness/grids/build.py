@@ -15,6 +15,7 @@ from harness.cl import Device
 from harness.grids.layouts import Grid, layout_of
 from harness.grids.resolution import DEFAULT_RHO, GridGeometry
 from harness.grids.stages import BuildState, DeviceMesh
+from harness.limits import warn_candidate_cost
 from harness.options import OVERLAPS, ROW_ORDERS, check_choice
 from harness.scenes.mesh import Mesh
 
@@ -47,6 +48,7 @@ def build_grid(
     check_choice("row order", row_order, ROW_ORDERS)
     dmesh = mesh if isinstance(mesh, DeviceMesh) else DeviceMesh(device, mesh)
     geom = geometry or kind.geometry(dmesh.mesh.vertices, dmesh.mesh.n_triangles, rho)
+    warn_candidate_cost(dmesh.mesh, geom, id(dmesh))
     state = BuildState(dmesh, geom, overlap)
     grid = kind.build(state, row_order)
     return BuildResult(grid, state.times.seconds(), state.times.launches())

@@ -16,6 +16,7 @@ from harness.cl import Device, Kernels, StageTimes
 from harness.errors import GridbenchError
 from harness.grids.overlap import overlap_eps
 from harness.grids.resolution import GridGeometry
+from harness.limits import check_references
 from harness.scenes.mesh import Mesh
 
 TRI_WG = (
@@ -145,6 +146,7 @@ class BuildState:
         starts = self.dev.zeros(slots + 1)
         self.per_triangle(prog.compute_offsets, "compute_offsets", *slot_args, starts)
         nl = self.prefix_sum(prog, starts, slots + 1)
+        check_references(self.dmesh.mesh.name, nl, self.dev)  # before L: a blow-up is refused, not swapped
         L = self.dev.buffer(4 * nl)
         self.per_triangle(prog.insert_indices, "insert_indices", *slot_args, starts, L)
         return starts, L, nl

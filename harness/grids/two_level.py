@@ -426,6 +426,7 @@ class LeafStages:
 def build_two_level_on_device(b: BuildState, rho_leaf: float, block_words: int = RANK_BLOCK_WORDS) -> TwoLevelGrid:
     """The two-level grid on the device: the rank build on the top geometry, then the leaf stages."""
     from harness.grids.stages import program, tri_wg
+    from harness.limits import check_references
 
     dev, geom = b.dev, b.geom
     top = rank_stages(b, block_words)
@@ -481,6 +482,7 @@ def build_two_level_on_device(b: BuildState, rho_leaf: float, block_words: int =
     LC = dev.zeros(leaf_non_empty + 1)
     leaves.launch("leaf_compute_offsets", prog.leaf_compute_offsets, LD, LR, LC)
     nl = b.prefix_sum(prog, LC, leaf_non_empty + 1, "leaf_prefix_sum")
+    check_references(b.dmesh.mesh.name, nl, dev)
     L = dev.buffer(4 * nl)
     leaves.launch("leaf_insert_indices", prog.leaf_insert_indices, LD, LR, top.L, LC, L)
     return TwoLevelGrid(

@@ -242,10 +242,10 @@ def device_columns(d: RunData, s: str, fastest: str | None) -> list[str]:
     ours, small = smallest_of_ours(d, s), smallest_peer(d, s)
     return [
         num(device_per_triangle(d, s, "compressed"), 3, "B"),
-        esc(ours or MISSING),
+        esc(ours) if ours else MISSING,
         num(device_per_triangle(d, s, ours), 3, "B"),
         num(device_per_triangle(d, s, fastest), 3, "B"),
-        esc(small.removeprefix("embree-") if small else MISSING),
+        esc(small.removeprefix("embree-")) if small else MISSING,
         num(device_per_triangle(d, s, small), 3, "B"),
     ]
 

@@ -7,6 +7,7 @@ Where OpenImageIO is absent (an optional part, harness.optional), PNGs are writt
 
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import numpy as np
@@ -29,18 +30,40 @@ def _writer(pixels: np.ndarray, fmt, channels: list[str] | None = None):
         if out is None or not out.open(str(path), spec):
             raise GridbenchError(f"{path}: cannot write image: {oiio.geterror()}")
         ok = out.write_image(np.ascontiguousarray(pixels))
-        out.close()
+        ok = out.close() and ok
         if not ok:
-            raise GridbenchError(f"{path}: writing the image failed: {oiio.geterror()}")
+            reason = oiio.geterror()
+            if not reason:
+                _raise_disk_error(path, pixels.nbytes)
+            raise GridbenchError(f"{path}: writing the image failed: {reason or 'OpenImageIO gave no reason'}")
 
     return write
 
 
-def check_image_path(path, what: str = "image") -> Path:
-    """Before the work: the path is writable and OpenImageIO has a writer for its suffix."""
+def _raise_disk_error(path: Path, nbytes: int) -> None:
+    """OpenImageIO fails a write to a full or read-only disk without the errno: write as many
+    bytes beside the image ourselves and raise the OSError that gives (harness.outputs names the
+    target with its errno text); return if that write succeeds."""
+    probe = path.with_name(path.name + ".probe")
+    try:
+        fd = os.open(probe, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o644)
+        try:
+            left = memoryview(bytes(min(nbytes, 1 << 26)))
+            while left:  # a short write on a nearly full disk: the next one says why
+                left = left[os.write(fd, left) :]
+            os.fsync(fd)
+        finally:
+            os.close(fd)
+    finally:
+        probe.unlink(missing_ok=True)
+
+
+def check_image_path(path, what: str = "image", inputs=()) -> Path:
+    """Before the work: the path is writable, none of `inputs` (harness.outputs.check_output),
+    and OpenImageIO has a writer for its suffix."""
     import OpenImageIO as oiio
 
-    p = check_output(path, what)
+    p = check_output(path, what, inputs)
     if not p.suffix or oiio.ImageOutput.create(str(p)) is None:
         oiio.geterror()  # clear it
         raise GridbenchError(f"{what} {p}: no image format for suffix {p.suffix or '(none)'!r}; use .png or .exr")
