@@ -18,6 +18,7 @@ from tqdm import tqdm
 
 from harness.config import ARTEFACTS, Config
 from harness.errors import GridbenchError
+from harness.experiments import warmup
 from harness.optional import absent_parts
 from harness.perf.identity import versions
 from harness.results import RESULTS, Run, new_run, resume_run, write_json
@@ -161,6 +162,9 @@ def run_config(
     modules = {m: importlib.import_module(MODULES[m]) for m in measurements}
     per_scene = [m for m in measurements if m in PER_SCENE]
     figure1_scene = modules["figure1"].figure1_scene(cfg) if "figure1" in modules else None
+    if warmup.wanted(device):  # every program compiled on all cores before the first scene
+        jobs, grid = warmup.jobs_for(cfg, measurements), cfg.grid
+        run.timed("warmup/kernels", warmup.warm_kernels, device, specs[0] or None, jobs, grid.rho, grid.row_order)
     for entry in tqdm(cfg.scenes, desc="scenes", disable=not progress):
         todo = [m for m in per_scene if not run.has_part(m, entry.name)]
         if entry.name == figure1_scene and not run.has_part("figure1", entry.name):
