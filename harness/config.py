@@ -60,7 +60,7 @@ class GridSection:
 class RenderSection:
     size: int = 1024
     layouts: tuple[str, ...] = options.LAYOUTS
-    embree_threads: tuple[int, ...] = (1, 2)  # the embreex oracle's threads (the largest is used)
+    embree_threads: tuple[int, ...] = (1, 2)  # threads of the agreement reference's trace (the largest is used)
     # The C++ Embree peer's modes (harness.trace.peer): the fastest on each scene is the speed peer.
     embree_modes: tuple[str, ...] = ("1i-robust-medium", "16c-robust-medium", "1i-fast-medium", "16c-fast-medium")
     skip: tuple[int, ...] = ()  # block edges of extra compressed and rank frames with empty-space skipping

@@ -15,9 +15,11 @@ warm-up, its BVH build and Embree's own memory count); Embree has no shading ste
 the trace alone and `trace_s` is the like-for-like comparison. The fastest mode (lowest median) is
 then traced right after each of our timed frames: `peer_trace_s` and `peer_ratio` (its time over
 ours, so above 1 means faster than the fastest Embree) are paired per frame, because this
-machine's speed drifts within minutes and paired runs see the same drift. The embreex oracle
-traces the rays once, for the agreement rows. A run without the peer or the oracle
-(harness.optional, GRIDBENCH_OPTIONAL=skip) leaves out the rows that need it.
+machine's speed drifts within minutes and paired runs see the same drift. Embree in the embreex
+oracle's configuration (robust, one ray per query, `REFERENCE_MODE`) traces the rays once, for the
+agreement rows, in the peer's scene of that mode (through embreex where the C++ peer is absent). A
+run without the peer or the oracle (harness.optional, GRIDBENCH_OPTIONAL=skip) leaves out the rows
+that need it.
 """
 
 from __future__ import annotations
@@ -229,16 +231,33 @@ def _peer_rows(ctx, scene, rays):
     return out, best, peers
 
 
+REFERENCE_MODE = "1i-robust-medium"  # the embreex oracle's: rtcIntersect1, robust, Embree's default BVH
+
+
+def reference_hits(peers, rays, threads: int):
+    """The hits the agreement rows compare with: Embree in the embreex oracle's configuration
+    (`REFERENCE_MODE`; the same libembree4, so the same hits bit for bit), traced from C++ in the
+    peer's committed scene of that mode, which the configured modes have usually built already: a
+    second upload and BVH build of the same scene through embreex would give the same result."""
+    from harness.trace.peer import PeerMode
+
+    mode = PeerMode.parse(REFERENCE_MODE)
+    return peers.scene(mode).run(mode, rays, threads)
+
+
 def measure(ctx, scene) -> list[dict]:
-    from harness.trace.oracle import EmbreeOracle
     from harness.trace.rays import camera_rays
 
     cfg, name = ctx.config, scene.name
     rays, order = camera_rays(scene.camera, cfg.render.size, cfg.render.size)  # the Renderer's rays and order
     out, best, peers = _peer_rows(ctx, scene, rays) if uses(ctx, "peer") else ([], None, None)
-    reference = None
-    if uses(ctx, "oracle"):
-        reference = EmbreeOracle(scene.mesh).trace(rays, threads=max(cfg.render.embree_threads))
+    reference, threads = None, max(cfg.render.embree_threads)
+    if peers is not None:
+        reference = reference_hits(peers, rays, threads)
+    elif uses(ctx, "oracle"):
+        from harness.trace.oracle import EmbreeOracle
+
+        reference = EmbreeOracle(scene.mesh).trace(rays, threads=threads)
     grids = grids_for(ctx, scene)
     occlusion = _FastestOcclusion(peers, best, name, cfg.run.frames) if peers is not None else None
     # One upload of the triangles for every variant and of each grid for the variants that trace

@@ -4,7 +4,7 @@ The measurement is the render experiment's (`harness.experiments.frames`), on a 
 made from the flags: per stand-in, `--size`² primary rays with the scene's effects (diffuse, as in
 the paper), each layout and the variants of `frames.variants` (the compressed and rank grids with
 empty-space skipping, `--skip`, and by the slice walk, `--slices`, `--slice-packets`,
-`--slice-culls`), one warm-up frame checked against the embreex oracle, then `--frames` (>= 5)
+`--slice-culls`), one warm-up frame checked against Embree (the oracle's robust one-ray mode), then `--frames` (>= 5)
 timed frames, each paired with a trace of the fastest Embree mode of `--embree-modes` (the C++
 peer, all cores; default all 30). So the variant names, the timing loop and the ratio ours /
 fastest Embree (the median of the paired per-frame ratios) are the report's. The benchmark adds
