@@ -79,6 +79,7 @@ def test_every_measurement_has_warm_up_jobs():
     assert set(warmup.JOBS) == set(MODULES)
 
 
+@pytest.mark.slow  # cold compiles in a cache of its own; test_reproduce's run goes through the pool too
 def test_the_pool_fills_a_cold_kernel_cache(tmp_path, monkeypatch):
     """Jobs run in spawned processes that inherit the run's environment, so a fresh
     POCL_CACHE_DIR is filled by them and not by this process, which leaves its stamp there."""

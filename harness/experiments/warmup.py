@@ -8,8 +8,10 @@ a warm-up the first scene pays for all of them on one core. Here a pool of one p
 runs a job for every program the run's measurements will build (`JOBS`: a build of each layout, a
 frame of each render variant, a trace of each accuracy variant, enumerated by the experiments' own
 functions) on a small closed mesh, with the functions the measurements call, so the same programs
-are built and the same kernels launched at the same local sizes; the run's own process then loads
-them from the cache.
+are built and the same kernels launched at the same local sizes and in the same size classes (a
+frame of `render.size`^2 rays, a trace of the accuracy experiment's and the crack test's ray
+counts); the run's own process then loads them from the cache. Build kernels launched once per
+grid row compile for large grids (more rows than the limit below) in the run itself.
 
 Builds come first and traces after (a trace job builds its grid, whose programs are then cached).
 A stamp file in PoCL's cache records a finished warm-up of the same jobs, kernel sources and
@@ -31,12 +33,15 @@ from harness import KERNELS
 from harness.options import TraceOptions
 
 MESH = "watertight_sphere"  # the jobs' mesh: small, closed, a camera that sees it
-SIZE = 16  # frame and trace width in pixels: one tile (harness.trace.rays.camera_rays)
+# PoCL compiles a kernel apart for launches of fewer than 65535 work-items ("smallgrid" in its
+# cache) and for larger ones, so a trace job launches as many rays as the measurement it stands
+# for, and builds run on the small mesh and on a stand-in of more triangles than that.
+LARGE = ("conference", 0.25)
 
 # A job is a tuple:
-#   ("build", layout, overlap)                      build_grid of the layout
-#   ("frame", layout, overlap, TraceOptions, effects) one Renderer frame with the scene's effects
-#   ("trace", layout, overlap, TraceOptions)        one GridTracer trace of primary rays
+#   ("build", layout, overlap)                             build_grid of the layout on both meshes
+#   ("frame", layout, overlap, TraceOptions, effects, size) one Renderer frame of size^2 pixels
+#   ("trace", layout, overlap, TraceOptions, rays)         one GridTracer trace of that many rays
 Job = tuple
 
 
@@ -44,12 +49,12 @@ def build_job(layout: str, overlap: str) -> Job:
     return ("build", layout, overlap)
 
 
-def frame_job(layout: str, overlap: str, options: TraceOptions, effects: Iterable[str]) -> Job:
-    return ("frame", layout, overlap, options, tuple(effects))
+def frame_job(layout: str, overlap: str, options: TraceOptions, effects: Iterable[str], size: int) -> Job:
+    return ("frame", layout, overlap, options, tuple(effects), int(size))
 
 
-def trace_job(layout: str, overlap: str, options: TraceOptions) -> Job:
-    return ("trace", layout, overlap, options)
+def trace_job(layout: str, overlap: str, options: TraceOptions, rays: int) -> Job:
+    return ("trace", layout, overlap, options, int(rays))
 
 
 def build_jobs(cfg) -> list[Job]:
@@ -65,19 +70,27 @@ def render_jobs(cfg) -> list[Job]:
     from harness.experiments.frames import variants
 
     effects = dict.fromkeys(tuple(entry.effects) for entry in cfg.scenes)
-    overlap = cfg.grid.overlap
-    return [frame_job(layout, overlap, options, fx) for _, layout, options in variants(cfg.render) for fx in effects]
+    overlap, size = cfg.grid.overlap, cfg.render.size
+    return [
+        frame_job(layout, overlap, options, fx, size) for _, layout, options in variants(cfg.render) for fx in effects
+    ]
 
 
 def accuracy_jobs(cfg) -> list[Job]:
     """The accuracy experiment's: a trace of every variant (`accuracy.combinations`) and of the
-    float64 reference on its layout; the crack test's tracers are the same."""
+    float64 reference on its layout, of its size^2 rays and of each crack test's ray count."""
     from harness.experiments.accuracy import REFERENCE, combinations
+    from harness.scenes import load_scene
+    from harness.trace.cracks import crack_rays
 
     acc = cfg.accuracy
+    counts = [acc.size * acc.size]
+    if cfg.scenes:  # the crack test runs with the first scene's part
+        counts += [crack_rays(load_scene(name).mesh, acc.crack_directions)[0].n for name in acc.crack_scenes]
     return [
-        trace_job(acc.layout, overlap, TraceOptions.walk(walk, intersect))
+        trace_job(acc.layout, overlap, TraceOptions.walk(walk, intersect), n)
         for intersect, walk, overlap in [*combinations(acc), REFERENCE]
+        for n in dict.fromkeys(counts)
     ]
 
 
@@ -87,7 +100,7 @@ def figure1_jobs(cfg) -> list[Job]:
 
     name = figure1_scene(cfg)
     effects = next(entry.effects for entry in cfg.scenes if entry.name == name)
-    return [frame_job("compressed", cfg.grid.overlap, TraceOptions(), effects)]
+    return [frame_job("compressed", cfg.grid.overlap, TraceOptions(), effects, cfg.render.size)]
 
 
 def sweep_jobs(cfg) -> list[Job]:
@@ -171,31 +184,41 @@ class Warmer:
 
         self.device, self.rho, self.row_order = device, rho, row_order
         self.scene = load_scene(MESH)
+        self.large = load_scene(LARGE[0], scale=LARGE[1])
         self.grids: dict[tuple[str, str], object] = {}
 
-    def grid(self, layout: str, overlap: str):
+    def build(self, mesh, layout: str, overlap: str):
         from harness.grids.build import build_grid
 
+        return build_grid(self.device, mesh, layout, rho=self.rho, overlap=overlap, row_order=self.row_order).grid
+
+    def grid(self, layout: str, overlap: str):
         key = (layout, overlap)
         if key not in self.grids:
-            self.grids[key] = build_grid(
-                self.device, self.scene.mesh, layout, rho=self.rho, overlap=overlap, row_order=self.row_order
-            ).grid
+            self.grids[key] = self.build(self.scene.mesh, layout, overlap)
         return self.grids[key]
 
     def run(self, job: Job) -> None:
+        import math
+
+        import numpy as np
+
         from harness.trace.rays import camera_rays
         from harness.trace.shading import Renderer
         from harness.trace.tracer import GridTracer
 
         kind, layout, overlap, *rest = job
         grid, scene = self.grid(layout, overlap), self.scene
-        if kind == "frame":
-            options, effects = rest
-            Renderer(self.device, scene.mesh, grid, scene.camera, scene.light, effects, SIZE, options=options).render()
+        if kind == "build":
+            self.build(self.large.mesh, layout, overlap)
+        elif kind == "frame":
+            options, effects, size = rest
+            Renderer(self.device, scene.mesh, grid, scene.camera, scene.light, effects, size, options=options).render()
         elif kind == "trace":
-            (options,) = rest
-            GridTracer(self.device, scene.mesh, grid, options).trace(camera_rays(scene.camera, SIZE, SIZE)[0])
+            options, n = rest
+            side = math.isqrt(n - 1) + 1
+            rays = camera_rays(scene.camera, side, side)[0].take(np.arange(n))
+            GridTracer(self.device, scene.mesh, grid, options).trace(rays)
 
 
 _WORKER: list[Warmer] = []  # the pool process's own
