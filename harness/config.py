@@ -47,6 +47,9 @@ class RunSection:
     repeat_budget_s: float = 0.0  # > 0: a build timing stops repeating once its runs took this long
     frames: int = 5  # timed frames after one warm-up frame
     cpu_reference: bool = True
+    # Compile the run's programs on every core before the first scene (harness.experiments.warmup):
+    # for runs whose compiles outweigh the warm-up's own work, as the paper config's do.
+    warmup: bool = False
 
 
 @dataclass(frozen=True)

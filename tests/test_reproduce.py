@@ -68,7 +68,7 @@ def test_smoke_run_has_every_artefact(smoke_run):
     for experiment in ("build", "render"):
         assert set(df[df.experiment == experiment].scene) == scenes
     # where the run's minutes went: every scene's loading and measurements, every Figure 5 point
-    parts = {f"{m}/{s}" for m in ("scene", "build", "render") for s in scenes} | {"warmup/kernels"}
+    parts = {f"{m}/{s}" for m in ("scene", "build", "render") for s in scenes}
     parts |= {f"figure5/{p}" for p in df[df.experiment == "figure5"].scene}
     assert parts <= set(meta["wall_s"]) and all(v >= 0 for v in meta["wall_s"].values())
     assert df[df.experiment == "figure5"].scene.nunique() == len(cfg.figure5.scales) == 3

@@ -175,7 +175,7 @@ def run_config(
     modules = {m: importlib.import_module(MODULES[m]) for m in measurements}
     per_scene = [m for m in measurements if m in PER_SCENE]
     figure1_scene = modules["figure1"].figure1_scene(cfg) if "figure1" in modules else None
-    if warmup.wanted(device):  # every program compiled on all cores before the first scene
+    if cfg.run.warmup and warmup.wanted(device):  # every program compiled on all cores before the first scene
         jobs, grid = warmup.jobs_for(cfg, measurements), cfg.grid
         run.timed("warmup/kernels", warmup.warm_kernels, device, specs[0] or None, jobs, grid.rho, grid.row_order)
     for entry in tqdm(cfg.scenes, desc="scenes", disable=not progress):
