@@ -15,7 +15,7 @@ REF_SOURCES := $(wildcard reference_cpu/*.cpp reference_cpu/*.hpp reference_cpu/
 ARTEFACTS := table1 table2 figure1 figure3 figure4 figure5 accuracy
 
 help:
-	@echo "make reproduce   run configs/paper.toml and build its HTML report (30-32 min on 2 cores)"
+	@echo "make reproduce   run configs/paper.toml and build its HTML report (times: docs/RESULTS.md)"
 	@echo "make test        bootstrap, lint (ruff, mypy) and run the test suite"
 	@echo "make smoke       the same artefacts at CI scale (configs/smoke.toml, a few minutes)"
 	@echo "make report      rebuild the latest run's report from its results (no OpenCL needed)"
