@@ -8,7 +8,7 @@ mesh files are caught here too, before anything runs.
     [run]          name, device, repeats, repeat_budget_s, frames, cpu_reference
     [grid]         rho, overlap, row_order
     [render]       size, layouts, embree_threads, embree_modes, skip, slices, slice_packets, slice_culls,
-                   triangles
+                   triangles, lists
     [[scenes]]     name (a stand-in or hard case, or a mesh file), scale, seed, label, effects
     [experiments]  which artefacts to produce: table1, table2, figure1, figure3, figure4, figure5
     [figure5]      scene, scales (the FILLOFFSETS sweep), repeats
@@ -70,6 +70,9 @@ class RenderSection:
     # the triangles' forms on the device: every variant is traced in each ("flat": the default;
     # "indexed": the mesh's own arrays, variants named <variant>+indexed)
     triangles: tuple[str, ...] = ("flat",)
+    # the reference lists' forms: every variant of the compressed and rank grids is traced in each
+    # but the boxes cull's ("plain": the default; "runs": run words, variants named <variant>+runs)
+    lists: tuple[str, ...] = ("plain",)
 
 
 @dataclass(frozen=True)
@@ -142,6 +145,7 @@ CHOICES = {  # each option's values from harness.options, the one vocabulary
     "render.slice_packets": options.SLICE_PACKETS,
     "render.slice_culls": options.SLICE_CULLS,
     "render.triangles": options.TRIANGLE_FORMS,
+    "render.lists": options.LIST_FORMS,
     "render.embree_modes": VALID_MODES,
     "accuracy.intersections": options.INTERSECTIONS,
     "accuracy.traversals": tuple(options.WALKS),

@@ -48,6 +48,11 @@ SLICE_CULLS: tuple[str, ...] = get_args(SliceCull)
 TriangleForm = Literal["flat", "indexed"]
 TRIANGLE_FORMS: tuple[str, ...] = get_args(TriangleForm)
 
+# how a grid's reference lists are stored (kernels/trace_grid.h tr_ref_next): triangle ids as built
+# (the paper's), or runs of consecutive ids, one word each (TR_RUNS, harness.grids.runs)
+ListForm = Literal["plain", "runs"]
+LIST_FORMS: tuple[str, ...] = get_args(ListForm)
+
 DDA_PACKETS = (1, 8)  # rays per work-item of the DDA walks: one ray, or 8 in float8 lanes
 SLICE_PACKETS = (8, 16)  # rays per work-item of the slice walk (float8 or float16 lanes)
 DEFAULT_PACKET = 8  # where no device tuning says otherwise
@@ -79,7 +84,9 @@ class TraceOptions:
     the one-ray kernel's), 8 or 16 on the slice walk; None leaves it to the device (`on_device`).
     `skip` > 0 is empty-space skipping over blocks of skip^3 cells (dda or slices); `cull` "boxes"
     is the slice walk's cull by boxed references; `triangles` the triangles' form on the device
-    (`TRIANGLE_FORMS`: every walk and test reads the same corner values from either)."""
+    (`TRIANGLE_FORMS`: every walk and test reads the same corner values from either); `lists` the
+    reference lists' form (`LIST_FORMS`: runs on the compressed and rank grids, every walk and test
+    but the boxes cull; the same ids, so the same hits and counters)."""
 
     intersect: Intersection = "mt"
     traversal: Traversal = "dda"
@@ -87,6 +94,7 @@ class TraceOptions:
     skip: int = 0
     cull: SliceCull = "bounds"
     triangles: TriangleForm = "flat"
+    lists: ListForm = "plain"
 
     def __post_init__(self):
         check_choice("intersection", self.intersect, INTERSECTIONS)
@@ -94,6 +102,7 @@ class TraceOptions:
         check_choice("skip", self.skip, SKIP_BLOCKS)  # block edge in cells, 0: off
         check_choice("cull", self.cull, SLICE_CULLS)
         check_choice("triangle form", self.triangles, TRIANGLE_FORMS)
+        check_choice("list form", self.lists, LIST_FORMS)
         if self.packet is not None:
             packets = SLICE_PACKETS if self.traversal == "slices" else DDA_PACKETS
             if self.packet not in packets:
@@ -104,6 +113,10 @@ class TraceOptions:
         if self.cull != "bounds" and self.traversal != "slices":
             raise GridbenchError(
                 f"cull {self.cull!r} is the slice walk's: use traversal slices, not {self.traversal!r}"
+            )
+        if self.lists == "runs" and self.cull == "boxes":
+            raise GridbenchError(
+                "lists 'runs': the boxes cull holds one boxed entry per id of plain lists; use cull bounds"
             )
         if self.skip and self.traversal == "robust":
             raise GridbenchError(f"skip {self.skip}: empty-space skipping needs traversal dda or slices, not robust")
@@ -148,4 +161,6 @@ class TraceOptions:
             d["TR_REFBOX"] = True
         if self.triangles == "indexed":
             d["TR_INDEXED"] = True
+        if self.lists == "runs":
+            d["TR_RUNS"] = True  # the tracer adds TR_ID_BITS, which follows from the mesh
         return d

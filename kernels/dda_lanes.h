@@ -35,6 +35,9 @@ typedef struct {
 #endif
     tr_pre_lanes Pre;
     uint8 K, Le, Cells, Tests;
+#if defined(TR_RUNS)
+    uint8 J; /* ids read of the run word K (tr_ref_next's j) */
+#endif
     int8 Prim, Found;
     float8 Hu, Hv;
     TRR Rmin, Rbest;
@@ -75,6 +78,9 @@ inline __attribute__((always_inline)) void tr_dda8_begin(tr_dda8 *p, uint i0, ui
 #undef TR_ROBUST_LANE
     p->Pre = tr_setup_lanes(p->Dx, p->Dy, p->Dz);
     p->K = 0, p->Le = 0, p->Cells = 0, p->Tests = 0;
+#if defined(TR_RUNS)
+    p->J = 0;
+#endif
     p->Prim = -1, p->Found = 0;
     p->Hu = 0.0f, p->Hv = 0.0f;
 }
@@ -114,19 +120,38 @@ inline __attribute__((always_inline)) int8 tr_dda8_advance(tr_dda8 *p, int8 adv,
     return oob;
 }
 
-/* tr_intersect (the compiled test) on 8 lanes for triangle L[kk] of each lane in m (masked lanes
- * read L[0]); returns the lanes that pass all but the t range test, their triangle ids in *tri. */
-inline __attribute__((always_inline)) int8 tr_dda8_test(const tr_dda8 *p, int8 m, uint8 kk,
-                                                        __global const uint *restrict L,
-                                                        __global const float *restrict tris, uint8 *tri,
-                                                        TRR *tt, float8 *uu, float8 *vv) {
+/* The next triangle id of each lane in m (tr_ref_next per lane: the lanes of m move on; the others
+ * read id 0, which exists, and stay). */
+inline __attribute__((always_inline)) uint8 tr_dda8_next(tr_dda8 *p, int8 m, __global const uint *restrict L) {
+    uint8 tri = 0;
+#if defined(TR_RUNS)
+#define TR_NEXT_LANE(l, j)                                                                       \
+    if (m.s##l) {                                                                                \
+        uint k_ = p->K.s##l, j_ = p->J.s##l;                                                     \
+        tri.s##l = tr_ref_next(L, &k_, &j_);                                                     \
+        p->K.s##l = k_, p->J.s##l = j_;                                                          \
+    }
+#else
+#define TR_NEXT_LANE(l, j) tri.s##l = L[m.s##l ? p->K.s##l : 0u];
+#endif
+    TR_LANES(TR_NEXT_LANE)
+#undef TR_NEXT_LANE
+#if !defined(TR_RUNS)
+    p->K -= as_uint8(m);
+#endif
+    return tri;
+}
+
+/* tr_intersect (the compiled test) on 8 lanes for the triangles ids of the lanes in m; returns the
+ * lanes that pass all but the t range test. */
+inline __attribute__((always_inline)) int8 tr_dda8_test(const tr_dda8 *p, int8 m, uint8 ids,
+                                                        __global const float *restrict tris, TRR *tt,
+                                                        float8 *uu, float8 *vv) {
     float8 Ax, Ay, Az, Bx, By, Bz, Qx, Qy, Qz;
 #define TR_GATHER_LANE(l, j)                                                                     \
     {                                                                                            \
-        uint t_ = L[kk.s##l];                                                                    \
         float4 a_, b_, c_;                                                                       \
-        tr_corners(tris, t_, &a_, &b_, &c_);                                                     \
-        tri->s##l = t_;                                                                          \
+        tr_corners(tris, ids.s##l, &a_, &b_, &c_);                                               \
         Ax.s##l = a_.x, Ay.s##l = a_.y, Az.s##l = a_.z, Bx.s##l = b_.x, By.s##l = b_.y;          \
         Bz.s##l = b_.z, Qx.s##l = c_.x, Qy.s##l = c_.y, Qz.s##l = c_.z;                          \
     }
@@ -137,7 +162,7 @@ inline __attribute__((always_inline)) int8 tr_dda8_test(const tr_dda8 *p, int8 m
 }
 
 /* A passing test in [Rmin, Rbest), or at Rbest with a smaller triangle id, becomes the lane's
- * closest hit (tr_walk's rule); the lanes of m move to their next triangle. */
+ * closest hit (tr_walk's rule); the lanes of m count a test. */
 inline __attribute__((always_inline)) void tr_dda8_accept(tr_dda8 *p, int8 ok, TRR tt, float8 uu, float8 vv,
                                                           uint8 tri, int8 m) {
     ok &= TR_RM(tt >= p->Rmin) & (TR_RM(tt < p->Rbest) | (TR_RM(tt == p->Rbest) & (as_int8(tri) < p->Prim)));
@@ -146,7 +171,6 @@ inline __attribute__((always_inline)) void tr_dda8_accept(tr_dda8 *p, int8 ok, T
     p->Hu = ok ? uu : p->Hu;
     p->Hv = ok ? vv : p->Hv;
     p->Found |= ok;
-    p->K -= as_uint8(m);
     p->Tests -= as_uint8(m);
 }
 
@@ -157,16 +181,18 @@ inline __attribute__((always_inline)) void tr_dda8_phase_tests(tr_dda8 *p, __glo
     int8 mT = p->Act & (p->K < p->Le);
     if (!tr_any8(mT))
         return;
-    uint8 tri;
+    uint8 tri = tr_dda8_next(p, mT, L);
+#if TR_TESTS == 2
+    int8 mT2 = mT & (p->K < p->Le);
+    uint8 tri2 = tr_dda8_next(p, mT2, L);
+#endif
     TRR tt;
     float8 uu, vv;
-    int8 ok = tr_dda8_test(p, mT, mT ? p->K : (uint8)0, L, tris, &tri, &tt, &uu, &vv);
+    int8 ok = tr_dda8_test(p, mT, tri, tris, &tt, &uu, &vv);
 #if TR_TESTS == 2
-    int8 mT2 = mT & (p->K + 1u < p->Le);
-    uint8 tri2;
     TRR tt2;
     float8 uu2, vv2;
-    int8 ok2 = tr_dda8_test(p, mT2, mT2 ? p->K + 1u : (uint8)0, L, tris, &tri2, &tt2, &uu2, &vv2);
+    int8 ok2 = tr_dda8_test(p, mT2, tri2, tris, &tt2, &uu2, &vv2);
 #endif
     tr_dda8_accept(p, ok, tt, uu, vv, tri, mT);
 #if TR_TESTS == 2

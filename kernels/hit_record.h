@@ -7,7 +7,8 @@
  *   2 leaves among the cells of word 0 (0 on a one-level grid; top cells = word 0 - word 2),
  *   3 reference entries read from L (the DDA walks test every entry they read, so there it equals
  *     word 1; the slice walk reads a cell's entries once for all live rays of its packet and culls
- *     them before testing, and each live ray counts them).
+ *     them before testing, and each live ray counts them; run lists, TR_RUNS, count the ids their
+ *     words hold, so every counter equals the plain lists').
  * A packet's lookups and tests serve all its live rays at once, and each of them counts them. */
 #ifndef GRIDBENCH_HIT_RECORD_H
 #define GRIDBENCH_HIT_RECORD_H

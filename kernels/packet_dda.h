@@ -59,6 +59,9 @@ inline __attribute__((always_inline)) void tr_dda8_lookup(tr_dda8 *p, int8 nl, _
     TR_LANES(TR_LOOKUP_LANE)
 #undef TR_LOOKUP_LANE
 #endif
+#if defined(TR_RUNS)
+    p->J = nl ? (uint8)0 : p->J; /* a new cell's reading starts at its first run's first id */
+#endif
 }
 
 /* The lanes of nw whose new cell lies in an empty block jump to the block's last cell on their path

@@ -2,6 +2,9 @@
 #define GRIDBENCH_REF_BOXES_H
 #include "trace_grid.h"
 
+#if defined(TR_REFBOX) && defined(TR_RUNS)
+#error "the boxed references are one entry per id of plain lists: TR_REFBOX needs plain lists, not TR_RUNS"
+#endif
 #if defined(TR_REFBOX)
 /* The boxed references rb of TR_REFBOX (the slice walk's cull "boxes", slices.h), one work-item
  * per x-row of cells: for reference j of cell c, rb[2j] is its triangle (L[j]) and rb[2j + 1] the bins (tr_bin4, 16 per

@@ -124,17 +124,16 @@ inline void tr_slice_box(int K, int U, float kLo, float kHi, float ek, float4 ex
     *bLo = lo, *bHi = hi;
 }
 
-/* Tests the candidates L[lb, le) of a cell whose bounds meet the box [bLo, bHi] (w: -1 and 1)
+/* Tests the candidates of L[lb, le) (tr_ref_next) of a cell whose bounds meet the box [bLo, bHi] (w: -1 and 1)
  * against the live lanes, in chunks: a branch-free pass keeps those whose bounds meet the box,
  * then the survivors are tested (predictable branches only). */
 inline __attribute__((always_inline)) void tr_slices_test_range(tr_slices *p, uint lb, uint le, float4 bLo,
                                                                 float4 bHi, __global const uint *restrict L,
                                                                 __global const float *restrict tris) {
-    p->Entries += p->live * (le - lb);
-    for (uint k0 = lb; k0 < le; k0 += TR_BATCH) {
-        uint keep[TR_BATCH], nk = 0, k1 = le - k0 < TR_BATCH ? le : k0 + TR_BATCH;
-        for (uint kk = k0; kk < k1; kk++) {
-            uint tri = L[kk];
+    for (uint k = lb, j = 0; k < le;) {
+        uint keep[TR_BATCH], nk = 0, b = 0;
+        for (; b < TR_BATCH && k < le; b++) {
+            uint tri = tr_ref_next(L, &k, &j);
             float4 lo4, hi4;
             tr_tri_bounds(tris, tri, &lo4, &hi4);
             int4 out = (hi4 < bLo) | (lo4 > bHi);
@@ -142,6 +141,7 @@ inline __attribute__((always_inline)) void tr_slices_test_range(tr_slices *p, ui
             keep[nk] = tri;
             nk += (o2.x | o2.y) == 0 ? 1u : 0u;
         }
+        p->Entries += p->live * b; /* ids read, so run words count as the ids they hold */
         tr_slices_test_kept(p, keep, nk, tris);
     }
 }

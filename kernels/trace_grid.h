@@ -122,4 +122,34 @@ inline void tr_cell_range(__global const uint *restrict g0, __global const uint 
 #endif
 }
 
+
+/* A cell's references L[lb, le) as every walk reads them, the one place the list forms differ:
+ * plain lists hold triangle ids; TR_RUNS lists (harness/grids/runs.py) hold run words
+ * start | (len - 1) << TR_ID_BITS, each the ids start .. start + len - 1, and tr_cell_range's range
+ * counts words. A read position is word k and j ids into its run (j stays 0 on plain lists);
+ * tr_ref_next returns the id at (k, j) and moves to the next one, so a walk that loops while
+ * k < le reads every id of the cell once. The walks' tie rule (equal t: the smaller id) makes hits
+ * independent of the order, so both forms give the same hits. */
+#if defined(TR_RUNS)
+#if !defined(TR_ID_BITS) || TR_ID_BITS < 1 || TR_ID_BITS > 31
+#error "TR_RUNS needs TR_ID_BITS in 1 .. 31"
+#endif
+#define TR_ID_MASK ((1u << TR_ID_BITS) - 1u)
+#endif
+inline __attribute__((always_inline)) uint tr_ref_next(__global const uint *restrict L, uint *k, uint *j) {
+#if defined(TR_RUNS)
+    uint w = L[*k], tri = (w & TR_ID_MASK) + *j;
+    bool last = *j == (w >> TR_ID_BITS);
+    *k += last ? 1u : 0u;
+    *j = last ? 0u : *j + 1u;
+    return tri;
+#else
+    return L[(*k)++];
+#endif
+}
+
+/* for (each id tri of L[lb, le)) in one loop, so that break leaves the cell. */
+#define TR_FOR_REFS(L, lb, le, tri) \
+    for (uint tr_k_ = (lb), tr_j_ = 0, tri; tr_k_ < (le) && ((tri = tr_ref_next((L), &tr_k_, &tr_j_)), 1);)
+
 #endif

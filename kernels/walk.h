@@ -58,8 +58,7 @@ inline int tr_walk(float ox, float oy, float oz, float dx, float dy, float dz, f
             TR_REAL tb = tbase;
             TR_REAL rmin = (TR_REAL)tmin - tb, rbest = (TR_REAL)tbest - tb;
             bool found = false;
-            for (uint k = lb; k < le; k++) {
-                uint tri = L[k];
+            TR_FOR_REFS(L, lb, le, tri) {
                 TR_REAL tt;
                 float uu, vv;
                 tests++;

@@ -27,7 +27,10 @@ experiment "render" (harness.experiments.frames), per scene:
                         peer_ratio (ratio, repeat i: peer_trace_s / trace_s, above 1 = ours faster),
                         bytes_device_<component> (B: each buffer the tracer holds on the device,
                         GridTracer.footprint: triangles, grid_params, the layout's arrays, L,
-                        block_bits, ref_boxes), bytes_device_total (B), bytes_device_per_triangle
+                        block_bits, ref_boxes), bytes_device_total (B), bytes_device_per_triangle;
+                        with run lists (<variant>+runs) L is the run words, the list starts count
+                        words, and sort_lists_s, count_runs_s, scan_runs_s, write_runs_s (s) time
+                        their device stages
     variant embree-<mode> (each of render.embree_modes and the coherent fast 4, 8 and 16-ray packets of
                         each BVH they build: the C++ Embree peer, harness.trace.peer.measured_modes)
                         frame_s = trace_s (s, repeat i: C++ wall time), bvh_build_s (s),

@@ -74,13 +74,26 @@ def triangles_variant(variant: str, form: str) -> str:
     return variant if form == "flat" else f"{variant}+{form}"
 
 
+def lists_variant(variant: str, form: str) -> str:
+    """The render variant of `variant` with its reference lists in `form` (plain: the variant itself)."""
+    return variant if form == "plain" else f"{variant}+{form}"
+
+
+def has_run_lists(layout: str, options: TraceOptions) -> bool:
+    """Whether a variant can read run lists: a layout with them and a walk that reads them."""
+    from harness.grids.layouts import layout_of
+
+    return layout_of(layout).list_starts_arg is not None and options.cull != "boxes"
+
+
 def variants(render) -> list[tuple[str, str, TraceOptions]]:
     """(variant name, layout, trace options) of every traced variant a [render] section asks for:
     each layout with the paper's walk (the device's packet), then, beyond the paper, the same
     grids of `SKIP_LAYOUTS` with empty-space skipping and by the slice walk, and the two-level grid
     by its slice walk in each packet size (which skips its empty top blocks itself and culls by
     bounds: kernels/slices_two_level.h) where the section asks for slice walks; each in every form
-    of `render.triangles` (`triangles_variant`)."""
+    of `render.triangles` (`triangles_variant`) and, where it has them (`has_run_lists`), each of
+    `render.lists` (`lists_variant`)."""
     out = [(layout, layout, TraceOptions()) for layout in render.layouts]
     for layout in (lay for lay in SKIP_LAYOUTS if lay in render.layouts):
         out += [(skip_variant(layout, b), layout, TraceOptions(skip=b)) for b in render.skip]
@@ -95,10 +108,16 @@ def variants(render) -> list[tuple[str, str, TraceOptions]]:
             (slices_variant("two_level", 0, p), "two_level", TraceOptions(traversal="slices", packet=p))
             for p in render.slice_packets
         ]
-    return [
+    formed = [
         (triangles_variant(v, form), layout, dataclasses.replace(o, triangles=form))
         for form in render.triangles
         for v, layout, o in out
+    ]
+    return [
+        (lists_variant(v, lists), layout, dataclasses.replace(o, lists=lists))
+        for lists in render.lists
+        for v, layout, o in formed
+        if lists == "plain" or has_run_lists(layout, o)
     ]
 
 
@@ -173,6 +192,8 @@ def _frames(
             row(EXPERIMENT, name, variant, "block_bits_s", r.tracer.block_bits_seconds, "s"),
             row(EXPERIMENT, name, variant, "bytes_block_bits", r.tracer.block_bits_bytes, "B"),
         ]
+    if options.lists == "runs":
+        out += [row(EXPERIMENT, name, variant, f"{stage}_s", s, "s") for stage, s in r.tracer.run_lists_seconds.items()]
     if options.cull == "boxes":
         out += [
             row(EXPERIMENT, name, variant, "ref_boxes_s", r.tracer.ref_boxes_seconds, "s"),

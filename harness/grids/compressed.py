@@ -72,6 +72,7 @@ class CompressedGrid:
 class CompressedLayout(Layout):
     name = "compressed"
     array_names = ("D", "O", "H")
+    list_starts_arg = 2
 
     def build(self, state, row_order: str) -> CompressedGrid:
         return build_compressed_on_device(state, row_order)

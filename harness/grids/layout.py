@@ -34,6 +34,9 @@ class Layout(ABC):
     one_level: bool = True  # its geometry is the scene's grid at rho (not a grid of grids)
     # names of the tracer's grid arguments g0, g1, g2 (`device_arrays`) in its device footprint
     array_names: tuple[str, str, str] = ("g0", "g1", "g2")
+    # which of `device_arrays` is the list starts over L (one per list head, then NL), which run
+    # lists (harness.grids.runs) replace by word starts; None: the layout has no run lists
+    list_starts_arg: int | None = None
 
     def geometry(self, vertices: np.ndarray, n_triangles: int, rho: float) -> GridGeometry:
         """The grid's geometry (a two-level grid's: its top grid's) for a mesh at density `rho`."""

@@ -103,6 +103,7 @@ class RankLayout(Layout):
     name = "rank"
     paper = False
     array_names = ("D", "R", "C")
+    list_starts_arg = 2
 
     def build(self, state, row_order: str) -> RankGrid:
         return build_rank_on_device(state)

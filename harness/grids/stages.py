@@ -69,6 +69,22 @@ def program(device: Device, filename: str, overlap: str, **extra) -> Kernels:
     return device.program(filename, defines)
 
 
+def prefix_sum(dev: Device, times: StageTimes | None, prog: Kernels, data: cl.Buffer, n: int, stage: str) -> int:
+    """Inclusive scan of n uint32 in place (kernels/scan.h, in `prog`), timed as `stage`; returns
+    the total, which may exceed uint32 (the scan's partial sums are 64-bit). Where the total exceeds
+    2^32 - 1 the scanned words have wrapped, and the caller must refuse them."""
+    parts = max(1, min(SCAN_PARTS, n))
+    chunk = (n + parts - 1) // parts
+    partial = dev.buffer(8 * (parts + 1))
+    args = (data, np.uint64(n), np.uint64(chunk), np.uint32(parts))
+    dev.launch(times, stage, prog.scan_reduce_chunks, parts, tri_wg(dev), *args, partial)
+    dev.launch(times, stage, prog.scan_partials, 1, None, partial, np.uint32(parts))
+    total = int(dev.read(partial, parts + 1, np.uint64)[-1])
+    if total <= MAX_U32:
+        dev.launch(times, stage, prog.scan_apply_chunks, parts, tri_wg(dev), *args, partial)
+    return total
+
+
 class OverlapCache:
     """The exact test's per-item cache (kernels/common.h MASK_ARGS): 4 B per work-item and a pool
     for the bits of large triangles, build-time scratch, not part of any grid's memory. The pool
@@ -120,13 +136,7 @@ class BuildState:
     ) -> int:
         """Inclusive scan of n uint32 in place; returns the total (checked against uint32; `overflow`
         is the error for a larger total, by default the one for too many references)."""
-        parts = max(1, min(SCAN_PARTS, n))
-        chunk = (n + parts - 1) // parts
-        partial = self.dev.buffer(8 * (parts + 1))
-        args = (data, np.uint64(n), np.uint64(chunk), np.uint32(parts))
-        self.dev.launch(self.times, stage, prog.scan_reduce_chunks, parts, tri_wg(self.dev), *args, partial)
-        self.dev.launch(self.times, stage, prog.scan_partials, 1, None, partial, np.uint32(parts))
-        total = int(self.dev.read(partial, parts + 1, np.uint64)[-1])
+        total = prefix_sum(self.dev, self.times, prog, data, n, stage)
         if total > MAX_U32:
             raise GridbenchError(
                 f"{self.dmesh.mesh.name}: {total} "
@@ -135,7 +145,6 @@ class BuildState:
                     or "triangle references exceed the uint32 index range of L; lower rho or use a smaller scene"
                 )
             )
-        self.dev.launch(self.times, stage, prog.scan_apply_chunks, parts, tri_wg(self.dev), *args, partial)
         return total
 
     def counts_scan_insert(self, prog: Kernels, O: cl.Buffer | tuple, slots: int) -> tuple[cl.Buffer, cl.Buffer, int]:

@@ -21,7 +21,7 @@ import statistics
 import time
 from collections import defaultdict
 
-from harness.options import ALL_LAYOUTS, LAYOUTS, SKIP_BLOCKS, SLICE_CULLS, SLICE_PACKETS, TRIANGLE_FORMS
+from harness.options import ALL_LAYOUTS, LAYOUTS, LIST_FORMS, SKIP_BLOCKS, SLICE_CULLS, SLICE_PACKETS, TRIANGLE_FORMS
 
 
 def register(subparsers) -> None:
@@ -73,6 +73,14 @@ def register(subparsers) -> None:
         help="the triangles' forms on the device: every variant in each (indexed: <variant>+indexed)",
     )
     p.add_argument(
+        "--lists",
+        nargs="*",
+        default=["plain"],
+        choices=LIST_FORMS,
+        help="the reference lists' forms: every compressed and rank variant but the boxes cull's in each "
+        "(runs: <variant>+runs)",
+    )
+    p.add_argument(
         "--embree-modes",
         nargs="*",
         default=list(ALL_MODES),
@@ -101,6 +109,7 @@ def render_config(args):
         slice_packets=tuple(args.slice_packets),
         slice_culls=tuple(args.slice_culls),
         triangles=tuple(dict.fromkeys(args.triangles)),
+        lists=tuple(dict.fromkeys(args.lists)),
     )
     return Config("benchmark", "", run=RunSection(name="benchmark", frames=max(args.frames, 5)), render=render)
 

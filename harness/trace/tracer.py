@@ -40,6 +40,7 @@ import pyopencl as cl
 from harness.cl import StageTimes
 from harness.errors import GridbenchError
 from harness.grids.layouts import layout_of
+from harness.grids.runs import id_bits, run_lists_on_device
 from harness.options import TraceOptions
 from harness.trace import precision
 from harness.trace.rays import Hits, Rays
@@ -127,7 +128,11 @@ class GridTracer:
         tuning = getattr(device, "tuning", None)  # a harness.cl.Device has one, a test's stand-in may not
         self.local_size = int(local_size or (DEFAULT_LOCAL_SIZE if tuning is None else tuning.trace_local))
         fp64 = bool(getattr(device, "has_fp64", False))
-        self.defines = {**layout.trace_defines(grid), **self.options.defines(fp64), **(defines or {})}
+        runs = self.options.lists == "runs"
+        if runs and layout.list_starts_arg is None:
+            raise GridbenchError(f"lists 'runs': the {grid.layout} layout has no run lists (compressed or rank)")
+        bits = {"TR_ID_BITS": id_bits(mesh.n_triangles)} if runs else {}
+        self.defines = {**layout.trace_defines(grid), **self.options.defines(fp64), **bits, **(defines or {})}
         self.program = device.program("trace.cl", self.defines)
         self._kernels: dict[str, object] = {}
         geom = grid.geometry
@@ -151,6 +156,14 @@ class GridTracer:
             ),
         )
         self.L = once("L", lambda: device.buffer(np.ascontiguousarray(grid.L, np.uint32)))
+        self.run_lists_seconds: dict[str, float] = {}
+        if runs:  # the walks read word starts and run words in place of the list starts and L
+            arg = layout.list_starts_arg
+            assert arg is not None  # refused above
+            made = once("runs", lambda: self._run_lists(arg, bits["TR_ID_BITS"]))
+            g = list(self.g)
+            g[arg] = made.starts
+            self.g, self.L, self.run_lists_seconds = tuple(g), made.words, made.seconds
         self.block_bits_seconds, self.block_bits_bytes = 0.0, 0
         self.ref_boxes_seconds, self.ref_boxes_bytes = 0.0, 0
         skip = self.options.skip
@@ -165,6 +178,13 @@ class GridTracer:
             self.rb, self.ref_boxes_seconds, self.ref_boxes_bytes = once("rb", self._ref_boxes)
         else:
             self.rb = once("rb0", lambda: device.buffer(np.zeros(2, np.uint32)))
+
+    def _run_lists(self, arg: int, bits: int):
+        """The grid's lists as run words, made on the device from the plain ones and the list
+        starts, grid argument `arg` (`harness.grids.runs.run_lists_on_device`: timed stages, kept
+        in `run_lists_seconds`)."""
+        heads = len(layout_of(self.grid).device_arrays(self.grid)[arg]) - 1
+        return run_lists_on_device(self.device, self.g[arg], heads, self.L, bits)
 
     def _block_bits(self):
         """The block bitmap of empty-space skipping (kernel block_bits), its device time and size
@@ -214,7 +234,8 @@ class GridTracer:
     def device_buffers(self) -> dict[str, cl.Buffer]:
         """Every buffer this tracer holds on the device to trace, by component (whether or not
         other tracers share it): the triangles, the grid parameters, the grid arrays under the
-        layout's names, L, the block bits and the boxed references (dummies of a word or two where
+        layout's names (with run lists: the word starts in place of the list starts), L (the run
+        words with run lists), the block bits and the boxed references (dummies of a word or two where
         not compiled in, bound all the same). Rays and hit records are per call, not the scene's."""
         names = layout_of(self.grid).array_names
         return {
