@@ -26,13 +26,14 @@ from pathlib import Path
 import numpy as np
 import pandas as pd
 
-from harness import ROOT
+from harness import ROOT, host_memory
 from harness.errors import GridbenchError
 
 COLUMNS = ["experiment", "scene", "variant", "metric", "value", "unit", "repeat"]
 RESULTS = ROOT / "results"
 PARTIAL = ".partial"
 WALL_FILE = "wall.json"  # seconds per part of a run in progress (meta.json's wall_s when done)
+PEAK_FILE = "peak_rss.json"  # peak host memory per phase of a run in progress (meta's peak_rss_bytes)
 
 
 def row(experiment: str, scene: str, variant: str, metric: str, value, unit: str, repeat: int = 0) -> dict:
@@ -100,15 +101,32 @@ class Run:
     def measure_part(self, experiment: str, scene: str, measure, *args) -> None:
         """The part's rows from `measure(*args)`, written with its wall time."""
         start = time.perf_counter()
-        rows = measure(*args)
+        with host_memory.phase(f"{experiment}/{scene}"):
+            rows = measure(*args)
+        self.add_peaks(host_memory.take(f"{experiment}/{scene}"))
         self.write_part(experiment, scene, rows, seconds=time.perf_counter() - start)
 
     def timed(self, key: str, make, *args):
         """`make(*args)`, its wall time added under `key` (e.g. "scene/lucy": making or loading it)."""
         start = time.perf_counter()
-        out = make(*args)
+        with host_memory.phase(key):
+            out = make(*args)
+        self.add_peaks(host_memory.take(key))
         self.add_wall(key, time.perf_counter() - start)
         return out
+
+    def add_peaks(self, phases: dict[str, dict[str, int]]) -> None:
+        """Phases' peak and starting resident bytes (`harness.host_memory`) and a scene phase's
+        triangles, kept across resumes (meta's `peak_rss_bytes`, `start_rss_bytes`, `triangles`);
+        a phase measured again (a resumed part) keeps its latest figures."""
+        peaks = self.peaks()
+        for key, fields in phases.items():
+            peaks.setdefault(key, {}).update(fields)
+        write_json(self.dir / PEAK_FILE, peaks)
+
+    def peaks(self) -> dict[str, dict[str, int]]:
+        path = self.dir / PEAK_FILE
+        return json.loads(path.read_text()) if path.exists() else {}
 
     def add_wall(self, key: str, seconds: float) -> None:
         walls = self.walls()
@@ -127,7 +145,14 @@ class Run:
             raise GridbenchError(f"{self.dir}: the run measured no rows; it stays unfinished")
         _atomic_write(self.dir / "results.csv", lambda p: df.to_csv(p, index=False))
         finished = time.strftime("%Y-%m-%dT%H:%M:%S%z")
-        write_json(self.dir / "meta.json", dict(meta, status="complete", finished=finished, wall_s=self.walls()))
+        peaks = self.peaks()
+        memory = {
+            f: {k: v[f] for k, v in peaks.items() if f in v} for f in ("peak_rss_bytes", "start_rss_bytes", "triangles")
+        }
+        memory["peak_rss_method"] = host_memory.METHOD
+        write_json(
+            self.dir / "meta.json", dict(meta, status="complete", finished=finished, wall_s=self.walls(), **memory)
+        )
         final = self.root / self.run_id
         if final.exists():
             raise GridbenchError(f"{final} already exists; refusing to overwrite another run")
@@ -135,6 +160,7 @@ class Run:
             p.unlink()
         (self.dir / "parts").rmdir()
         (self.dir / WALL_FILE).unlink(missing_ok=True)
+        (self.dir / PEAK_FILE).unlink(missing_ok=True)
         self.dir.rename(final)
         return final
 

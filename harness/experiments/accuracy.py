@@ -28,6 +28,7 @@ from __future__ import annotations
 import numpy as np
 
 from harness.cl import StageTimes
+from harness.host_memory import phase
 from harness.options import Intersection, Overlap, TraceOptions
 from harness.results import row
 
@@ -119,7 +120,6 @@ def combinations(acc):
 
 def measure(ctx, scene) -> list[dict]:
     from harness.grids.memory import grid_bytes
-    from harness.trace.peer import RECOMMENDED, PeerMode, PeerScenes, native_packets
     from harness.trace.rays import camera_rays
 
     cfg, acc, name = ctx.config, ctx.config.accuracy, scene.name
@@ -127,14 +127,16 @@ def measure(ctx, scene) -> list[dict]:
     grids: dict = {}
     shared: dict = {}  # per overlap, the device buffers its tracers share
     out, timed, warm = [], [], {}
-    for intersect, traversal, overlap in combinations(acc):
-        grid = _grid(ctx, scene, overlap, grids)
-        v = variant_name(intersect, traversal, overlap)
-        t = Timed(tracer(ctx.device, scene.mesh, grid, intersect, traversal, shared.setdefault(overlap, {})), rays)
-        warm[v] = (grid, t.hits())  # the warm-up frame: its hits are the compared ones
-        timed.append((v, t))
-    ref = reference_hits(ctx, scene, rays, warm, grids, shared)
-    for v, secs in alternate(timed, acc.frames).items():
+    with phase("variants"):
+        for intersect, traversal, overlap in combinations(acc):
+            grid = _grid(ctx, scene, overlap, grids)
+            v = variant_name(intersect, traversal, overlap)
+            t = Timed(tracer(ctx.device, scene.mesh, grid, intersect, traversal, shared.setdefault(overlap, {})), rays)
+            warm[v] = (grid, t.hits())  # the warm-up frame: its hits are the compared ones
+            timed.append((v, t))
+        ref = reference_hits(ctx, scene, rays, warm, grids, shared)
+        secs_of = alternate(timed, acc.frames)
+    for v, secs in secs_of.items():
         grid, hits = warm[v]
         out += [row(EXPERIMENT, name, v, "frame_s", s, "s", i) for i, s in enumerate(secs)]
         out += [
@@ -148,30 +150,39 @@ def measure(ctx, scene) -> list[dict]:
         ]
     del timed, shared
     if acc.embree:  # the C++ peer in coherent packets of the native width, robust on and off
-        # The render experiment's committed scenes when it ran on this scene: no second BVH build.
-        peers = getattr(ctx, "peers", {}).get(name) or PeerScenes(scene.mesh, [RECOMMENDED])
-        # The native width, not the fastest: Embree's hits differ in the last bits between packet
-        # widths at one ISA, and these rows must be the same on every run of a testbed.
-        packet = max(native_packets() or (16,))
-        for robust in (True, False):
-            mode = PeerMode(packet, True, robust, "medium")
-            peer = peers.scene(mode)
-            v = "embree-robust" if robust else "embree-fast"
-            out.append(row(EXPERIMENT, name, v, "bytes_total", peer.memory_bytes, "B"))
-            out.append(row(EXPERIMENT, name, v, "packet", packet, "count"))
-            hits = peer.run(mode, rays)
-            for i in range(acc.frames):
-                peer.run(mode, rays)
-                out.append(row(EXPERIMENT, name, v, "frame_s", peer.last_seconds, "s", i))
-            out.append(row(EXPERIMENT, name, v, "rays", rays.n, "count"))
-            out += [
-                row(
-                    EXPERIMENT, name, v, k, x, "share" if k == "differ_share" else "count" if "differ" in k else "ratio"
-                )
-                for k, x in errors(hits, ref).items()
-            ]
+        with phase("peer"):
+            out += _peer_rows(ctx, scene, rays, ref)
     if cfg.scenes and cfg.scenes[0].name == name:
-        out += crack_test(ctx)
+        with phase("cracks"):
+            out += crack_test(ctx)
+    return out
+
+
+def _peer_rows(ctx, scene, rays, ref) -> list[dict]:
+    """Embree's rows: robust on and off, coherent packets of the native width, errors against `ref`."""
+    from harness.trace.peer import RECOMMENDED, PeerMode, PeerScenes, native_packets
+
+    name, acc, out = scene.name, ctx.config.accuracy, []
+    # The render experiment's committed scenes when it ran on this scene: no second BVH build.
+    peers = getattr(ctx, "peers", {}).get(name) or PeerScenes(scene.mesh, [RECOMMENDED])
+    # The native width, not the fastest: Embree's hits differ in the last bits between packet
+    # widths at one ISA, and these rows must be the same on every run of a testbed.
+    packet = max(native_packets() or (16,))
+    for robust in (True, False):
+        mode = PeerMode(packet, True, robust, "medium")
+        peer = peers.scene(mode)
+        v = "embree-robust" if robust else "embree-fast"
+        out.append(row(EXPERIMENT, name, v, "bytes_total", peer.memory_bytes, "B"))
+        out.append(row(EXPERIMENT, name, v, "packet", packet, "count"))
+        hits = peer.run(mode, rays)
+        for i in range(acc.frames):
+            peer.run(mode, rays)
+            out.append(row(EXPERIMENT, name, v, "frame_s", peer.last_seconds, "s", i))
+        out.append(row(EXPERIMENT, name, v, "rays", rays.n, "count"))
+        out += [
+            row(EXPERIMENT, name, v, k, x, "share" if k == "differ_share" else "count" if "differ" in k else "ratio")
+            for k, x in errors(hits, ref).items()
+        ]
     return out
 
 

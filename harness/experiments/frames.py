@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from harness.cl import StageTimes
+from harness.host_memory import phase
 from harness.options import TraceOptions
 from harness.results import row
 from harness.trace.peer import SEARCHED_PACKETS
@@ -203,9 +204,12 @@ def measure(ctx, scene) -> list[dict]:
 
     cfg, name = ctx.config, scene.name
     rays, order = camera_rays(scene.camera, cfg.render.size, cfg.render.size)  # the Renderer's rays and order
-    out, best, peers = _peer_rows(ctx, scene, rays)
-    reference = EmbreeOracle(scene.mesh).trace(rays, threads=max(cfg.render.embree_threads))
-    grids = grids_for(ctx, scene)
+    with phase("peer"):
+        out, best, peers = _peer_rows(ctx, scene, rays)
+    with phase("oracle"):
+        reference = EmbreeOracle(scene.mesh).trace(rays, threads=max(cfg.render.embree_threads))
+    with phase("grids"):
+        grids = grids_for(ctx, scene)
     occlusion = _FastestOcclusion(peers, best, name, cfg.run.frames)
     # One upload of the triangles for every variant and of each grid for the variants that trace
     # it (Lucy: 1 GB of triangles and up to 1.1 GB of cells, which each of 18 variants uploaded),
@@ -217,7 +221,9 @@ def measure(ctx, scene) -> list[dict]:
     for i, (variant, layout, options) in enumerate(todo):
         peer = functools.partial(peers.time, best, rays)  # the fastest mode on the frame's rays
         shared = uploads.setdefault(layout, dict(tris))
-        out += _frames(ctx, scene, variant, grids[layout], options, reference, peer, occlusion, shared, (rays, order))
+        grid, frame_rays = grids[layout], (rays, order)
+        with phase(variant):
+            out += _frames(ctx, scene, variant, grid, options, reference, peer, occlusion, shared, frame_rays)
         tris.setdefault("tris", shared["tris"])
         if last[layout] == i:
             del uploads[layout]

@@ -18,6 +18,7 @@ from tqdm import tqdm
 
 from harness.config import ARTEFACTS, Config
 from harness.errors import GridbenchError
+from harness.host_memory import rss_bytes
 from harness.perf.identity import versions
 from harness.results import RESULTS, Run, new_run, resume_run, write_json
 from harness.testbed import testbed
@@ -150,6 +151,7 @@ def run_config(
         "config_text": Path(cfg.path).read_text(),
         "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         "testbed": testbed(device),
+        "base_rss_bytes": rss_bytes(),  # before the first scene: what the B/tri of each phase is over
     }
     if not (run.dir / "started.json").exists():
         write_json(run.dir / "started.json", {"config_hash": cfg.text_hash, "started": meta["started"]})
@@ -164,6 +166,7 @@ def run_config(
         if not todo:
             continue
         scene = run.timed(f"scene/{entry.name}", entry_scene, entry, progress)
+        run.add_peaks({f"scene/{entry.name}": {"triangles": scene.mesh.n_triangles}})
         for m in todo:
             run.measure_part(m, entry.name, modules[m].measure, ctx, scene)
         ctx.grids.pop(scene.name, None)

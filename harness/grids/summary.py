@@ -16,6 +16,7 @@ from harness.grids.layouts import layout_of
 from harness.grids.memory import total
 from harness.grids.stages import DeviceMesh
 from harness.grids.timing import more_repeats, stats, timed_build
+from harness.host_memory import phase
 from harness.options import ALL_LAYOUTS
 from harness.scenes.mesh import Mesh
 
@@ -55,7 +56,8 @@ def summarize_build(
     dmesh = DeviceMesh(device, mesh)
     grids, stages, runs = {}, {}, {}
     for layout in layouts:  # the row order is the compressed build's; the other layouts ignore it
-        tb = timed_build(device, dmesh, layout, repeats, budget_s, rho=rho, overlap=overlap, row_order=row_order)
+        with phase(layout):
+            tb = timed_build(device, dmesh, layout, repeats, budget_s, rho=rho, overlap=overlap, row_order=row_order)
         grids[layout], stages[layout] = tb.grid, tb.stage_stats()
         runs[layout] = {stage: [run[stage] for run in tb.stage_runs] for stage in tb.stage_runs[0]}
         runs[layout]["build_total"] = [sum(run.values()) for run in tb.stage_runs]

@@ -10,6 +10,7 @@ from pathlib import Path
 
 from harness.report import paper
 from harness.report.data import RunData, base_scene, fastest_peer, fps
+from harness.report.host_memory import phases_table
 from harness.report.html import (
     MISSING,
     count,
@@ -139,7 +140,7 @@ def header(ctx: Ctx) -> str:
         ("libraries", libs),
     ]
     testbed = kv_table([(k, esc(v) if v else MISSING) for k, v in rows] + [("git commit", commit)])
-    return section("run", "Run", run) + "\n" + section("testbed", "Testbed", testbed)
+    return section("run", "Run", run + phases_table(m)) + "\n" + section("testbed", "Testbed", testbed)
 
 
 def differences(ctx: Ctx) -> str:
