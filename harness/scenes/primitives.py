@@ -53,6 +53,71 @@ def box_lattice(nx: int, ny: int, nz: int) -> Part:
     return verts, faces
 
 
+def _layer_sizes(n: tuple[int, int, int]) -> tuple[int, int]:
+    """Vertices of a full z layer (the bottom and top faces) and of an interior one (its ring)."""
+    nx, ny, _ = n
+    return (nx + 1) * (ny + 1), 2 * (nx + 1) + 2 * (ny - 1)
+
+
+def lattice_vertex_count(nx: int, ny: int, nz: int) -> int:
+    full, ring = _layer_sizes((nx, ny, nz))
+    return 2 * full + (nz - 1) * ring
+
+
+def lattice_index(n: tuple[int, int, int], x: np.ndarray, y: np.ndarray, z: np.ndarray) -> np.ndarray:
+    """The index `box_lattice` gives the surface point (x, y, z), in closed form: its vertices are
+    the surface points in increasing key x + (nx+1) (y + (ny+1) z), layer by layer in z, a full
+    layer at z = 0 and z = nz and a ring (the rows y = 0 and y = ny, and x = 0, nx between) inside."""
+    nx, ny, nz = n
+    full, ring = _layer_sizes(n)
+    start = np.where(z == 0, 0, full + (z - 1) * ring)
+    in_full = y * (nx + 1) + x
+    in_ring = np.where(y == 0, x, np.where(y == ny, (nx + 1) + 2 * (ny - 1) + x, (nx + 1) + 2 * (y - 1) + (x != 0)))
+    return start + np.where((z == 0) | (z == nz), in_full, in_ring)
+
+
+def lattice_vertices(n: tuple[int, int, int], begin: int, end: int) -> np.ndarray:
+    """Vertices `begin .. end` of `box_lattice(*n)`, the same float64 values, computed alone."""
+    nx, ny, nz = n
+    full, ring = _layer_sizes(n)
+    k = np.arange(begin, end, dtype=np.int64)
+    top = full + (nz - 1) * ring
+    z = np.where(k < full, 0, np.where(k >= top, nz, 1 + (k - full) // ring))
+    r = np.where(k < full, k, np.where(k >= top, k - top, (k - full) % ring))
+    is_full = (k < full) | (k >= top)
+    mid = r - (nx + 1)  # the ring's rows between y = 0 and y = ny: two points each
+    last = r - (nx + 1) - 2 * (ny - 1)
+    ring_y = np.where(r < nx + 1, 0, np.where(last >= 0, ny, 1 + mid // 2))
+    ring_x = np.where(r < nx + 1, r, np.where(last >= 0, last, np.where(mid % 2 == 0, 0, nx)))
+    x = np.where(is_full, r % (nx + 1), ring_x)
+    y = np.where(is_full, r // (nx + 1), ring_y)
+    return np.stack([x / nx, y / ny, z / nz], axis=1) * 2.0 - 1.0
+
+
+def _side_index(n: tuple[int, int, int], axis: int, side: int, iu: np.ndarray, jv: np.ndarray) -> np.ndarray:
+    """`lattice_index` of the points (iu, jv) of the side at `axis` = `side`."""
+    c = [np.full(len(iu), side), iu, jv]  # (axis, u, v) coordinates
+    return lattice_index(n, *(c[(a - axis) % 3] for a in range(3)))
+
+
+def lattice_faces(n: tuple[int, int, int], chunk: int = 1 << 21):
+    """The faces of `box_lattice(*n)` in order, as (first face, uint32 faces) chunks of at most
+    about `chunk` triangles: side by side, quad rows at a time, through `lattice_index`."""
+    n = (int(n[0]), int(n[1]), int(n[2]))
+    at = 0
+    for axis in range(3):
+        u, v = (axis + 1) % 3, (axis + 2) % 3
+        rows = max(1, chunk // (2 * n[v]))  # quad rows i per chunk
+        for side in (0, n[axis]):
+            for i0 in range(0, n[u], rows):
+                i, j = np.meshgrid(np.arange(i0, min(n[u], i0 + rows)), np.arange(n[v]), indexing="ij")
+                i, j = i.ravel(), j.ravel()
+                a, b, c, d = (_side_index(n, axis, side, i + di, j + dj) for di, dj in ((0, 0), (1, 0), (1, 1), (0, 1)))
+                f = np.stack([a, b, c, a, c, d] if side else [a, c, b, a, d, c], axis=1).reshape(-1, 3)
+                yield at, f.astype(np.uint32)
+                at += len(f)
+
+
 def lattice_for(target: int, aspect=(1.0, 1.0, 1.0)) -> tuple[int, int, int]:
     """(nx, ny, nz) roughly proportional to `aspect` whose box_lattice has closest to `target` triangles."""
     a = np.asarray(aspect, np.float64)

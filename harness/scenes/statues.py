@@ -13,8 +13,9 @@ self-intersecting while R > 0), and shapes R with
   many grid cells the skin crosses, hence the non-empty fraction, and were calibrated so that the
   uncompressed/compressed grid memory ratio lands near the paper's (see `calibrate.py`).
 
-The vertex count is T/2 + 2, as for a closed scan. Everything is whole-array numpy, in chunks for
-the 28 M-triangle Lucy.
+The vertex count is T/2 + 2, as for a closed scan. Everything is whole-array numpy in chunks, the
+lattice's vertices and faces included (in closed form), so a statue of hundreds of millions of
+triangles is made holding little more than its own float32 vertices and uint32 faces.
 """
 
 from __future__ import annotations
@@ -23,7 +24,15 @@ from dataclasses import dataclass
 
 import numpy as np
 
-from harness.scenes.primitives import box_lattice, lattice_for, to_ellipsoid, wave_noise
+from harness.scenes.primitives import (
+    box_lattice,
+    lattice_faces,
+    lattice_for,
+    lattice_vertex_count,
+    lattice_vertices,
+    to_ellipsoid,
+    wave_noise,
+)
 
 
 @dataclass(frozen=True)
@@ -82,20 +91,32 @@ SHAPES = {
 
 
 def statue(
-    name: str, n_triangles: int, rng: np.random.Generator, progress=None, chunk: int = 1 << 21
+    name: str,
+    n_triangles: int,
+    rng: np.random.Generator,
+    progress=None,
+    chunk: int = 1 << 21,
+    face_chunk: int = 1 << 21,
+    one_shot: bool = False,
 ) -> tuple[np.ndarray, np.ndarray, int]:
-    """(float32 vertices, uint32 faces, exact count reached) of the named statue."""
+    """(float32 vertices, uint32 faces, exact count reached) of the named statue, shaped `chunk`
+    vertices at a time (part of the generator: the float32 noise's sums group by chunk) and
+    numbered `face_chunk` faces at a time; the lattice comes in closed form (`lattice_vertices`,
+    `lattice_faces`), so what is held beside the result is one chunk's float64 scratch.
+    `one_shot` makes the whole `box_lattice` first instead (the reference the chunks must equal)."""
     shape = SHAPES[name]
     dims = np.asarray(shape.dims)
     n = lattice_for(n_triangles, dims)
-    lattice, faces = box_lattice(*n)
+    whole = box_lattice(*n) if one_shot else None
+    n_vertices = len(whole[0]) if whole else lattice_vertex_count(*n)
     if progress:
-        progress(0.3)
+        progress(0.1)
     azphase = rng.uniform(0, 2 * np.pi, len(shape.bumps))
     noise_seed = rng.integers(2**63)
-    verts = np.empty(lattice.shape, np.float32)
-    for s in range(0, len(lattice), chunk):
-        d = to_ellipsoid(lattice[s : s + chunk])
+    verts = np.empty((n_vertices, 3), np.float32)
+    for s in range(0, n_vertices, chunk):
+        e = min(n_vertices, s + chunk)
+        d = to_ellipsoid(whole[0][s:e] if whole else lattice_vertices(n, s, e))
         h, az = d[:, 1], np.arctan2(d[:, 2], d[:, 0])
         r = np.ones(len(d))
         for (gain, h0, sig, lobes, ph), aph in zip(shape.bumps, azphase, strict=False):
@@ -108,7 +129,15 @@ def statue(
         r *= 1.0 + shape.carve * wave_noise(
             p, np.random.default_rng(noise_seed), shape.waves, shape.f_lo, shape.f_hi, shape.beta
         )
-        verts[s : s + chunk] = (p * np.maximum(r, 0.05)[:, None]).astype(np.float32)
+        verts[s:e] = (p * np.maximum(r, 0.05)[:, None]).astype(np.float32)
         if progress:
-            progress(0.3 + 0.7 * min(1.0, (s + chunk) / len(lattice)))
-    return verts, faces.astype(np.uint32), len(faces)
+            progress(0.1 + 0.6 * e / n_vertices)
+    if whole:
+        return verts, whole[1].astype(np.uint32), len(whole[1])
+    n_faces = 4 * (n[0] * n[1] + n[1] * n[2] + n[2] * n[0])
+    faces = np.empty((n_faces, 3), np.uint32)
+    for at, f in lattice_faces(n, face_chunk):
+        faces[at : at + len(f)] = f
+    if progress:
+        progress(1.0)
+    return verts, faces, n_faces
