@@ -93,6 +93,8 @@ def phase(name: str) -> Iterator[None]:
     finally:
         _fold_into_parent()
         done = _stack.pop()
+        # the kernel's counters lag by a few pages per thread: a phase's peak is at least its start
+        done.peak = max(done.peak, done.start)
         _done[key] = {"peak_rss_bytes": done.peak, "start_rss_bytes": done.start}
         if _stack:  # the parent saw at least this child's peak
             _stack[-1].peak = max(_stack[-1].peak, done.peak)

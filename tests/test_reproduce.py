@@ -10,6 +10,7 @@ from harness.config import config_path, load_config
 from harness.errors import GridbenchError
 from harness.experiments.runner import run_config
 from harness.results import load_run
+from harness.scenes import load_scene
 from harness.trace.peer import measured_modes
 
 EXPECTED = {
@@ -71,6 +72,13 @@ def test_smoke_run_has_every_artefact(smoke_run):
     parts = {f"{m}/{s}" for m in ("scene", "build", "render") for s in scenes}
     parts |= {f"figure5/{p}" for p in df[df.experiment == "figure5"].scene}
     assert parts <= set(meta["wall_s"]) and all(v >= 0 for v in meta["wall_s"].values())
+    # and where its memory went: every part's peak, a layout's build and the render's steps inside it
+    peaks, starts = meta["peak_rss_bytes"], meta["start_rss_bytes"]
+    inner = {f"{m}/{s}/{x}" for s in scenes for m, x in (("build", "rank"), ("render", "oracle"), ("render", "peer"))}
+    assert parts | inner <= set(peaks) and all(peaks[k] >= starts[k] > 0 for k in peaks)
+    assert meta["triangles"] == {
+        f"scene/{s.name}": load_scene(s.name, scale=s.scale).mesh.n_triangles for s in cfg.scenes
+    }
     assert df[df.experiment == "figure5"].scene.nunique() == len(cfg.figure5.scales) == 3
     ffd = df[(df.experiment == "build") & (df.variant == "compressed_decreasing")]
     assert {"nh", "bytes_total", "stage_fill_offsets_s"} <= set(ffd.metric)
@@ -108,7 +116,7 @@ def test_smoke_run_has_every_artefact(smoke_run):
     assert (traced[traced.metric == "leaf_cells_per_ray"].value > 0).all()
     assert (traced[traced.metric == "agreement"].value >= 0.999).all()
     assert (run_dir / "files" / "figure1_lucy.png").stat().st_size > 1000
-    assert not (run_dir / "parts").exists()
+    assert not (run_dir / "parts").exists() and not (run_dir / "spill").exists()
 
 
 def test_report_files_and_links(smoke_run, tmp_path):

@@ -163,8 +163,10 @@ def _peer_rows(ctx, scene, rays, ref) -> list[dict]:
     from harness.trace.peer import RECOMMENDED, PeerMode, PeerScenes, native_packets
 
     name, acc, out = scene.name, ctx.config.accuracy, []
-    # The render experiment's committed scenes when it ran on this scene: no second BVH build.
+    # The render experiment's fastest scene when it ran on this scene and is one of these; each
+    # other scene is built here and released after its rows, so at most one more BVH is held.
     peers = getattr(ctx, "peers", {}).get(name) or PeerScenes(scene.mesh, [RECOMMENDED])
+    kept = set(peers.scenes)
     # The native width, not the fastest: Embree's hits differ in the last bits between packet
     # widths at one ISA, and these rows must be the same on every run of a testbed.
     packet = max(native_packets() or (16,))
@@ -183,6 +185,9 @@ def _peer_rows(ctx, scene, rays, ref) -> list[dict]:
             row(EXPERIMENT, name, v, k, x, "share" if k == "differ_share" else "count" if "differ" in k else "ratio")
             for k, x in errors(hits, ref).items()
         ]
+        del peer
+        if mode.scene_key not in kept:
+            peers.scenes.pop(mode.scene_key, None)
     return out
 
 

@@ -40,9 +40,25 @@ def measure(ctx, scene) -> list[dict]:
         row_order=cfg.grid.row_order,
         cpu_reference=cfg.run.cpu_reference,
         budget_s=cfg.run.repeat_budget_s,
+        keep=_keeper(ctx, scene.name, scene.mesh),
     )
     ctx.grids[scene.name] = grids
     return summary_rows(scene.name, summary) + row_order_rows(ctx, scene.name, grids["compressed"])
+
+
+def _keeper(ctx, scene: str, mesh):
+    """How a built grid is kept until the scene's render: spilled to the run's folder and mapped
+    back (`harness.experiments.spill`), or as it is where there is no run (the benchmark)."""
+    run = getattr(ctx, "run", None)
+    if run is None:
+        return None
+    from harness.experiments.spill import release_pages, spill_dir, spilled
+
+    def keep(layout, grid):
+        release_pages(mesh)  # uploaded for the build: its pages come back from the cache if read
+        return spilled(grid, spill_dir(run.dir, scene))
+
+    return keep
 
 
 def row_order_rows(ctx, scene: str, grid) -> list[dict]:

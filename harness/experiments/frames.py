@@ -53,6 +53,13 @@ def grids_for(ctx, scene) -> dict:
     return grids
 
 
+def read_later(cfg) -> set[str]:
+    """The layouts whose grids a measurement after the render reads on the same scene (figure 1
+    the compressed grid, the accuracy experiment its layout): every other grid is released after
+    its last variant."""
+    return {"compressed", cfg.accuracy.layout}
+
+
 SKIP_LAYOUTS = ("compressed", "rank")  # the layouts also traced with empty-space skipping and slices
 
 
@@ -177,10 +184,10 @@ def _peer_rows(ctx, scene, rays):
 
     name = scene.name
     peers = PeerScenes(scene.mesh, measured_modes(ctx.config.render.embree_modes))
-    # The scenes stay committed until the run moves to the next scene (the accuracy experiment
-    # traces the robust and fast ones too); where there is no run context, only the best is kept.
+    # Only the fastest mode's scene stays committed (the peer of every frame), until the run
+    # moves to the next scene; the accuracy experiment builds the others it traces itself.
     shared = getattr(ctx, "peers", None)
-    best, times = peers.fastest(rays, ctx.config.run.frames, release=shared is None)
+    best, times = peers.fastest(rays, ctx.config.run.frames, release=True)
     if shared is not None:
         shared[name] = peers
     out = []
@@ -199,15 +206,16 @@ def _peer_rows(ctx, scene, rays):
 
 
 def measure(ctx, scene) -> list[dict]:
+    from harness.experiments.spill import release_pages
     from harness.trace.oracle import EmbreeOracle
     from harness.trace.rays import camera_rays
 
     cfg, name = ctx.config, scene.name
     rays, order = camera_rays(scene.camera, cfg.render.size, cfg.render.size)  # the Renderer's rays and order
+    with phase("oracle"):  # first, and released before the peer builds: the two BVHs never meet
+        reference = EmbreeOracle(scene.mesh).trace(rays, threads=max(cfg.render.embree_threads))
     with phase("peer"):
         out, best, peers = _peer_rows(ctx, scene, rays)
-    with phase("oracle"):
-        reference = EmbreeOracle(scene.mesh).trace(rays, threads=max(cfg.render.embree_threads))
     with phase("grids"):
         grids = grids_for(ctx, scene)
     occlusion = _FastestOcclusion(peers, best, name, cfg.run.frames)
@@ -224,9 +232,13 @@ def measure(ctx, scene) -> list[dict]:
         grid, frame_rays = grids[layout], (rays, order)
         with phase(variant):
             out += _frames(ctx, scene, variant, grid, options, reference, peer, occlusion, shared, frame_rays)
+            release_pages(grid)  # on the device now: a mapped grid's or mesh's pages can go
+            release_pages(scene.mesh)
         tris.setdefault("tris", shared["tris"])
         if last[layout] == i:
-            del uploads[layout]
+            del uploads[layout], grid
+            if layout not in read_later(cfg):
+                del grids[layout]
     return out + occlusion.rows
 
 

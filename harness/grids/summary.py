@@ -39,6 +39,29 @@ def cpu_fill_offsets_runs(grid: CompressedGrid, repeats: int, budget_s: float = 
     return [r.seconds for r in runs]
 
 
+def _counts(grid, cpu_reference: bool, repeats: int, budget_s: float) -> dict:
+    """The summary's fields read off one built grid: the compressed grid's counts and its C++
+    FILLOFFSETS check and timings, the two-level grid's counts; nothing for the others."""
+    if grid.layout == "compressed":
+        out: dict = dict(non_empty=grid.non_empty, nh=grid.nh, capacity=grid.capacity)
+        if cpu_reference:
+            out["cpu_fill_offsets_runs"] = cpu_fill_offsets_runs(grid, repeats, budget_s)
+            out["cpu_fill_offsets"] = stats(out["cpu_fill_offsets_runs"])
+        return out
+    if grid.layout == "two_level":
+        return {
+            "two_level": {
+                "top_resolution": list(grid.geometry.res),
+                "top_non_empty": grid.top_non_empty,
+                "leaf_cells": grid.leaf_cells,
+                "leaf_non_empty": grid.leaf_non_empty,
+                "references": grid.nl,
+                "rho_leaf": grid.rho_leaf,
+            }
+        }
+    return {}
+
+
 def summarize_build(
     device: Device,
     mesh: Mesh,
@@ -50,21 +73,32 @@ def summarize_build(
     row_order: str = "increasing",
     cpu_reference: bool = True,
     budget_s: float = 0.0,
+    keep=None,
 ) -> tuple[dict, dict]:
     """(summary dict, {layout: grid}) for one mesh; `budget_s`: each timing's repeat budget
-    (`timing.more_repeats`)."""
+    (`timing.more_repeats`). `keep(layout, grid)`, called as each build ends, gives what the
+    returned dict holds for it (the grid itself by default; e.g. a memory-mapped copy), so that
+    the builds of later layouts do not run beside every earlier grid."""
     dmesh = DeviceMesh(device, mesh)
-    grids, stages, runs = {}, {}, {}
+    grids, stages, runs, memory, counts = {}, {}, {}, {}, {}
+    geom, nl = None, None
     for layout in layouts:  # the row order is the compressed build's; the other layouts ignore it
         with phase(layout):
             tb = timed_build(device, dmesh, layout, repeats, budget_s, rho=rho, overlap=overlap, row_order=row_order)
-        grids[layout], stages[layout] = tb.grid, tb.stage_stats()
-        runs[layout] = {stage: [run[stage] for run in tb.stage_runs] for stage in tb.stage_runs[0]}
-        runs[layout]["build_total"] = [sum(run.values()) for run in tb.stage_runs]
-    # the one-level grids share the scene's geometry and NL; a two-level grid has a top grid of its own
-    one_level = [g for name, g in grids.items() if layout_of(name).one_level]
-    any_grid = one_level[0] if one_level else next(iter(grids.values()))
-    geom, nl = any_grid.geometry, any_grid.nl
+            grid, stages[layout] = tb.grid, tb.stage_stats()
+            runs[layout] = {stage: [run[stage] for run in tb.stage_runs] for stage in tb.stage_runs[0]}
+            runs[layout]["build_total"] = [sum(run.values()) for run in tb.stage_runs]
+            del tb
+            memory[layout] = layout_of(layout).memory(grid)
+            counts.update(_counts(grid, cpu_reference, repeats, budget_s))
+            # the one-level grids share the scene's geometry and NL; a two-level grid has a top grid of its own
+            first_one_level = layout_of(layout).one_level and not any(layout_of(g).one_level for g in grids)
+            if geom is None or first_one_level:
+                geom, nl = grid.geometry, grid.nl
+            grids[layout] = keep(layout, grid) if keep else grid
+            del grid  # the built grid itself, where `keep` kept a copy
+    one_level = any(layout_of(name).one_level for name in grids)
+    assert geom is not None and nl is not None, "no layout to build"
     out = {
         "scene": mesh.name,
         "triangles": mesh.n_triangles,
@@ -81,31 +115,16 @@ def summarize_build(
         "stages": stages,
         "stage_runs": runs,
         "device": device.testbed()["cl_device"],
+        **counts,
     }
-    if "compressed" in grids:
-        g = grids["compressed"]
-        out.update(non_empty=g.non_empty, non_empty_fraction=g.non_empty / geom.cells, nh=g.nh, capacity=g.capacity)
-    if "two_level" in grids:
-        t = grids["two_level"]
-        out["two_level"] = {
-            "top_resolution": list(t.geometry.res),
-            "top_non_empty": t.top_non_empty,
-            "leaf_cells": t.leaf_cells,
-            "leaf_non_empty": t.leaf_non_empty,
-            "references": t.nl,
-            "rho_leaf": t.rho_leaf,
-        }
-    memory = {}
+    if "non_empty" in counts:
+        out["non_empty_fraction"] = counts["non_empty"] / geom.cells
     for layout in ALL_LAYOUTS:  # the paper's layouts sized by M and NL alone appear even when not built
         kind = layout_of(layout)
-        if layout in grids:
-            memory[layout] = kind.memory(grids[layout])
-        elif kind.paper and kind.sized_by_cells and one_level:
+        if layout not in memory and kind.paper and kind.sized_by_cells and one_level:
             memory[layout] = kind.memory_from_counts(geom, nl)
+    memory = {lay: memory[lay] for lay in ALL_LAYOUTS if lay in memory}
     out["memory"] = {k: dict(v, total=total(v)) for k, v in memory.items()}
     if "compressed" in memory:
         out["uncompressed_over_compressed"] = total(memory["uncompressed"]) / total(memory["compressed"])
-        if cpu_reference:
-            out["cpu_fill_offsets_runs"] = cpu_fill_offsets_runs(grids["compressed"], repeats, budget_s)
-            out["cpu_fill_offsets"] = stats(out["cpu_fill_offsets_runs"])
     return out, grids

@@ -49,8 +49,8 @@ def load_cached(path: Path) -> tuple[np.ndarray, np.ndarray, dict] | None:
 
 
 def mapped_member(path: Path, archive: zipfile.ZipFile, name: str) -> np.ndarray:
-    """The `.npy` member `name` of an uncompressed `.npz` as a copy-on-write memory map (a write
-    stays private), or read as usual where it is compressed."""
+    """The `.npy` member `name` of an uncompressed `.npz` as a read-only memory map (a mesh is
+    never written), or read as usual where it is compressed."""
     info = archive.getinfo(f"{name}.npy")
     if info.compress_type != zipfile.ZIP_STORED:
         with archive.open(info) as fh:
@@ -66,7 +66,7 @@ def mapped_member(path: Path, archive: zipfile.ZipFile, name: str) -> np.ndarray
         offset = fh.tell()
     if not shape or 0 in shape:
         return np.zeros(shape, dtype)
-    return np.memmap(path, dtype=dtype, mode="c", offset=offset, shape=shape, order="F" if fortran else "C")
+    return np.memmap(path, dtype=dtype, mode="r", offset=offset, shape=shape, order="F" if fortran else "C")
 
 
 def store(path: Path, vertices: np.ndarray, faces: np.ndarray, meta: dict) -> None:

@@ -1,0 +1,81 @@
+"""What a run holds at once: grids spilled to disk and mapped back, cached meshes mapped from the
+file, and every build's grid handed to `keep` as its build ends."""
+
+import numpy as np
+
+from harness.experiments.spill import drop_scene, spill_dir, spilled
+from harness.grids.layouts import layout_of
+from harness.grids.resolution import grid_geometry
+from harness.scenes import cache as sc
+from tests.conftest import random_soup
+
+
+def _reference_grid(layout: str, seed: int = 3, n: int = 200):
+    mesh = random_soup(seed, n, 0.1)
+    geom = grid_geometry(mesh.vertices, mesh.n_triangles, 5.0)
+    return layout_of(layout).reference(geom, mesh.triangle_vertices(), "exact", "increasing")
+
+
+def test_a_spilled_grid_is_the_same_grid_mapped_from_disk(tmp_path):
+    for layout in ("compressed", "rank"):
+        grid = _reference_grid(layout)
+        back = spilled(grid, spill_dir(tmp_path, "soup"), min_bytes=64)
+        assert isinstance(back.L, np.memmap) and not isinstance(
+            spilled(grid, tmp_path, len(grid.L) * 4 + 1).L, np.memmap
+        )
+        assert type(back) is type(grid) and back.geometry == grid.geometry
+        for name, value in vars(grid).items():
+            if isinstance(value, np.ndarray):
+                assert np.array_equal(getattr(back, name), value), name
+        assert layout_of(back).memory(back) == layout_of(grid).memory(grid)
+        assert back.cell_lists().equals(grid.cell_lists())
+    assert any(spill_dir(tmp_path, "soup").iterdir())
+    drop_scene(tmp_path, "soup")
+    assert not (tmp_path / "spill").exists()  # the scene's files and the emptied root are gone
+
+
+def test_a_cached_mesh_is_mapped_from_its_file(tmp_path):
+    rng = np.random.default_rng(5)
+    verts = rng.random((300, 3)).astype(np.float32)
+    faces = rng.integers(0, 300, (500, 3)).astype(np.uint32)
+    path = tmp_path / "m.npz"
+    sc.store(path, verts, faces, {"name": "m"})
+    v, f, meta = sc.load_cached(path)
+    assert isinstance(v, np.memmap) and isinstance(f, np.memmap) and meta == {"name": "m"}
+    assert v.dtype == np.float32 and f.dtype == np.uint32
+    assert np.array_equal(v, verts) and np.array_equal(f, faces)
+    assert not v.flags.writeable  # a mesh is never written: a write would be an error, not lost
+    np.savez_compressed(path, vertices=verts, faces=faces, meta=np.array('{"name": "z"}'))
+    v, f, meta = sc.load_cached(path)  # a compressed file is read, not mapped
+    assert np.array_equal(v, verts) and np.array_equal(f, faces) and meta == {"name": "z"}
+    path.write_bytes(path.read_bytes()[:100])
+    assert sc.load_cached(path) is None  # truncated: a miss
+
+
+def test_every_build_is_handed_to_keep_as_it_ends(device):
+    from harness.grids.summary import summarize_build
+
+    mesh = random_soup(4, 3000, 0.05)
+    layouts = ("compressed", "compact", "rank")
+    seen = []
+
+    def keep(layout, grid):
+        seen.append(layout)
+        return ("kept", layout, grid.nl)
+
+    plain, _ = summarize_build(device, mesh, layouts, repeats=1, cpu_reference=False)
+    summary, grids = summarize_build(device, mesh, layouts, repeats=1, cpu_reference=False, keep=keep)
+    assert seen == list(layouts)
+    assert grids == {lay: ("kept", lay, plain["references"]) for lay in layouts}
+    assert summary["memory"] == plain["memory"] and summary["nh"] == plain["nh"]
+
+
+def test_released_pages_read_back_the_same_bytes(tmp_path):
+    from harness.experiments.spill import release_pages
+
+    grid = _reference_grid("compressed")
+    back = spilled(grid, tmp_path, min_bytes=64)
+    release_pages(back)
+    assert np.array_equal(back.L, grid.L) and np.array_equal(back.H, grid.H)
+    release_pages(grid)  # arrays in memory: nothing to release, nothing changes
+    assert np.array_equal(back.L, grid.L)
