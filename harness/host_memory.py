@@ -14,6 +14,8 @@ so far, which is an upper bound of the phase's own (`METHOD` says which was used
 
 from __future__ import annotations
 
+import ctypes
+import ctypes.util
 import resource
 import sys
 from collections.abc import Iterator
@@ -106,3 +108,22 @@ def take(prefix: str = "") -> dict[str, dict[str, int]]:
     for k in out:
         del _done[k]
     return out
+
+
+def _libc():
+    try:
+        libc = ctypes.CDLL(ctypes.util.find_library("c") or "libc.so.6")
+        return libc if hasattr(libc, "malloc_trim") else None
+    except OSError:
+        return None
+
+
+_LIBC = _libc()
+
+
+def release_free_memory() -> None:
+    """Hand the C heap's free pages back to the system (glibc's malloc_trim; nothing elsewhere):
+    the buffers of a finished build or trace are freed into the heap, whose top stays resident
+    under what later steps allocate, so a step's peak would count the last one's garbage."""
+    if _LIBC is not None:
+        _LIBC.malloc_trim(0)

@@ -5,9 +5,11 @@ Each bound follows from something measurable and its message says which:
   and the shaded frame; 173 B measured from the peak RSS of `render --size 512` and `--size 2048`
   on PoCL), so size^2 * BYTES_PER_PIXEL must fit in this machine's memory; and the ray index is a
   32-bit int in the kernels.
-- triangles (a stand-in's scale): about BYTES_PER_TRIANGLE bytes per triangle at peak while it is
-  generated, built in every layout and handed to Embree (453 B measured from `build --scene buddha
-  --layout all` at scales 0.05 and 0.2, plus Embree's 82-112 B per triangle).
+- triangles (a stand-in's scale): every step of a run holds about `STEPS[step]` = (bytes per
+  triangle, fixed bytes) above the run's own `RUN_BASE_BYTES` (the interpreter, OpenCL, Embree
+  and the compiled programs) at its peak, measured per phase by harness.host_memory (meta.json's
+  peak_rss_bytes, docs/RESULTS.md "Where the bytes go"); a scene is refused when one step would
+  not fit in this machine's memory, and the message names that step.
 - grid cells: rho * triangles is about the cell count, whose indices are uint32
   (harness.grids.resolution.MAX_CELLS).
 - repeats: the median of more than MAX_REPEATS timed repeats says nothing the first thousand did
@@ -22,8 +24,24 @@ import os
 
 from harness.errors import GridbenchError
 
+MIB = 2**20
+
 BYTES_PER_PIXEL = 200
-BYTES_PER_TRIANGLE = 600
+RUN_BASE_BYTES = 256 * MIB
+# (bytes per triangle, fixed bytes) of each step's peak above RUN_BASE_BYTES, in the run's order:
+# the slope and intercept between two sizes of one scan, rounded up (docs/RESULTS.md, "Where the
+# bytes go"); the render's fixed part covers a 1024^2 frame's buffers.
+STEPS: dict[str, tuple[float, int]] = {
+    "scene generation or loading": (32, 480 * MIB),
+    "build (compressed)": (92, 64 * MIB),
+    "build (uncompressed)": (162, 64 * MIB),
+    "build (compact)": (122, 64 * MIB),
+    "build (rank)": (76, 64 * MIB),
+    "build (two_level)": (176, 96 * MIB),
+    "render: oracle": (139, 96 * MIB),
+    "render: Embree peer": (139, 64 * MIB),
+    "render: traced variants beside the peer": (234, 256 * MIB),
+}
 MAX_RAYS = 2**31 - 1  # the ray index is an int in the kernels
 MAX_REPEATS = 1000
 
@@ -53,8 +71,21 @@ def max_size() -> int:
     return min(by_memory, math.isqrt(MAX_RAYS))
 
 
+def step_bytes(step: str, n: int) -> int:
+    """The resident bytes a run holds at the peak of `step` on a scene of `n` triangles."""
+    per_triangle, fixed = STEPS[step]
+    return int(RUN_BASE_BYTES + fixed + per_triangle * n)
+
+
+def step_max_triangles(step: str, memory: int | None = None) -> int:
+    per_triangle, fixed = STEPS[step]
+    free = (memory_bytes() if memory is None else memory) - RUN_BASE_BYTES - fixed
+    return max(0, int(free // per_triangle))
+
+
 def max_triangles() -> int:
-    return memory_bytes() // BYTES_PER_TRIANGLE
+    """The largest scene every step fits here."""
+    return min(step_max_triangles(step) for step in STEPS)
 
 
 def check_finite(what: str, value) -> None:
@@ -103,14 +134,18 @@ def check_threads(what: str, n: int) -> int:
 
 
 def check_triangles(what: str, n: int) -> int:
-    """A scene's triangle count (a stand-in's scale times its paper count)."""
-    limit = max_triangles()
-    if n > limit:
-        raise GridbenchError(
-            f"{what} gives {n:,} triangles: at about {BYTES_PER_TRIANGLE} B per triangle "
-            f"({_gib(n * BYTES_PER_TRIANGLE)}) that does not fit in this machine's "
-            f"{_gib(memory_bytes())}; the most here is {limit:,} triangles"
-        )
+    """A scene's triangle count (a stand-in's scale times its paper count): refused, before
+    anything runs, where a step of the run would not fit in this machine's memory."""
+    memory = memory_bytes()
+    for step in STEPS:
+        need = step_bytes(step, n)
+        if need > memory:
+            per_triangle, _ = STEPS[step]
+            raise GridbenchError(
+                f"{what} gives {n:,} triangles: the step {step!r} would hold about {_gib(need)} "
+                f"({per_triangle:g} B per triangle above the run's own {_gib(RUN_BASE_BYTES)}), and this "
+                f"machine has {_gib(memory)}; the most that step fits here is {step_max_triangles(step):,} triangles"
+            )
     return n
 
 

@@ -53,10 +53,13 @@ def _keeper(ctx, scene: str, mesh):
     if run is None:
         return None
     from harness.experiments.spill import release_pages, spill_dir, spilled
+    from harness.host_memory import release_free_memory
 
     def keep(layout, grid):
         release_pages(mesh)  # uploaded for the build: its pages come back from the cache if read
-        return spilled(grid, spill_dir(run.dir, scene))
+        out = spilled(grid, spill_dir(run.dir, scene))
+        release_free_memory()
+        return out
 
     return keep
 

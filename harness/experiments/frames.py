@@ -22,12 +22,13 @@ traces the rays once, for the agreement rows.
 from __future__ import annotations
 
 import functools
+import statistics
 from typing import TYPE_CHECKING
 
 import numpy as np
 
 from harness.cl import StageTimes
-from harness.host_memory import phase
+from harness.host_memory import phase, release_free_memory
 from harness.options import TraceOptions
 from harness.results import row
 from harness.trace.peer import SEARCHED_PACKETS
@@ -183,11 +184,23 @@ def _peer_rows(ctx, scene, rays):
     from harness.trace.peer import PeerScenes, measured_modes
 
     name = scene.name
-    peers = PeerScenes(scene.mesh, measured_modes(ctx.config.render.embree_modes))
-    # Only the fastest mode's scene stays committed (the peer of every frame), until the run
-    # moves to the next scene; the accuracy experiment builds the others it traces itself.
+    modes = measured_modes(ctx.config.render.embree_modes)
+    # One BVH at a time: each scene's modes are timed and the scene released, then the fastest
+    # mode's scene is built again to stay committed (the peer of every frame) until the run moves
+    # to the next scene; the accuracy experiment builds the others it traces itself.
+    times: dict = {}
+    builds: dict = {}
+    for key in dict.fromkeys(m.scene_key for m in modes):
+        group = PeerScenes(scene.mesh, [m for m in modes if m.scene_key == key])
+        times.update(group.fastest(rays, ctx.config.run.frames, release=True)[1])
+        builds.update(group.builds)
+        del group
+        release_free_memory()
+    best = min(times, key=lambda m: statistics.median(times[m]))
+    peers = PeerScenes(scene.mesh, [best])
+    peers.scene(best)
+    peers.builds.update(builds)  # the timed builds, not the rebuild's
     shared = getattr(ctx, "peers", None)
-    best, times = peers.fastest(rays, ctx.config.run.frames, release=True)
     if shared is not None:
         shared[name] = peers
     out = []
@@ -214,6 +227,7 @@ def measure(ctx, scene) -> list[dict]:
     rays, order = camera_rays(scene.camera, cfg.render.size, cfg.render.size)  # the Renderer's rays and order
     with phase("oracle"):  # first, and released before the peer builds: the two BVHs never meet
         reference = EmbreeOracle(scene.mesh).trace(rays, threads=max(cfg.render.embree_threads))
+        release_free_memory()
     with phase("peer"):
         out, best, peers = _peer_rows(ctx, scene, rays)
     with phase("grids"):
@@ -234,6 +248,7 @@ def measure(ctx, scene) -> list[dict]:
             out += _frames(ctx, scene, variant, grid, options, reference, peer, occlusion, shared, frame_rays)
             release_pages(grid)  # on the device now: a mapped grid's or mesh's pages can go
             release_pages(scene.mesh)
+            release_free_memory()
         tris.setdefault("tris", shared["tris"])
         if last[layout] == i:
             del uploads[layout], grid

@@ -19,7 +19,7 @@ from tqdm import tqdm
 from harness.config import ARTEFACTS, Config
 from harness.errors import GridbenchError
 from harness.experiments.spill import drop_scene
-from harness.host_memory import rss_bytes
+from harness.host_memory import release_free_memory, rss_bytes
 from harness.perf.identity import versions
 from harness.results import RESULTS, Run, new_run, resume_run, write_json
 from harness.testbed import testbed
@@ -174,6 +174,7 @@ def run_config(
         ctx.peers.pop(scene.name, None)
         del scene
         drop_scene(run.dir, entry.name)
+        release_free_memory()
     if "figure5" in modules:
         for point in tqdm(modules["figure5"].sweep_points(cfg), desc="figure5 sweep", disable=not progress):
             if not run.has_part("figure5", point):
