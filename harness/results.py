@@ -146,7 +146,7 @@ class Run:
         _atomic_write(self.dir / "results.csv", lambda p: df.to_csv(p, index=False))
         finished = time.strftime("%Y-%m-%dT%H:%M:%S%z")
         peaks = self.peaks()
-        memory = {
+        memory: dict[str, object] = {
             f: {k: v[f] for k, v in peaks.items() if f in v} for f in ("peak_rss_bytes", "start_rss_bytes", "triangles")
         }
         memory["peak_rss_method"] = host_memory.METHOD

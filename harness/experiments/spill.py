@@ -51,8 +51,9 @@ def drop_scene(run_dir: Path, scene: str) -> None:
 def _mapping(array) -> mmap.mmap | None:
     """The file mapping under an array (a memory map, or a view of one), or None."""
     while array is not None:
-        if isinstance(array, np.memmap) and getattr(array, "_mmap", None) is not None:
-            return array._mmap
+        mapping = getattr(array, "_mmap", None) if isinstance(array, np.memmap) else None
+        if mapping is not None:
+            return mapping
         array = getattr(array, "base", None)
     return None
 

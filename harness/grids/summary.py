@@ -80,7 +80,11 @@ def summarize_build(
     returned dict holds for it (the grid itself by default; e.g. a memory-mapped copy), so that
     the builds of later layouts do not run beside every earlier grid."""
     dmesh = DeviceMesh(device, mesh)
-    grids, stages, runs, memory, counts = {}, {}, {}, {}, {}
+    grids: dict = {}
+    stages: dict = {}
+    runs: dict = {}
+    memory: dict = {}
+    counts: dict = {}
     geom, nl = None, None
     for layout in layouts:  # the row order is the compressed build's; the other layouts ignore it
         with phase(layout):

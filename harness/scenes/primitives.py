@@ -110,8 +110,8 @@ def lattice_faces(n: tuple[int, int, int], chunk: int = 1 << 21):
         rows = max(1, chunk // (2 * n[v]))  # quad rows i per chunk
         for side in (0, n[axis]):
             for i0 in range(0, n[u], rows):
-                i, j = np.meshgrid(np.arange(i0, min(n[u], i0 + rows)), np.arange(n[v]), indexing="ij")
-                i, j = i.ravel(), j.ravel()
+                ii, jj = np.meshgrid(np.arange(i0, min(n[u], i0 + rows)), np.arange(n[v]), indexing="ij")
+                i, j = ii.ravel(), jj.ravel()
                 a, b, c, d = (_side_index(n, axis, side, i + di, j + dj) for di, dj in ((0, 0), (1, 0), (1, 1), (0, 1)))
                 f = np.stack([a, b, c, a, c, d] if side else [a, c, b, a, d, c], axis=1).reshape(-1, 3)
                 yield at, f.astype(np.uint32)
