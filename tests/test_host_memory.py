@@ -84,9 +84,9 @@ def test_the_report_shows_each_phase_with_its_bytes_per_triangle():
     }
     rows = phase_rows(meta)
     assert rows == [
-        ("scene/a", 1.5, 110.0 * MB, 10.0),
         ("build/a", 9.0, 200.0 * MB, 100.0),
         ("build/a/rank", None, 150.0 * MB, 50.0),
+        ("scene/a", 1.5, 110.0 * MB, 10.0),
     ]
     html = phases_table(meta)
     assert "build/a/rank" in html and ">100<" in html

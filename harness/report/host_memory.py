@@ -22,13 +22,14 @@ def per_triangle(peak: float, base: float, triangles: float | None) -> float | N
 
 
 def phase_rows(meta: dict) -> list[tuple[str, float | None, float, float | None]]:
-    """(phase key, wall seconds or None, peak bytes, bytes per triangle or None), in run order."""
+    """(phase key, wall seconds or None, peak bytes, bytes per triangle or None) by key: each
+    measurement and scene, then the phases nested in it."""
     peaks = meta.get("peak_rss_bytes") or {}
     walls = meta.get("wall_s") or {}
     base = float(meta.get("base_rss_bytes") or 0)
     tris = {scene_of(k): n for k, n in (meta.get("triangles") or {}).items()}
     out = []
-    for key, peak in peaks.items():
+    for key, peak in sorted(peaks.items()):
         wall = walls.get(key)
         out.append(
             (
