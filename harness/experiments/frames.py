@@ -198,7 +198,7 @@ def _peer_rows(ctx, scene, rays):
         release_free_memory()
     best = min(times, key=lambda m: statistics.median(times[m]))
     peers = PeerScenes(scene.mesh, [best])
-    peers.scene(best)
+    peers.time(best, rays)  # built again and warmed up (first touch of its pages), as when it was timed
     peers.builds.update(builds)  # the timed builds, not the rebuild's
     shared = getattr(ctx, "peers", None)
     if shared is not None:
