@@ -31,6 +31,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from harness.cl import StageTimes
+from harness.host_memory import phase, release_free_memory
 from harness.optional import uses
 from harness.options import TraceOptions
 from harness.results import row
@@ -55,6 +56,13 @@ def grids_for(ctx, scene) -> dict:
             ).grid
     ctx.grids[scene.name] = grids
     return grids
+
+
+def read_later(cfg) -> set[str]:
+    """The layouts whose grids a measurement after the render reads on the same scene (figure 1
+    the compressed grid, the accuracy experiment its layout): every other grid is released after
+    its last variant."""
+    return {"compressed", cfg.accuracy.layout}
 
 
 SKIP_LAYOUTS = ("compressed", "rank")  # the layouts also traced with empty-space skipping and slices
@@ -226,15 +234,17 @@ def _frames(
 
 
 def _peer_rows(ctx, scene, rays):
-    """Rows of every configured Embree mode on the rays, the fastest mode and its scenes."""
-    from harness.trace.peer import PeerScenes, measured_modes
+    """Rows of every measured Embree mode on the rays, the fastest mode and its scenes."""
+    from harness.trace.peer import PeerMode, PeerScenes, measured_modes
 
     name = scene.name
     peers = PeerScenes(scene.mesh, measured_modes(ctx.config.render.embree_modes))
-    # The scenes stay committed until the run moves to the next scene (the accuracy experiment
-    # traces the robust and fast ones too); where there is no run context, only the best is kept.
+    # While the modes are timed, at most three BVHs are held: the one being timed, the fastest so
+    # far and the reference's (the agreement rows' hits), which measure releases once it has them;
+    # the fastest stays committed (the peer of every frame) until the run moves to the next scene.
+    reference = PeerMode.parse(REFERENCE_MODE).scene_key
+    best, times = peers.fastest(rays, ctx.config.run.frames, release=True, keep=(reference,))
     shared = getattr(ctx, "peers", None)
-    best, times = peers.fastest(rays, ctx.config.run.frames, release=shared is None)
     if shared is not None:
         shared[name] = peers
     out = []
@@ -267,19 +277,25 @@ def reference_hits(peers, rays, threads: int):
 
 
 def measure(ctx, scene) -> list[dict]:
+    from harness.experiments.spill import release_pages
     from harness.trace.rays import camera_rays
 
     cfg, name = ctx.config, scene.name
     rays, order = camera_rays(scene.camera, cfg.render.size, cfg.render.size)  # the Renderer's rays and order
-    out, best, peers = _peer_rows(ctx, scene, rays) if uses(ctx, "peer") else ([], None, None)
     reference, threads = None, max(cfg.render.embree_threads)
-    if peers is not None:
-        reference = reference_hits(peers, rays, threads)
-    elif uses(ctx, "oracle"):
-        from harness.trace.oracle import EmbreeOracle
+    with phase("peer"):
+        out, best, peers = _peer_rows(ctx, scene, rays) if uses(ctx, "peer") else ([], None, None)
+    with phase("oracle"):
+        if peers is not None:
+            reference = reference_hits(peers, rays, threads)
+            peers.release(keep=[best])  # the reference's BVH goes unless it is the fastest's
+        elif uses(ctx, "oracle"):
+            from harness.trace.oracle import EmbreeOracle
 
-        reference = EmbreeOracle(scene.mesh).trace(rays, threads=threads)
-    grids = grids_for(ctx, scene)
+            reference = EmbreeOracle(scene.mesh).trace(rays, threads=threads)
+        release_free_memory()
+    with phase("grids"):
+        grids = grids_for(ctx, scene)
     occlusion = _FastestOcclusion(peers, best, name, cfg.run.frames) if peers is not None else None
     # One upload of the triangles for every variant and of each grid for the variants that trace
     # it (Lucy: 1 GB of triangles and up to 1.1 GB of cells, which each of 18 variants uploaded),
@@ -291,10 +307,17 @@ def measure(ctx, scene) -> list[dict]:
     for i, (variant, layout, options) in enumerate(todo):
         peer = functools.partial(peers.time, best, rays) if peers is not None else None  # the fastest mode
         shared = uploads.setdefault(layout, dict(tris))
-        out += _frames(ctx, scene, variant, grids[layout], options, reference, peer, occlusion, shared, (rays, order))
+        grid, frame_rays = grids[layout], (rays, order)
+        with phase(variant):
+            out += _frames(ctx, scene, variant, grid, options, reference, peer, occlusion, shared, frame_rays)
+            release_pages(grid)  # on the device now: a mapped grid's or mesh's pages can go
+            release_pages(scene.mesh)
+            release_free_memory()
         tris.update({k: b for k, b in shared.items() if k.startswith("tris_")})
         if last[layout] == i:
-            del uploads[layout]
+            del uploads[layout], grid
+            if layout not in read_later(cfg):
+                del grids[layout]
     return out + (occlusion.rows if occlusion is not None else [])
 
 

@@ -19,6 +19,8 @@ from tqdm import tqdm
 from harness.config import ARTEFACTS, Config
 from harness.errors import GridbenchError
 from harness.experiments import warmup
+from harness.experiments.spill import drop_scene
+from harness.host_memory import release_free_memory, rss_bytes
 from harness.optional import absent_parts
 from harness.perf.identity import versions
 from harness.results import RESULTS, Run, new_run, resume_run, write_json
@@ -168,6 +170,7 @@ def run_config(
         "started": time.strftime("%Y-%m-%dT%H:%M:%S%z"),
         "testbed": testbed(device),
         "absent": absent,
+        "base_rss_bytes": rss_bytes(),  # before the first scene: what the B/tri of each phase is over
     }
     if not (run.dir / "started.json").exists():
         write_json(run.dir / "started.json", {"config_hash": cfg.text_hash, "started": meta["started"]})
@@ -185,10 +188,14 @@ def run_config(
         if not todo:
             continue
         scene = run.timed(f"scene/{entry.name}", entry_scene, entry, progress)
+        run.add_peaks({f"scene/{entry.name}": {"triangles": scene.mesh.n_triangles}})
         for m in todo:
             run.measure_part(m, entry.name, modules[m].measure, ctx, scene)
         ctx.grids.pop(scene.name, None)
         ctx.peers.pop(scene.name, None)
+        del scene
+        drop_scene(run.dir, entry.name)
+        release_free_memory()
     if "figure5" in modules:
         for point in tqdm(modules["figure5"].sweep_points(cfg), desc="figure5 sweep", disable=not progress):
             if not run.has_part("figure5", point):

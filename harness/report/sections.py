@@ -18,6 +18,7 @@ from harness.report.data import (
     smallest_of_ours,
     smallest_peer,
 )
+from harness.report.host_memory import phases_table
 from harness.report.html import (
     MISSING,
     count,
@@ -164,7 +165,7 @@ def header(ctx: Ctx) -> str:
         ("libraries", libs),
     ]
     testbed = kv_table([(k, esc(v) if v else MISSING) for k, v in rows] + [("git commit", commit)])
-    return section("run", "Run", run) + "\n" + section("testbed", "Testbed", testbed)
+    return section("run", "Run", run + phases_table(m)) + "\n" + section("testbed", "Testbed", testbed)
 
 
 def differences(ctx: Ctx) -> str:

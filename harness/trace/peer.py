@@ -256,19 +256,27 @@ class PeerScenes:
         return peer.last_seconds
 
     def fastest(
-        self, rays: Rays, repeats: int = 3, release: bool = True
+        self, rays: Rays, repeats: int = 3, release: bool = True, keep: Iterable[tuple] = ()
     ) -> tuple[PeerMode, dict[PeerMode, list[float]]]:
         """Every mode's trace times on these rays (`repeats` after a warm-up) and the mode with
-        the lowest median: the speed peer. With `release`, only the best mode's scene is kept."""
+        the lowest median: the speed peer. With `release`, only the best mode's scene is kept
+        (and those of the scene keys in `keep`)."""
+        keep = set(keep)
         times: dict[PeerMode, list[float]] = {}
         for key in dict.fromkeys(m.scene_key for m in self.modes):
             for mode in (m for m in self.modes if m.scene_key == key):
                 self.time(mode, rays)  # warm-up: first touch of the BVH pages
                 times[mode] = [self.time(mode, rays) for _ in range(max(1, repeats))]
             best = min(times, key=lambda m: statistics.median(times[m]))
-            for k in [k for k in self.scenes if release and k != best.scene_key]:
+            for k in [k for k in self.scenes if release and k != best.scene_key and k not in keep]:
                 del self.scenes[k]
         return best, times
+
+    def release(self, keep: Iterable[PeerMode]) -> None:
+        """Drop every committed scene but those of the modes in `keep`."""
+        keys = {m.scene_key for m in keep}
+        for k in [k for k in self.scenes if k not in keys]:
+            del self.scenes[k]
 
 
 def peer_info(isa: str | None = None) -> dict[str, str]:
