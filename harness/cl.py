@@ -71,9 +71,13 @@ SIMULATORS = ("oclgrind",)
 # iterator) it stores each true lane as all ones, so the negation stays true and overlap_next never
 # ends. Unoptimised code has no such compares and keeps every source access, which is what the
 # simulator's checks are for. It also lacks llvm.experimental.noalias.scope.decl, which clang
-# leaves where it inlines a function with `restrict` parameters or a struct result: both are hints
-# that never change what a correct kernel computes, and are defined away.
-PLATFORM_OPTIONS = {"oclgrind": ("-cl-opt-disable", "-Drestrict=", "-Dalways_inline=")}
+# leaves where it inlines a function with `restrict` parameters or a struct result, and
+# llvm.prefetch (kernels/trace_grid.h TR_PREFETCH): all are hints that never change what a correct
+# kernel computes, and are defined away. TR_HI_BY_LANE works around a false uninitialised report
+# of its checker on the 16-lane vectors' high halves (kernels/lanes.h TR_HI).
+PLATFORM_OPTIONS = {
+    "oclgrind": ("-cl-opt-disable", "-Drestrict=", "-Dalways_inline=", "-DTR_NO_PREFETCH", "-DTR_HI_BY_LANE")
+}
 TYPE_ALIASES = {"cpu": cl.device_type.CPU, "gpu": cl.device_type.GPU, "accelerator": cl.device_type.ACCELERATOR}
 
 

@@ -65,11 +65,20 @@ typedef float16 TRF;
 typedef int16 TRI;
 typedef uint16 TRU;
 #define TR_AS_U as_uint16
-inline bool TR_ANY(int16 m) { return tr_any8(m.lo | m.hi); }
+/* The high 8 lanes of a 16-lane vector. TR_HI_BY_LANE (harness.cl.PLATFORM_OPTIONS, Oclgrind)
+ * gathers them one by one: Oclgrind 21.10's uninitialised-value check compares each shufflevector
+ * mask element with llvm::Value::UndefValueVal (11 there) instead of the undef mask element, so
+ * the 8..15 mask of .hi marks lane 11 uninitialised. Both forms give the same lanes. */
+#if defined(TR_HI_BY_LANE)
+#define TR_HI(T, a) ((T)((a).s8, (a).s9, (a).sa, (a).sb, (a).sc, (a).sd, (a).se, (a).sf))
+#else
+#define TR_HI(T, a) ((a).hi)
+#endif
+inline bool TR_ANY(int16 m) { return tr_any8(m.lo | TR_HI(int8, m)); }
 inline float16 TR_MIN(float16 a, float16 b) { return a < b ? a : b; }
-inline float tr_hmin(float16 a) { return tr_hmin8(a.lo < a.hi ? a.lo : a.hi); }
-inline float tr_hmax(float16 a) { return tr_hmax8(a.lo > a.hi ? a.lo : a.hi); }
-inline float tr_hsum(float16 a) { return tr_hsum8(a.lo + a.hi); }
+inline float tr_hmin(float16 a) { return tr_hmin8(a.lo < TR_HI(float8, a) ? a.lo : TR_HI(float8, a)); }
+inline float tr_hmax(float16 a) { return tr_hmax8(a.lo > TR_HI(float8, a) ? a.lo : TR_HI(float8, a)); }
+inline float tr_hsum(float16 a) { return tr_hsum8(a.lo + TR_HI(float8, a)); }
 #define TR_SLANES(X) TR_LANES(X) X(8, 8) X(9, 9) X(a, 10) X(b, 11) X(c, 12) X(d, 13) X(e, 14) X(f, 15)
 #define TR_CVD convert_double16
 #define TR_CVF convert_float16

@@ -147,7 +147,7 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
                     int3 c = tr_xyz(K, k, u, v);
                     tr_cell_range(g0, g1, g2, c.x, c.y, c.z, mx, my, &clb[i], &cle[i]);
                     cxyz[i] = (float4)((float)c.x, (float)c.y, (float)c.z, 0.0f);
-                    __builtin_prefetch(rb2 + clb[i]);
+                    TR_PREFETCH(rb2 + clb[i]);
                 }
                 for (int i = 0; i < ni; i++) {
                     const uint lb = clb[i], le = cle[i];

@@ -36,14 +36,22 @@ inline __attribute__((always_inline)) void tr_corners(__global const float *rest
 #endif
 }
 
+/* A prefetch of the cache line at p, a hint only. TR_NO_PREFETCH (harness.cl.PLATFORM_OPTIONS,
+ * Oclgrind) drops it: __builtin_prefetch becomes llvm.prefetch, which that simulator cannot run. */
+#if defined(TR_NO_PREFETCH)
+#define TR_PREFETCH(p) ((void)0)
+#else
+#define TR_PREFETCH(p) __builtin_prefetch(p)
+#endif
+
 /* Prefetch what tr_corners reads first for triangle tri (flat: its 48 B; indexed: its ids). */
 inline void tr_prefetch_triangle(__global const float *restrict tris, uint tri) {
 #if defined(TR_INDEXED)
-    __builtin_prefetch((__global const char *)((__global const uint *)tris + 1 + 3 * (size_t)tri));
+    TR_PREFETCH((__global const char *)((__global const uint *)tris + 1 + 3 * (size_t)tri));
 #else
     __global const char *pf = (__global const char *)(tris + TR_TRI * (size_t)tri);
-    __builtin_prefetch(pf);
-    __builtin_prefetch(pf + 47);
+    TR_PREFETCH(pf);
+    TR_PREFETCH(pf + 47);
 #endif
 }
 

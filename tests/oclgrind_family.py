@@ -18,7 +18,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import numpy as np
 import pyopencl as cl
 
-from harness.cl import Device
+from harness.cl import BASE_OPTIONS, KERNELS, PLATFORM_OPTIONS, Device
 from harness.grids.build import build_grid
 from harness.grids.layouts import layout_of
 from harness.options import TraceOptions
@@ -173,6 +173,38 @@ class OclgrindDevice(Device):
         return super().buffer(np.zeros(max(n, 1), dtype))
 
 
+HSUM16 = """#include "lanes.h"
+__kernel void hsum16(__global const float *in, __global float *out) {
+    float s = tr_hsum(vload16(0, in));
+    if (s < 0.0f) /* control flow on every lane: the checker reports a lane it takes as unset */
+        out[1] = s;
+    out[0] = s;
+}"""
+
+
+def check_hsum16(device: Device, hi_by_lane: bool) -> None:
+    """kernels/lanes.h's 16-lane sum of 16 host-written floats, with TR_HI gathering the high half
+    lane by lane (the Oclgrind build) or as .hi (every other device's): the simulator's probe of
+    its own false positive on a shufflevector mask element 11."""
+    opts = [
+        *BASE_OPTIONS,
+        *PLATFORM_OPTIONS["oclgrind"],
+        f"-I{KERNELS}",
+        "-DTR_PACKET=16",
+        "-DINTERSECT_MT",
+        "-DLAYOUT_COMPRESSED",
+    ]
+    if not hi_by_lane:
+        opts.remove("-DTR_HI_BY_LANE")
+    prg = cl.Program(device.context, HSUM16).build(options=opts)
+    x = np.arange(16, dtype=np.float32)
+    out = device.buffer(8)
+    prg.hsum16(device.queue, (1,), (1,), device.buffer(x), out)
+    got = np.empty(2, np.float32)
+    cl.enqueue_copy(device.queue, got, out)
+    assert got[0] == x.sum(), got
+
+
 def main(family: str) -> int:
     oclgrind = OclgrindDevice("oclgrind")
     kind, _, rest = family.partition(":")
@@ -181,6 +213,8 @@ def main(family: str) -> int:
         check_build(oclgrind, layout, scene or "soup", overlap or "exact")
     elif kind == "trace":
         check_trace(oclgrind, Device("pocl"), _trace_family(family))
+    elif kind == "probe":
+        check_hsum16(oclgrind, hi_by_lane=rest == "hsum16")
     else:
         raise SystemExit(f"unknown family {family!r}")
     print(f"{family}: ok")

@@ -9,8 +9,8 @@ reports. Oclgrind reports itself as a GPU, so the families run at the GPU tuning
 family names them).
 
 `make test` runs FAST (the compressed and the uncompressed builds, which cover every build stage
-but the rank and two-level ones, and the robust one-ray walk with its shading); the rest are marked
-slow (make test-all). docs/ARCHITECTURE.md (platform notes) says what the simulator found and why
+but the rank and two-level ones, the robust one-ray walk with its shading, and the probe of the
+simulator's false positive on 16-lane vectors); the rest are marked slow (make test-all). docs/ARCHITECTURE.md (platform notes) says what the simulator found and why
 it runs unoptimised code (harness.cl.PLATFORM_OPTIONS)."""
 
 from __future__ import annotations
@@ -60,8 +60,10 @@ FAMILIES = [
     "trace:slices:mt64:packet16:boxes:hard",
     "trace:dda:mt:packet8:hard",
     "trace:dda:watertight:watertight_sphere",
+    "probe:hsum16",  # the 16-lane sum as the simulator's programs build it, and as others do
+    "probe:hsum16:shuffle",
 ]
-FAST = {"build:compressed", "build:uncompressed", "trace:robust:mt"}  # about 45 s on 2 busy cores
+FAST = {"build:compressed", "build:uncompressed", "trace:robust:mt", "probe:hsum16", "probe:hsum16:shuffle"}
 
 
 def oclgrind_installed() -> bool:
@@ -109,13 +111,10 @@ def run_family(family: str, tmp_path: Path) -> tuple[subprocess.CompletedProcess
 
 # Families the simulator does not yet pass, each with what it reports (strict: a fix shows as XPASS).
 KNOWN = {
-    "trace:slices:mt:packet16": "uninitialised value reported at kernels/slice_packet.h tr_slice_frame_of "
-    "(the 16-lane packet's summed direction; the 8-lane packet is clean): not yet explained",
-    **{
-        f: "the boxed cull's __builtin_prefetch becomes llvm.prefetch, which the simulator cannot run"
-        for f in FAMILIES
-        if "boxes" in f
-    },
+    "probe:hsum16:shuffle": "Oclgrind 21.10's uninitialised-value check compares each shufflevector mask "
+    "element with llvm::Value::UndefValueVal (11 there), not the undef mask element, so lane 11 of a "
+    "16-lane .hi reads as uninitialised; the simulator's programs get TR_HI_BY_LANE (kernels/lanes.h). "
+    "XPASS: a fixed simulator, and the define can go",
 }
 
 
