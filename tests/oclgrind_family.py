@@ -103,20 +103,28 @@ def _trace_family(name: str) -> Trace:
 
 
 def _scene(name: str):
-    if name == "soup":
+    """Mesh, camera and light of "soup", a stand-in or hard case, or NAME@N: every k-th triangle
+    of that scene, about N of them (a hard case small enough for the simulator's build)."""
+    base, _, n = name.partition("@")
+    if base == "soup":
         mesh = soup()
         lo, hi = mesh.bounds
-        return mesh, framing_camera(lo, hi), None
-    s = load_scene(name)
-    return s.mesh, s.camera, s.light
+        camera, light = framing_camera(lo, hi), None
+    else:
+        s = load_scene(base)
+        mesh, camera, light = s.mesh, s.camera, s.light
+    if n:
+        step = max(1, mesh.n_triangles // int(n))
+        mesh = Mesh.checked(name, mesh.vertices, mesh.faces[::step], mesh.normals)
+    return mesh, camera, light
 
 
-def check_build(device: Device, layout: str, scene: str, overlap: str) -> None:
+def check_build(device: Device, layout: str, scene: str, overlap: str, row_order: str) -> None:
     """The layout's build on the device equals the numpy reference: its cell lists, and for the
     compressed layout D and O bit for bit (first fit is deterministic)."""
-    mesh = soup() if scene == "soup" else load_scene(scene).mesh
-    grid = build_grid(device, mesh, layout, overlap=overlap).grid
-    expect = layout_of(layout).reference(grid.geometry, mesh.triangle_vertices(), overlap, "increasing")
+    mesh = _scene(scene)[0]
+    grid = build_grid(device, mesh, layout, overlap=overlap, row_order=row_order).grid
+    expect = layout_of(layout).reference(grid.geometry, mesh.triangle_vertices(), overlap, row_order)
     exact = {"compressed": ("D", "O"), "rank": ("D", "R"), "two_level": ("TD", "TR", "TS", "LD", "LR", "LC")}
     for part in exact.get(layout, ()):
         assert np.array_equal(getattr(grid, part), getattr(expect, part)), part
@@ -209,8 +217,8 @@ def main(family: str) -> int:
     oclgrind = OclgrindDevice("oclgrind")
     kind, _, rest = family.partition(":")
     if kind == "build":
-        layout, scene, overlap = [*rest.split(":"), "", ""][:3]
-        check_build(oclgrind, layout, scene or "soup", overlap or "exact")
+        layout, scene, overlap, order = [*rest.split(":"), "", "", ""][:4]
+        check_build(oclgrind, layout, scene or "soup", overlap or "exact", order or "increasing")
     elif kind == "trace":
         check_trace(oclgrind, Device("pocl"), _trace_family(family))
     elif kind == "probe":

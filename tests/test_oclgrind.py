@@ -10,8 +10,9 @@ family names them).
 
 `make test` runs FAST (the compressed and the uncompressed builds, which cover every build stage
 but the rank and two-level ones, the robust one-ray walk with its shading, and the probe of the
-simulator's false positive on 16-lane vectors); the rest are marked slow (make test-all). docs/ARCHITECTURE.md (platform notes) says what the simulator found and why
-it runs unoptimised code (harness.cl.PLATFORM_OPTIONS)."""
+simulator's false positive on 16-lane vectors); the rest are marked slow (make test-all).
+docs/ARCHITECTURE.md (platform notes) says what the simulator found and why it runs unoptimised
+code (harness.cl.PLATFORM_OPTIONS)."""
 
 from __future__ import annotations
 
@@ -34,32 +35,71 @@ CHECKS = {"OCLGRIND_CHECK_API": "1", "OCLGRIND_DATA_RACES": "1", "OCLGRIND_UNINI
 PYOPENCL_PROBE = re.compile(r"Function: clGetDeviceInfo\s+Error:\s+CL_INVALID_VALUE\s+For argument 'param_name'")
 
 LAYOUT_BUILDS = ["build:compressed", "build:uncompressed", "build:compact", "build:rank", "build:two_level"]
-WALK_TESTS = [f"trace:{w}:{t}" for w in ("dda", "robust", "slices") for t in ("mt", "watertight", "mt64")]
-FAMILIES = [
-    *LAYOUT_BUILDS,
+# build:LAYOUT:SCENE:OVERLAP:ROW_ORDER on the hard scenes (SCENE@N: about N of its triangles), the
+# bbox overlap and first-fit-decreasing rows
+HARD_BUILDS = [
     "build:compressed:soup:bbox",
+    "build:compressed:soup:exact:decreasing",
     "build:compressed:single_triangle",
     "build:compressed:cell_plane_triangles",
+    "build:compressed:needles_slivers@80",
+    "build:compressed:zero_area@96",
+    "build:two_level:cell_plane_triangles",
+]
+TESTS = ("mt", "watertight", "mt64")
+# accuracy.traversals' walks (harness.options.WALKS) and the robust packet, each with every test:
+# the one-ray DDA and robust walks, the DDA packet, the 8- and 16-lane slice walks with either cull
+WALK_TESTS = [
+    f"trace:{w}:{t}{p}"
+    for w, p in [
+        ("dda", ""),
+        ("robust", ""),
+        ("dda", ":packet8"),
+        ("robust", ":packet8"),
+        ("slices", ""),  # the GPU tuning's 8 lanes
+        ("slices", ":boxes"),
+        ("slices", ":packet16"),
+        ("slices", ":packet16:boxes"),
+    ]
+    for t in TESTS
+]
+TWO_LEVEL_WALKS = [
+    "trace:dda:mt:two_level",
+    "trace:robust:watertight:two_level",
+    "trace:dda:mt:packet8:two_level",
+    "trace:dda:mt64:packet8:two_level",
+    "trace:slices:mt:two_level",
+    "trace:slices:watertight:packet16:two_level",
+]
+FAMILIES = [
+    *LAYOUT_BUILDS,
+    *HARD_BUILDS,
     *WALK_TESTS,
-    "trace:dda:mt:packet8",
-    "trace:robust:watertight:packet8",
-    "trace:slices:mt:packet16",
+    *TWO_LEVEL_WALKS,
     "trace:dda:mt:skip2",
     "trace:slices:mt:skip2",
-    "trace:slices:mt:boxes",
     "trace:slices:watertight:packet16:boxes:skip4",
+    "trace:dda:mt:skip4:rank",
     "trace:dda:mt:shadows:ao",
     "trace:dda:mt:packet8:shadows:ao",
+    "trace:slices:mt:packet16:shadows:ao",
     "trace:dda:mt:uncompressed",
     "trace:dda:mt:compact",
     "trace:dda:mt:rank",
-    "trace:dda:mt:two_level",
-    "trace:dda:mt:packet8:two_level",
-    "trace:slices:mt:two_level",
+    # hard rays (axis-parallel, on cell planes, along box faces, NaN, inf, zero) and hard scenes
     "trace:dda:watertight:hard",
-    "trace:slices:mt64:packet16:boxes:hard",
+    "trace:robust:mt:hard",
     "trace:dda:mt:packet8:hard",
+    "trace:slices:mt:hard",
+    "trace:slices:mt64:packet16:boxes:hard",
+    "trace:dda:mt:two_level:hard",
     "trace:dda:watertight:watertight_sphere",
+    "trace:robust:mt64:offset_1e6",
+    "trace:dda:mt:zero_area",
+    "trace:slices:watertight:packet16:flat_plane",
+    "trace:slices:mt:scaled_1e-6",
+    "trace:dda:watertight:teapot_stadium:hard",
+    "trace:slices:mt:boxes:cell_plane_triangles:hard",
     "probe:hsum16",  # the 16-lane sum as the simulator's programs build it, and as others do
     "probe:hsum16:shuffle",
 ]
