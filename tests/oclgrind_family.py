@@ -4,8 +4,10 @@ with the simulator's checks on and its diagnostics logged, and fails on any of t
 
 A family is a layout's build stages, or a trace variant (walk, intersection test, packet,
 skipping, cull, effects) on one scene with a few rays. Each runs on Oclgrind and on PoCL; a build
-must give the reference's grid, a trace PoCL's hits. Exit 0: the results agree (what the
-simulator reported is read from its log by the caller)."""
+must give the reference's grid, a trace PoCL's hits. A probe ("probe:hsum16[:shuffle]") runs
+kernels/lanes.h's 16-lane sum alone, to show the simulator's false positive that TR_HI_BY_LANE
+avoids. Exit 0: the results agree (what the simulator reported is read from its log by the
+caller)."""
 
 from __future__ import annotations
 
