@@ -3,7 +3,7 @@
 with the simulator's checks on and its diagnostics logged, and fails on any of them).
 
 A family is a layout's build stages, or a trace variant (walk, intersection test, packet,
-skipping, cull, effects) on one scene with a few rays. Each runs on Oclgrind and on PoCL; a build
+skipping, cull, triangle form, effects) on one scene with a few rays. Each runs on Oclgrind and on PoCL; a build
 must give the reference's grid, a trace PoCL's hits. A probe ("probe:hsum16[:shuffle]") runs
 kernels/lanes.h's 16-lane sum alone, to show the simulator's false positive that TR_HI_BY_LANE
 avoids. Exit 0: the results agree (what the simulator reported is read from its log by the
@@ -82,10 +82,11 @@ class Trace:
 
 
 def _trace_family(name: str) -> Trace:
-    """'trace:WALK:TEST[:packetP][:skipS][:boxes][:LAYOUT][:SCENE][:shadows][:ao][:hard]'."""
+    """'trace:WALK:TEST[:packetP][:skipS][:boxes][:indexed][:LAYOUT][:SCENE][:shadows][:ao][:hard]'."""
     parts = name.split(":")[1:]
     walk, test, rest = parts[0], parts[1], parts[2:]
     packet, skip, cull, layout, scene, effects, hard = None, 0, "bounds", "compressed", "soup", ["diffuse"], False
+    triangles = "flat"
     for p in rest:
         if p.startswith("packet"):
             packet = int(p[6:])
@@ -97,11 +98,13 @@ def _trace_family(name: str) -> Trace:
             effects.append("ao:2" if p == "ao" else p)
         elif p == "hard":
             hard = True
+        elif p == "indexed":
+            triangles = p
         elif p in ("uncompressed", "compact", "rank", "two_level"):
             layout = p
         else:
             scene = p
-    return Trace(TraceOptions(test, walk, packet, skip, cull), scene, layout, tuple(effects), hard)
+    return Trace(TraceOptions(test, walk, packet, skip, cull, triangles), scene, layout, tuple(effects), hard)
 
 
 def _scene(name: str):

@@ -86,6 +86,11 @@ FAMILIES = [
     "trace:dda:mt:uncompressed",
     "trace:dda:mt:compact",
     "trace:dda:mt:rank",
+    # the indexed triangle form (harness.options.TRIANGLE_FORMS) on each walk kind and the effects
+    "trace:dda:mt:packet8:shadows:ao:indexed",
+    "trace:robust:watertight:indexed",
+    "trace:slices:mt64:packet16:boxes:indexed",
+    "trace:slices:mt:two_level:indexed",
     # hard rays (axis-parallel, on cell planes, along box faces, NaN, inf, zero) and hard scenes
     "trace:dda:watertight:hard",
     "trace:robust:mt:hard",
