@@ -3,9 +3,11 @@
 with the simulator's checks on and its diagnostics logged, and fails on any of them).
 
 A family is a layout's build stages, or a trace variant (walk, intersection test, packet,
-skipping, cull, effects) on one scene with a few rays. Each runs on Oclgrind and on PoCL; a build
-must give the reference's grid, a trace PoCL's hits. Exit 0: the results agree (what the
-simulator reported is read from its log by the caller)."""
+skipping, cull, triangle form, effects) on one scene with a few rays. Each runs on Oclgrind and on PoCL; a build
+must give the reference's grid, a trace PoCL's hits. A probe ("probe:hsum16[:shuffle]") runs
+kernels/lanes.h's 16-lane sum alone, to show the simulator's false positive that TR_HI_BY_LANE
+avoids. Exit 0: the results agree (what the simulator reported is read from its log by the
+caller)."""
 
 from __future__ import annotations
 
@@ -18,7 +20,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))
 import numpy as np
 import pyopencl as cl
 
-from harness.cl import Device
+from harness.cl import BASE_OPTIONS, KERNELS, PLATFORM_OPTIONS, Device
 from harness.grids.build import build_grid
 from harness.grids.layouts import layout_of
 from harness.options import TraceOptions
@@ -80,10 +82,11 @@ class Trace:
 
 
 def _trace_family(name: str) -> Trace:
-    """'trace:WALK:TEST[:packetP][:skipS][:boxes][:LAYOUT][:SCENE][:shadows][:ao][:hard]'."""
+    """'trace:WALK:TEST[:packetP][:skipS][:boxes][:indexed][:LAYOUT][:SCENE][:shadows][:ao][:hard]'."""
     parts = name.split(":")[1:]
     walk, test, rest = parts[0], parts[1], parts[2:]
     packet, skip, cull, layout, scene, effects, hard = None, 0, "bounds", "compressed", "soup", ["diffuse"], False
+    triangles = "flat"
     for p in rest:
         if p.startswith("packet"):
             packet = int(p[6:])
@@ -95,28 +98,38 @@ def _trace_family(name: str) -> Trace:
             effects.append("ao:2" if p == "ao" else p)
         elif p == "hard":
             hard = True
+        elif p == "indexed":
+            triangles = p
         elif p in ("uncompressed", "compact", "rank", "two_level"):
             layout = p
         else:
             scene = p
-    return Trace(TraceOptions(test, walk, packet, skip, cull), scene, layout, tuple(effects), hard)
+    return Trace(TraceOptions(test, walk, packet, skip, cull, triangles), scene, layout, tuple(effects), hard)
 
 
 def _scene(name: str):
-    if name == "soup":
+    """Mesh, camera and light of "soup", a stand-in or hard case, or NAME@N: every k-th triangle
+    of that scene, about N of them (a hard case small enough for the simulator's build)."""
+    base, _, n = name.partition("@")
+    if base == "soup":
         mesh = soup()
         lo, hi = mesh.bounds
-        return mesh, framing_camera(lo, hi), None
-    s = load_scene(name)
-    return s.mesh, s.camera, s.light
+        camera, light = framing_camera(lo, hi), None
+    else:
+        s = load_scene(base)
+        mesh, camera, light = s.mesh, s.camera, s.light
+    if n:
+        step = max(1, mesh.n_triangles // int(n))
+        mesh = Mesh.checked(name, mesh.vertices, mesh.faces[::step], mesh.normals)
+    return mesh, camera, light
 
 
-def check_build(device: Device, layout: str, scene: str, overlap: str) -> None:
+def check_build(device: Device, layout: str, scene: str, overlap: str, row_order: str) -> None:
     """The layout's build on the device equals the numpy reference: its cell lists, and for the
     compressed layout D and O bit for bit (first fit is deterministic)."""
-    mesh = soup() if scene == "soup" else load_scene(scene).mesh
-    grid = build_grid(device, mesh, layout, overlap=overlap).grid
-    expect = layout_of(layout).reference(grid.geometry, mesh.triangle_vertices(), overlap, "increasing")
+    mesh = _scene(scene)[0]
+    grid = build_grid(device, mesh, layout, overlap=overlap, row_order=row_order).grid
+    expect = layout_of(layout).reference(grid.geometry, mesh.triangle_vertices(), overlap, row_order)
     exact = {"compressed": ("D", "O"), "rank": ("D", "R"), "two_level": ("TD", "TR", "TS", "LD", "LR", "LC")}
     for part in exact.get(layout, ()):
         assert np.array_equal(getattr(grid, part), getattr(expect, part)), part
@@ -173,14 +186,48 @@ class OclgrindDevice(Device):
         return super().buffer(np.zeros(max(n, 1), dtype))
 
 
+HSUM16 = """#include "lanes.h"
+__kernel void hsum16(__global const float *in, __global float *out) {
+    float s = tr_hsum(vload16(0, in));
+    if (s < 0.0f) /* control flow on every lane: the checker reports a lane it takes as unset */
+        out[1] = s;
+    out[0] = s;
+}"""
+
+
+def check_hsum16(device: Device, hi_by_lane: bool) -> None:
+    """kernels/lanes.h's 16-lane sum of 16 host-written floats, with TR_HI gathering the high half
+    lane by lane (the Oclgrind build) or as .hi (every other device's): the simulator's probe of
+    its own false positive on a shufflevector mask element 11."""
+    opts = [
+        *BASE_OPTIONS,
+        *PLATFORM_OPTIONS["oclgrind"],
+        f"-I{KERNELS}",
+        "-DTR_PACKET=16",
+        "-DINTERSECT_MT",
+        "-DLAYOUT_COMPRESSED",
+    ]
+    if not hi_by_lane:
+        opts.remove("-DTR_HI_BY_LANE")
+    prg = cl.Program(device.context, HSUM16).build(options=opts)
+    x = np.arange(16, dtype=np.float32)
+    out = device.buffer(8)
+    prg.hsum16(device.queue, (1,), (1,), device.buffer(x), out)
+    got = np.empty(2, np.float32)
+    cl.enqueue_copy(device.queue, got, out)
+    assert got[0] == x.sum(), got
+
+
 def main(family: str) -> int:
     oclgrind = OclgrindDevice("oclgrind")
     kind, _, rest = family.partition(":")
     if kind == "build":
-        layout, scene, overlap = [*rest.split(":"), "", ""][:3]
-        check_build(oclgrind, layout, scene or "soup", overlap or "exact")
+        layout, scene, overlap, order = [*rest.split(":"), "", "", ""][:4]
+        check_build(oclgrind, layout, scene or "soup", overlap or "exact", order or "increasing")
     elif kind == "trace":
         check_trace(oclgrind, Device("pocl"), _trace_family(family))
+    elif kind == "probe":
+        check_hsum16(oclgrind, hi_by_lane=rest == "hsum16")
     else:
         raise SystemExit(f"unknown family {family!r}")
     print(f"{family}: ok")
