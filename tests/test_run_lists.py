@@ -53,9 +53,9 @@ def all_cases():
 
 @pytest.fixture(scope="module")
 def cases(all_cases):
-    """make test's: a random soup, a renumbered one and a hard case (each mesh's id bits compile
-    a program of their own); the slow tests take every scene."""
-    return [all_cases[0], all_cases[2], all_cases[3]]
+    """make test's: a random soup and a hard case (each mesh's id bits compile a program of their
+    own); the slow tests take every scene."""
+    return [all_cases[0], all_cases[3]]
 
 
 def grids(mesh):
@@ -130,7 +130,7 @@ def _compare(device, grid, mesh, rays, options):
 
 
 RUN_WALKS = [w for w in WALKS if not w.endswith("+boxes")]  # the boxes cull reads plain lists only
-PAIRS = [("mt", "packet"), ("watertight", "dda"), ("mt", "slices16")]
+PAIRS = [("mt", "packet"), ("mt", "slices16")]  # make test's; every other pair in make test-all
 SLOW = [(i, w) for i in INTERSECTIONS for w in RUN_WALKS if (i, w) not in PAIRS]
 
 

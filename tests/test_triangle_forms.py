@@ -25,8 +25,14 @@ def scenes():
 
 
 @pytest.fixture(scope="module")
-def cases():
+def all_cases():
     return scenes()
+
+
+@pytest.fixture(scope="module")
+def cases(all_cases):
+    """make test's: the random soup and a closed mesh with shared vertices; the slow tests take all."""
+    return [all_cases[0], all_cases[2]]
 
 
 def test_indexed_buffer_holds_the_mesh_arrays():
@@ -50,25 +56,25 @@ def _compare(device, grid, mesh, rays, options):
     assert not bad, (mesh.name, grid.layout, options, bad)
 
 
-# a DDA walk, the robust walk and the boxed slice walk in make test (their programs are the slow
-# part: two compiles a pair), every other walk x test pair in make test-all
-PAIRS = [("mt", "packet"), ("mt", "robust"), ("watertight", "slices16+boxes")]
+# the DDA packet and the boxed slice walk in make test (their programs are the slow part: two
+# compiles a pair), every other walk x test pair, on every scene, in make test-all
+PAIRS = [("mt", "packet"), ("watertight", "slices16+boxes")]
 SLOW = [(i, w) for i in INTERSECTIONS for w in WALKS if (i, w) not in PAIRS]
 
 
 @pytest.mark.parametrize("intersect,walk", [*PAIRS, *(pytest.param(i, w, marks=pytest.mark.slow) for i, w in SLOW)])
-def test_indexed_equals_flat_on_every_walk_and_test(device, cases, intersect, walk):
+def test_indexed_equals_flat_on_every_walk_and_test(device, request, intersect, walk):
     if intersect == "mt64" and not device.has_fp64:
         pytest.skip("no cl_khr_fp64")
     options = TraceOptions.walk(walk, intersect)
-    for mesh, rays in cases:
+    for mesh, rays in request.getfixturevalue("cases" if (intersect, walk) in PAIRS else "all_cases"):
         grid = reference_grids(mesh)["compressed"]
         _compare(device, grid, mesh, rays, options)
 
 
 @pytest.mark.slow
-def test_indexed_equals_flat_with_skipping_on_the_rank_grid_and_two_level_grid(device, cases):
-    for mesh, rays in cases[:3]:
+def test_indexed_equals_flat_with_skipping_on_the_rank_grid_and_two_level_grid(device, all_cases):
+    for mesh, rays in all_cases[:3]:
         geom = grid_geometry(mesh.vertices, mesh.n_triangles)
         rank = build_rank(geom, mesh.triangle_vertices())
         _compare(device, rank, mesh, rays, TraceOptions(skip=4))
