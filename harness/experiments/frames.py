@@ -269,10 +269,14 @@ def reference_hits(peers, rays, threads: int):
     """The hits the agreement rows compare with: Embree in the embreex oracle's configuration
     (`REFERENCE_MODE`; the same libembree4, so the same hits bit for bit), traced from C++ in the
     peer's committed scene of that mode, which the configured modes have usually built already: a
-    second upload and BVH build of the same scene through embreex would give the same result."""
-    from harness.trace.peer import PeerMode
+    second upload and BVH build of the same scene through embreex would give the same result.
+    The oracle runs at the native ISA: where GRIDBENCH_EMBREE_ISA caps the peer, the reference
+    scene is built apart at the native ISA, so the agreement rows (our figures) never follow the cap."""
+    from harness.trace.peer import EmbreePeer, PeerMode, device_config
 
     mode = PeerMode.parse(REFERENCE_MODE)
+    if device_config():
+        return EmbreePeer(peers.mesh, mode.robust, mode.quality, isa="").run(mode, rays, threads)
     return peers.scene(mode).run(mode, rays, threads)
 
 
