@@ -12,7 +12,7 @@ from harness.trace.peer import ISA_ENV
 CONFIG = """
 [run]
 name = "isa"
-repeats = 2
+repeats = 1
 frames = 2
 [render]
 size = 32
@@ -48,7 +48,7 @@ def isa_runs(tmp_path_factory):
     with pytest.MonkeyPatch.context() as mp:
         for isa in ("", "avx2"):
             mp.setenv(ISA_ENV, isa)
-            runs[isa or "native"] = run_config(load_config(path), only=["accuracy"], root=root, progress=False)
+            runs[isa or "native"] = run_config(load_config(path), only=["table1", "accuracy"], root=root, progress=False)
     return runs
 
 
