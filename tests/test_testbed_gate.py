@@ -48,7 +48,8 @@ def isa_runs(tmp_path_factory):
     with pytest.MonkeyPatch.context() as mp:
         for isa in ("", "avx2"):
             mp.setenv(ISA_ENV, isa)
-            runs[isa or "native"] = run_config(load_config(path), only=["table1", "accuracy"], root=root, progress=False)
+            cfg = load_config(path)
+            runs[isa or "native"] = run_config(cfg, only=["table1", "accuracy"], root=root, progress=False)
     return runs
 
 
@@ -56,10 +57,10 @@ def test_a_capped_isa_is_another_testbed_with_the_cap_recorded(isa_runs):
     native, avx2 = (load_run(isa_runs[k])[1]["testbed"] for k in ("native", "avx2"))
     assert avx2["embree_device_config"] == "max_isa=avx2" and "16" not in avx2["embree_native_packets"].split()
     assert avx2["embree_oracle_isa_target"] == native["embree_oracle_isa_target"]  # embreex stays native
-    if native["embree_isa_target"] != avx2["embree_isa_target"]:  # an AVX-512 machine: the cap changed the ISA
-        assert testbed.testbed_key(native) != testbed.testbed_key(avx2) and testbed.embree_key(
-            native
-        ) != testbed.embree_key(avx2)
+    # the cap is part of both keys exactly when it changed the ISA Embree ran at (on an AVX2 CPU it does not)
+    moved = native["embree_isa_target"] != avx2["embree_isa_target"]
+    assert (testbed.testbed_key(native) != testbed.testbed_key(avx2)) == moved
+    assert (testbed.embree_key(native) != testbed.embree_key(avx2)) == moved
 
 
 def test_the_gate_passes_a_capped_run_against_a_native_baseline(isa_runs):
