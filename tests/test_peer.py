@@ -58,19 +58,19 @@ def test_every_mode_matches_the_oracle(standin):
 
 
 def test_threads_and_packets_give_identical_hits(standin):
-    """Threads never change a hit. The packet widths Embree runs natively at one ISA agree bit for
-    bit; an emulated width (16 below AVX-512) runs other arithmetic, so only its triangles must agree."""
+    """Threads never change a hit. Packet widths run other SIMD code (and a width the ISA lacks is
+    emulated, e.g. 16 below AVX-512), so across widths the triangles agree and t to the last bits."""
     mesh, rays, _, _ = standin
     peer = EmbreePeer(mesh, robust=True)
-    native = max(native_packets())
-    first = peer.trace(rays, packet=native, threads=1)
-    for packet, threads in ((native, 2), (8, 2), (4, 3), (1, 3), (16, 2)):
-        other = peer.trace(rays, packet=packet, threads=threads)
-        assert np.array_equal(first.prim, other.prim), (packet, threads)
-        if packet in native_packets():
-            assert np.array_equal(first.t, other.t), (packet, threads)
-        else:
-            np.testing.assert_allclose(other.t, first.t, rtol=1e-5)
+    for packet in (1, 4, 8, 16):
+        first = peer.trace(rays, packet=packet, threads=1)
+        other = peer.trace(rays, packet=packet, threads=3)
+        assert np.array_equal(first.prim, other.prim) and np.array_equal(first.t, other.t), packet
+    single = peer.trace(rays, packet=1)
+    for packet in (4, 8, 16):
+        other = peer.trace(rays, packet=packet, threads=2)
+        assert np.array_equal(single.prim, other.prim), packet
+        np.testing.assert_allclose(other.t, single.t, rtol=1e-5)
 
 
 def test_occlusion_equals_a_closest_hit_inside_the_range(standin):
