@@ -235,15 +235,16 @@ def _frames(
 
 def _peer_rows(ctx, scene, rays):
     """Rows of every measured Embree mode on the rays, the fastest mode and its scenes."""
-    from harness.trace.peer import PeerMode, PeerScenes, measured_modes
+    from harness.trace.peer import PeerMode, PeerScenes, device_config, measured_modes
 
     name = scene.name
     peers = PeerScenes(scene.mesh, measured_modes(ctx.config.render.embree_modes))
     # While the modes are timed, at most three BVHs are held: the one being timed, the fastest so
     # far and the reference's (the agreement rows' hits), which measure releases once it has them;
     # the fastest stays committed (the peer of every frame) until the run moves to the next scene.
-    reference = PeerMode.parse(REFERENCE_MODE).scene_key
-    best, times = peers.fastest(rays, ctx.config.run.frames, release=True, keep=(reference,))
+    # (under an ISA cap the reference is built apart at the native ISA, so none is kept here)
+    reference = () if device_config() else (PeerMode.parse(REFERENCE_MODE).scene_key,)
+    best, times = peers.fastest(rays, ctx.config.run.frames, release=True, keep=reference)
     shared = getattr(ctx, "peers", None)
     if shared is not None:
         shared[name] = peers

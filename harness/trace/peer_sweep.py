@@ -48,7 +48,7 @@ def sweep_command(args) -> int:
 
     check_size("--size", args.size)
     sets = {name: measured_modes(load_config(config_path(name)).render.embree_modes) for name in args.configs}
-    full = [PeerMode.parse(m) for m in ALL_MODES if PeerMode.parse(m).quality in args.quality]
+    full = [m for m in map(PeerMode.parse, ALL_MODES) if m.quality in args.quality]
     modes = list(dict.fromkeys([*full, *(m for s in sets.values() for m in s if m.quality in args.quality)]))
     scene = load_scene(args.scene, scale=args.scale)
     med, n = sweep(scene, modes, args.size, args.rounds)
