@@ -6,7 +6,7 @@ GridbenchError naming the file, the dotted key and what is allowed. Unknown scen
 mesh files are caught here too, before anything runs.
 
     [run]          name, device, repeats, repeat_budget_s, frames, cpu_reference
-    [grid]         rho, overlap, row_order
+    [grid]         rho, overlap, row_order, time_other_row_order
     [render]       size, layouts, embree_threads, embree_modes, skip, slices, slice_packets, slice_culls,
                    triangles, lists
     [[scenes]]     name (a stand-in or hard case, or a mesh file), scale, seed, label, effects
@@ -57,6 +57,9 @@ class GridSection:
     rho: float = 5.0
     overlap: str = "exact"
     row_order: str = "increasing"
+    # Beyond the paper: FILLOFFSETS also timed in the other row order on the same domain bits
+    # (first-fit-decreasing), with the NH it packs to; opt-in, it is the build's slowest stage
+    time_other_row_order: bool = False
 
 
 @dataclass(frozen=True)

@@ -79,3 +79,29 @@ def test_released_pages_read_back_the_same_bytes(tmp_path):
     assert np.array_equal(back.L, grid.L) and np.array_equal(back.H, grid.H)
     release_pages(grid)  # arrays in memory: nothing to release, nothing changes
     assert np.array_equal(back.L, grid.L)
+
+
+def test_figure1_reads_the_kept_compressed_grid_and_builds_no_other_layout(monkeypatch):
+    """Figure 1 runs after the render released every grid but the compressed one: it takes that
+    grid, and where there is none (a resumed run) it builds the compressed layout alone."""
+    from types import SimpleNamespace
+
+    from harness.config import load_config
+    from harness.experiments import figure1
+    from harness.grids import build
+
+    built = []
+
+    def fake_build(device, mesh, layout, **kw):
+        built.append(layout)
+        return SimpleNamespace(grid=("built", layout))
+
+    monkeypatch.setattr(build, "build_grid", fake_build)
+    cfg = load_config("configs/smoke.toml")
+    scene = SimpleNamespace(name="lucy", mesh=None)
+    kept = ("kept", "compressed")
+    ctx = SimpleNamespace(config=cfg, device=None, grids={"lucy": {"compressed": kept}})
+    assert figure1.compressed_grid(ctx, scene) is kept and built == []
+    ctx.grids = {}
+    assert figure1.compressed_grid(ctx, scene) == ("built", "compressed") and built == ["compressed"]
+    assert ctx.grids == {"lucy": {"compressed": ("built", "compressed")}}

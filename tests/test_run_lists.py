@@ -53,8 +53,7 @@ def all_cases():
 
 @pytest.fixture(scope="module")
 def cases(all_cases):
-    """make test's: a random soup and a hard case (each mesh's id bits compile a program of their
-    own); the slow tests take every scene."""
+    """make test's: a random soup and a hard case; the slow tests take every scene."""
     return [all_cases[0], all_cases[3]]
 
 
@@ -88,7 +87,7 @@ def test_reference_runs_hold_each_list_sorted():
 
 
 def test_id_bits():
-    assert [id_bits(n) for n in (1, 2, 3, 1024, 1025)] == [1, 1, 2, 10, 11]
+    assert [id_bits(n) for n in (1, 2, 3, 1024, 2**20, 2**20 + 1, 2**24 + 1)] == [20, 20, 20, 20, 20, 21, 25]
     with pytest.raises(GridbenchError, match="run lists"):
         id_bits(2**31 + 1)
 

@@ -358,17 +358,19 @@ def test_build_grid_runs_the_named_stages_and_repeats_agree(device):
 
 
 def test_the_layout_is_a_variant_beside_the_paper_grids():
-    """Opt-in: built and traced where render.layouts names it, as the reproduction's configs do,
-    beside the paper's layouts (whose tables keep the compressed grid)."""
+    """Opt-in: built and traced where render.layouts names it, as the variants and smoke configs
+    do, beside the paper's layouts (whose tables keep the compressed grid); not by the reproduction,
+    where it is not the fastest at its memory."""
     from harness.experiments.builds import built_layouts
 
     assert "two_level" in VARIANT_LAYOUTS and "two_level" in OPT_IN_LAYOUTS and "two_level" not in BUILT_LAYOUTS
     assert not layout_of("two_level").paper
-    for name in ("paper", "smoke"):
+    for name in ("variants", "smoke"):
         cfg = load_config(CONFIGS / f"{name}.toml")
         assert cfg.render.layouts[0] == "compressed" and "two_level" in cfg.render.layouts, name
         assert built_layouts(cfg) == (*BUILT_LAYOUTS, "two_level")
-    assert "two_level" not in built_layouts(load_config(CONFIGS / "effects.toml"))
+    for name in ("paper", "effects"):
+        assert "two_level" not in built_layouts(load_config(CONFIGS / f"{name}.toml")), name
 
 
 def test_build_command_prints_stages_memory_and_throughput(device, capsys):

@@ -1,9 +1,9 @@
 """Experiment "build": every layout of every scene built and timed, memory and counts recorded.
 
 The paper's three layouts and our variants (`BUILT_LAYOUTS`: rank, with no FILLOFFSETS) are all
-built, and so is an opt-in layout (the two-level grid) that `render.layouts` names; FILLOFFSETS is
-also timed in the other row order on the same domain bits, so that the report can set each variant
-beside the paper's method.
+built, and so is an opt-in layout (the two-level grid) that `render.layouts` names; where
+`grid.time_other_row_order` asks for it, FILLOFFSETS is also timed in the other row order on the
+same domain bits, so that the report can set each variant beside the paper's method.
 
 Feeds table1, table2, figure3 and figure4. The OpenCL FILLOFFSETS is checked against the C++
 reference inside the measurement (identical O and NH, or the run stops), so no timing is recorded
@@ -43,7 +43,10 @@ def measure(ctx, scene) -> list[dict]:
         keep=_keeper(ctx, scene.name, scene.mesh),
     )
     ctx.grids[scene.name] = grids
-    return summary_rows(scene.name, summary) + row_order_rows(ctx, scene.name, grids["compressed"])
+    out = summary_rows(scene.name, summary)
+    if cfg.grid.time_other_row_order:
+        out += row_order_rows(ctx, scene.name, grids["compressed"])
+    return out
 
 
 def _keeper(ctx, scene: str, mesh):

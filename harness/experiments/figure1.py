@@ -19,18 +19,11 @@ def figure1_scene(cfg) -> str:
 
 
 def measure(ctx, scene) -> list[dict]:
-    from harness.experiments.frames import grids_for
     from harness.trace.images import write_png
     from harness.trace.shading import Renderer
 
-    grid = grids_for(ctx, scene)["compressed"] if "compressed" in ctx.config.render.layouts else None
-    if grid is None:
-        from harness.grids.build import build_grid
-
-        grid = build_grid(
-            ctx.device, scene.mesh, "compressed", rho=ctx.config.grid.rho, overlap=ctx.config.grid.overlap
-        ).grid
     size = ctx.config.render.size
+    grid = compressed_grid(ctx, scene)
     frame = Renderer(ctx.device, scene.mesh, grid, scene.camera, scene.light, scene.effects, size).render()
     write_png(ctx.run.files / f"figure1_{scene.name}.png", frame.rgba)
     compressed = total(grid_bytes(grid))
@@ -41,3 +34,19 @@ def measure(ctx, scene) -> list[dict]:
         row(EXPERIMENT, scene.name, "image", "size", size, "px"),
         row(EXPERIMENT, scene.name, "image", "triangles", scene.mesh.n_triangles, "count"),
     ]
+
+
+def compressed_grid(ctx, scene):
+    """The scene's compressed grid: the one the build and render kept (`frames.read_later`), else a
+    build of that layout alone (a resumed run, a config without it), never of the other layouts."""
+    grid = ctx.grids.get(scene.name, {}).get("compressed")
+    if grid is not None:
+        return grid
+    from harness.grids.build import build_grid
+
+    cfg = ctx.config
+    grid = build_grid(
+        ctx.device, scene.mesh, "compressed", rho=cfg.grid.rho, overlap=cfg.grid.overlap, row_order=cfg.grid.row_order
+    ).grid
+    ctx.grids.setdefault(scene.name, {})["compressed"] = grid
+    return grid

@@ -3,8 +3,9 @@
 (compressed: H, rank: C).
 
 Each list is sorted by triangle id and each maximal run of consecutive ids becomes one uint32 word
-`start | (len - 1) << id_bits`, where `id_bits` (`id_bits`) is the bits of the largest triangle id;
-a run longer than 2^(32 - id_bits) ids is split. The list starts then count words (`RunLists`).
+`start | (len - 1) << id_bits`, where `id_bits` (`id_bits`) is the bits of the largest triangle id
+(at least `MIN_ID_BITS`); a run longer than 2^(32 - id_bits) ids is split. The list starts then
+count words (`RunLists`).
 The walks read a cell's words through kernels/trace_grid.h `tr_ref_next` and test the same ids, and
 their tie rule (equal t: the smaller id) does not depend on the order, so hits and counters are
 those of the plain lists.
@@ -22,11 +23,15 @@ import numpy as np
 from harness.errors import GridbenchError
 
 MAX_ID_BITS = 31  # at least one bit of run length
+# The id bits are a compile-time constant of the walks and of the build: one width for every mesh
+# up to 2^20 triangles lets one program per walk serve all of them, and its words still hold runs
+# of 2^12 ids, longer than any cell's list at the paper's densities.
+MIN_ID_BITS = 20
 
 
 def id_bits(n_triangles: int) -> int:
-    """Bits of the largest triangle id (at least 1); the rest of a word holds the run length."""
-    bits = max(1, (max(n_triangles, 1) - 1).bit_length())
+    """Bits of the largest triangle id, at least `MIN_ID_BITS`; the rest of a word holds the run length."""
+    bits = max(MIN_ID_BITS, (max(n_triangles, 1) - 1).bit_length())
     if bits > MAX_ID_BITS:
         raise GridbenchError(f"{n_triangles} triangles need {bits}-bit ids: run lists hold at most {MAX_ID_BITS}")
     return bits
