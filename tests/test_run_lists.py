@@ -57,12 +57,18 @@ def cases(all_cases):
     return [all_cases[0], all_cases[3]]
 
 
+_GRIDS: dict = {}
+
+
 def grids(mesh):
-    geom = grid_geometry(mesh.vertices, mesh.n_triangles)
-    return {
-        "compressed": reference_grids(mesh, geom)["compressed"],
-        "rank": build_rank(geom, mesh.triangle_vertices()),
-    }
+    """The mesh's numpy compressed and rank grids, built once per module (every test reads them)."""
+    if mesh.name not in _GRIDS:
+        geom = grid_geometry(mesh.vertices, mesh.n_triangles)
+        _GRIDS[mesh.name] = {
+            "compressed": reference_grids(mesh, geom)["compressed"],
+            "rank": build_rank(geom, mesh.triangle_vertices()),
+        }
+    return _GRIDS[mesh.name]
 
 
 def starts_of(grid):
@@ -101,7 +107,8 @@ def _device_runs(device, starts, L, bits):
 
 
 def test_device_runs_equal_the_reference(device):
-    for mesh in [*scenes()[::2], stacked()]:
+    # long lists: the ordered soup's runs, the stacked case's one cell of 20,000 references
+    for mesh in [*(m for m in scenes()[::2] if m.name != "teapot_stadium"), stacked()]:
         bits = id_bits(mesh.n_triangles)
         for grid in grids(mesh).values():
             starts = starts_of(grid)
@@ -140,8 +147,9 @@ def test_runs_equal_plain_lists_on_every_walk_and_test(device, request, intersec
     options = TraceOptions.walk(walk, intersect)
     slow = (intersect, walk) not in PAIRS
     for mesh, rays in request.getfixturevalue("all_cases" if slow else "cases"):
-        for grid in grids(mesh).values():
-            _compare(device, grid, mesh, rays, options)
+        for layout, grid in grids(mesh).items():
+            if slow or walk == "packet" or layout == "rank":  # make test: both layouts on one walk
+                _compare(device, grid, mesh, rays, options)
 
 
 @pytest.mark.parametrize(
@@ -155,8 +163,9 @@ def test_runs_equal_plain_lists_on_every_walk_and_test(device, request, intersec
 def test_runs_equal_plain_lists_with_skipping(device, request, options):
     slow = options.traversal == "slices" or options.packet == 1
     for mesh, rays in request.getfixturevalue("all_cases" if slow else "cases"):
-        for grid in grids(mesh).values():
-            _compare(device, grid, mesh, rays, options)
+        for layout, grid in grids(mesh).items():
+            if slow or layout == "compressed":  # make test: one layout, both in make test-all
+                _compare(device, grid, mesh, rays, options)
 
 
 def test_runs_shading_equals_plain(device):

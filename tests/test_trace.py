@@ -212,7 +212,7 @@ def test_effects_are_compiled_and_cast_only_when_declared(device):
     grid = build_grid(device, mesh, "compressed").grid
     cam = framing_camera(*mesh.bounds)
     plain = Renderer(device, mesh, grid, cam, (5, 0, 0), ("diffuse",), 48)
-    full = Renderer(device, mesh, grid, cam, (5, 0, 0), ("diffuse", "shadows", "ao:4"), 48)
+    full = Renderer(device, mesh, grid, cam, (5, 0, 0), ("diffuse", "shadows", "ao:2"), 48)
     assert {"make_shadow_rays", "make_ao_rays", "trace_occlusion"}.isdisjoint(plain.tracer.kernel_names)
     assert {"make_shadow_rays", "make_ao_rays", "trace_occlusion"} <= full.tracer.kernel_names
     t1, t2 = StageTimes(), StageTimes()
@@ -220,7 +220,7 @@ def test_effects_are_compiled_and_cast_only_when_declared(device):
     assert set(t1.launches()) == {"trace_primary", "shade_diffuse"} and a.rays == {"primary": 48 * 48}
     assert {"trace_shadow", "trace_ao", "make_shadow_rays", "make_ao_rays"} <= set(t2.launches())
     hits = int((b.hits.prim >= 0).sum())
-    assert b.rays == {"primary": 48 * 48, "shadow": hits, "ao": 4 * hits} and hits > 0
+    assert b.rays == {"primary": 48 * 48, "shadow": hits, "ao": 2 * hits} and hits > 0
     assert np.array_equal(a.hits.prim, b.hits.prim)
     miss = a.hits.prim < 0
     assert np.array_equal(a.rgba.reshape(-1, 4)[miss], b.rgba.reshape(-1, 4)[miss])

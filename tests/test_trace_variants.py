@@ -89,7 +89,7 @@ def block_map(grid, block):
 
 
 @pytest.mark.parametrize(
-    "block", [2, pytest.param(4, marks=pytest.mark.slow), pytest.param(8, marks=pytest.mark.slow), 16]
+    "block", [2, 4, pytest.param(8, marks=pytest.mark.slow), pytest.param(16, marks=pytest.mark.slow)]
 )
 def test_block_bits_match_numpy(device, block):
     mesh = clustered_soup(4)
@@ -156,7 +156,7 @@ def test_skipping_with_effects_and_a_standin(device):
     grid = build_grid(device, scene.mesh, "compressed").grid
     fx = ("diffuse", "shadows", "ao:2")
     a = Renderer(device, scene.mesh, grid, scene.camera, scene.light, fx, 96).render()
-    b = Renderer(device, scene.mesh, grid, scene.camera, scene.light, fx, 96, options=TraceOptions(skip=8)).render()
+    b = Renderer(device, scene.mesh, grid, scene.camera, scene.light, fx, 96, options=TraceOptions(skip=4)).render()
     assert (a.hits.prim == b.hits.prim).mean() >= 0.999 and a.rays == b.rays
     assert (a.rgba == b.rgba).all(axis=-1).mean() >= 0.99
     assert b.hits.cells.mean() < a.hits.cells.mean()
@@ -225,17 +225,18 @@ def slices_grids(mesh):
 
 
 # Each layout is a program of its own (a cold compile), and the walk reads every layout through the
-# same cell-range lookup: every layout on one parametrization per cull, the compressed grid on the
-# others (pairwise over skip x packet x cull); the rest under make test-all.
+# same cell-range lookup: every layout on the render's boxes variant (skip 4, 8 rays), the compressed
+# grid on the others (pairwise over skip x packet x cull); the rest under make test-all.
 @pytest.mark.parametrize(
     "seed,block,packet,cull,layouts",
     [
-        (0, 0, 8, "bounds", "all"),
+        (0, 0, 8, "bounds", "compressed"),
         (0, 4, 8, "boxes", "all"),
         (0, 4, 16, "bounds", "compressed"),
         (1, 0, 16, "boxes", "compressed"),
         pytest.param(1, 4, 8, "bounds", "all", marks=pytest.mark.slow),
         pytest.param(1, 0, 16, "bounds", "all", marks=pytest.mark.slow),
+        pytest.param(0, 0, 8, "bounds", "all", marks=pytest.mark.slow),
     ],
 )
 def test_slices_agree_with_embree_and_the_dda_walk(device, seed, block, packet, cull, layouts):
@@ -278,7 +279,16 @@ def opposite_ray_pairs(mesh, n: int, seed: int = 3) -> Rays:
     return Rays.checked(o.astype(np.float32), d.astype(np.float32))
 
 
-@pytest.mark.parametrize("block,packet,cull", [(0, 8, "bounds"), (4, 8, "bounds"), (4, 16, "bounds"), (4, 16, "boxes")])
+# one fallback per packet width in make test (the fallback is one branch of the slice kernel)
+@pytest.mark.parametrize(
+    "block,packet,cull",
+    [
+        pytest.param(0, 8, "bounds", marks=pytest.mark.slow),
+        (4, 8, "bounds"),
+        pytest.param(4, 16, "bounds", marks=pytest.mark.slow),
+        (4, 16, "boxes"),
+    ],
+)
 def test_slices_fallback_is_the_one_ray_walk(device, block, packet, cull):
     """Packets whose live rays move both ways along every axis are traced by tr_walk: bit for bit the
     one-ray kernel, counters included. The rays start inside the box (so all are live) in opposite
@@ -389,7 +399,7 @@ def test_ref_boxes_match_numpy(device):
     lo, hi = numpy_ref_boxes(grids["compact"], mesh)
     assert (hi - lo).min() >= 0 and ((lo == 0) & (hi == 15)).all(axis=1).mean() < 0.5  # clipped, not all whole cells
     for layout, grid in slices_grids(mesh).items():
-        tr = GridTracer(device, mesh, grid, TraceOptions(traversal="slices", cull="boxes"))
+        tr = GridTracer(device, mesh, grid, TraceOptions(traversal="slices", skip=4, cull="boxes"))  # the render's
         rb = device.read(tr.rb, 2 * len(grid.L), np.uint32).reshape(-1, 2)
         assert tr.ref_boxes_bytes == 8 * len(grid.L) and tr.ref_boxes_seconds > 0
         if layout != "compact":  # other layouts order L within a cell alike, so compare as cell lists

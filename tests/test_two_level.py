@@ -395,7 +395,7 @@ def _trace_both(device, mesh, rays, intersect="mt"):
     return one_hits, GridTracer(device, mesh, two, TraceOptions(intersect)).trace(rays), two
 
 
-@pytest.mark.parametrize("intersect", ["mt", "watertight"])
+@pytest.mark.parametrize("intersect", ["mt", pytest.param("watertight", marks=pytest.mark.slow)])  # opt-in layout
 def test_tracer_finds_the_paper_grids_hits(device, intersect):
     """Independent triangles: no ties, so the same triangle on every ray; t up to the rounding of
     the leaf's entry point, from which a leaf's triangles are tested."""
