@@ -44,9 +44,10 @@ def test_errors_and_pareto():
     assert pareto([(1, 0.1), (2, 0.0), (3, 0.0), (1.5, 0.2)]) == [True, True, False, False]
 
 
-def test_measure_tiny_scene(device):
+def test_measure_tiny_scene(device, monkeypatch):
     """Every test on the one-ray and packet DDA and the slice walk, timed in alternating rounds; the
-    packet's hits are the one-ray walk's, so its errors are too; the crack test near and far."""
+    packet's hits are the one-ray walk's, so its errors are too; the crack test near and far. The
+    scene's triangles are made and uploaded once for both overlaps' grids."""
     if not device.has_fp64:
         pytest.skip("the float64 reference needs cl_khr_fp64")
     import dataclasses
@@ -55,6 +56,11 @@ def test_measure_tiny_scene(device):
     from harness.config import load_config
     from harness.experiments import accuracy
     from harness.scenes import load_scene
+    from harness.trace import tracer as tracer_module
+
+    made = []
+    flat = tracer_module.flat_triangles
+    monkeypatch.setattr(tracer_module, "flat_triangles", lambda mesh: made.append(mesh.name) or flat(mesh))
 
     cfg = load_config("configs/smoke.toml")
     acc = dataclasses.replace(
@@ -63,6 +69,7 @@ def test_measure_tiny_scene(device):
     cfg = dataclasses.replace(cfg, accuracy=acc, scenes=cfg.scenes[:1])
     ctx = SimpleNamespace(config=cfg, device=device, grids={})
     rows = accuracy.measure(ctx, load_scene(cfg.scenes[0].name, scale=cfg.scenes[0].scale))
+    assert made.count(cfg.scenes[0].name) == 1, made
     by = {(r["scene"], r["variant"], r["metric"], r.get("repeat")): r["value"] for r in rows}
     one = {(k[0], k[1], k[2]): v for k, v in by.items()}
     scene = cfg.scenes[0].name

@@ -128,12 +128,15 @@ def measure(ctx, scene) -> list[dict]:
     rays, _ = camera_rays(scene.camera, acc.size, acc.size)
     grids: dict = {}
     shared: dict = {}  # per overlap, the device buffers its tracers share
+    tris: dict = {}  # the triangles' buffers, the same for both overlaps' grids
     out, timed, warm = [], [], {}
     with phase("variants"):
         for intersect, traversal, overlap in combinations(acc):
             grid = _grid(ctx, scene, overlap, grids)
             v = variant_name(intersect, traversal, overlap)
-            t = Timed(tracer(ctx.device, scene.mesh, grid, intersect, traversal, shared.setdefault(overlap, {})), rays)
+            buffers = shared.setdefault(overlap, dict(tris))
+            t = Timed(tracer(ctx.device, scene.mesh, grid, intersect, traversal, buffers), rays)
+            tris.update({k: b for k, b in buffers.items() if k.startswith("tris_")})
             warm[v] = (grid, t.hits())  # the warm-up frame: its hits are the compared ones
             timed.append((v, t))
         ref = reference_hits(ctx, scene, rays, warm, grids, shared)
@@ -150,7 +153,7 @@ def measure(ctx, scene) -> list[dict]:
             row(EXPERIMENT, name, v, k, x, "share" if k == "differ_share" else "count" if "differ" in k else "ratio")
             for k, x in errors(hits, ref).items()
         ]
-    del timed, shared
+    del timed, shared, tris
     if acc.embree and uses(ctx, "peer"):  # the C++ peer in coherent packets of the native width, robust on and off
         with phase("peer"):
             out += _peer_rows(ctx, scene, rays, ref)
