@@ -143,16 +143,31 @@ inline bool tri_cell_overlap(const TriSetup *s, int3 cell, GP_SPACE const float 
  * pool_used and uses only while it fits in pool_cap words (else the triangle stays "not known"
  * and is tested again: same cells either way). Game-like scenes need the pool: most of the
  * Fairy Forest stand-in's candidate cells lie in ranges over 32 cells. The bbox test needs no
- * cache. Kernels that visit overlapped cells take MASK_ARGS. */
+ * cache. Kernels that visit overlapped cells take MASK_ARGS.
+ *
+ * A range of 32 cells or more is walked row by row (fixed y, z), each row only over the x
+ * interval its plane can reach (row_interval), so a large triangle costs about the cells near its
+ * plane, not its bounding box. A bit keeps the index k of its cell in the whole range, whatever
+ * the intervals: the pool writer stores zero words for the words it jumps over (pool_skip_to), so
+ * a skipped cell reads as 0, as the SAT would answer. Smaller ranges are walked whole: their rows
+ * are short, and an interval costs about as much as the tests it would save. */
 #define MASK_ARGS __global uint *masks, __global uint *pool, __global uint *pool_used, uint pool_cap
 #define MASK_POOLED 0x80000000u
+#define ROW_MAX_X (1 << 20) /* row intervals only where cell x converts to float with room to spare */
 
 typedef struct {
     int3 lo, hi;     /* the candidate range */
     int3 next;       /* the next candidate cell to visit */
-    uint k;          /* its index in loop order */
+    int xend;        /* the last candidate of its row's interval */
+    uint k;          /* its index in loop order over the whole range */
+    uint nx, ny;     /* the range's extent in x and y */
+    uint need;       /* the range's pool words */
     bool small;      /* at most 31 candidates: the bits fit in masks[t] */
     bool single;     /* one candidate: inside its one grown cell, kept untested */
+    bool rows;       /* rows are walked over their plane intervals only */
+    float slack;     /* row intervals: the margin on n.p, beyond any rounding of theirs or the SAT's */
+    float reach;     /* row intervals: the largest |n.x p.x| over the range */
+    float dlo, dhi;  /* row intervals: min and max of the SAT's plane offsets d1, d2 */
     uint known;      /* masks[t] as the stage found it */
     bool pooled;     /* known is an offset into the pool */
     bool write;      /* this stage runs the test and fills pool words */
@@ -160,6 +175,88 @@ typedef struct {
     uint found, off; /* bits being gathered, the pool offset this stage took */
     TriSetup setup;
 } OverlapCells;
+
+/* Whether the plane can reach row (y, z), and if so the candidates x0 .. x1 it can reach there.
+ * The SAT's plane test keeps a cell whose grown box has low corner p (relative to lo, as the
+ * SAT's) iff n.p lies between -d1 and -d2. In the row, n.p = n.x p.x + g with g fixed, so n.x p.x
+ * must lie in [-(g + dhi), -(g + dlo)], here grown by `slack`; the row is out if that misses every
+ * n.x p.x of the range, else it is divided by n.x, mapped to cells and grown by one cell each side.
+ * Where n.x is so small that n.x p.x stays within the slack, the row is kept whole. */
+inline bool row_interval(const OverlapCells *it, int y, int z, GP_SPACE const float *gp, int *x0, int *x1) {
+    float3 cs = gp_vec(gp, GP_BUILD_CELL), eps = gp_vec(gp, GP_BUILD_EPS), inv = gp_vec(gp, GP_BUILD_INV);
+    float py = (float)y * cs.y - eps.y, pz = (float)z * cs.z - eps.z;
+    float g = it->setup.n.y * py + it->setup.n.z * pz;
+    float hlo = -(g + it->dhi) - it->slack, hhi = -(g + it->dlo) + it->slack;
+    *x0 = it->lo.x;
+    *x1 = it->hi.x;
+    if (hlo > it->reach || hhi < -it->reach)
+        return false;
+    float nx = it->setup.n.x;
+    if (absf(nx) < 0x1p-100f || it->reach <= it->slack)
+        return true;
+    float t0 = hlo / nx, t1 = hhi / nx; /* bounds on p.x; finite or infinite, never NaN */
+    float xa = (minf(t0, t1) + eps.x) * inv.x, xb = (maxf(t0, t1) + eps.x) * inv.x;
+    float flo = (float)(it->lo.x - 1), fhi = (float)(it->hi.x + 1);
+    xa = minf(maxf(xa, flo), fhi);
+    xb = minf(maxf(xb, flo), fhi);
+    /* floor(x) - 1 and floor(x) + 1 (x >= -1 here, so truncation of x + 2 is floor) */
+    *x0 = max(it->lo.x, (int)(xa + 2.0f) - 3);
+    *x1 = min(it->hi.x, (int)(xb + 2.0f) - 1);
+    return *x0 <= *x1;
+}
+
+/* The pool writer moves on to word `wto`: the word it was gathering is stored, and the words it
+ * jumps over are stored as zero (their cells were skipped, so none overlaps). */
+inline void pool_skip_to(OverlapCells *it, uint wto) {
+    uint w = it->k >> 5;
+    if (!it->write || wto == w)
+        return;
+    it->words[w] = it->found;
+    it->found = 0u;
+    for (++w; w < wto; ++w)
+        it->words[w] = 0u;
+}
+
+/* Moves the iterator to the first candidate of the first row, from row (next.y, next.z) on, that
+ * the plane can reach (next.z > hi.z when none is left). */
+inline void overlap_row(OverlapCells *it, GP_SPACE const float *gp) {
+    int x0 = it->lo.x, x1 = it->hi.x;
+    if (!it->rows) { /* rows follow each other in k */
+        it->next.x = x0;
+        it->xend = x1;
+        return;
+    }
+    while (it->next.z <= it->hi.z && !row_interval(it, it->next.y, it->next.z, gp, &x0, &x1)) {
+        if (++it->next.y > it->hi.y) {
+            it->next.y = it->lo.y;
+            it->next.z++;
+        }
+    }
+    uint to = it->nx * ((uint)(it->next.y - it->lo.y) + it->ny * (uint)(it->next.z - it->lo.z));
+    if (it->next.z <= it->hi.z)
+        to += (uint)(x0 - it->lo.x); /* else `to` is the range's end */
+    pool_skip_to(it, to >> 5);
+    it->k = to;
+    it->next.x = x0;
+    it->xend = x1;
+}
+
+/* The row intervals' margins, or false where they cannot be trusted (huge or tiny magnitudes, cell
+ * coordinates near float precision): then the rows are walked whole. slack bounds, with a wide
+ * factor, the rounding of n.p + d in the SAT and in row_interval (a few float32 ulps of the sum of
+ * the magnitudes of its terms over the range, `size`), plus an absolute term for the SAT's
+ * product of the two corners' values, which may underflow to 0 (a kept cell) below it. */
+inline bool overlap_rows_setup(OverlapCells *it, GP_SPACE const float *gp) {
+    float3 cs = gp_vec(gp, GP_BUILD_CELL), eps = gp_vec(gp, GP_BUILD_EPS);
+    float3 far = convert_float3(it->hi + 1) * cs + eps; /* bounds |p| over the range */
+    float3 n = it->setup.n;
+    it->dlo = minf(it->setup.d1, it->setup.d2);
+    it->dhi = maxf(it->setup.d1, it->setup.d2);
+    it->reach = absf(n.x) * far.x;
+    float size = ((it->reach + absf(n.y) * far.y) + absf(n.z) * far.z) + (absf(it->dlo) + absf(it->dhi));
+    it->slack = size * 0x1p-16f + 0x1p-60f;
+    return size < 0x1p100f && it->hi.x < ROW_MAX_X; /* false for NaN too */
+}
 
 inline OverlapCells overlap_begin(__global const float *verts, __global const uint *faces, uint t,
                                   GP_SPACE const float *gp, uint3 m, __global uint *masks, __global uint *pool,
@@ -172,6 +269,9 @@ inline OverlapCells overlap_begin(__global const float *verts, __global const ui
     uint cells = (uint)(n.x * n.y * n.z);
     it.next = it.lo;
     it.k = 0u;
+    it.nx = (uint)n.x;
+    it.ny = (uint)n.y;
+    it.need = (cells + 31u) >> 5;
     it.small = cells < 32u;
     it.single = cells == 1u;
     it.known = MASKED_OVERLAP ? masks[t] : 0u;
@@ -180,15 +280,17 @@ inline OverlapCells overlap_begin(__global const float *verts, __global const ui
     it.write = false;
     it.found = 0u;
     it.off = 0u;
-    if (MASKED_OVERLAP && !it.known && !it.single) {
+    it.rows = MASKED_OVERLAP && !it.small;
+    if (MASKED_OVERLAP && (it.rows || (!it.known && !it.single)))
         it.setup = tri_setup(a, b, c, gp);
-        if (!it.small) {
-            uint need = (cells + 31u) >> 5;
-            it.off = atomic_add(pool_used, need);
-            it.write = it.off <= pool_cap && need <= pool_cap - it.off;
-            it.words = pool + it.off;
-        }
+    if (it.rows)
+        it.rows = overlap_rows_setup(&it, gp);
+    if (MASKED_OVERLAP && !it.known && !it.small) {
+        it.off = atomic_add(pool_used, it.need);
+        it.write = it.off <= pool_cap && it.need <= pool_cap - it.off;
+        it.words = pool + it.off;
     }
+    overlap_row(&it, gp);
     return it;
 }
 
@@ -219,13 +321,12 @@ inline bool overlap_next(OverlapCells *it, GP_SPACE const float *gp, uint3 m, in
         bool in = overlap_visit(it, c, it->k, gp);
         it->k++;
         it->next.x++;
-        if (it->next.x > it->hi.x) {
-            it->next.x = it->lo.x;
-            it->next.y++;
-            if (it->next.y > it->hi.y) {
+        if (it->next.x > it->xend) {
+            if (++it->next.y > it->hi.y) {
                 it->next.y = it->lo.y;
                 it->next.z++;
             }
+            overlap_row(it, gp);
         }
         if (in) {
             *cell = c;
@@ -238,8 +339,7 @@ inline bool overlap_next(OverlapCells *it, GP_SPACE const float *gp, uint3 m, in
 
 /* Stores what this stage learnt about triangle t for the stages after it. */
 inline void overlap_end(OverlapCells *it, uint t, __global uint *masks) {
-    if (it->write && (it->k & 31u))
-        it->words[it->k >> 5] = it->found;
+    pool_skip_to(it, it->need); /* the last word, and zeros for any words after it */
     if (MASKED_OVERLAP && !it->known && it->small)
         masks[t] = it->found;
     if (it->write)
