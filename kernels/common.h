@@ -145,29 +145,31 @@ inline bool tri_cell_overlap(const TriSetup *s, int3 cell, GP_SPACE const float 
  * Fairy Forest stand-in's candidate cells lie in ranges over 32 cells. The bbox test needs no
  * cache. Kernels that visit overlapped cells take MASK_ARGS.
  *
- * A range of 32 cells or more is walked row by row (fixed y, z), each row only over the x
- * interval its plane can reach (row_interval), so a large triangle costs about the cells near its
- * plane, not its bounding box. A bit keeps the index k of its cell in the whole range, whatever
- * the intervals: the pool writer stores zero words for the words it jumps over (pool_skip_to), so
- * a skipped cell reads as 0, as the SAT would answer. Smaller ranges are walked whole: their rows
- * are short, and an interval costs about as much as the tests it would save. */
+ * A range of 32 cells or more is walked only where the triangle's plane can reach: per slab
+ * (fixed z) over the rows y the plane can reach in it, per row (fixed y, z) over the x interval it
+ * can reach there (plane_cells), so a large triangle costs about the cells near its plane, not its
+ * bounding box. A bit keeps the index k of its cell in the whole range, whatever the intervals:
+ * the pool writer stores zero words for the words it jumps over (pool_skip_to), so a skipped cell
+ * reads as 0, as the SAT would answer. Smaller ranges are walked whole: their rows are short, and
+ * an interval costs about as much as the tests it would save. */
 #define MASK_ARGS __global uint *masks, __global uint *pool, __global uint *pool_used, uint pool_cap
 #define MASK_POOLED 0x80000000u
-#define ROW_MAX_X (1 << 20) /* row intervals only where cell x converts to float with room to spare */
+#define PLANE_MAX_CELL (1 << 20) /* intervals only where cell x, y convert to float with room to spare */
 
 typedef struct {
     int3 lo, hi;     /* the candidate range */
     int3 next;       /* the next candidate cell to visit */
-    int xend;        /* the last candidate of its row's interval */
+    int xend, yend;  /* the last candidate of its row's interval, the last row of its slab's */
     uint k;          /* its index in loop order over the whole range */
     uint nx, ny;     /* the range's extent in x and y */
     uint need;       /* the range's pool words */
     bool small;      /* at most 31 candidates: the bits fit in masks[t] */
     bool single;     /* one candidate: inside its one grown cell, kept untested */
-    bool rows;       /* rows are walked over their plane intervals only */
-    float slack;     /* row intervals: the margin on n.p, beyond any rounding of theirs or the SAT's */
-    float reach;     /* row intervals: the largest |n.x p.x| over the range */
-    float dlo, dhi;  /* row intervals: min and max of the SAT's plane offsets d1, d2 */
+    bool plane;      /* slabs and rows are walked over their plane intervals only */
+    float slack;     /* plane intervals: the margin on n.p, beyond any rounding of theirs or the SAT's */
+    float dlo, dhi;  /* plane intervals: min and max of the SAT's plane offsets d1, d2 */
+    float2 hx, hy;   /* plane intervals: the range of n.x p.x, n.y p.y over the candidates */
+    float gz;        /* plane intervals: n.z p.z in the current slab */
     uint known;      /* masks[t] as the stage found it */
     bool pooled;     /* known is an offset into the pool */
     bool write;      /* this stage runs the test and fills pool words */
@@ -176,33 +178,47 @@ typedef struct {
     TriSetup setup;
 } OverlapCells;
 
-/* Whether the plane can reach row (y, z), and if so the candidates x0 .. x1 it can reach there.
- * The SAT's plane test keeps a cell whose grown box has low corner p (relative to lo, as the
- * SAT's) iff n.p lies between -d1 and -d2. In the row, n.p = n.x p.x + g with g fixed, so n.x p.x
- * must lie in [-(g + dhi), -(g + dlo)], here grown by `slack`; the row is out if that misses every
- * n.x p.x of the range, else it is divided by n.x, mapped to cells and grown by one cell each side.
- * Where n.x is so small that n.x p.x stays within the slack, the row is kept whole. */
-inline bool row_interval(const OverlapCells *it, int y, int z, GP_SPACE const float *gp, int *x0, int *x1) {
-    float3 cs = gp_vec(gp, GP_BUILD_CELL), eps = gp_vec(gp, GP_BUILD_EPS), inv = gp_vec(gp, GP_BUILD_INV);
-    float py = (float)y * cs.y - eps.y, pz = (float)z * cs.z - eps.z;
-    float g = it->setup.n.y * py + it->setup.n.z * pz;
-    float hlo = -(g + it->dhi) - it->slack, hhi = -(g + it->dlo) + it->slack;
-    *x0 = it->lo.x;
-    *x1 = it->hi.x;
-    if (hlo > it->reach || hhi < -it->reach)
+/* The plane intervals. The SAT's plane test keeps a cell whose grown box has low corner p
+ * (relative to lo, as the SAT's) iff n.p lies between -d1 and -d2. Along one axis, with the other
+ * terms of n.p bounded, that asks coef * p to lie in [vlo, vhi] (bounds that hold the slack):
+ * plane_cells gives the candidates lo .. hi that can, c0 .. c1, one cell more each side, or false
+ * when none can, from h, the range of coef * p over lo .. hi. Where coef is too small to divide by,
+ * or coef * p varies by less than the slack, the axis is kept whole. */
+inline bool plane_cells(float coef, float vlo, float vhi, float2 h, float slack, float eps, float inv, int lo,
+                        int hi, int *c0, int *c1) {
+    *c0 = lo;
+    *c1 = hi;
+    if (vlo > h.y || vhi < h.x)
         return false;
-    float nx = it->setup.n.x;
-    if (absf(nx) < 0x1p-100f || it->reach <= it->slack)
+    if (absf(coef) < 0x1p-100f || h.y - h.x <= slack)
         return true;
-    float t0 = hlo / nx, t1 = hhi / nx; /* bounds on p.x; finite or infinite, never NaN */
-    float xa = (minf(t0, t1) + eps.x) * inv.x, xb = (maxf(t0, t1) + eps.x) * inv.x;
-    float flo = (float)(it->lo.x - 1), fhi = (float)(it->hi.x + 1);
-    xa = minf(maxf(xa, flo), fhi);
-    xb = minf(maxf(xb, flo), fhi);
-    /* floor(x) - 1 and floor(x) + 1 (x >= -1 here, so truncation of x + 2 is floor) */
-    *x0 = max(it->lo.x, (int)(xa + 2.0f) - 3);
-    *x1 = min(it->hi.x, (int)(xb + 2.0f) - 1);
-    return *x0 <= *x1;
+    float t0 = vlo / coef, t1 = vhi / coef; /* bounds on p; finite or infinite, never NaN */
+    float a = (minf(t0, t1) + eps) * inv, b = (maxf(t0, t1) + eps) * inv;
+    float flo = (float)(lo - 1), fhi = (float)(hi + 1);
+    a = minf(maxf(a, flo), fhi);
+    b = minf(maxf(b, flo), fhi);
+    /* floor(a) - 1 and floor(b) + 1 (a, b >= -1 here, so truncating them + 2 is floor) */
+    *c0 = max(lo, (int)(a + 2.0f) - 3);
+    *c1 = min(hi, (int)(b + 2.0f) - 1);
+    return *c0 <= *c1;
+}
+
+/* The rows y0 .. y1 of slab z that the plane can reach: n.y p.y + n.x p.x must lie between
+ * -(gz + d1) and -(gz + d2), with n.x p.x anywhere in hx. */
+inline bool plane_slab(OverlapCells *it, int z, GP_SPACE const float *gp, int *y0, int *y1) {
+    float3 cs = gp_vec(gp, GP_BUILD_CELL), eps = gp_vec(gp, GP_BUILD_EPS), inv = gp_vec(gp, GP_BUILD_INV);
+    it->gz = it->setup.n.z * ((float)z * cs.z - eps.z);
+    float vlo = (-(it->gz + it->dhi) - it->hx.y) - it->slack, vhi = (-(it->gz + it->dlo) - it->hx.x) + it->slack;
+    return plane_cells(it->setup.n.y, vlo, vhi, it->hy, it->slack, eps.y, inv.y, it->lo.y, it->hi.y, y0, y1);
+}
+
+/* The candidates x0 .. x1 of row (y, z) that the plane can reach: n.x p.x must lie between
+ * -(g + d1) and -(g + d2), g = n.y p.y + n.z p.z. */
+inline bool plane_row(const OverlapCells *it, int y, GP_SPACE const float *gp, int *x0, int *x1) {
+    float3 cs = gp_vec(gp, GP_BUILD_CELL), eps = gp_vec(gp, GP_BUILD_EPS), inv = gp_vec(gp, GP_BUILD_INV);
+    float g = it->setup.n.y * ((float)y * cs.y - eps.y) + it->gz;
+    float vlo = -(g + it->dhi) - it->slack, vhi = -(g + it->dlo) + it->slack;
+    return plane_cells(it->setup.n.x, vlo, vhi, it->hx, it->slack, eps.x, inv.x, it->lo.x, it->hi.x, x0, x1);
 }
 
 /* The pool writer moves on to word `wto`: the word it was gathering is stored, and the words it
@@ -217,45 +233,55 @@ inline void pool_skip_to(OverlapCells *it, uint wto) {
         it->words[w] = 0u;
 }
 
-/* Moves the iterator to the first candidate of the first row, from row (next.y, next.z) on, that
- * the plane can reach (next.z > hi.z when none is left). */
+/* Moves the iterator to the first candidate of the first row from (next.y, next.z) on that it
+ * walks (next.z > hi.z when none is left): the next row of the slab, else of the next slab. */
 inline void overlap_row(OverlapCells *it, GP_SPACE const float *gp) {
     int x0 = it->lo.x, x1 = it->hi.x;
-    if (!it->rows) { /* rows follow each other in k */
-        it->next.x = x0;
-        it->xend = x1;
-        return;
-    }
-    while (it->next.z <= it->hi.z && !row_interval(it, it->next.y, it->next.z, gp, &x0, &x1)) {
-        if (++it->next.y > it->hi.y) {
-            it->next.y = it->lo.y;
-            it->next.z++;
+    while (it->next.z <= it->hi.z) {
+        if (it->next.y > it->yend) { /* the slab is done */
+            if (++it->next.z > it->hi.z)
+                break;
+            int y0 = it->lo.y, y1 = it->hi.y;
+            bool reached = !it->plane || plane_slab(it, it->next.z, gp, &y0, &y1);
+            it->next.y = reached ? y0 : y1 + 1;
+            it->yend = y1;
+            if (!reached)
+                continue;
         }
+        if (!it->plane || plane_row(it, it->next.y, gp, &x0, &x1))
+            break;
+        it->next.y++;
     }
-    uint to = it->nx * ((uint)(it->next.y - it->lo.y) + it->ny * (uint)(it->next.z - it->lo.z));
-    if (it->next.z <= it->hi.z)
-        to += (uint)(x0 - it->lo.x); /* else `to` is the range's end */
-    pool_skip_to(it, to >> 5);
-    it->k = to;
     it->next.x = x0;
     it->xend = x1;
+    if (!it->plane) /* the rows follow each other in k */
+        return;
+    uint to = it->nx * ((uint)(it->next.y - it->lo.y) + it->ny * (uint)(it->next.z - it->lo.z));
+    if (it->next.z > it->hi.z)
+        to = it->nx * it->ny * (uint)(it->hi.z - it->lo.z + 1); /* the range's end */
+    else
+        to += (uint)(x0 - it->lo.x);
+    pool_skip_to(it, to >> 5);
+    it->k = to;
 }
 
-/* The row intervals' margins, or false where they cannot be trusted (huge or tiny magnitudes, cell
- * coordinates near float precision): then the rows are walked whole. slack bounds, with a wide
- * factor, the rounding of n.p + d in the SAT and in row_interval (a few float32 ulps of the sum of
- * the magnitudes of its terms over the range, `size`), plus an absolute term for the SAT's
+/* The plane intervals' bounds, or false where they cannot be trusted (huge or tiny magnitudes, cell
+ * coordinates near float precision): then the range is walked whole. slack bounds, with a wide
+ * factor, the rounding of n.p + d in the SAT and in the intervals (a few float32 ulps of `size`,
+ * the sum of the magnitudes of its terms over the range), plus an absolute term for the SAT's
  * product of the two corners' values, which may underflow to 0 (a kept cell) below it. */
-inline bool overlap_rows_setup(OverlapCells *it, GP_SPACE const float *gp) {
+inline bool plane_setup(OverlapCells *it, GP_SPACE const float *gp) {
     float3 cs = gp_vec(gp, GP_BUILD_CELL), eps = gp_vec(gp, GP_BUILD_EPS);
-    float3 far = convert_float3(it->hi + 1) * cs + eps; /* bounds |p| over the range */
+    float3 p0 = convert_float3(it->lo) * cs - eps, p1 = convert_float3(it->hi) * cs - eps;
     float3 n = it->setup.n;
     it->dlo = minf(it->setup.d1, it->setup.d2);
     it->dhi = maxf(it->setup.d1, it->setup.d2);
-    it->reach = absf(n.x) * far.x;
-    float size = ((it->reach + absf(n.y) * far.y) + absf(n.z) * far.z) + (absf(it->dlo) + absf(it->dhi));
+    it->hx = (float2)(minf(n.x * p0.x, n.x * p1.x), maxf(n.x * p0.x, n.x * p1.x));
+    it->hy = (float2)(minf(n.y * p0.y, n.y * p1.y), maxf(n.y * p0.y, n.y * p1.y));
+    float3 far = convert_float3(it->hi + 1) * cs + eps; /* bounds |p| over the range */
+    float size = ((absf(n.x) * far.x + absf(n.y) * far.y) + absf(n.z) * far.z) + (absf(it->dlo) + absf(it->dhi));
     it->slack = size * 0x1p-16f + 0x1p-60f;
-    return size < 0x1p100f && it->hi.x < ROW_MAX_X; /* false for NaN too */
+    return size < 0x1p100f && it->hi.x < PLANE_MAX_CELL && it->hi.y < PLANE_MAX_CELL; /* false for NaN too */
 }
 
 inline OverlapCells overlap_begin(__global const float *verts, __global const uint *faces, uint t,
@@ -267,7 +293,8 @@ inline OverlapCells overlap_begin(__global const float *verts, __global const ui
     tri_cell_range(a, b, c, gp, m, &it.lo, &it.hi);
     int3 n = it.hi - it.lo + 1;
     uint cells = (uint)(n.x * n.y * n.z);
-    it.next = it.lo;
+    it.next = (int3)(it.lo.x, 1, it.lo.z - 1); /* before the first slab: overlap_row starts it */
+    it.yend = 0;
     it.k = 0u;
     it.nx = (uint)n.x;
     it.ny = (uint)n.y;
@@ -280,11 +307,11 @@ inline OverlapCells overlap_begin(__global const float *verts, __global const ui
     it.write = false;
     it.found = 0u;
     it.off = 0u;
-    it.rows = MASKED_OVERLAP && !it.small;
-    if (MASKED_OVERLAP && (it.rows || (!it.known && !it.single)))
+    it.plane = MASKED_OVERLAP && !it.small;
+    if (MASKED_OVERLAP && (it.plane || (!it.known && !it.single)))
         it.setup = tri_setup(a, b, c, gp);
-    if (it.rows)
-        it.rows = overlap_rows_setup(&it, gp);
+    if (it.plane)
+        it.plane = plane_setup(&it, gp);
     if (MASKED_OVERLAP && !it.known && !it.small) {
         it.off = atomic_add(pool_used, it.need);
         it.write = it.off <= pool_cap && it.need <= pool_cap - it.off;
@@ -322,10 +349,7 @@ inline bool overlap_next(OverlapCells *it, GP_SPACE const float *gp, uint3 m, in
         it->k++;
         it->next.x++;
         if (it->next.x > it->xend) {
-            if (++it->next.y > it->hi.y) {
-                it->next.y = it->lo.y;
-                it->next.z++;
-            }
+            it->next.y++;
             overlap_row(it, gp);
         }
         if (in) {
