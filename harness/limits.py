@@ -208,10 +208,11 @@ def check_references(what: str, references: int, device) -> None:
         )
 
 
-# The overlap iterator (kernels/common.h) visits every cell of a triangle's bounding box in each of
-# the build's three per-triangle stages, so a build's time goes with these candidate cells, not
-# with its references. The paper's stand-ins have 5 to 9 per triangle; triangles whose boxes span
-# the grid (stacked copies of one large triangle) have as many as the grid has cells.
+# With the bbox test the overlap iterator (kernels/common.h) visits every cell of a triangle's
+# bounding box in each of the build's three per-triangle stages, so a build's time goes with these
+# candidate cells, not with its references (the exact test walks only the cells near each
+# triangle's plane). The paper's stand-ins have 5 to 9 per triangle; triangles whose boxes span the
+# grid (stacked copies of one large triangle) have as many as the grid has cells.
 CANDIDATES_PER_TRIANGLE_WARN = 100
 CANDIDATES_WARN = 10**6
 _warned: set[tuple[int, tuple[int, int, int]]] = set()
@@ -234,7 +235,7 @@ def candidate_cells(vertices, faces, geom) -> int:
 
 
 def warn_candidate_cost(mesh, geom, key: int) -> None:
-    """Before a build (once per uploaded mesh `key` and grid): say when its triangles' bounding
+    """Before a bbox build (once per uploaded mesh `key` and grid): say when its triangles' bounding
     boxes hold far more cells than a scene's usually do, since the build's time goes with them."""
     from harness.errors import warn
 

@@ -405,14 +405,18 @@ def test_a_rays_file_that_is_not_npz_says_so(tmp_path, capsys, data):
 
 
 def test_a_build_whose_boxes_span_the_grid_says_what_it_will_visit(tmp_path, capsys):
-    """Stacked copies of one large triangle: every copy's box is the whole grid."""
+    """Stacked copies of one large triangle: every copy's box is the whole grid, which the bbox test
+    visits; the exact test walks only the cells near the plane, and does not warn."""
     one = "v 0 0 0\nv 1 0 0.3\nv 0.2 1 1\n"
     n = 500
     faces = "".join(f"f {3 * i + 1} {3 * i + 2} {3 * i + 3}\n" for i in range(n))
     (tmp_path / "stacked.obj").write_text(one * n + faces)
-    assert main(["build", "--scene", str(tmp_path / "stacked.obj"), "--repeat", "2", "--no-cpu-reference"]) == 0
+    build = ["build", "--scene", str(tmp_path / "stacked.obj"), "--repeat", "2", "--no-cpu-reference"]
+    assert main([*build, "--overlap", "bbox"]) == 0
     err = capsys.readouterr().err
     assert err.count("warning: stacked: the build visits 1,098,500 candidate cells (2,197 per triangle") == 1, err
+    assert main(build) == 0
+    assert "candidate cells" not in capsys.readouterr().err
     assert main(["build", "--scene", "watertight_sphere", "--repeat", "1", "--no-cpu-reference"]) == 0
     assert "candidate cells" not in capsys.readouterr().err
 

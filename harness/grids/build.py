@@ -48,7 +48,8 @@ def build_grid(
     check_choice("row order", row_order, ROW_ORDERS)
     dmesh = mesh if isinstance(mesh, DeviceMesh) else DeviceMesh(device, mesh)
     geom = geometry or kind.geometry(dmesh.mesh.vertices, dmesh.mesh.n_triangles, rho)
-    warn_candidate_cost(dmesh.mesh, geom, id(dmesh))
+    if overlap == "bbox":  # the exact test walks only the cells near each triangle's plane
+        warn_candidate_cost(dmesh.mesh, geom, id(dmesh))
     state = BuildState(dmesh, geom, overlap)
     grid = kind.build(state, row_order)
     return BuildResult(grid, state.times.seconds(), state.times.launches())
