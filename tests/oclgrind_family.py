@@ -43,6 +43,24 @@ def soup(seed: int = 0, n: int = 40) -> Mesh:
     return Mesh.checked(f"soup{seed}", tri.reshape(-1, 3), np.arange(3 * n).reshape(-1, 3))
 
 
+def big(seed: int = 0, n: int = 60) -> Mesh:
+    """Large triangles among n small ones: across the box (three of them stacked copies), on a plane
+    x = const, with a normal almost along x and one almost perpendicular to it. Their ranges are
+    over 32 cells, which the overlap iterator walks over their plane intervals (kernels/common.h)."""
+    rng = np.random.default_rng(seed)
+    spanning = np.array([[0, 0, 0], [1, 0, 0.3], [0.2, 1, 1]])
+    planes = np.array(
+        [
+            [[0.4, 0.0, 0.1], [0.4, 0.9, 0.0], [0.4, 0.3, 1.0]],
+            [[0.6, 0.0, 0.1], [0.6 + 1e-3, 0.9, 0.0], [0.6, 0.3, 1.0]],
+            [[0.0, 0.1, 0.3], [1.0, 0.8, 0.65 + 1e-6], [0.3, 0.5, 0.45]],
+        ]
+    )
+    small = rng.random((n, 1, 3)) + rng.normal(scale=0.03, size=(n, 3, 3))
+    tri = np.concatenate([rng.random((6, 3, 3)), np.repeat(spanning[None], 3, 0), planes, small])
+    return Mesh.checked(f"big{seed}", tri.reshape(-1, 3), np.arange(3 * len(tri)).reshape(-1, 3))
+
+
 def hard_rays(mesh: Mesh, grid, seed: int = 1) -> Rays:
     """Axis-parallel rays with +-0 components, origins on cell planes and box faces, rays along a
     box face, and NaN / infinite / zero-direction rays (tests/test_hard_cases.py's kinds, few)."""
@@ -108,11 +126,11 @@ def _trace_family(name: str) -> Trace:
 
 
 def _scene(name: str):
-    """Mesh, camera and light of "soup", a stand-in or hard case, or NAME@N: every k-th triangle
+    """Mesh, camera and light of "soup", "big", a stand-in or hard case, or NAME@N: every k-th triangle
     of that scene, about N of them (a hard case small enough for the simulator's build)."""
     base, _, n = name.partition("@")
-    if base == "soup":
-        mesh = soup()
+    if base in ("soup", "big"):
+        mesh = soup() if base == "soup" else big()
         lo, hi = mesh.bounds
         camera, light = framing_camera(lo, hi), None
     else:

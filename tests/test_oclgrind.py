@@ -9,7 +9,8 @@ reports. Oclgrind reports itself as a GPU, so the families run at the GPU tuning
 family names them).
 
 `make test` runs FAST (the compressed and the uncompressed builds, which cover every build stage
-but the rank and two-level ones, the robust one-ray walk with its shading, and the probe of the
+but the rank and two-level ones, the compressed build of large triangles, which takes the overlap
+iterator's plane intervals, the robust one-ray walk with its shading, and the probe of the
 simulator's false positive on 16-lane vectors); the rest are marked slow (make test-all).
 docs/ARCHITECTURE.md (platform notes) says what the simulator found and why it runs unoptimised
 code (harness.cl.PLATFORM_OPTIONS)."""
@@ -36,8 +37,11 @@ PYOPENCL_PROBE = re.compile(r"Function: clGetDeviceInfo\s+Error:\s+CL_INVALID_VA
 
 LAYOUT_BUILDS = ["build:compressed", "build:uncompressed", "build:compact", "build:rank", "build:two_level"]
 # build:LAYOUT:SCENE:OVERLAP:ROW_ORDER on the hard scenes (SCENE@N: about N of its triangles), the
-# bbox overlap and first-fit-decreasing rows
+# bbox overlap and first-fit-decreasing rows; "big": large triangles, walked over their plane
+# intervals (the two-level build compiles the iterator with its sub-grids' parameters in __global)
 HARD_BUILDS = [
+    "build:compressed:big",
+    "build:two_level:big",
     "build:compressed:soup:bbox",
     "build:compressed:soup:exact:decreasing",
     "build:compressed:single_triangle",
@@ -108,7 +112,14 @@ FAMILIES = [
     "probe:hsum16",  # the 16-lane sum as the simulator's programs build it, and as others do
     "probe:hsum16:shuffle",
 ]
-FAST = {"build:compressed", "build:uncompressed", "trace:robust:mt", "probe:hsum16", "probe:hsum16:shuffle"}
+FAST = {
+    "build:compressed",
+    "build:uncompressed",
+    "build:compressed:big",
+    "trace:robust:mt",
+    "probe:hsum16",
+    "probe:hsum16:shuffle",
+}
 
 
 def oclgrind_installed() -> bool:
