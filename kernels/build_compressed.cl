@@ -47,10 +47,6 @@ __kernel void count_nonempty_cells(__global const uint *D, uint nwords, uint chu
         atomic_add(total, s);
 }
 
-/* Count of trailing zeros (ctz is OpenCL 2.0; x != 0). */
-inline uint ctz32(uint x) { return popcount((x & (0u - x)) - 1u); }
-inline uint ctz64(ulong x) { return (uint)popcount((x & (0ul - x)) - 1ul); }
-
 /* 32 bits of D starting at bit p (bits past `nwords` words read as 0). */
 inline uint bits_at(__global const uint *a, ulong nwords, ulong p) {
     ulong w = p >> 5;

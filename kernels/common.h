@@ -23,6 +23,10 @@ inline float absf(float a) { return as_float(as_uint(a) & 0x7fffffffu); }
 inline float3 min3f(float3 a, float3 b) { return (float3)(minf(a.x, b.x), minf(a.y, b.y), minf(a.z, b.z)); }
 inline float3 max3f(float3 a, float3 b) { return (float3)(maxf(a.x, b.x), maxf(a.y, b.y), maxf(a.z, b.z)); }
 
+/* Count of trailing zeros (ctz is OpenCL 2.0; x != 0). */
+inline uint ctz32(uint x) { return popcount((x & (0u - x)) - 1u); }
+inline uint ctz64(ulong x) { return (uint)popcount((x & (0ul - x)) - 1ul); }
+
 inline float3 gp_vec(GP_SPACE const float *gp, int at) {
     return (float3)(gp[at], gp[at + 1], gp[at + 2]);
 }
@@ -136,8 +140,8 @@ inline bool tri_cell_overlap(const TriSetup *s, int3 cell, GP_SPACE const float 
 /* The cells a triangle overlaps, as an iterator: overlap_begin, then overlap_next until it returns
  * false (each call gives the next overlapped cell in loop order, x fastest), then overlap_end.
  * The exact test is cached per triangle, one bit per cell of its candidate range in loop order:
- * the first stage to visit a triangle runs the test and stores the bits; later stages read them
- * instead of repeating the SAT, which dominates these stages. masks[t] = 0: not known; bit 31
+ * the first stage to visit a triangle runs the test and stores the bits; later stages visit
+ * only the set bits instead of repeating the SAT, which dominates these stages. masks[t] = 0: not known; bit 31
  * clear: the bits themselves (ranges of at most 31 cells); bit 31 set: the low bits are the
  * offset of the range's words in `pool`, which the first stage takes with an atomic bump of
  * pool_used and uses only while it fits in pool_cap words (else the triangle stays "not known"
@@ -161,6 +165,7 @@ typedef struct {
     int3 next;       /* the next candidate cell to visit */
     int xend, yend;  /* the last candidate of its row's interval, the last row of its slab's */
     uint k;          /* its index in loop order over the whole range */
+    uint w;          /* known bits: the word being read (its remaining bits in `found`) */
     uint nx, ny;     /* the range's extent in x and y */
     uint need;       /* the range's pool words */
     bool small;      /* at most 31 candidates: the bits fit in masks[t] */
@@ -174,7 +179,7 @@ typedef struct {
     bool pooled;     /* known is an offset into the pool */
     bool write;      /* this stage runs the test and fills pool words */
     __global uint *words;
-    uint found, off; /* bits being gathered, the pool offset this stage took */
+    uint found, off; /* bits being gathered (or, known, still to visit), the pool offset taken */
     TriSetup setup;
 } OverlapCells;
 
@@ -307,12 +312,18 @@ inline OverlapCells overlap_begin(__global const float *verts, __global const ui
     it.write = false;
     it.found = 0u;
     it.off = 0u;
+    it.w = 0u;
+    if (it.known) { /* read from the bits: no test, no intervals */
+        it.found = it.pooled ? it.words[0] : it.known;
+        it.plane = false;
+        return it;
+    }
     it.plane = MASKED_OVERLAP && !it.small;
-    if (MASKED_OVERLAP && (it.plane || (!it.known && !it.single)))
+    if (MASKED_OVERLAP && !it.single)
         it.setup = tri_setup(a, b, c, gp);
     if (it.plane)
         it.plane = plane_setup(&it, gp);
-    if (MASKED_OVERLAP && !it.known && !it.small) {
+    if (MASKED_OVERLAP && !it.small) {
         it.off = atomic_add(pool_used, it.need);
         it.write = it.off <= pool_cap && it.need <= pool_cap - it.off;
         it.words = pool + it.off;
@@ -321,28 +332,42 @@ inline OverlapCells overlap_begin(__global const float *verts, __global const ui
     return it;
 }
 
-/* Whether candidate k (cell `cell`) is overlapped: from the cached bits, or tested and recorded. */
+/* Whether candidate k (cell `cell`) is overlapped, by the test, recorded for the stages after. */
 inline bool overlap_visit(OverlapCells *it, int3 cell, uint k, GP_SPACE const float *gp) {
-    bool in;
-    if (it->pooled || it->write) { /* a large triangle whose bits live in the pool */
-        in = it->known ? ((it->words[k >> 5] >> (k & 31u)) & 1u) != 0u : CELL_OVERLAPS(it->setup, cell, gp);
-        if (it->write) {
-            it->found |= (in ? 1u : 0u) << (k & 31u);
-            if ((k & 31u) == 31u) {
-                it->words[k >> 5] = it->found;
-                it->found = 0u;
-            }
+    bool in = it->single || CELL_OVERLAPS(it->setup, cell, gp);
+    if (it->write) { /* a large triangle whose bits go to the pool */
+        it->found |= (in ? 1u : 0u) << (k & 31u);
+        if ((k & 31u) == 31u) {
+            it->words[k >> 5] = it->found;
+            it->found = 0u;
         }
-    } else {
-        in = it->known ? ((it->known >> k) & 1u) != 0u : (it->single || CELL_OVERLAPS(it->setup, cell, gp));
-        if (in && it->small)
-            it->found |= 1u << k;
+    } else if (in && it->small) {
+        it->found |= 1u << k;
     }
     return in;
 }
 
+/* The next overlapped cell from the cached bits: the next set bit, words of zeros skipped whole. */
+inline bool overlap_next_known(OverlapCells *it, uint3 m, int3 *cell, uint *cid) {
+    uint words = it->pooled ? it->need : 1u;
+    while (!it->found) {
+        if (++it->w >= words)
+            return false;
+        it->found = it->words[it->w];
+    }
+    uint k = (it->w << 5) + ctz32(it->found);
+    it->found &= it->found - 1u;
+    uint row = k / it->nx;
+    int3 c = it->lo + (int3)((int)(k - row * it->nx), (int)(row % it->ny), (int)(row / it->ny));
+    *cell = c;
+    *cid = (uint)c.x + m.x * ((uint)c.y + m.y * (uint)c.z);
+    return true;
+}
+
 /* The next overlapped cell (*cell, and its id *cid); false when the range is done. */
 inline bool overlap_next(OverlapCells *it, GP_SPACE const float *gp, uint3 m, int3 *cell, uint *cid) {
+    if (it->known)
+        return overlap_next_known(it, m, cell, cid);
     while (it->next.z <= it->hi.z) {
         int3 c = it->next;
         bool in = overlap_visit(it, c, it->k, gp);
