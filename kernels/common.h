@@ -238,8 +238,8 @@ inline void pool_skip_to(OverlapCells *it, uint wto) {
         it->words[w] = 0u;
 }
 
-/* Moves the iterator to the first candidate of the first row from (next.y, next.z) on that it
- * walks (next.z > hi.z when none is left): the next row of the slab, else of the next slab. */
+/* Moves the plane walk to the first candidate of the first row from (next.y, next.z) on that the
+ * plane reaches (next.z > hi.z when none is left): the next row of the slab, else of a later slab. */
 inline void overlap_row(OverlapCells *it, GP_SPACE const float *gp) {
     int x0 = it->lo.x, x1 = it->hi.x;
     while (it->next.z <= it->hi.z) {
@@ -247,20 +247,18 @@ inline void overlap_row(OverlapCells *it, GP_SPACE const float *gp) {
             if (++it->next.z > it->hi.z)
                 break;
             int y0 = it->lo.y, y1 = it->hi.y;
-            bool reached = !it->plane || plane_slab(it, it->next.z, gp, &y0, &y1);
+            bool reached = plane_slab(it, it->next.z, gp, &y0, &y1);
             it->next.y = reached ? y0 : y1 + 1;
             it->yend = y1;
             if (!reached)
                 continue;
         }
-        if (!it->plane || plane_row(it, it->next.y, gp, &x0, &x1))
+        if (plane_row(it, it->next.y, gp, &x0, &x1))
             break;
         it->next.y++;
     }
     it->next.x = x0;
     it->xend = x1;
-    if (!it->plane) /* the rows follow each other in k */
-        return;
     uint to = it->nx * ((uint)(it->next.y - it->lo.y) + it->ny * (uint)(it->next.z - it->lo.z));
     if (it->next.z > it->hi.z)
         to = it->nx * it->ny * (uint)(it->hi.z - it->lo.z + 1); /* the range's end */
@@ -298,8 +296,9 @@ inline OverlapCells overlap_begin(__global const float *verts, __global const ui
     tri_cell_range(a, b, c, gp, m, &it.lo, &it.hi);
     int3 n = it.hi - it.lo + 1;
     uint cells = (uint)(n.x * n.y * n.z);
-    it.next = (int3)(it.lo.x, 1, it.lo.z - 1); /* before the first slab: overlap_row starts it */
-    it.yend = 0;
+    it.next = it.lo;
+    it.xend = it.hi.x;
+    it.yend = it.hi.y;
     it.k = 0u;
     it.nx = (uint)n.x;
     it.ny = (uint)n.y;
@@ -313,28 +312,31 @@ inline OverlapCells overlap_begin(__global const float *verts, __global const ui
     it.found = 0u;
     it.off = 0u;
     it.w = 0u;
-    if (it.known) { /* read from the bits: no test, no intervals */
-        it.found = it.pooled ? it.words[0] : it.known;
-        it.plane = false;
+    it.plane = false;
+    if (it.pooled) { /* read from the set bits: no test, no intervals */
+        it.found = it.words[0];
         return it;
     }
-    it.plane = MASKED_OVERLAP && !it.small;
-    if (MASKED_OVERLAP && !it.single)
+    if (MASKED_OVERLAP && !it.known && !it.single)
         it.setup = tri_setup(a, b, c, gp);
-    if (it.plane)
-        it.plane = plane_setup(&it, gp);
-    if (MASKED_OVERLAP && !it.small) {
+    if (MASKED_OVERLAP && !it.known && !it.small) {
         it.off = atomic_add(pool_used, it.need);
         it.write = it.off <= pool_cap && it.need <= pool_cap - it.off;
         it.words = pool + it.off;
+        if (plane_setup(&it, gp)) {
+            it.plane = true;
+            it.next = (int3)(it.lo.x, 1, it.lo.z - 1); /* before the first slab: overlap_row starts it */
+            it.yend = 0;
+            overlap_row(&it, gp);
+        }
     }
-    overlap_row(&it, gp);
     return it;
 }
 
-/* Whether candidate k (cell `cell`) is overlapped, by the test, recorded for the stages after. */
+/* Whether candidate k (cell `cell`) is overlapped: from a small range's known bits, or tested and
+ * recorded for the stages after. */
 inline bool overlap_visit(OverlapCells *it, int3 cell, uint k, GP_SPACE const float *gp) {
-    bool in = it->single || CELL_OVERLAPS(it->setup, cell, gp);
+    bool in = it->known ? ((it->known >> k) & 1u) != 0u : (it->single || CELL_OVERLAPS(it->setup, cell, gp));
     if (it->write) { /* a large triangle whose bits go to the pool */
         it->found |= (in ? 1u : 0u) << (k & 31u);
         if ((k & 31u) == 31u) {
@@ -347,11 +349,11 @@ inline bool overlap_visit(OverlapCells *it, int3 cell, uint k, GP_SPACE const fl
     return in;
 }
 
-/* The next overlapped cell from the cached bits: the next set bit, words of zeros skipped whole. */
+/* The next overlapped cell from a large range's pooled bits: the next set bit, words of zeros
+ * skipped whole. */
 inline bool overlap_next_known(OverlapCells *it, uint3 m, int3 *cell, uint *cid) {
-    uint words = it->pooled ? it->need : 1u;
     while (!it->found) {
-        if (++it->w >= words)
+        if (++it->w >= it->need)
             return false;
         it->found = it->words[it->w];
     }
@@ -366,7 +368,7 @@ inline bool overlap_next_known(OverlapCells *it, uint3 m, int3 *cell, uint *cid)
 
 /* The next overlapped cell (*cell, and its id *cid); false when the range is done. */
 inline bool overlap_next(OverlapCells *it, GP_SPACE const float *gp, uint3 m, int3 *cell, uint *cid) {
-    if (it->known)
+    if (it->pooled)
         return overlap_next_known(it, m, cell, cid);
     while (it->next.z <= it->hi.z) {
         int3 c = it->next;
@@ -374,8 +376,16 @@ inline bool overlap_next(OverlapCells *it, GP_SPACE const float *gp, uint3 m, in
         it->k++;
         it->next.x++;
         if (it->next.x > it->xend) {
-            it->next.y++;
-            overlap_row(it, gp);
+            if (it->plane) {
+                it->next.y++;
+                overlap_row(it, gp);
+            } else { /* the whole range, row after row */
+                it->next.x = it->lo.x;
+                if (++it->next.y > it->hi.y) {
+                    it->next.y = it->lo.y;
+                    it->next.z++;
+                }
+            }
         }
         if (in) {
             *cell = c;
