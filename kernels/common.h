@@ -140,22 +140,24 @@ inline bool tri_cell_overlap(const TriSetup *s, int3 cell, GP_SPACE const float 
 /* The cells a triangle overlaps, as an iterator: overlap_begin, then overlap_next until it returns
  * false (each call gives the next overlapped cell in loop order, x fastest), then overlap_end.
  * The exact test is cached per triangle, one bit per cell of its candidate range in loop order:
- * the first stage to visit a triangle runs the test and stores the bits; later stages visit only
- * the set bits (overlap_next_known) instead of repeating the SAT, which dominates these stages.
- * masks[t] = 0: not known; bit 31 clear: the bits themselves (ranges of at most 31 cells); bit 31
- * set: the low bits are the offset of the range's words in `pool`, which the first stage takes
- * with an atomic bump of pool_used and uses only while it fits in pool_cap words (else the
- * triangle stays "not known" and is tested again: same cells either way). Game-like scenes need
- * the pool: most of the Fairy Forest stand-in's candidate cells lie in ranges over 32 cells. The
- * bbox test needs no cache. Kernels that visit overlapped cells take MASK_ARGS.
+ * the first stage to visit a triangle runs the test and stores the bits; later stages read them
+ * (a pooled range's set bits only, overlap_next_known) instead of repeating the SAT, which
+ * dominates these stages. masks[t] = 0: not known; bit 31 clear: the bits themselves (ranges of
+ * at most 31 cells); bit 31 set: the low bits are the offset of the range's words in `pool`,
+ * which the first stage takes with an atomic bump of pool_used and uses only while it fits in
+ * pool_cap words (else the triangle stays "not known" and is tested again: same cells either
+ * way). Game-like scenes need the pool: most of the Fairy Forest stand-in's candidate cells lie
+ * in ranges over 32 cells. The bbox test needs no cache. Kernels that visit overlapped cells take
+ * MASK_ARGS.
  *
- * A range of 32 cells or more is walked only where the triangle's plane can reach: per slab
- * (fixed z) over the rows y the plane can reach in it, per row (fixed y, z) over the x interval it
- * can reach there (plane_cells), so a large triangle costs about the cells near its plane, not its
- * bounding box. A bit keeps the index k of its cell in the whole range, whatever the intervals:
- * the pool writer stores zero words for the words it jumps over (pool_skip_to), so a skipped cell
- * reads as 0, as the SAT would answer. Smaller ranges are walked whole: their rows are short, and
- * an interval costs about as much as the tests it would save. */
+ * A range of 32 cells or more that a stage tests is walked only where the triangle's plane can
+ * reach: per slab (fixed z) over the rows y the plane can reach in it, per row (fixed y, z) over
+ * the x interval it can reach there (plane_cells), so a large triangle costs about the cells near
+ * its plane, not its bounding box. A bit keeps the index k of its cell in the whole range,
+ * whatever the intervals: the pool writer stores zero words for the words it jumps over
+ * (pool_skip_to), so a skipped cell reads as 0, as the SAT would answer. Smaller ranges are
+ * walked whole, their known bits read in loop order: their rows are short, and an interval, or a
+ * cell coordinate from a bit's index, costs about as much as the tests it would save. */
 #define MASK_ARGS __global uint *masks, __global uint *pool, __global uint *pool_used, uint pool_cap
 #define MASK_POOLED 0x80000000u
 #define PLANE_MAX_CELL (1 << 20) /* intervals only where cell x, y convert to float with room to spare */
