@@ -218,11 +218,18 @@ CANDIDATES_WARN = 10**6
 _warned: set[tuple[int, tuple[int, int, int]]] = set()
 
 
-def candidate_cells(vertices, faces, geom) -> int:
-    """Cells in the triangles' bounding boxes, summed: what the build's overlap loops visit."""
+CANDIDATE_SAMPLE = 2**18  # triangles the warning's count reads at most: an even sample of larger meshes
+
+
+def candidate_cells(vertices, faces, geom, sample: int = CANDIDATE_SAMPLE) -> int:
+    """Cells in the triangles' bounding boxes, summed: what the build's overlap loops visit. Above
+    `sample` triangles, estimated from every k-th one: the warning needs the order of magnitude,
+    and the exact count of a scan costs seconds of numpy before every bbox build."""
     import numpy as np
 
     v, f = np.asarray(vertices, np.float32), np.asarray(faces)
+    step = max(1, -(-len(f) // sample))
+    total, f = len(f), f[::step]
     count = np.ones(len(f), np.int64)
     for axis in range(3):  # one axis at a time: a few bytes per triangle at peak, not the corners' 36
         corners = [v[f[:, k], axis] for k in range(3)]
@@ -231,7 +238,7 @@ def candidate_cells(vertices, faces, geom) -> int:
             np.clip(np.floor((x - geom.lo[axis]) * geom.inv_cell_size[axis]), 0, geom.res[axis] - 1) for x in (lo, hi)
         ]
         count *= (cells[1] - cells[0] + 1).astype(np.int64)
-    return int(count.sum())
+    return int(count.sum()) if step == 1 else round(int(count.sum()) * total / max(len(f), 1))
 
 
 def warn_candidate_cost(mesh, geom, key: int) -> None:
@@ -243,9 +250,10 @@ def warn_candidate_cost(mesh, geom, key: int) -> None:
         return
     _warned.add((key, tuple(geom.res)))
     n = candidate_cells(mesh.vertices, mesh.faces, geom)
+    about = "" if mesh.n_triangles <= CANDIDATE_SAMPLE else "about "
     if n > CANDIDATES_WARN and n > CANDIDATES_PER_TRIANGLE_WARN * mesh.n_triangles:
         warn(
-            f"{mesh.name}: the build visits {n:,} candidate cells ({n / mesh.n_triangles:,.0f} per triangle: "
+            f"{mesh.name}: the build visits {about}{n:,} candidate cells ({n / mesh.n_triangles:,.0f} per triangle: "
             f"bounding boxes that span much of the {geom.cells:,}-cell grid) in each of its three per-triangle "
             "stages; its time goes with that count, not with the references"
         )

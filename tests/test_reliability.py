@@ -4,6 +4,7 @@ errors (issue 26). Each case is one line naming the file or field, exit 2, the i
 
 import os
 
+import numpy as np
 import pytest
 
 from harness.cli import main
@@ -419,6 +420,25 @@ def test_a_build_whose_boxes_span_the_grid_says_what_it_will_visit(tmp_path, cap
     assert "candidate cells" not in capsys.readouterr().err
     assert main(["build", "--scene", "watertight_sphere", "--repeat", "1", "--no-cpu-reference"]) == 0
     assert "candidate cells" not in capsys.readouterr().err
+
+
+def test_the_candidate_count_of_a_large_mesh_is_an_even_sample_of_it():
+    """Exact up to the sample size; beyond it, every k-th triangle scaled up: exact on stacked
+    copies, within a few percent on a random soup."""
+    from harness.grids.resolution import grid_geometry
+    from harness.limits import candidate_cells
+    from tests.conftest import random_soup
+
+    soup = random_soup(3, 6000, 0.2)
+    geom = grid_geometry(soup.vertices, soup.n_triangles)
+    exact = candidate_cells(soup.vertices, soup.faces, geom)
+    tris = soup.triangle_vertices()
+    boxes = [np.floor((t - geom.lo) * geom.inv_cell_size).clip(0, np.array(geom.res) - 1) for t in tris]
+    assert exact == sum(int(np.prod(b.max(0) - b.min(0) + 1)) for b in boxes)
+    assert abs(candidate_cells(soup.vertices, soup.faces, geom, sample=1000) / exact - 1) < 0.05
+    stacked = np.tile(soup.faces[:1], (5000, 1))
+    one = candidate_cells(soup.vertices, soup.faces[:1], geom)
+    assert candidate_cells(soup.vertices, stacked, geom, sample=64) == 5000 * one
 
 
 def test_history_file_may_not_be_the_runs_file_or_a_fifo(tmp_path, capsys):
