@@ -13,7 +13,7 @@ mesh files are caught here too, before anything runs.
     [experiments]  which artefacts to produce: table1, table2, figure1, figure3, figure4, figure5
     [figure5]      scene, scales (the FILLOFFSETS sweep), repeats
     [accuracy]     intersections, traversals, overlaps, layout, size, frames, crack_scenes,
-                   crack_directions, embree (the variants' error and cost)
+                   crack_directions, embree, scenes (the variants' error and cost)
 """
 
 from __future__ import annotations
@@ -124,6 +124,10 @@ class AccuracySection:
     crack_scenes: tuple[str, ...] = ("watertight_sphere", "offset_1e6", "scaled_1e-6")  # closed meshes
     crack_directions: int = 8  # directions per crack target
     embree: bool = True  # Embree with robust mode on and off beside the grid variants
+    scenes: tuple[str, ...] = ()  # the [[scenes]] entries measured (empty: every one)
+
+    def measures(self, scene: str) -> bool:
+        return not self.scenes or scene in self.scenes
 
 
 @dataclass(frozen=True)
@@ -362,10 +366,25 @@ def load_config(path: str | Path) -> Config:
     _check_sizes(where, sized, rho)
     for i, name in enumerate(accuracy.crack_scenes):
         _check_scene(where, f"accuracy.crack_scenes[{i}]", name, path.parent)
+    accuracy = dataclasses.replace(
+        accuracy, scenes=_entries(where, "accuracy.scenes", accuracy.scenes, raw_scenes, names)
+    )
     digest = hashlib.sha256(text.encode()).hexdigest()[:12]
     return Config(
         str(path), digest, run, grid, render, tuple(scenes), experiments=experiments, figure5=f5, accuracy=accuracy
     )
+
+
+def _entries(where: str, key: str, given, raw_scenes, names) -> tuple[str, ...]:
+    """The [[scenes]] names that `key` lists, each as written there or as the entry resolved it."""
+    resolved = {entry.get("name"): name for entry, name in zip(raw_scenes, names, strict=True)}
+    resolved.update({n: n for n in names})
+    for i, name in enumerate(given):
+        if name not in resolved:
+            raise GridbenchError(
+                f"{where}: {key}[{i}] = {name!r} is not a [[scenes]] entry; the entries: {', '.join(names)}"
+            )
+    return tuple(resolved[n] for n in given)
 
 
 def config_path(name_or_path: str) -> Path:

@@ -58,6 +58,11 @@ def test_good_config(tmp_path):
         (GOOD + '\n[[scenes]]\nname = "fairy_forest"\n', "listed twice"),
         (GOOD.replace("[run]", "[run\n"), "not valid TOML"),
         (GOOD + "\n[render]\nsize = 0\n", r"render\.size must be positive"),
+        (
+            GOOD + '\n[accuracy]\nscenes = ["lucy"]\n',
+            r"accuracy\.scenes\[0\] = 'lucy' is not a \[\[scenes\]\] entry; the entries: fairy_forest",
+        ),
+        (GOOD + '\n[accuracy]\nscenes = ["fairy_forest", "fairy_forest"]\n', r"accuracy\.scenes\[1\].*listed twice"),
     ],
 )
 def test_bad_configs_name_file_key_and_value(tmp_path, edit, message):
@@ -72,10 +77,23 @@ def test_missing_config_file(tmp_path):
         load_config(tmp_path / "nope.toml")
 
 
-@pytest.mark.parametrize("name", ["paper", "smoke", "large"])
+@pytest.mark.parametrize("name", ["paper", "smoke", "large", "variants", "effects", "devices", "gpu_check"])
 def test_shipped_configs_load(name):
     cfg = load_config(config_path(name))
     assert cfg.scenes
+
+
+def test_accuracy_scenes_choose_the_entries_it_measures(tmp_path):
+    from harness.experiments.runner import measures
+
+    two = GOOD + '\n[[scenes]]\nname = "conference"\nscale = 0.01\n'
+    every = load_config(write(tmp_path, two))
+    assert every.accuracy.scenes == () and all(measures(every, "accuracy", s.name) for s in every.scenes)
+    one = load_config(write(tmp_path, two + '\n[accuracy]\nscenes = ["conference"]\n'))
+    assert [s.name for s in one.scenes if measures(one, "accuracy", s.name)] == ["conference"]
+    assert measures(one, "build", "fairy_forest") and measures(one, "render", "fairy_forest")
+    paper = load_config(config_path("paper"))
+    assert "lucy" in [s.name for s in paper.scenes] and not paper.accuracy.measures("lucy")
 
 
 def test_triangle_forms_name_their_variants():

@@ -17,7 +17,7 @@ a user runs for speed too. The timed traces alternate: every variant is set up a
 variant once in turn, so that drift and load on the machine fall on all of them alike; the report
 takes medians.
 
-The crack test runs once per run, with the first [[scenes]] entry's part, on the closed meshes of
+The crack test runs once per run, with the part of the first [[scenes]] entry it measures, on the closed meshes of
 [accuracy] crack_scenes: rays aimed at every shared edge and vertex and a few ulps away
 (harness.trace.cracks), from 2 box diagonals away (crack_miss_*) and from `FAR` = 1e4 diagonals
 away (crack_far_miss_*); a miss is a crack. Rows carry the crack mesh's name as their scene.
@@ -157,7 +157,7 @@ def measure(ctx, scene) -> list[dict]:
     if acc.embree and uses(ctx, "peer"):  # the C++ peer in coherent packets of the native width, robust on and off
         with phase("peer"):
             out += _peer_rows(ctx, scene, rays, ref)
-    if cfg.scenes and cfg.scenes[0].name == name:
+    if name == next((s.name for s in cfg.scenes if acc.measures(s.name)), None):
         with phase("cracks"):
             out += crack_test(ctx)
     return out

@@ -56,6 +56,11 @@ class RunContext:
     absent: frozenset[str] = frozenset()  # optional parts (harness.optional) the run goes without
 
 
+def measures(cfg: Config, measurement: str, scene: str) -> bool:
+    """Whether a per-scene measurement runs on this [[scenes]] entry (accuracy.scenes may name fewer)."""
+    return measurement != "accuracy" or cfg.accuracy.measures(scene)
+
+
 def measurements_for(artefacts) -> list[str]:
     out = []
     for a in artefacts:
@@ -182,7 +187,7 @@ def run_config(
         jobs, grid = warmup.jobs_for(cfg, measurements), cfg.grid
         run.timed("warmup/kernels", warmup.warm_kernels, device, specs[0] or None, jobs, grid.rho, grid.row_order)
     for entry in tqdm(cfg.scenes, desc="scenes", disable=not progress):
-        todo = [m for m in per_scene if not run.has_part(m, entry.name)]
+        todo = [m for m in per_scene if not run.has_part(m, entry.name) and measures(cfg, m, entry.name)]
         if entry.name == figure1_scene and not run.has_part("figure1", entry.name):
             todo.append("figure1")  # right after the scene's builds, reusing its grids
         if not todo:
