@@ -106,6 +106,15 @@ def scene_cache(tmp_path, monkeypatch):
     return path
 
 
+def walk_pairs(fast, walks) -> list:
+    """(intersection test, walk) parameters: the `fast` pairs in make test, every other pair of
+    INTERSECTIONS x `walks` marked slow (make test-all)."""
+    from harness.options import INTERSECTIONS
+
+    rest = [(i, w) for i in INTERSECTIONS for w in walks if (i, w) not in fast]
+    return [*fast, *(pytest.param(i, w, marks=pytest.mark.slow) for i, w in rest)]
+
+
 def random_soup(seed: int, n: int = 200, size: float = 0.15) -> Mesh:
     """n independent triangles of about `size` in the unit cube."""
     rng = np.random.default_rng(seed)

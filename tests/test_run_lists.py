@@ -13,10 +13,11 @@ from harness.grids.layouts import layout_of
 from harness.grids.rank import build_rank
 from harness.grids.resolution import grid_geometry
 from harness.grids.runs import id_bits, run_lists, run_lists_on_device
-from harness.options import INTERSECTIONS, WALKS, TraceOptions
+from harness.options import WALKS, TraceOptions
 from harness.scenes import load_scene
 from harness.scenes.mesh import Mesh
 from harness.trace.tracer import GridTracer
+from tests.conftest import walk_pairs
 from tests.test_trace import random_soup, reference_grids
 from tests.test_trace_variants import FIELDS, aimed_rays, clustered_soup
 
@@ -137,10 +138,9 @@ def _compare(device, grid, mesh, rays, options):
 
 RUN_WALKS = [w for w in WALKS if not w.endswith("+boxes")]  # the boxes cull reads plain lists only
 PAIRS = [("mt", "packet"), ("mt", "slices16")]  # make test's; every other pair in make test-all
-SLOW = [(i, w) for i in INTERSECTIONS for w in RUN_WALKS if (i, w) not in PAIRS]
 
 
-@pytest.mark.parametrize("intersect,walk", [*PAIRS, *(pytest.param(i, w, marks=pytest.mark.slow) for i, w in SLOW)])
+@pytest.mark.parametrize("intersect,walk", walk_pairs(PAIRS, RUN_WALKS))
 def test_runs_equal_plain_lists_on_every_walk_and_test(device, request, intersect, walk):
     if intersect == "mt64" and not device.has_fp64:
         pytest.skip("no cl_khr_fp64")

@@ -8,9 +8,10 @@ import pytest
 from harness.grids.layouts import layout_of
 from harness.grids.rank import build_rank
 from harness.grids.resolution import grid_geometry
-from harness.options import INTERSECTIONS, WALKS, TraceOptions
+from harness.options import WALKS, TraceOptions
 from harness.scenes import load_scene
 from harness.trace.tracer import GridTracer, flat_triangles, indexed_triangles
+from tests.conftest import walk_pairs
 from tests.test_trace import random_rays, random_soup, reference_grids
 from tests.test_trace_variants import FIELDS, aimed_rays, clustered_soup
 
@@ -59,10 +60,9 @@ def _compare(device, grid, mesh, rays, options):
 # the DDA packet and the boxed slice walk in make test (their programs are the slow part: two
 # compiles a pair), every other walk x test pair, on every scene, in make test-all
 PAIRS = [("mt", "packet"), ("watertight", "slices16+boxes")]
-SLOW = [(i, w) for i in INTERSECTIONS for w in WALKS if (i, w) not in PAIRS]
 
 
-@pytest.mark.parametrize("intersect,walk", [*PAIRS, *(pytest.param(i, w, marks=pytest.mark.slow) for i, w in SLOW)])
+@pytest.mark.parametrize("intersect,walk", walk_pairs(PAIRS, WALKS))
 def test_indexed_equals_flat_on_every_walk_and_test(device, request, intersect, walk):
     if intersect == "mt64" and not device.has_fp64:
         pytest.skip("no cl_khr_fp64")
