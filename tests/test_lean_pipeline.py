@@ -87,7 +87,7 @@ def test_figure1_reads_the_kept_compressed_grid_and_builds_no_other_layout(monke
     from types import SimpleNamespace
 
     from harness.config import load_config
-    from harness.experiments import figure1
+    from harness.experiments.frames import grid_of
     from harness.grids import build
 
     built = []
@@ -101,7 +101,7 @@ def test_figure1_reads_the_kept_compressed_grid_and_builds_no_other_layout(monke
     scene = SimpleNamespace(name="lucy", mesh=None)
     kept = ("kept", "compressed")
     ctx = SimpleNamespace(config=cfg, device=None, grids={"lucy": {"compressed": kept}})
-    assert figure1.compressed_grid(ctx, scene) is kept and built == []
+    assert grid_of(ctx, scene, "compressed") is kept and built == []
     ctx.grids = {}
-    assert figure1.compressed_grid(ctx, scene) == ("built", "compressed") and built == ["compressed"]
+    assert grid_of(ctx, scene, "compressed") == ("built", "compressed") and built == ["compressed"]
     assert ctx.grids == {"lucy": {"compressed": ("built", "compressed")}}

@@ -19,11 +19,12 @@ def figure1_scene(cfg) -> str:
 
 
 def measure(ctx, scene) -> list[dict]:
+    from harness.experiments.frames import grid_of
     from harness.trace.images import write_png
     from harness.trace.shading import Renderer
 
     size = ctx.config.render.size
-    grid = compressed_grid(ctx, scene)
+    grid = grid_of(ctx, scene, "compressed")  # the one the render keeps (`frames.read_later`), or built alone
     frame = Renderer(ctx.device, scene.mesh, grid, scene.camera, scene.light, scene.effects, size).render()
     write_png(ctx.run.files / f"figure1_{scene.name}.png", frame.rgba)
     compressed = total(grid_bytes(grid))
@@ -34,19 +35,3 @@ def measure(ctx, scene) -> list[dict]:
         row(EXPERIMENT, scene.name, "image", "size", size, "px"),
         row(EXPERIMENT, scene.name, "image", "triangles", scene.mesh.n_triangles, "count"),
     ]
-
-
-def compressed_grid(ctx, scene):
-    """The scene's compressed grid: the one the build and render kept (`frames.read_later`), else a
-    build of that layout alone (a resumed run, a config without it), never of the other layouts."""
-    grid = ctx.grids.get(scene.name, {}).get("compressed")
-    if grid is not None:
-        return grid
-    from harness.grids.build import build_grid
-
-    cfg = ctx.config
-    grid = build_grid(
-        ctx.device, scene.mesh, "compressed", rho=cfg.grid.rho, overlap=cfg.grid.overlap, row_order=cfg.grid.row_order
-    ).grid
-    ctx.grids.setdefault(scene.name, {})["compressed"] = grid
-    return grid

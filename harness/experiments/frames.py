@@ -45,17 +45,23 @@ EXPERIMENT = "render"
 
 def grids_for(ctx, scene) -> dict:
     """The grids the build experiment made for this scene, or fresh builds (e.g. on resume)."""
-    from harness.grids.build import build_grid
+    for layout in ctx.config.render.layouts:
+        grid_of(ctx, scene, layout)
+    return ctx.grids[scene.name]
 
-    grids = ctx.grids.get(scene.name, {})
-    cfg = ctx.config
-    for layout in cfg.render.layouts:
-        if layout not in grids:
-            grids[layout] = build_grid(
-                ctx.device, scene.mesh, layout, rho=cfg.grid.rho, overlap=cfg.grid.overlap, row_order=cfg.grid.row_order
-            ).grid
-    ctx.grids[scene.name] = grids
-    return grids
+
+def grid_of(ctx, scene, layout: str):
+    """The scene's grid of one layout as the run keeps it in `ctx.grids`, built with the config's
+    grid settings where the run holds none (a resumed run, or one the render released)."""
+    grids = ctx.grids.setdefault(scene.name, {})
+    if layout not in grids:
+        from harness.grids.build import build_grid
+
+        cfg = ctx.config
+        grids[layout] = build_grid(
+            ctx.device, scene.mesh, layout, rho=cfg.grid.rho, overlap=cfg.grid.overlap, row_order=cfg.grid.row_order
+        ).grid
+    return grids[layout]
 
 
 def read_later(cfg) -> set[str]:
