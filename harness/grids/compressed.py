@@ -134,29 +134,39 @@ def row_order_permutation(D: np.ndarray, res: tuple[int, int, int], order: str) 
     return row_order(row_masks(D, res), order).astype(np.uint32)
 
 
+def _first_free_offset(occupied: np.ndarray, xs: np.ndarray, o: int) -> tuple[int, np.ndarray]:
+    """The least offset >= o at which no cell of xs lands on an occupied slot, and `occupied` (grown
+    when the candidates reach past its end). Candidates are tried in windows that double, so a row
+    that fits at once costs one test and a crowded front is crossed in a few; the answer is the
+    one-by-one first fit's."""
+    width = 8
+    while True:
+        need = o + width + int(xs[-1]) + 1
+        if need > len(occupied):
+            occupied = np.concatenate([occupied, np.zeros(need, bool)])
+        clash = occupied[np.arange(o, o + width)[:, None] + xs].any(axis=1)
+        if not clash.all():
+            return o + int(np.argmin(clash)), occupied
+        o, width = o + width, min(2 * width, 4096)
+
+
 def fill_offsets(D: np.ndarray, res: tuple[int, int, int], order: str = "increasing") -> tuple[np.ndarray, int]:
     """Deterministic first-fit: (O, NH). Empty rows get 0; NH = 1 + max(o + x) (0 if no cell)."""
     masks = row_masks(D, res)
     occupied = np.zeros(2 * int(masks.sum()) + res[0] + 1, bool)
     O = np.zeros(len(masks), np.uint32)
     nh = 0
-    lowest_free = 0
+    lowest_free = 0  # no row is placed below the first free slot
     for r in row_order(masks, order):
         xs = np.flatnonzero(masks[r])
         if len(xs) == 0:
             continue
-        o = max(0, lowest_free - int(xs[0]))
-        while True:
-            if o + res[0] >= len(occupied):  # grow before testing: never index past the end
-                occupied = np.concatenate([occupied, np.zeros(len(occupied) + res[0], bool)])
-            if not occupied[o + xs].any():
-                break
-            o += 1
+        o, occupied = _first_free_offset(occupied, xs, max(0, lowest_free - int(xs[0])))
         occupied[o + xs] = True
         O[r] = o
         nh = max(nh, o + int(xs[-1]) + 1)
-        while occupied[lowest_free]:
-            lowest_free += 1
+        if occupied[lowest_free]:  # a free slot always lies past the last row placed
+            lowest_free += int(np.argmin(occupied[lowest_free:]))
     return O, nh
 
 
