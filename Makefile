@@ -25,10 +25,12 @@ help:
 	@echo "make gpu         configs/paper.toml on a GPU's OpenCL driver (GPU_DEVICE, GPU_CONFIG), into gpu-out/"
 	@echo "make gpu-bundle  the wheels a bare GPU image lacks (GPU_PYTHON=3.12), into gpu-bundle/; there: bash .ci/gpu-run"
 
+# --no-compile: modules are byte-compiled when first imported, not every module of every package
+# at install (a third of the install's time, mostly for modules no run imports).
 $(STAMP): requirements.txt
 	$(PY) -m venv $(VENV)
 	$(PYTHON) -m pip install -q --upgrade pip
-	$(PYTHON) -m pip install -q -r requirements.txt
+	$(PYTHON) -m pip install -q --no-compile -r requirements.txt
 	touch $@
 
 # The C++ FILLOFFSETS reference, a nanobind extension built by scikit-build-core with CMake.
@@ -75,19 +77,23 @@ report: bootstrap
 $(ARTEFACTS): bootstrap
 	$(call run_and_report,configs/paper.toml,--only $@)
 
-# The linter, the formatter's check and the type checker (configured in pyproject.toml).
-lint: bootstrap
+# The linter, the formatter's check and the type checker (configured in pyproject.toml); they need
+# the pinned packages only, not the C++ reference or Intel's runtime.
+lint: $(STAMP)
 	$(PYTHON) -m ruff check harness tests
 	$(PYTHON) -m ruff format --check harness tests
 	$(PYTHON) -m mypy
 
 # pytest-xdist: one worker per core (TEST_JOBS=0: in one process), a test file per worker at a time (its module fixtures built
 # once); a cold kernel cache makes the suite mostly PoCL compiles, which run one per core.
+# The C++ build, Intel's install and lint are single-threaded and independent: they run side by side.
 TEST_JOBS ?= auto
-test: lint
+test:
+	$(MAKE) --no-print-directory -j3 --output-sync=target bootstrap lint
 	$(PYTHON) -m pytest -q -n $(TEST_JOBS) --dist loadfile
 
-test-all: lint
+test-all:
+	$(MAKE) --no-print-directory -j3 --output-sync=target bootstrap lint
 	$(PYTHON) -m pytest -q -n $(TEST_JOBS) --dist loadfile -m ""
 
 .PHONY: help bootstrap lint test test-all reproduce smoke report gpu gpu-bundle $(ARTEFACTS)
