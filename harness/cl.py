@@ -17,6 +17,7 @@ from __future__ import annotations
 import dataclasses
 import hashlib
 import os
+import re
 import sys
 import warnings
 from dataclasses import dataclass, field, replace
@@ -278,6 +279,56 @@ def _overridden(t: Tuning, over: str) -> Tuning:
     return replace(t, family=f"{t.family}+env", fill_shape=fill_shape, **sizes)
 
 
+_DIRECTIVE = re.compile(r'^[ \t]*#[ \t]*(ifdef|ifndef|if|elif|else|endif|include)\b(?:[ \t]*"([^"]+)")?[^\n]*$', re.M)
+_GUARD = re.compile(r"\A(?:\s|/\*.*?\*/|//[^\n]*)*#[ \t]*ifndef[ \t]+(\w+)\s+#[ \t]*define[ \t]+\1\b", re.S)
+
+
+def kernel_source(filename: str) -> str:
+    """kernels/<filename> with its `#include "x.h"` lines replaced by the headers' text, with #line
+    marks so that compiler messages name the header and line. One self-contained string means no -I
+    path in the build options, so the OpenCL runtime's program cache (PoCL's kernel cache) is keyed
+    by the kernels' text alone and serves every clone and worktree of the same kernels.
+
+    An include is expanded where it stands, as the preprocessor would, except a guarded header
+    already expanded earlier in the same #if branch (or outside it, before it): its guard is defined
+    there, so the preprocessor would drop it too. `seen` holds those headers, one set per open #if."""
+    seen: list[set[str]] = [set()]
+
+    def expand(name: str, depth: int) -> str:
+        path = KERNELS / name
+        if depth > 32 or not path.is_file():
+            raise GridbenchError(f"kernels/{filename}: cannot include {name!r} (missing, or includes nested too deep)")
+        text = path.read_text()
+        guard = _GUARD.match(text)
+        directives = list(_DIRECTIVE.finditer(text))
+        if guard:  # the guard's #ifndef and its closing #endif are no branch
+            directives = [d for d in directives[1:] if d.start() != directives[-1].start()]
+        includes = any(d.group(2) for d in directives)
+        out, pos = [f'#line 1 "{name}"\n'], 0
+        for d in directives:
+            kind = d.group(1)
+            line = text.count("\n", 0, d.end()) + 2  # the line after the directive, 1-based
+            if kind in ("if", "ifdef", "ifndef"):
+                seen.append(set(seen[-1]))
+                continue
+            if kind in ("elif", "else", "endif"):
+                seen[-1:] = [set(seen[-2])] if kind != "endif" else []
+                if includes:  # a skipped branch skips the marks in it: mark where it may end
+                    out += [text[pos : d.end()], f'\n#line {line} "{name}"']
+                    pos = d.end()
+            elif d.group(2):
+                inc = d.group(2)
+                body = "" if inc in seen[-1] else expand(inc, depth + 1)
+                out += [text[pos : d.start()], body, f'\n#line {line} "{name}"']
+                pos = d.end()
+        out.append(text[pos:])
+        if guard:
+            seen[-1].add(name)
+        return "".join(out)
+
+    return expand(filename, 0)
+
+
 @dataclass
 class StageTimes:
     """Events per stage name; seconds come from the events' profiling counters."""
@@ -362,12 +413,11 @@ class Device:
         return [k.program for k in self._programs.values()]
 
     def program(self, filename: str, defines: dict[str, object] | None = None) -> Kernels:
-        source = (KERNELS / filename).read_text()
-        opts = [*BASE_OPTIONS, *PLATFORM_OPTIONS.get(self.alias, ()), f"-I{KERNELS}"]
+        source = kernel_source(filename)
+        opts = [*BASE_OPTIONS, *PLATFORM_OPTIONS.get(self.alias, ())]
         for k, v in sorted((defines or {}).items()):
             opts.append(f"-D{k}" if v is True else f"-D{k}={v}")
-        headers = "".join((KERNELS / h).read_text() for h in sorted(os.listdir(KERNELS)) if h.endswith(".h"))
-        key = hashlib.sha256((source + headers + " ".join(opts)).encode()).hexdigest()
+        key = hashlib.sha256((source + " ".join(opts)).encode()).hexdigest()
         if key not in self._programs:
             try:
                 with warnings.catch_warnings():

@@ -8,7 +8,8 @@ from pathlib import Path
 
 import pytest
 
-from harness.cl import TUNINGS, Tuning, _pick, alias_of, device_list, tuning_for
+from harness import KERNELS
+from harness.cl import TUNINGS, Tuning, _pick, alias_of, default_device, device_list, tuning_for
 from harness.errors import GridbenchError
 
 ROOT = Path(__file__).resolve().parent.parent
@@ -132,3 +133,23 @@ def test_a_simulator_is_chosen_only_by_its_name(monkeypatch):
     assert "-cl-opt-disable" in PLATFORM_OPTIONS["oclgrind"]
     program = d.program("build_uniform.cl").program
     assert "-cl-opt-disable" in program.get_build_info(d.device, cl.program_build_info.OPTIONS)
+
+
+def test_kernel_sources_are_self_contained_and_name_the_header_line():
+    """The built source holds every header (no -I path, so the kernel cache serves every clone),
+    and a build error in a header names that header and its own line, on every layout's branch
+    (each skips other branches' headers before reaching it)."""
+    from harness.cl import kernel_source
+
+    for cl_file in sorted(p.name for p in KERNELS.glob("*.cl")):
+        assert "#include" not in kernel_source(cl_file).replace("#include <", ""), cl_file
+    header = (KERNELS / "trace_grid.h").read_text().splitlines()
+    line = next(i for i, t in enumerate(header, 1) if t.startswith("#error") and "TR_RUNS needs" in t)
+    dev = default_device("pocl")
+    for layout in ("COMPRESSED", "RANK", "UNCOMPRESSED", "TWO_LEVEL"):
+        with pytest.raises(GridbenchError) as err:
+            dev.program(
+                "trace.cl", {f"LAYOUT_{layout}": True, "TRAVERSAL_DDA": True, "INTERSECT_MT": True, "TR_RUNS": True}
+            )
+        assert f"trace_grid.h:{line}:" in str(err.value), (layout, str(err.value)[-400:])
+        assert "-I" not in str(err.value).split("failed with")[1].split("]")[0], layout
