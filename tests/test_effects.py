@@ -24,7 +24,7 @@ frames = 2
 size = 24
 [[scenes]]
 name = "watertight_sphere"
-effects = ["diffuse", "shadows", "ao:4"]
+effects = ["diffuse", "shadows", "ao:2"]
 [[scenes]]
 name = "single_triangle"
 """
@@ -35,15 +35,15 @@ def test_config_declares_effects_per_scene(tmp_path):
     p = tmp_path / "e.toml"
     p.write_text(CONFIG)
     cfg = load_config(p)
-    assert cfg.scenes[0].effects == ("diffuse", "shadows", "ao:4") and cfg.scenes[1].effects == ("diffuse",)
-    assert entry_scene(cfg.scenes[0]).effects == ("diffuse", "shadows", "ao:4")
+    assert cfg.scenes[0].effects == ("diffuse", "shadows", "ao:2") and cfg.scenes[1].effects == ("diffuse",)
+    assert entry_scene(cfg.scenes[0]).effects == ("diffuse", "shadows", "ao:2")
     assert {s.effects for s in load_config("configs/paper.toml").scenes} == {("diffuse",)}
     for bad, words in (
         ('["glow"]', "unknown effect 'glow'"),
         ('["ao:0"]', "ao takes a ray count"),
         ('"shadows"', "list"),
     ):
-        p.write_text(CONFIG.replace('["diffuse", "shadows", "ao:4"]', bad))
+        p.write_text(CONFIG.replace('["diffuse", "shadows", "ao:2"]', bad))
         with pytest.raises(GridbenchError, match=f"e.toml.*scenes\\[0\\].effects.*{words}"):
             load_config(p)
     p.write_text(CONFIG.replace("size = 24", 'size = 24\nlayouts = ["compressed", "two_level"]'))
@@ -82,7 +82,7 @@ def test_an_undeclared_effect_is_neither_compiled_nor_run(tmp_path, device):
                 "peer_occluded_ao_s",
             } <= metrics
             hits = next(r["value"] for r in rows if r["metric"] == "rays_shadow")
-            assert hits > 0 and calls == [24 * 24, 24 * 24 * 4] * cfg.run.frames  # shadow then AO rays, per frame
+            assert hits > 0 and calls == [24 * 24, 24 * 24 * 2] * cfg.run.frames  # shadow then AO rays, per frame
         else:
             assert not EFFECT_KERNELS & kernels
             assert not [m for m in metrics if "shadow" in m or "ao" in m.split("_")] and calls == []
