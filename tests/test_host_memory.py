@@ -1,7 +1,7 @@
 """Peak host memory per phase: each phase's peak covers what it allocated, phases nest, and a run
 records every phase in meta.json."""
 
-import numpy as np
+import mmap
 
 from harness import host_memory
 from harness.host_memory import phase, take
@@ -12,9 +12,15 @@ SLACK = 16 * MB  # freed heap that an earlier phase left resident and a later on
 
 
 def _touch(nbytes: int) -> int:
-    """Allocate and write `nbytes` (so they are resident), free them, return a checksum."""
-    a = np.ones(nbytes, np.uint8)
-    return int(a[::4096].sum())
+    """Make `nbytes` resident and release them again: an anonymous mapping written once per page,
+    never heap pages that an earlier test freed and the allocator kept (a numpy array of the same
+    size may reuse those, so the process's resident size would not grow). Returns the pages."""
+    pages = 0
+    with mmap.mmap(-1, nbytes) as m:
+        for offset in range(0, nbytes, mmap.PAGESIZE):
+            m[offset] = 1
+            pages += 1
+    return pages
 
 
 def test_a_phase_peak_covers_the_array_it_allocated():
