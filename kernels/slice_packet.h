@@ -124,16 +124,16 @@ inline void tr_slice_box(int K, int U, float kLo, float kHi, float ek, float4 ex
     *bLo = lo, *bHi = hi;
 }
 
-/* Tests the candidates of L[lb, le) (tr_refs) of a cell whose bounds meet the box [bLo, bHi] (w: -1 and 1)
+/* Tests the candidates of L[lb, le) (tr_ref_next) of a cell whose bounds meet the box [bLo, bHi] (w: -1 and 1)
  * against the live lanes, in chunks: a branch-free pass keeps those whose bounds meet the box,
  * then the survivors are tested (predictable branches only). */
 inline __attribute__((always_inline)) void tr_slices_test_range(tr_slices *p, uint lb, uint le, float4 bLo,
                                                                 float4 bHi, __global const uint *restrict L,
                                                                 __global const float *restrict tris) {
-    for (tr_refs c = tr_refs_of(lb, le); tr_refs_more(&c);) {
+    for (uint k = lb, j = 0; k < le;) {
         uint keep[TR_BATCH], nk = 0, b = 0;
-        for (; b < TR_BATCH && tr_refs_more(&c); b++) {
-            uint tri = tr_refs_take(L, &c);
+        for (; b < TR_BATCH && k < le; b++) {
+            uint tri = tr_ref_next(L, &k, &j);
             float4 lo4, hi4;
             tr_tri_bounds(tris, tri, &lo4, &hi4);
             int4 out = (hi4 < bLo) | (lo4 > bHi);

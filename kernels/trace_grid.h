@@ -156,47 +156,6 @@ inline __attribute__((always_inline)) uint tr_ref_next(__global const uint *rest
 #endif
 }
 
-/* A cursor over the ids of L[lb, le) for walks that read a cell's ids in batches (the slice walk):
- * while tr_refs_more, tr_refs_take returns the next id. On run lists the ids of a run come from a
- * counter and its word is read once, at the run's first id, so the reads of consecutive ids do
- * not wait on each other as tr_ref_next's do (its next position depends on the word it read). */
-typedef struct {
-    uint k, le;
-#if defined(TR_RUNS)
-    uint next, left; /* the current run's ids not yet taken: next .. next + left - 1 */
-#endif
-} tr_refs;
-
-inline __attribute__((always_inline)) tr_refs tr_refs_of(uint lb, uint le) {
-    tr_refs c;
-    c.k = lb, c.le = le;
-#if defined(TR_RUNS)
-    c.next = 0, c.left = 0;
-#endif
-    return c;
-}
-
-inline __attribute__((always_inline)) bool tr_refs_more(const tr_refs *c) {
-#if defined(TR_RUNS)
-    return c->left != 0 || c->k < c->le;
-#else
-    return c->k < c->le;
-#endif
-}
-
-inline __attribute__((always_inline)) uint tr_refs_take(__global const uint *restrict L, tr_refs *c) {
-#if defined(TR_RUNS)
-    if (c->left == 0) {
-        uint w = L[c->k++];
-        c->next = w & TR_ID_MASK, c->left = (w >> TR_ID_BITS) + 1u;
-    }
-    c->left--;
-    return c->next++;
-#else
-    return L[c->k++];
-#endif
-}
-
 /* for (each id tri of L[lb, le)) in one loop, so that break leaves the cell. */
 #define TR_FOR_REFS(L, lb, le, tri) \
     for (uint tr_k_ = (lb), tr_j_ = 0, tri; tr_k_ < (le) && ((tri = tr_ref_next((L), &tr_k_, &tr_j_)), 1);)
