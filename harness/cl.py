@@ -53,6 +53,12 @@ from harness.errors import GridbenchError  # noqa: E402
 
 BASE_OPTIONS = ("-cl-std=CL1.2",)
 
+# pyopencl adds "-I <its package>/cl" to every build. Our kernels include none of its headers,
+# and that path, inside each clone's .venv, would key PoCL's kernel cache to the clone
+# (kernel_source says why the options must not name a path).
+if isinstance(getattr(cl, "_DEFAULT_INCLUDE_OPTIONS", None), list):
+    cl._DEFAULT_INCLUDE_OPTIONS.clear()
+
 # Names a user types for a platform, matched against the platform's name and vendor. "intel" is
 # Intel's own runtimes (CPU or GPU), not PoCL, whose device names also say Intel on an Intel CPU.
 PLATFORM_ALIASES = {

@@ -152,4 +152,5 @@ def test_kernel_sources_are_self_contained_and_name_the_header_line():
                 "trace.cl", {f"LAYOUT_{layout}": True, "TRAVERSAL_DDA": True, "INTERSECT_MT": True, "TR_RUNS": True}
             )
         assert f"trace_grid.h:{line}:" in str(err.value), (layout, str(err.value)[-400:])
-        assert "-I" not in str(err.value).split("failed with")[1].split("]")[0], layout
+        built_with = str(err.value).rsplit("(options:", 1)[1]  # the options the runtime was given
+        assert "-I" not in built_with, (layout, built_with)
