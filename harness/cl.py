@@ -305,10 +305,10 @@ def kernel_source(filename: str) -> str:
         if depth > 32 or not path.is_file():
             raise GridbenchError(f"kernels/{filename}: cannot include {name!r} (missing, or includes nested too deep)")
         text = path.read_text()
-        guard = _GUARD.match(text)
         directives = list(_DIRECTIVE.finditer(text))
+        guard = _GUARD.match(text) is not None and directives[-1].group(1) == "endif"
         if guard:  # the guard's #ifndef and its closing #endif are no branch
-            directives = [d for d in directives[1:] if d.start() != directives[-1].start()]
+            directives = directives[1:-1]
         includes = any(d.group(2) for d in directives)
         out, pos = [f'#line 1 "{name}"\n'], 0
         for d in directives:
@@ -318,7 +318,8 @@ def kernel_source(filename: str) -> str:
                 seen.append(set(seen[-1]))
                 continue
             if kind in ("elif", "else", "endif"):
-                seen[-1:] = [set(seen[-2])] if kind != "endif" else []
+                if len(seen) > 1:  # else unbalanced: left to the compiler, which names the line
+                    seen[-1:] = [set(seen[-2])] if kind != "endif" else []
                 if includes:  # a skipped branch skips the marks in it: mark where it may end
                     out += [text[pos : d.end()], f'\n#line {line} "{name}"']
                     pos = d.end()
