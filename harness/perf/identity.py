@@ -39,17 +39,16 @@ def _plain(x):
 
 
 def _compiled_programs(device) -> list[str]:
-    """Source and build options of every program the device built, less the include path (which
-    names the checkout, not the program; the headers are in the `kernels` hash)."""
+    """Source and build options of every program the device built (self-contained sources whose
+    options name no path: `harness.cl.kernel_source`, so the same kernels hash alike in any checkout)."""
     if device is None:
         return []
     import pyopencl as cl
 
     out = []
     for prog in device.programs:
-        words = prog.get_build_info(device.device, cl.program_build_info.OPTIONS).split()
-        kept = [w for i, w in enumerate(words) if not (w.startswith("-I") or (i and words[i - 1] == "-I"))]
-        out.append(f"{prog.get_info(cl.program_info.SOURCE)}\n{' '.join(kept)}")
+        options = prog.get_build_info(device.device, cl.program_build_info.OPTIONS)
+        out.append(f"{prog.get_info(cl.program_info.SOURCE)}\n{' '.join(options.split())}")
     return sorted(out)
 
 
