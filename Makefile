@@ -26,7 +26,7 @@ help:
 	@echo "make gpu-bundle  the wheels a bare GPU image lacks (GPU_PYTHON=3.12), into gpu-bundle/; there: bash .ci/gpu-run"
 
 # --no-compile: modules are byte-compiled when first imported, not every module of every package
-# at install (a third of the install's time, mostly for modules no run imports).
+# at install (most of them are never imported by a run).
 $(STAMP): requirements.txt
 	$(PY) -m venv $(VENV)
 	$(PYTHON) -m pip install -q --upgrade pip
