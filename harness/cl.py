@@ -289,6 +289,9 @@ _DIRECTIVE = re.compile(r'^[ \t]*#[ \t]*(ifdef|ifndef|if|elif|else|endif|include
 _GUARD = re.compile(r"\A(?:\s|/\*.*?\*/|//[^\n]*)*#[ \t]*ifndef[ \t]+(\w+)\s+#[ \t]*define[ \t]+\1\b", re.S)
 
 
+_SOURCES: dict[tuple, dict[str, str]] = {}  # kernel_source's expansions by file, for one state of kernels/
+
+
 def kernel_source(filename: str) -> str:
     """kernels/<filename> with its `#include "x.h"` lines replaced by the headers' text, with #line
     marks so that compiler messages name the header and line. One self-contained string means no -I
@@ -297,7 +300,21 @@ def kernel_source(filename: str) -> str:
 
     An include is expanded where it stands, as the preprocessor would, except a guarded header
     already expanded earlier in the same #if branch (or outside it, before it): its guard is defined
-    there, so the preprocessor would drop it too. `seen` holds those headers, one set per open #if."""
+    there, so the preprocessor would drop it too. `seen` holds those headers, one set per open #if.
+    Every Device.program call asks for its source, so an expansion is kept until a file of
+    kernels/ changes (its size or modification time)."""
+    files = sorted((p.name, p.stat()) for p in KERNELS.iterdir())
+    key = (str(KERNELS), tuple((name, st.st_mtime_ns, st.st_size) for name, st in files))
+    if key not in _SOURCES:  # a changed kernel makes every kept expansion stale
+        _SOURCES.clear()
+        _SOURCES[key] = {}
+    kept = _SOURCES[key]
+    if filename not in kept:
+        kept[filename] = _expand_kernel(filename)
+    return kept[filename]
+
+
+def _expand_kernel(filename: str) -> str:
     seen: list[set[str]] = [set()]
 
     def expand(name: str, depth: int) -> str:

@@ -142,7 +142,7 @@ def test_kernel_sources_are_self_contained_and_name_the_header_line():
     from harness.cl import kernel_source
 
     for cl_file in sorted(p.name for p in KERNELS.glob("*.cl")):
-        assert "#include" not in kernel_source(cl_file).replace("#include <", ""), cl_file
+        assert "#include" not in kernel_source(cl_file), cl_file
     header = (KERNELS / "trace_grid.h").read_text().splitlines()
     line = next(i for i, t in enumerate(header, 1) if t.startswith("#error") and "TR_RUNS needs" in t)
     dev = default_device("pocl")
@@ -154,3 +154,21 @@ def test_kernel_sources_are_self_contained_and_name_the_header_line():
         assert f"trace_grid.h:{line}:" in str(err.value), (layout, str(err.value)[-400:])
         built_with = str(err.value).rsplit("(options:", 1)[1]  # the options the runtime was given
         assert "-I" not in built_with, (layout, built_with)
+
+
+def test_a_kept_kernel_source_follows_an_edited_header(tmp_path, monkeypatch):
+    """kernel_source keeps its expansions for the state of kernels/ it read: an edited header (as a
+    user extending the kernels edits it, mid-session) gives the new text, never the kept one."""
+    import shutil
+
+    import harness.cl as hcl
+
+    kernels = tmp_path / "kernels"
+    shutil.copytree(KERNELS, kernels)
+    monkeypatch.setattr(hcl, "KERNELS", kernels)
+    before = hcl.kernel_source("trace.cl")
+    assert hcl.kernel_source("trace.cl") is before  # kept
+    header = kernels / "trace_math.h"
+    header.write_text(header.read_text() + "\n/* edited */\n")
+    after = hcl.kernel_source("trace.cl")
+    assert "/* edited */" in after and "/* edited */" not in before
