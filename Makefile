@@ -86,17 +86,19 @@ lint: $(STAMP)
 
 # pytest-xdist: one worker per core (TEST_JOBS=0: in one process), a test file per worker at a time (its module fixtures built
 # once); a cold kernel cache makes the suite mostly PoCL compiles, which run one per core.
-# The C++ build, Intel's install and lint are single-threaded and independent: they run side by side.
+# checked: the bootstrap and lint, whose C++ build, Intel's install and lint are single-threaded and
+# independent, so they run side by side.
 TEST_JOBS ?= auto
-test:
+checked:
 	$(MAKE) --no-print-directory -j3 --output-sync=target bootstrap lint
+
+test: checked
 	$(PYTHON) -m pytest -q -n $(TEST_JOBS) --dist loadfile
 
-test-all:
-	$(MAKE) --no-print-directory -j3 --output-sync=target bootstrap lint
+test-all: checked
 	$(PYTHON) -m pytest -q -n $(TEST_JOBS) --dist loadfile -m ""
 
-.PHONY: help bootstrap lint test test-all reproduce smoke report gpu gpu-bundle $(ARTEFACTS)
+.PHONY: help bootstrap lint checked test test-all reproduce smoke report gpu gpu-bundle $(ARTEFACTS)
 
 # Performance tracking (harness.perf). perf-check: the smoke config compared with the committed
 # results/baseline/ (deterministic regressions fail; timings from another testbed are shown, not

@@ -165,7 +165,7 @@ def fill_offsets(D: np.ndarray, res: tuple[int, int, int], order: str = "increas
         occupied[o + xs] = True
         O[r] = o
         nh = max(nh, o + int(xs[-1]) + 1)
-        if occupied[lowest_free]:  # a free slot always lies past the last row placed
+        if occupied[lowest_free]:  # some slot past it is free: occupied holds more slots than cells
             lowest_free += int(np.argmin(occupied[lowest_free:]))
     return O, nh
 
