@@ -473,6 +473,15 @@ class Device:
             return cl.Buffer(self.context, flags | cl.mem_flags.COPY_HOST_PTR, hostbuf=a)
         return cl.Buffer(self.context, flags, size=max(int(nbytes_or_array), 4))
 
+    def buffer_from_chunks(self, nbytes: int, chunks, flags=cl.mem_flags.READ_WRITE) -> cl.Buffer:
+        """A buffer of `nbytes` filled from `chunks`, (byte offset, array) pairs copied in one at a
+        time: the host holds one chunk beside the buffer, not a second copy of the whole array."""
+        buf = self.buffer(nbytes, flags)
+        for offset, a in chunks:
+            if a.nbytes:
+                cl.enqueue_copy(self.queue, buf, np.ascontiguousarray(a), dst_offset=int(offset), is_blocking=True)
+        return buf
+
     def zeros(self, n: int, dtype=np.uint32) -> cl.Buffer:
         buf = self.buffer(n * np.dtype(dtype).itemsize)
         cl.enqueue_fill_buffer(self.queue, buf, np.zeros(1, dtype), 0, max(n, 1) * np.dtype(dtype).itemsize)

@@ -59,8 +59,10 @@ def test_measure_tiny_scene(device, monkeypatch):
     from harness.trace import tracer as tracer_module
 
     made = []
-    flat = tracer_module.flat_triangles
-    monkeypatch.setattr(tracer_module, "flat_triangles", lambda mesh: made.append(mesh.name) or flat(mesh))
+    upload = tracer_module.triangle_buffer
+    monkeypatch.setattr(
+        tracer_module, "triangle_buffer", lambda dev, mesh, form: made.append(mesh.name) or upload(dev, mesh, form)
+    )
 
     cfg = load_config("configs/smoke.toml")
     acc = dataclasses.replace(

@@ -7,8 +7,8 @@ def test_benchmark_prints_the_render_experiments_variants(capsys, monkeypatch):
     import harness.trace.tracer as tracer
 
     meshes, grids = [], []
-    real_tris, real_params = tracer.flat_triangles, tracer.tracer_grid_params
-    monkeypatch.setattr(tracer, "flat_triangles", lambda mesh: meshes.append(mesh) or real_tris(mesh))
+    real_tris, real_params = tracer.triangle_buffer, tracer.tracer_grid_params
+    monkeypatch.setattr(tracer, "triangle_buffer", lambda d, m, f: meshes.append(m) or real_tris(d, m, f))
     monkeypatch.setattr(tracer, "tracer_grid_params", lambda geom: grids.append(geom) or real_params(geom))
     argv = [
         "benchmark",

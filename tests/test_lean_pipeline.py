@@ -105,3 +105,18 @@ def test_figure1_reads_the_kept_compressed_grid_and_builds_no_other_layout(monke
     ctx.grids = {}
     assert grid_of(ctx, scene, "compressed") == ("built", "compressed") and built == ["compressed"]
     assert ctx.grids == {"lucy": {"compressed": ("built", "compressed")}}
+
+
+def test_a_spilled_grid_is_uploaded_in_chunks_word_for_word(device, tmp_path, monkeypatch):
+    """`word_buffer` copies a mapped array a chunk at a time (its pages dropped after each): the
+    device holds every layout array exactly as the one-shot upload did, int32 and uint32 alike."""
+    from harness.trace import tracer
+
+    monkeypatch.setattr(tracer, "GRID_CHUNK_WORDS", 5)  # short last chunks
+    for layout in ("compressed", "rank", "uncompressed"):
+        grid = spilled(_reference_grid(layout), spill_dir(tmp_path, layout), min_bytes=64)
+        for a in (*layout_of(grid).device_arrays(grid), grid.L):
+            words = np.ascontiguousarray(a, np.uint32).reshape(-1)
+            buf = tracer.word_buffer(device, a)
+            assert np.array_equal(device.read(buf, len(words), np.uint32), words), layout
+    assert tracer.word_buffer(device, np.zeros(0, np.uint32)).size == 4  # a bound dummy word

@@ -57,6 +57,18 @@ def test_every_mode_matches_the_oracle(standin):
     assert len(scenes.scenes) == 9  # one committed scene per (robust, quality, compact)
 
 
+def test_the_fastest_mode_is_found_holding_one_bvh_at_a_time(standin):
+    """`PeerScenes.fastest` times each build's modes while only that build is committed, and
+    leaves none committed: the render commits the fastest again, so its peak is one BVH."""
+    mesh, rays, _, _ = standin
+    scenes = PeerScenes(mesh, measured_modes(["1i-robust-medium", "8c-fast-medium-compact"]))
+    held = []
+    best, times = scenes.fastest(rays, 1, visit=lambda key, peer: held.append((key, len(scenes.scenes))))
+    assert held == [((True, "medium", False), 1), ((False, "medium", True), 1), ((False, "medium", False), 1)]
+    assert not scenes.scenes and set(times) == set(scenes.modes)
+    assert best == min(times, key=lambda m: times[m][0])
+
+
 def test_threads_and_packets_give_identical_hits(standin):
     """Threads never change a hit. Packet widths run other SIMD code (and a width the ISA lacks is
     emulated, e.g. 16 below AVX-512), so across widths the triangles agree and t to the last bits."""

@@ -10,6 +10,7 @@ from harness.grids.rank import build_rank
 from harness.grids.resolution import grid_geometry
 from harness.options import WALKS, TraceOptions
 from harness.scenes import load_scene
+from harness.trace import tracer
 from harness.trace.tracer import GridTracer, flat_triangles, indexed_triangles
 from tests.conftest import walk_pairs
 from tests.test_trace import random_rays, random_soup, reference_grids
@@ -46,6 +47,18 @@ def test_indexed_buffer_holds_the_mesh_arrays():
     verts = buf[buf[0] :].view(np.float32).reshape(-1, 3)
     corners = flat_triangles(mesh).reshape(-1, 3, 4)[:, :, :3]
     assert np.array_equal(verts[ids].view(np.uint32), corners.view(np.uint32))
+
+
+@pytest.mark.parametrize("form", ["flat", "indexed"])
+def test_upload_in_chunks_gives_the_whole_array(device, monkeypatch, form):
+    """`triangle_buffer` copies a chunk at a time (7 triangles here, so the last chunk is short
+    and the vertices span chunks of their own): the device holds exactly the one-shot array."""
+    mesh = load_scene("watertight_sphere").mesh
+    whole = (indexed_triangles if form == "indexed" else flat_triangles)(mesh).view(np.uint32)
+    monkeypatch.setattr(tracer, "TRIANGLE_CHUNK", 7)
+    buf = tracer.triangle_buffer(device, mesh, form)
+    assert buf.size == whole.nbytes
+    assert np.array_equal(device.read(buf, len(whole), np.uint32), whole)
 
 
 def _compare(device, grid, mesh, rays, options):

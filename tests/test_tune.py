@@ -14,8 +14,8 @@ def test_trace_variants_upload_the_mesh_once_per_device(device, scene_cache, mon
     import harness.trace.tracer as tracer
 
     uploads = []
-    real = tracer.flat_triangles
-    monkeypatch.setattr(tracer, "flat_triangles", lambda mesh: uploads.append(mesh) or real(mesh))
+    real = tracer.triangle_buffer
+    monkeypatch.setattr(tracer, "triangle_buffer", lambda d, m, f: uploads.append(m) or real(d, m, f))
     scene = load_scene("buddha", scale=0.002)
     variants = {name: TRACE_VARIANTS[name] for name in ("dda one-ray wg64", "dda one-ray wg16")}
     variants["robust one-ray wg64"] = (TraceOptions(traversal="robust", packet=1), 64)

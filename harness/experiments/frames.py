@@ -26,7 +26,6 @@ from __future__ import annotations
 
 import dataclasses
 import functools
-from typing import TYPE_CHECKING
 
 import numpy as np
 
@@ -35,10 +34,7 @@ from harness.host_memory import phase, release_free_memory
 from harness.optional import uses
 from harness.options import TraceOptions
 from harness.results import row
-from harness.trace.peer import SEARCHED_PACKETS
-
-if TYPE_CHECKING:  # for annotations only: this module imports the peer where it uses it
-    from harness.trace.peer import PeerMode
+from harness.trace.peer import SEARCHED_PACKETS, PeerMode, device_config
 
 EXPERIMENT = "render"
 
@@ -239,18 +235,26 @@ def _frames(
     return out
 
 
-def _peer_rows(ctx, scene, rays):
-    """Rows of every measured Embree mode on the rays, the fastest mode and its scenes."""
-    from harness.trace.peer import PeerMode, PeerScenes, device_config, measured_modes
+def _peer_rows(ctx, scene, rays, threads: int):
+    """Rows of every measured Embree mode on the rays, the fastest mode, its scenes and the
+    agreement reference's hits (`reference_hits`), one BVH held at a time: the reference's hits are
+    taken while its scene is committed for timing (where the config's modes build it), and the
+    fastest mode's scene is committed again at the end, the peer of every frame until the run moves
+    to the next scene."""
+    from harness.trace.peer import PeerScenes, measured_modes
 
     name = scene.name
     peers = PeerScenes(scene.mesh, measured_modes(ctx.config.render.embree_modes))
-    # While the modes are timed, at most three BVHs are held: the one being timed, the fastest so
-    # far and the reference's (the agreement rows' hits), which measure releases once it has them;
-    # the fastest stays committed (the peer of every frame) until the run moves to the next scene.
-    # (under an ISA cap the reference is built apart at the native ISA, so none is kept here)
-    reference = () if device_config() else (PeerMode.parse(REFERENCE_MODE).scene_key,)
-    best, times = peers.fastest(rays, ctx.config.run.frames, release=True, keep=reference)
+    ref_mode, got = PeerMode.parse(REFERENCE_MODE), {}
+
+    def visit(key, peer):
+        if key == ref_mode.scene_key and not device_config():  # under an ISA cap: built apart, below
+            got["hits"] = peer.run(ref_mode, rays, threads)
+
+    best, times = peers.fastest(rays, ctx.config.run.frames, visit=visit)
+    reference = got.get("hits") or reference_hits(peers, rays, threads)
+    peers.release(keep=[])
+    peers.scene(best)
     shared = getattr(ctx, "peers", None)
     if shared is not None:
         shared[name] = peers
@@ -266,7 +270,7 @@ def _peer_rows(ctx, scene, rays):
                 row(EXPERIMENT, name, mode.variant, "frame_s", t, "s", i),
                 row(EXPERIMENT, name, mode.variant, "trace_s", t, "s", i),
             ]
-    return out, best, peers
+    return out, best, peers, reference
 
 
 REFERENCE_MODE = "1i-robust-medium"  # the embreex oracle's: rtcIntersect1, robust, Embree's default BVH
@@ -275,11 +279,11 @@ REFERENCE_MODE = "1i-robust-medium"  # the embreex oracle's: rtcIntersect1, robu
 def reference_hits(peers, rays, threads: int):
     """The hits the agreement rows compare with: Embree in the embreex oracle's configuration
     (`REFERENCE_MODE`; the same libembree4, so the same hits bit for bit), traced from C++ in the
-    peer's committed scene of that mode, which the configured modes have usually built already: a
-    second upload and BVH build of the same scene through embreex would give the same result.
+    peer's scene of that mode (`_peer_rows` takes them while timing that scene where the run's
+    modes build it): an upload and BVH build of the same scene through embreex would give the same.
     The oracle runs at the native ISA: where GRIDBENCH_EMBREE_ISA caps the peer, the reference
     scene is built apart at the native ISA, so the agreement rows (our figures) never follow the cap."""
-    from harness.trace.peer import EmbreePeer, PeerMode, device_config
+    from harness.trace.peer import EmbreePeer
 
     mode = PeerMode.parse(REFERENCE_MODE)
     if device_config():
@@ -295,12 +299,11 @@ def measure(ctx, scene) -> list[dict]:
     rays, order = camera_rays(scene.camera, cfg.render.size, cfg.render.size)  # the Renderer's rays and order
     reference, threads = None, max(cfg.render.embree_threads)
     with phase("peer"):
-        out, best, peers = _peer_rows(ctx, scene, rays) if uses(ctx, "peer") else ([], None, None)
+        out, best, peers = [], None, None
+        if uses(ctx, "peer"):
+            out, best, peers, reference = _peer_rows(ctx, scene, rays, threads)
     with phase("oracle"):
-        if peers is not None:
-            reference = reference_hits(peers, rays, threads)
-            peers.release(keep=[best])  # the reference's BVH goes unless it is the fastest's
-        elif uses(ctx, "oracle"):
+        if peers is None and uses(ctx, "oracle"):
             from harness.trace.oracle import EmbreeOracle
 
             reference = EmbreeOracle(scene.mesh).trace(rays, threads=threads)
@@ -346,8 +349,6 @@ class _FastestOcclusion:
         self.rows: list[dict] = []
 
     def __call__(self, kind: str, secondary) -> float:
-        from harness.trace.peer import PeerMode
-
         peer = self.peers.scene(self.best)
         if kind not in self.mode:
             med = {}

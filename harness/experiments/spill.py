@@ -58,14 +58,17 @@ def _mapping(array) -> mmap.mmap | None:
     return None
 
 
+def release_array(array) -> None:
+    """Drop the resident pages of one memory-mapped array (nothing for an array in memory)."""
+    advise = getattr(mmap, "MADV_DONTNEED", None)
+    m = _mapping(array)
+    if advise is not None and m is not None:
+        m.madvise(advise)
+
+
 def release_pages(obj) -> None:
     """Drop the resident pages of the memory-mapped arrays of a dataclass (a spilled grid, a mesh
     from the cache) once what reads them has copied them (a device upload): the maps are
     read-only, so a later read pages the same bytes back in from the file."""
-    advise = getattr(mmap, "MADV_DONTNEED", None)
-    if advise is None:
-        return
     for f in dataclasses.fields(obj):
-        m = _mapping(getattr(obj, f.name))
-        if m is not None:
-            m.madvise(advise)
+        release_array(getattr(obj, f.name))

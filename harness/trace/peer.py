@@ -230,8 +230,9 @@ def _ray_arrays(rays: Rays):
 
 
 class PeerScenes:
-    """The committed scenes that the given modes need, built on first use. `fastest` holds at most
-    two at a time (the one being measured and the best so far): a scan's BVH takes gigabytes."""
+    """The committed scenes that the given modes need, built on first use (`builds` keeps each one's
+    first build time and Embree's count of its bytes); `fastest` holds one at a time: a scan's BVH
+    takes gigabytes."""
 
     def __init__(self, mesh, modes: Iterable[PeerMode | str]) -> None:
         self.mesh = mesh
@@ -255,22 +256,21 @@ class PeerScenes:
         peer.run(mode, rays)
         return peer.last_seconds
 
-    def fastest(
-        self, rays: Rays, repeats: int = 3, release: bool = True, keep: Iterable[tuple] = ()
-    ) -> tuple[PeerMode, dict[PeerMode, list[float]]]:
+    def fastest(self, rays: Rays, repeats: int = 3, visit=None) -> tuple[PeerMode, dict[PeerMode, list[float]]]:
         """Every mode's trace times on these rays (`repeats` after a warm-up) and the mode with
-        the lowest median: the speed peer. With `release`, only the best mode's scene is kept
-        (and those of the scene keys in `keep`)."""
-        keep = set(keep)
+        the lowest median: the speed peer. One committed scene at a time: each build's modes are
+        timed, `visit(key, scene)` is called while it is held, and it is released before the next
+        is built (a scan's BVH is 50-130 B per triangle at its build's peak); the caller commits the
+        fastest again with `scene(best)`, one more build, where the run pairs frames with it."""
         times: dict[PeerMode, list[float]] = {}
         for key in dict.fromkeys(m.scene_key for m in self.modes):
             for mode in (m for m in self.modes if m.scene_key == key):
                 self.time(mode, rays)  # warm-up: first touch of the BVH pages
                 times[mode] = [self.time(mode, rays) for _ in range(max(1, repeats))]
-            best = min(times, key=lambda m: statistics.median(times[m]))
-            for k in [k for k in self.scenes if release and k != best.scene_key and k not in keep]:
-                del self.scenes[k]
-        return best, times
+            if visit is not None:
+                visit(key, self.scenes[key])
+            del self.scenes[key]
+        return min(times, key=lambda m: statistics.median(times[m])), times
 
     def release(self, keep: Iterable[PeerMode]) -> None:
         """Drop every committed scene but those of the modes in `keep`."""

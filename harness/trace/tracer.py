@@ -11,7 +11,7 @@ header per walk) without touching the host. Grid arrays are bound as (g0, g1, g2
 0 the offset of its leaf half; `Layout.trace_options` makes its walk the DDA walk, one ray per
 work-item, kernels/walk_two_level.h, or 8 in float8 lanes, kernels/packet_two_level.h, or the slice
 walk over both levels, kernels/slices_two_level.h, and refuses skipping, the boxes cull and effects,
-which its programs lack); the mesh as the flat triangle array `tris` (`flat_triangles`), which the
+which its programs lack); the mesh as the flat triangle array `tris` (`triangle_buffer`), which the
 shading kernels read too; then the tracer's own
 set-up, the block bits of empty-space skipping (`mb`; for the two-level slice walk its top grid's,
 made on the host by `Layout.trace_block_bits`) and the slice walk's boxed references (`rb`, cull
@@ -52,17 +52,21 @@ GUARD = 32  # guard words each side of an output buffer (sub-buffers start at 12
 GUARD_WORD = 0x7FC0DEAD  # a NaN pattern no kernel writes
 
 
-def flat_triangles(mesh) -> np.ndarray:
-    """The triangles as one float32 array of 12 per triangle (v0, v1, v2, each x y z 0), in id order.
+TRIANGLE_CHUNK = 1 << 20  # triangles per chunk of an upload (`triangle_buffer`)
+
+
+def flat_triangles(mesh, start: int = 0, stop: int | None = None) -> np.ndarray:
+    """Triangles [start, stop) as one float32 array of 12 per triangle (v0, v1, v2, each x y z 0), in id order.
 
     The kernels read a triangle's corners with three aligned float4 loads instead of an index
     gather followed by three vertex gathers (one dependent cache miss fewer per test on large
     meshes) or nine scalar loads (the packet kernel's 8-lane gathers; docs/RESULTS.md); the values
     are the mesh's float32 vertices, so hits are
     bit for bit those of the indexed form. 48 B per triangle, tracer memory, not the paper's grid's."""
-    v = np.ascontiguousarray(mesh.vertices, np.float32)
-    out = np.zeros((len(mesh.faces), 3, 4), np.float32)
-    out[:, :, :3] = v[np.asarray(mesh.faces, np.int64)]
+    v = np.asarray(mesh.vertices)
+    faces = np.asarray(mesh.faces)[start:stop]
+    out = np.zeros((len(faces), 3, 4), np.float32)
+    out[:, :, :3] = v[np.asarray(faces, np.int64)]
     return out.reshape(-1)
 
 
@@ -71,13 +75,53 @@ def indexed_triangles(mesh) -> np.ndarray:
     offset of the vertex array, the 3 vertex ids of each triangle from word 1 (uint32 bits), then
     x y z per vertex. 12 B per triangle and 12 B per vertex, the paper's scene memory, and the same
     corner values as `flat_triangles`, so hits are bit for bit the same."""
-    faces = np.ascontiguousarray(mesh.faces, np.uint32).reshape(-1)
-    v = np.ascontiguousarray(mesh.vertices, np.float32).reshape(-1)
-    out = np.empty(1 + len(faces) + len(v), np.uint32)
-    out[0] = 1 + len(faces)
-    out[1 : 1 + len(faces)] = faces
-    out[1 + len(faces) :] = v.view(np.uint32)
-    return out.view(np.float32)
+    return np.concatenate([a.view(np.uint32) for _, a in _indexed_chunks(mesh, len(mesh.faces))]).view(np.float32)
+
+
+def _indexed_chunks(mesh, step: int):
+    """(byte offset, uint32 or float32 array) pieces of `indexed_triangles`, `step` triangles or
+    vertices at a time."""
+    faces, v = np.asarray(mesh.faces), np.asarray(mesh.vertices)
+    yield 0, np.array([1 + 3 * len(faces)], np.uint32)
+    for a in range(0, len(faces), step):
+        yield 4 * (1 + 3 * a), np.ascontiguousarray(faces[a : a + step], np.uint32).reshape(-1)
+    base = 4 * (1 + 3 * len(faces))
+    for a in range(0, len(v), step):
+        yield base + 12 * a, np.ascontiguousarray(v[a : a + step], np.float32).reshape(-1)
+
+
+def triangle_buffer(device, mesh, form: str):
+    """The triangles in `form` ("flat": `flat_triangles`, "indexed": `indexed_triangles`) on the
+    device, made and copied TRIANGLE_CHUNK triangles at a time: a scan's 48 B per triangle of flat
+    triangles are not first built whole on the host (with the gather's 36 B of scratch) beside
+    the device's copy."""
+    n, step = len(mesh.faces), TRIANGLE_CHUNK
+    if form == "indexed":
+        return device.buffer_from_chunks(4 * (1 + 3 * n) + 12 * len(mesh.vertices), _indexed_chunks(mesh, step))
+    chunks = ((48 * a, flat_triangles(mesh, a, a + step)) for a in range(0, n, step))
+    return device.buffer_from_chunks(48 * n, chunks)
+
+
+GRID_CHUNK_WORDS = 1 << 24  # words per chunk of a grid array's upload (`word_buffer`)
+
+
+def word_buffer(device, array):
+    """A grid array on the device as uint32 words, copied GRID_CHUNK_WORDS at a time; the pages of
+    a memory-mapped array (a spilled grid, harness.experiments.spill) are dropped after each
+    chunk, so the upload holds the device's copy and one chunk, not a second copy of the array."""
+    from harness.experiments.spill import release_array
+
+    a = np.asarray(array).reshape(-1)
+    step = GRID_CHUNK_WORDS
+    if not len(a):
+        return device.buffer(np.zeros(1, np.uint32))  # a bound dummy word, as an empty array's upload was
+
+    def chunks():
+        for i in range(0, len(a), step):
+            yield 4 * i, np.ascontiguousarray(a[i : i + step], np.uint32)
+            release_array(array)
+
+    return device.buffer_from_chunks(4 * len(a), chunks())
 
 
 def tracer_grid_params(geom) -> np.ndarray:
@@ -146,16 +190,10 @@ class GridTracer:
             return shared[key]
 
         form = self.options.triangles
-        make_tris = indexed_triangles if form == "indexed" else flat_triangles  # module-level names: tests patch them
-        self.tris = once(f"tris_{form}", lambda: device.buffer(make_tris(mesh)))
+        self.tris = once(f"tris_{form}", lambda: triangle_buffer(device, mesh, form))  # tests patch the name
         self.gp = once("gp", lambda: device.buffer(tracer_grid_params(geom)))
-        self.g = once(
-            "g",
-            lambda: tuple(
-                device.buffer(np.ascontiguousarray(a, np.uint32).ravel()) for a in layout.device_arrays(grid)
-            ),
-        )
-        self.L = once("L", lambda: device.buffer(np.ascontiguousarray(grid.L, np.uint32)))
+        self.g = once("g", lambda: tuple(word_buffer(device, a) for a in layout.device_arrays(grid)))
+        self.L = once("L", lambda: word_buffer(device, grid.L))
         self.run_lists_seconds: dict[str, float] = {}
         if runs:  # the walks read word starts and run words in place of the list starts and L
             arg = layout.list_starts_arg
