@@ -21,6 +21,7 @@ help:
 	@echo "make report      rebuild the latest run's report from its results (no OpenCL needed)"
 	@echo "make table1 ... figure5   one artefact of configs/paper.toml, then the report"
 	@echo "make accuracy    error of each intersection/traversal/overlap variant against float64, and its cost"
+	@echo "make scale       a scan from 1 M to 128 M triangles: build, memory and speed per size (configs/scale.toml)"
 	@echo "make reproduce DEVICES=pocl,intel   the same on both CPU implementations, one report with both"
 	@echo "make gpu         configs/paper.toml on a GPU's OpenCL driver (GPU_DEVICE, GPU_CONFIG), into gpu-out/"
 	@echo "make gpu-bundle  the wheels a bare GPU image lacks (GPU_PYTHON=3.12), into gpu-bundle/; there: bash .ci/gpu-run"
@@ -71,6 +72,10 @@ gpu-bundle: $(STAMP)
 smoke: bootstrap
 	$(call run_and_report,configs/smoke.toml,)
 
+# Opt-in, not part of reproduce: the stand-in sizes are generated and cached on the first run.
+scale: bootstrap
+	$(call run_and_report,configs/scale.toml,)
+
 report: bootstrap
 	$(PYTHON) -m harness report
 
@@ -98,7 +103,7 @@ test: checked
 test-all: checked
 	$(PYTHON) -m pytest -q -n $(TEST_JOBS) --dist loadfile -m ""
 
-.PHONY: help bootstrap lint checked test test-all reproduce smoke report gpu gpu-bundle $(ARTEFACTS)
+.PHONY: help bootstrap lint checked test test-all reproduce smoke scale report gpu gpu-bundle $(ARTEFACTS)
 
 # Performance tracking (harness.perf). perf-check: the smoke config compared with the committed
 # results/baseline/ (deterministic regressions fail; timings from another testbed are shown, not

@@ -14,6 +14,7 @@ mesh files are caught here too, before anything runs.
     [figure5]      scene, scales (the FILLOFFSETS sweep), repeats
     [accuracy]     intersections, traversals, overlaps, layout, size, frames, crack_scenes,
                    crack_directions, embree, scenes (the variants' error and cost)
+    [scale]        scene, triangles, variants, embree_modes, size, frames (the sizes sweep)
 """
 
 from __future__ import annotations
@@ -35,7 +36,8 @@ if typing.TYPE_CHECKING:
     from _typeshed import DataclassInstance  # the type checker's name for "any dataclass"
 from harness.trace.peer import VALID_MODES
 
-ARTEFACTS = ("table1", "table2", "figure1", "figure3", "figure4", "figure5", "accuracy")
+ARTEFACTS = ("table1", "table2", "figure1", "figure3", "figure4", "figure5", "accuracy", "scale")
+SCENELESS = ("figure5", "scale")  # artefacts that make their own scenes: a config of only these lists none
 MESH_SUFFIXES = (".ply", ".obj", ".stl", ".glb", ".gltf")
 
 
@@ -101,6 +103,7 @@ class ExperimentsSection:
     figure4: bool = True
     figure5: bool = True
     accuracy: bool = False  # opt-in: every variant on every scene is a long measurement
+    scale: bool = False  # opt-in: a scan from 1 M triangles to what fits here (configs/scale.toml)
 
     def enabled(self) -> tuple[str, ...]:
         return tuple(a for a in ARTEFACTS if getattr(self, a))
@@ -131,6 +134,19 @@ class AccuracySection:
 
 
 @dataclass(frozen=True)
+class ScaleSection:
+    """The sizes sweep (harness.experiments.scale): one stand-in at each triangle count, each of
+    `variants` (render variant names) and each Embree build of `embree_modes` measured alone."""
+
+    scene: str = "lucy"
+    triangles: tuple[int, ...] = ()
+    variants: tuple[str, ...] = ("compressed", "rank+slices8+skip4+boxes", "rank+slices8+skip4+indexed+runs")
+    embree_modes: tuple[str, ...] = ("16c-fast-medium", "16c-fast-medium-compact")
+    size: int = 1024  # size x size primary rays from the stand-in's camera
+    frames: int = 3  # timed traces per structure after one warm-up trace
+
+
+@dataclass(frozen=True)
 class Config:
     path: str
     text_hash: str
@@ -141,6 +157,7 @@ class Config:
     experiments: ExperimentsSection = field(default_factory=ExperimentsSection)
     figure5: Figure5Section = field(default_factory=Figure5Section)
     accuracy: AccuracySection = field(default_factory=AccuracySection)
+    scale: ScaleSection = field(default_factory=ScaleSection)
 
 
 TABLES = tuple(f.name for f in dataclasses.fields(Config) if f.name not in ("path", "text_hash", "scenes"))
@@ -170,6 +187,9 @@ POSITIVE = {
     "scenes.scale",
     "figure5.scales",
     "figure5.repeats",
+    "scale.triangles",
+    "scale.size",
+    "scale.frames",
     "render.embree_threads",
     "accuracy.size",
     "accuracy.frames",
@@ -185,6 +205,7 @@ NON_EMPTY = {
     "accuracy.intersections",
     "accuracy.traversals",
     "accuracy.overlaps",
+    "scale.variants",
 }
 # Upper bounds (harness.limits says where each comes from); every float must also be finite.
 BOUNDS = {
@@ -198,6 +219,8 @@ BOUNDS = {
     "render.embree_threads": limits.check_threads,
     "render.size": limits.check_size,
     "accuracy.size": limits.check_size,
+    "scale.size": limits.check_size,
+    "scale.frames": limits.check_repeats,
 }
 RUN_NAME = re.compile(r"[A-Za-z0-9][A-Za-z0-9_.-]*")  # a folder name under results/, never hidden or a path
 
@@ -304,6 +327,19 @@ def check_figure5(where: str, f5: Figure5Section, asked: bool) -> None:
         )
 
 
+def check_scale(where: str, section: ScaleSection, asked: bool) -> None:
+    """The scale sweep's names and sizes (harness.experiments.scale.check_section); asked for, it
+    needs sizes."""
+    from harness.experiments.scale import check_section
+
+    if asked and not section.triangles:
+        raise GridbenchError(
+            f"{where}: scale.triangles = [] gives the scale experiment no sizes; "
+            "list triangle counts, or set experiments.scale = false"
+        )
+    check_section(where, section)
+
+
 def load_config(path: str | Path) -> Config:
     path = Path(path)
     where = str(path)
@@ -330,8 +366,10 @@ def load_config(path: str | Path) -> Config:
     run, grid, render = table("run", RunSection), table("grid", GridSection), table("render", RenderSection)
     experiments = table("experiments", ExperimentsSection)
     f5, accuracy = table("figure5", Figure5Section), table("accuracy", AccuracySection)
+    scale = table("scale", ScaleSection)
     raw_scenes = data.get("scenes", [])
-    if not isinstance(raw_scenes, list) or not raw_scenes:
+    sceneless = all(a in SCENELESS for a in experiments.enabled())
+    if not isinstance(raw_scenes, list) or (not raw_scenes and not sceneless):
         raise GridbenchError(f"{where}: needs at least one [[scenes]] entry with a name")
     scenes = []
     for i, entry in enumerate(raw_scenes):
@@ -355,6 +393,7 @@ def load_config(path: str | Path) -> Config:
         raise GridbenchError(f"{where}: scene {dupes[0]!r} is listed twice in [[scenes]]")
     _check_scene(where, "figure5.scene", f5.scene, path.parent)
     check_figure5(where, f5, experiments.figure5)
+    check_scale(where, scale, experiments.scale)
     if not RUN_NAME.fullmatch(run.name):
         raise GridbenchError(
             f"{where}: run.name = {run.name!r} must be a plain folder name (letters, digits, "
@@ -371,7 +410,16 @@ def load_config(path: str | Path) -> Config:
     )
     digest = hashlib.sha256(text.encode()).hexdigest()[:12]
     return Config(
-        str(path), digest, run, grid, render, tuple(scenes), experiments=experiments, figure5=f5, accuracy=accuracy
+        str(path),
+        digest,
+        run,
+        grid,
+        render,
+        tuple(scenes),
+        experiments=experiments,
+        figure5=f5,
+        accuracy=accuracy,
+        scale=scale,
     )
 
 

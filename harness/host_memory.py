@@ -83,15 +83,17 @@ def _fold_into_parent() -> None:
 
 
 @contextmanager
-def phase(name: str) -> Iterator[None]:
-    """Record the peak resident bytes of the block under the key of `name` (nested: parent/name)."""
+def phase(name: str) -> Iterator[_Open]:
+    """Record the peak resident bytes of the block under the key of `name` (nested: parent/name);
+    `with phase(name) as p:` gives the record, whose `peak` and `start` are final after the block."""
     key = f"{_stack[-1].key}/{name}" if _stack else name
     _fold_into_parent()
     if METHOD == "vmhwm":
         _reset_peak()
-    _stack.append(_Open(key, rss_bytes()))
+    record = _Open(key, rss_bytes())
+    _stack.append(record)
     try:
-        yield
+        yield record
     finally:
         _fold_into_parent()
         done = _stack.pop()

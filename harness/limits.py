@@ -37,11 +37,12 @@ BYTES_PER_PIXEL = 200
 BYTES_PER_REFERENCE = 28
 L_BYTES_PER_REFERENCE = 4  # a uint32 triangle index
 RUN_BASE_BYTES = 256 * MIB
+SCENE_STEP = "scene generation or loading"
 # (bytes per triangle, fixed bytes) of each step's peak above RUN_BASE_BYTES, in the run's order:
 # the slope and intercept between two sizes of one scan, rounded up (docs/RESULTS.md, "Where the
 # bytes go"); the render's fixed part covers a 1024^2 frame's buffers.
 STEPS: dict[str, tuple[float, int]] = {
-    "scene generation or loading": (32, 480 * MIB),
+    SCENE_STEP: (32, 480 * MIB),
     "build (compressed)": (92, 64 * MIB),
     "build (uncompressed)": (162, 64 * MIB),
     "build (compact)": (122, 64 * MIB),
@@ -50,6 +51,10 @@ STEPS: dict[str, tuple[float, int]] = {
     "render: oracle": (139, 96 * MIB),
     "render: Embree peer": (139, 64 * MIB),
     "render: traced variants beside the peer": (234, 256 * MIB),
+    # the scale experiment's steps, each alone (harness.experiments.scale)
+    "trace (one variant)": (124, 256 * MIB),
+    "Embree BVH (default)": (131, 64 * MIB),
+    "Embree BVH (compact)": (72, 64 * MIB),
 }
 MAX_RAYS = 2**31 - 1  # the ray index is an int in the kernels
 MAX_REPEATS = 1000
@@ -151,11 +156,12 @@ def check_threads(what: str, n: int) -> int:
     return n
 
 
-def check_triangles(what: str, n: int) -> int:
+def check_triangles(what: str, n: int, steps=None) -> int:
     """A scene's triangle count (a stand-in's scale times its paper count): refused, before
-    anything runs, where a step of the run would not fit in this machine's memory."""
+    anything runs, where a step of the run (`steps`, default every one of STEPS) would not fit in
+    this machine's memory."""
     memory = memory_bytes()
-    for step in STEPS:
+    for step in STEPS if steps is None else steps:
         need = step_bytes(step, n)
         if need > memory:
             per_triangle, _ = STEPS[step]

@@ -40,9 +40,10 @@ PARTS = (
         "peer",
         "gridbench_embree",
         "the C++ Embree speed peer (reference_cpu/, linked against embreex's libembree4)",
-        ("render", "accuracy"),
+        ("render", "accuracy", "scale"),
         "every Embree mode's times and memory and every ratio to Embree (Tables 1 and 2's Embree "
-        "columns, peer_trace_s, peer_ratio), and Embree's rows of the accuracy experiment",
+        "columns, peer_trace_s, peer_ratio), Embree's rows of the accuracy experiment and its lines "
+        "of the scale experiment",
     ),
     Part(
         "images",

@@ -16,7 +16,7 @@ from pathlib import Path
 
 from tqdm import tqdm
 
-from harness.config import ARTEFACTS, Config
+from harness.config import ARTEFACTS, SCENELESS, Config
 from harness.errors import GridbenchError
 from harness.experiments import warmup
 from harness.experiments.spill import drop_scene
@@ -34,6 +34,7 @@ NEEDS = {
     "figure5": ("figure5",),
     "figure1": ("figure1",),
     "accuracy": ("accuracy",),
+    "scale": ("scale",),
 }
 PER_SCENE = ("build", "render", "accuracy")  # measured for every [[scenes]] entry; figure1 for one of them
 MODULES = {
@@ -42,6 +43,7 @@ MODULES = {
     "figure5": "harness.experiments.sweep",
     "figure1": "harness.experiments.figure1",
     "accuracy": "harness.experiments.accuracy",
+    "scale": "harness.experiments.scale",
 }
 
 
@@ -153,9 +155,13 @@ def run_config(
             f"nothing; switch one on ({', '.join(ARTEFACTS)}) or pass --only"
         )
     measurements = measurements_for(artefacts)
-    from harness.config import check_figure5
+    from harness.config import check_figure5, check_scale
 
     check_figure5(cfg.path, cfg.figure5, "figure5" in measurements)  # --only figure5 too
+    check_scale(cfg.path, cfg.scale, "scale" in measurements)
+    per_scene = [a for a in artefacts if a not in SCENELESS]
+    if not cfg.scenes and per_scene:
+        raise GridbenchError(f"{cfg.path}: lists no [[scenes]], which {', '.join(per_scene)} measure; add one")
     absent = absent_parts(measurements)  # before the work: in require mode an absent part fails now
     from harness.outputs import check_folder
 
@@ -201,10 +207,11 @@ def run_config(
         del scene
         drop_scene(run.dir, entry.name)
         release_free_memory()
-    if "figure5" in modules:
-        for point in tqdm(modules["figure5"].sweep_points(cfg), desc="figure5 sweep", disable=not progress):
-            if not run.has_part("figure5", point):
-                run.measure_part("figure5", point, modules["figure5"].measure_point, ctx, point)
+    for sweep in (m for m in ("figure5", "scale") if m in modules):  # measurements over scene sizes
+        for point in tqdm(modules[sweep].sweep_points(cfg), desc=f"{sweep} sweep", disable=not progress):
+            if not run.has_part(sweep, point):
+                run.measure_part(sweep, point, modules[sweep].measure_point, ctx, point)
+                release_free_memory()
     # Metric identity for harness.perf: hashes of what produced each experiment's rows.
     meta["versions"] = versions(cfg, {m: MODULES[m] for m in measurements}, device)
     return run.finish(meta)

@@ -108,6 +108,18 @@ def sweep_jobs(cfg) -> list[Job]:
     return [build_job("compressed", cfg.grid.overlap)]
 
 
+def scale_jobs(cfg) -> list[Job]:
+    """The scale sweep's: each layout its variants trace, built, and each variant's trace of its
+    size^2 rays (run lists of a large mesh take more id bits, a program of their own, compiled at
+    first use)."""
+    from harness.experiments.scale import variant_table
+
+    table, overlap = variant_table(), cfg.grid.overlap
+    wanted = [table[v] for v in cfg.scale.variants]
+    builds = [build_job(layout, overlap) for layout in dict.fromkeys(layout for layout, _ in wanted)]
+    return builds + [trace_job(layout, overlap, options, cfg.scale.size**2) for layout, options in wanted]
+
+
 # Per measurement (harness.experiments.runner.MODULES), the jobs that build its programs.
 JOBS = {
     "build": build_jobs,
@@ -115,6 +127,7 @@ JOBS = {
     "accuracy": accuracy_jobs,
     "figure1": figure1_jobs,
     "figure5": sweep_jobs,
+    "scale": scale_jobs,
 }
 
 

@@ -201,3 +201,39 @@ def memory_speed(path: Path, scene: str, points, front, paper_walk: str, device:
     ax.legend(fontsize=8)
     ax.set_title(f"{scene}: memory against speed ({device})", fontsize=10)
     return _save(fig, path)
+
+
+def scale(path: Path, panels: dict[str, dict[str, tuple[list, list]]], ended: set[str], title: str) -> str:
+    """Log-log panels over triangles (x), one line per structure in each (Embree's dashed): `panels`
+    maps a panel's y label to {structure: (triangles, values)}; a structure in `ended` did not fit
+    at a larger size, and its line ends in an X."""
+    fig, axes = plt.subplots(2, 2, figsize=(11, 7.5))
+    names = list(dict.fromkeys(s for series in panels.values() for s in series))
+    colours = {s: STAGE_COLOURS[i % len(STAGE_COLOURS)] for i, s in enumerate(names)}
+    for ax, (ylabel, series) in zip(axes.flat, panels.items(), strict=False):
+        xs, ys = [], []
+        for s, (x, y) in series.items():
+            style = "--" if s.startswith("embree") else "-"
+            ax.plot(x, y, style, marker="o", markersize=3, color=colours[s], label=s)
+            if s in ended and x:
+                ax.plot([x[-1]], [y[-1]], marker="X", markersize=9, color=colours[s])
+            xs += list(x)
+            ys += list(y)
+        if xs:
+            _log(ax, "x", xs)
+            _log(ax, "y", ys)
+        ax.set_xlabel("triangles")
+        ax.set_ylabel(ylabel)
+        ax.grid(alpha=0.3, which="both")
+    for ax in list(axes.flat)[len(panels) :]:
+        ax.axis("off")
+    legend: dict[str, object] = {}
+    for ax in axes.flat:
+        handles, labels = ax.get_legend_handles_labels()
+        legend.update(zip(labels, handles, strict=True))
+    fig.legend(handles=list(legend.values()), labels=list(legend), loc="lower center", ncol=3, fontsize=8)
+    fig.suptitle(title + " (X: the last size that fitted)", fontsize=10)
+    fig.tight_layout(rect=(0, 0.08, 1, 0.96))
+    fig.savefig(path, dpi=DPI)
+    plt.close(fig)
+    return path.name

@@ -24,6 +24,7 @@ from harness.report import (
     history,
     memory_speed,
     peer,
+    scale,
     sections,
     two_level,
     variants,
@@ -48,6 +49,7 @@ TITLES = {
     "variants": "Beyond the paper: build and trace speed",
     "two_level": "Beyond the paper: the two-level grid",
     "memory_speed": "Memory against speed",
+    "scale": "Scale: from 1 M triangles to what fits",
     "counters": "Where the time goes: counters per ray",
     "effects": "Effects",
     "history": "Performance history",
@@ -80,6 +82,7 @@ def render(run_dir: Path, out: Path, df, meta: dict) -> None:
     for key, make in (
         ("two_level", two_level.two_level),
         ("memory_speed", memory_speed.memory_speed),
+        ("scale", scale.scale),
         ("counters", counters.counters),
     ):
         html = make(ctx)  # shown when the run has the rows (an opt-in layout; counters of older runs)

@@ -123,7 +123,7 @@ def check_standin_scale(what: str, name: str, scale: float) -> int:
     return n
 
 
-def _load_standin(name: str, scale: float, seed: int, cache: bool, progress: bool) -> Scene:
+def _load_standin(name: str, scale: float, seed: int, cache: bool, progress: bool, steps) -> Scene:
     from harness.scenes import cache as sc
 
     if not (scale > 0 and np.isfinite(scale)):
@@ -131,7 +131,7 @@ def _load_standin(name: str, scale: float, seed: int, cache: bool, progress: boo
     n = check_standin_scale(f"scene {name}", name, scale)
     from harness.limits import check_triangles
 
-    check_triangles(f"scene {name}: scale {scale:g}", n)
+    check_triangles(f"scene {name}: scale {scale:g}", n, steps)
     path = sc.cache_path(name, GENERATOR_VERSION, scale, seed)
     hit = sc.load_cached(path) if cache else None
     gen_s = None
@@ -191,16 +191,24 @@ def _load_hard_case(name: str, seed: int) -> Scene:
 
 
 def load_scene(
-    name_or_path: str, *, scale: float = 1.0, seed: int = 0, cache: bool = True, progress: bool = False
+    name_or_path: str,
+    *,
+    scale: float = 1.0,
+    seed: int = 0,
+    cache: bool = True,
+    progress: bool = False,
+    steps: tuple[str, ...] | None = None,
 ) -> Scene:
-    """A stand-in, hard case or mesh file by name or path; see the module doc."""
+    """A stand-in, hard case or mesh file by name or path; see the module doc. A stand-in is
+    refused where one of `steps` (harness.limits.STEPS, default all: a run's every step) would not
+    fit this machine at its size; a caller that does its steps one at a time names only its own."""
     from harness.limits import check_seed
     from harness.scenes.files import is_mesh_path, load_mesh_file
 
     key = str(name_or_path)
     check_seed("seed", int(seed))
     if key in STANDINS:
-        return _load_standin(key, float(scale), int(seed), cache, progress)
+        return _load_standin(key, float(scale), int(seed), cache, progress, steps)
     if key in HARD_CASES:
         return _load_hard_case(key, int(seed))
     if is_mesh_path(key):
