@@ -18,6 +18,7 @@ COMMAND_MODULES = (
     "harness.scenes.commands",
     "harness.trace.commands",
     "harness.trace.benchmark",
+    "harness.trace.costs",
     "harness.trace.peer_sweep",
     "harness.trace.precision_study",
     "harness.trace.walk_study",

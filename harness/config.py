@@ -8,7 +8,7 @@ mesh files are caught here too, before anything runs.
     [run]          name, device, repeats, repeat_budget_s, frames, cpu_reference
     [grid]         rho, overlap, row_order, time_other_row_order
     [render]       size, layouts, embree_threads, embree_modes, skip, slices, slice_packets, slice_culls,
-                   triangles, lists
+                   triangles, lists, costs
     [[scenes]]     name (a stand-in or hard case, or a mesh file), scale, seed, label, effects
     [experiments]  which artefacts to produce: table1, table2, figure1, figure3, figure4, figure5
     [figure5]      scene, scales (the FILLOFFSETS sweep), repeats
@@ -81,6 +81,9 @@ class RenderSection:
     # the reference lists' forms: every variant of the compressed and rank grids is traced in each
     # but the boxes cull's ("plain": the default; "runs": run words, variants named <variant>+runs)
     lists: tuple[str, ...] = ("plain",)
+    # opt-in: each one-level variant's cost ladder after its frames (harness.trace.costs): its time
+    # per ray split into tests, triangle loads, entry reads, cell lookups and the walk itself
+    costs: bool = False
 
 
 @dataclass(frozen=True)

@@ -132,7 +132,11 @@ inline __attribute__((always_inline)) uint8 tr_dda8_next(tr_dda8 *p, int8 m, __g
         p->K.s##l = k_, p->J.s##l = j_;                                                          \
     }
 #else
+#if TR_ABLATE >= 3
+#define TR_NEXT_LANE(l, j) tri.s##l = m.s##l ? p->K.s##l : 0u;
+#else
 #define TR_NEXT_LANE(l, j) tri.s##l = L[m.s##l ? p->K.s##l : 0u];
+#endif
 #endif
     TR_LANES(TR_NEXT_LANE)
 #undef TR_NEXT_LANE

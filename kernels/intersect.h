@@ -51,6 +51,8 @@ inline bool tr_intersect(float ox, float oy, float oz, TR_REAL tb, float fdx, fl
                          TR_REAL tmin, TR_REAL tbest, bool tie, TR_REAL *t, float *u, float *v) {
     float4 a, b, c;
     tr_corners(tris, tri, &a, &b, &c);
+    if (TR_ABLATE >= 1) /* the cost model's ladder (trace_grid.h): the corners read, not tested */
+        return as_uint(a.x) == TR_SINK_BITS;
     TR_REAL dx = fdx, dy = fdy, dz = fdz;
     TR_REAL ax = a.x, ay = a.y, az = a.z;
     TR_REAL e1x = (TR_REAL)b.x - ax, e1y = (TR_REAL)b.y - ay, e1z = (TR_REAL)b.z - az;
@@ -137,6 +139,8 @@ inline bool tr_intersect(float ox, float oy, float oz, float tb, float dx, float
                          float tmin, float tbest, bool tie, float *t, float *u, float *v) {
     float4 A, B, C;
     tr_corners(tris, tri, &A, &B, &C);
+    if (TR_ABLATE >= 1) /* the cost model's ladder (trace_grid.h): the corners read, not tested */
+        return as_uint(A.x) == TR_SINK_BITS;
     tr_woop_t e = tr_woop(A.x, A.y, A.z, B.x, B.y, B.z, C.x, C.y, C.z, ox, oy, oz, tb, dx, dy, dz, p->kx, p->ky, p->kz,
                           p->sx, p->sy);
     float ax = e.ax, ay = e.ay, bx = e.bx, by = e.by, cx = e.cx, cy = e.cy, az = e.az, bz = e.bz, cz = e.cz;

@@ -37,6 +37,8 @@ inline __attribute__((always_inline)) TRI tr_test_lanes(TRI m, TRF Ax, TRF Ay, T
                                                         TRF Cx, TRF Cy, TRF Cz, TRF Ox, TRF Oy, TRF Oz,
                                                         TRF Dx, TRF Dy, TRF Dz, TRF Tb, const tr_pre_lanes *p,
                                                         TRR *tt, TRF *uu, TRF *vv) {
+    if (TR_ABLATE >= 1) /* the cost model's ladder (trace_grid.h): the corners read, not tested */
+        return m & (TR_AS_U(Ax) == TR_SINK_BITS);
     tr_woop_lanes_t e = tr_woop_lanes(Ax, Ay, Az, Bx, By, Bz, Cx, Cy, Cz, Ox, Oy, Oz, Tb, Dx, Dy, Dz, p->kx, p->ky,
                                       p->kz, p->sx, p->sy);
     TRF ax = e.ax, ay = e.ay, bx = e.bx, by = e.by, cx = e.cx, cy = e.cy, az = e.az, bz = e.bz, cz = e.cz;
@@ -75,6 +77,8 @@ inline __attribute__((always_inline)) TRI tr_test_lanes(TRI m, TRF Ax, TRF Ay, T
                                                         TRF Cx, TRF Cy, TRF Cz, TRF Ox, TRF Oy, TRF Oz,
                                                         TRF Dx, TRF Dy, TRF Dz, TRF Tb, const tr_pre_lanes *p,
                                                         TRR *tt, TRF *uu, TRF *vv) {
+    if (TR_ABLATE >= 1) /* the cost model's ladder (trace_grid.h): the corners read, not tested */
+        return m & (TR_AS_U(Ax) == TR_SINK_BITS);
     TRD dx = TR_CVD(Dx), dy = TR_CVD(Dy), dz = TR_CVD(Dz), tb = TR_CVD(Tb);
     TRD ax = TR_CVD(Ax), ay = TR_CVD(Ay), az = TR_CVD(Az);
     TRD e1x = TR_CVD(Bx) - ax, e1y = TR_CVD(By) - ay, e1z = TR_CVD(Bz) - az;
@@ -102,6 +106,8 @@ inline __attribute__((always_inline)) TRI tr_test_lanes(TRI m, TRF Ax, TRF Ay, T
                                                         TRF Cx, TRF Cy, TRF Cz, TRF Ox, TRF Oy, TRF Oz,
                                                         TRF Dx, TRF Dy, TRF Dz, TRF Tb, const tr_pre_lanes *p,
                                                         TRR *tt, TRF *uu, TRF *vv) {
+    if (TR_ABLATE >= 1) /* the cost model's ladder (trace_grid.h): the corners read, not tested */
+        return m & (TR_AS_U(Ax) == TR_SINK_BITS);
     TRF e1x = Bx - Ax, e1y = By - Ay, e1z = Bz - Az;
     TRF e2x = Cx - Ax, e2y = Cy - Ay, e2z = Cz - Az;
     TRF px = Dy * e2z - Dz * e2y, py = Dz * e2x - Dx * e2z, pz = Dx * e2y - Dy * e2x;

@@ -147,7 +147,9 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
                     int3 c = tr_xyz(K, k, u, v);
                     tr_cell_range(g0, g1, g2, c.x, c.y, c.z, mx, my, &clb[i], &cle[i]);
                     cxyz[i] = (float4)((float)c.x, (float)c.y, (float)c.z, 0.0f);
+#if TR_ABLATE < 3
                     TR_PREFETCH(rb2 + clb[i]);
+#endif
                 }
                 for (int i = 0; i < ni; i++) {
                     const uint lb = clb[i], le = cle[i];
@@ -156,7 +158,11 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
                     const uchar4 qlo = convert_uchar4(tr_bin4(bLo, glo4, giv4, cxyz[i])) & (uchar4)(15, 15, 15, 0);
                     const uchar4 qhi = convert_uchar4(tr_bin4(bHi, glo4, giv4, cxyz[i])) | (uchar4)(0, 0, 0, 15);
                     for (uint kk = lb; kk < le; kk++) {
+#if TR_ABLATE >= 3
+                        uint2 r = (uint2)(kk, 0u);
+#else
                         uint2 r = rb2[kk];
+#endif
                         uint tri = r.x;
                         char4 in = (as_uchar4(r.y & 0x0F0F0F0Fu) <= qhi) & (as_uchar4((r.y >> 4) & 0x0F0F0F0Fu) >= qlo);
                         bool kp = as_int(in) == -1;

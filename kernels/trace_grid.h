@@ -18,10 +18,24 @@
  * Every walk, test, cull and shading kernel reads corners through tr_corners only. */
 #define TR_TRI 12
 
+/* TR_ABLATE (harness/trace/costs.py, the cost model's ladder; 0: the tracer itself): each level
+ * drops one more step of the walk and keeps the others as they are, so that the time between two
+ * levels is what that step costs. 1: no triangle tests (the corners are still read); 2: no
+ * triangle loads either (tr_corners makes a far, degenerate triangle without reading memory);
+ * 3: no entry reads either (an id is its entry's position); 4: no cell lookups either (every range
+ * is empty). Above 0 nothing is hit: only the time of a level means something. */
+#if !defined(TR_ABLATE)
+#define TR_ABLATE 0
+#endif
+#define TR_SINK_BITS 0x7fc0dea1u /* a NaN no scene holds: a test of a loaded value against it keeps the load */
+
 /* The corners of triangle tri as float4 (w = 0). */
 inline __attribute__((always_inline)) void tr_corners(__global const float *restrict tris, uint tri, float4 *a,
                                                       float4 *b, float4 *c) {
-#if defined(TR_INDEXED)
+#if TR_ABLATE >= 2
+    (void)tris, (void)tri;
+    *a = *b = *c = (float4)(3.0e38f, 3.0e38f, 3.0e38f, 0.0f);
+#elif defined(TR_INDEXED)
     __global const uint *restrict ix = (__global const uint *)tris + 1 + 3 * (size_t)tri;
     __global const float *restrict v = tris + ((__global const uint *)tris)[0];
     uint i0 = ix[0], i1 = ix[1], i2 = ix[2];
@@ -46,7 +60,9 @@ inline __attribute__((always_inline)) void tr_corners(__global const float *rest
 
 /* Prefetch what tr_corners reads first for triangle tri (flat: its 48 B; indexed: its ids). */
 inline void tr_prefetch_triangle(__global const float *restrict tris, uint tri) {
-#if defined(TR_INDEXED)
+#if TR_ABLATE >= 2
+    (void)tris, (void)tri;
+#elif defined(TR_INDEXED)
     TR_PREFETCH((__global const char *)((__global const uint *)tris + 1 + 3 * (size_t)tri));
 #else
     __global const char *pf = (__global const char *)(tris + TR_TRI * (size_t)tri);
@@ -98,7 +114,11 @@ inline void tr_cell_range(__global const uint *restrict g0, __global const uint 
                           uint *b, uint *e) {
     uint row = (uint)y + (uint)my * (uint)z;
     uint c = (uint)x + (uint)mx * row;
-#if defined(LAYOUT_COMPRESSED)
+#if TR_ABLATE >= 4
+    (void)c;
+    *b = 0;
+    *e = 0;
+#elif defined(LAYOUT_COMPRESSED)
     if (g0[c >> 5] & (1u << (c & 31u))) {
         uint s = g1[row] + (uint)x;
         *b = g2[s];
@@ -145,7 +165,10 @@ inline void tr_cell_range(__global const uint *restrict g0, __global const uint 
 #define TR_ID_MASK ((1u << TR_ID_BITS) - 1u)
 #endif
 inline __attribute__((always_inline)) uint tr_ref_next(__global const uint *restrict L, uint *k, uint *j) {
-#if defined(TR_RUNS)
+#if TR_ABLATE >= 3
+    (void)L, (void)j;
+    return (*k)++;
+#elif defined(TR_RUNS)
     uint w = L[*k], tri = (w & TR_ID_MASK) + *j;
     bool last = *j == (w >> TR_ID_BITS);
     *k += last ? 1u : 0u;

@@ -98,7 +98,7 @@ def test_accuracy_scenes_choose_the_entries_it_measures(tmp_path):
 
 def test_triangle_forms_name_their_variants():
     """render.triangles traces every variant in each form; the flat form keeps the plain names."""
-    from harness.experiments.frames import variants
+    from harness.experiments.render_variants import variants
 
     cfg = load_config(config_path("large"))
     todo = variants(cfg.render)

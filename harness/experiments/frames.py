@@ -24,12 +24,12 @@ that need it.
 
 from __future__ import annotations
 
-import dataclasses
 import functools
 
 import numpy as np
 
 from harness.cl import StageTimes
+from harness.experiments.render_variants import variants
 from harness.host_memory import phase, release_free_memory
 from harness.optional import uses
 from harness.options import TraceOptions
@@ -65,72 +65,6 @@ def read_later(cfg) -> set[str]:
     the compressed grid, the accuracy experiment its layout): every other grid is released after
     its last variant."""
     return {"compressed", cfg.accuracy.layout}
-
-
-SKIP_LAYOUTS = ("compressed", "rank")  # the layouts also traced with empty-space skipping and slices
-
-
-def skip_variant(layout: str, block: int) -> str:
-    """The render variant of a layout's grid traced with empty-space skipping over block^3 cells."""
-    return f"{layout}+skip{block}"
-
-
-def slices_variant(layout: str, block: int, packet: int, cull: str = "bounds") -> str:
-    """The render variant of a layout's grid traced by the slice walk in packets of `packet` rays
-    (skipping block^3 cells if block > 0; culling by boxed references if `cull` is "boxes")."""
-    return f"{layout}+slices{packet}" + (f"+skip{block}" if block else "") + ("+boxes" if cull == "boxes" else "")
-
-
-def triangles_variant(variant: str, form: str) -> str:
-    """The render variant of `variant` with its triangles in `form` (flat: the variant itself)."""
-    return variant if form == "flat" else f"{variant}+{form}"
-
-
-def lists_variant(variant: str, form: str) -> str:
-    """The render variant of `variant` with its reference lists in `form` (plain: the variant itself)."""
-    return variant if form == "plain" else f"{variant}+{form}"
-
-
-def has_run_lists(layout: str, options: TraceOptions) -> bool:
-    """Whether a variant can read run lists: a layout with them and a walk that reads them."""
-    from harness.grids.layouts import layout_of
-
-    return layout_of(layout).list_starts_arg is not None and options.cull != "boxes"
-
-
-def variants(render) -> list[tuple[str, str, TraceOptions]]:
-    """(variant name, layout, trace options) of every traced variant a [render] section asks for:
-    each layout with the paper's walk (the device's packet), then, beyond the paper, the same
-    grids of `SKIP_LAYOUTS` with empty-space skipping and by the slice walk, and the two-level grid
-    by its slice walk in each packet size (which skips its empty top blocks itself and culls by
-    bounds: kernels/slices_two_level.h) where the section asks for slice walks; each in every form
-    of `render.triangles` (`triangles_variant`) and, where it has them (`has_run_lists`), each of
-    `render.lists` (`lists_variant`)."""
-    out = [(layout, layout, TraceOptions()) for layout in render.layouts]
-    for layout in (lay for lay in SKIP_LAYOUTS if lay in render.layouts):
-        out += [(skip_variant(layout, b), layout, TraceOptions(skip=b)) for b in render.skip]
-        out += [
-            (slices_variant(layout, b, p, c), layout, TraceOptions(traversal="slices", packet=p, skip=b, cull=c))
-            for c in render.slice_culls
-            for p in render.slice_packets
-            for b in render.slices
-        ]
-    if "two_level" in render.layouts and render.slices:
-        out += [
-            (slices_variant("two_level", 0, p), "two_level", TraceOptions(traversal="slices", packet=p))
-            for p in render.slice_packets
-        ]
-    formed = [
-        (triangles_variant(v, form), layout, dataclasses.replace(o, triangles=form))
-        for form in render.triangles
-        for v, layout, o in out
-    ]
-    return [
-        (lists_variant(v, lists), layout, dataclasses.replace(o, lists=lists))
-        for lists in render.lists
-        for v, layout, o in formed
-        if lists == "plain" or has_run_lists(layout, o)
-    ]
 
 
 def loaded_triangles(hits, options: TraceOptions) -> np.ndarray:
@@ -324,6 +258,8 @@ def measure(ctx, scene) -> list[dict]:
         grid, frame_rays = grids[layout], (rays, order)
         with phase(variant):
             out += _frames(ctx, scene, variant, grid, options, reference, peer, occlusion, shared, frame_rays)
+            if cfg.render.costs and layout != "two_level":  # the ladder's levels are the one-level walks'
+                out += cost_rows(ctx, scene, variant, grid, options, rays, shared)
             release_pages(grid)  # on the device now: a mapped grid's or mesh's pages can go
             release_pages(scene.mesh)
             release_free_memory()
@@ -333,6 +269,23 @@ def measure(ctx, scene) -> list[dict]:
             if layout not in read_later(cfg):
                 del grids[layout]
     return out + (occlusion.rows if occlusion is not None else [])
+
+
+def cost_rows(ctx, scene, variant: str, grid, options: TraceOptions, rays, shared) -> list[dict]:
+    """The variant's cost ladder on the frame's rays (`harness.trace.costs.measure`, `run.frames`
+    rounds): cost_<term>_s per step (they sum to cost_clipped_s), cost_full_s, the same trace's
+    median over the rounds, and cost_unaccounted, the share of it beyond the ladder's sum."""
+    from harness.trace.costs import measure
+
+    split = measure(ctx.device, scene.mesh, grid, options, rays, ctx.config.run.frames, shared)
+    name = scene.name
+    out = [row(EXPERIMENT, name, variant, f"cost_{t.replace(' ', '_')}_s", s, "s") for t, s in split.terms().items()]
+    return [
+        *out,
+        row(EXPERIMENT, name, variant, "cost_clipped_s", split.clipped, "s"),
+        row(EXPERIMENT, name, variant, "cost_full_s", split.full, "s"),
+        row(EXPERIMENT, name, variant, "cost_unaccounted", split.unaccounted, "ratio"),
+    ]
 
 
 class _FastestOcclusion:

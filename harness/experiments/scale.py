@@ -25,9 +25,9 @@ import numpy as np
 
 from harness import limits
 from harness.errors import GridbenchError
+from harness.experiments.render_variants import variant_table
 from harness.host_memory import phase, release_free_memory, rss_bytes
 from harness.optional import uses
-from harness.options import TraceOptions
 from harness.paper_reference import paper_triangles
 from harness.results import row
 
@@ -45,26 +45,6 @@ def point_name(scene: str, n: int) -> str:
 def parse_point(point: str) -> tuple[str, int]:
     name, n = point.rsplit("@", 1)
     return name, int(n)
-
-
-def variant_table() -> dict[str, tuple[str, TraceOptions]]:
-    """Every render variant of the one-level layouts that `scale.variants` may name: name ->
-    (layout, trace options), as the render experiment names and traces them."""
-    from types import SimpleNamespace
-
-    from harness import options
-    from harness.experiments.frames import variants
-
-    every = SimpleNamespace(  # a [render] section that asks for every variant
-        layouts=tuple(lay for lay in options.ALL_LAYOUTS if lay != "two_level"),
-        skip=tuple(b for b in options.SKIP_BLOCKS if b),
-        slices=options.SKIP_BLOCKS,
-        slice_packets=options.SLICE_PACKETS,
-        slice_culls=options.SLICE_CULLS,
-        triangles=options.TRIANGLE_FORMS,
-        lists=options.LIST_FORMS,
-    )
-    return {name: (layout, opts) for name, layout, opts in variants(every)}
 
 
 def build_name(layout: str) -> str:

@@ -65,9 +65,9 @@ def build_jobs(cfg) -> list[Job]:
 
 
 def render_jobs(cfg) -> list[Job]:
-    """The render experiment's: a frame of every variant (`frames.variants`) with the effects of
+    """The render experiment's: a frame of every variant (`render_variants.variants`) with the effects of
     every scene, on the build experiment's grids."""
-    from harness.experiments.frames import variants
+    from harness.experiments.render_variants import variants
 
     effects = dict.fromkeys(tuple(entry.effects) for entry in cfg.scenes)
     overlap, size = cfg.grid.overlap, cfg.render.size
@@ -112,7 +112,7 @@ def scale_jobs(cfg) -> list[Job]:
     """The scale sweep's: each layout its variants trace, built, and each variant's trace of its
     size^2 rays (run lists of a large mesh take more id bits, a program of their own, compiled at
     first use)."""
-    from harness.experiments.scale import variant_table
+    from harness.experiments.render_variants import variant_table
 
     table, overlap = variant_table(), cfg.grid.overlap
     wanted = [table[v] for v in cfg.scale.variants]

@@ -12,8 +12,8 @@ thirty operations.
 from __future__ import annotations
 
 from harness.report import paper
-from harness.report.data import div_or_none
-from harness.report.html import esc, num, ratio, section, table
+from harness.report.data import div_or_none, fastest_peer
+from harness.report.html import esc, num, pct, ratio, section, table
 from harness.report.sections import Ctx
 from harness.trace.peer import is_peer_variant
 
@@ -23,6 +23,45 @@ COUNTERS = ("cells_per_ray", "leaf_cells_per_ray", "entries_per_ray", "loaded_pe
 def _top(d, s, v):
     cells, leaves = d.med("render", s, v, "cells_per_ray"), d.med("render", s, v, "leaf_cells_per_ray")
     return None if cells is None or leaves is None else cells - leaves
+
+
+def cost_table(ctx: Ctx) -> str:
+    """The cost ladder's split of each variant that has one (render.costs): ns per ray per step."""
+    from harness.trace.costs import TERMS
+
+    d = ctx.data
+    rows = []
+    for s in d.scenes("render"):
+        fastest = fastest_peer(d, s)
+        embree = d.med("render", s, fastest, "trace_s") if fastest else None
+        for v in d.variants("render", s, "cost_full_s"):
+            rays = d.med("render", s, v, "rays")
+            if not rays:
+                continue
+            ns = [d.med("render", s, v, f"cost_{t.replace(' ', '_')}_s") for t in TERMS]
+            rows.append(
+                [
+                    esc(paper.label(s)),
+                    esc(v),
+                    num(div_or_none(d.med("render", s, v, "cost_full_s"), rays / 1e9), 3),
+                    *(num(div_or_none(x, rays / 1e9), 3) for x in ns),
+                    pct(d.med("render", s, v, "cost_unaccounted")),
+                    num(div_or_none(embree, rays / 1e9), 3),
+                ]
+            )
+    if not rows:
+        return ""
+    return "<h3>The cost ladder: each step of the walk taken out in turn</h3>" + table(
+        ["scene", "variant", "trace", *TERMS, "unaccounted", "fastest Embree"],
+        rows,
+        "Nanoseconds per primary ray (harness/trace/costs.py): the walk compiled with one more step left "
+        "out at each level (no triangle tests, then no triangle loads, no entry reads, no cell lookups), "
+        "on the rays clipped at their hit distance so every level walks the cells the full trace walked; "
+        "each step is the time between two levels, the walk what remains (stepping, empty-space skips, "
+        "ray set-up and packet bookkeeping). They sum to the clipped trace; unaccounted is the real "
+        "trace's share beyond it. Medians of interleaved rounds of device time; Embree: its fastest mode's "
+        "median trace on the same rays (C++ wall time).",
+    )
 
 
 def counters(ctx: Ctx) -> str | None:
@@ -68,5 +107,6 @@ def counters(ctx: Ctx) -> str | None:
             "on its boxed cull; tested: ray-triangle tests. A packet's lookups, reads and tests serve all "
             "its live rays at once and each of them counts them. Ours / fastest Embree: the median of the "
             "paired per-frame ratios, above 1 meaning faster.",
-        ),
+        )
+        + cost_table(ctx),
     )

@@ -2,7 +2,7 @@
 
 The measurement is the render experiment's (`harness.experiments.frames`), on a [render] section
 made from the flags: per stand-in, `--size`² primary rays with the scene's effects (diffuse, as in
-the paper), each layout and the variants of `frames.variants` (the compressed and rank grids with
+the paper), each layout and the variants of `render_variants.variants` (the compressed and rank grids with
 empty-space skipping, `--skip`, and by the slice walk, `--slices`, `--slice-packets`,
 `--slice-culls`), one warm-up frame checked against Embree (the oracle's robust one-ray mode), then `--frames` (>= 5)
 timed frames, each paired with a trace of the fastest Embree mode of `--embree-modes` (the C++
@@ -12,7 +12,9 @@ each layout's OpenCL build time (one cold build, device time) and prints two tab
 mode (with its memory per triangle), then every traced variant (with its device bytes per
 triangle, `GridTracer.footprint`; `--triangles` adds the indexed form of every variant) with its
 counters per ray (top cells, leaf cells of a two-level
-grid, entries read, triangles loaded and tested: kernels/hit_record.h).
+grid, entries read, triangles loaded and tested: kernels/hit_record.h). `--costs` adds a third: each
+one-level variant's time per ray split into its tests, triangle loads, entry reads, cell lookups
+and walk by the cost ladder (`harness.trace.costs`).
 """
 
 from __future__ import annotations
@@ -88,6 +90,12 @@ def register(subparsers) -> None:
         help=f"Embree peer modes <packet><c|i>-<robust|fast>-<low|medium|high>[-compact] (default: all "
         f"{len(ALL_MODES)}); the coherent fast 4, 8 and 16-ray packets of each build are always measured",
     )
+    p.add_argument(
+        "--costs",
+        action="store_true",
+        help="also take each one-level variant's walk apart (harness.trace.costs): ns per ray of its "
+        "tests, triangle loads, entry reads, cell lookups and the walk itself",
+    )
     p.add_argument("--device", default=None, help="OpenCL device spec (default: PoCL CPU)")
     p.set_defaults(func=benchmark_command)
 
@@ -122,9 +130,11 @@ def medians(rows: list[dict]) -> dict[tuple[str, str], float]:
     return {k: statistics.median(v) for k, v in values.items()}
 
 
-def bench_scene(ctx, name: str, scale: float) -> tuple[list[dict], list[dict]]:
-    """(a table row per traced variant of ours, a table row per Embree mode) of one stand-in."""
+def bench_scene(ctx, name: str, scale: float, costs: bool = False) -> tuple[list[dict], list[dict]]:
+    """(a table row per traced variant of ours, a table row per Embree mode) of one stand-in; with
+    `costs`, each one-level variant's row has its cost ladder (`harness.trace.costs.measure`)."""
     from harness.experiments import frames
+    from harness.experiments.render_variants import variants
     from harness.grids.build import build_grid
     from harness.scenes import load_scene
     from harness.trace.peer import measured_modes
@@ -161,7 +171,7 @@ def bench_scene(ctx, name: str, scale: float) -> tuple[list[dict], list[dict]]:
     for r in peer_rows:
         r["best"] = r is best
     rows = []
-    for variant, layout, _ in frames.variants(cfg.render):
+    for variant, layout, options in variants(cfg.render):
         grid = builds[layout].grid
         rows.append(
             {
@@ -184,7 +194,23 @@ def bench_scene(ctx, name: str, scale: float) -> tuple[list[dict], list[dict]]:
                 "agree": med[(variant, "agreement")],
             }
         )
+        if costs and layout != "two_level":  # the ladder's levels are the one-level walks'
+            rows[-1]["costs"] = _costs(ctx, scene, grid, options)
     return rows, peer_rows
+
+
+def _costs(ctx, scene, grid, options) -> dict:
+    from harness.trace import costs
+    from harness.trace.rays import camera_rays
+
+    size = ctx.config.render.size
+    rays, _ = camera_rays(scene.camera, size, size)
+    split = costs.measure(ctx.device, scene.mesh, grid, options, rays, ctx.config.run.frames)
+    return {
+        **{t: s / split.rays * 1e9 for t, s in split.terms().items()},
+        "full": split.full / split.rays * 1e9,
+        "unaccounted": split.unaccounted,
+    }
 
 
 def print_tables(rows: list[dict], peer_rows: list[dict], device) -> None:
@@ -215,6 +241,19 @@ def print_tables(rows: list[dict], peer_rows: list[dict], device) -> None:
             f"{r['ratio_best']:7.2f} {r['top']:6.1f} {r['leaves']:6.1f} {r['entries']:6.1f} {r['loaded']:6.1f} "
             f"{r['tests']:6.1f} {100 * r['agree']:8.4f}"
         )
+    costed = [r for r in rows if "costs" in r]
+    if costed:
+        from harness.trace.costs import TERMS
+
+        print("Where the time goes (ns per ray, harness.trace.costs; unacc.: the real trace beyond the ladder's sum):")
+        print(f"{'scene':13s} {'layout':34s} {'trace':>7s} " + " ".join(f"{t[:10]:>10s}" for t in TERMS) + " unacc.")
+        for r in costed:
+            c = r["costs"]
+            print(
+                f"{r['scene']:13s} {r['layout']:34s} {c['full']:7.1f} "
+                + " ".join(f"{c[t]:10.1f}" for t in TERMS)
+                + f" {100 * c['unaccounted']:5.1f}%"
+            )
 
 
 def benchmark_command(args) -> int:
@@ -228,7 +267,7 @@ def benchmark_command(args) -> int:
     for name in args.scenes:
         t0 = time.perf_counter()
         try:
-            ours, theirs = bench_scene(ctx, name, args.scale)
+            ours, theirs = bench_scene(ctx, name, args.scale, args.costs)
         except Exception as exc:  # one scene's failure (e.g. out of memory) must not lose the others
             print(f"[{name}: failed: {type(exc).__name__}: {exc}]", flush=True)
             continue
