@@ -40,21 +40,22 @@ RUN_BASE_BYTES = 256 * MIB
 SCENE_STEP = "scene generation or loading"
 # (bytes per triangle, fixed bytes) of each step's peak above RUN_BASE_BYTES, in the run's order:
 # the slope and intercept between two sizes of one scan, rounded up (docs/RESULTS.md, "Where the
-# bytes go"); the render's fixed part covers a 1024^2 frame's buffers.
+# bytes go" and "The render's peak"); the render's fixed part covers a 1024^2 frame's buffers.
 STEPS: dict[str, tuple[float, int]] = {
     SCENE_STEP: (32, 480 * MIB),
-    "build (compressed)": (92, 64 * MIB),
-    "build (uncompressed)": (162, 64 * MIB),
-    "build (compact)": (122, 64 * MIB),
-    "build (rank)": (76, 64 * MIB),
+    "build (compressed)": (95, 64 * MIB),
+    "build (uncompressed)": (174, 64 * MIB),
+    "build (compact)": (102, 96 * MIB),
+    "build (rank)": (94, 64 * MIB),
     "build (two_level)": (176, 96 * MIB),
-    "render: oracle": (139, 96 * MIB),
-    "render: Embree peer": (139, 64 * MIB),
-    "render: traced variants beside the peer": (234, 256 * MIB),
-    # the scale experiment's steps, each alone (harness.experiments.scale)
-    "trace (one variant)": (124, 256 * MIB),
-    "Embree BVH (default)": (131, 64 * MIB),
-    "Embree BVH (compact)": (72, 64 * MIB),
+    "render: oracle": (95, 96 * MIB),
+    "render: Embree peer": (134, 96 * MIB),
+    "render: traced variants beside the peer": (190, 256 * MIB),
+    # the scale experiment's steps, each alone (harness.experiments.scale; the slopes between its
+    # 64 M and 128 M triangle sizes, docs/RESULTS.md "The scale experiment")
+    "trace (one variant)": (92, 384 * MIB),
+    "Embree BVH (default)": (131, 128 * MIB),
+    "Embree BVH (compact)": (72, 160 * MIB),
 }
 MAX_RAYS = 2**31 - 1  # the ray index is an int in the kernels
 MAX_REPEATS = 1000
