@@ -32,6 +32,9 @@ from harness.paper_reference import paper_triangles
 from harness.results import row
 
 EXPERIMENT = "scale"
+# the sweep's own steps in harness.limits.STEPS (its builds are the run's "build (<layout>)")
+TRACE_STEP = "trace (one variant)"
+EMBREE_STEPS = {False: "Embree BVH (default)", True: "Embree BVH (compact)"}
 
 
 def sweep_points(cfg) -> list[str]:
@@ -132,9 +135,6 @@ def _grid_rows(ctx, point: str, layout: str, mesh, n: int, base: int, wanted, ra
     return out, hits
 
 
-TRACE_STEP = "trace (one variant)"
-
-
 def _embree_rows(ctx, point: str, mesh, n: int, base: int, rays) -> tuple[list[dict], dict]:
     """Each BVH build of `scale.embree_modes`, alone: build, Embree's bytes, its coherent fast
     packets timed; structure `embree_structure`."""
@@ -174,9 +174,6 @@ def _embree_rows(ctx, point: str, mesh, n: int, base: int, rays) -> tuple[list[d
             del peer
         out += _memory_rows(point, structure, step, base)
     return out, hits
-
-
-EMBREE_STEPS = {False: "Embree BVH (default)", True: "Embree BVH (compact)"}
 
 
 def measure_point(ctx, point: str) -> list[dict]:
