@@ -62,6 +62,8 @@ def test_the_costs_command_prints_a_row_per_variant(capsys):
     assert all(f" {v} " in out for v in FAST) and "Embree:" in out
     assert main([*argv, "--variants", "rank+slices5"]) == 2
     assert "is not a render variant" in capsys.readouterr().err
+    assert main(["costs", "--scenes", "buddha", "nosuch"]) == 2  # refused before the first scene's work
+    assert "'nosuch' is not a stand-in" in capsys.readouterr().err
 
 
 def test_the_render_experiment_records_the_ladder_and_the_report_shows_it(device, scene_rays):

@@ -159,6 +159,11 @@ def costs_command(args) -> int:
         check_finite("--rho", rho)
         if not rho > 0:
             raise GridbenchError(f"--rho must be positive, got {rho:g}")
+    from harness.scenes import STANDINS
+
+    for name in args.scenes:  # before any work: a typo in the last name must not come after minutes of it
+        if name not in STANDINS:
+            raise GridbenchError(f"--scenes: {name!r} is not a stand-in; choose from {', '.join(STANDINS)}")
     table = variant_table()
     for v in args.variants:
         if v not in table:
