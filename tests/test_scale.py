@@ -123,7 +123,8 @@ def test_the_report_shows_the_figure_and_the_budget_table(measured, tmp_path):
     ctx = SimpleNamespace(data=RunData(df), out=tmp_path, device="the device")
     html = section(ctx)
     assert html and (tmp_path / "scale.png").is_file()
-    assert "At a memory budget" in html and "embree-medium" in html and "compressed-build" in html
+    assert "At a memory budget" in html and "Embree default BVH (medium)" in html and "compressed build" in html
+    assert "compressed (the paper&#x27;s walk)" in html  # html.escape with quote=True
     assert html.count("(projected)") >= 4  # 2 GiB from a few thousand triangles is a projection
 
 

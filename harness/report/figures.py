@@ -204,7 +204,8 @@ def memory_speed(path: Path, scene: str, points, front, paper_walk: str, device:
 
 
 def scale(path: Path, panels: dict[str, dict[str, tuple[list, list]]], ended: set[str], title: str) -> str:
-    """Log-log panels over triangles (x), one line per structure in each (Embree's dashed): `panels`
+    """Log-log panels over triangles (x), one line per structure in each (Embree's, named
+    "Embree ...", dashed): `panels`
     maps a panel's y label to {structure: (triangles, values)}; a structure in `ended` did not fit
     at a larger size, and its line ends in an X."""
     fig, axes = plt.subplots(2, 2, figsize=(11, 7.5))
@@ -213,7 +214,7 @@ def scale(path: Path, panels: dict[str, dict[str, tuple[list, list]]], ended: se
     for ax, (ylabel, series) in zip(axes.flat, panels.items(), strict=False):
         xs, ys = [], []
         for s, (x, y) in series.items():
-            style = "--" if s.startswith("embree") else "-"
+            style = "--" if s.startswith("Embree") else "-"
             ax.plot(x, y, style, marker="o", markersize=3, color=colours[s], label=s)
             if s in ended and x:
                 ax.plot([x[-1]], [y[-1]], marker="X", markersize=9, color=colours[s])
@@ -232,7 +233,7 @@ def scale(path: Path, panels: dict[str, dict[str, tuple[list, list]]], ended: se
         handles, labels = ax.get_legend_handles_labels()
         legend.update(zip(labels, handles, strict=True))
     fig.legend(handles=list(legend.values()), labels=list(legend), loc="lower center", ncol=3, fontsize=8)
-    fig.suptitle(title + " (X: the last size that fitted)", fontsize=10)
+    fig.suptitle(title + (" (X: the last size that fitted)" if ended else ""), fontsize=10)
     fig.tight_layout(rect=(0, 0.08, 1, 0.96))
     fig.savefig(path, dpi=DPI)
     plt.close(fig)

@@ -41,6 +41,18 @@ def structures(d: RunData) -> list[str]:
     return [v for v in found if v not in builds and v not in embree] + builds + embree
 
 
+def label(structure: str) -> str:
+    """A structure's name as the figure and tables show it."""
+    if structure.endswith("-build"):
+        return f"{structure.removesuffix('-build')} build"
+    if structure.startswith("embree-"):
+        parts = structure.removeprefix("embree-").split("-")
+        kind = "compact" if "compact" in parts else "default"
+        how = ", ".join(p for p in parts if p != "compact")
+        return f"Embree {kind} BVH ({how})"
+    return f"{structure} (the paper's walk)" if structure == "compressed" else structure
+
+
 def layout_of_variant(variant: str) -> str:
     return variant.split("+", 1)[0]
 
@@ -120,11 +132,11 @@ def scale(ctx: Ctx) -> str | None:
             s: _series(d, s, lambda p, n, s=s: host_per_triangle(d, p, s, n)) for s in names
         },
     }
-    panels = {k: {s: xy for s, xy in v.items() if xy[0]} for k, v in panels.items()}
-    ended = {s for s in names if ran_out(d, s)}
+    panels = {k: {label(s): xy for s, xy in v.items() if xy[0]} for k, v in panels.items()}
+    ended = {label(s) for s in names if ran_out(d, s)}
     scene = pts[0][0].rsplit("@", 1)[0]
     png = figures.scale(ctx.out / "scale.png", panels, ended, f"{scene} at every size ({ctx.device})")
-    head = ["triangles", *map(esc, names)]
+    head = ["triangles", *(esc(label(s)) for s in names)]
 
     def wide(value) -> list[list[str]]:
         return [[count(round(n)), *(value(p, n, s) for s in names)] for p, n in pts]
@@ -145,7 +157,7 @@ def scale(ctx: Ctx) -> str | None:
         dev = [(n, b) for p, n in pts if (b := device_bytes(d, p, s))]
         host = [(n, b) for p, n in pts if (b := host_need(d, p, s))]
         largest = max((n for n, _ in dev), default=0.0)
-        row = [esc(s), num(dev[-1][1] / dev[-1][0], 3) if dev else "–"]
+        row = [esc(label(s)), num(dev[-1][1] / dev[-1][0], 3) if dev else "–"]
         row += [_cell(largest_within(dev, b), largest) for _, b in DEVICE_BUDGETS]
         row.append(_cell(largest_within(host, machine), largest) if machine else "–")
         row.append(esc(ran_out(d, s) or ""))
