@@ -11,7 +11,7 @@ from harness.cli import main
 from harness.experiments.render_variants import variant_table
 from harness.grids.build import build_grid
 from harness.scenes import load_scene
-from harness.trace.costs import LEVELS, clipped
+from harness.trace.costs import LEVELS, TERMS, clipped, metric
 from harness.trace.rays import camera_rays
 from harness.trace.tracer import GridTracer
 
@@ -83,7 +83,8 @@ def test_the_render_experiment_records_the_ladder_and_the_report_shows_it(device
     scene = SimpleNamespace(name="buddha", mesh=mesh)
     rows = cost_rows(ctx, scene, "compressed", grid, options, rays, {})
     got = {r["metric"]: r["value"] for r in rows}
-    terms = [got[f"cost_{t}_s"] for t in ("tests", "triangle_loads", "entry_reads", "cell_lookups", "walk")]
+    terms = [got[metric(t)] for t in TERMS]
+    assert [metric(t) for t in TERMS[:2]] == ["cost_tests_s", "cost_triangle_loads_s"]
     assert sum(terms) == pytest.approx(got["cost_clipped_s"], rel=1e-12)
     assert got["cost_full_s"] > 0 and got["cost_unaccounted"] == pytest.approx(
         1 - got["cost_clipped_s"] / got["cost_full_s"]

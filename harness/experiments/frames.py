@@ -275,11 +275,11 @@ def cost_rows(ctx, scene, variant: str, grid, options: TraceOptions, rays, share
     """The variant's cost ladder on the frame's rays (`harness.trace.costs.measure`, `run.frames`
     rounds): cost_<term>_s per step (they sum to cost_clipped_s), cost_full_s, the same trace's
     median over the rounds, and cost_unaccounted, the share of it beyond the ladder's sum."""
-    from harness.trace.costs import measure
+    from harness.trace.costs import measure, metric
 
     split = measure(ctx.device, scene.mesh, grid, options, rays, ctx.config.run.frames, shared)
     name = scene.name
-    out = [row(EXPERIMENT, name, variant, f"cost_{t.replace(' ', '_')}_s", s, "s") for t, s in split.terms().items()]
+    out = [row(EXPERIMENT, name, variant, metric(t), s, "s") for t, s in split.terms().items()]
     return [
         *out,
         row(EXPERIMENT, name, variant, "cost_clipped_s", split.clipped, "s"),

@@ -27,7 +27,7 @@ def _top(d, s, v):
 
 def cost_table(ctx: Ctx) -> str:
     """The cost ladder's split of each variant that has one (render.costs): ns per ray per step."""
-    from harness.trace.costs import TERMS
+    from harness.trace.costs import TERMS, metric
 
     d = ctx.data
     rows = []
@@ -38,7 +38,7 @@ def cost_table(ctx: Ctx) -> str:
             rays = d.med("render", s, v, "rays")
             if not rays:
                 continue
-            ns = [d.med("render", s, v, f"cost_{t.replace(' ', '_')}_s") for t in TERMS]
+            ns = [d.med("render", s, v, metric(t)) for t in TERMS]
             rows.append(
                 [
                     esc(paper.label(s)),

@@ -206,11 +206,7 @@ def _costs(ctx, scene, grid, options) -> dict:
     size = ctx.config.render.size
     rays, _ = camera_rays(scene.camera, size, size)
     split = costs.measure(ctx.device, scene.mesh, grid, options, rays, ctx.config.run.frames)
-    return {
-        **{t: s / split.rays * 1e9 for t, s in split.terms().items()},
-        "full": split.full / split.rays * 1e9,
-        "unaccounted": split.unaccounted,
-    }
+    return {**split.ns_per_ray(), "unaccounted": split.unaccounted}
 
 
 def print_tables(rows: list[dict], peer_rows: list[dict], device) -> None:

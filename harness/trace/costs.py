@@ -32,6 +32,11 @@ LEVELS = (1, 2, 3, 4)
 TERMS = ("tests", "triangle loads", "entry reads", "cell lookups", "walk")
 
 
+def metric(term: str) -> str:
+    """The render experiment's row of a term (`render.costs`): cost_<term>_s."""
+    return f"cost_{term.replace(' ', '_')}_s"
+
+
 def clipped(rays, hits):
     """The rays with tmax at their hit distance (misses unchanged): the same walk, ending where
     the full trace's hit was found."""
@@ -59,6 +64,10 @@ class Split:
         """Seconds of each step (`TERMS`), summing to the clipped trace."""
         t = [self.clipped, *(self.levels[k] for k in LEVELS)]
         return {**{name: t[i] - t[i + 1] for i, name in enumerate(TERMS[:-1])}, "walk": t[-1]}
+
+    def ns_per_ray(self) -> dict[str, float]:
+        """Each term's and the full trace's ("full") nanoseconds per ray."""
+        return {k: x / self.rays * 1e9 for k, x in {**self.terms(), "full": self.full}.items()}
 
     @property
     def unaccounted(self) -> float:
@@ -186,9 +195,9 @@ def costs_command(args) -> int:
                 grids[(layout, rho)] = (build_grid(device, scene.mesh, layout, rho=rho).grid, {})
             grid, shared = grids[(layout, rho)]
             s = measure(device, scene.mesh, grid, options, rays, args.rounds, shared)
-            ns = {k: x / s.rays * 1e9 for k, x in s.terms().items()}
+            ns = s.ns_per_ray()
             unit = s.per_unit_ns()
-            full_ns = s.full / s.rays * 1e9
+            full_ns = ns["full"]
             print(
                 f"{name:13s} {v:30s} {rho:4g} {full_ns:7.1f} {s.clipped / s.rays * 1e9:7.1f} "
                 + " ".join(f"{ns[t]:7.1f}" for t in TERMS)
