@@ -331,16 +331,12 @@ def check_figure5(where: str, f5: Figure5Section, asked: bool) -> None:
 
 
 def check_scale(where: str, section: ScaleSection, asked: bool) -> None:
-    """The scale sweep's names and sizes (harness.experiments.scale.check_section); asked for, it
-    needs sizes."""
-    from harness.experiments.scale import check_section
-
+    """The scale sweep asked for (the [experiments] switch, or `--only scale`) needs sizes."""
     if asked and not section.triangles:
         raise GridbenchError(
             f"{where}: scale.triangles = [] gives the scale experiment no sizes; "
             "list triangle counts, or set experiments.scale = false"
         )
-    check_section(where, section)
 
 
 def load_config(path: str | Path) -> Config:
@@ -397,6 +393,9 @@ def load_config(path: str | Path) -> Config:
     _check_scene(where, "figure5.scene", f5.scene, path.parent)
     check_figure5(where, f5, experiments.figure5)
     check_scale(where, scale, experiments.scale)
+    from harness.experiments.scale import check_section
+
+    check_section(where, scale)  # its names and sizes, asked for or not
     if not RUN_NAME.fullmatch(run.name):
         raise GridbenchError(
             f"{where}: run.name = {run.name!r} must be a plain folder name (letters, digits, "

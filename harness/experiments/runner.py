@@ -159,9 +159,9 @@ def run_config(
 
     check_figure5(cfg.path, cfg.figure5, "figure5" in measurements)  # --only figure5 too
     check_scale(cfg.path, cfg.scale, "scale" in measurements)
-    per_scene = [a for a in artefacts if a not in SCENELESS]
-    if not cfg.scenes and per_scene:
-        raise GridbenchError(f"{cfg.path}: lists no [[scenes]], which {', '.join(per_scene)} measure; add one")
+    need_scenes = [a for a in artefacts if a not in SCENELESS]
+    if not cfg.scenes and need_scenes:
+        raise GridbenchError(f"{cfg.path}: lists no [[scenes]], which {', '.join(need_scenes)} measure; add one")
     absent = absent_parts(measurements)  # before the work: in require mode an absent part fails now
     from harness.outputs import check_folder
 
