@@ -137,3 +137,16 @@ def assert_sampled_points_listed(mesh: Mesh, geom, lists, what: str, seed: int =
     for t in range(len(tris)):
         for c in np.unique(cells[t]):
             assert t in lists.of_cell(int(c)), (what, t, int(c))
+
+
+@pytest.fixture(params=["native", "avx2"])
+def embree_isa(request, monkeypatch):
+    """A test twice: at Embree's native ISA and with the peer capped at AVX2 (GRIDBENCH_EMBREE_ISA),
+    as an AVX2 CPU runs it; the value is the case's name."""
+    from harness.trace.peer import ISA_ENV
+
+    if request.param == "native":
+        monkeypatch.delenv(ISA_ENV, raising=False)
+    else:
+        monkeypatch.setenv(ISA_ENV, request.param)
+    return request.param

@@ -23,15 +23,7 @@ from harness.trace.peer import (
 )
 from harness.trace.rays import Rays, camera_rays
 
-
-@pytest.fixture(autouse=True, params=["native", "avx2"])
-def embree_isa(request, monkeypatch):
-    """Every test of this module twice: at Embree's native ISA and capped at AVX2."""
-    if request.param == "native":
-        monkeypatch.delenv(ISA_ENV, raising=False)
-    else:
-        monkeypatch.setenv(ISA_ENV, request.param)
-    return request.param
+pytestmark = pytest.mark.usefixtures("embree_isa")  # each test at the native ISA and capped at AVX2
 
 
 @pytest.fixture(scope="module")
