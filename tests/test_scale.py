@@ -104,7 +104,10 @@ def test_the_scale_config_lists_no_scenes_and_loads():
     cfg = load_config("configs/scale.toml")
     assert cfg.experiments.enabled() == ("scale",) and not cfg.scenes
     assert cfg.scale.triangles[0] == 1_000_000 and "compressed" in cfg.scale.variants
-    assert scale.structures(cfg)[-2:] == ["embree-medium", "embree-medium-compact"]
+    from harness.trace.peer import PeerMode
+
+    builds = [scale.embree_structure(PeerMode.parse(m)) for m in cfg.scale.embree_modes]
+    assert builds == ["embree-medium", "embree-medium-compact"]  # Embree's default and compact BVHs
 
 
 def test_the_budget_is_solved_on_the_line_through_the_two_largest_sizes():

@@ -246,11 +246,3 @@ def check_section(where: str, section) -> None:
                 f"and this machine has {limits.memory_bytes() / 2**30:.1f} GiB; the most it fits here is "
                 f"{limits.step_max_triangles(step):,} triangles"
             )
-
-
-def structures(cfg) -> list[str]:
-    """The lines of the scale figure, in the config's order: each traced variant, each Embree build."""
-    from harness.trace.peer import measured_modes
-
-    builds = [embree_structure(m) for m in measured_modes(cfg.scale.embree_modes)]
-    return [*cfg.scale.variants, *dict.fromkeys(builds)]
