@@ -39,8 +39,9 @@ INTERSECTIONS: tuple[str, ...] = get_args(Intersection)
 Traversal = Literal["dda", "robust", "slices"]
 TRAVERSALS: tuple[str, ...] = get_args(Traversal)
 # the slice walk's cull of a cell's triangles: their bounds against the slice's box (loads each
-# triangle), or boxed references (8 B per reference: the id and its bounds in the cell, a copy of L)
-SliceCull = Literal["bounds", "boxes"]
+# triangle), or boxed references (8 B per reference: the id and its bounds in the cell, a copy of L),
+# or binned references (2 B per reference beside L, plain or run lists: coarser bins of those bounds)
+SliceCull = Literal["bounds", "boxes", "bins"]
 SLICE_CULLS: tuple[str, ...] = get_args(SliceCull)
 
 # how the tracer stores the triangles (kernels/trace_grid.h tr_corners): 3 float4 per triangle in id
@@ -67,6 +68,8 @@ WALKS: dict[str, tuple[Traversal, int, SliceCull]] = {
     "slices+boxes": ("slices", 8, "boxes"),
     "slices16": ("slices", 16, "bounds"),
     "slices16+boxes": ("slices", 16, "boxes"),
+    "slices+bins": ("slices", 8, "bins"),
+    "slices16+bins": ("slices", 16, "bins"),
 }
 
 
@@ -83,10 +86,10 @@ class TraceOptions:
     `packet` is the rays per work-item: 1 or 8 on the DDA walks (8: float8 lanes, hits bit for bit
     the one-ray kernel's), 8 or 16 on the slice walk; None leaves it to the device (`on_device`).
     `skip` > 0 is empty-space skipping over blocks of skip^3 cells (dda or slices); `cull` "boxes"
-    is the slice walk's cull by boxed references; `triangles` the triangles' form on the device
+    is the slice walk's cull by boxed references, "bins" by binned ones; `triangles` the triangles' form on the device
     (`TRIANGLE_FORMS`: every walk and test reads the same corner values from either); `lists` the
     reference lists' form (`LIST_FORMS`: runs on the compressed and rank grids, every walk and test
-    but the boxes cull; the same ids, so the same hits and counters)."""
+    but the boxes cull, whose entries replace plain L; the same ids, so the same hits and counters)."""
 
     intersect: Intersection = "mt"
     traversal: Traversal = "dda"
@@ -116,7 +119,7 @@ class TraceOptions:
             )
         if self.lists == "runs" and self.cull == "boxes":
             raise GridbenchError(
-                "lists 'runs': the boxes cull holds one boxed entry per id of plain lists; use cull bounds"
+                "lists 'runs': the boxes cull holds one boxed entry per id of plain lists; use cull bounds or bins"
             )
         if self.skip and self.traversal == "robust":
             raise GridbenchError(f"skip {self.skip}: empty-space skipping needs traversal dda or slices, not robust")
@@ -159,6 +162,8 @@ class TraceOptions:
             d["TR_SKIP"] = self.skip.bit_length() - 1
         if self.cull == "boxes":
             d["TR_REFBOX"] = True
+        if self.cull == "bins":
+            d["TR_REFBINS"] = True
         if self.triangles == "indexed":
             d["TR_INDEXED"] = True
         if self.lists == "runs":

@@ -29,10 +29,10 @@
  * order of L. Against the DDA walk t can differ in the last bits (another base point), and so can
  * the triangle id where two triangles share an edge.
  *
- * With TR_REFBOX (cull "boxes") the cull reads, instead of each candidate's triangle, its boxed
- * reference rb (kernel ref_boxes, trace.cl): the triangle id and the bins (tr_bin4, 16 per cell and
- * axis) of the triangle's bounds clipped to the cell, in one 8-byte entry per reference of L.
- * The candidate is kept when its bins overlap those of the slice's box in that cell; bins are
+ * With TR_REFBOX (cull "boxes") or TR_REFBINS (cull "bins") the cull reads, instead of each
+ * candidate's triangle, its boxed reference (ref_boxes.h): the bins of the triangle's bounds
+ * clipped to the cell, 16 per axis in an 8-byte entry that replaces L's (boxes), or 5 per axis in
+ * 2 bytes beside L, plain or run lists (bins). The candidate is kept when its bins overlap those of the slice's box in that cell; bins are
  * monotonic in position, so a hit point inside both boxes has its bin inside both bin ranges,
  * and the box's 1/64-cell widening covers the rounding between the two kernels. The cull then
  * streams through contiguous entries and loads only the triangles it keeps, prefetched as they
@@ -51,6 +51,7 @@
 #include "dda.h"
 #include "intersect_lanes.h"
 #include "lanes.h"
+#include "ref_boxes.h"
 #include "skip.h"
 #include "slice_packet.h"
 #include "trace_grid.h"
@@ -83,7 +84,8 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
     const float loK = f.loK, csK = f.csK, ivK = f.ivK, loU = f.loU, csU = f.csU, ivU = f.ivU;
     const float loV = f.loV, csV = f.csV, ivV = f.ivV;
     const TRF oK = f.oK, oU = f.oU, oV = f.oV, dK = f.dK, dU = f.dU, dV = f.dV, idK = f.idK;
-#if defined(TR_REFBOX)
+#if defined(TR_REFBOX) || defined(TR_REFBINS)
+    __global const uint *restrict boxed = tr_boxed_base(rb);
     const float4 glo4 = (float4)(gp[GP_TRACE_LO], gp[GP_TRACE_LO + 1], gp[GP_TRACE_LO + 2], 0.0f);
     const float4 giv4 = (float4)(gp[GP_TRACE_INV], gp[GP_TRACE_INV + 1], gp[GP_TRACE_INV + 2], 0.0f);
 #endif
@@ -133,39 +135,30 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
             p.Rbest = TR_R(p.Tbest) - TR_R(p.Tb);
             p.Found = 0;
             p.live = TR_AS_U(p.Act) & 1u;
-#if defined(TR_REFBOX)
+#if defined(TR_REFBOX) || defined(TR_REFBINS)
             uint keep[TR_KEEP], nk = 0, last = 0;
-            __global const uint2 *restrict rb2 = (__global const uint2 *)rb;
             const int nu = u1 - u0 + 1, nc = nu * (v1 - v0 + 1);
             for (int c0 = 0; c0 < nc; c0 += TR_RECT) {
                 /* The cells' ranges first, with their boxed references prefetched. */
                 float4 cxyz[TR_RECT];
-                uint clb[TR_RECT], cle[TR_RECT];
+                uint ck[TR_RECT], clb[TR_RECT], cle[TR_RECT];
                 const int ni = nc - c0 < TR_RECT ? nc - c0 : TR_RECT;
                 for (int i = 0; i < ni; i++) {
                     int u = u0 + (c0 + i) % nu, v = v0 + (c0 + i) / nu;
                     int3 c = tr_xyz(K, k, u, v);
-                    tr_cell_range(g0, g1, g2, c.x, c.y, c.z, mx, my, &clb[i], &cle[i]);
+                    tr_boxed_range(g0, g1, g2, rb, c.x, c.y, c.z, mx, my, &ck[i], &clb[i], &cle[i]);
                     cxyz[i] = (float4)((float)c.x, (float)c.y, (float)c.z, 0.0f);
-#if TR_ABLATE < 3
-                    TR_PREFETCH(rb2 + clb[i]);
-#endif
+                    tr_boxed_prefetch(L, boxed, ck[i], clb[i]);
                 }
                 for (int i = 0; i < ni; i++) {
                     const uint lb = clb[i], le = cle[i];
                     p.Cells += p.live;
                     p.Entries += p.live * (le - lb);
-                    const uchar4 qlo = convert_uchar4(tr_bin4(bLo, glo4, giv4, cxyz[i])) & (uchar4)(15, 15, 15, 0);
-                    const uchar4 qhi = convert_uchar4(tr_bin4(bHi, glo4, giv4, cxyz[i])) | (uchar4)(0, 0, 0, 15);
+                    const uint2 query = tr_boxed_query(bLo, bHi, glo4, giv4, cxyz[i]);
+                    uint lk = ck[i], lj = 0;
                     for (uint kk = lb; kk < le; kk++) {
-#if TR_ABLATE >= 3
-                        uint2 r = (uint2)(kk, 0u);
-#else
-                        uint2 r = rb2[kk];
-#endif
-                        uint tri = r.x;
-                        char4 in = (as_uchar4(r.y & 0x0F0F0F0Fu) <= qhi) & (as_uchar4((r.y >> 4) & 0x0F0F0F0Fu) >= qlo);
-                        bool kp = as_int(in) == -1;
+                        bool kp;
+                        uint tri = tr_boxed_next(L, boxed, kk, &lk, &lj, query, &kp);
                         last = kp ? tri : last;
                         tr_prefetch_triangle(tris, last);
                         keep[nk] = tri;

@@ -5,7 +5,7 @@
  *                  slices.h (TRAVERSAL_SLICES, TR_PACKET=8 or 16) | walk_two_level.h (LAYOUT_TWO_LEVEL,
  *                  packet 1) | packet_two_level.h (LAYOUT_TWO_LEVEL with TR_PACKET=8, dda or robust) |
  *                  slices_two_level.h (LAYOUT_TWO_LEVEL with TRAVERSAL_SLICES, TR_PACKET=8 or 16)
- *   block_bits     skip.h (TR_SKIP)          ref_boxes     ref_boxes.h (TR_REFBOX)
+ *   block_bits     skip.h (TR_SKIP)          ref_boxes, ref_bins   ref_boxes.h (TR_REFBOX, TR_REFBINS)
  *   trace_occlusion, make_shadow_rays, make_ao_rays   shading.h (EFFECT_* as declared)
  *   shade_diffuse  shade.h (every program)
  * Below them: dda.h (a ray's entry and step), intersect.h and intersect_lanes.h (the tests),
@@ -48,6 +48,6 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
 }
 #endif
 
-#if defined(TR_REFBOX)
+#if defined(TR_REFBOX) || defined(TR_REFBINS)
 #include "ref_boxes.h"
 #endif

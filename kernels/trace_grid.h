@@ -100,12 +100,31 @@ inline void tr_tri_bounds(__global const float *restrict tris, uint tri, float4 
  * .xyz): from the same (p - lo) * inv as tr_cell, clamped to the cell's first and last bin.
  * Monotonic in p, so a point inside a box has its bin between the bins of the box's corners. */
 #define TR_BINS 16
-inline int4 tr_bin4(float4 p, float4 lo, float4 inv, float4 c) {
-    float4 f = ((p - lo) * inv - c) * (float)TR_BINS;
+inline int4 tr_bins4(float4 p, float4 lo, float4 inv, float4 c, float bins) {
+    float4 f = ((p - lo) * inv - c) * bins;
     f = f > 0.0f ? f : 0.0f;
-    f = f < (float)(TR_BINS - 1) ? f : (float)(TR_BINS - 1);
+    f = f < bins - 1.0f ? f : bins - 1.0f;
     return convert_int4(f);
 }
+inline int4 tr_bin4(float4 p, float4 lo, float4 inv, float4 c) { return tr_bins4(p, lo, inv, c, (float)TR_BINS); }
+
+/* The list head of cell (x, y, z) on the layouts whose lists are one array of starts g2 (compressed
+ * H, rank C): the cell's index into g2, or TR_NO_HEAD where its domain bit is clear. */
+#define TR_NO_HEAD 0xFFFFFFFFu
+#if defined(LAYOUT_COMPRESSED) || defined(LAYOUT_RANK)
+inline uint tr_cell_head(__global const uint *restrict g0, __global const uint *restrict g1, int x, int y, int z,
+                         int mx, int my) {
+    uint row = (uint)y + (uint)my * (uint)z;
+    uint c = (uint)x + (uint)mx * row;
+    if (!(g0[c >> 5] & (1u << (c & 31u))))
+        return TR_NO_HEAD;
+#if defined(LAYOUT_COMPRESSED)
+    return g1[row] + (uint)x;
+#else
+    return rank_index(g0, g1, c);
+#endif
+}
+#endif
 
 /* The triangle range [*b, *e) of cell (x, y, z); the layouts differ only here.
  * g0, g1, g2: compressed D, O, H; uncompressed cells (M x 2); compact cells (M + 1); rank D, R, C. */
@@ -118,20 +137,12 @@ inline void tr_cell_range(__global const uint *restrict g0, __global const uint 
     (void)c;
     *b = 0;
     *e = 0;
-#elif defined(LAYOUT_COMPRESSED)
-    if (g0[c >> 5] & (1u << (c & 31u))) {
-        uint s = g1[row] + (uint)x;
-        *b = g2[s];
-        *e = g2[s + 1];
-    } else {
-        *b = 0;
-        *e = 0;
-    }
-#elif defined(LAYOUT_RANK)
-    if (g0[c >> 5] & (1u << (c & 31u))) {
-        uint k = rank_index(g0, g1, c);
-        *b = g2[k];
-        *e = g2[k + 1];
+#elif defined(LAYOUT_COMPRESSED) || defined(LAYOUT_RANK)
+    (void)c;
+    uint h = tr_cell_head(g0, g1, x, y, z, mx, my);
+    if (h != TR_NO_HEAD) {
+        *b = g2[h];
+        *e = g2[h + 1];
     } else {
         *b = 0;
         *e = 0;

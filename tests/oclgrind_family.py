@@ -100,18 +100,20 @@ class Trace:
 
 
 def _trace_family(name: str) -> Trace:
-    """'trace:WALK:TEST[:packetP][:skipS][:boxes][:indexed][:LAYOUT][:SCENE][:shadows][:ao][:hard]'."""
+    """'trace:WALK:TEST[:packetP][:skipS][:boxes|:bins][:indexed][:runs][:LAYOUT][:SCENE][:shadows][:ao][:hard]'."""
     parts = name.split(":")[1:]
     walk, test, rest = parts[0], parts[1], parts[2:]
     packet, skip, cull, layout, scene, effects, hard = None, 0, "bounds", "compressed", "soup", ["diffuse"], False
-    triangles = "flat"
+    triangles, lists = "flat", "plain"
     for p in rest:
         if p.startswith("packet"):
             packet = int(p[6:])
         elif p.startswith("skip"):
             skip = int(p[4:])
-        elif p == "boxes":
-            cull = "boxes"
+        elif p in ("boxes", "bins"):
+            cull = p
+        elif p == "runs":
+            lists = p
         elif p in ("shadows", "ao"):
             effects.append("ao:2" if p == "ao" else p)
         elif p == "hard":
@@ -122,7 +124,7 @@ def _trace_family(name: str) -> Trace:
             layout = p
         else:
             scene = p
-    return Trace(TraceOptions(test, walk, packet, skip, cull, triangles), scene, layout, tuple(effects), hard)
+    return Trace(TraceOptions(test, walk, packet, skip, cull, triangles, lists), scene, layout, tuple(effects), hard)
 
 
 def _scene(name: str):
@@ -188,8 +190,9 @@ def check_trace(oclgrind: Device, pocl: Device, fam: Trace) -> None:
 
 
 class OclgrindDevice(Device):
-    """The Oclgrind device with every buffer written from the host: zeroed ones as zeros, the
-    others as POISON. The simulator's uninitialised-value check misses device-side writes here
+    """The Oclgrind device with every buffer written from the host when it is made: zeroed ones as
+    zeros, uploads in chunks as their whole contents, the others as POISON. The simulator's
+    uninitialised-value check misses device-side writes here
     (clEnqueueFillBuffer, which `Device.zeros` uses, and the scan's partial sums after earlier
     launches in the context: reported unwritten though the build is right with them poisoned), so
     it is left to check private and local memory; a read of a global word nothing wrote reads
@@ -202,6 +205,17 @@ class OclgrindDevice(Device):
 
     def zeros(self, n: int, dtype=np.uint32):
         return super().buffer(np.zeros(max(n, 1), dtype))
+
+    def buffer_from_chunks(self, nbytes: int, chunks, flags=cl.mem_flags.READ_WRITE):
+        """The chunks assembled on the host and the buffer made from them: the simulator counts a
+        buffer's contents at its creation as written, but reads words that clEnqueueWriteBuffer
+        wrote afterwards as uninitialised (the chunked uploads of the triangles and grid arrays)."""
+        a = np.full(-(-max(int(nbytes), 4) // 4), POISON, np.uint32)
+        raw = a.view(np.uint8)
+        for offset, chunk in chunks:
+            b = np.ascontiguousarray(chunk).view(np.uint8).reshape(-1)
+            raw[int(offset) : int(offset) + len(b)] = b
+        return super().buffer(a, flags)
 
 
 HSUM16 = """#include "lanes.h"

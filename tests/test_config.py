@@ -101,7 +101,7 @@ def test_triangle_forms_name_their_variants():
     from harness.experiments.render_variants import variants
 
     cfg = load_config(config_path("large"))
-    todo = variants(cfg.render)
+    todo = [t for t in variants(cfg.render) if t[2].lists == "plain"]
     flat = [(v, o) for v, _, o in todo if o.triangles == "flat"]
     indexed = [(v, o) for v, _, o in todo if o.triangles == "indexed"]
     assert [f"{v}+indexed" for v, _ in flat] == [v for v, _ in indexed]

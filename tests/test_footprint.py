@@ -29,6 +29,7 @@ def grids(mesh):
         ("compressed", TraceOptions()),
         ("uncompressed", TraceOptions()),
         ("rank", TraceOptions("mt", "slices", 8, skip=4, cull="boxes")),
+        ("rank", TraceOptions("mt", "slices", 8, skip=4, cull="bins", lists="runs")),
     ],
 )
 def test_footprint_is_the_bound_buffers(device, layout, options):
@@ -50,7 +51,12 @@ def test_footprint_is_the_bound_buffers(device, layout, options):
     rows = {r["metric"]: r["value"] for r in footprint_rows("s", layout, fp, mesh.n_triangles)}
     assert rows["bytes_device_total"] == sum(b.get_info(cl.mem_info.SIZE) for b in bound)
     assert rows["bytes_device_per_triangle"] == rows["bytes_device_total"] / mesh.n_triangles
-    assert rows["bytes_device_L"] == grid.L.nbytes
+    if options.lists == "plain":
+        assert rows["bytes_device_L"] == grid.L.nbytes
     if options.cull == "boxes":  # the boxed copy of L: 8 B a reference
         assert rows["bytes_device_ref_boxes"] == 8 * len(grid.L)
-    assert np.isclose(rows["bytes_device_triangles_flat"], 48 * mesh.n_triangles)
+    if options.cull == "bins":  # a header word, the plain starts (run lists), 2 B a reference
+        assert rows["bytes_device_ref_boxes"] == 4 * (1 + len(grid.C)) + 2 * len(grid.L)
+    form = options.triangles
+    per_triangle = 48 if form == "flat" else 12 + 12 * len(mesh.vertices) / mesh.n_triangles
+    assert np.isclose(rows[f"bytes_device_triangles_{form}"], per_triangle * mesh.n_triangles, atol=4)

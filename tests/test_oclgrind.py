@@ -95,6 +95,10 @@ FAMILIES = [
     "trace:robust:watertight:indexed",
     "trace:slices:mt64:packet16:boxes:indexed",
     "trace:slices:mt:two_level:indexed",
+    # the binned references on plain and run lists (their positions read through the plain starts)
+    "trace:slices:mt:bins:skip4",
+    "trace:slices:watertight:packet16:bins:indexed:runs:rank",
+    "trace:slices:mt:bins:runs:cell_plane_triangles:hard",
     # hard rays (axis-parallel, on cell planes, along box faces, NaN, inf, zero) and hard scenes
     "trace:dda:watertight:hard",
     "trace:robust:mt:hard",

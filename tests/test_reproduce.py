@@ -96,17 +96,15 @@ def test_smoke_run_has_every_artefact(smoke_run):
         skip = df[(df.experiment == "render") & (df.variant == variant)]
         assert {"trace_s", "block_bits_s", "bytes_block_bits", "agreement"} <= set(skip.metric), variant
         assert set(skip.scene) == scenes, variant
-    boxes = df[(df.experiment == "render") & (df.variant == "rank+slices8+skip4+boxes")]
-    assert {"trace_s", "ref_boxes_s", "bytes_ref_boxes", "agreement"} <= set(boxes.metric) and set(
-        boxes.scene
-    ) == scenes
+    bins = df[(df.experiment == "render") & (df.variant == "rank+slices8+skip4+bins")]
+    assert {"trace_s", "ref_boxes_s", "bytes_ref_boxes", "agreement"} <= set(bins.metric) and set(bins.scene) == scenes
     refs = (
         df[(df.experiment == "build") & (df.variant == "compressed") & (df.metric == "references")]
         .groupby("scene")
         .value.max()
     )
-    rb = boxes[boxes.metric == "bytes_ref_boxes"].groupby("scene").value.max()
-    assert (rb == 8 * refs.loc[rb.index]).all() and len(rb) == len(scenes)
+    rb = bins[bins.metric == "bytes_ref_boxes"].groupby("scene").value.max()
+    assert (rb == 4 + 2 * refs.loc[rb.index]).all() and len(rb) == len(scenes)  # a header word, 2 B a reference
     # The two-level grid (opt-in, smoke.toml's render.layouts) is built, timed and traced beside the others.
     assert {"two_level+slices8", "two_level+slices16"} <= set(df[df.experiment == "render"].variant)
     two = df[df.variant == "two_level"]

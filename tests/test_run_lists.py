@@ -156,12 +156,13 @@ def test_runs_equal_plain_lists_on_every_walk_and_test(device, request, intersec
     "options",
     [
         TraceOptions(skip=4, triangles="indexed"),
+        TraceOptions("mt", "slices", 8, skip=4, cull="bins"),  # the binned references' word flags
         pytest.param(TraceOptions("watertight", "slices", 8, skip=4), marks=pytest.mark.slow),
         pytest.param(TraceOptions(skip=2, packet=1), marks=pytest.mark.slow),
     ],
 )
 def test_runs_equal_plain_lists_with_skipping(device, request, options):
-    slow = options.traversal == "slices" or options.packet == 1
+    slow = (options.traversal == "slices" and options.cull != "bins") or options.packet == 1
     for mesh, rays in request.getfixturevalue("all_cases" if slow else "cases"):
         for layout, grid in grids(mesh).items():
             if slow or layout == "compressed":  # make test: one layout, both in make test-all
@@ -184,8 +185,9 @@ def test_runs_shading_equals_plain(device):
 
 
 def test_runs_are_refused_where_no_walk_reads_them(device):
-    with pytest.raises(GridbenchError, match="boxes cull"):
+    with pytest.raises(GridbenchError, match=r"boxes cull .* use cull bounds or bins"):
         TraceOptions(traversal="slices", packet=8, cull="boxes", lists="runs")
+    assert TraceOptions(traversal="slices", packet=8, cull="bins", lists="runs").defines(False)["TR_REFBINS"]
     with pytest.raises(GridbenchError, match="list form"):
         TraceOptions(lists="deltas")
     mesh = random_soup(1, 100)

@@ -234,6 +234,7 @@ def slices_grids(mesh):
         (0, 4, 8, "boxes", "all"),
         (0, 4, 16, "bounds", "compressed"),
         (1, 0, 16, "boxes", "compressed"),
+        (2, 4, 8, "bins", "compressed"),
         pytest.param(1, 4, 8, "bounds", "all", marks=pytest.mark.slow),
         pytest.param(1, 0, 16, "bounds", "all", marks=pytest.mark.slow),
         pytest.param(0, 0, 8, "bounds", "all", marks=pytest.mark.slow),
@@ -310,7 +311,7 @@ def test_slices_by_hand(device):
     0-6), 8 for the misses; the triangle is tested once, in slice 6, against all 8 (in slice 7 its
     bounds miss the slice's box; its boxed reference is cell 6's only). With blocks of 2 cells the
     layers 0-5 are skipped: 1 and 2 cells. A -x packet from x = 9 looks up cells 7 and 6 for the
-    hits, all 8 (or, skipping, 7 and 6) for the misses. Both culls count alike."""
+    hits, all 8 (or, skipping, 7 and 6) for the misses. Every cull counts alike."""
     v = np.array([[6.5, -0.1, -0.1], [6.5, 1.1, 0.45], [6.5, 0.45, 1.1]], np.float32)
     mesh = Mesh.checked("one", v, [[0, 1, 2]])
     geom = GridGeometry(np.zeros(3, np.float32), np.array([8, 1, 1], np.float32), (8, 1, 1))
@@ -320,7 +321,7 @@ def test_slices_by_hand(device):
     d = np.array([[s, 0, 0] for s in (1.0, -1.0) for _ in yz], np.float32)
     rays = Rays.checked(o, d)
     hit = [0] * 4 + [-1] * 4
-    for packet, cull in ((8, "bounds"), (8, "boxes"), (16, "bounds")):  # 16: rays both ways, the one-ray walk
+    for packet, cull in ((8, "bounds"), (8, "boxes"), (8, "bins"), (16, "bounds")):  # 16: both ways, one-ray walk
         plain = GridTracer(device, mesh, grid, TraceOptions(traversal="slices", packet=packet, cull=cull)).trace(rays)
         skip = GridTracer(device, mesh, grid, TraceOptions(traversal="slices", packet=packet, skip=2, cull=cull)).trace(
             rays
@@ -369,7 +370,8 @@ def test_slices_choices_are_checked():
     assert TraceOptions(traversal="slices", packet=8, cull="boxes").defines(False)["TR_REFBOX"]
     with pytest.raises(GridbenchError, match="cull 'boxes' is the slice walk's: use traversal slices, not 'dda'"):
         TraceOptions(cull="boxes")
-    with pytest.raises(GridbenchError, match="unknown cull 'tight'; choose one of bounds, boxes"):
+    assert TraceOptions(traversal="slices", packet=8, cull="bins").defines(False)["TR_REFBINS"]
+    with pytest.raises(GridbenchError, match="unknown cull 'tight'; choose one of bounds, boxes, bins"):
         TraceOptions(traversal="slices", packet=8, cull="tight")
 
 
@@ -389,6 +391,67 @@ def numpy_ref_boxes(grid, mesh):
         return np.clip(f, 0, 15).astype(np.int64)
 
     return bins(tv.min(axis=1)), bins(tv.max(axis=1))
+
+
+def numpy_ref_bins(geom, cell, ids, mesh):
+    """The 16-bit masks of kernel ref_bins for references at cells `cell` (flat indices) with
+    triangles `ids`: per axis the bins, of 5 per cell, that the triangle's bounds clipped to the
+    cell cover (x bits 0-4, y 5-9, z 10-14), from the same float32 arithmetic as tr_bins4."""
+    mx, my, _ = geom.res
+    c = np.stack([cell % mx, (cell // mx) % my, cell // (mx * my)], axis=1).astype(np.float32)
+    tv = mesh.triangle_vertices()[ids.astype(np.int64)]
+    inv = geom.inv_cell_size.astype(np.float32)
+
+    def bins(p):
+        return np.clip(((p.astype(np.float32) - geom.lo) * inv - c) * np.float32(5), 0, 4).astype(np.int64)
+
+    lo, hi = bins(tv.min(axis=1)), bins(tv.max(axis=1))
+    masks = ((2 << hi) - 1) & ~((1 << lo) - 1)
+    return masks[:, 0] | (masks[:, 1] << 5) | (masks[:, 2] << 10)
+
+
+def rank_cells(grid):
+    """The cell of each position of a rank grid's L (its lists in the order of the non-empty cells)."""
+    full = np.flatnonzero(np.unpackbits(grid.D.view(np.uint8), bitorder="little"))
+    return full[np.searchsorted(grid.C, np.arange(len(grid.L)), side="right") - 1]
+
+
+def _bins_agree(got, want):
+    """Masks equal but for a bin edge rounded the other way (PoCL may contract to fma), each axis's
+    field one non-empty run of bins."""
+    assert got.shape == want.shape and (got == want).mean() >= 0.999
+    for a in range(3):
+        f = (got >> (5 * a)) & 31
+        assert (f != 0).all() and ((f + (f & -f)) & f == 0).all()
+
+
+def test_ref_bins_match_numpy(device):
+    """Kernel ref_bins: after the header word the mask of each reference of L, at its position (plain
+    lists), or with run lists, after the plain list starts, in the sorted order the runs expand to,
+    bit 15 set where a run word begins."""
+    from harness.grids.runs import run_lists
+
+    mesh = clustered_soup(5)
+    rank = build_rank(grid_geometry(mesh.vertices, mesh.n_triangles), mesh.triangle_vertices())
+    n, heads, cells = len(rank.L), len(rank.C), rank_cells(rank)
+    want = numpy_ref_bins(rank.geometry, cells, rank.L, mesh)
+    assert (want != 0x7FFF).mean() > 0.5  # clipped, not all whole cells
+    tr = GridTracer(device, mesh, rank, TraceOptions(traversal="slices", skip=4, cull="bins"))  # the render's
+    rb = device.read(tr.rb, 1 + (n + 1) // 2, np.uint32)
+    assert rb[0] == 1 and tr.ref_boxes_bytes == 4 + 2 * n and tr.ref_boxes_seconds > 0
+    _bins_agree(rb[1:].view(np.uint16)[:n].astype(np.int64), want)
+    tr = GridTracer(device, mesh, rank, TraceOptions(traversal="slices", skip=4, cull="bins", lists="runs"))
+    rb = device.read(tr.rb, 1 + heads + (n + 1) // 2, np.uint32)
+    assert rb[0] == 1 + heads and np.array_equal(rb[1 : 1 + heads], rank.C)
+    assert tr.ref_boxes_bytes == 4 * (1 + heads) + 2 * n
+    runs = run_lists(rank.C, rank.L, 20)
+    ids = np.concatenate(runs.lists())  # the sorted lists, as the runs expand
+    got = rb[1 + heads :].view(np.uint16)[:n].astype(np.int64)
+    _bins_agree(got & 0x7FFF, numpy_ref_bins(rank.geometry, cells, ids, mesh))
+    length = (runs.words >> np.uint32(20)).astype(np.int64) + 1  # each word's ids
+    starts = np.zeros(n, bool)
+    starts[np.concatenate([[0], np.cumsum(length)[:-1]])] = True
+    assert np.array_equal(got >> 15 == 1, starts) and starts.sum() == len(runs.words) < n
 
 
 def test_ref_boxes_match_numpy(device):

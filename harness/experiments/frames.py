@@ -69,9 +69,9 @@ def read_later(cfg) -> set[str]:
 
 def loaded_triangles(hits, options: TraceOptions) -> np.ndarray:
     """Triangles each ray's walk read from memory: the DDA walks and the slice walk's bounds cull
-    read the triangle of every entry (to test it, or to bound it), the boxed cull only those it
-    keeps, which are the tested ones (kernels/hit_record.h has what the counters count)."""
-    boxed = options.traversal == "slices" and options.cull == "boxes"
+    read the triangle of every entry (to test it, or to bound it), the boxed and binned culls only
+    those they keep, which are the tested ones (kernels/hit_record.h has what the counters count)."""
+    boxed = options.traversal == "slices" and options.cull in ("boxes", "bins")
     return hits.tests if boxed else hits.entries
 
 
@@ -140,7 +140,7 @@ def _frames(
         ]
     if options.lists == "runs":
         out += [row(EXPERIMENT, name, variant, f"{stage}_s", s, "s") for stage, s in r.tracer.run_lists_seconds.items()]
-    if options.cull == "boxes":
+    if options.cull in ("boxes", "bins"):
         out += [
             row(EXPERIMENT, name, variant, "ref_boxes_s", r.tracer.ref_boxes_seconds, "s"),
             row(EXPERIMENT, name, variant, "bytes_ref_boxes", r.tracer.ref_boxes_bytes, "B"),

@@ -4,7 +4,7 @@ the scale sweep, the cost ladder, the warm-up and the benchmark.
 A variant is a layout's grid traced one way: the layout's name alone is the paper's walk (the
 device's packet); beyond the paper the compressed and rank grids (`SKIP_LAYOUTS`) are also traced
 with empty-space skipping (`<layout>+skip<b>`) and by the slice walk
-(`<layout>+slices<p>[+skip<b>][+boxes]`), each in every triangle form (`+indexed`) and, where it
+(`<layout>+slices<p>[+skip<b>][+boxes|+bins]`), each in every triangle form (`+indexed`) and, where it
 reads them, every list form (`+runs`).
 """
 
@@ -26,8 +26,9 @@ def skip_variant(layout: str, block: int) -> str:
 
 def slices_variant(layout: str, block: int, packet: int, cull: str = "bounds") -> str:
     """The render variant of a layout's grid traced by the slice walk in packets of `packet` rays
-    (skipping block^3 cells if block > 0; culling by boxed references if `cull` is "boxes")."""
-    return f"{layout}+slices{packet}" + (f"+skip{block}" if block else "") + ("+boxes" if cull == "boxes" else "")
+    (skipping block^3 cells if block > 0; culling by boxed or binned references if `cull` is "boxes"
+    or "bins")."""
+    return f"{layout}+slices{packet}" + (f"+skip{block}" if block else "") + ("" if cull == "bounds" else f"+{cull}")
 
 
 def triangles_variant(variant: str, form: str) -> str:

@@ -51,6 +51,8 @@ WALK_MARKERS = {
     "slices+boxes": "v",
     "slices16": "<",
     "slices16+boxes": ">",
+    "slices+bins": "p",
+    "slices16+bins": "h",
     "robust(embree)": "P",
     "fast(embree)": "X",
 }

@@ -9,9 +9,9 @@ Three questions, each answered from the build and render rows of the same run:
   same rays (Embree from C++, harness.trace.peer).
 And two about tracing: what empty-space skipping (render variants <layout>+skipB, the same
 grid plus one bit per block of B^3 cells) buys over the paper's cell-by-cell walk, and what the
-slice walk (<layout>+slicesP[+skipB][+boxes]: P = 8 or 16 coherent rays per packet walk the grid
-slice by slice and share every cell lookup and triangle load; +boxes culls by boxed references)
-buys over both.
+slice walk (<layout>+slicesP[+skipB][+boxes|+bins]: P = 8 or 16 coherent rays per packet walk the
+grid slice by slice and share every cell lookup and triangle load; +boxes culls by boxed references,
++bins by binned ones) buys over both.
 """
 
 from __future__ import annotations
@@ -139,14 +139,15 @@ def _skip_variants(d, s, layout: str) -> list[str]:
 
 
 def _slices_key(v: str, layout: str):
-    """(rays per packet, block edge, cull) of a slice-walk variant <layout>+slices<P>[+skip<B>][+boxes],
-    else None."""
-    name = v.removesuffix("+boxes")
+    """(rays per packet, block edge, cull) of a slice-walk variant
+    <layout>+slices<P>[+skip<B>][+boxes|+bins], else None."""
+    cull = next((c for c in ("boxes", "bins") if v.endswith(f"+{c}")), "bounds")
+    name = v.removesuffix(f"+{cull}")
     head, _, block = name.partition("+skip")
     packet = head.removeprefix(f"{layout}+slices")
     if head == packet or not packet.isdigit() or not (block or "0").isdigit():
         return None
-    return int(packet), int(block or 0), "boxes" if name != v else "bounds"
+    return int(packet), int(block or 0), cull
 
 
 def _slices_variants(d, s, layout: str) -> list[str]:
@@ -289,7 +290,9 @@ def slices_table(ctx: Ctx) -> str | None:
         "every triangle of the cells their segments cross against all of them at once (a triangle whose "
         "bounds miss the slice's box around the segments is skipped; cull bounds loads each triangle for "
         "this, cull boxes reads its boxed reference instead: the triangle id and its bounds in the cell, "
-        "16 steps per cell and axis, 8 B per reference, built once like the block bits). A ray's counts are "
+        "16 steps per cell and axis, 8 B per reference, built once like the block bits; cull bins reads a "
+        "binned reference beside the list: the same bounds in 5 steps per cell and axis, 2 B per reference). "
+        "A ray's counts are "
         "the lookups and tests done while it was "
         "live, each shared by the packet's live rays (cells: often more than the one-ray walk's; tests: "
         "fewer where the bounds cull removes more than the packet adds). Hits agree with Embree (agreement table). "

@@ -65,7 +65,8 @@ def register(subparsers) -> None:
         nargs="*",
         default=list(SLICE_CULLS),
         choices=SLICE_CULLS,
-        help="the slice walk's cull: triangle bounds, or boxed references (8 B per reference)",
+        help="the slice walk's cull: triangle bounds, boxed references (8 B per reference, in place of L) "
+        "or binned references (2 B per reference beside L, plain or run lists)",
     )
     p.add_argument(
         "--triangles",

@@ -53,8 +53,8 @@ def _common(p) -> None:
         "--cull",
         choices=SLICE_CULLS,
         default=None,
-        help="the slice walk's cull of a cell's triangles: bounds (default; loads each triangle) or "
-        "boxes (boxed references, 8 B per reference of L)",
+        help="the slice walk's cull of a cell's triangles: bounds (default; loads each triangle), "
+        "boxes (boxed references, 8 B per reference of L) or bins (binned references, 2 B per reference)",
     )
 
 

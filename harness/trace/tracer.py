@@ -194,6 +194,7 @@ class GridTracer:
         self.gp = once("gp", lambda: device.buffer(tracer_grid_params(geom)))
         self.g = once("g", lambda: tuple(word_buffer(device, a) for a in layout.device_arrays(grid)))
         self.L = once("L", lambda: word_buffer(device, grid.L))
+        plain = self.g  # the plain lists' arrays, over which the binned references are made
         self.run_lists_seconds: dict[str, float] = {}
         if runs:  # the walks read word starts and run words in place of the list starts and L
             arg = layout.list_starts_arg
@@ -214,6 +215,9 @@ class GridTracer:
             self.mb = once("mb0", lambda: device.buffer(np.zeros(1, np.uint32)))
         if self.options.cull == "boxes":
             self.rb, self.ref_boxes_seconds, self.ref_boxes_bytes = once("rb", self._ref_boxes)
+        elif self.options.cull == "bins":
+            key = "rbins_runs" if runs else "rbins"
+            self.rb, self.ref_boxes_seconds, self.ref_boxes_bytes = once(key, lambda: self._ref_bins(plain))
         else:
             self.rb = once("rb0", lambda: device.buffer(np.zeros(2, np.uint32)))
 
@@ -268,6 +272,23 @@ class GridTracer:
             rb,
         )
         return rb, times.seconds()["ref_boxes"], 8 * len(self.grid.L)
+
+    def _ref_bins(self, plain):
+        """The binned references of the slice walk's cull "bins" (kernel ref_bins, kernels/ref_boxes.h,
+        which writes all of them: a header word, with run lists the plain list starts, then 2 B per
+        reference), their device time and size. With run lists the masks follow the ids in the
+        order the run words expand to. `plain`: the plain grid's arrays on the device."""
+        n, times = len(self.grid.L), StageTimes()
+        boff, words = 1, plain[-1]  # plain lists: no starts to copy, no word starts (a bound dummy)
+        if self.options.lists == "runs":
+            arg = layout_of(self.grid).list_starts_arg
+            assert arg is not None  # the tracer refuses run lists elsewhere
+            boff, words = 1 + len(layout_of(self.grid).device_arrays(self.grid)[arg]), self.g[arg]
+        rb = self.device.buffer(4 * boff + 2 * max(n, 1))
+        rows = self.res[1] * self.res[2]
+        args = (self.gp, *(np.int32(m) for m in self.res), *plain, self.L, words, self.tris, rb, np.uint32(boff))
+        self.device.launch(times, "ref_bins", self.kernel("ref_bins"), max(rows, boff - 1), self.local_size, *args)
+        return rb, times.seconds()["ref_bins"], 4 * boff + 2 * n
 
     def device_buffers(self) -> dict[str, cl.Buffer]:
         """Every buffer this tracer holds on the device to trace, by component (whether or not
