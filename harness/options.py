@@ -86,10 +86,11 @@ class TraceOptions:
     `packet` is the rays per work-item: 1 or 8 on the DDA walks (8: float8 lanes, hits bit for bit
     the one-ray kernel's), 8 or 16 on the slice walk; None leaves it to the device (`on_device`).
     `skip` > 0 is empty-space skipping over blocks of skip^3 cells (dda or slices); `cull` "boxes"
-    is the slice walk's cull by boxed references, "bins" by binned ones; `triangles` the triangles' form on the device
-    (`TRIANGLE_FORMS`: every walk and test reads the same corner values from either); `lists` the
-    reference lists' form (`LIST_FORMS`: runs on the compressed and rank grids, every walk and test
-    but the boxes cull, whose entries replace plain L; the same ids, so the same hits and counters)."""
+    is the slice walk's cull by boxed references, "bins" by binned ones; `triangles` the triangles'
+    form on the device (`TRIANGLE_FORMS`: every walk and test reads the same corner values from
+    either); `lists` the reference lists' form (`LIST_FORMS`: runs on the compressed and rank
+    grids, every walk and test but the boxes cull, whose entries replace plain L; the same ids, so
+    the same hits and counters)."""
 
     intersect: Intersection = "mt"
     traversal: Traversal = "dda"
