@@ -438,4 +438,8 @@ def test_memory_speed_front_and_device_columns(report):
     assert "60.0 B" in other and "compact" in other and "40.0 B" in other and "80.0 B" in other
     glance = text[text.index("At a glance") :][:3000]
     assert "60.0 B" in glance and "80.0 B" in glance
-    assert "Pareto front" in text[text.index("Memory against speed") :]
+    section = text[text.index("Memory against speed") :]
+    assert "Pareto front" in section
+    # each scene says which of ours holds it in the least memory, and at what speed against the rest
+    assert "Least memory of ours: compact, 40.0 B per triangle" in section and "Embree's smallest, 16c" in section
+    assert "x its memory at" in section

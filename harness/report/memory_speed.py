@@ -57,6 +57,29 @@ def pareto(pts: list[Point]) -> list[Point]:
     return sorted((p for p in pts if not beaten(p)), key=lambda p: p.bytes_per_triangle)
 
 
+def least_memory(pts: list[Point]) -> str:
+    """The scene's answer in words: which of ours holds it in the least memory, what that costs in
+    speed against our fastest, and how it stands against Embree's smallest (from the points'
+    median rates, not paired frames)."""
+    ours = [p for p in pts if not p.embree]
+    small = min(ours, key=lambda p: (p.bytes_per_triangle, -p.mrays_per_s))
+    fast = max(ours, key=lambda p: p.mrays_per_s)
+    out = (
+        f"Least memory of ours: {esc(small.variant)}, {num(small.bytes_per_triangle, 3, 'B')} per triangle at "
+        f"{num(small.mrays_per_s, 3, 'M/s')}, {num(small.mrays_per_s / fast.mrays_per_s, 2)}x the speed of our "
+        f"fastest ({esc(fast.variant)}, {num(fast.bytes_per_triangle, 3, 'B')})."
+    )
+    theirs = [p for p in pts if p.embree]
+    if theirs:
+        e = min(theirs, key=lambda p: (p.bytes_per_triangle, -p.mrays_per_s))
+        out += (
+            f" Embree's smallest, {esc(e.variant.removeprefix('embree-'))}: {num(e.bytes_per_triangle, 3, 'B')} at "
+            f"{num(e.mrays_per_s, 3, 'M/s')}; ours holds {num(small.bytes_per_triangle / e.bytes_per_triangle, 2)}x "
+            f"its memory at {num(small.mrays_per_s / e.mrays_per_s, 2)}x its speed."
+        )
+    return out
+
+
 def memory_speed(ctx: Ctx) -> str | None:
     d = ctx.data
     body = []
@@ -93,6 +116,7 @@ def memory_speed(ctx: Ctx) -> str | None:
         ]
         body += [
             f"<h3>{esc(paper.label(s))}</h3>",
+            f"<p>{least_memory(pts)}</p>",
             figure(
                 png, f"device memory against speed, {s}", "Device bytes per triangle against primary rays per second."
             ),
