@@ -441,5 +441,22 @@ def test_memory_speed_front_and_device_columns(report):
     section = text[text.index("Memory against speed") :]
     assert "Pareto front" in section
     # each scene says which of ours holds it in the least memory, and at what speed against the rest
-    assert "Least memory of ours: compact, 40.0 B per triangle" in section and "Embree's smallest, 16c" in section
-    assert "x its memory at" in section
+    assert "Least memory of ours (the fastest within 5.0 % of the least, 40.0 B): compact, 40.0 B" in section
+    assert "Embree's smallest, 16c" in section and "x its memory at" in section
+    from harness.report.memory_speed import least_memory
+
+    near = least_memory([Point("small", 20.0, 1.0), Point("near", 20.9, 4.0), Point("far", 60.0, 8.0)])
+    assert near.startswith("Least memory of ours (the fastest within 5.0 % of the least, 20.0 B): near, 20.9 B")
+    assert "0.50x the speed of our fastest (far, 60.0 B)" in near and "Embree" not in near
+
+
+def test_skip_table_takes_the_paper_forms_only():
+    """The skipping table compares <layout>+skip<B> with the paper's walk in the same triangle and
+    list forms: a run that also traced +indexed or +runs forms (configs/large.toml) still reports."""
+    from harness.report.variants import _skip_variants
+
+    class Rows:
+        def variants(self, *_):
+            return ["rank", "rank+skip8", "rank+skip8+indexed", "rank+skip2", "rank+skip8+runs", "compressed+skip4"]
+
+    assert _skip_variants(Rows(), "lucy", "rank") == ["rank+skip2", "rank+skip8"]

@@ -18,6 +18,7 @@ from harness.report.sections import Ctx
 from harness.trace.peer import is_peer_variant
 
 PAPER_WALK = "compressed"  # the render variant of the paper's grid and walk
+NEAR = 1.05  # `least_memory` takes the fastest of ours within this factor of the least memory
 
 
 @dataclass(frozen=True)
@@ -58,16 +59,20 @@ def pareto(pts: list[Point]) -> list[Point]:
 
 
 def least_memory(pts: list[Point]) -> str:
-    """The scene's answer in words: which of ours holds it in the least memory, what that costs in
-    speed against our fastest, and how it stands against Embree's smallest (from the points'
-    median rates, not paired frames)."""
+    """The scene's answer in words: which of ours holds it in the least memory (the fastest within
+    NEAR of the least), what that costs in speed against our fastest, and how it stands against
+    Embree's smallest (from the points' median rates, not paired frames)."""
     ours = [p for p in pts if not p.embree]
-    small = min(ours, key=lambda p: (p.bytes_per_triangle, -p.mrays_per_s))
+    least = min(p.bytes_per_triangle for p in ours)
+    # the fastest within NEAR of the least memory: a few words of block bits more than the smallest
+    # variant buy a walk several times faster, and the reader asks for that point
+    small = max((p for p in ours if p.bytes_per_triangle <= NEAR * least), key=lambda p: p.mrays_per_s)
     fast = max(ours, key=lambda p: p.mrays_per_s)
     out = (
-        f"Least memory of ours: {esc(small.variant)}, {num(small.bytes_per_triangle, 3, 'B')} per triangle at "
-        f"{num(small.mrays_per_s, 3, 'M/s')}, {num(small.mrays_per_s / fast.mrays_per_s, 2)}x the speed of our "
-        f"fastest ({esc(fast.variant)}, {num(fast.bytes_per_triangle, 3, 'B')})."
+        f"Least memory of ours (the fastest within {num(100 * (NEAR - 1), 2)} % of the least, "
+        f"{num(least, 3, 'B')}): {esc(small.variant)}, {num(small.bytes_per_triangle, 3, 'B')} per triangle "
+        f"at {num(small.mrays_per_s, 3, 'M/s')}, {num(small.mrays_per_s / fast.mrays_per_s, 2)}x the speed of "
+        f"our fastest ({esc(fast.variant)}, {num(fast.bytes_per_triangle, 3, 'B')})."
     )
     theirs = [p for p in pts if p.embree]
     if theirs:

@@ -132,10 +132,10 @@ def variants(ctx: Ctx) -> str | None:
 
 
 def _skip_variants(d, s, layout: str) -> list[str]:
-    return sorted(
-        (v for v in d.variants("render", s, "trace_s") if v.startswith(f"{layout}+skip")),
-        key=lambda v: int(v.removeprefix(f"{layout}+skip")),
-    )
+    """The layout's <layout>+skip<B> variants, by B: the paper's triangle and list forms only (a
+    +indexed or +runs form is a point of the memory-speed section, not of this comparison)."""
+    blocks = {v: v.removeprefix(f"{layout}+skip") for v in d.variants("render", s, "trace_s")}
+    return sorted((v for v, b in blocks.items() if v != b and b.isdigit()), key=lambda v: int(blocks[v]))
 
 
 def _slices_key(v: str, layout: str):
