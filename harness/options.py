@@ -43,6 +43,7 @@ TRAVERSALS: tuple[str, ...] = get_args(Traversal)
 # or binned references (2 B per reference beside L, plain or run lists: coarser bins of those bounds)
 SliceCull = Literal["bounds", "boxes", "bins"]
 SLICE_CULLS: tuple[str, ...] = get_args(SliceCull)
+BOXED_CULLS = ("boxes", "bins")  # the culls that read a reference's bins instead of its triangle
 
 # how the tracer stores the triangles (kernels/trace_grid.h tr_corners): 3 float4 per triangle in id
 # order (the default), or the mesh's own index and vertex arrays (TR_INDEXED, the paper's scene memory)

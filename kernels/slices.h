@@ -32,8 +32,8 @@
  * With TR_REFBOX (cull "boxes") or TR_REFBINS (cull "bins") the cull reads, instead of each
  * candidate's triangle, its boxed reference (ref_boxes.h): the bins of the triangle's bounds
  * clipped to the cell, 16 per axis in an 8-byte entry that replaces L's (boxes), or 5 per axis in
- * 2 bytes beside L, plain or run lists (bins). The candidate is kept when its bins overlap those of the slice's box in that cell; bins are
- * monotonic in position, so a hit point inside both boxes has its bin inside both bin ranges,
+ * 2 bytes beside L, plain or run lists (bins). The candidate is kept when its bins overlap those
+ * of the slice's box in that cell; bins are monotonic in position, so a hit point inside both boxes has its bin inside both bin ranges,
  * and the box's 1/64-cell widening covers the rounding between the two kernels. The cull then
  * streams through contiguous entries and loads only the triangles it keeps, prefetched as they
  * are kept (each cell's entries are prefetched when its range is looked up): on the big scans

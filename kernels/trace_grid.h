@@ -131,14 +131,13 @@ inline uint tr_cell_head(__global const uint *restrict g0, __global const uint *
 inline void tr_cell_range(__global const uint *restrict g0, __global const uint *restrict g1,
                           __global const uint *restrict g2, int x, int y, int z, int mx, int my,
                           uint *b, uint *e) {
-    uint row = (uint)y + (uint)my * (uint)z;
-    uint c = (uint)x + (uint)mx * row;
+    uint c = (uint)x + (uint)mx * ((uint)y + (uint)my * (uint)z);
 #if TR_ABLATE >= 4
     (void)c;
     *b = 0;
     *e = 0;
 #elif defined(LAYOUT_COMPRESSED) || defined(LAYOUT_RANK)
-    (void)c;
+    (void)c; /* the head lookup finds the cell itself */
     uint h = tr_cell_head(g0, g1, x, y, z, mx, my);
     if (h != TR_NO_HEAD) {
         *b = g2[h];

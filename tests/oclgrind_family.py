@@ -23,7 +23,7 @@ import pyopencl as cl
 from harness.cl import BASE_OPTIONS, KERNELS, PLATFORM_OPTIONS, Device
 from harness.grids.build import build_grid
 from harness.grids.layouts import layout_of
-from harness.options import TraceOptions
+from harness.options import BOXED_CULLS, TraceOptions
 from harness.scenes import load_scene
 from harness.scenes.camera import framing_camera
 from harness.scenes.mesh import Mesh
@@ -110,7 +110,7 @@ def _trace_family(name: str) -> Trace:
             packet = int(p[6:])
         elif p.startswith("skip"):
             skip = int(p[4:])
-        elif p in ("boxes", "bins"):
+        elif p in BOXED_CULLS:
             cull = p
         elif p == "runs":
             lists = p

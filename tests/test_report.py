@@ -445,7 +445,7 @@ def test_memory_speed_front_and_device_columns(report):
     assert "Embree's smallest, 16c" in section and "x its memory at" in section
     from harness.report.memory_speed import least_memory
 
-    near = least_memory([Point("small", 20.0, 1.0), Point("near", 20.9, 4.0), Point("far", 60.0, 8.0)])
+    near = least_memory([Point("small", 20.0, 1.0), Point("near", 20.9, 4.0), Point("far", 60.0, 8.0)], None)
     assert near.startswith("Least memory of ours (the fastest within 5.0 % of the least, 20.0 B): near, 20.9 B")
     assert "0.50x the speed of our fastest (far, 60.0 B)" in near and "Embree" not in near
 

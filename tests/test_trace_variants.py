@@ -375,37 +375,32 @@ def test_slices_choices_are_checked():
         TraceOptions(traversal="slices", packet=8, cull="tight")
 
 
-def numpy_ref_boxes(grid, mesh):
-    """Per reference of a compact grid's L: its cell's bins (16 per axis) of the triangle's bounds
-    clipped to the cell, from the same float32 (p - lo) * inv as the kernel's tr_bin4."""
-    g = grid.geometry
-    j = np.arange(len(grid.L))
-    cell = np.searchsorted(grid.cells, j, side="right") - 1
-    mx, my, _ = g.res
-    c = np.stack([cell % mx, (cell // mx) % my, cell // (mx * my)], axis=1).astype(np.float32)
-    tv = mesh.triangle_vertices()[grid.L.astype(np.int64)]
-    inv = g.inv_cell_size.astype(np.float32)
-
-    def bins(p):
-        f = ((p.astype(np.float32) - g.lo) * inv - c) * np.float32(16)
-        return np.clip(f, 0, 15).astype(np.int64)
-
-    return bins(tv.min(axis=1)), bins(tv.max(axis=1))
-
-
-def numpy_ref_bins(geom, cell, ids, mesh):
-    """The 16-bit masks of kernel ref_bins for references at cells `cell` (flat indices) with
-    triangles `ids`: per axis the bins, of 5 per cell, that the triangle's bounds clipped to the
-    cell cover (x bits 0-4, y 5-9, z 10-14), from the same float32 arithmetic as tr_bins4."""
+def numpy_clipped_bins(geom, cell, ids, mesh, n: int):
+    """(lower, upper) bins, of n per cell and axis, of triangles `ids`' bounds clipped to cells
+    `cell` (flat indices), from the same float32 (p - lo) * inv as the kernels' tr_bins4."""
     mx, my, _ = geom.res
     c = np.stack([cell % mx, (cell // mx) % my, cell // (mx * my)], axis=1).astype(np.float32)
     tv = mesh.triangle_vertices()[ids.astype(np.int64)]
     inv = geom.inv_cell_size.astype(np.float32)
 
     def bins(p):
-        return np.clip(((p.astype(np.float32) - geom.lo) * inv - c) * np.float32(5), 0, 4).astype(np.int64)
+        return np.clip(((p.astype(np.float32) - geom.lo) * inv - c) * np.float32(n), 0, n - 1).astype(np.int64)
 
-    lo, hi = bins(tv.min(axis=1)), bins(tv.max(axis=1))
+    return bins(tv.min(axis=1)), bins(tv.max(axis=1))
+
+
+def numpy_ref_boxes(grid, mesh):
+    """Per reference of a compact grid's L: its cell's bins (16 per axis) of the triangle's bounds
+    clipped to the cell, as kernel ref_boxes's tr_bin4."""
+    cell = np.searchsorted(grid.cells, np.arange(len(grid.L)), side="right") - 1
+    return numpy_clipped_bins(grid.geometry, cell, grid.L, mesh, 16)
+
+
+def numpy_ref_bins(geom, cell, ids, mesh):
+    """The 16-bit masks of kernel ref_bins for references at cells `cell` (flat indices) with
+    triangles `ids`: per axis the bins, of 5 per cell, that the triangle's bounds clipped to the
+    cell cover (x bits 0-4, y 5-9, z 10-14)."""
+    lo, hi = numpy_clipped_bins(geom, cell, ids, mesh, 5)
     masks = ((2 << hi) - 1) & ~((1 << lo) - 1)
     return masks[:, 0] | (masks[:, 1] << 5) | (masks[:, 2] << 10)
 

@@ -32,7 +32,7 @@ from harness.cl import StageTimes
 from harness.experiments.render_variants import variants
 from harness.host_memory import phase, release_free_memory
 from harness.optional import uses
-from harness.options import TraceOptions
+from harness.options import BOXED_CULLS, TraceOptions
 from harness.results import row
 from harness.trace.peer import SEARCHED_PACKETS, PeerMode, device_config
 
@@ -71,7 +71,7 @@ def loaded_triangles(hits, options: TraceOptions) -> np.ndarray:
     """Triangles each ray's walk read from memory: the DDA walks and the slice walk's bounds cull
     read the triangle of every entry (to test it, or to bound it), the boxed and binned culls only
     those they keep, which are the tested ones (kernels/hit_record.h has what the counters count)."""
-    boxed = options.traversal == "slices" and options.cull in ("boxes", "bins")
+    boxed = options.traversal == "slices" and options.cull in BOXED_CULLS
     return hits.tests if boxed else hits.entries
 
 
@@ -140,7 +140,7 @@ def _frames(
         ]
     if options.lists == "runs":
         out += [row(EXPERIMENT, name, variant, f"{stage}_s", s, "s") for stage, s in r.tracer.run_lists_seconds.items()]
-    if options.cull in ("boxes", "bins"):
+    if options.cull in BOXED_CULLS:
         out += [
             row(EXPERIMENT, name, variant, "ref_boxes_s", r.tracer.ref_boxes_seconds, "s"),
             row(EXPERIMENT, name, variant, "bytes_ref_boxes", r.tracer.ref_boxes_bytes, "B"),

@@ -58,10 +58,11 @@ def pareto(pts: list[Point]) -> list[Point]:
     return sorted((p for p in pts if not beaten(p)), key=lambda p: p.bytes_per_triangle)
 
 
-def least_memory(pts: list[Point]) -> str:
+def least_memory(pts: list[Point], smallest_embree: str | None) -> str:
     """The scene's answer in words: which of ours holds it in the least memory (the fastest within
     NEAR of the least), what that costs in speed against our fastest, and how it stands against
-    Embree's smallest (from the points' median rates, not paired frames)."""
+    Embree's smallest mode (`smallest_embree`, data.smallest_peer; from the points' median rates,
+    not paired frames)."""
     ours = [p for p in pts if not p.embree]
     least = min(p.bytes_per_triangle for p in ours)
     # the fastest within NEAR of the least memory: a few words of block bits more than the smallest
@@ -74,9 +75,8 @@ def least_memory(pts: list[Point]) -> str:
         f"at {num(small.mrays_per_s, 3, 'M/s')}, {num(small.mrays_per_s / fast.mrays_per_s, 2)}x the speed of "
         f"our fastest ({esc(fast.variant)}, {num(fast.bytes_per_triangle, 3, 'B')})."
     )
-    theirs = [p for p in pts if p.embree]
-    if theirs:
-        e = min(theirs, key=lambda p: (p.bytes_per_triangle, -p.mrays_per_s))
+    e = next((p for p in pts if p.variant == smallest_embree), None)
+    if e is not None:
         out += (
             f" Embree's smallest, {esc(e.variant.removeprefix('embree-'))}: {num(e.bytes_per_triangle, 3, 'B')} at "
             f"{num(e.mrays_per_s, 3, 'M/s')}; ours holds {num(small.bytes_per_triangle / e.bytes_per_triangle, 2)}x "
@@ -121,7 +121,7 @@ def memory_speed(ctx: Ctx) -> str | None:
         ]
         body += [
             f"<h3>{esc(paper.label(s))}</h3>",
-            f"<p>{least_memory(pts)}</p>",
+            f"<p>{least_memory(pts, small)}</p>",
             figure(
                 png, f"device memory against speed, {s}", "Device bytes per triangle against primary rays per second."
             ),

@@ -16,6 +16,7 @@ grid slice by slice and share every cell lookup and triangle load; +boxes culls 
 
 from __future__ import annotations
 
+from harness.options import BOXED_CULLS
 from harness.report import paper
 from harness.report.data import div_or_none, fastest_peer, sum_or_none
 from harness.report.html import count, esc, mbytes, ms, num, ratio, section, table
@@ -141,7 +142,7 @@ def _skip_variants(d, s, layout: str) -> list[str]:
 def _slices_key(v: str, layout: str):
     """(rays per packet, block edge, cull) of a slice-walk variant
     <layout>+slices<P>[+skip<B>][+boxes|+bins], else None."""
-    cull = next((c for c in ("boxes", "bins") if v.endswith(f"+{c}")), "bounds")
+    cull = next((c for c in BOXED_CULLS if v.endswith(f"+{c}")), "bounds")
     name = v.removesuffix(f"+{cull}")
     head, _, block = name.partition("+skip")
     packet = head.removeprefix(f"{layout}+slices")
