@@ -45,6 +45,10 @@ def _register_venv_icds() -> None:
 
 _register_venv_icds()
 
+from harness import pocl_cpu  # noqa: E402
+
+pocl_cpu.initialise_pocl()  # before anything asks for platforms, too
+
 import numpy as np  # noqa: E402
 import pyopencl as cl  # noqa: E402
 
@@ -446,9 +450,14 @@ class Device:
             try:
                 with warnings.catch_warnings():
                     warnings.simplefilter("ignore", cl.CompilerWarning)
-                    self._programs[key] = Kernels(cl.Program(self.context, source).build(options=opts))
+                    program = cl.Program(self.context, source)
+                    build = lambda: program.build(options=opts)  # noqa: E731
+                    self._programs[key] = Kernels(pocl_cpu.as_known_cpu(build) if self.alias == "pocl" else build())
             except cl.RuntimeError as exc:
-                raise GridbenchError(f"OpenCL build of kernels/{filename} failed with {opts}:\n{exc}") from None
+                hint = pocl_cpu.unknown_cpu_hint(str(exc))
+                raise GridbenchError(
+                    f"OpenCL build of kernels/{filename} failed with {opts}:\n{exc}" + (f"\n{hint}" if hint else "")
+                ) from None
         return self._programs[key]
 
     def launch(

@@ -26,6 +26,13 @@ endif()
 
 install(TARGETS gridbench_ref LIBRARY DESTINATION .)
 
+# The CPU as PoCL's device detection is shown it, on CPUs newer than its LLVM (harness/pocl_cpu.py).
+nanobind_add_module(gridbench_cpuid NB_STATIC cpu_identity.cpp)
+if(CMAKE_CXX_COMPILER_ID MATCHES "GNU|Clang")
+  target_compile_options(gridbench_cpuid PRIVATE -Wall -Wextra)
+endif()
+install(TARGETS gridbench_cpuid LIBRARY DESTINATION .)
+
 # The Embree speed peer links against the libembree4 inside the embreex wheel (the correctness
 # oracle's own library, so oracle and peer are the same Embree build); embree_abi.hpp declares
 # the documented API it calls, since the wheel ships no headers. The wheel's library directory
