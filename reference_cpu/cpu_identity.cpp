@@ -8,7 +8,8 @@
 // the family as 25 and no AVX-512, so that PoCL compiles for znver3 (AVX2, a subset of what the
 // CPU implements) with its AVX2 kernel library. It is on only while PoCL initialises its devices
 // and while it builds a program (when it picks the kernel library); every other SIGSEGV goes to
-// the handler that was there before.
+// the handler that was there before. Each start puts the handler back in front of any installed
+// since (another runtime's crash handler), since a CPUID fault it saw first would end the process.
 #include <nanobind/nanobind.h>
 
 #if defined(__linux__) && defined(__x86_64__)
@@ -26,8 +27,8 @@ namespace {
 constexpr int ARCH_GET_CPUID = 0x1011;
 constexpr int ARCH_SET_CPUID = 0x1012;
 
-struct sigaction previous;
-bool installed = false;
+struct sigaction previous;            // the handler ours was installed over
+std::atomic<bool> stepped_aside{false};  // a SIGSEGV other than CPUID's went to `previous`
 std::atomic<unsigned> shown_family{0};  // the family to report while `showing` is non-zero
 std::atomic<int> showing{0};            // threads between begin and end
 
@@ -79,28 +80,44 @@ void on_segv(int sig, siginfo_t *info, void *context) {
     r[REG_RIP] += 2;
     return;
   }
-  if (previous.sa_flags & SA_SIGINFO) {
-    previous.sa_sigaction(sig, info, context);
-  } else if (previous.sa_handler != SIG_DFL && previous.sa_handler != SIG_IGN) {
-    previous.sa_handler(sig);
+  // Any other SIGSEGV: step aside for the handler ours was installed over. A fault re-executes
+  // under it on return; a sent signal (si_code <= 0) is sent again, pending until then. A
+  // handler that puts back what it saw (LLVM's) may hand the fault back: then the default ends it.
+  if (stepped_aside.exchange(true)) {
+    struct sigaction fallback;
+    std::memset(&fallback, 0, sizeof fallback);
+    fallback.sa_handler = SIG_DFL;
+    sigaction(SIGSEGV, &fallback, nullptr);
   } else {
-    sigaction(SIGSEGV, &previous, nullptr);  // returning re-executes the fault under the default
+    sigaction(SIGSEGV, &previous, nullptr);
   }
+  if (info->si_code <= 0) raise(sig);
+}
+
+bool ours_is_installed() {
+  struct sigaction current;
+  return sigaction(SIGSEGV, nullptr, &current) == 0 && (current.sa_flags & SA_SIGINFO) &&
+         current.sa_sigaction == on_segv;
+}
+
+// Puts the handler in front, over whatever is there now: another runtime loaded later (Intel's
+// OpenCL runtime's LLVM installs its crash handler when it initialises) may have put its own in
+// front of ours, and a CPUID it saw fault would be a crash to it.
+bool install() {
+  if (ours_is_installed()) return true;
+  struct sigaction sa;
+  std::memset(&sa, 0, sizeof sa);
+  sa.sa_sigaction = on_segv;
+  sa.sa_flags = SA_SIGINFO | SA_ONSTACK;
+  sigemptyset(&sa.sa_mask);
+  return sigaction(SIGSEGV, &sa, &previous) == 0;
 }
 
 // Starts presenting `family` without AVX-512 to this thread's CPUID; false where the kernel
 // offers no CPUID faulting (then nothing is changed). Calls from several threads may overlap.
 bool begin(unsigned family) {
   if (syscall(SYS_arch_prctl, ARCH_GET_CPUID, 0) < 0) return false;
-  if (!installed) {
-    struct sigaction sa;
-    std::memset(&sa, 0, sizeof sa);
-    sa.sa_sigaction = on_segv;
-    sa.sa_flags = SA_SIGINFO | SA_ONSTACK;
-    sigemptyset(&sa.sa_mask);
-    if (sigaction(SIGSEGV, &sa, &previous) != 0) return false;
-    installed = true;
-  }
+  if (!install()) return false;
   shown_family.store(family);
   showing.fetch_add(1);
   if (set_cpuid_allowed(0) != 0) {

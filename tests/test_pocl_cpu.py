@@ -3,6 +3,7 @@ presentation of gridbench_cpuid and, forced on whatever x86 host runs the tests,
 (PoCL initialised in the presentation, the other runtimes outside it, PoCL's builds inside it)."""
 
 import json
+import signal
 import subprocess
 import sys
 from pathlib import Path
@@ -76,6 +77,36 @@ def test_cpuid_is_shown_the_family_without_avx512_only_in_the_window(family):
     assert (gridbench_cpuid.cpuid(1), gridbench_cpuid.cpuid(7, 0)) == (leaf1, leaf7)  # and it ends
 
 
+HANDLERS = """
+import ctypes, faulthandler, sys
+import gridbench_cpuid
+assert gridbench_cpuid.begin(25)
+gridbench_cpuid.end()
+faulthandler.enable()  # a SIGSEGV handler installed over ours, as another runtime's would be
+assert gridbench_cpuid.begin(25)
+eax = gridbench_cpuid.cpuid(1)[0]
+gridbench_cpuid.end()
+print("family", ((eax >> 8) & 0xF) + ((eax >> 20) & 0xFF), flush=True)
+if sys.argv[1] == "crash":
+    ctypes.string_at(0)
+"""
+
+
+def test_a_handler_installed_later_neither_sees_cpuid_faults_nor_misses_crashes():
+    """A SIGSEGV handler installed after ours (Intel's runtime installs its LLVM's) is put behind
+    it at the next start, and a real crash still reaches that handler and ends the process."""
+    present_or_skip(25)
+    gridbench_cpuid.end()
+    runs = {
+        mode: subprocess.run([sys.executable, "-c", HANDLERS, mode], capture_output=True, text=True, timeout=60)
+        for mode in ("cpuid", "crash")
+    }
+    assert runs["cpuid"].returncode == 0 and runs["cpuid"].stdout.split() == ["family", "25"], runs["cpuid"].stderr
+    crash = runs["crash"]
+    assert crash.stdout.split() == ["family", "25"] and crash.returncode == -signal.SIGSEGV, crash.stderr
+    assert "Fatal Python error: Segmentation fault" in crash.stderr  # faulthandler saw the crash
+
+
 PROBE = """
 import json, sys
 import numpy as np
@@ -83,8 +114,16 @@ import gridbench_cpuid
 from harness import pocl_cpu
 eax = gridbench_cpuid.cpuid(1)[0]
 base, ext = (eax >> 8) & 0xF, (eax >> 20) & 0xFF
-if sys.argv[1] == "shown":  # the host's own family, so only AVX-512 is hidden and PoCL still names the CPU
-    pocl_cpu.initialise_pocl(base + ext if base == 15 else base)
+family = base + ext if base == 15 else base
+if sys.argv[1] == "bare":  # the runtimes as a process without the presentation sees them
+    pocl_cpu._initialised = True
+    from harness import cl
+    widths = {cl.alias_of(d.platform): d.native_vector_width_float for _, d in cl.device_list()}
+    print(json.dumps({"shown": pocl_cpu.shown_family(), "widths": widths}))
+    sys.exit()
+# The host's own family where PoCL's LLVM knows it (so only AVX-512 is hidden), else the default's.
+asked = pocl_cpu.LAST_KNOWN_AMD_FAMILY if pocl_cpu.needs_known_cpu(family) else family
+pocl_cpu.initialise_pocl(asked)
 from harness import cl
 from harness.grids.build import build_grid
 from harness.scenes.mesh import Mesh
@@ -95,11 +134,13 @@ rng = np.random.default_rng(3)
 tri = rng.uniform(-1, 1, (500, 1, 3)) + rng.normal(scale=0.1, size=(500, 3, 3))
 mesh = Mesh.checked("soup", tri.reshape(-1, 3), np.arange(1500).reshape(-1, 3))
 rays = Rays.checked(np.tile(np.float32([0, 0, -4]), (4096, 1)), rng.normal(size=(4096, 3)) * [0.3, 0.3, 1] + [0, 0, 2])
+if "intel" in {cl.alias_of(d.platform) for _, d in cl.device_list()}:  # its LLVM's crash handler goes in front
+    cl.Device("intel").program("trace.cl", {"LAYOUT_RANK": True, "TRAVERSAL_DDA": True, "INTERSECT_MT": True})
 dev = cl.Device("pocl")
 hits = GridTracer(dev, mesh, build_grid(dev, mesh, "compressed").grid).trace(rays)
 ref = EmbreeOracle(mesh).trace(rays, threads=1)
 widths = {cl.alias_of(d.platform): d.native_vector_width_float for _, d in cl.device_list()}
-print(json.dumps({"shown": pocl_cpu.shown_family(), "widths": widths,
+print(json.dumps({"shown": pocl_cpu.shown_family(), "asked": asked, "widths": widths,
                   "prim_equal": float(np.mean(hits.prim == ref.prim)), "hits": int((ref.prim >= 0).sum())}))
 """
 
@@ -113,16 +154,17 @@ def run_probe(mode: str) -> dict:
 
 
 def test_pocl_shown_no_avx512_builds_traces_and_leaves_the_other_runtimes_alone():
-    """The path a Zen 5 takes, forced with the host's own family: PoCL initialised in the
+    """The path a Zen 5 takes, forced elsewhere with the host's own family: PoCL initialised in the
     presentation compiles for AVX2 at most (8 float lanes), builds and traces as Embree does,
-    and a runtime the ICD loader initialises after it sees the CPU as in a process without it."""
-    if not gridbench_cpuid.begin(25):
-        pytest.skip("this kernel or CPU offers no CPUID faulting")
+    after Intel's runtime has built a program (it installs its own SIGSEGV handler), and a runtime
+    the ICD loader initialises after it sees the CPU as in a process without it."""
+    present_or_skip(25)
     gridbench_cpuid.end()
-    plain, shown = run_probe("plain"), run_probe("shown")
-    assert plain["shown"] is None and shown["shown"] is not None
+    bare, shown = run_probe("bare"), run_probe("shown")
+    assert bare["shown"] is None
+    assert shown["shown"] == shown["asked"]
     assert shown["widths"]["pocl"] <= 8
     assert {k: v for k, v in shown["widths"].items() if k != "pocl"} == {
-        k: v for k, v in plain["widths"].items() if k != "pocl"
+        k: v for k, v in bare["widths"].items() if k != "pocl"
     }
-    assert shown["hits"] > 100 and shown["prim_equal"] >= 0.999 and plain["prim_equal"] >= 0.999
+    assert shown["hits"] > 100 and shown["prim_equal"] >= 0.999
