@@ -14,6 +14,12 @@
  * Every walk keeps the same rules: cells in t order, triangles tested from the ray's point at the
  * cell entry, the least (t, id) wins, the walk ends only when the best hit lies in the current
  * cell; so hits equal bit for bit wherever a walk claims it (docs/ARCHITECTURE.md, section 3). */
+/* The packets' 16-lane vectors pass between this program's functions: compiled without AVX-512,
+ * clang warns on each that its calling convention differs from AVX-512 code's, which nothing here
+ * calls (a program is one module), and PoCL prints the count of those warnings at each build. */
+#if defined(__clang__)
+#pragma clang diagnostic ignored "-Wpsabi"
+#endif
 #if defined(LAYOUT_TWO_LEVEL) && defined(TRAVERSAL_SLICES)
 #include "shade.h"
 #include "slices_two_level.h" /* the slice walk, no effects, user skipping or boxes */
