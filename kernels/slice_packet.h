@@ -108,6 +108,18 @@ inline __attribute__((always_inline)) void tr_slices_test_kept(tr_slices *p, con
     }
 }
 
+/* tr_slices_test_kept on survivors of a cull that read no corners (the boxed and binned
+ * references): each kept triangle's vertices are requested before any is tested, since an indexed
+ * triangle's corners are two dependent loads (ids, then vertices) and on a large mesh both miss. */
+inline __attribute__((always_inline)) void tr_slices_fetch_and_test_kept(tr_slices *p, const uint *keep, uint nk,
+                                                                         __global const float *restrict tris) {
+#if defined(TR_INDEXED)
+    for (uint j = 0; j < nk; j++)
+        tr_prefetch_corners(tris, keep[j]);
+#endif
+    tr_slices_test_kept(p, keep, nk, tris);
+}
+
 /* The box [*bLo, *bHi] (x, y, z; w: -1 and 1) of a slice [kLo, kHi] along K, widened by ek, around
  * the segments' (u, v) extent ext (tr_rect: u0, u1, v0, v1, already widened); U = K + 1 mod 3. */
 inline void tr_slice_box(int K, int U, float kLo, float kHi, float ek, float4 ext, float4 *bLo, float4 *bHi) {

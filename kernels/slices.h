@@ -164,13 +164,13 @@ __kernel void trace_closest(__global const float *restrict org, __global const f
                         keep[nk] = tri;
                         nk += kp ? 1u : 0u;
                         if (nk == TR_KEEP) {
-                            tr_slices_test_kept(&p, keep, nk, tris);
+                            tr_slices_fetch_and_test_kept(&p, keep, nk, tris);
                             nk = 0;
                         }
                     }
                 }
             }
-            tr_slices_test_kept(&p, keep, nk, tris);
+            tr_slices_fetch_and_test_kept(&p, keep, nk, tris);
 #else
             for (int v = v0; v <= v1; v++)
                 for (int u = u0; u <= u1; u++) {

@@ -71,6 +71,22 @@ inline void tr_prefetch_triangle(__global const float *restrict tris, uint tri) 
 #endif
 }
 
+/* Prefetch the corners of an indexed triangle tri: its ids read (already requested by
+ * tr_prefetch_triangle), then its vertices' lines; nothing for flat triangles. */
+inline void tr_prefetch_corners(__global const float *restrict tris, uint tri) {
+#if TR_ABLATE >= 2
+    (void)tris, (void)tri;
+#elif defined(TR_INDEXED)
+    __global const uint *restrict ix = (__global const uint *)tris + 1 + 3 * (size_t)tri;
+    __global const float *restrict v = tris + ((__global const uint *)tris)[0];
+    TR_PREFETCH(v + 3 * (size_t)ix[0]);
+    TR_PREFETCH(v + 3 * (size_t)ix[1]);
+    TR_PREFETCH(v + 3 * (size_t)ix[2]);
+#else
+    (void)tris, (void)tri;
+#endif
+}
+
 #define GRID_ARGS                                                                               \
     __global const float *restrict gp, int mx, int my, int mz, __global const uint *restrict g0, \
         __global const uint *restrict g1, __global const uint *restrict g2,                      \
