@@ -21,9 +21,16 @@ XEON = "processor\t: 0\nvendor_id\t: GenuineIntel\ncpu family\t: 6\nmodel\t\t: 2
 AVX2, AVX512F = 1 << 5, 1 << 16  # leaf 7 sub-leaf 0, EBX
 
 
-def family_of(eax: int) -> int:
+# The family in CPUID leaf 1's EAX: the base, plus the extended family where the base is 15. One
+# text for the tests here and the probe scripts below, which run in processes of their own.
+FAMILY_OF = """
+def family_of(eax):
     base, extended = (eax >> 8) & 0xF, (eax >> 20) & 0xFF
     return base + extended if base == 15 else base
+"""
+_scope: dict = {}
+exec(FAMILY_OF, _scope)
+family_of = _scope["family_of"]
 
 
 @pytest.mark.parametrize(
@@ -77,7 +84,9 @@ def test_cpuid_is_shown_the_family_without_avx512_only_in_the_window(family):
     assert (gridbench_cpuid.cpuid(1), gridbench_cpuid.cpuid(7, 0)) == (leaf1, leaf7)  # and it ends
 
 
-HANDLERS = """
+HANDLERS = (
+    FAMILY_OF
+    + """
 import ctypes, faulthandler, sys
 import gridbench_cpuid
 assert gridbench_cpuid.begin(25)
@@ -86,10 +95,11 @@ faulthandler.enable()  # a SIGSEGV handler installed over ours, as another runti
 assert gridbench_cpuid.begin(25)
 eax = gridbench_cpuid.cpuid(1)[0]
 gridbench_cpuid.end()
-print("family", ((eax >> 8) & 0xF) + ((eax >> 20) & 0xFF), flush=True)
+print("family", family_of(eax), flush=True)
 if sys.argv[1] == "crash":
     ctypes.string_at(0)
 """
+)
 
 
 def test_a_handler_installed_later_neither_sees_cpuid_faults_nor_misses_crashes():
@@ -107,14 +117,14 @@ def test_a_handler_installed_later_neither_sees_cpuid_faults_nor_misses_crashes(
     assert "Fatal Python error: Segmentation fault" in crash.stderr  # faulthandler saw the crash
 
 
-PROBE = """
+PROBE = (
+    FAMILY_OF
+    + """
 import json, sys
 import numpy as np
 import gridbench_cpuid
 from harness import pocl_cpu
-eax = gridbench_cpuid.cpuid(1)[0]
-base, ext = (eax >> 8) & 0xF, (eax >> 20) & 0xFF
-family = base + ext if base == 15 else base
+family = family_of(gridbench_cpuid.cpuid(1)[0])
 if sys.argv[1] == "bare":  # the runtimes as a process without the presentation sees them
     pocl_cpu._initialised = True
     from harness import cl
@@ -143,6 +153,7 @@ widths = {cl.alias_of(d.platform): d.native_vector_width_float for _, d in cl.de
 print(json.dumps({"shown": pocl_cpu.shown_family(), "asked": asked, "widths": widths,
                   "prim_equal": float(np.mean(hits.prim == ref.prim)), "hits": int((ref.prim >= 0).sum())}))
 """
+)
 
 
 def run_probe(mode: str) -> dict:
