@@ -94,6 +94,8 @@ RTCGeometry rtcNewGeometry(RTCDevice device, RTCGeometryType type);
 void rtcReleaseGeometry(RTCGeometry geometry);
 void* rtcSetNewGeometryBuffer(RTCGeometry geometry, RTCBufferType type, unsigned int slot, RTCFormat format,
                               size_t byteStride, size_t itemCount);
+void rtcSetSharedGeometryBuffer(RTCGeometry geometry, RTCBufferType type, unsigned int slot, RTCFormat format,
+                                const void* ptr, size_t byteOffset, size_t byteStride, size_t itemCount);
 void rtcSetGeometryBuildQuality(RTCGeometry geometry, RTCBuildQuality quality);
 void rtcCommitGeometry(RTCGeometry geometry);
 

@@ -62,22 +62,27 @@ NB_MODULE(gridbench_embree, m) {
         .def(
             "__init__",
             [](gridbench::EmbreePeer* self, Vec3Array vertices, Face3Array faces, bool robust,
-               const std::string& quality, int build_threads, bool compact, const std::string& device_config) {
+               const std::string& quality, int build_threads, bool compact, const std::string& device_config,
+               bool share_faces) {
                 const RTCBuildQuality q = parse_quality(quality);
                 const float* v = vertices.data();
                 const uint32_t* f = faces.data();
                 const std::size_t nv = vertices.shape(0), nf = faces.shape(0);
                 nb::gil_scoped_release release;
-                new (self) gridbench::EmbreePeer(v, nv, f, nf, robust, compact, q, build_threads, device_config);
+                new (self)
+                    gridbench::EmbreePeer(v, nv, f, nf, robust, compact, q, build_threads, device_config, share_faces);
             },
             "vertices"_a.noconvert(), "faces"_a.noconvert(), "robust"_a, "quality"_a, "build_threads"_a = 0,
-            "compact"_a = false, "device_config"_a = "",
-            "Uploads a triangle mesh (float32 n x 3 vertices, uint32 m x 3 faces) and commits its BVH.")
+            "compact"_a = false, "device_config"_a = "", "share_faces"_a = false,
+            "Uploads a triangle mesh (float32 n x 3 vertices, uint32 m x 3 faces) and commits its BVH; with "
+            "share_faces, Embree reads `faces` in place, and the caller keeps it alive as long as the scene.")
         .def_prop_ro("build_seconds", &gridbench::EmbreePeer::build_seconds, "rtcCommitScene time (steady_clock).")
         .def_prop_ro("memory_bytes", &gridbench::EmbreePeer::memory_bytes,
                      "Bytes Embree holds after the build (geometry + BVH), from its memory monitor callback.")
         .def_prop_ro("peak_memory_bytes", &gridbench::EmbreePeer::peak_memory_bytes,
                      "Most bytes Embree held during the build.")
+        .def_prop_ro("shared_bytes", &gridbench::EmbreePeer::shared_bytes,
+                     "Bytes of the caller's buffers Embree reads in place (not in Embree's own count).")
         .def_prop_ro("n_triangles", &gridbench::EmbreePeer::n_triangles)
         .def(
             "intersect",

@@ -174,7 +174,7 @@ void EmbreePeer::check(const char* what) const {
 
 EmbreePeer::EmbreePeer(const float* vertices, std::size_t n_vertices, const uint32_t* faces, std::size_t n_faces,
                        bool robust, bool compact, RTCBuildQuality quality, int build_threads,
-                       const std::string& device_config)
+                       const std::string& device_config, bool share_faces)
     : n_faces_(n_faces) {
     if (n_faces == 0) throw std::invalid_argument("Embree peer: the mesh has no triangles");
     if (n_vertices == 0) throw std::invalid_argument("Embree peer: the mesh has no vertices");
@@ -194,15 +194,24 @@ EmbreePeer::EmbreePeer(const float* vertices, std::size_t n_vertices, const uint
     RTCGeometry geom = rtcNewGeometry(device_, RTC_GEOMETRY_TYPE_TRIANGLE);
     auto* vb = static_cast<float*>(
         rtcSetNewGeometryBuffer(geom, RTC_BUFFER_TYPE_VERTEX, 0, RTC_FORMAT_FLOAT3, 3 * sizeof(float), n_vertices));
-    auto* ib = static_cast<uint32_t*>(
-        rtcSetNewGeometryBuffer(geom, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, 3 * sizeof(uint32_t), n_faces));
-    if (!vb || !ib) {
+    uint32_t* ib = nullptr;
+    if (share_faces) {
+        rtcSetSharedGeometryBuffer(geom, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, faces, 0, 3 * sizeof(uint32_t),
+                                   n_faces);
+        shared_bytes_ = static_cast<int64_t>(3 * sizeof(uint32_t) * n_faces);
+    } else {
+        ib = static_cast<uint32_t*>(
+            rtcSetNewGeometryBuffer(geom, RTC_BUFFER_TYPE_INDEX, 0, RTC_FORMAT_UINT3, 3 * sizeof(uint32_t), n_faces));
+    }
+    const bool failed = rtcGetDeviceError(device_) != RTC_ERROR_NONE;  // reading it clears it
+    if (failed || !vb || (!share_faces && !ib)) {
         rtcReleaseGeometry(geom);
-        check("allocating the geometry buffers");
-        throw std::runtime_error("Embree peer: allocating the geometry buffers failed");
+        std::lock_guard<std::mutex> lock(error_mutex_);
+        throw std::runtime_error("Embree peer: setting the geometry buffers failed" +
+                                 (last_error_.empty() ? std::string() : ": " + last_error_));
     }
     std::memcpy(vb, vertices, 3 * sizeof(float) * n_vertices);
-    std::memcpy(ib, faces, 3 * sizeof(uint32_t) * n_faces);
+    if (ib) std::memcpy(ib, faces, 3 * sizeof(uint32_t) * n_faces);
     rtcSetGeometryBuildQuality(geom, quality);
     rtcCommitGeometry(geom);
     scene_ = rtcNewScene(device_);

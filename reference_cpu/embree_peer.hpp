@@ -43,10 +43,13 @@ public:
     // Builds the scene; throws std::invalid_argument for an empty or malformed mesh and
     // std::runtime_error with Embree's own message when Embree reports an error. `compact` is
     // RTC_SCENE_FLAG_COMPACT (Embree's smaller BVH layout); `device_config` is added to Embree's
-    // device configuration string, e.g. "max_isa=avx2" to run as on an AVX2 CPU.
+    // device configuration string, e.g. "max_isa=avx2" to run as on an AVX2 CPU. `share_faces`:
+    // Embree reads the caller's index buffer in place (rtcSetSharedGeometryBuffer, as its
+    // documentation recommends to save memory), which must then outlive the peer; the vertices
+    // are always copied, since a shared vertex buffer must be readable 4 bytes past its end.
     EmbreePeer(const float* vertices, std::size_t n_vertices, const uint32_t* faces, std::size_t n_faces,
                bool robust, bool compact, RTCBuildQuality quality, int build_threads,
-               const std::string& device_config);
+               const std::string& device_config, bool share_faces = false);
     ~EmbreePeer();
     EmbreePeer(const EmbreePeer&) = delete;
     EmbreePeer& operator=(const EmbreePeer&) = delete;
@@ -59,6 +62,7 @@ public:
     double build_seconds() const { return build_seconds_; }        // rtcCommitScene alone
     int64_t memory_bytes() const { return memory_after_build_; }   // Embree's own count: geometry + BVH
     int64_t peak_memory_bytes() const { return memory_peak_; }     // including the build's temporaries
+    int64_t shared_bytes() const { return shared_bytes_; }         // the caller's buffers Embree reads
     std::size_t n_triangles() const { return n_faces_; }
 
     static bool memory_monitor(void* self, ssize_t bytes, bool post);
@@ -78,6 +82,7 @@ private:
     std::atomic<int64_t> memory_max_{0};
     int64_t memory_after_build_ = 0;
     int64_t memory_peak_ = 0;
+    int64_t shared_bytes_ = 0;
     mutable std::mutex error_mutex_;
     mutable std::string last_error_;
 };

@@ -98,6 +98,24 @@ def test_memory_and_build_time_come_from_embree(standin):
     assert peer.build_seconds > 0
 
 
+def test_the_faces_are_shared_with_embree_and_counted(standin):
+    """Embree reads an aligned index buffer in place (its count then lacks it, the peer's adds it)
+    and copies an unaligned one; the hits are the same either way."""
+    import dataclasses
+
+    mesh, rays = standin[0], standin[1]
+    mesh = dataclasses.replace(mesh, faces=np.array(mesh.faces))  # an allocation: aligned
+    shared = EmbreePeer(mesh)
+    assert shared._scene.shared_bytes == 12 * mesh.n_triangles
+    assert shared.memory_bytes == shared._scene.memory_bytes + 12 * mesh.n_triangles
+    raw = np.empty(mesh.faces.nbytes + 1, np.uint8)[1:]  # the faces one byte off alignment
+    raw[:] = mesh.faces.view(np.uint8).reshape(-1)
+    copied = EmbreePeer(dataclasses.replace(mesh, faces=raw.view(np.uint32).reshape(-1, 3)))
+    assert copied._scene.shared_bytes == 0 and copied._scene.memory_bytes >= 12 * mesh.n_triangles
+    a, b = shared.trace(rays), copied.trace(rays)
+    assert np.array_equal(a.prim, b.prim) and np.array_equal(a.t, b.t)
+
+
 def test_hits_are_those_of_a_known_quad():
     v = np.array([[0, 0, 0], [1, 0, 0], [1, 1, 0], [0, 1, 0]], np.float32)
     quad = Mesh.checked("quad", v, [[0, 1, 2], [0, 2, 3]])

@@ -313,7 +313,7 @@ def test_a_full_disk_at_the_cache_write_is_named(tmp_path, monkeypatch):
     def full(*args, **kwargs):
         raise OSError(28, "No space left on device")
 
-    monkeypatch.setattr(np, "savez", full)
+    monkeypatch.setattr(np.lib.format, "write_array", full)  # the member writes of cache.write_aligned_npz
     with pytest.raises(GridbenchError, match=r"cannot write x\.npz: No space left on device"):
         sc.store(tmp_path / "x.npz", np.zeros((3, 3)), np.zeros((1, 3)), {})
     assert list(tmp_path.iterdir()) == []

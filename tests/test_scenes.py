@@ -87,6 +87,28 @@ def test_cache_reuse(tmp_path):
     other = load_scene("buddha", scale=0.01, seed=2)  # another key, another file
     assert not other.from_cache and other.cache_path != first.cache_path
     assert not list(first.cache_path.parent.glob("*.tmp"))  # atomic writes leave nothing behind
+    # mapped in place, each array's data at an aligned file offset (Embree shares aligned faces only)
+    assert isinstance(second.mesh.faces.base, np.memmap) or isinstance(second.mesh.faces, np.memmap)
+    assert second.mesh.faces.ctypes.data % 64 == 0 and second.mesh.vertices.ctypes.data % 64 == 0
+    with np.load(second.cache_path) as z:  # still a plain .npz for numpy
+        assert np.array_equal(z["faces"], first.mesh.faces)
+
+
+def test_an_unaligned_cache_file_is_rewritten_aligned(tmp_path):
+    import json
+
+    from harness.scenes import cache
+
+    v = np.random.default_rng(0).random((101, 3), dtype=np.float32)
+    f = np.random.default_rng(1).integers(0, 101, (203, 3)).astype(np.uint32)
+    path = tmp_path / "old.npz"
+    np.savez(path, vertices=v, faces=f, meta=np.array(json.dumps({"a": 1})))  # the format before alignment
+    first = cache.load_cached(path)
+    assert first is not None and first[2] == {"a": 1}
+    assert all(a.ctypes.data % cache.ALIGN == 0 for a in first[:2])
+    assert np.array_equal(first[0], v) and np.array_equal(first[1], f)
+    again = cache.load_cached(path)  # rewritten once: now read as it is
+    assert again is not None and np.array_equal(again[1], f)
 
 
 def test_corrupt_cache_is_regenerated():

@@ -161,6 +161,9 @@ def _load_standin(name: str, scale: float, seed: int, cache: bool, progress: boo
         meta = {"name": name, "version": GENERATOR_VERSION, "scale": scale, "seed": seed, "generation_seconds": gen_s}
         if cache:
             sc.store(path, verts, faces, meta)
+            mapped = sc.load_cached(path)  # the file's pages in place of a private copy of the mesh
+            if mapped is not None:
+                verts, faces = mapped[0], mapped[1]
     mesh = Mesh.checked(name, verts, faces, source=f"stand-in {name} v{GENERATOR_VERSION} scale {scale} seed {seed}")
     cam, light = _camera_and_light(name, mesh)
     return Scene(

@@ -46,7 +46,16 @@ def cache_path(name: str, version: int, scale: float, seed: int) -> Path:
 
 def load_cached(path: Path) -> tuple[np.ndarray, np.ndarray, dict] | None:
     """(vertices, faces, meta) of a cached stand-in, the arrays memory-mapped from the file (the
-    page cache holds them, and only the pages read), or None where the file does not load."""
+    page cache holds them, and only the pages read), or None where the file does not load. A file
+    written before its members were aligned (`write_aligned_npz`) is rewritten aligned once."""
+    hit = _mapped(path)
+    if hit is not None and any(isinstance(a, np.memmap) and a.ctypes.data % ALIGN for a in hit[:2]):
+        store(path, *hit)
+        hit = _mapped(path)
+    return hit
+
+
+def _mapped(path: Path) -> tuple[np.ndarray, np.ndarray, dict] | None:
     if not path.is_file():
         return None
     try:
@@ -90,6 +99,36 @@ def mapped_member(path: Path, archive: zipfile.ZipFile, name: str) -> np.ndarray
     return np.memmap(path, dtype=dtype, mode="r", offset=offset, shape=shape, order="F" if fortran else "C")
 
 
+ALIGN = 64  # where each member's array data starts in the file (npy headers end at a multiple of 64)
+_PAD_FIELD = 0xD935  # the extra-field id zipalign uses for padding; readers skip unknown fields
+
+
+def write_aligned_npz(fh, arrays: dict[str, np.ndarray]) -> None:
+    """An uncompressed `.npz`, as `np.savez` writes it, but with each member's local header padded
+    (an extra field) so that its array data starts at a multiple of ALIGN in the file: a memory map
+    of it is then aligned like an allocation, so Embree can read the faces in place (it refuses
+    unaligned buffers) and the kernels' uploads copy from aligned pages."""
+    with zipfile.ZipFile(fh, mode="w", compression=zipfile.ZIP_STORED, allowZip64=True) as archive:
+        for name, array in arrays.items():
+            info = zipfile.ZipInfo(f"{name}.npy", date_time=(1980, 1, 1, 0, 0, 0))
+            array = np.asanyarray(array)
+            header = len(_npy_header(array))
+            # local header 30 B + name + extra (ours, then zipfile's 20 B zip64 field) + npy header
+            fixed = fh.tell() + 30 + len(info.filename.encode()) + 4 + 20 + header
+            info.extra = _PAD_FIELD.to_bytes(2, "little") + ((-fixed) % ALIGN).to_bytes(2, "little")
+            info.extra += bytes((-fixed) % ALIGN)
+            with archive.open(info, "w", force_zip64=True) as member:
+                np.lib.format.write_array(member, array, allow_pickle=False)
+
+
+def _npy_header(array: np.ndarray) -> bytes:
+    import io
+
+    out = io.BytesIO()
+    np.lib.format.write_array_header_1_0(out, np.lib.format.header_data_from_array_1_0(array))
+    return out.getvalue()
+
+
 def store(path: Path, vertices: np.ndarray, faces: np.ndarray, meta: dict) -> None:
     try:
         path.parent.mkdir(parents=True, exist_ok=True)
@@ -98,7 +137,7 @@ def store(path: Path, vertices: np.ndarray, faces: np.ndarray, meta: dict) -> No
         raise GridbenchError(f"{_name(path.parent)}: cannot write the scene cache: {exc.strerror or exc}") from None
     try:
         with os.fdopen(fd, "wb") as fh:
-            np.savez(fh, vertices=vertices, faces=faces, meta=np.array(json.dumps(meta)))
+            write_aligned_npz(fh, {"vertices": vertices, "faces": faces, "meta": np.array(json.dumps(meta))})
         os.replace(tmp, path)
     except OSError as exc:
         raise GridbenchError(f"{_name(path.parent)}: cannot write {path.name}: {exc.strerror or exc}") from None

@@ -24,10 +24,13 @@ whatever CPU the run is on is always measured (16 needs AVX-512; below it Embree
 oracle (embreex) takes no device configuration and stays native.
 
 The C++ module links the libembree4 of the embreex wheel, so the oracle (embreex, single rays
-from Python) and the peer are the same Embree build. Memory is Embree's own count (its device
-memory monitor callback): geometry plus BVH after the build. The peer refuses rays Embree leaves
-undefined (non-finite components or tmin, NaN tmax) with an error, the oracle being the tool for
-such hard cases; a ray with an empty range (tmin > tmax, as the secondary rays of pixels that hit
+from Python) and the peer are the same Embree build. Embree reads the mesh's index buffer in place
+(a shared buffer, as its documentation recommends: a memory-mapped mesh's pages, not a copy;
+copied where the array is not 4-byte aligned) and copies the vertices. Memory is Embree's own
+count (its device memory monitor callback: its vertex copy plus BVH after the build) plus the
+shared index buffer, so the count is still everything the scene needs. The peer refuses rays
+Embree leaves undefined (non-finite components or tmin, NaN tmax) with an error, the oracle being
+the tool for such hard cases; a ray with an empty range (tmin > tmax, as the secondary rays of pixels that hit
 nothing) is inactive and misses.
 """
 
@@ -173,22 +176,25 @@ class EmbreePeer:
             raise GridbenchError(f"{mesh.name}: the Embree peer needs at least one triangle")
         ext = _extension()
         config = device_config(isa)
+        self._faces = np.ascontiguousarray(mesh.faces, np.uint32)  # Embree reads it in place: kept alive here
+        share = self._faces.ctypes.data % 4 == 0  # Embree refuses an unaligned buffer (an old cache's map)
         try:
             self._scene = ext.Scene(
                 np.ascontiguousarray(mesh.vertices, np.float32),
-                np.ascontiguousarray(mesh.faces, np.uint32),
+                self._faces,
                 bool(robust),
                 quality,
                 build_threads,
                 bool(compact),
                 config,
+                share_faces=share,
             )
         except (ValueError, RuntimeError) as e:
             raise GridbenchError(f"{mesh.name}: {e}") from None
         self.robust, self.quality, self.compact, self.device_config = bool(robust), quality, bool(compact), config
         self.build_seconds = self._scene.build_seconds
-        self.memory_bytes = self._scene.memory_bytes
-        self.peak_memory_bytes = self._scene.peak_memory_bytes
+        self.memory_bytes = self._scene.memory_bytes + self._scene.shared_bytes
+        self.peak_memory_bytes = self._scene.peak_memory_bytes + self._scene.shared_bytes
         self.last_seconds = 0.0
 
     def trace(self, rays: Rays, packet: int = 16, coherent: bool = True, threads: int = 0) -> Hits:
