@@ -120,3 +120,55 @@ def test_a_spilled_grid_is_uploaded_in_chunks_word_for_word(device, tmp_path, mo
             buf = tracer.word_buffer(device, a)
             assert np.array_equal(device.read(buf, len(words), np.uint32), words), layout
     assert tracer.word_buffer(device, np.zeros(0, np.uint32)).size == 4  # a bound dummy word
+
+
+def test_a_timed_build_holds_one_grid_at_a_time(device, monkeypatch):
+    """Each repeat is checked against the first build's digest, not the first grid: a scan's grid
+    is never held twice, beside the one being built, on the way to the timed repeats."""
+    import weakref
+
+    from harness.grids import timing
+
+    real, alive, built = timing.build_grid, [], []
+
+    def tracked(*args, **kw):
+        alive.append(sum(ref() is not None for ref in built))
+        out = real(*args, **kw)
+        built.append(weakref.ref(out.grid))
+        return out
+
+    monkeypatch.setattr(timing, "build_grid", tracked)
+    mesh = random_soup(6, 2000, 0.05)
+    for layout in ("uncompressed", "compressed"):
+        device.needs_warmup(("build", layout, ()))  # as if warmed: the repeats alone
+        tb = timing.timed_build(device, mesh, layout, 3)
+        assert len(tb.stage_runs) == 3
+        assert alive[-3:] == [0, 0, 0]  # no earlier grid alive while the next was built
+        del tb
+
+
+def test_the_render_groups_its_variants_by_layout():
+    from harness.experiments.frames import by_layout
+
+    todo = [("c", "compressed", 0), ("u", "uncompressed", 0), ("r", "rank", 0), ("c2", "compressed", 1)]
+    todo += [("r2", "rank", 1), ("c3", "compressed", 2)]
+    assert [v for v, _, _ in by_layout(todo)] == ["c", "c2", "c3", "u", "r", "r2"]
+
+
+def test_the_triangle_upload_drops_the_mapped_mesh_after_each_chunk(device, tmp_path, monkeypatch):
+    from harness.experiments import spill
+    from harness.scenes.mesh import Mesh
+    from harness.trace import tracer
+
+    soup = random_soup(8, 1000, 0.05)
+    path = tmp_path / "m.npz"
+    sc.store(path, soup.vertices, soup.faces, {})
+    v, f, _ = sc.load_cached(path)
+    mesh = Mesh("m", v, f)
+    monkeypatch.setattr(tracer, "TRIANGLE_CHUNK", 300)
+    for form, expect in (("flat", tracer.flat_triangles(soup)), ("indexed", tracer.indexed_triangles(soup))):
+        dropped: list = []
+        monkeypatch.setattr(spill, "release_pages", dropped.append)
+        buf = tracer.triangle_buffer(device, mesh, form)
+        assert np.array_equal(device.read(buf, len(expect), np.float32).view(np.uint32), expect.view(np.uint32))
+        assert len(dropped) >= 4 and all(d is mesh for d in dropped), form  # 1000 triangles, 300 a chunk

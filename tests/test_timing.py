@@ -88,7 +88,7 @@ def test_a_budgeted_build_and_fill_offsets_time_fewer_runs(device, monkeypatch):
 
 
 @pytest.mark.parametrize("layout", ["compressed", "uncompressed", "compact", "rank", "two_level"])
-def test_same_grid_allows_any_order_inside_a_list_and_nothing_else(device, layout):
+def test_the_repeat_digest_allows_any_order_inside_a_list_and_nothing_else(device, layout):
     import dataclasses
 
     from harness.grids.build import build_grid
@@ -101,8 +101,20 @@ def test_same_grid_allows_any_order_inside_a_list_and_nothing_else(device, layou
     b = next(j for j in full[1:] if grid.L[begin[j]] not in grid.L[begin[a] : end[a]])  # not in list a
     shuffled = grid.L.copy()
     shuffled[begin[a] : end[a]] = shuffled[begin[a] : end[a]][::-1]
-    assert timing._same_grid(grid, dataclasses.replace(grid, L=shuffled))
+    same = timing.grid_digest(grid).__eq__
+    assert same(timing.grid_digest(dataclasses.replace(grid, L=shuffled)))
     moved = grid.L.copy()  # one triangle of list a swapped with one of list b: two lists changed
     moved[begin[a]], moved[begin[b]] = grid.L[begin[b]], grid.L[begin[a]]
-    assert not timing._same_grid(grid, dataclasses.replace(grid, L=moved))
-    assert not timing._same_grid(grid, dataclasses.replace(grid, L=grid.L[::-1].copy()))
+    assert not same(timing.grid_digest(dataclasses.replace(grid, L=moved)))
+    assert not same(timing.grid_digest(dataclasses.replace(grid, L=grid.L[::-1].copy())))
+    defining = [
+        f.name
+        for f in dataclasses.fields(grid)
+        if any(getattr(grid, f.name) is a for a in layout_of(grid).defining_arrays(grid))
+    ]
+    assert defining
+    for field in defining:  # any word of a defining array
+        array = getattr(grid, field)
+        changed = np.array(array, copy=True)
+        changed.reshape(-1)[changed.size // 2] ^= 1
+        assert not same(timing.grid_digest(dataclasses.replace(grid, **{field: changed})))

@@ -60,6 +60,13 @@ def grid_of(ctx, scene, layout: str):
     return grids[layout]
 
 
+def by_layout(todo: list) -> list:
+    """The variants grouped by layout, each group in the order given: a layout's grid is then on
+    the device only while its own variants run, not beside the next layouts' grids."""
+    first = {layout: i for i, (_, layout, _) in reversed(list(enumerate(todo)))}
+    return sorted(todo, key=lambda v: first[v[1]])
+
+
 def read_later(cfg) -> set[str]:
     """The layouts whose grids a measurement after the render reads on the same scene (figure 1
     the compressed grid, the accuracy experiment its layout): every other grid is released after
@@ -241,6 +248,7 @@ def measure(ctx, scene) -> list[dict]:
             from harness.trace.oracle import EmbreeOracle
 
             reference = EmbreeOracle(scene.mesh).trace(rays, threads=threads)
+        release_pages(scene.mesh)  # read by the BVH builds; Embree's BVH holds what it traces
         release_free_memory()
     with phase("grids"):
         grids = grids_for(ctx, scene)
@@ -248,7 +256,7 @@ def measure(ctx, scene) -> list[dict]:
     # One upload of the triangles for every variant and of each grid for the variants that trace
     # it (Lucy: 1 GB of triangles and up to 1.1 GB of cells, which each of 18 variants uploaded),
     # a grid's buffers released after its last variant.
-    todo = variants(cfg.render)
+    todo = by_layout(variants(cfg.render))
     last = {layout: i for i, (_, layout, _) in enumerate(todo)}
     tris: dict = {}
     uploads: dict[str, dict] = {}

@@ -44,9 +44,12 @@ class DeviceMesh:
     """A mesh uploaded once, so that repeated builds time the stages and not the upload."""
 
     def __init__(self, device: Device, mesh: Mesh):
+        from harness.experiments.spill import release_pages
+
         self.device, self.mesh = device, mesh
         self.verts = device.buffer(mesh.vertices.reshape(-1), cl.mem_flags.READ_ONLY)
         self.faces = device.buffer(mesh.faces.reshape(-1), cl.mem_flags.READ_ONLY)
+        release_pages(mesh)  # a mapped mesh's pages, copied: they come back from the file if read
 
 
 def fill_shape(device: Device) -> tuple[int, int]:

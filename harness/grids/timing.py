@@ -11,7 +11,8 @@ with given options on a device is a warm-up and is not reported; later scenes la
 kernels, already compiled, so they are timed from their first build (`Device.needs_warmup`;
 the median of the repeats is what the tables show). Every repeat must reproduce the first
 build's D, O, NH and per-cell list heads and per-list triangle-id sums (L's order inside a cell
-may differ between runs: atomics); a difference is a bug and raises rather than being timed.
+may differ between runs: atomics), compared as digests (`grid_digest`); a difference is a bug
+and raises rather than being timed.
 """
 
 from __future__ import annotations
@@ -58,25 +59,28 @@ class TimedBuild:
         return {s: stats(v) for s, v in rows.items()}
 
 
-def _same_grid(a, b) -> bool:
-    """The same defining arrays (D, O, list heads, ...) and the same triangle-id sum in every list:
-    with equal list heads, lists i and j of the two builds cover the same range of L, so one
-    cumulative sum of the difference of the two L arrays, read at the ends of the non-empty lists
-    only, decides it in O(NL + non-empty lists), not O(list heads): an uncompressed grid's heads
-    are mostly empty."""
-    layout = layout_of(a)
-    if a.layout != b.layout or a.nl != b.nl:
-        return False
-    pairs = zip(layout.defining_arrays(a), layout.defining_arrays(b), strict=True)
-    if not all(np.array_equal(x, y) for x, y in pairs):
-        return False
-    if np.array_equal(a.L, b.L):
-        return True
-    begin, end = layout.list_ranges(a)
+def grid_digest(grid) -> tuple:
+    """What every repeat of a build must reproduce, in a few bytes: the layout, NL, a hash of the
+    defining arrays (D, O, list heads, ...) and one of the triangle-id sum of every non-empty list
+    (L's order inside a list may differ between runs). A digest, not the grid, is what a timed
+    build keeps of its first run, so that a scan's grid is never held twice while it is rebuilt."""
+    import hashlib
+
+    layout = layout_of(grid)
+    h = hashlib.blake2b(digest_size=16)
+    for a in layout.defining_arrays(grid):
+        a = np.asarray(a)
+        h.update(f"{a.dtype.str}{a.shape}".encode())
+        h.update(np.ascontiguousarray(a).data.cast("B"))  # the bytes in place, no copy
+    begin, end = layout.list_ranges(grid)
     full = np.flatnonzero(end > begin)
-    diff = np.zeros(a.nl + 1, np.int64)
-    np.cumsum(a.L.astype(np.int64) - b.L.astype(np.int64), out=diff[1:])
-    return bool(np.array_equal(diff[end[full]], diff[begin[full]]))
+    cumulative = np.zeros(grid.nl + 1, np.int64)
+    np.cumsum(grid.L, dtype=np.int64, out=cumulative[1:])
+    sums = cumulative[end[full]] - cumulative[begin[full]]
+    del cumulative
+    h.update(full.astype(np.int64).data.cast("B"))
+    h.update(sums.data.cast("B"))
+    return grid.layout, grid.nl, h.hexdigest()
 
 
 def timed_build(
@@ -88,16 +92,20 @@ def timed_build(
     **options,
 ) -> TimedBuild:
     dmesh = mesh if isinstance(mesh, DeviceMesh) else DeviceMesh(device, mesh)
-    first = None
+    reference = None  # the first build's grid_digest
     if device.needs_warmup(("build", layout, tuple(sorted(options.items())))):
-        first = build_grid(device, dmesh, layout, **options)  # kernel compilation per local size
+        reference = grid_digest(build_grid(device, dmesh, layout, **options).grid)  # kernel compilation per local size
     runs: list[dict[str, float]] = []
+    last = None
     while more_repeats(len(runs), sum(float(sum(r.values())) for r in runs), repeats, budget_s):
+        last = None  # the previous repeat's grid goes before the next is built
         last = build_grid(device, dmesh, layout, **options)  # one at least, so `last` is a build
-        first = first or last
-        if not _same_grid(first.grid, last.grid):
+        digest = grid_digest(last.grid)
+        if reference is not None and digest != reference:
             raise RuntimeError(f"{dmesh.mesh.name}: repeated {layout} builds differ (non-deterministic kernel)")
+        reference = digest
         runs.append(last.stage_seconds)
+    assert last is not None
     return TimedBuild(last, runs)
 
 

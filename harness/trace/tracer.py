@@ -52,7 +52,7 @@ GUARD = 32  # guard words each side of an output buffer (sub-buffers start at 12
 GUARD_WORD = 0x7FC0DEAD  # a NaN pattern no kernel writes
 
 
-TRIANGLE_CHUNK = 1 << 20  # triangles per chunk of an upload (`triangle_buffer`)
+TRIANGLE_CHUNK = 1 << 18  # triangles per chunk of an upload (`triangle_buffer`)
 
 
 def flat_triangles(mesh, start: int = 0, stop: int | None = None) -> np.ndarray:
@@ -95,11 +95,20 @@ def triangle_buffer(device, mesh, form: str):
     device, made and copied TRIANGLE_CHUNK triangles at a time: a scan's 48 B per triangle of flat
     triangles are not first built whole on the host (with the gather's 36 B of scratch) beside
     the device's copy."""
+    from harness.experiments.spill import release_pages
+
     n, step = len(mesh.faces), TRIANGLE_CHUNK
+
+    def released(chunks):  # a mapped mesh's pages go after each chunk's copy, not at the end
+        for chunk in chunks:
+            yield chunk
+            release_pages(mesh)
+
     if form == "indexed":
-        return device.buffer_from_chunks(4 * (1 + 3 * n) + 12 * len(mesh.vertices), _indexed_chunks(mesh, step))
+        nbytes = 4 * (1 + 3 * n) + 12 * len(mesh.vertices)
+        return device.buffer_from_chunks(nbytes, released(_indexed_chunks(mesh, step)))
     chunks = ((48 * a, flat_triangles(mesh, a, a + step)) for a in range(0, n, step))
-    return device.buffer_from_chunks(48 * n, chunks)
+    return device.buffer_from_chunks(48 * n, released(chunks))
 
 
 GRID_CHUNK_WORDS = 1 << 24  # words per chunk of a grid array's upload (`word_buffer`)
