@@ -94,7 +94,7 @@ def test_cache_reuse(tmp_path):
         assert np.array_equal(z["faces"], first.mesh.faces)
 
 
-def test_an_unaligned_cache_file_is_rewritten_aligned(tmp_path):
+def test_an_unaligned_cache_file_is_rewritten_aligned(tmp_path, monkeypatch):
     import json
 
     from harness.scenes import cache
@@ -109,6 +109,16 @@ def test_an_unaligned_cache_file_is_rewritten_aligned(tmp_path):
     assert np.array_equal(first[0], v) and np.array_equal(first[1], f)
     again = cache.load_cached(path)  # rewritten once: now read as it is
     assert again is not None and np.array_equal(again[1], f)
+    np.savez(path, vertices=v, faces=f, meta=np.array(json.dumps({"a": 1})))
+    monkeypatch.setattr(cache, "store", _refuse)  # a cache that cannot be written: still read
+    kept = cache.load_cached(path)
+    assert kept is not None and np.array_equal(kept[1], f)
+
+
+def _refuse(*args):
+    from harness.errors import GridbenchError
+
+    raise GridbenchError("scene cache: cannot write: Read-only file system")
 
 
 def test_corrupt_cache_is_regenerated():

@@ -50,7 +50,10 @@ def load_cached(path: Path) -> tuple[np.ndarray, np.ndarray, dict] | None:
     written before its members were aligned (`write_aligned_npz`) is rewritten aligned once."""
     hit = _mapped(path)
     if hit is not None and any(isinstance(a, np.memmap) and a.ctypes.data % ALIGN for a in hit[:2]):
-        store(path, *hit)
+        try:
+            store(path, *hit)
+        except GridbenchError:  # a cache that cannot be written (read-only): read as it is
+            return hit
         hit = _mapped(path)
     return hit
 
