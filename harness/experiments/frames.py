@@ -273,9 +273,10 @@ def measure(ctx, scene) -> list[dict]:
             release_free_memory()
         tris.update({k: b for k, b in shared.items() if k.startswith("tris_")})
         if last[layout] == i:
-            del uploads[layout], grid
+            del uploads[layout], grid, shared
             if layout not in read_later(cfg):
                 del grids[layout]
+            release_free_memory()  # the layout's freed buffers, before the next layout's uploads
     return out + (occlusion.rows if occlusion is not None else [])
 
 

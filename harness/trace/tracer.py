@@ -111,7 +111,7 @@ def triangle_buffer(device, mesh, form: str):
     return device.buffer_from_chunks(48 * n, released(chunks))
 
 
-GRID_CHUNK_WORDS = 1 << 24  # words per chunk of a grid array's upload (`word_buffer`)
+GRID_CHUNK_WORDS = 1 << 20  # words per chunk of a grid array's upload (`word_buffer`)
 
 
 def word_buffer(device, array):
