@@ -78,6 +78,9 @@ class RenderSection:
     # the triangles' forms on the device: every variant is traced in each ("flat": the default;
     # "indexed": the mesh's own arrays, variants named <variant>+indexed)
     triangles: tuple[str, ...] = ("flat",)
+    # the forms of the paper's walk alone (each layout by the device's packet), where they differ
+    # from `triangles` (empty: the same), e.g. ["indexed"]: the mesh's own arrays, as the paper stores them
+    paper_walk_triangles: tuple[str, ...] = ()
     # the reference lists' forms: every variant of the compressed and rank grids is traced in each
     # but the boxes cull's ("plain": the default; "runs": run words, variants named <variant>+runs)
     lists: tuple[str, ...] = ("plain",)
@@ -175,6 +178,7 @@ CHOICES = {  # each option's values from harness.options, the one vocabulary
     "render.slice_packets": options.SLICE_PACKETS,
     "render.slice_culls": options.SLICE_CULLS,
     "render.triangles": options.TRIANGLE_FORMS,
+    "render.paper_walk_triangles": options.TRIANGLE_FORMS,
     "render.lists": options.LIST_FORMS,
     "render.embree_modes": VALID_MODES,
     "accuracy.intersections": options.INTERSECTIONS,

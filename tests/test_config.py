@@ -105,4 +105,26 @@ def test_triangle_forms_name_their_variants():
     flat = [(v, o) for v, _, o in todo if o.triangles == "flat"]
     indexed = [(v, o) for v, _, o in todo if o.triangles == "indexed"]
     assert [f"{v}+indexed" for v, _ in flat] == [v for v, _ in indexed]
-    assert all(o.triangles == "flat" for _, _, o in variants(load_config(config_path("paper")).render))
+    paper = variants(load_config(config_path("paper")).render)
+    walks = {"compressed", "uncompressed", "compact", "rank"}  # the paper's walk: on indexed triangles only
+    assert {v for v, _, o in paper if o.triangles == "indexed"} == {f"{w}+indexed" for w in walks}
+    assert all(o.triangles == "flat" for v, _, o in paper if v.removesuffix("+indexed") not in walks)
+    assert not walks & {v for v, _, _ in paper}
+
+
+def test_the_paper_walk_forms_are_their_own_and_checked(tmp_path):
+    """render.paper_walk_triangles sets the paper's walk's forms alone (empty: render.triangles'),
+    and a form it does not know is refused by name."""
+    from harness.experiments.render_variants import variants
+
+    base = '[render]\nlayouts = ["compressed", "rank"]\nslices = [4]\n'
+    both = load_config(
+        write(tmp_path, base + 'paper_walk_triangles = ["flat", "indexed"]\n[[scenes]]\nname = "buddha"\n')
+    )
+    names = [v for v, _, _ in variants(both.render)]
+    assert names[:2] == ["compressed", "rank"] and {"compressed+indexed", "rank+indexed"} <= set(names)
+    assert not [v for v in names if "slices" in v and v.endswith("+indexed")]
+    same = load_config(write(tmp_path, base + '[[scenes]]\nname = "buddha"\n'))
+    assert not [v for v, _, _ in variants(same.render) if v.endswith("+indexed")]
+    with pytest.raises(GridbenchError, match=r"render.paper_walk_triangles.*'boxed'.*flat"):
+        load_config(write(tmp_path, base + 'paper_walk_triangles = ["boxed"]\n[[scenes]]\nname = "buddha"\n'))

@@ -172,3 +172,17 @@ def test_the_triangle_upload_drops_the_mapped_mesh_after_each_chunk(device, tmp_
         buf = tracer.triangle_buffer(device, mesh, form)
         assert np.array_equal(device.read(buf, len(expect), np.float32).view(np.uint32), expect.view(np.uint32))
         assert len(dropped) >= 4 and all(d is mesh for d in dropped), form  # 1000 triangles, 300 a chunk
+
+
+def test_triangles_in_a_form_the_next_variants_do_not_read_are_dropped():
+    """frames.forms_ahead: the paper's walk on indexed triangles, the slice walks on flat ones; a
+    form is kept only while the rest of the layout, or the layout traced next, reads it."""
+    from harness.experiments.frames import by_layout, forms_ahead
+    from harness.options import TraceOptions
+
+    i, f = TraceOptions(triangles="indexed"), TraceOptions(traversal="slices", packet=8)
+    todo = by_layout([("c+i", "compressed", i), ("u+i", "uncompressed", i), ("c+s", "compressed", f)])
+    todo += [("r+i", "rank", i), ("r+s", "rank", f)]
+    assert [v for v, _, _ in todo] == ["c+i", "c+s", "u+i", "r+i", "r+s"]
+    ahead = [forms_ahead(todo, k) for k in range(len(todo))]
+    assert ahead == [{"tris_flat"}, {"tris_indexed"}, {"tris_indexed", "tris_flat"}, {"tris_flat"}, set()]

@@ -460,3 +460,23 @@ def test_skip_table_takes_the_paper_forms_only():
             return ["rank", "rank+skip8", "rank+skip8+indexed", "rank+skip2", "rank+skip8+runs", "compressed+skip4"]
 
     assert _skip_variants(Rows(), "lucy", "rank") == ["rank+skip2", "rank+skip8"]
+
+
+def test_the_paper_walk_is_found_under_either_triangle_form():
+    """A run whose paper's walk traced indexed triangles only (render.paper_walk_triangles) has its
+    rows under <layout>+indexed; the report's paper-walk columns read those, a flat run its own."""
+    import pandas as pd
+
+    from harness.report.data import RunData, paper_walk
+
+    rows = [
+        row("render", "lucy", "compressed+indexed", "frame_s", 0.5, "s"),
+        row("render", "lucy", "rank+indexed", "frame_s", 0.4, "s"),
+        row("render", "lucy", "rank+slices8+skip4", "frame_s", 0.2, "s"),
+        row("render", "thai", "compressed", "frame_s", 0.3, "s"),
+        row("render", "thai", "compressed+indexed", "frame_s", 0.35, "s"),
+    ]
+    d = RunData(pd.DataFrame(rows))
+    assert paper_walk(d, "lucy") == "compressed+indexed" and paper_walk(d, "lucy", "rank") == "rank+indexed"
+    assert paper_walk(d, "thai") == "compressed"  # both traced: the flat one keeps the plain name
+    assert paper_walk(d, "thai", "rank") == "rank"  # neither: the plain name (its rows are missing)

@@ -67,6 +67,15 @@ def by_layout(todo: list) -> list:
     return sorted(todo, key=lambda v: first[v[1]])
 
 
+def forms_ahead(todo: list, i: int) -> set[str]:
+    """The triangle buffers ("tris_<form>") that the variants after variant i read of the layout
+    traced next (its own while it has variants left; `todo` grouped by `by_layout`): triangles in
+    a form that none of them traces go, rather than sit beside the grid being traced (the paper's
+    walk in one form, the slice walks in another)."""
+    rest = todo[i + 1 :]
+    return {f"tris_{o.triangles}" for _, layout, o in rest if layout == rest[0][1]} if rest else set()
+
+
 def read_later(cfg) -> set[str]:
     """The layouts whose grids a measurement after the render reads on the same scene (figure 1
     the compressed grid, the accuracy experiment its layout): every other grid is released after
@@ -272,6 +281,9 @@ def measure(ctx, scene) -> list[dict]:
             release_pages(scene.mesh)
             release_free_memory()
         tris.update({k: b for k, b in shared.items() if k.startswith("tris_")})
+        for key in [k for k in tris if k not in forms_ahead(todo, i)]:  # uploaded again if read later
+            del tris[key]
+            shared.pop(key, None)
         if last[layout] == i:
             del uploads[layout], grid, shared
             if layout not in read_later(cfg):

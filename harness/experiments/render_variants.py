@@ -54,8 +54,9 @@ def variants(render) -> list[tuple[str, str, TraceOptions]]:
     grids of `SKIP_LAYOUTS` with empty-space skipping and by the slice walk, and the two-level grid
     by its slice walk in each packet size (which skips its empty top blocks itself and culls by
     bounds: kernels/slices_two_level.h) where the section asks for slice walks; each in every form
-    of `render.triangles` (`triangles_variant`) and, where it has them (`has_run_lists`), each of
-    `render.lists` (`lists_variant`)."""
+    of `render.triangles` (`triangles_variant`; the paper's walk in those of
+    `render.paper_walk_triangles` where that is set) and, where it has them (`has_run_lists`), each
+    of `render.lists` (`lists_variant`)."""
     out = [(layout, layout, TraceOptions()) for layout in render.layouts]
     for layout in (lay for lay in SKIP_LAYOUTS if lay in render.layouts):
         out += [(skip_variant(layout, b), layout, TraceOptions(skip=b)) for b in render.skip]
@@ -70,10 +71,13 @@ def variants(render) -> list[tuple[str, str, TraceOptions]]:
             (slices_variant("two_level", 0, p), "two_level", TraceOptions(traversal="slices", packet=p))
             for p in render.slice_packets
         ]
+    paper_walks = len(render.layouts)  # the first entries of `out`: each layout by the device's packet
+    paper_forms = getattr(render, "paper_walk_triangles", ()) or render.triangles
     formed = [
         (triangles_variant(v, form), layout, dataclasses.replace(o, triangles=form))
-        for form in render.triangles
-        for v, layout, o in out
+        for form in dict.fromkeys((*paper_forms, *render.triangles))
+        for i, (v, layout, o) in enumerate(out)
+        if form in (paper_forms if i < paper_walks else render.triangles)
     ]
     return [
         (lists_variant(v, lists), layout, dataclasses.replace(o, lists=lists))

@@ -37,6 +37,10 @@ GATED_TIMINGS = {
     ("render", "compressed", "frame_s"),
     ("render", "uncompressed", "frame_s"),
     ("render", "compact", "frame_s"),
+    # the paper's walk where a config traces it on indexed triangles (render.paper_walk_triangles)
+    ("render", "compressed+indexed", "frame_s"),
+    ("render", "uncompressed+indexed", "frame_s"),
+    ("render", "compact+indexed", "frame_s"),
 }
 
 # (experiment, variant, metric) -> why it is shown but not judged; shell patterns ("*", "embree-*").

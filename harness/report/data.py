@@ -119,6 +119,15 @@ def fastest_peer(d: RunData, scene: str) -> str | None:
     return min(timed)[1] if timed else None
 
 
+def paper_walk(d: RunData, scene: str, layout: str = "compressed") -> str:
+    """The render variant of the paper's walk on a layout's grid: the layout's name, or with
+    `+indexed` where the run traced the paper's walk on the mesh's own arrays only
+    (`render.paper_walk_triangles`, as the paper stores its triangles)."""
+    traced = set(d.variants("render", scene))
+    indexed = f"{layout}+indexed"
+    return indexed if layout not in traced and indexed in traced else layout
+
+
 def triangles(d: RunData, scene: str) -> float | None:
     return d.med("build", scene, "compressed", "triangles")
 

@@ -46,6 +46,13 @@ def _entries(ctx, run_dir: Path) -> list[dict]:
     return entries[-SHOWN:]
 
 
+def _metric(e: dict, exp: str, scene: str, variant: str, metric: str) -> dict | None:
+    """An entry's record of a metric; a render row of the paper's walk also under its `+indexed`
+    name (a run with `render.paper_walk_triangles = ["indexed"]`, report.data.paper_walk)."""
+    names = (variant, f"{variant}+indexed") if exp == "render" else (variant,)
+    return next((e["metrics"][k] for v in names if (k := f"{exp}/{scene}/{v}/{metric}") in e["metrics"]), None)
+
+
 def _label(e: dict) -> str:
     commit = (e.get("git_commit") or "?")[:7]
     return commit + ("+" if str(e.get("git_dirty")) == "True" else "")
@@ -57,11 +64,7 @@ def _plot(path: Path, entries: list[dict], scenes: list[str]) -> str:
     for ax, (exp, var, metric, title, _) in zip(axes.flat, MAIN, strict=False):
         unit = ""
         for s in scenes:
-            points = [
-                (i, e["metrics"][k])
-                for i, e in enumerate(entries)
-                if (k := f"{exp}/{s}/{var}/{metric}") in e["metrics"]
-            ]
+            points = [(i, m) for i, e in enumerate(entries) if (m := _metric(e, exp, s, var, metric)) is not None]
             if points:
                 unit = points[0][1]["unit"]
                 scale = UNIT_SCALE.get(unit, (1.0, unit))[0]
@@ -105,8 +108,7 @@ def history(ctx, run_dir: Path) -> str:
     rows = []
     for exp, var, metric, title, fmt in MAIN:
         for s in scenes:
-            k = f"{exp}/{s}/{var}/{metric}"
-            a, b = (prev["metrics"].get(k) or {}).get("median"), (last["metrics"].get(k) or {}).get("median")
+            a, b = ((_metric(e, exp, s, var, metric) or {}).get("median") for e in (prev, last))
             if a is None and b is None:
                 continue
             change = esc(f"{b / a - 1:+.1%}") if a and b is not None else MISSING

@@ -4,7 +4,7 @@ A point is a render variant's device memory per triangle (ours: `bytes_device_to
 its tracer holds, harness.experiments.frames; Embree: its own count, `bytes_total`) against its
 primary-ray rate (rays / median trace time). The Pareto front is the points no other point beats
 on both axes (no more memory and no less speed, one of them strictly); the paper's walk is the
-render variant of the compressed grid with the paper's DDA walk, `PAPER_WALK`.
+render variant of the compressed grid with the paper's DDA walk (`data.paper_walk`).
 """
 
 from __future__ import annotations
@@ -12,12 +12,11 @@ from __future__ import annotations
 from dataclasses import dataclass
 
 from harness.report import figures, paper
-from harness.report.data import RunData, device_per_triangle, fastest_peer, smallest_peer
+from harness.report.data import RunData, device_per_triangle, fastest_peer, paper_walk, smallest_peer
 from harness.report.html import esc, figure, num, section, table
 from harness.report.sections import Ctx
 from harness.trace.peer import is_peer_variant
 
-PAPER_WALK = "compressed"  # the render variant of the paper's grid and walk
 NEAR = 1.05  # `least_memory` takes the fastest of ours within this factor of the least memory
 
 
@@ -33,7 +32,7 @@ class Point:
 
 
 def points(d: RunData, scene: str) -> list[Point]:
-    rays = d.med("render", scene, PAPER_WALK, "rays") or next(
+    rays = d.med("render", scene, paper_walk(d, scene), "rays") or next(
         (r for v in d.variants("render", scene, "rays") if (r := d.med("render", scene, v, "rays"))), None
     )
     out = []
@@ -95,7 +94,7 @@ def memory_speed(ctx: Ctx) -> str | None:
         front = pareto(pts)
         slug = "".join(c if c.isalnum() else "_" for c in s)
         png = figures.memory_speed(
-            ctx.out / f"memory_speed_{slug}.png", paper.label(s), pts, front, PAPER_WALK, ctx.device
+            ctx.out / f"memory_speed_{slug}.png", paper.label(s), pts, front, paper_walk(d, s), ctx.device
         )
         best, small = fastest_peer(d, s), smallest_peer(d, s)
         on_front = {p.variant for p in front}
@@ -109,7 +108,7 @@ def memory_speed(ctx: Ctx) -> str | None:
                         w
                         for w, yes in (
                             ("Pareto front", p.variant in on_front),
-                            ("the paper's walk", p.variant == PAPER_WALK),
+                            ("the paper's walk", p.variant == paper_walk(d, s)),
                             ("fastest Embree", p.variant == best),
                             ("smallest Embree", p.variant == small),
                         )

@@ -17,6 +17,7 @@ from harness.report.data import (
     device_per_triangle,
     fastest_peer,
     fps,
+    paper_walk,
     peer_variants,
     smallest_peer,
 )
@@ -76,8 +77,8 @@ def headline(ctx: Ctx) -> str | None:
                 ratio(unc / comp if unc and comp else None),
                 _paper(ratio(p_ratio)),
                 ms(d.med("build", s, "compressed", "build_total_s")),
-                num(fps(d.med("render", s, "compressed", "frame_s")), 3, "fps"),
-                ratio(d.med("render", s, "compressed", "peer_ratio")),
+                num(fps(d.med("render", s, paper_walk(d, s), "frame_s")), 3, "fps"),
+                ratio(d.med("render", s, paper_walk(d, s), "peer_ratio")),
                 esc(best) if best else MISSING,
                 ratio(d.med("render", s, best, "peer_ratio") if best else None),
                 num(device_per_triangle(d, s, best), 3, "B"),
@@ -130,7 +131,7 @@ def peer_section(ctx: Ctx) -> str | None:
     rows = []
     for s in d.scenes("render"):
         best = fastest_peer(d, s)
-        rays = d.med("render", s, "compressed", "rays") or next(
+        rays = d.med("render", s, paper_walk(d, s), "rays") or next(
             (r for v in d.variants("render", s, "rays") if (r := d.med("render", s, v, "rays"))), None
         )
         tris = d.med("build", s, "compressed", "triangles")

@@ -15,6 +15,7 @@ from harness.report.data import (
     device_per_triangle,
     fastest_peer,
     fps,
+    paper_walk,
     smallest_of_ours,
     smallest_peer,
 )
@@ -242,7 +243,7 @@ def device_columns(d: RunData, s: str, fastest: str | None) -> list[str]:
     smallest variant, of the fastest and of the smallest Embree mode."""
     ours, small = smallest_of_ours(d, s), smallest_peer(d, s)
     return [
-        num(device_per_triangle(d, s, "compressed"), 3, "B"),
+        num(device_per_triangle(d, s, paper_walk(d, s)), 3, "B"),
         esc(ours) if ours else MISSING,
         num(device_per_triangle(d, s, ours), 3, "B"),
         num(device_per_triangle(d, s, fastest), 3, "B"),
@@ -295,7 +296,7 @@ def table2(ctx: Ctx) -> str | None:
                 *device_columns(d, s, peer),
             ]
         )
-        frame = d.med("render", s, "compressed", "frame_s")
+        frame = d.med("render", s, paper_walk(d, s), "frame_s")
         speed.append(
             [
                 esc(paper.label(s)),
@@ -304,7 +305,7 @@ def table2(ctx: Ctx) -> str | None:
                 ms(d.med("build", s, "rank", "build_total_s")),
                 num(fps(frame), 3, "fps"),
                 _paper(printed(p.get("frame_rate_fps"), "fps", 2)),
-                num(fps(d.med("render", s, "rank", "frame_s")), 3, "fps"),
+                num(fps(d.med("render", s, paper_walk(d, s, "rank"), "frame_s")), 3, "fps"),
             ]
         )
     body = [
@@ -408,7 +409,7 @@ def table1(ctx: Ctx) -> str | None:
                     if "compressed_build_fill_cpu_ms" in p
                     else MISSING
                 ),
-                num(fps(d.med("render", s, "compressed", "frame_s")), 3, "fps"),
+                num(fps(d.med("render", s, paper_walk(d, s), "frame_s")), 3, "fps"),
                 _paper(printed(p.get("compressed_fps"), "fps")),
             ]
         )

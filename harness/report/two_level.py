@@ -11,6 +11,7 @@ from __future__ import annotations
 
 from harness.report import paper
 from harness.report.data import div_or_none, fastest_peer
+from harness.report.data import paper_walk as paper_walk_of
 from harness.report.html import count, esc, mbytes, ms, num, ratio, section, table
 from harness.report.sections import Ctx
 from harness.trace.peer import is_peer_variant
@@ -64,7 +65,7 @@ def _best_one_level(d, s) -> tuple[str | None, float | None]:
 
 def _trace_rows(d, s) -> list[list[str]]:
     rows = []
-    paper_walk = _mrays(d, s, "compressed")
+    paper_walk = _mrays(d, s, paper_walk_of(d, s))
     best, best_mrays = _best_one_level(d, s)
     peer = fastest_peer(d, s)
     for v in (v for v in d.variants("render", s, "trace_s") if v == LAYOUT or v.startswith(LAYOUT + "+")):

@@ -18,7 +18,7 @@ from __future__ import annotations
 
 from harness.options import BOXED_CULLS
 from harness.report import paper
-from harness.report.data import div_or_none, fastest_peer, sum_or_none
+from harness.report.data import div_or_none, fastest_peer, paper_walk, sum_or_none
 from harness.report.html import count, esc, mbytes, ms, num, ratio, section, table
 from harness.report.sections import Ctx
 
@@ -59,7 +59,8 @@ def variants(ctx: Ctx) -> str | None:
         )
         tris = d.med("build", s, "compressed", "triangles")
         comp, rank = d.med("build", s, "compressed", "build_total_s"), d.med("build", s, "rank", "build_total_s")
-        frame, rank_frame = d.med("render", s, "compressed", "frame_s"), d.med("render", s, "rank", "frame_s")
+        frame = d.med("render", s, paper_walk(d, s), "frame_s")
+        rank_frame = d.med("render", s, paper_walk(d, s, "rank"), "frame_s")
         peer = fastest_peer(d, s)
         embree = (
             sum_or_none(d.med("render", s, peer, "bvh_build_s"), d.med("render", s, peer, "trace_s")) if peer else None
