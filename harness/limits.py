@@ -39,18 +39,19 @@ L_BYTES_PER_REFERENCE = 4  # a uint32 triangle index
 RUN_BASE_BYTES = 256 * MIB
 SCENE_STEP = "scene generation or loading"
 # (bytes per triangle, fixed bytes) of each step's peak above RUN_BASE_BYTES, in the run's order:
-# the slope and intercept between two sizes of one scan, rounded up (docs/RESULTS.md, "Where the
-# bytes go" and "The render's peak"); the render's fixed part covers a 1024^2 frame's buffers.
+# the slope and intercept between two sizes of one scan, the largest of the runs measured, rounded
+# up (docs/RESULTS.md, "Where the bytes go", "The render's peak" and "The render's and the build's
+# peaks under 150 B per triangle"); the render's fixed part covers a 1024^2 frame's buffers.
 STEPS: dict[str, tuple[float, int]] = {
     SCENE_STEP: (32, 480 * MIB),
-    "build (compressed)": (95, 64 * MIB),
-    "build (uncompressed)": (174, 64 * MIB),
-    "build (compact)": (102, 96 * MIB),
-    "build (rank)": (94, 64 * MIB),
+    "build (compressed)": (75, 64 * MIB),
+    "build (uncompressed)": (130, 64 * MIB),
+    "build (compact)": (110, 96 * MIB),
+    "build (rank)": (95, 64 * MIB),
     "build (two_level)": (176, 96 * MIB),
     "render: oracle": (95, 96 * MIB),
     "render: Embree peer": (134, 96 * MIB),
-    "render: traced variants beside the peer": (190, 256 * MIB),
+    "render: traced variants beside the peer": (150, 256 * MIB),
     # the scale experiment's steps, each alone (harness.experiments.scale; the slopes between its
     # 64 M and 128 M triangle sizes, docs/RESULTS.md "The scale experiment")
     "trace (one variant)": (92, 384 * MIB),

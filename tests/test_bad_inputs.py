@@ -311,7 +311,12 @@ def test_config_that_is_not_utf8_is_named(tmp_path, capsys):
         ),
     ],
 )
-def test_command_line_bounds_fail_before_the_work(tmp_path, capsys, argv, message):
+def test_command_line_bounds_fail_before_the_work(tmp_path, capsys, monkeypatch, argv, message):
+    from harness import limits
+
+    monkeypatch.setattr(
+        limits, "memory_bytes", lambda: 16 * 2**30
+    )  # the bounds of a 16 GiB machine, whatever this one has
     assert main([a.format(tmp=tmp_path) for a in argv]) == 2
     one_line_error(capsys, message)
     assert not list(tmp_path.iterdir())
