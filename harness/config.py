@@ -8,7 +8,7 @@ mesh files are caught here too, before anything runs.
     [run]          name, device, repeats, repeat_budget_s, frames, cpu_reference
     [grid]         rho, overlap, row_order, time_other_row_order
     [render]       size, layouts, embree_threads, embree_modes, skip, slices, slice_packets, slice_culls,
-                   triangles, lists, costs
+                   triangles, paper_walk_triangles, lists, costs
     [[scenes]]     name (a stand-in or hard case, or a mesh file), scale, seed, label, effects
     [experiments]  which artefacts to produce: table1, table2, figure1, figure3, figure4, figure5
     [figure5]      scene, scales (the FILLOFFSETS sweep), repeats
