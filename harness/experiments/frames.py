@@ -281,7 +281,8 @@ def measure(ctx, scene) -> list[dict]:
             release_pages(scene.mesh)
             release_free_memory()
         tris.update({k: b for k, b in shared.items() if k.startswith("tris_")})
-        for key in [k for k in tris if k not in forms_ahead(todo, i)]:  # uploaded again if read later
+        ahead = forms_ahead(todo, i)
+        for key in [k for k in tris if k not in ahead]:  # uploaded again if read later
             del tris[key]
             shared.pop(key, None)
         if last[layout] == i:
