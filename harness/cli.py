@@ -19,6 +19,7 @@ COMMAND_MODULES = (
     "harness.trace.commands",
     "harness.trace.benchmark",
     "harness.trace.costs",
+    "harness.trace.interleave",
     "harness.trace.peer_sweep",
     "harness.trace.precision_study",
     "harness.trace.walk_study",
