@@ -75,3 +75,19 @@ def test_two_processes_print_the_median_and_range_of_each_figure(capsys):
     within = next(line for line in out.splitlines() if "fastest within 100000 B per triangle: " in line)
     assert any(v in within for v in VARIANTS[:2])  # every variant fits: the faster one in each process
     assert np.isfinite(float(lines[VARIANTS[0]].split()[2]))
+
+
+def test_a_scene_that_fails_is_named_and_the_others_measured(monkeypatch, capsys):
+    import harness.trace.interleave as il
+
+    def measure(device, name, *rest):
+        if name == "conference":
+            raise MemoryError("no room")
+        return [Measured(name, "compressed", None, 1.0, 1.0, 1.0, 0.5, 60.0, 1.0)]
+
+    monkeypatch.setattr(il, "measure_scene", measure)
+    assert main([*ARGV[:2], "buddha", "conference", "fairy_forest", *ARGV[3:]]) == 0
+    captured = capsys.readouterr()
+    assert "[conference: failed: MemoryError: no room]" in captured.err
+    rows = [line.split()[0] for line in captured.out.splitlines() if " compressed " in line]
+    assert rows == ["buddha", "fairy_forest"]

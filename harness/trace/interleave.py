@@ -221,12 +221,17 @@ def check_args(args) -> None:
 
 
 def one_process(args) -> list[Measured]:
+    """Every scene's rows; a scene that fails (out of memory, say) is named on stderr and the
+    others are still measured, as the benchmark does."""
     from harness.cl import Device
 
     device = Device(args.device)
     rows = []
     for name in args.scenes:
-        rows += measure_scene(device, name, args.scale, args.size, list(dict.fromkeys(args.variants)), args.rounds)
+        try:
+            rows += measure_scene(device, name, args.scale, args.size, list(dict.fromkeys(args.variants)), args.rounds)
+        except Exception as exc:  # one scene's failure must not lose the others
+            print(f"[{name}: failed: {type(exc).__name__}: {exc}]", file=sys.stderr, flush=True)
     return rows
 
 
@@ -241,6 +246,9 @@ def child(args, path: str) -> list[Measured]:
     done = subprocess.run(cmd, stdout=subprocess.DEVNULL, stderr=subprocess.PIPE, text=True)
     if done.returncode != 0:
         raise GridbenchError(f"interleave: a child process failed ({done.returncode}): {done.stderr.strip()[-2000:]}")
+    for line in done.stderr.splitlines():  # a scene the child could not measure
+        if line.startswith("["):
+            print(line, file=sys.stderr, flush=True)
     with open(path) as f:
         return [Measured(**r) for r in json.load(f)]
 
