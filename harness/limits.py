@@ -109,6 +109,13 @@ def check_finite(what: str, value) -> None:
         raise GridbenchError(f"{what} must be a finite number, got {value!r}")
 
 
+def check_positive(what: str, value: float) -> None:
+    """A finite number above 0 (a density, a scale, a budget)."""
+    check_finite(what, value)
+    if not value > 0:
+        raise GridbenchError(f"{what} must be positive, got {value:g}")
+
+
 def check_size(what: str, size: int) -> int:
     """A square image's edge in pixels."""
     if size < 1:

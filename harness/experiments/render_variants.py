@@ -87,6 +87,17 @@ def variants(render) -> list[tuple[str, str, TraceOptions]]:
     ]
 
 
+def checked_variants(what: str, names) -> dict[str, tuple[str, TraceOptions]]:
+    """`variant_table()`, after refusing any of `names` (the flag `what`'s) that is not in it."""
+    from harness.errors import GridbenchError
+
+    table = variant_table()
+    for v in names:
+        if v not in table:
+            raise GridbenchError(f"{what}: {v!r} is not a render variant of a one-level grid")
+    return table
+
+
 def variant_table() -> dict[str, tuple[str, TraceOptions]]:
     """Every variant of the one-level layouts a config or command may name: name -> (layout,
     trace options), as `variants` names and traces them."""

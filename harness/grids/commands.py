@@ -5,7 +5,6 @@ from __future__ import annotations
 import json
 import sys
 
-from harness.errors import GridbenchError
 from harness.options import ALL_LAYOUTS, LAYOUTS, OVERLAPS, ROW_ORDERS
 
 MB = 1e6
@@ -42,13 +41,11 @@ def run(args) -> int:
     from harness.cl import default_device
     from harness.grids.layouts import export_npz
     from harness.grids.summary import summarize_build
-    from harness.limits import check_finite, check_repeats
+    from harness.limits import check_positive, check_repeats
     from harness.scenes import load_scene
 
     check_repeats("--repeat", args.repeat)
-    check_finite("--rho", args.rho)
-    if not args.rho > 0:
-        raise GridbenchError(f"--rho must be positive, got {args.rho}")
+    check_positive("--rho", args.rho)
     layouts = _layouts(args.layout)
     if args.export:
         from harness.outputs import check_output

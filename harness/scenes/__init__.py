@@ -107,6 +107,14 @@ def _generate_standin(name: str, n: int, rng: np.random.Generator, progress) -> 
 MIN_STANDIN_TRIANGLES = 1000  # below this a stand-in's shape no longer resembles its model
 
 
+def check_standin_names(what: str, names) -> None:
+    """Refuse any of `names` (the flag `what`'s) that is not a stand-in, before any work: a typo in
+    the last name must not come after minutes of it."""
+    for name in names:
+        if name not in STANDINS:
+            raise GridbenchError(f"{what}: {name!r} is not a stand-in; choose from {', '.join(STANDINS)}")
+
+
 def standin_count(name: str, scale: float) -> int:
     return round(paper_triangles(name) * scale)
 

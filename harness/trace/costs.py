@@ -155,28 +155,18 @@ def register(subparsers) -> None:
 
 def costs_command(args) -> int:
     from harness.cl import Device
-    from harness.errors import GridbenchError
-    from harness.experiments.render_variants import variant_table
+    from harness.experiments.render_variants import checked_variants
     from harness.grids.build import build_grid
-    from harness.limits import check_cells, check_finite, check_repeats, check_size
-    from harness.scenes import load_scene
+    from harness.limits import check_cells, check_positive, check_repeats, check_size
+    from harness.scenes import check_standin_names, load_scene
     from harness.trace.rays import camera_rays
 
     check_size("--size", args.size)
     check_repeats("--rounds", args.rounds)
     for rho in args.rho:
-        check_finite("--rho", rho)
-        if not rho > 0:
-            raise GridbenchError(f"--rho must be positive, got {rho:g}")
-    from harness.scenes import STANDINS
-
-    for name in args.scenes:  # before any work: a typo in the last name must not come after minutes of it
-        if name not in STANDINS:
-            raise GridbenchError(f"--scenes: {name!r} is not a stand-in; choose from {', '.join(STANDINS)}")
-    table = variant_table()
-    for v in args.variants:
-        if v not in table:
-            raise GridbenchError(f"--variants: {v!r} is not a render variant of a one-level grid")
+        check_positive("--rho", rho)
+    check_standin_names("--scenes", args.scenes)
+    table = checked_variants("--variants", args.variants)
     device = Device(args.device)
     print(f"device: {device.device.name}; ns per ray (median device time of {args.rounds} interleaved rounds)")
     head = f"{'scene':13s} {'variant':30s} {'rho':>4s} {'full':>7s} {'clip':>7s} " + " ".join(

@@ -88,13 +88,12 @@ def measure_scene(device, name: str, scale: float, size: int, variants, rounds: 
         hits = tracer.trace(rays_d)
         first = hits.prim if first is None else first
         agreement[v] = float(np.mean(hits.prim == first))
-    peer_key = EMBREE
     peers.time(mode, rays)
-    times: dict[str, list[float]] = {v: [] for v in (*tracers, peer_key)}
+    times: dict[str, list[float]] = {v: [] for v in (*tracers, EMBREE)}
     order = list(times)
     for r in range(rounds):
         for key in order if r % 2 == 0 else order[::-1]:
-            if key == peer_key:
+            if key == EMBREE:
                 times[key].append(peers.time(mode, rays))
                 continue
             stage = StageTimes()
@@ -105,7 +104,7 @@ def measure_scene(device, name: str, scale: float, size: int, variants, rounds: 
     n = scene.mesh.n_triangles
     out = []
     for key, seconds in med.items():
-        ours = key != peer_key
+        ours = key != EMBREE
         out.append(
             Measured(
                 name,
@@ -114,7 +113,7 @@ def measure_scene(device, name: str, scale: float, size: int, variants, rounds: 
                 seconds,
                 rays.n / seconds / 1e6,
                 fastest / seconds if ours else None,
-                med[peer_key] / seconds,
+                med[EMBREE] / seconds,
                 sum(tracers[key].footprint().values()) / n if ours else None,
                 agreement[key] if ours else None,
             )
@@ -195,29 +194,20 @@ def register(subparsers) -> None:
 def check_args(args) -> None:
     """Every flag checked before any work: a typo must not come after minutes of it."""
     from harness.errors import GridbenchError
-    from harness.experiments.render_variants import variant_table
-    from harness.limits import check_finite, check_repeats, check_size
-    from harness.scenes import STANDINS
+    from harness.experiments.render_variants import checked_variants
+    from harness.limits import check_positive, check_repeats, check_size
+    from harness.scenes import check_standin_names
 
     check_size("--size", args.size)
     check_repeats("--rounds", args.rounds)
     check_repeats("--processes", args.processes)
-    check_finite("--scale", args.scale)
-    if not args.scale > 0:
-        raise GridbenchError(f"--scale must be positive, got {args.scale:g}")
+    check_positive("--scale", args.scale)
     if args.budget is not None:
-        check_finite("--budget", args.budget)
-        if not args.budget > 0:
-            raise GridbenchError(f"--budget must be positive (device bytes per triangle), got {args.budget:g}")
-    for name in args.scenes:
-        if name not in STANDINS:
-            raise GridbenchError(f"--scenes: {name!r} is not a stand-in; choose from {', '.join(STANDINS)}")
+        check_positive("--budget", args.budget)
+    check_standin_names("--scenes", args.scenes)
     if not args.variants:
         raise GridbenchError("--variants: name at least one render variant")
-    table = variant_table()
-    for v in args.variants:
-        if v not in table:
-            raise GridbenchError(f"--variants: {v!r} is not a render variant of a one-level grid")
+    checked_variants("--variants", args.variants)
 
 
 def one_process(args) -> list[Measured]:
